@@ -1,0 +1,120 @@
+"""Validation at the boundary: turn user input into checked float arrays.
+
+Each helper raises a :mod:`roboctrl.errors` exception whose message names the argument,
+the expected shape or property and what was received.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import DimensionError, GainError, ParameterError
+
+__all__ = [
+    "as_array",
+    "as_vector",
+    "as_square",
+    "as_gain",
+    "as_positive",
+    "check_finite",
+    "describe",
+]
+
+
+def describe(x) -> str:
+    """A short, readable rendering of a received value for error messages."""
+    a = np.asarray(x, dtype=object) if not isinstance(x, np.ndarray) else x
+    if a.size > 16:
+        return f"an array of shape {a.shape}"
+    try:
+        return np.array2string(np.asarray(x, dtype=float), precision=4, separator=", ")
+    except (TypeError, ValueError):
+        return repr(x)
+
+
+def as_array(name: str, x, dtype=float) -> np.ndarray:
+    """Convert to a float array, naming ``name`` if that is impossible."""
+    try:
+        a = np.asarray(x, dtype=dtype)
+    except (TypeError, ValueError) as exc:
+        raise DimensionError(f"{name}: expected numbers, got {x!r}") from exc
+    return a
+
+
+def check_finite(name: str, a: np.ndarray) -> np.ndarray:
+    """Raise if ``a`` holds NaN or infinity."""
+    if not np.all(np.isfinite(a)):
+        raise DimensionError(f"{name}: expected finite values, got {describe(a)}")
+    return a
+
+
+def as_vector(name: str, x, n: int, *, batch: bool = True) -> np.ndarray:
+    """A float array of shape ``(..., n)`` (``(n,)`` when ``batch`` is False)."""
+    a = check_finite(name, as_array(name, x))
+    if a.ndim == 0 or a.shape[-1] != n or (not batch and a.ndim != 1):
+        want = f"(..., {n})" if batch else f"({n},)"
+        raise DimensionError(f"{name}: expected shape {want}, got shape {a.shape}")
+    return a
+
+
+def as_square(name: str, x, n: int) -> np.ndarray:
+    """A float array of shape ``(..., n, n)``."""
+    a = check_finite(name, as_array(name, x))
+    if a.ndim < 2 or a.shape[-2:] != (n, n):
+        raise DimensionError(f"{name}: expected shape (..., {n}, {n}), got shape {a.shape}")
+    return a
+
+
+def as_gain(name: str, x, n: int, *, definite: str = "positive") -> np.ndarray:
+    """A symmetric gain of shape ``(..., n, n)``.
+
+    A scalar ``k`` means ``k I``; a vector of length ``n`` means ``diag(k)``; a matrix is
+    taken as is. Leading axes are a batch of gain sets. ``definite`` is ``"positive"``
+    (symmetric positive definite), ``"semi"`` (symmetric positive semi-definite) or
+    ``"none"`` (symmetry only).
+
+    >>> as_gain("Kp", 2.0, 2)
+    array([[2., 0.],
+           [0., 2.]])
+    """
+    a = check_finite(name, as_array(name, x))
+    if a.ndim == 0:
+        a = a * np.eye(n)
+    elif a.ndim == 1:
+        if a.shape[0] != n:
+            raise DimensionError(
+                f"{name}: expected a scalar, a vector of {n} diagonal entries or an "
+                f"{n}×{n} matrix, got shape {a.shape}"
+            )
+        a = np.diag(a)
+    elif a.shape[-2:] != (n, n):
+        raise DimensionError(
+            f"{name}: expected a scalar, a vector of {n} diagonal entries or an {n}×{n} "
+            f"matrix, got shape {a.shape}"
+        )
+    if not np.allclose(a, np.swapaxes(a, -1, -2), rtol=1e-10, atol=1e-12):
+        raise GainError(f"{name}: expected a symmetric {n}×{n} matrix, got {describe(a)}")
+    if definite != "none":
+        eig = np.linalg.eigvalsh(a)
+        bad = eig <= 0 if definite == "positive" else eig < -1e-12 * max(1.0, np.abs(eig).max())
+        if np.any(bad):
+            what = "positive definite" if definite == "positive" else "positive semi-definite"
+            raise GainError(
+                f"{name}: expected a symmetric {what} {n}×{n} matrix, got {describe(a)} "
+                f"with eigenvalues {describe(eig)}"
+            )
+    a = 0.5 * (a + np.swapaxes(a, -1, -2))
+    a.setflags(write=False)
+    return a
+
+
+def as_positive(name: str, x, shape=None, *, strict: bool = True) -> np.ndarray:
+    """A float array of positive (or non-negative) entries, optionally of a given shape."""
+    a = check_finite(name, as_array(name, x))
+    if shape is not None and a.shape != tuple(shape):
+        raise DimensionError(f"{name}: expected shape {tuple(shape)}, got shape {a.shape}")
+    bad = a <= 0 if strict else a < 0
+    if np.any(bad):
+        sign = "positive" if strict else "non-negative"
+        raise ParameterError(f"{name}: expected {sign} values, got {describe(a)}")
+    return a

@@ -1,0 +1,1 @@
+"""The command line: ``roboctrl tour``, ``simulate``, ``check``, ``derive``, ``analyse-force``, ``sweep``."""

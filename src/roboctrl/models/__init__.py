@@ -1,0 +1,22 @@
+"""Robot models: one protocol (:class:`RobotModel`) for every backend.
+
+- :class:`Planar2R`: the closed-form planar 2R arm of the formulary.
+- :class:`CartesianRobot`: decoupled prismatic axes (a linear plant, for checks and force loops).
+- :mod:`roboctrl.models.symbolic`: any serial arm from a DH table, derived with SymPy.
+- :class:`URDFRobot`: a real robot from a URDF file, through Pinocchio (extra ``urdf``).
+"""
+
+from .._lazy import lazy_exports
+from .base import ModelBase, RobotModel, batch_shape, matvec
+from .planar2r import Planar2R
+
+_LAZY = {
+    "CartesianRobot": ".linear",
+    "URDFRobot": ".urdf",
+    "builtin_urdf": ".urdf",
+    "SymbolicModel": ".symbolic",
+    "derive": ".symbolic",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
+
+__all__ = ["RobotModel", "ModelBase", "Planar2R", "matvec", "batch_shape", *_LAZY]

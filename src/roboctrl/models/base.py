@@ -1,0 +1,187 @@
+"""The robot-model protocol shared by every backend.
+
+A model is a constant: it holds parameters only; the state ``q, dq`` is always passed in
+(Principle 1 of the design). Every method accepts leading batch axes: ``q`` of shape
+``(..., n)`` gives ``M`` of shape ``(..., n, n)``.
+
+The dynamics are the Euler–Lagrange equations (formulary, sections 8–12)
+
+.. math::
+
+    M(q)\\ddot q + S(q, \\dot q)\\dot q + g(q) + F_v \\dot q = \\tau,
+
+with :math:`S` a factorisation of the Coriolis/centrifugal vector built from the
+Christoffel symbols, so that :math:`\\dot M - 2S` is skew-symmetric, and the linear
+parametrisation used by adaptive control (section 12)
+
+.. math::
+
+    Y(q, \\dot q, \\dot q_r, \\ddot q_r)\\, a
+      = M(q)\\ddot q_r + S(q, \\dot q)\\dot q_r + g(q) + F_v \\dot q_r .
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from .._validate import as_vector
+
+__all__ = ["RobotModel", "ModelBase", "matvec", "batch_shape"]
+
+
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Batched matrix–vector product ``A @ x`` over leading axes: ``(..., m, n) × (..., n)``."""
+    return np.matmul(A, x[..., None])[..., 0]
+
+
+def batch_shape(x: np.ndarray) -> tuple[int, ...]:
+    """Leading (batch) axes of a state array of shape ``(..., n)``."""
+    return np.shape(x)[:-1]
+
+
+@runtime_checkable
+class RobotModel(Protocol):
+    """What a control law may ask of a robot. Every backend satisfies it.
+
+    Attributes
+    ----------
+    n : int
+        Number of joints.
+    joint_types : tuple of str
+        ``"R"`` (revolute) or ``"P"`` (prismatic) per joint.
+    parameters : numpy.ndarray, shape (p,)
+        Dynamic coefficients ``a`` of the linear parametrisation.
+    parameter_names : tuple of str
+        Names of the entries of ``parameters``.
+    """
+
+    n: int
+
+    def inertia(self, q): ...
+    def coriolis_matrix(self, q, dq): ...
+    def coriolis(self, q, dq): ...
+    def gravity(self, q): ...
+    def gravity_jacobian(self, q): ...
+    def friction(self, dq): ...
+    def inverse_dynamics(self, q, dq, ddq): ...
+    def forward_dynamics(self, q, dq, tau): ...
+    def kinetic_energy(self, q, dq): ...
+    def potential_energy(self, q): ...
+    def forward_kinematics(self, q): ...
+    def jacobian(self, q): ...
+    def jacobian_dot(self, q, dq): ...
+    def regressor(self, q, dq, dq_r, ddq_r): ...
+    def with_parameters(self, **changes): ...
+
+
+class ModelBase(abc.ABC):
+    """Shared implementation of the protocol from a few primitives.
+
+    A backend implements :meth:`inertia`, :meth:`coriolis_matrix`, :meth:`gravity`,
+    :meth:`potential_energy`, :meth:`forward_kinematics`, :meth:`jacobian`,
+    :meth:`jacobian_dot`, :meth:`regressor` and :meth:`with_parameters`, and sets ``n``,
+    ``joint_types``, ``fv`` (viscous friction, shape ``(n,)``), ``parameters`` and
+    ``parameter_names``. The rest follows here.
+    """
+
+    n: int
+    joint_types: tuple[str, ...]
+
+    # -- the primitives ------------------------------------------------------------
+    @abc.abstractmethod
+    def inertia(self, q) -> np.ndarray:
+        """Inertia matrix :math:`M(q)`, symmetric positive definite, shape ``(..., n, n)``."""
+
+    @abc.abstractmethod
+    def coriolis_matrix(self, q, dq) -> np.ndarray:
+        """Christoffel factorisation :math:`S(q, \\dot q)`: :math:`S\\dot q = c`, :math:`\\dot M - 2S` skew."""
+
+    @abc.abstractmethod
+    def gravity(self, q) -> np.ndarray:
+        """Gravity torque :math:`g(q) = (\\partial U_g/\\partial q)^T`, shape ``(..., n)``."""
+
+    @abc.abstractmethod
+    def potential_energy(self, q) -> np.ndarray:
+        """Gravitational potential energy :math:`U_g(q)`, shape ``(...)``."""
+
+    @abc.abstractmethod
+    def forward_kinematics(self, q) -> np.ndarray:
+        """End-effector position :math:`p(q)`, shape ``(..., m)``."""
+
+    @abc.abstractmethod
+    def jacobian(self, q) -> np.ndarray:
+        """Analytic Jacobian :math:`J(q) = \\partial p/\\partial q`, shape ``(..., m, n)``."""
+
+    @abc.abstractmethod
+    def jacobian_dot(self, q, dq) -> np.ndarray:
+        """Time derivative :math:`\\dot J(q, \\dot q)`, shape ``(..., m, n)``."""
+
+    @abc.abstractmethod
+    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
+        """Slotine–Li regressor :math:`Y(q, \\dot q, \\dot q_r, \\ddot q_r)`, shape ``(..., n, p)``."""
+
+    @abc.abstractmethod
+    def with_parameters(self, **changes) -> ModelBase:
+        """A copy with some physical parameters changed (e.g. a wrong nominal model)."""
+
+    # -- derived -------------------------------------------------------------------
+    def _q(self, q, name: str = "q") -> np.ndarray:
+        return as_vector(name, q, self.n)
+
+    def coriolis(self, q, dq) -> np.ndarray:
+        """Coriolis and centrifugal torque :math:`c(q, \\dot q) = S(q, \\dot q)\\dot q`."""
+        dq = self._q(dq, "dq")
+        return matvec(self.coriolis_matrix(q, dq), dq)
+
+    def friction(self, dq) -> np.ndarray:
+        """Viscous friction torque :math:`F_v \\dot q` (``fv`` is the diagonal of :math:`F_v`)."""
+        return self.fv * self._q(dq, "dq")
+
+    def gravity_jacobian(self, q, *, step: float = 1e-6) -> np.ndarray:
+        """:math:`\\partial g/\\partial q` (the Hessian of :math:`U_g`), shape ``(..., n, n)``.
+
+        This default uses central differences; backends override it with the exact form.
+        """
+        q = self._q(q)
+        cols = []
+        for j in range(self.n):
+            dqj = np.zeros(self.n)
+            dqj[j] = step
+            cols.append((self.gravity(q + dqj) - self.gravity(q - dqj)) / (2 * step))
+        return np.stack(cols, axis=-1)
+
+    def bias(self, q, dq) -> np.ndarray:
+        """:math:`n(q, \\dot q) = c(q, \\dot q) + g(q) + F_v\\dot q`."""
+        return self.coriolis(q, dq) + self.gravity(q) + self.friction(dq)
+
+    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        """:math:`\\tau = M(q)\\ddot q + c(q, \\dot q) + g(q) + F_v\\dot q`."""
+        ddq = self._q(ddq, "ddq")
+        return matvec(self.inertia(q), ddq) + self.bias(q, dq)
+
+    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+        """:math:`\\ddot q = M(q)^{-1}(\\tau - c(q, \\dot q) - g(q) - F_v\\dot q)`."""
+        tau = self._q(tau, "tau")
+        rhs = tau - self.bias(q, dq)
+        return np.linalg.solve(self.inertia(q), rhs[..., None])[..., 0]
+
+    def kinetic_energy(self, q, dq) -> np.ndarray:
+        """:math:`T = \\tfrac12 \\dot q^T M(q) \\dot q`."""
+        dq = self._q(dq, "dq")
+        return 0.5 * np.einsum("...i,...i->...", dq, matvec(self.inertia(q), dq))
+
+    def total_energy(self, q, dq) -> np.ndarray:
+        """:math:`E = T + U_g`."""
+        return self.kinetic_energy(q, dq) + self.potential_energy(q)
+
+    def jacobian_dot_dq(self, q, dq) -> np.ndarray:
+        """:math:`\\dot J(q, \\dot q)\\dot q`, the velocity-product acceleration of the end effector."""
+        return matvec(self.jacobian_dot(q, dq), self._q(dq, "dq"))
+
+    @property
+    def task_dim(self) -> int:
+        """Dimension ``m`` of the end-effector position returned by :meth:`forward_kinematics`."""
+        return int(np.shape(self.forward_kinematics(np.zeros(self.n)))[-1])

@@ -1,0 +1,288 @@
+"""The planar 2R arm of the formulary, in closed form.
+
+Two revolute joints in a vertical plane, gravity :math:`g_0` along :math:`-y`. With the
+dynamic coefficients (formulary, "Robot 2R"; corrections, "Planar 2R")
+
+.. math::
+
+    a_1 = I_{c1} + m_1 d_{c1}^2 + I_{c2} + m_2 d_{c2}^2 + m_2 l_1^2,\\quad
+    a_2 = m_2 l_1 d_{c2},\\quad a_3 = I_{c2} + m_2 d_{c2}^2,
+
+    a_4 = g_0 (m_1 d_{c1} + m_2 l_1),\\quad a_5 = g_0 m_2 d_{c2},
+
+the model is
+
+.. math::
+
+    M(q) = \\begin{pmatrix} a_1 + 2a_2\\cos q_2 & a_3 + a_2\\cos q_2 \\\\
+                            a_3 + a_2\\cos q_2 & a_3 \\end{pmatrix},\\quad
+    S(q,\\dot q) = a_2\\sin q_2 \\begin{pmatrix} -\\dot q_2 & -(\\dot q_1+\\dot q_2) \\\\
+                                             \\dot q_1 & 0 \\end{pmatrix},
+
+    g(q) = \\begin{pmatrix} a_4\\cos q_1 + a_5\\cos(q_1+q_2) \\\\ a_5\\cos(q_1+q_2)\\end{pmatrix}.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._validate import as_positive, as_vector, check_finite
+from ..errors import ParameterError
+from .base import ModelBase
+
+__all__ = ["Planar2R"]
+
+
+def _pair(name: str, x, *, strict: bool) -> tuple[float, float]:
+    a = as_positive(name, x, shape=(2,), strict=strict)
+    return (float(a[0]), float(a[1]))
+
+
+@dataclass(frozen=True)
+class Planar2R(ModelBase):
+    """Closed-form planar 2R robot (formulary, "Robot 2R").
+
+    Parameters
+    ----------
+    l : (float, float)
+        Link lengths :math:`l_1, l_2` [m], positive.
+    m : (float, float)
+        Link masses :math:`m_1, m_2` [kg], positive.
+    dc : (float, float)
+        Distances of the centres of mass from the joint axes :math:`d_{c1}, d_{c2}` [m].
+    I : (float, float)
+        Barycentric inertias about the axis normal to the plane :math:`I_{c1}, I_{c2}` [kg m²].
+    g0 : float
+        Gravity acceleration [m/s²] along :math:`-y` (0 for a horizontal arm).
+    fv : (float, float)
+        Viscous friction coefficients [N m s/rad].
+    regress_friction : bool or None
+        Whether the regressor carries the two friction columns. ``None`` (the default)
+        means: when ``fv`` is not zero.
+
+    Examples
+    --------
+    >>> robot = Planar2R()
+    >>> robot.coefficients["a2"]
+    0.25
+    >>> robot.gravity([0.0, 0.0])
+    array([14.715,  4.905])
+    """
+
+    l: tuple[float, float] = (1.0, 1.0)
+    m: tuple[float, float] = (1.0, 1.0)
+    dc: tuple[float, float] = (0.5, 0.5)
+    I: tuple[float, float] = (1.0 / 12.0, 1.0 / 12.0)
+    g0: float = 9.81
+    fv: tuple[float, float] = (0.0, 0.0)
+    regress_friction: bool | None = None
+    n: int = field(default=2, init=False, repr=False)
+    joint_types: tuple[str, ...] = field(default=("R", "R"), init=False, repr=False)
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)
+        set_("l", _pair("l", self.l, strict=True))
+        set_("m", _pair("m", self.m, strict=True))
+        set_("dc", _pair("dc", self.dc, strict=False))
+        set_("I", _pair("I", self.I, strict=False))
+        set_("fv", _pair("fv", self.fv, strict=False))
+        g0 = check_finite("g0", np.asarray(self.g0, dtype=float))
+        if g0.shape != () or g0 < 0:
+            raise ParameterError(f"g0: expected a non-negative scalar, got {self.g0!r}")
+        set_("g0", float(g0))
+        if self.regress_friction is None:
+            set_("regress_friction", bool(any(self.fv)))
+        if self.dc[0] > self.l[0]:
+            raise ParameterError(
+                f"dc: expected dc1 ≤ l1 (centre of mass on the link), got dc1={self.dc[0]} "
+                f"> l1={self.l[0]}"
+            )
+
+    # -- parameters ----------------------------------------------------------------
+    @property
+    def coefficients(self) -> dict[str, float]:
+        """The dynamic coefficients :math:`a_1 \\dots a_5` by name."""
+        (l1, _), (m1, m2), (d1, d2), (I1, I2) = self.l, self.m, self.dc, self.I
+        return {
+            "a1": I1 + m1 * d1**2 + I2 + m2 * d2**2 + m2 * l1**2,
+            "a2": m2 * l1 * d2,
+            "a3": I2 + m2 * d2**2,
+            "a4": self.g0 * (m1 * d1 + m2 * l1),
+            "a5": self.g0 * m2 * d2,
+        }
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        names = ("a1", "a2", "a3", "a4", "a5")
+        return names + ("fv1", "fv2") if self.regress_friction else names
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The vector :math:`a` with :math:`Y a = M\\ddot q_r + S\\dot q_r + g + F_v\\dot q_r`."""
+        a = list(self.coefficients.values())
+        return np.array(a + list(self.fv) if self.regress_friction else a)
+
+    def with_parameters(self, **changes) -> Planar2R:
+        """A copy with physical parameters changed, e.g. ``robot.with_parameters(m=(1.5, 0.8))``."""
+        allowed = {"l", "m", "dc", "I", "g0", "fv", "regress_friction"}
+        unknown = set(changes) - allowed
+        if unknown:
+            raise ParameterError(
+                f"with_parameters: unknown parameter(s) {sorted(unknown)}; expected some of "
+                f"{sorted(allowed)}"
+            )
+        if "fv" in changes and "regress_friction" not in changes:
+            changes["regress_friction"] = self.regress_friction or bool(np.any(changes["fv"]))
+        return dataclasses.replace(self, **changes)
+
+    # -- dynamics ------------------------------------------------------------------
+    def inertia(self, q) -> np.ndarray:
+        q = self._q(q)
+        a = self.coefficients
+        c2 = np.cos(q[..., 1])
+        m11 = a["a1"] + 2 * a["a2"] * c2
+        m12 = a["a3"] + a["a2"] * c2
+        m22 = np.full_like(c2, a["a3"])
+        return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
+
+    def coriolis_matrix(self, q, dq) -> np.ndarray:
+        q, dq = self._q(q), self._q(dq, "dq")
+        h = self.coefficients["a2"] * np.sin(q[..., 1])
+        d1, d2 = dq[..., 0], dq[..., 1]
+        zero = np.zeros_like(h * d1)
+        return np.stack(
+            [np.stack([-h * d2, -h * (d1 + d2)], -1), np.stack([h * d1, zero], -1)], -2
+        )
+
+    def coriolis(self, q, dq) -> np.ndarray:
+        """:math:`c = (-a_2 \\sin q_2 (2\\dot q_1 + \\dot q_2)\\dot q_2,\\ a_2\\sin q_2\\,\\dot q_1^2)`."""
+        q, dq = self._q(q), self._q(dq, "dq")
+        h = self.coefficients["a2"] * np.sin(q[..., 1])
+        d1, d2 = dq[..., 0], dq[..., 1]
+        return np.stack([-h * (2 * d1 + d2) * d2, h * d1**2], -1)
+
+    def gravity(self, q) -> np.ndarray:
+        q = self._q(q)
+        a = self.coefficients
+        c1, c12 = np.cos(q[..., 0]), np.cos(q[..., 0] + q[..., 1])
+        return np.stack([a["a4"] * c1 + a["a5"] * c12, a["a5"] * c12], -1)
+
+    def gravity_jacobian(self, q) -> np.ndarray:
+        """:math:`\\partial g/\\partial q = -\\begin{pmatrix} a_4 s_1 + a_5 s_{12} & a_5 s_{12}\\\\ a_5 s_{12} & a_5 s_{12}\\end{pmatrix}`."""
+        q = self._q(q)
+        a = self.coefficients
+        s1, s12 = np.sin(q[..., 0]), np.sin(q[..., 0] + q[..., 1])
+        g12 = -a["a5"] * s12
+        return np.stack([np.stack([-a["a4"] * s1 + g12, g12], -1), np.stack([g12, g12], -1)], -2)
+
+    def gravity_gradient_bound(self) -> float:
+        """The tight bound :math:`\\alpha = \\max_q \\|\\partial g/\\partial q\\|_2` in closed form.
+
+        With :math:`A = a_4\\sin q_1`, :math:`B = a_5\\sin(q_1+q_2)` the eigenvalues of
+        :math:`-\\partial g/\\partial q` are :math:`(A+2B)/2 \\pm \\sqrt{A^2/4 + B^2}`. Their
+        largest modulus is convex in :math:`(A, B)`, which range independently over a box,
+        so the maximum sits at a corner (:math:`q_1 = \\pm\\pi/2,\\ q_2 = 0`):
+
+        .. math:: \\alpha = \\tfrac12\\left(|a_4| + 2|a_5| + \\sqrt{a_4^2 + 4a_5^2}\\right).
+
+        >>> round(Planar2R().gravity_gradient_bound(), 6)
+        24.926593
+        """
+        a = self.coefficients
+        a4, a5 = abs(a["a4"]), abs(a["a5"])
+        return 0.5 * (a4 + 2 * a5 + np.hypot(a4, 2 * a5))
+
+    def potential_energy(self, q) -> np.ndarray:
+        """:math:`U_g = a_4\\sin q_1 + a_5\\sin(q_1+q_2)`."""
+        q = self._q(q)
+        a = self.coefficients
+        return a["a4"] * np.sin(q[..., 0]) + a["a5"] * np.sin(q[..., 0] + q[..., 1])
+
+    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+        """:math:`\\ddot q = M^{-1}(\\tau - n)` with the 2×2 inverse in closed form."""
+        q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
+        a = self.coefficients
+        c2 = np.cos(q[..., 1])
+        m11, m12, m22 = a["a1"] + 2 * a["a2"] * c2, a["a3"] + a["a2"] * c2, a["a3"]
+        r = tau - self.coriolis(q, dq) - self.gravity(q) - np.asarray(self.fv) * dq
+        det = m11 * m22 - m12 * m12
+        return np.stack(
+            [(m22 * r[..., 0] - m12 * r[..., 1]) / det, (m11 * r[..., 1] - m12 * r[..., 0]) / det],
+            -1,
+        )
+
+    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
+        """The 5-column (7 with friction) regressor :math:`Y(q,\\dot q,\\dot q_r,\\ddot q_r)`.
+
+        Columns multiply :math:`(a_1, \\dots, a_5[, f_{v1}, f_{v2}])`:
+
+        .. math::
+
+            Y = \\begin{pmatrix}
+              \\ddot q_{r1} & c_2(2\\ddot q_{r1} + \\ddot q_{r2})
+                - s_2(\\dot q_2\\dot q_{r1} + (\\dot q_1+\\dot q_2)\\dot q_{r2})
+              & \\ddot q_{r2} & c_1 & c_{12} \\\\
+              0 & c_2\\ddot q_{r1} + s_2\\dot q_1\\dot q_{r1} & \\ddot q_{r1}+\\ddot q_{r2}
+              & 0 & c_{12}\\end{pmatrix}.
+        """
+        q, dq = self._q(q), self._q(dq, "dq")
+        dqr, ddqr = self._q(dq_r, "dq_r"), self._q(ddq_r, "ddq_r")
+        shape = np.broadcast_shapes(q.shape, dq.shape, dqr.shape, ddqr.shape)[:-1]
+        c1, c12 = np.cos(q[..., 0]), np.cos(q[..., 0] + q[..., 1])
+        c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
+        d1, d2 = dq[..., 0], dq[..., 1]
+        r1, r2 = dqr[..., 0], dqr[..., 1]
+        a1, a2 = ddqr[..., 0], ddqr[..., 1]
+        z = np.zeros(shape)
+        b = lambda x: np.broadcast_to(x, shape)
+        row1 = [b(a1), b(c2 * (2 * a1 + a2) - s2 * (d2 * r1 + (d1 + d2) * r2)), b(a2), b(c1), b(c12)]
+        row2 = [z, b(c2 * a1 + s2 * d1 * r1), b(a1 + a2), z, b(c12)]
+        if self.regress_friction:
+            row1 += [b(r1), z]
+            row2 += [z, b(r2)]
+        return np.stack([np.stack(row1, -1), np.stack(row2, -1)], -2)
+
+    def friction(self, dq) -> np.ndarray:
+        return np.asarray(self.fv) * self._q(dq, "dq")
+
+    # -- kinematics ----------------------------------------------------------------
+    def forward_kinematics(self, q) -> np.ndarray:
+        """:math:`p(q) = (l_1 c_1 + l_2 c_{12},\\ l_1 s_1 + l_2 s_{12})`."""
+        q = self._q(q)
+        (l1, l2), q1, q12 = self.l, q[..., 0], q[..., 0] + q[..., 1]
+        return np.stack([l1 * np.cos(q1) + l2 * np.cos(q12), l1 * np.sin(q1) + l2 * np.sin(q12)], -1)
+
+    def link_points(self, q) -> np.ndarray:
+        """Base, elbow and tip positions, shape ``(..., 3, 2)`` (for drawing the arm)."""
+        q = self._q(q)
+        l1 = self.l[0]
+        elbow = np.stack([l1 * np.cos(q[..., 0]), l1 * np.sin(q[..., 0])], -1)
+        return np.stack([np.zeros_like(elbow), elbow, self.forward_kinematics(q)], -2)
+
+    def jacobian(self, q) -> np.ndarray:
+        q = self._q(q)
+        (l1, l2), q1, q12 = self.l, q[..., 0], q[..., 0] + q[..., 1]
+        s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
+        return np.stack(
+            [
+                np.stack([-(l1 * s1 + l2 * s12), -l2 * s12], -1),
+                np.stack([l1 * c1 + l2 * c12, l2 * c12], -1),
+            ],
+            -2,
+        )
+
+    def jacobian_dot(self, q, dq) -> np.ndarray:
+        q, dq = self._q(q), self._q(dq, "dq")
+        (l1, l2), q1, q12 = self.l, q[..., 0], q[..., 0] + q[..., 1]
+        w1, w12 = dq[..., 0], dq[..., 0] + dq[..., 1]
+        s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
+        return -np.stack(
+            [
+                np.stack([l1 * c1 * w1 + l2 * c12 * w12, l2 * c12 * w12], -1),
+                np.stack([l1 * s1 * w1 + l2 * s12 * w12, l2 * s12 * w12], -1),
+            ],
+            -2,
+        )

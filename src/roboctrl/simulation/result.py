@@ -1,0 +1,138 @@
+"""The result of a closed-loop run: time-major arrays and views on them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SimulationResult"]
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """A closed-loop trajectory, time-major: arrays of shape ``(T, *batch, k)``.
+
+    Attributes
+    ----------
+    t : (T,)
+        Sample times [s].
+    q, dq : (T, *batch, n)
+        Joint positions [rad or m] and velocities.
+    z : (T, *batch, state_size)
+        The controller's internal state (integral of the error, adaptive estimates, …).
+    tau : (T, *batch, n)
+        The commanded torque at each sample.
+    q_d, dq_d, e, de : (T, *batch, n) or None
+        The joint reference and the errors :math:`e = q_d - q`, :math:`\\dot e` (laws
+        with a joint-space reference).
+    p, dp, p_d, dp_d : (T, *batch, m) or None
+        End-effector position and velocity and the Cartesian reference (laws with a
+        task-space reference, where ``e = p_d - p``).
+    extras : dict
+        Further recorded signals (e.g. ``contact_force``) and notes.
+    warnings : list of str
+        Events the run reported instead of failing (e.g. a damped inverse near a
+        singularity, with the time).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    z: np.ndarray
+    tau: np.ndarray
+    robot: object = None
+    controller: object = None
+    method: str = "rk4"
+    backend: str = "numpy"
+    dt: float | None = None
+    wall_time: float = float("nan")
+    q_d: np.ndarray | None = None
+    dq_d: np.ndarray | None = None
+    p: np.ndarray | None = None
+    dp: np.ndarray | None = None
+    p_d: np.ndarray | None = None
+    dp_d: np.ndarray | None = None
+    e: np.ndarray | None = None
+    de: np.ndarray | None = None
+    extras: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+
+    # -- summaries -----------------------------------------------------------------
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return self.q.shape[1:-1]
+
+    def _err(self) -> np.ndarray:
+        if self.e is None:
+            raise AttributeError("this run has no reference, so it has no tracking error")
+        return self.e
+
+    def error_norm(self) -> np.ndarray:
+        """:math:`\\|e(t)\\|_2`, shape ``(T, *batch)``."""
+        return np.linalg.norm(self._err(), axis=-1)
+
+    def final_error(self) -> np.ndarray:
+        """:math:`\\|e(t_f)\\|_2`, shape ``batch``."""
+        return self.error_norm()[-1]
+
+    def rms_error(self) -> np.ndarray:
+        """Root-mean-square of :math:`\\|e(t)\\|_2` over the run (trapezoidal), shape ``batch``."""
+        en = self.error_norm()
+        if self.t.shape[0] < 2:
+            return en[-1]
+        span = self.t[-1] - self.t[0]
+        return np.sqrt(np.trapezoid(en**2, self.t, axis=0) / span)
+
+    def peak_torque(self) -> np.ndarray:
+        """:math:`\\max_t |\\tau_i(t)|` per joint, shape ``(*batch, n)``."""
+        return np.abs(self.tau).max(axis=0)
+
+    def member(self, index) -> SimulationResult:
+        """One member (or a sub-batch) of a batched run, e.g. ``result.member(3)``."""
+        idx = (slice(None),) + (index if isinstance(index, tuple) else (index,))
+        kw = {}
+        for name in ("q", "dq", "z", "tau", "q_d", "dq_d", "p", "dp", "p_d", "dp_d", "e", "de"):
+            a = getattr(self, name)
+            kw[name] = None if a is None else a[idx]
+        extras = {
+            k: (v[idx] if isinstance(v, np.ndarray) and v.ndim >= 2 + len(self.batch_shape) else v)
+            for k, v in self.extras.items()
+        }
+        return SimulationResult(
+            t=self.t, robot=self.robot, controller=self.controller, method=self.method,
+            backend=self.backend, dt=self.dt, wall_time=self.wall_time, extras=extras,
+            warnings=list(self.warnings), **kw,
+        )
+
+    def summary(self) -> dict:
+        """Final and RMS error norms, peak torque and wall time (single runs), as plain floats."""
+        out = {"wall_time": float(self.wall_time)}
+        if self.e is not None:
+            out["final_error"] = float(np.max(self.final_error()))
+            out["rms_error"] = float(np.max(self.rms_error()))
+        out["peak_torque"] = float(np.max(self.peak_torque()))
+        return out
+
+    # -- views ---------------------------------------------------------------------
+    def plot(self, fig=None):
+        """Joint positions against the reference, errors and torques; returns the figure."""
+        from ..plot.timeseries import plot_result
+
+        return plot_result(self, fig=fig)
+
+    def to_dataframe(self):
+        """A long-format :class:`pandas.DataFrame` (single runs): one row per sample."""
+        try:
+            import pandas as pd
+        except ImportError as exc:  # pragma: no cover - pandas is a test dependency
+            raise ImportError("to_dataframe needs pandas: pip install pandas") from exc
+        if self.batch_shape:
+            raise ValueError("to_dataframe: select a batch member first, e.g. result.member(0)")
+        cols = {"t": self.t}
+        for name in ("q", "dq", "tau", "q_d", "e", "p", "p_d", "z"):
+            a = getattr(self, name)
+            if a is not None:
+                for i in range(a.shape[-1]):
+                    cols[f"{name}{i + 1}"] = a[:, i]
+        return pd.DataFrame(cols)

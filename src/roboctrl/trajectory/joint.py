@@ -1,0 +1,216 @@
+"""Joint-space references: set-points, rest-to-rest polynomials, sinusoids, waypoints."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+
+from .._validate import as_array, as_positive, check_finite
+from ..errors import DimensionError, ParameterError
+from .base import Reference
+
+__all__ = ["Constant", "Cubic", "Quintic", "Polynomial", "Sinusoid", "Waypoints", "as_reference"]
+
+
+def _vec(name, x, n=None) -> np.ndarray:
+    a = check_finite(name, as_array(name, x))
+    if a.ndim == 0:
+        a = a[None] if n is None else np.full(n, float(a))
+    if a.ndim != 1 or (n is not None and a.shape[0] != n):
+        want = f"({n},)" if n is not None else "(n,)"
+        raise DimensionError(f"{name}: expected shape {want}, got shape {a.shape}")
+    a = a.copy()
+    a.setflags(write=False)
+    return a
+
+
+class Constant(Reference):
+    """A set-point :math:`q_d` held forever (regulation, formulary section 8).
+
+    >>> Constant([1.0, 2.0]).evaluate(0.5)[0]
+    array([1., 2.])
+    """
+
+    def __init__(self, q_d):
+        self.q_d = _vec("q_d", q_d)
+        self.n = self.q_d.shape[0]
+
+    def derivatives(self, t, order):
+        q = np.broadcast_to(self.q_d, t.shape + (self.n,)).copy()
+        return [q] + [np.zeros_like(q) for _ in range(order)]
+
+    def __repr__(self):
+        return f"Constant(q_d={self.q_d.tolist()})"
+
+
+class Polynomial(Reference):
+    """Rest-to-rest motion :math:`q_d = q_0 + (q_f - q_0)\\,s(\\tau)`, :math:`\\tau = (t - t_0)/T`.
+
+    ``s`` is the normalised timing law of the given ``degree``: 3 (cubic,
+    :math:`3\\tau^2 - 2\\tau^3`, zero boundary velocity), 5 (quintic,
+    :math:`10\\tau^3 - 15\\tau^4 + 6\\tau^5`, zero boundary velocity and acceleration) or 7
+    (also zero boundary jerk). The reference holds :math:`q_0` before :math:`t_0` and
+    :math:`q_f` after :math:`t_0 + T`.
+    """
+
+    _COEFFS = {  # s(τ) = Σ c_k τ^k
+        3: [0, 0, 0, 3, -2],
+        5: [0, 0, 0, 10, -15, 6],
+        7: [0, 0, 0, 0, 35, -84, 70, -20],
+    }
+
+    def __init__(self, q0, qf, T, t0=0.0, degree=5):
+        self.q0 = _vec("q0", q0)
+        self.qf = _vec("qf", qf, self.q0.shape[0])
+        self.T = float(as_positive("T", T, shape=()))
+        self.t0 = float(check_finite("t0", as_array("t0", t0)))
+        if degree not in self._COEFFS:
+            raise ParameterError(f"degree: expected one of {sorted(self._COEFFS)}, got {degree!r}")
+        self.degree = degree
+        self.n = self.q0.shape[0]
+        c = np.polynomial.Polynomial(self._COEFFS[degree][: degree + 1])
+        self._s = [c.deriv(k) for k in range(4)]
+
+    def derivatives(self, t, order):
+        tau = np.clip((t - self.t0) / self.T, 0.0, 1.0)
+        inside = ((t >= self.t0) & (t <= self.t0 + self.T)).astype(float)
+        dq = self.qf - self.q0
+        out = []
+        for k in range(order + 1):
+            sk = self._s[k](tau) / self.T**k if k < 4 else np.zeros_like(tau)
+            if k > 0:
+                sk = sk * inside
+            out.append((self.q0 if k == 0 else 0.0) + sk[..., None] * dq)
+        return out
+
+    def peaks(self) -> dict[str, np.ndarray]:
+        """Peak |velocity|, |acceleration| and |jerk| per coordinate, in closed form.
+
+        For the cubic: :math:`1.5\\,\\Delta/T`, :math:`6\\Delta/T^2`, :math:`12\\Delta/T^3`;
+        for the quintic: :math:`1.875\\,\\Delta/T`, :math:`(10/\\sqrt3)\\Delta/T^2`,
+        :math:`60\\Delta/T^3`; for the septic: :math:`2.1875\\,\\Delta/T`,
+        :math:`7.5132\\,\\Delta/T^2`, :math:`52.5\\,\\Delta/T^3` (maxima of :math:`|s^{(k)}|`
+        on [0, 1], found from the roots of :math:`s^{(k+1)}`).
+        """
+        d = np.abs(self.qf - self.q0)
+        res = {}
+        for k, name in ((1, "velocity"), (2, "acceleration"), (3, "jerk")):
+            sk, crit = self._s[k], self._s[k].deriv().roots()
+            cand = [0.0, 1.0] + [r.real for r in crit if abs(r.imag) < 1e-12 and 0 <= r.real <= 1]
+            res[name] = max(abs(sk(c)) for c in cand) * d / self.T**k
+        return res
+
+    def __repr__(self):
+        return (
+            f"Polynomial(q0={self.q0.tolist()}, qf={self.qf.tolist()}, T={self.T}, "
+            f"t0={self.t0}, degree={self.degree})"
+        )
+
+
+def Cubic(q0, qf, T, t0=0.0) -> Polynomial:
+    """Rest-to-rest cubic: :math:`s(\\tau) = 3\\tau^2 - 2\\tau^3`."""
+    return Polynomial(q0, qf, T, t0, degree=3)
+
+
+def Quintic(q0, qf, T, t0=0.0) -> Polynomial:
+    """Rest-to-rest quintic (minimum jerk): :math:`s(\\tau) = 10\\tau^3 - 15\\tau^4 + 6\\tau^5`.
+
+    >>> r = Quintic([0.0], [1.0], T=2.0)
+    >>> float(r.evaluate(1.0)[0][0]), float(r.evaluate(1.0)[1][0])
+    (0.5, 0.9375)
+    """
+    return Polynomial(q0, qf, T, t0, degree=5)
+
+
+class Sinusoid(Reference):
+    """Per joint :math:`q_{d,i} = o_i + A_i \\sin(\\omega_i t + \\varphi_i)`.
+
+    >>> r = Sinusoid(offset=[0.0, 1.0], amplitude=0.5, omega=1.0)
+    >>> r.evaluate(0.0)[1]
+    array([0.5, 0.5])
+    """
+
+    def __init__(self, offset, amplitude, omega, phase=0.0):
+        self.offset = _vec("offset", offset)
+        self.n = n = self.offset.shape[0]
+        self.amplitude = _vec("amplitude", amplitude, n)
+        self.omega = _vec("omega", omega, n)
+        self.phase = _vec("phase", phase, n)
+
+    def derivatives(self, t, order):
+        arg = self.omega * t[..., None] + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        A, w = self.amplitude, self.omega
+        seq = [s, c, -s, -c]
+        out = [self.offset + A * s]
+        for k in range(1, order + 1):
+            out.append(A * w**k * seq[k % 4])
+        return out
+
+    def __repr__(self):
+        return (
+            f"Sinusoid(offset={self.offset.tolist()}, amplitude={self.amplitude.tolist()}, "
+            f"omega={self.omega.tolist()}, phase={self.phase.tolist()})"
+        )
+
+
+class Waypoints(Reference):
+    """A smooth (C⁴ quintic B-spline) interpolation through waypoints, at rest at both ends.
+
+    Parameters
+    ----------
+    times : array, shape (K,)
+        Strictly increasing times, K ≥ 2.
+    points : array, shape (K, n)
+        The joint positions to pass through.
+    """
+
+    def __init__(self, times, points):
+        times = check_finite("times", as_array("times", times))
+        pts = check_finite("points", as_array("points", points))
+        if times.ndim != 1 or times.shape[0] < 2:
+            raise DimensionError(f"times: expected shape (K,) with K ≥ 2, got shape {times.shape}")
+        if pts.ndim == 1:
+            pts = pts[:, None]
+        if pts.shape[0] != times.shape[0]:
+            raise DimensionError(
+                f"points: expected shape ({times.shape[0]}, n) to match times, got {pts.shape}"
+            )
+        if np.any(np.diff(times) <= 0):
+            raise ParameterError(f"times: expected strictly increasing values, got {times.tolist()}")
+        self.times, self.points, self.n = times, pts, pts.shape[1]
+        K = times.shape[0]
+        if K == 2:  # a spline through two points at rest is the quintic rest-to-rest law
+            self._poly = Polynomial(pts[0], pts[1], times[1] - times[0], times[0], degree=5)
+            self._spl = None
+        else:
+            bc = ([(1, np.zeros(self.n)), (2, np.zeros(self.n))],) * 2
+            self._spl = make_interp_spline(times, pts, k=5, bc_type=bc)
+            self._poly = None
+
+    def derivatives(self, t, order):
+        if self._poly is not None:
+            return self._poly.derivatives(t, order)
+        tc = np.clip(t, self.times[0], self.times[-1])
+        inside = ((t >= self.times[0]) & (t <= self.times[-1])).astype(float)[..., None]
+        out = [self._spl(tc)]
+        for k in range(1, order + 1):
+            out.append(self._spl(tc, nu=k) * inside)
+        return out
+
+    def __repr__(self):
+        return f"Waypoints(times={self.times.tolist()}, points={self.points.tolist()})"
+
+
+def as_reference(name: str, x, n: int) -> Reference:
+    """Accept a reference object, or a constant set-point given as a vector."""
+    if hasattr(x, "evaluate"):
+        if getattr(x, "n", n) != n:
+            raise DimensionError(f"{name}: expected a reference of dimension {n}, got {x.n}")
+        return x
+    ref = Constant(x)
+    if ref.n != n:
+        raise DimensionError(f"{name}: expected shape ({n},), got shape ({ref.n},)")
+    return ref
