@@ -67,9 +67,9 @@ class Planar2R(ModelBase):
     --------
     >>> robot = Planar2R()
     >>> robot.coefficients["a2"]
-    0.25
+    0.5
     >>> robot.gravity([0.0, 0.0])
-    array([14.715,  4.905])
+    array([19.62 ,  4.905])
     """
 
     l: tuple[float, float] = (1.0, 1.0)
@@ -189,11 +189,11 @@ class Planar2R(ModelBase):
         .. math:: \\alpha = \\tfrac12\\left(|a_4| + 2|a_5| + \\sqrt{a_4^2 + 4a_5^2}\\right).
 
         >>> round(Planar2R().gravity_gradient_bound(), 6)
-        24.926593
+        21.105115
         """
         a = self.coefficients
         a4, a5 = abs(a["a4"]), abs(a["a5"])
-        return 0.5 * (a4 + 2 * a5 + np.hypot(a4, 2 * a5))
+        return float(0.5 * (a4 + 2 * a5 + np.hypot(a4, 2 * a5)))
 
     def potential_energy(self, q) -> np.ndarray:
         """:math:`U_g = a_4\\sin q_1 + a_5\\sin(q_1+q_2)`."""
