@@ -27,7 +27,9 @@ def describe(x) -> str:
     if a.size > 16:
         return f"an array of shape {a.shape}"
     try:
-        return np.array2string(np.asarray(x, dtype=float), precision=4, separator=", ")
+        text = np.array2string(np.asarray(x, dtype=float), precision=4, separator=", ",
+                               max_line_width=10_000)
+        return " ".join(text.split())
     except (TypeError, ValueError):
         return repr(x)
 
