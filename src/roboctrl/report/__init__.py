@@ -1,0 +1,1 @@
+"""Reports: the tour (HTML and Markdown, figures embedded) and worked solutions."""
