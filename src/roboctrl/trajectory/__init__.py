@@ -1,6 +1,15 @@
 """References: desired joint motion (this package) and Cartesian paths (:mod:`.cartesian`)."""
 
 from .base import Reference, as_time
+from .cartesian import (
+    CartesianReference,
+    Circle,
+    Ellipse,
+    PathFrame,
+    Segment,
+    path_frame,
+    task_frame_errors,
+)
 from .joint import Constant, Cubic, Polynomial, Quintic, Sinusoid, Waypoints, as_reference
 
 __all__ = [
@@ -13,4 +22,11 @@ __all__ = [
     "Sinusoid",
     "Waypoints",
     "as_reference",
+    "CartesianReference",
+    "Segment",
+    "Ellipse",
+    "Circle",
+    "PathFrame",
+    "path_frame",
+    "task_frame_errors",
 ]
