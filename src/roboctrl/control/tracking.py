@@ -1,0 +1,269 @@
+"""Trajectory-tracking laws: feedback linearisation and Paden–Panja (formulary §10).
+
+Both laws track a joint reference :math:`q_d(t)` (any object with ``evaluate(t)`` →
+:math:`(q_d, \\dot q_d, \\ddot q_d)`; a vector is a constant set-point) and use their own
+nominal model, which may differ from the simulated robot. The model terms are always
+evaluated at the *measured* state :math:`(q, \\dot q)` (corrections §10); the reference
+enters only through :math:`\\ddot q_d`, :math:`\\dot q_d` and the errors
+:math:`e = q_d - q`, :math:`\\dot e = \\dot q_d - \\dot q`.
+
+The tracking variant of the PID is :class:`roboctrl.control.PID` given a reference.
+:func:`compare_laws` runs several laws on one robot and tabulates RMS and final errors
+and peak torques.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import describe
+from ..errors import ModelError, ParameterError
+from ..trajectory import as_reference
+from .base import JointLaw, matvec
+
+__all__ = ["FeedbackLinearization", "PadenPanja", "compare_laws", "ComparisonTable"]
+
+
+class _TrackingLaw(JointLaw):
+    """Shared plumbing: nominal model, gains ``Kp``, ``Kd`` and the reference."""
+
+    _NEEDS: tuple[str, ...] = ()
+
+    def __init__(self, model, Kp, Kd, reference):
+        name = type(self).__name__
+        n = getattr(model, "n", None)
+        if not isinstance(n, int | np.integer) or n < 1:
+            raise ModelError(
+                f"{name}: model: expected a robot model with n ≥ 1 joints, got {model!r}"
+            )
+        self.model = self._need(model, *self._NEEDS, law=name)
+        self.n = int(n)
+        self._gains(self.n, Kp=Kp, Kd=Kd)
+        self.reference = as_reference("reference", reference, self.n)
+
+    def _errors(self, t, q, dq):
+        q_d, dq_d, ddq_d = self.reference.evaluate(t)
+        return q_d - q, dq_d - dq, dq_d, ddq_d
+
+    @staticmethod
+    def _state(q, dq):
+        return np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+
+    def __repr__(self):
+        return (f"{type(self).__name__}(model={type(self.model).__name__}, "
+                f"Kp={self.Kp.tolist()}, Kd={self.Kd.tolist()}, reference={self.reference!r})")
+
+
+class FeedbackLinearization(_TrackingLaw):
+    """Feedback linearisation (computed torque) for tracking (formulary §10, corrections §10).
+
+    .. math::
+
+        u = \\hat M(q)\\left[\\ddot q_d + K_P(q_d - q) + K_D(\\dot q_d - \\dot q)\\right]
+            + \\hat n(q, \\dot q),\\qquad
+        \\hat n = \\hat c(q, \\dot q) + \\hat g(q) + \\hat F_v\\dot q,
+
+    with the nominal model's terms at the measured state. With an exact model the error
+    obeys the linear, decoupled (for diagonal gains) dynamics
+    :math:`\\ddot e + K_D\\dot e + K_P e = 0`; with a wrong model a residual error stays.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The law's nominal model (providing ``inertia``, ``coriolis``, ``gravity``,
+        ``friction``).
+    Kp, Kd : float, array (n,) or array (..., n, n)
+        Symmetric positive definite gains [1/s², 1/s]; leading axes are a batch.
+    reference : Reference or array (n,)
+        Desired motion :math:`q_d(t)`.
+
+    Examples
+    --------
+    >>> from roboctrl.models import Planar2R
+    >>> robot = Planar2R()
+    >>> law = FeedbackLinearization(robot, Kp=25.0, Kd=10.0, reference=[0.0, 0.0])
+    >>> u = law.torque(0.0, [0.0, 0.0], [0.0, 0.0], None)  # at rest on q_d: u = g(q)
+    >>> bool(np.allclose(u, robot.gravity([0.0, 0.0])))
+    True
+    """
+
+    EQUATION = (r"u = \hat M(q)\left[\ddot q_d + K_P(q_d - q) + K_D(\dot q_d - \dot q)\right]"
+                r" + \hat c(q,\dot q) + \hat g(q) + \hat F_v\dot q")
+    _NEEDS = ("inertia", "coriolis", "gravity", "friction")
+
+    def __init__(self, model, Kp, Kd, reference):
+        super().__init__(model, Kp, Kd, reference)
+        self._freeze()
+
+    def torque(self, t, q, dq, z):
+        q, dq = self._state(q, dq)
+        e, de, _, ddq_d = self._errors(t, q, dq)
+        a = ddq_d + matvec(self.Kp, e) + matvec(self.Kd, de)
+        m = self.model
+        return matvec(m.inertia(q), a) + m.coriolis(q, dq) + m.gravity(q) + m.friction(dq)
+
+
+class PadenPanja(_TrackingLaw):
+    """The Paden–Panja global tracking law (formulary §10, corrections §10).
+
+    .. math::
+
+        u = M(q)\\ddot q_d + S(q, \\dot q)\\dot q_d + g(q) + F_v\\dot q_d + K_P e + K_D\\dot e,
+        \\qquad e = q_d - q,
+
+    with :math:`S` the model's Christoffel factorisation (:math:`\\dot M - 2S` skew). It
+    does not cancel the nonlinearities; with an exact model
+    :math:`V = \\tfrac12\\dot e^T M\\dot e + \\tfrac12 e^T K_P e` has
+    :math:`\\dot V = -\\dot e^T(K_D + F_v)\\dot e \\le 0` and :math:`(e, \\dot e) \\to 0`.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The law's nominal model (``inertia``, ``coriolis_matrix``, ``gravity``, ``friction``).
+    Kp, Kd : float, array (n,) or array (..., n, n)
+        Symmetric positive definite gains [N m/rad, N m s/rad]; leading axes are a batch.
+    reference : Reference or array (n,)
+        Desired motion :math:`q_d(t)`.
+
+    Examples
+    --------
+    >>> from roboctrl.models import Planar2R
+    >>> law = PadenPanja(Planar2R(g0=0.0), Kp=100.0, Kd=20.0, reference=[1.0, 0.0])
+    >>> law.torque(0.0, [0.0, 0.0], [0.0, 0.0], None)
+    array([100.,   0.])
+    """
+
+    EQUATION = (r"u = M(q)\ddot q_d + S(q,\dot q)\dot q_d + g(q) + F_v\dot q_d"
+                r" + K_P e + K_D\dot e")
+    _NEEDS = ("inertia", "coriolis_matrix", "gravity", "friction")
+
+    def __init__(self, model, Kp, Kd, reference):
+        super().__init__(model, Kp, Kd, reference)
+        self._freeze()
+
+    def torque(self, t, q, dq, z):
+        q, dq = self._state(q, dq)
+        e, de, dq_d, ddq_d = self._errors(t, q, dq)
+        m = self.model
+        return (matvec(m.inertia(q), ddq_d) + matvec(m.coriolis_matrix(q, dq), dq_d)
+                + m.gravity(q) + m.friction(dq_d) + matvec(self.Kp, e) + matvec(self.Kd, de))
+
+
+# -- comparison ------------------------------------------------------------------------
+
+
+class ComparisonTable:
+    """Rows of per-law figures from :func:`compare_laws`.
+
+    Attributes
+    ----------
+    rows : list of dict
+        One row per law: ``law``, ``rms_error``, ``final_error``, ``max_error``,
+        ``peak_torque`` (max over joints) and ``peak_torque_i`` per joint.
+    results : dict of str → SimulationResult
+        The runs themselves, by law name.
+    """
+
+    COLUMNS = ("law", "rms_error", "final_error", "max_error", "peak_torque")
+
+    def __init__(self, rows, results):
+        self.rows = rows
+        self.results = results
+
+    def __len__(self):
+        return len(self.rows)
+
+    def __iter__(self):
+        return iter(self.rows)
+
+    def __getitem__(self, name):
+        for row in self.rows:
+            if row["law"] == name:
+                return row
+        raise KeyError(f"no law named {name!r}; laws are {[r['law'] for r in self.rows]}")
+
+    def to_markdown(self, digits: int = 4) -> str:
+        """A Markdown table with the columns of :attr:`COLUMNS`."""
+        head = ["law", "RMS ‖e‖", "final ‖e‖", "max ‖e‖", "peak |u|"]
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for r in self.rows:
+            cells = [str(r["law"])] + [f"{r[c]:.{digits}g}" for c in self.COLUMNS[1:]]
+            lines.append("| " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+    def to_dataframe(self):
+        """The rows as a :class:`pandas.DataFrame` indexed by law."""
+        try:
+            import pandas as pd
+        except ImportError as exc:  # pragma: no cover - pandas is a test dependency
+            raise ImportError("to_dataframe needs pandas: pip install pandas") from exc
+        return pd.DataFrame(self.rows).set_index("law")
+
+    def __repr__(self):
+        return self.to_markdown()
+
+
+def compare_laws(robot, laws: dict, t_final: float, q0, dq0=None, **simulate_options):
+    """Run several laws on one robot from one initial state and tabulate how they track.
+
+    Parameters
+    ----------
+    robot : RobotModel
+        The simulated ("true") robot, shared by every run.
+    laws : dict of str → Controller
+        The laws by display name; each must track a joint reference (``law.reference``).
+    t_final : float
+        Duration of every run [s].
+    q0, dq0 : array (n,)
+        The common initial state (``dq0`` defaults to rest).
+    **simulate_options
+        Passed to :func:`roboctrl.simulate` (``dt``, ``method``, ``disturbance``, …).
+
+    Returns
+    -------
+    ComparisonTable
+        RMS, final and maximum tracking-error norms and peak torques, one row per law,
+        and the runs in ``.results``.
+
+    Examples
+    --------
+    >>> from roboctrl.models import Planar2R
+    >>> from roboctrl.trajectory import Quintic
+    >>> robot = Planar2R()
+    >>> ref = Quintic([0.0, 0.0], [1.0, 0.5], T=1.0)
+    >>> laws = {"FL": FeedbackLinearization(robot, 100.0, 20.0, ref),
+    ...         "PP": PadenPanja(robot, 100.0, 20.0, ref)}
+    >>> table = compare_laws(robot, laws, 1.0, q0=[0.0, 0.0], dt=5e-3)
+    >>> [row["law"] for row in table], bool(table["FL"]["final_error"] < 1e-6)
+    (['FL', 'PP'], True)
+    """
+    from ..simulation import simulate
+
+    if not isinstance(laws, dict) or not laws:
+        raise ParameterError(f"laws: expected a non-empty dict of name → law, got {describe(laws)}")
+    rows, results = [], {}
+    for name, law in laws.items():
+        if getattr(law, "reference", None) is None:
+            raise ParameterError(
+                f"laws[{name!r}]: expected a law that tracks a reference (with a `reference` "
+                f"attribute), got {type(law).__name__}"
+            )
+        res = simulate(robot, law, t_final, q0, dq0, **simulate_options)
+        if res.e is None:
+            raise ParameterError(
+                f"laws[{name!r}]: its reference is not a joint reference of dimension "
+                f"{robot.n}, so there is no joint tracking error to compare"
+            )
+        peak = res.peak_torque()
+        row = {
+            "law": str(name),
+            "rms_error": float(np.max(res.rms_error())),
+            "final_error": float(np.max(res.final_error())),
+            "max_error": float(np.max(res.error_norm())),
+            "peak_torque": float(np.max(peak)),
+        }
+        flat = np.max(peak.reshape(-1, peak.shape[-1]), axis=0)
+        row.update({f"peak_torque_{i + 1}": float(v) for i, v in enumerate(flat)})
+        rows.append(row)
+        results[str(name)] = res
+    return ComparisonTable(rows, results)
