@@ -1,0 +1,761 @@
+"""Real robots from URDF files, through Pinocchio (extra ``roboctrl[urdf]``).
+
+:class:`URDFRobot` implements the whole model protocol of :mod:`roboctrl.models.base`
+with Pinocchio's rigid-body algorithms:
+
+.. math::
+
+    M(q)\\ddot q + S(q, \\dot q)\\dot q + g(q) + F_v \\dot q = \\tau ,
+
+with :math:`M` from the composite-rigid-body algorithm (symmetrised), :math:`S` the
+Christoffel factorisation of Pinocchio's ``computeCoriolisMatrix`` (so that
+:math:`\\dot M - 2S` is skew and :math:`S(q, v)w = S(q, w)v`), :math:`g` and its exact
+Jacobian :math:`\\partial g/\\partial q`, :math:`F_v` from the URDF
+``<dynamics damping="…">`` tags, and the kinematics of one chosen frame (formulary,
+sections 8–12).
+
+The regressor is the two-velocity (Slotine–Li) form
+
+.. math::
+
+    Y(q, \\dot q, \\dot q_r, \\ddot q_r)\\,a = M(q)\\ddot q_r + S(q, \\dot q)\\dot q_r + g(q)
+      + F_v \\dot q_r ,
+
+with :math:`a` the stacked inertial parameters of Pinocchio (10 per body:
+:math:`m, m c_x, m c_y, m c_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz}`, the inertia
+about the body origin in the body frame), followed by the damping coefficients when they
+are regressed. Pinocchio's joint-torque regressor :math:`Y_p(q, v, \\dot v)` has a single
+velocity: :math:`Y_p a = M\\dot v + S(q, v)v + g`. Because the Christoffel form is the
+symmetric bilinear map :math:`B(v, w) = S(q, v)w = S(q, w)v` whose diagonal is
+:math:`c(q, v) = B(v, v)`, polarisation gives :math:`S(q, \\dot q)\\dot q_r =
+\\tfrac14\\,[c(q, \\dot q + \\dot q_r) - c(q, \\dot q - \\dot q_r)]`, hence
+
+.. math::
+
+    Y = Y_p(q, 0, \\ddot q_r)
+      + \\tfrac14\\left[Y_p(q, \\dot q + \\dot q_r, 0) - Y_p(q, \\dot q - \\dot q_r, 0)\\right]
+      \\ (+\\ \\operatorname{diag}(\\dot q_r)).
+
+Shipped robots (written by :func:`urdf_from_robot_data` from the tables of
+:mod:`roboctrl.models.robots`): ``"2r"``, ``"3r"`` (planar, gravity along :math:`-y`) and
+``"ur5"`` (gravity along :math:`-z`); see :func:`builtin_urdf`. Robots of the package
+``example-robot-data`` are found by :meth:`URDFRobot.builtin` when it is installed.
+
+Pinocchio is imported only here, so ``import roboctrl`` does not need it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+import threading
+import xml.etree.ElementTree as ET
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .._validate import as_array, as_positive, as_vector, check_finite, describe
+from ..errors import DimensionError, ModelError, ParameterError
+from .base import ModelBase
+from .robots import CATALOG, RobotData
+
+__all__ = ["URDFRobot", "builtin_urdf", "urdf_from_robot_data", "BUILTIN_ROBOTS"]
+
+#: shipped URDF files: name -> the :mod:`roboctrl.models.robots` table they are written from
+BUILTIN_ROBOTS = {"2r": "planar_2r", "3r": "planar_3r", "ur5": "ur5"}
+
+_PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+
+def _pinocchio():
+    try:
+        import pinocchio
+    except ImportError as exc:  # pragma: no cover - pinocchio is a test dependency
+        raise ModelError(
+            "URDFRobot needs Pinocchio (package 'pin'): pip install 'roboctrl[urdf]'"
+        ) from exc
+    return pinocchio
+
+
+# -- writing URDF files from published data ---------------------------------------------
+def _rz(t: float) -> np.ndarray:
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rx(t: float) -> np.ndarray:
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _clean(x: np.ndarray) -> np.ndarray:
+    """Round round-off (|x| < 1e-15) to exact zeros, so that files read cleanly."""
+    x = np.array(x, dtype=float)
+    x[np.abs(x) < 1e-15] = 0.0
+    return x + 0.0  # no negative zeros
+
+
+def _rpy(R: np.ndarray) -> np.ndarray:
+    """URDF roll–pitch–yaw of a rotation: :math:`R = R_z(y) R_y(p) R_x(r)`."""
+    cp = np.hypot(R[0, 0], R[1, 0])
+    pitch = np.arctan2(-R[2, 0], cp)
+    if cp > 1e-12:
+        roll, yaw = np.arctan2(R[2, 1], R[2, 2]), np.arctan2(R[1, 0], R[0, 0])
+    else:  # gimbal lock: pitch = ±π/2, put everything in roll
+        yaw = 0.0
+        roll = np.arctan2(R[0, 1], R[1, 1]) if R[2, 0] < 0 else np.arctan2(-R[0, 1], R[1, 1])
+    return _clean([roll, pitch, yaw])
+
+
+def _num(x) -> str:
+    return repr(float(x) + 0.0)
+
+
+def _fmt(x) -> str:
+    return " ".join(_num(v) for v in np.ravel(x))
+
+
+def _dh_transform(row) -> tuple[np.ndarray, np.ndarray]:
+    """Constant part :math:`R_z(\\theta) T_z(d) T_x(a) R_x(\\alpha)` of a standard DH row."""
+    R = _clean(_rz(row.theta) @ _rx(row.alpha))
+    p = _clean([row.a * np.cos(row.theta), row.a * np.sin(row.theta), row.d])
+    return R, p
+
+
+def urdf_from_robot_data(data: RobotData) -> str:
+    """Write a URDF description of a serial arm given by standard DH rows and link data.
+
+    With standard Denavit–Hartenberg parameters frame :math:`i` is
+    :math:`F_i = F_{i-1} R_z(\\theta_i + q_i) T_z(d_i) T_x(a_i) R_x(\\alpha_i)` (revolute)
+    or :math:`F_{i-1} R_z(\\theta_i) T_z(d_i + q_i) T_x(a_i) R_x(\\alpha_i)` (prismatic).
+    Both factor as :math:`F_i = L_i\\,T_i` with the URDF link frame
+    :math:`L_i = F_{i-1} R_z(q_i)` (or :math:`F_{i-1} T_z(q_i)`) and the constant
+    :math:`T_i = R_z(\\theta_i) T_z(d_i) T_x(a_i) R_x(\\alpha_i)`. So joint :math:`i` moves
+    about (along) the z axis of its origin :math:`T_{i-1}` (the identity for joint 1),
+    link :math:`i` carries its inertial frame at :math:`T_i \\cdot` (centre of mass, DH
+    frame orientation), and a massless link ``ee`` sits at :math:`F_n` through a fixed
+    joint. ``base_link`` is DH frame 0. Joint damping goes to ``<dynamics damping>``.
+
+    Gravity is not part of a URDF: pass ``data.gravity`` to :meth:`URDFRobot.from_file`.
+
+    Parameters
+    ----------
+    data : RobotData
+        DH rows, masses, centres of mass and inertia tensors in the DH frames.
+
+    Returns
+    -------
+    str
+        The URDF text (deterministic: the same data give the same bytes).
+
+    Examples
+    --------
+    >>> from roboctrl.models.robots import planar_2r
+    >>> text = urdf_from_robot_data(planar_2r())
+    >>> text.count('type="revolute"'), text.count('<link name=')
+    (2, 4)
+    """
+    g = _fmt(data.gravity)
+    out = [
+        '<?xml version="1.0"?>',
+        f"<!-- Generated by roboctrl.models.urdf.urdf_from_robot_data from the table "
+        f"'{data.name}' of roboctrl.models.robots; do not edit by hand. -->",
+        f"<!-- Standard DH frames; gravity in the base frame: {g} m/s^2 "
+        f"(pass it to URDFRobot.from_file). -->",
+        f'<robot name="{data.name}">',
+        '  <link name="base_link"/>',
+    ]
+    parent, R_prev, p_prev = "base_link", np.eye(3), np.zeros(3)
+    for i, (row, link) in enumerate(zip(data.dh, data.links), start=1):
+        if row.joint_type not in ("R", "P"):
+            raise ModelError(
+                f"data.dh[{i - 1}].joint_type: expected 'R' or 'P', got {row.joint_type!r}"
+            )
+        kind = "revolute" if row.joint_type == "R" else "prismatic"
+        limit = 2 * np.pi if kind == "revolute" else 10.0
+        out += [
+            f'  <joint name="joint{i}" type="{kind}">',
+            f'    <parent link="{parent}"/>',
+            f'    <child link="link{i}"/>',
+            f'    <origin xyz="{_fmt(p_prev)}" rpy="{_fmt(_rpy(R_prev))}"/>',
+            '    <axis xyz="0 0 1"/>',
+            f'    <limit lower="{_num(-limit)}" upper="{_num(limit)}" effort="1000.0" '
+            'velocity="10.0"/>',
+            f'    <dynamics damping="{_num(link.damping)}" friction="0.0"/>',
+            "  </joint>",
+        ]
+        R, p = _dh_transform(row)
+        com = _clean(R @ np.asarray(link.com, dtype=float) + p)
+        I = np.asarray(link.inertia, dtype=float)
+        out += [
+            f'  <link name="link{i}">',
+            "    <inertial>",
+            f'      <origin xyz="{_fmt(com)}" rpy="{_fmt(_rpy(R))}"/>',
+            f'      <mass value="{_num(link.mass)}"/>',
+            f'      <inertia ixx="{_num(I[0, 0])}" ixy="{_num(I[0, 1])}" ixz="{_num(I[0, 2])}" '
+            f'iyy="{_num(I[1, 1])}" iyz="{_num(I[1, 2])}" izz="{_num(I[2, 2])}"/>',
+            "    </inertial>",
+            "  </link>",
+        ]
+        parent, R_prev, p_prev = f"link{i}", R, p
+    out += [
+        '  <joint name="ee_joint" type="fixed">',
+        f'    <parent link="{parent}"/>',
+        '    <child link="ee"/>',
+        f'    <origin xyz="{_fmt(p_prev)}" rpy="{_fmt(_rpy(R_prev))}"/>',
+        "  </joint>",
+        '  <link name="ee"/>',
+        "</robot>",
+        "",
+    ]
+    return "\n".join(out)
+
+
+def _data_dir() -> Path:
+    return Path(str(resources.files("roboctrl"))) / "data" / "urdf"
+
+
+def builtin_urdf(name: str) -> Path:
+    """Path of a URDF file shipped with roboctrl: ``"2r"``, ``"3r"`` or ``"ur5"``.
+
+    >>> builtin_urdf("ur5").name
+    'ur5.urdf'
+    """
+    key = str(name).lower()
+    if key not in BUILTIN_ROBOTS:
+        raise ModelError(
+            f"name: expected one of the shipped robots {sorted(BUILTIN_ROBOTS)}, got {name!r}"
+        )
+    path = _data_dir() / f"{key}.urdf"
+    if not path.is_file():  # pragma: no cover - broken installation
+        raise FileNotFoundError(f"{path}: the shipped URDF file is missing (broken install?)")
+    return path
+
+
+# -- building a Pinocchio model with clear errors ------------------------------------------
+@contextlib.contextmanager
+def _captured_stderr():
+    """Capture what the C++ URDF parser writes on file descriptor 2 (library never prints)."""
+    buf: list[str] = []
+    try:
+        fd = os.dup(2)
+    except OSError:  # pragma: no cover - no stderr at all
+        yield buf
+        return
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield buf
+        finally:
+            os.dup2(fd, 2)
+            os.close(fd)
+            tmp.seek(0)
+            buf.append(tmp.read().decode(errors="replace"))
+
+
+def _model_from_text(text: str, where: str):
+    pin = _pinocchio()
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ModelError(f"{where}: malformed URDF, not well-formed XML ({exc})") from exc
+    if root.tag != "robot":
+        raise ModelError(f"{where}: malformed URDF, the root element is <{root.tag}>, "
+                         f"expected <robot>")
+    with _captured_stderr() as err:
+        try:
+            model = pin.buildModelFromXML(text)
+        except Exception as exc:  # Pinocchio raises ValueError/RuntimeError
+            failure = exc
+        else:
+            failure = None
+    if failure is not None:
+        detail = " ".join(line.strip() for line in "".join(err).splitlines() if line.strip())
+        raise ModelError(
+            f"{where}: malformed URDF, Pinocchio could not build a model: {failure}"
+            + (f" (parser: {detail})" if detail else "")
+        ) from failure
+    return model
+
+
+def _joint_type(shortname: str) -> str | None:
+    s = shortname.replace("JointModel", "")
+    if s in ("RX", "RY", "RZ") or s.startswith("RevoluteUnaligned"):
+        return "R"
+    if s in ("PX", "PY", "PZ") or s.startswith("PrismaticUnaligned"):
+        return "P"
+    return None
+
+
+# -- the model ---------------------------------------------------------------------------
+class URDFRobot(ModelBase):
+    """A serial robot described by a URDF file, with Pinocchio's dynamics.
+
+    Build it with :meth:`from_file`, :meth:`builtin` or from a Pinocchio model. The robot
+    is immutable; :meth:`with_parameters` makes perturbed copies.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+        A fixed-base model whose joints are all 1-DoF revolute or prismatic (it is copied).
+    end_effector : str, optional
+        Name of the frame whose position :meth:`forward_kinematics` returns. Default: the
+        frame ``"ee"`` if there is one, otherwise the last frame of the model.
+    gravity : array (3,), optional
+        Gravity acceleration in the world frame [m/s²]; default: the model's (Pinocchio's
+        default is :math:`(0, 0, -9.81)`).
+    task_dims : sequence of int, optional
+        Which world coordinates (0 = x, 1 = y, 2 = z) make the task vector :math:`p(q)`
+        and the rows of :math:`J`, :math:`\\dot J`. Default rule: a *planar* robot (every
+        revolute axis parallel to the world z axis and every prismatic axis normal to it,
+        at the neutral configuration — which then holds at every configuration) gives
+        ``(0, 1)``, so a planar URDF arm matches :class:`~roboctrl.models.Planar2R`;
+        any other robot gives ``(0, 1, 2)``.
+    regress_friction : bool, optional
+        Whether the regressor carries the damping columns; default: when some damping
+        is non-zero.
+    source : str
+        Where the model comes from (used in messages and ``repr``).
+
+    Examples
+    --------
+    >>> robot = URDFRobot.builtin("2r")
+    >>> robot.n, robot.end_effector, robot.task_dims
+    (2, 'ee', (0, 1))
+    >>> robot.forward_kinematics([0.0, 0.0]).round(12)
+    array([2., 0.])
+    >>> robot.gravity([0.0, 0.0]).round(12)
+    array([19.62 ,  4.905])
+    """
+
+    EQUATION = r"M(q)\ddot q + S(q,\dot q)\dot q + g(q) + F_v\dot q = \tau"
+    _frozen = False
+
+    def __init__(self, model, *, end_effector: str | None = None, gravity=None,
+                 task_dims=None, regress_friction: bool | None = None,
+                 source: str = "<pinocchio model>"):
+        pin = _pinocchio()
+        if not isinstance(model, pin.Model):
+            raise ModelError(f"model: expected a pinocchio.Model, got {type(model).__name__}")
+        model = pin.Model(model)
+        set_ = lambda k, v: object.__setattr__(self, k, v)
+        set_("source", str(source))
+        if model.njoints < 2 or model.nv == 0:
+            raise ModelError(f"{source}: the robot has no movable joint")
+        names, types = [], []
+        for j in range(1, model.njoints):
+            jm, name = model.joints[j], model.names[j]
+            kind = _joint_type(jm.shortname())
+            if jm.nq != 1 or jm.nv != 1 or kind is None:
+                hint = (" (a URDF 'continuous' joint is stored as (cos θ, sin θ): declare it "
+                        "'revolute' with <limit>, or lock it)" if jm.nq != jm.nv else "")
+                raise ModelError(
+                    f"{source}: joint {name!r} is a {jm.shortname()} with nq={jm.nq}, "
+                    f"nv={jm.nv}; URDFRobot supports 1-DoF revolute and prismatic joints only"
+                    + hint
+                )
+            names.append(name)
+            types.append(kind)
+        if model.nq != model.nv:  # pragma: no cover - excluded joint by joint above
+            raise ModelError(f"{source}: nq={model.nq} differs from nv={model.nv}")
+        if gravity is not None:
+            g = as_vector("gravity", gravity, 3, batch=False)
+            model.gravity = pin.Motion(np.concatenate([g, np.zeros(3)]))
+        frames = [f.name for f in model.frames]
+        if end_effector is None:
+            end_effector = "ee" if "ee" in frames else frames[-1]
+        if not isinstance(end_effector, str) or not model.existFrame(end_effector):
+            raise ModelError(
+                f"{source}: end_effector: no frame named {end_effector!r}; the frames are "
+                f"{frames}"
+            )
+        fid = model.getFrameId(end_effector)
+        set_("_model", model)
+        set_("_local", threading.local())
+        set_("n", int(model.nv))
+        set_("joint_types", tuple(types))
+        set_("joint_names", tuple(names))
+        set_("end_effector", end_effector)
+        set_("_fid", int(fid))
+        set_("fv", tuple(float(x) for x in np.asarray(model.damping)))
+        set_("gravity_vector", np.array(model.gravity.linear, dtype=float))
+        self.gravity_vector.setflags(write=False)
+        set_("task_dims", self._task_dims(task_dims))
+        set_("regress_friction", bool(any(self.fv)) if regress_friction is None
+             else bool(regress_friction))
+        set_("_init", dict(end_effector=end_effector, task_dims=self.task_dims,
+                           regress_friction=self.regress_friction, source=self.source))
+        set_("_frozen", True)
+
+    def __setattr__(self, key, value):
+        if self._frozen:
+            raise AttributeError(f"URDFRobot is immutable; use with_parameters to change {key!r}")
+        object.__setattr__(self, key, value)
+
+    def __reduce__(self):
+        return (_rebuild, (self._model, self._init))
+
+    def __repr__(self):
+        return (f"URDFRobot(name={self._model.name!r}, n={self.n}, "
+                f"end_effector={self.end_effector!r}, source={self.source!r})")
+
+    def _task_dims(self, task_dims) -> tuple[int, ...]:
+        if task_dims is not None:
+            dims = tuple(int(k) for k in np.atleast_1d(as_array("task_dims", task_dims, int)))
+            if not dims or any(k not in (0, 1, 2) for k in dims) or len(set(dims)) != len(dims):
+                raise ParameterError(
+                    f"task_dims: expected distinct indices among 0, 1, 2 (x, y, z), "
+                    f"got {task_dims!r}"
+                )
+            return dims
+        pin = _pinocchio()
+        data = self._data
+        pin.computeJointJacobians(self._model, data, pin.neutral(self._model))
+        planar = True
+        for j, kind in enumerate(self.joint_types):
+            idx = self._model.joints[j + 1].idx_v
+            col = pin.getJointJacobian(self._model, data, j + 1, pin.ReferenceFrame.WORLD)[:, idx]
+            v, w = col[:3], col[3:]
+            axis = w if kind == "R" else v
+            axis = axis / max(np.linalg.norm(axis), 1e-300)
+            if kind == "R":
+                planar &= bool(np.allclose(axis[:2], 0.0, atol=1e-12))
+            else:
+                planar &= bool(abs(axis[2]) < 1e-12)
+        return (0, 1) if planar else (0, 1, 2)
+
+    # -- constructors ----------------------------------------------------------------
+    @classmethod
+    def from_file(cls, path, end_effector: str | None = None, gravity=None, *,
+                  task_dims=None, regress_friction: bool | None = None) -> URDFRobot:
+        """Load a URDF file.
+
+        Parameters
+        ----------
+        path : str or Path
+            The URDF file.
+        end_effector, gravity, task_dims, regress_friction
+            See :class:`URDFRobot`.
+
+        Raises
+        ------
+        FileNotFoundError
+            If ``path`` does not exist.
+        ModelError
+            If the file is not a valid URDF, names no such frame, or has a joint other
+            than a 1-DoF revolute/prismatic one.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such URDF file")
+        text = path.read_text(encoding="utf-8", errors="replace")
+        model = _model_from_text(text, str(path))
+        return cls(model, end_effector=end_effector, gravity=gravity, task_dims=task_dims,
+                   regress_friction=regress_friction, source=str(path))
+
+    @classmethod
+    def from_xml(cls, text: str, end_effector: str | None = None, gravity=None,
+                 **options) -> URDFRobot:
+        """Build from URDF text (see :meth:`from_file`)."""
+        model = _model_from_text(str(text), "<urdf text>")
+        return cls(model, end_effector=end_effector, gravity=gravity, source="<urdf text>",
+                   **options)
+
+    @classmethod
+    def builtin(cls, name: str, **options) -> URDFRobot:
+        """A shipped robot (``"2r"``, ``"3r"``, ``"ur5"``) with its gravity, or a robot of
+        ``example-robot-data`` (e.g. ``"panda"``) when that package is installed.
+
+        Shipped robots use the gravity of their table in :mod:`roboctrl.models.robots`
+        (:math:`-y` for the planar arms, :math:`-z` for the UR5) unless ``gravity=`` is
+        given.
+        """
+        key = str(name).lower()
+        if key in BUILTIN_ROBOTS:
+            options.setdefault("gravity", CATALOG[BUILTIN_ROBOTS[key]]().gravity)
+            return cls.from_file(builtin_urdf(key), **options)
+        try:
+            import example_robot_data
+        except ImportError:
+            raise ModelError(
+                f"name: expected one of the shipped robots {sorted(BUILTIN_ROBOTS)}, got "
+                f"{name!r} (install 'example-robot-data' for more robots)"
+            ) from None
+        try:
+            wrapper = example_robot_data.load(key)
+        except Exception as exc:
+            raise ModelError(
+                f"name: {name!r} is neither a shipped robot {sorted(BUILTIN_ROBOTS)} nor "
+                f"loadable from example-robot-data ({exc})"
+            ) from exc
+        return cls(wrapper.model, source=f"example-robot-data:{key}", **options)
+
+    # -- parameters --------------------------------------------------------------------
+    @property
+    def pinocchio_model(self):
+        """A copy of the underlying :class:`pinocchio.Model`."""
+        return _pinocchio().Model(self._model)
+
+    @property
+    def inertial_parameters(self) -> np.ndarray:
+        """Pinocchio's 10 inertial parameters per body, stacked, shape ``(10 n,)``."""
+        m = self._model
+        return np.concatenate([np.asarray(m.inertias[j].toDynamicParameters())
+                               for j in range(1, m.njoints)])
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """:math:`a` with :math:`Y a = M\\ddot q_r + S\\dot q_r + g\\ (+F_v\\dot q_r)`."""
+        a = self.inertial_parameters
+        return np.concatenate([a, self.fv]) if self.regress_friction else a
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        names = tuple(f"{j}.{p}" for j in self.joint_names for p in _PARAM_NAMES)
+        return names + tuple(f"{j}.fv" for j in self.joint_names) if self.regress_friction \
+            else names
+
+    @property
+    def masses(self) -> np.ndarray:
+        """Mass of each moving body [kg] (links joined by fixed joints are merged)."""
+        return np.array([self._model.inertias[j].mass for j in range(1, self._model.njoints)])
+
+    def with_parameters(self, **changes) -> URDFRobot:
+        """A perturbed copy.
+
+        Keywords (applied in this order): ``parameters`` (an array of the
+        ``10 n`` inertial parameters, or of ``len(self.parameters)`` entries with the
+        damping), ``masses`` (``(n,)``: each body's mass; centre of mass and radii of
+        gyration kept), ``scale`` (a scalar or ``(n,)``: multiplies each body's mass and
+        inertia), ``fv`` (``(n,)`` damping), ``gravity`` (``(3,)``), ``end_effector``,
+        ``task_dims``, ``regress_friction``.
+
+        >>> robot = URDFRobot.builtin("2r")
+        >>> heavy = robot.with_parameters(scale=2.0)
+        >>> bool(abs(heavy.gravity([0.3, 0.1]) - 2 * robot.gravity([0.3, 0.1])).max() < 1e-12)
+        True
+        """
+        allowed = {"parameters", "masses", "scale", "fv", "gravity", "end_effector",
+                   "task_dims", "regress_friction"}
+        unknown = set(changes) - allowed
+        if unknown:
+            raise ParameterError(
+                f"with_parameters: unknown parameter(s) {sorted(unknown)}; expected some of "
+                f"{sorted(allowed)}"
+            )
+        pin = _pinocchio()
+        n, model = self.n, pin.Model(self._model)
+        theta = self.inertial_parameters.reshape(n, 10)
+        fv = np.asarray(self.fv)
+        if "parameters" in changes:
+            a = as_array("parameters", changes["parameters"])
+            check_finite("parameters", a)
+            if a.shape == (10 * n + n,):
+                a, fv = a[: 10 * n], as_positive("parameters (damping part)", a[10 * n:],
+                                                  strict=False)
+            elif a.shape != (10 * n,):
+                raise DimensionError(
+                    f"parameters: expected shape ({10 * n},) or ({11 * n},), got shape {a.shape}"
+                )
+            theta = a.reshape(n, 10).copy()
+        if "masses" in changes:
+            new = as_positive("masses", changes["masses"], shape=(n,))
+            old = theta[:, 0]
+            if np.any(old <= 0):
+                raise ParameterError(f"masses: cannot rescale a massless body (masses "
+                                     f"{describe(old)})")
+            theta = theta * (new / old)[:, None]
+        if "scale" in changes:
+            s = as_positive("scale", changes["scale"])
+            if s.shape not in ((), (n,)):
+                raise DimensionError(f"scale: expected a scalar or shape ({n},), got shape "
+                                     f"{s.shape}")
+            theta = theta * np.broadcast_to(s, (n,))[:, None]
+        if "fv" in changes:
+            fv = as_positive("fv", changes["fv"], shape=(n,), strict=False)
+        for j in range(n):
+            _check_physical(theta[j], self.joint_names[j])
+            model.inertias[j + 1] = pin.Inertia.FromDynamicParameters(theta[j])
+        model.damping = np.array(fv, dtype=float)
+        opts = dict(self._init)
+        for key in ("end_effector", "task_dims", "regress_friction"):
+            if key in changes:
+                opts[key] = changes[key]
+        if "regress_friction" not in changes and "fv" in changes:
+            opts["regress_friction"] = self.regress_friction or bool(np.any(fv))
+        return URDFRobot(model, gravity=changes.get("gravity"), **opts)
+
+    # -- evaluation plumbing ----------------------------------------------------------------
+    @property
+    def _data(self):
+        data = getattr(self._local, "data", None)
+        if data is None:
+            data = self._model.createData()
+            self._local.data = data
+        return data
+
+    def _map(self, fn, out_shape: tuple[int, ...], *args):
+        """Apply ``fn`` (one sample, 1-D arrays) over the broadcast leading axes of ``args``."""
+        batch = np.broadcast_shapes(*(a.shape[:-1] for a in args))
+        if batch == ():
+            return np.asarray(fn(*args), dtype=float).reshape(out_shape)
+        flat = [np.broadcast_to(a, batch + a.shape[-1:]).reshape(-1, a.shape[-1]) for a in args]
+        out = np.empty((flat[0].shape[0],) + out_shape)
+        for k in range(out.shape[0]):
+            out[k] = fn(*(f[k] for f in flat))
+        return out.reshape(batch + out_shape)
+
+    # -- dynamics ----------------------------------------------------------------------
+    def inertia(self, q) -> np.ndarray:
+        """:math:`M(q)` by the composite-rigid-body algorithm, full and symmetric."""
+        pin, m, d, n = _pinocchio(), self._model, self._data, self.n
+
+        def one(qk):
+            M = np.triu(pin.crba(m, d, qk))
+            return M + np.triu(M, 1).T
+
+        return self._map(one, (n, n), self._q(q))
+
+    def coriolis_matrix(self, q, dq) -> np.ndarray:
+        """Christoffel :math:`S(q, \\dot q)` (``pinocchio.computeCoriolisMatrix``)."""
+        pin, m, d, n = _pinocchio(), self._model, self._data, self.n
+        return self._map(lambda qk, vk: pin.computeCoriolisMatrix(m, d, qk, vk), (n, n),
+                         self._q(q), self._q(dq, "dq"))
+
+    def coriolis(self, q, dq) -> np.ndarray:
+        """:math:`c(q, \\dot q) = S(q, \\dot q)\\dot q` (recursive Newton–Euler)."""
+        pin, m, d, n = _pinocchio(), self._model, self._data, self.n
+
+        def one(qk, vk):
+            return pin.nonLinearEffects(m, d, qk, vk) - pin.computeGeneralizedGravity(m, d, qk)
+
+        return self._map(one, (n,), self._q(q), self._q(dq, "dq"))
+
+    def gravity(self, q) -> np.ndarray:
+        """:math:`g(q)`, Pinocchio's generalized gravity."""
+        pin, m, d = _pinocchio(), self._model, self._data
+        return self._map(lambda qk: pin.computeGeneralizedGravity(m, d, qk), (self.n,),
+                         self._q(q))
+
+    def gravity_jacobian(self, q) -> np.ndarray:
+        """Exact :math:`\\partial g/\\partial q` (``computeGeneralizedGravityDerivatives``)."""
+        pin, m, d, n = _pinocchio(), self._model, self._data, self.n
+        return self._map(lambda qk: pin.computeGeneralizedGravityDerivatives(m, d, qk), (n, n),
+                         self._q(q))
+
+    def friction(self, dq) -> np.ndarray:
+        """:math:`F_v\\dot q` with :math:`F_v = \\operatorname{diag}` of the URDF damping."""
+        return np.asarray(self.fv) * self._q(dq, "dq")
+
+    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        """:math:`\\tau = M\\ddot q + c + g + F_v\\dot q` (recursive Newton–Euler)."""
+        pin, m, d = _pinocchio(), self._model, self._data
+        q, dq, ddq = self._q(q), self._q(dq, "dq"), self._q(ddq, "ddq")
+        return self._map(lambda a, b, c: pin.rnea(m, d, a, b, c), (self.n,), q, dq, ddq) \
+            + self.friction(dq)
+
+    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+        """:math:`\\ddot q = M^{-1}(\\tau - c - g - F_v\\dot q)` (articulated-body algorithm)."""
+        pin, m, d = _pinocchio(), self._model, self._data
+        q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
+        return self._map(lambda a, b, c: pin.aba(m, d, a, b, c), (self.n,), q, dq,
+                         tau - self.friction(dq))
+
+    def potential_energy(self, q) -> np.ndarray:
+        """:math:`U_g(q) = -\\sum_i m_i\\, g^T p_{ci}(q)`."""
+        pin, m, d = _pinocchio(), self._model, self._data
+        return self._map(lambda qk: pin.computePotentialEnergy(m, d, qk), (), self._q(q))
+
+    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
+        """Two-velocity regressor :math:`Y(q, \\dot q, \\dot q_r, \\ddot q_r)`, shape
+        ``(..., n, 10 n [+ n])``.
+
+        .. math::
+
+            Y = Y_p(q, 0, \\ddot q_r) + \\tfrac14\\left[Y_p(q, \\dot q + \\dot q_r, 0)
+                - Y_p(q, \\dot q - \\dot q_r, 0)\\right]\\ (+\\operatorname{diag}\\dot q_r)
+
+        with :math:`Y_p` Pinocchio's joint-torque regressor (module docstring).
+        """
+        pin, m, d, n = _pinocchio(), self._model, self._data, self.n
+        q, dq = self._q(q), self._q(dq, "dq")
+        dqr, ddqr = self._q(dq_r, "dq_r"), self._q(ddq_r, "ddq_r")
+        zero = np.zeros(n)
+        extra = n if self.regress_friction else 0
+
+        def one(qk, vk, vr, ar):
+            Y = np.empty((n, 10 * n + extra))
+            Y[:, : 10 * n] = pin.computeJointTorqueRegressor(m, d, qk, zero, ar)
+            Y[:, : 10 * n] += 0.25 * pin.computeJointTorqueRegressor(m, d, qk, vk + vr, zero)
+            Y[:, : 10 * n] -= 0.25 * pin.computeJointTorqueRegressor(m, d, qk, vk - vr, zero)
+            if extra:
+                Y[:, 10 * n:] = np.diag(vr)
+            return Y
+
+        return self._map(one, (n, 10 * n + extra), q, dq, dqr, ddqr)
+
+    # -- kinematics --------------------------------------------------------------------
+    def pose(self, q) -> np.ndarray:
+        """Homogeneous transform :math:`{}^0T_{e}(q)` of the end-effector frame, ``(..., 4, 4)``."""
+        pin, m, d, fid = _pinocchio(), self._model, self._data, self._fid
+
+        def one(qk):
+            pin.framesForwardKinematics(m, d, qk)
+            return d.oMf[fid].homogeneous
+
+        return self._map(one, (4, 4), self._q(q))
+
+    def forward_kinematics(self, q) -> np.ndarray:
+        """Position of the end-effector frame, world coordinates ``task_dims``."""
+        return self.pose(q)[..., list(self.task_dims), 3]
+
+    def geometric_jacobian(self, q) -> np.ndarray:
+        """:math:`J_g = [J_v; J_\\omega]`, ``(..., 6, n)``: :math:`(v, \\omega) = J_g\\dot q` of
+        the end-effector frame, both in world-aligned axes (``LOCAL_WORLD_ALIGNED``)."""
+        pin, m, d, fid = _pinocchio(), self._model, self._data, self._fid
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        return self._map(lambda qk: pin.computeFrameJacobian(m, d, qk, fid, lwa), (6, self.n),
+                         self._q(q))
+
+    def geometric_jacobian_dot(self, q, dq) -> np.ndarray:
+        """:math:`\\dot J_g(q, \\dot q)`, the time derivative of :meth:`geometric_jacobian`."""
+        pin, m, d, fid = _pinocchio(), self._model, self._data, self._fid
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+        def one(qk, vk):
+            pin.computeJointJacobiansTimeVariation(m, d, qk, vk)
+            pin.updateFramePlacements(m, d)
+            return pin.getFrameJacobianTimeVariation(m, d, fid, lwa)
+
+        return self._map(one, (6, self.n), self._q(q), self._q(dq, "dq"))
+
+    def jacobian(self, q) -> np.ndarray:
+        """:math:`J = \\partial p/\\partial q`: rows ``task_dims`` of :math:`J_v`."""
+        return self.geometric_jacobian(q)[..., list(self.task_dims), :]
+
+    def jacobian_dot(self, q, dq) -> np.ndarray:
+        """:math:`\\dot J(q, \\dot q)`: rows ``task_dims`` of :math:`\\dot J_v`."""
+        return self.geometric_jacobian_dot(q, dq)[..., list(self.task_dims), :]
+
+
+def _check_physical(theta: np.ndarray, body: str) -> None:
+    """Reject a body with non-positive mass or a rotational inertia not PSD at the CoM."""
+    m = theta[0]
+    if not m > 0:
+        raise ParameterError(f"parameters: body {body!r} needs a positive mass, got {m!r}")
+    c = theta[1:4] / m
+    Ixx, Ixy, Iyy, Ixz, Iyz, Izz = theta[4:]
+    I_o = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
+    I_c = I_o - m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
+    eig = np.linalg.eigvalsh(I_c)
+    if eig.min() < -1e-9 * max(1.0, abs(eig).max()):
+        raise ParameterError(
+            f"parameters: body {body!r} has a rotational inertia about its centre of mass "
+            f"that is not positive semi-definite (eigenvalues {describe(eig)})"
+        )
+
+
+def _rebuild(model, init):
+    return URDFRobot(model, **init)
