@@ -27,7 +27,8 @@ class _PDBase(JointLaw):
         return matvec(self.Kp, self.q_d - q) - matvec(self.Kd, dq)
 
     def __repr__(self):
-        return f"{type(self).__name__}(Kp={self.Kp.tolist()}, Kd={self.Kd.tolist()}, q_d={self.q_d.tolist()})"
+        return (f"{type(self).__name__}(Kp={self.Kp.tolist()}, Kd={self.Kd.tolist()}, "
+                f"q_d={self.q_d.tolist()})")
 
 
 class PD(_PDBase):
@@ -71,7 +72,7 @@ class PDGravityCancellation(_PDBase):
 
 
 class PDGravityCompensation(_PDBase):
-    """PD with constant gravity compensation: :math:`u = K_P(q_d - q) - K_D\\dot q + \\hat g(q_d)` (§8).
+    """PD + constant gravity compensation: :math:`u = K_P(q_d-q) - K_D\\dot q + \\hat g(q_d)` (§8).
 
     GAS when :math:`\\lambda_{min}(K_P) > \\alpha`, the bound of
     :func:`roboctrl.analysis.gravity_gradient_bound`.
