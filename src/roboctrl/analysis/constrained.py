@@ -1,0 +1,624 @@
+"""Constrained and reduced dynamics of a robot in contact (formulary §14, corrections §14).
+
+A robot whose motion must satisfy :math:`m` holonomic constraints :math:`h(q) = 0`, with
+:math:`A(q) = \\partial h/\\partial q` of full rank :math:`m`, obeys
+
+.. math::
+
+    M(q)\\ddot q + n(q, \\dot q) = u + A^T(q)\\lambda,\\qquad A\\ddot q + \\dot A\\dot q = 0.
+
+- :class:`Constraint` holds :math:`h`, :math:`A` and :math:`\\dot A` (analytic callables,
+  finite differences, or exact from SymPy expressions);
+- :func:`constrained_dynamics` solves for :math:`(\\ddot q, \\lambda)` with the corrected
+  formulas;
+- :class:`ReducedDynamics` is the ten-step reduced model in pseudo-velocities
+  :math:`v = D(q)\\dot q` (numeric, any model) and :class:`SymbolicReducedDynamics` its
+  SymPy twin, printable as a worked solution;
+- :func:`simulate_reduced` integrates the reduced model (the constrained full model is
+  integrated by :func:`roboctrl.simulation.environment.simulate_constrained`).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import as_vector, describe
+from ..errors import DimensionError, InfeasibleError, ModelError, SimulationError
+from ..models.base import matvec
+
+__all__ = [
+    "Constraint",
+    "constrained_dynamics",
+    "ReducedDynamics",
+    "ReducedStep",
+    "simulate_reduced",
+    "SymbolicReducedDynamics",
+    "planar2r_symbolic",
+]
+
+
+def _T(a):
+    return np.swapaxes(a, -1, -2)
+
+
+def _stack_lambdified(fns, shape, *args):
+    """Evaluate a grid of scalar lambdified functions with broadcasting over batch axes."""
+    vals = [np.asarray(f(*args), dtype=float) for f in fns]
+    b = np.broadcast_shapes(*[v.shape for v in vals])
+    out = np.stack([np.broadcast_to(v, b) for v in vals], -1)
+    return out.reshape(b + shape)
+
+
+class Constraint:
+    """Holonomic constraints :math:`h(q) = 0`, :math:`h: \\mathbb R^N \\to \\mathbb R^m` (§14).
+
+    Parameters
+    ----------
+    h : callable ``q (..., N) -> (..., m)``
+        The constraint function, vectorised over leading axes.
+    n : int
+        Number of joints :math:`N`.
+    jacobian : callable ``q -> (..., m, N)``, optional
+        :math:`A(q) = \\partial h/\\partial q`. Without it, central differences
+        (step :math:`10^{-6}`, error :math:`\\sim 10^{-10}` relative).
+    jacobian_dot : callable ``(q, dq) -> (..., m, N)``, optional
+        :math:`\\dot A(q, \\dot q)`. Without it: a central difference of ``jacobian`` along
+        :math:`\\dot q` when ``jacobian`` is given (error :math:`\\sim 10^{-9}`), else the mixed
+        second difference :math:`\\partial^2 h/\\partial q_j\\partial \\hat v` of ``h``
+        (steps :math:`10^{-4}`, error :math:`\\sim 10^{-7}`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> c = Constraint(lambda q: q[..., :1] + q[..., 1:] - 1.0, 2)
+    >>> c.m, np.round(c.jacobian([0.3, 0.2]), 8).tolist()
+    (1, [[1.0, 1.0]])
+    """
+
+    def __init__(self, h, n: int, *, jacobian=None, jacobian_dot=None, name: str = "h"):
+        if not callable(h):
+            raise ModelError(f"h: expected a callable q -> h(q), got {h!r}")
+        self._h, self.n, self.name = h, int(n), name
+        self._A, self._Adot = jacobian, jacobian_dot
+        probe = np.atleast_1d(np.asarray(h(np.zeros(self.n)), dtype=float))
+        if probe.ndim != 1:
+            raise DimensionError(f"h: expected h(q) of shape (m,) for q of shape ({n},), "
+                                 f"got shape {probe.shape}")
+        self.m = probe.shape[0]
+        if self.m >= self.n:
+            raise DimensionError(f"h: expected fewer constraints than joints (m < N = {n}), "
+                                 f"got m = {self.m}")
+        self.symbolic = None
+
+    # -- construction from SymPy -----------------------------------------------------
+    @classmethod
+    def from_sympy(cls, exprs, q_symbols, name: str = "h") -> Constraint:
+        """Exact :math:`h`, :math:`A` and :math:`\\dot A` from SymPy expressions in ``q_symbols``.
+
+        >>> import sympy as sp
+        >>> q1, q2 = sp.symbols("q1 q2")
+        >>> c = Constraint.from_sympy([sp.cos(q1) + sp.cos(q1 + q2) - 1], [q1, q2])
+        >>> c.symbolic["A"]
+        Matrix([[-sin(q1) - sin(q1 + q2), -sin(q1 + q2)]])
+        """
+        import sympy as sp
+
+        q = list(q_symbols)
+        N = len(q)
+        dq = sp.symbols(f"dq1:{N + 1}")
+        h = sp.Matrix(list(exprs))
+        A = h.jacobian(q)
+        Adot = sp.zeros(*A.shape)
+        for i in range(N):
+            Adot += A.diff(q[i]) * dq[i]
+        m = h.shape[0]
+        fh = [sp.lambdify([q], e, "numpy") for e in h]
+        fA = [sp.lambdify([q], e, "numpy") for e in A]
+        fAd = [sp.lambdify([q, dq], e, "numpy") for e in Adot]
+
+        def unpack(x):
+            x = np.asarray(x, float)
+            return [x[..., i] for i in range(N)]
+
+        obj = cls(
+            lambda x: _stack_lambdified(fh, (m,), unpack(x)),
+            N,
+            jacobian=lambda x: _stack_lambdified(fA, (m, N), unpack(x)),
+            jacobian_dot=lambda x, v: _stack_lambdified(fAd, (m, N), unpack(x), unpack(v)),
+            name=name,
+        )
+        obj.symbolic = {"h": h, "A": A, "Adot": sp.simplify(Adot), "q": q, "dq": list(dq)}
+        return obj
+
+    # -- evaluation --------------------------------------------------------------------
+    def __call__(self, q) -> np.ndarray:
+        """:math:`h(q)`, shape ``(..., m)``."""
+        q = as_vector("q", q, self.n)
+        return np.asarray(self._h(q), dtype=float).reshape(q.shape[:-1] + (self.m,))
+
+    def jacobian(self, q) -> np.ndarray:
+        """:math:`A(q) = \\partial h/\\partial q`, shape ``(..., m, N)``."""
+        q = as_vector("q", q, self.n)
+        if self._A is not None:
+            return np.asarray(self._A(q), dtype=float).reshape(q.shape[:-1] + (self.m, self.n))
+        eps = 1e-6 * np.maximum(1.0, np.abs(q))
+        cols = []
+        for j in range(self.n):
+            d = np.zeros_like(q)
+            d[..., j] = eps[..., j]
+            cols.append((self(q + d) - self(q - d)) / (2 * eps[..., j : j + 1]))
+        return np.stack(cols, -1)
+
+    def jacobian_dot(self, q, dq) -> np.ndarray:
+        """:math:`\\dot A = \\sum_i \\partial A/\\partial q_i\\,\\dot q_i`, shape ``(..., m, N)``."""
+        q, dq = as_vector("q", q, self.n), as_vector("dq", dq, self.n)
+        if self._Adot is not None:
+            out = np.asarray(self._Adot(q, dq), dtype=float)
+            return out.reshape(np.broadcast_shapes(q.shape, dq.shape)[:-1] + (self.m, self.n))
+        nrm = np.linalg.norm(dq, axis=-1, keepdims=True)
+        v = dq / np.where(nrm > 0, nrm, 1.0)
+        if self._A is not None:
+            b = 1e-6
+            dA = (self.jacobian(q + b * v) - self.jacobian(q - b * v)) / (2 * b)
+            return dA * nrm[..., None]
+        a = b = 1e-4
+        cols = []
+        for j in range(self.n):
+            e = np.zeros(self.n)
+            e[j] = a
+            hpp, hpm = self(q + e + b * v), self(q + e - b * v)
+            hmp, hmm = self(q - e + b * v), self(q - e - b * v)
+            cols.append((hpp - hpm - hmp + hmm) / (4 * a * b))
+        return np.stack(cols, -1) * nrm[..., None]
+
+    def jacobian_dot_dq(self, q, dq) -> np.ndarray:
+        """:math:`\\dot A(q, \\dot q)\\dot q`, shape ``(..., m)``."""
+        return matvec(self.jacobian_dot(q, dq), as_vector("dq", dq, self.n))
+
+    def __repr__(self):
+        return f"Constraint(name={self.name!r}, n={self.n}, m={self.m})"
+
+
+def _check_pair(model, constraint):
+    if not isinstance(constraint, Constraint):
+        raise ModelError(f"constraint: expected a Constraint, got {type(constraint).__name__}")
+    if constraint.n != model.n:
+        raise DimensionError(f"constraint: expected a constraint on {model.n} joints, got one "
+                             f"on {constraint.n}")
+
+
+def _multiplier(M, nvec, A, gamma, u, q):
+    """λ solving A M⁻¹(u − n + Aᵀλ) = −γ, and A_M#, (AM⁻¹Aᵀ)⁻¹ (batched)."""
+    MinvAT = np.linalg.solve(M, _T(A))
+    AMA = A @ MinvAT
+    cond = np.linalg.cond(AMA)
+    if np.any(~np.isfinite(cond)) or np.any(cond > 1e12):
+        raise InfeasibleError(
+            f"constraint: A M⁻¹ Aᵀ is singular (A loses rank) at q = {describe(q)}; "
+            f"condition number {describe(cond)}"
+        )
+    AMAinv = np.linalg.inv(AMA)
+    AM_pinv = MinvAT @ AMAinv  # A_M#  (N × m)
+    lam = matvec(_T(AM_pinv), nvec - u) - matvec(AMAinv, gamma)
+    return lam, AM_pinv
+
+
+def constrained_dynamics(model, constraint, q, dq, tau, *, stabilization=(0.0, 0.0)):
+    """Joint accelerations and multipliers of the constrained robot (corrections §14).
+
+    .. math::
+
+        M\\ddot q = \\left[I - A^T (A_M^\\#)^T\\right](u - n) - M A_M^\\# \\dot A\\dot q,\\qquad
+        \\lambda = (A_M^\\#)^T (n - u) - (A M^{-1} A^T)^{-1}\\dot A\\dot q,
+
+    :math:`A_M^\\# = M^{-1}A^T(AM^{-1}A^T)^{-1}`, :math:`n = c + g + F_v\\dot q`, so that
+    :math:`M\\ddot q + n = u + A^T\\lambda` and :math:`A\\ddot q + \\dot A\\dot q = 0`. (The
+    formulary puts :math:`\\dot A\\dot q` inside the projector, where it is annihilated, and
+    flips the sign of the projection.)
+
+    ``stabilization = (alpha, beta)`` replaces :math:`\\ddot h = 0` by the Baumgarte law
+    :math:`\\ddot h + 2\\alpha\\dot h + \\beta^2 h = 0` (:math:`\\dot A\\dot q \\to
+    \\dot A\\dot q + 2\\alpha A\\dot q + \\beta^2 h`), used by simulations against drift.
+
+    Parameters
+    ----------
+    model : RobotModel
+    constraint : Constraint
+    q, dq, tau : array (..., N)
+
+    Returns
+    -------
+    ddq : array (..., N)
+    lam : array (..., m)
+        The multipliers; :math:`A^T\\lambda` is the constraint reaction torque.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from roboctrl.models import Planar2R
+    >>> c = Constraint(lambda q: q[..., :1] + q[..., 1:], 2)   # q1 + q2 = 0
+    >>> ddq, lam = constrained_dynamics(Planar2R(), c, [0.1, -0.1], [0.0, 0.0], [0.0, 0.0])
+    >>> bool(abs(ddq.sum()) < 1e-6)
+    True
+    """
+    _check_pair(model, constraint)
+    n = model.n
+    q, dq, u = as_vector("q", q, n), as_vector("dq", dq, n), as_vector("tau", tau, n)
+    M = model.inertia(q)
+    nvec = model.bias(q, dq)
+    A = constraint.jacobian(q)
+    gamma = constraint.jacobian_dot_dq(q, dq)
+    alpha, beta = stabilization
+    if alpha or beta:
+        gamma = gamma + 2 * alpha * matvec(A, dq) + beta**2 * constraint(q)
+    lam, AM_pinv = _multiplier(M, nvec, A, gamma, u, q)
+    # the projector form of corrections §14 (gamma stands outside the projector)
+    P = np.eye(n) - _T(A) @ _T(AM_pinv)
+    rhs = matvec(P, u - nvec) - matvec(M @ AM_pinv, gamma)
+    ddq = np.linalg.solve(M, rhs[..., None])[..., 0]
+    return ddq, lam
+
+
+# ---------------------------------------------------------------------------------------
+# reduced dynamics (ten steps)
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ReducedStep:
+    """Every intermediate of the reduced model at one state (arrays with batch axes).
+
+    ``A, D, AD = [A; D], E, F`` (steps 3–5), ``v`` (step 6), ``dq = F v`` and
+    ``Adot, Ddot, Fdot = -(E Ȧ + F Ḋ) F`` (step 7), ``M, nvec`` (step 8), ``Mr = FᵀMF``,
+    ``rhs = Fᵀ(u − n − MḞv)``, ``dv`` (step 9), ``ddq = F v̇ + Ḟ v`` and ``lam`` (step 10).
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    A: np.ndarray
+    D: np.ndarray
+    AD: np.ndarray
+    E: np.ndarray
+    F: np.ndarray
+    dq: np.ndarray
+    Adot: np.ndarray
+    Ddot: np.ndarray
+    Fdot: np.ndarray
+    M: np.ndarray
+    nvec: np.ndarray
+    Mr: np.ndarray
+    rhs: np.ndarray
+    dv: np.ndarray
+    ddq: np.ndarray
+    lam: np.ndarray
+
+
+class ReducedDynamics:
+    """The reduced dynamic model in pseudo-velocities, numerically (formulary §14, corrected).
+
+    The ten steps: (1) :math:`M\\ddot q + n = u`; (2) :math:`h(q) = 0`; (3)
+    :math:`A = \\partial h/\\partial q`; (4) :math:`D(q)` with :math:`[A; D]` nonsingular;
+    (5) :math:`[A; D]^{-1} = [E\\ F]`; (6) :math:`v = D\\dot q`; (7) :math:`\\dot q = Fv`,
+    :math:`\\ddot q = F\\dot v + \\dot F v`, :math:`\\dot F = -(E\\dot A + F\\dot D)F`;
+    (8) :math:`M\\ddot q + n = u + A^T\\lambda`; (9)
+    :math:`(F^TMF)\\dot v = F^T(u - n - M\\dot F v)`; (10)
+    :math:`\\lambda = E^T(MF\\dot v + M\\dot F v + n - u)`.
+
+    Parameters
+    ----------
+    model : RobotModel
+    constraint : Constraint
+    D : callable ``q -> (..., N-m, N)``, array ``(N-m, N)`` or None
+        The complement of :math:`A`. ``None`` picks the rows of the identity (a subset of
+        joints as pseudo-velocities) that make :math:`[A; D]` best conditioned at ``q_ref``.
+    D_dot : callable ``(q, dq) -> (..., N-m, N)``, optional
+        :math:`\\dot D`; zero for a constant D, else a central difference along :math:`\\dot q`.
+    q_ref : array (N,), optional
+        Configuration used to choose the automatic D (default zeros).
+    cond_limit : float
+        :math:`[A; D]` counts as singular when its condition number exceeds this; then
+        :class:`~roboctrl.errors.InfeasibleError` names the configuration.
+    """
+
+    def __init__(self, model, constraint, D=None, *, D_dot=None, q_ref=None,
+                 cond_limit: float = 1e8):
+        _check_pair(model, constraint)
+        self.model, self.constraint = model, constraint
+        self.n, self.m = model.n, constraint.m
+        self.k = self.n - self.m
+        self.cond_limit = float(cond_limit)
+        if D is None:
+            q_ref = np.zeros(self.n) if q_ref is None else as_vector("q_ref", q_ref, self.n, batch=False)
+            A0 = constraint.jacobian(q_ref)
+            best, best_c = None, np.inf
+            for rows in itertools.combinations(range(self.n), self.k):
+                Dc = np.eye(self.n)[list(rows)]
+                c = np.linalg.cond(np.vstack([A0, Dc]))
+                if c < best_c:
+                    best, best_c = Dc, c
+            if not best_c < cond_limit:
+                raise InfeasibleError(
+                    f"q_ref: A(q_ref) has rank < m at q_ref = {describe(q_ref)}, so no D "
+                    f"completes [A; D]; pass another q_ref or an explicit D"
+                )
+            D = best
+        if callable(D):
+            self._D, self._Ddot = D, D_dot
+            self.D_constant = None
+        else:
+            Dm = np.asarray(D, dtype=float)
+            if Dm.shape != (self.k, self.n):
+                raise DimensionError(f"D: expected shape ({self.k}, {self.n}) (N - m rows), got "
+                                     f"shape {Dm.shape}")
+            Dm.setflags(write=False)
+            self.D_constant = Dm
+            self._D = lambda q: np.broadcast_to(Dm, np.shape(q)[:-1] + Dm.shape)
+            self._Ddot = lambda q, dq: np.zeros(np.broadcast_shapes(np.shape(q), np.shape(dq))[:-1]
+                                                + Dm.shape)
+
+    def D(self, q) -> np.ndarray:
+        q = as_vector("q", q, self.n)
+        out = np.asarray(self._D(q), dtype=float)
+        return out.reshape(q.shape[:-1] + (self.k, self.n))
+
+    def D_dot(self, q, dq) -> np.ndarray:
+        q, dq = as_vector("q", q, self.n), as_vector("dq", dq, self.n)
+        if self._Ddot is not None:
+            return np.asarray(self._Ddot(q, dq), dtype=float)
+        b = 1e-6
+        return (self.D(q + b * dq) - self.D(q - b * dq)) / (2 * b)
+
+    def matrices(self, q):
+        """Steps 3–5: ``(A, D, [A; D], E, F)``; raises where :math:`[A; D]` is singular."""
+        q = as_vector("q", q, self.n)
+        A, D = self.constraint.jacobian(q), self.D(q)
+        AD = np.concatenate([A, D], axis=-2)
+        cond = np.linalg.cond(AD)
+        bad = ~np.isfinite(cond) | (cond > self.cond_limit)
+        if np.any(bad):
+            qb = q[bad] if q.ndim > 1 else q
+            raise InfeasibleError(
+                f"D: [A; D] is singular (condition number {describe(cond[bad] if q.ndim > 1 else cond)}"
+                f" > {self.cond_limit:g}) at q = {describe(qb)}; choose another D(q)"
+            )
+        inv = np.linalg.inv(AD)
+        return A, D, AD, inv[..., :, : self.m], inv[..., :, self.m :]
+
+    def pseudo_velocity(self, q, dq) -> np.ndarray:
+        """Step 6: :math:`v = D(q)\\dot q`."""
+        return matvec(self.D(q), as_vector("dq", dq, self.n))
+
+    def evaluate(self, q, v, tau) -> ReducedStep:
+        """All ten steps at :math:`(q, v)` under the torque ``tau``."""
+        q = as_vector("q", q, self.n)
+        v, u = as_vector("v", v, self.k), as_vector("tau", tau, self.n)
+        A, D, AD, E, F = self.matrices(q)
+        dq = matvec(F, v)
+        Adot = self.constraint.jacobian_dot(q, dq)
+        Ddot = self.D_dot(q, dq)
+        Fdot = -(E @ Adot + F @ Ddot) @ F
+        M = self.model.inertia(q)
+        nvec = self.model.bias(q, dq)
+        Mr = _T(F) @ M @ F
+        MFdv = matvec(M @ Fdot, v)
+        rhs = matvec(_T(F), u - nvec - MFdv)
+        dv = np.linalg.solve(Mr, rhs[..., None])[..., 0]
+        ddq = matvec(F, dv) + matvec(Fdot, v)
+        lam = matvec(_T(E), matvec(M @ F, dv) + MFdv + nvec - u)
+        return ReducedStep(q=q, v=v, u=u, A=A, D=D, AD=AD, E=E, F=F, dq=dq, Adot=Adot,
+                           Ddot=Ddot, Fdot=Fdot, M=M, nvec=nvec, Mr=Mr, rhs=rhs, dv=dv,
+                           ddq=ddq, lam=lam)
+
+    def __repr__(self):
+        return f"ReducedDynamics(N={self.n}, m={self.m}, model={type(self.model).__name__})"
+
+
+def simulate_reduced(reduced: ReducedDynamics, controller, t_final: float, q0, v0=None, *,
+                     dt: float = 1e-3, method: str = "rk4", rtol: float = 1e-9,
+                     atol: float = 1e-11):
+    """Integrate the reduced model: state :math:`(q, v, z)`, :math:`\\dot q = F(q)v`, step 9.
+
+    The law sees :math:`(q, \\dot q = Fv)`. Returns a
+    :class:`~roboctrl.simulation.SimulationResult` with ``dq = F v`` and extras ``"v"``
+    (T, ..., N-m), ``"lambda"`` (T, ..., m, from step 10) and ``"constraint_violation"``
+    (:math:`\\|h(q)\\|`, T, ...). Stops with :class:`~roboctrl.errors.SimulationError`
+    (time and configuration) where :math:`[A; D]` becomes singular.
+    """
+    from ..simulation import core
+
+    n, k = reduced.n, reduced.k
+    size = core._check_controller(controller, n)
+    q0 = as_vector("q0", q0, n)
+    v0 = np.zeros(q0.shape[:-1] + (k,)) if v0 is None else as_vector("v0", v0, k)
+    z0 = np.asarray(controller.initial_state(), dtype=float)
+    batch = np.broadcast_shapes(q0.shape[:-1], v0.shape[:-1], z0.shape[:-1])
+    x0 = np.concatenate([np.broadcast_to(q0, batch + (n,)), np.broadcast_to(v0, batch + (k,)),
+                         np.broadcast_to(z0, batch + (size,))], axis=-1)
+
+    def f(t, x):
+        q, v, z = x[..., :n], x[..., n : n + k], x[..., n + k :]
+        try:
+            F = reduced.matrices(q)[4]
+        except InfeasibleError as err:
+            raise SimulationError(f"reduced simulation stopped at t = {t:.6g} s: {err}",
+                                  time=float(t), state=np.array(x)) from None
+        dq = matvec(F, v)
+        u = np.asarray(controller.torque(t, q, dq, z), dtype=float)
+        u = np.broadcast_to(u, np.broadcast_shapes(u.shape, q.shape))
+        st = reduced.evaluate(q, v, u)
+        parts = [st.dq, st.dv]
+        if size:
+            parts.append(np.asarray(controller.state_derivative(t, q, dq, z), dtype=float))
+        b = st.dq.shape[:-1]
+        return np.concatenate([np.broadcast_to(p, b + p.shape[-1:]) for p in parts], -1), u
+
+    opts = dict(state_bound=1e6, torque_bound=None)
+    if method == "rk4":
+        out = core._rk4(f, x0, float(t_final), float(dt), n, **opts)
+    else:
+        out = core._adaptive(f, x0, float(t_final), float(dt), n, rtol=rtol, atol=atol, **opts)
+    X = out["x"]
+    q, v, z = X[..., :n], X[..., n : n + k], X[..., n + k :]
+    st = reduced.evaluate(q, v, out["u"])
+    full = dict(out)
+    full["x"] = np.concatenate([q, st.dq, z], axis=-1)
+    res = core._finish(reduced.model, controller, full, method, "numpy", None)
+    res.extras.update({"v": v, "lambda": st.lam,
+                       "constraint_violation": np.linalg.norm(reduced.constraint(q), axis=-1)})
+    return res
+
+
+# ---------------------------------------------------------------------------------------
+# symbolic
+# ---------------------------------------------------------------------------------------
+def planar2r_symbolic(robot=None):
+    """SymPy :math:`M(q)` and :math:`n(q, \\dot q) = c + g` of the planar 2R (closed form).
+
+    With ``robot`` (a :class:`~roboctrl.models.Planar2R`) the coefficients
+    :math:`a_1 \\dots a_5` are its numbers, else symbols. Returns ``(M, n, q, dq)``.
+
+    >>> M, n, q, dq = planar2r_symbolic()
+    >>> M[0, 1]
+    a2*cos(q2) + a3
+    """
+    import sympy as sp
+
+    q = list(sp.symbols("q1 q2"))
+    dq = list(sp.symbols("dq1 dq2"))
+    if robot is None:
+        a1, a2, a3, a4, a5 = sp.symbols("a1:6", positive=True)
+    else:
+        a1, a2, a3, a4, a5 = [sp.nsimplify(v) for v in robot.coefficients.values()]
+    c2, s2 = sp.cos(q[1]), sp.sin(q[1])
+    M = sp.Matrix([[a1 + 2 * a2 * c2, a3 + a2 * c2], [a3 + a2 * c2, a3]])
+    c = sp.Matrix([-a2 * s2 * (2 * dq[0] + dq[1]) * dq[1], a2 * s2 * dq[0] ** 2])
+    g = sp.Matrix([a4 * sp.cos(q[0]) + a5 * sp.cos(q[0] + q[1]), a5 * sp.cos(q[0] + q[1])])
+    if robot is not None and any(robot.fv):
+        c += sp.Matrix([sp.nsimplify(robot.fv[0]) * dq[0], sp.nsimplify(robot.fv[1]) * dq[1]])
+    return M, c + g, q, dq
+
+
+class SymbolicReducedDynamics:
+    """The ten steps of the reduced model in SymPy, as a worked solution (§14, corrected).
+
+    Parameters
+    ----------
+    M : sympy.Matrix (N, N)
+        Inertia matrix in ``q``.
+    n : sympy.Matrix (N, 1)
+        :math:`n(q, \\dot q) = c + g (+ F_v\\dot q)` in ``q``, ``dq``.
+    h : list of sympy expressions
+        The constraints :math:`h(q) = 0`.
+    q, dq : lists of sympy symbols
+    D : sympy.Matrix (N - m, N)
+        The chosen complement of :math:`A` (may depend on q).
+
+    Attributes
+    ----------
+    A, AD, E, F, Adot, Ddot, Fdot, Mr, reduced_equation, lam, det_AD : sympy objects
+        ``Fdot`` is in :math:`(q, \\dot q)`; the reduced equation and :math:`\\lambda` are in
+        :math:`(q, v, \\dot v, u)` with :math:`\\dot q = Fv` substituted.
+    v, dv, u : lists of symbols
+    steps : list of (title, latex)
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> M, n, q, dq = planar2r_symbolic()
+    >>> red = SymbolicReducedDynamics(M, n, [q[0] + q[1]], q, dq, sp.Matrix([[0, 1]]))
+    >>> red.F.T
+    Matrix([[-1, 1]])
+    >>> red.det_AD
+    1
+    """
+
+    def __init__(self, M, n, h, q, dq, D, *, simplify: bool = True):
+        import sympy as sp
+
+        simp = sp.simplify if simplify else (lambda e: e)
+        self.q, self.dq = list(q), list(dq)
+        N = len(self.q)
+        self.M, self.n_vec = sp.Matrix(M), sp.Matrix(n)
+        self.h = sp.Matrix(list(h))
+        m = self.h.shape[0]
+        self.D = sp.Matrix(D)
+        if self.D.shape != (N - m, N):
+            raise DimensionError(f"D: expected shape ({N - m}, {N}), got shape {self.D.shape}")
+        k = N - m
+        self.v = list(sp.symbols(f"v1:{k + 1}"))
+        self.dv = list(sp.symbols(f"dv1:{k + 1}"))
+        self.u = list(sp.symbols(f"u1:{N + 1}"))
+        tdiff = lambda X: sum((X.diff(self.q[i]) * self.dq[i] for i in range(N)), sp.zeros(*X.shape))
+        self.A = simp(self.h.jacobian(self.q))
+        self.AD = self.A.col_join(self.D)
+        self.det_AD = simp(self.AD.det())
+        if self.det_AD == 0:
+            raise InfeasibleError(f"D: [A; D] is singular for every q (det = 0) with A = {self.A}, "
+                                  f"D = {self.D}")
+        inv = simp(self.AD.inv())
+        self.E, self.F = inv[:, :m], inv[:, m:]
+        self.Adot, self.Ddot = simp(tdiff(self.A)), simp(tdiff(self.D))
+        self.Fdot = simp(-(self.E * self.Adot + self.F * self.Ddot) * self.F)
+        vv, dvv, uu = sp.Matrix(self.v), sp.Matrix(self.dv), sp.Matrix(self.u)
+        sub = dict(zip(self.dq, list(self.F * vv)))
+        Fdot_v = self.Fdot.subs(sub)
+        n_v = self.n_vec.subs(sub)
+        self.Mr = simp(self.F.T * self.M * self.F)
+        self.reduced_rhs = simp(self.F.T * (uu - n_v - self.M * Fdot_v * vv))
+        self.reduced_equation = sp.Eq(self.Mr * dvv, self.reduced_rhs)
+        self.lam = simp(self.E.T * (self.M * self.F * dvv + self.M * Fdot_v * vv + n_v - uu))
+        self.steps = self._steps(sp, dvv, vv, uu)
+
+    def singular_configurations(self):
+        """Solutions of :math:`\\det[A; D] = 0` (SymPy ``solve``; ``[]`` when never singular)."""
+        import sympy as sp
+
+        if not self.det_AD.free_symbols:
+            return []
+        return sp.solve(self.det_AD, list(self.det_AD.free_symbols), dict=True)
+
+    def _steps(self, sp, dvv, vv, uu):
+        L = sp.latex
+        dq_ = sp.Matrix(self.dq)
+        return [
+            ("Dynamic model", L(self.M) + r"\ddot q + " + L(self.n_vec) + " = u"),
+            ("Constraints", L(self.h) + " = 0"),
+            ("Constraint Jacobian", r"A(q) = \frac{\partial h}{\partial q} = " + L(self.A)),
+            ("Choice of D", r"D(q) = " + L(self.D) + r",\quad \det\begin{bmatrix}A\\D\end{bmatrix} = "
+             + L(self.det_AD)),
+            ("E and F", r"\begin{bmatrix}A\\D\end{bmatrix}^{-1} = [E\ F],\quad E = " + L(self.E)
+             + r",\quad F = " + L(self.F)),
+            ("Pseudo-velocities", r"v = D\dot q = " + L(self.D * dq_)),
+            ("Inverse relation", r"\dot q = F v,\quad \ddot q = F\dot v + \dot F v,\quad "
+             r"\dot F = -(E\dot A + F\dot D)F = " + L(self.Fdot)),
+            ("Constrained model", r"M\ddot q + n = u + A^T\lambda"),
+            ("Reduced model", r"F^T M F = " + L(self.Mr) + r",\quad (F^TMF)\dot v = F^T(u - n - M\dot F v)"
+             r"\;\Rightarrow\; " + L(self.Mr * dvv) + " = " + L(self.reduced_rhs)),
+            ("Multipliers", r"\lambda = E^T(MF\dot v + M\dot F v + n - u) = " + L(self.lam)),
+        ]
+
+    def to_latex(self) -> str:
+        """The worked solution as a LaTeX ``enumerate`` list (one item per step)."""
+        items = "\n".join(f"  \\item \\textbf{{{t}}}: $\\displaystyle {x}$" for t, x in self.steps)
+        return "\\begin{enumerate}\n" + items + "\n\\end{enumerate}"
+
+    def to_markdown(self) -> str:
+        """The worked solution in Markdown with display math, step by step."""
+        return "\n\n".join(f"**Step {i}. {t}**\n\n$$\n{x}\n$$" for i, (t, x) in
+                           enumerate(self.steps, 1))
+
+    def lambdify(self):
+        """Numeric callables ``{"E": f(q), "F": f(q), "Fdot": f(q, dq), "Mr": f(q)}``."""
+        import sympy as sp
+
+        return {
+            "E": sp.lambdify([self.q], self.E, "numpy"),
+            "F": sp.lambdify([self.q], self.F, "numpy"),
+            "Fdot": sp.lambdify([self.q, self.dq], self.Fdot, "numpy"),
+            "Mr": sp.lambdify([self.q], self.Mr, "numpy"),
+            "dv": sp.lambdify([self.q, self.v, self.u],
+                              self.Mr.LUsolve(self.reduced_rhs), "numpy"),
+            "lam": sp.lambdify([self.q, self.v, self.dv, self.u], self.lam, "numpy"),
+        }

@@ -1,0 +1,189 @@
+"""Contact environments and constrained simulation (formulary §14–16).
+
+- :class:`CompliantSurface`: a plane (a line for a planar arm) in the task space with
+  stiffness and damping, unilateral by default. It plugs into
+  :func:`roboctrl.simulate` as ``environment=`` (``generalized_force`` adds
+  :math:`J^T F_c` at the joints, ``signals`` records ``contact_force`` and
+  ``penetration``), and laws that need a force sensor call :meth:`~CompliantSurface.contact_force`.
+- :func:`simulate_constrained`: the robot on bilateral holonomic constraints
+  :math:`h(q) = 0`, integrated with the corrected constrained dynamics and Baumgarte
+  drift correction, reporting :math:`\\|h(q(t))\\|` and :math:`\\lambda(t)`.
+
+Sign convention: :math:`F_c` is the force the environment exerts **on the robot**, so
+:math:`M\\ddot q + n = \\tau + J^T(q)F_c`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import as_positive, as_vector
+from ..errors import DimensionError, ParameterError
+from ..models.base import matvec
+
+__all__ = ["CompliantSurface", "simulate_constrained"]
+
+
+class CompliantSurface:
+    """A compliant plane :math:`\\hat n^T(p - p_0) = 0` the end effector can touch.
+
+    The free side is where :math:`\\hat n` points. With the penetration
+    :math:`\\delta = \\hat n^T(p_0 - p)` and its rate :math:`\\dot\\delta = -\\hat n^T\\dot p`,
+
+    .. math::
+
+        F_c = \\hat n\\, f,\\qquad f = K\\delta + B\\dot\\delta\\quad (\\delta > 0),
+
+    and :math:`f = 0` out of contact; ``unilateral`` also clips :math:`f \\ge 0` (the surface
+    pushes, never pulls). Frictionless (the normal force only, as in §16).
+
+    Parameters
+    ----------
+    point : array (d,)
+        A point :math:`p_0` of the surface, in the task coordinates of the robot's
+        :meth:`forward_kinematics` (its first ``d`` coordinates).
+    normal : array (d,)
+        Outward normal (normalised here).
+    stiffness : float
+        :math:`K` [N/m], positive.
+    damping : float
+        :math:`B` [N s/m], non-negative.
+    unilateral : bool
+        Contact only when pressed (default). ``False`` makes a bilateral spring.
+
+    Examples
+    --------
+    >>> from roboctrl.models import Planar2R
+    >>> wall = CompliantSurface(point=[1.5, 0.0], normal=[-1.0, 0.0], stiffness=1000.0)
+    >>> wall.contact_force(Planar2R(), [0.0, 0.0], [0.0, 0.0])    # tip at x = 2: 0.5 m in
+    array([-500.,    0.])
+    """
+
+    def __init__(self, point, normal, stiffness, damping=0.0, *, unilateral: bool = True):
+        p0 = as_vector("point", point, np.size(point), batch=False)
+        nrm = as_vector("normal", normal, p0.shape[0], batch=False)
+        length = np.linalg.norm(nrm)
+        if length == 0:
+            raise ParameterError(f"normal: expected a non-zero vector, got {nrm.tolist()}")
+        self.point, self.normal = p0, nrm / length
+        self.d = p0.shape[0]
+        self.stiffness = float(as_positive("stiffness", stiffness, shape=()))
+        self.damping = float(as_positive("damping", damping, shape=(), strict=False))
+        self.unilateral = bool(unilateral)
+        if self.d == 2:
+            self.tangent = np.array([-self.normal[1], self.normal[0]])
+        for a in (self.point, self.normal):
+            a.setflags(write=False)
+
+    # -- kinematics of the contact ---------------------------------------------------
+    def _task(self, robot, q, dq):
+        q, dq = as_vector("q", q, robot.n), as_vector("dq", dq, robot.n)
+        p = robot.forward_kinematics(q)
+        if p.shape[-1] < self.d:
+            raise DimensionError(f"point: the robot's task space has {p.shape[-1]} coordinates, "
+                                 f"the surface is given in {self.d}")
+        J = robot.jacobian(q)[..., : self.d, :]
+        return p[..., : self.d], matvec(J, dq), J
+
+    def penetration(self, robot, q, dq=None) -> np.ndarray:
+        """:math:`\\delta = \\hat n^T(p_0 - p)` (positive inside the surface), shape ``(...)``."""
+        dq = np.zeros(robot.n) if dq is None else dq
+        p, _, _ = self._task(robot, q, dq)
+        return (self.point - p) @ self.normal
+
+    def normal_force(self, robot, q, dq) -> np.ndarray:
+        """The scalar normal force :math:`f` the surface exerts, shape ``(...)``."""
+        p, dp, _ = self._task(robot, q, dq)
+        delta = (self.point - p) @ self.normal
+        f = self.stiffness * delta - self.damping * (dp @ self.normal)
+        if self.unilateral:
+            f = np.where(delta > 0, np.maximum(f, 0.0), 0.0)
+        return f
+
+    def contact_force(self, robot, q, dq) -> np.ndarray:
+        """:math:`F_c`, the force on the robot's end effector, shape ``(..., d)`` (a force sensor)."""
+        return self.normal_force(robot, q, dq)[..., None] * self.normal
+
+    def generalized_force(self, robot, q, dq) -> np.ndarray:
+        """:math:`J^T(q)F_c`, the joint torque of the contact, shape ``(..., n)``."""
+        p, dp, J = self._task(robot, q, dq)
+        delta = (self.point - p) @ self.normal
+        f = self.stiffness * delta - self.damping * (dp @ self.normal)
+        if self.unilateral:
+            f = np.where(delta > 0, np.maximum(f, 0.0), 0.0)
+        return matvec(np.swapaxes(J, -1, -2), f[..., None] * self.normal)
+
+    def signals(self, robot, q, dq) -> dict:
+        """``{"contact_force": (T, ..., d), "penetration": (T, ...)}`` for ``result.extras``."""
+        return {"contact_force": self.contact_force(robot, q, dq),
+                "penetration": self.penetration(robot, q, dq)}
+
+    def __repr__(self):
+        return (f"CompliantSurface(point={self.point.tolist()}, normal={self.normal.tolist()}, "
+                f"stiffness={self.stiffness:g}, damping={self.damping:g})")
+
+
+def simulate_constrained(model, constraint, controller, t_final: float, q0, dq0=None, *,
+                         dt: float = 1e-3, baumgarte=(10.0, 10.0), method: str = "rk4",
+                         rtol: float = 1e-9, atol: float = 1e-11):
+    """Simulate the robot on the constraints :math:`h(q) = 0` with drift correction (§14).
+
+    The accelerations and multipliers come from
+    :func:`roboctrl.analysis.constrained.constrained_dynamics` with Baumgarte stabilisation:
+    the constraint is enforced as
+
+    .. math:: \\ddot h + 2\\alpha\\dot h + \\beta^2 h = 0,
+
+    so a violation :math:`h` (from integration error or an inconsistent initial state) decays
+    like a critically damped second-order system when :math:`\\alpha = \\beta` (default
+    :math:`\\alpha = \\beta = 10\\,s^{-1}`; ``(0, 0)`` disables it and the run drifts). The
+    correction changes :math:`\\lambda` by :math:`-(AM^{-1}A^T)^{-1}(2\\alpha\\dot h + \\beta^2h)`,
+    which vanishes on the constraint manifold.
+
+    Returns
+    -------
+    SimulationResult
+        With extras ``"lambda"`` (T, ..., m) and ``"constraint_violation"``
+        :math:`\\|h(q(t))\\|` (T, ...).
+    """
+    from ..analysis.constrained import _check_pair, constrained_dynamics
+    from . import core
+
+    _check_pair(model, constraint)
+    n = model.n
+    alpha, beta = (float(x) for x in baumgarte)
+    if alpha < 0 or beta < 0:
+        raise ParameterError(f"baumgarte: expected non-negative (alpha, beta), got {baumgarte}")
+    size = core._check_controller(controller, n)
+    q0 = as_vector("q0", q0, n)
+    dq0 = np.zeros_like(q0) if dq0 is None else as_vector("dq0", dq0, n)
+    z0 = np.asarray(controller.initial_state(), dtype=float)
+    batch = np.broadcast_shapes(q0.shape[:-1], dq0.shape[:-1], z0.shape[:-1])
+    x0 = np.concatenate([np.broadcast_to(q0, batch + (n,)), np.broadcast_to(dq0, batch + (n,)),
+                         np.broadcast_to(z0, batch + (size,))], axis=-1)
+
+    def f(t, x):
+        q, dq, z = x[..., :n], x[..., n : 2 * n], x[..., 2 * n :]
+        u = np.asarray(controller.torque(t, q, dq, z), dtype=float)
+        u = np.broadcast_to(u, np.broadcast_shapes(u.shape, q.shape))
+        ddq, _ = constrained_dynamics(model, constraint, q, dq, u, stabilization=(alpha, beta))
+        parts = [np.broadcast_to(dq, ddq.shape), ddq]
+        if size:
+            dz = np.asarray(controller.state_derivative(t, q, dq, z), dtype=float)
+            parts.append(np.broadcast_to(dz, ddq.shape[:-1] + dz.shape[-1:]))
+        return np.concatenate(parts, -1), u
+
+    opts = dict(state_bound=1e6, torque_bound=None)
+    if method == "rk4":
+        out = core._rk4(f, x0, float(t_final), float(dt), n, **opts)
+    elif method == "adaptive":
+        out = core._adaptive(f, x0, float(t_final), float(dt), n, rtol=rtol, atol=atol, **opts)
+    else:
+        raise ParameterError(f"method: expected 'rk4' or 'adaptive', got {method!r}")
+    res = core._finish(model, controller, out, method, "numpy", None)
+    q, dq = res.q, res.dq
+    _, lam = constrained_dynamics(model, constraint, q, dq, res.tau, stabilization=(alpha, beta))
+    res.extras.update({"lambda": lam,
+                       "constraint_violation": np.linalg.norm(constraint(q), axis=-1),
+                       "baumgarte": (alpha, beta)})
+    return res

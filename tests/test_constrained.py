@@ -1,0 +1,265 @@
+"""Constrained and reduced dynamics (formulary §14, corrections §14).
+
+Independent routes: the KKT system solved directly, the constraint identities
+A q̈ + Ȧ q̇ = 0 and M q̈ + n = u + Aᵀλ, finite differences of F along the motion, and the
+SymPy pipeline against the numeric one. The formulary's uncorrected formulas are coded
+here (only here) and shown to fail the same checks.
+"""
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from roboctrl.analysis.constrained import (
+    Constraint,
+    ReducedDynamics,
+    SymbolicReducedDynamics,
+    constrained_dynamics,
+    planar2r_symbolic,
+    simulate_reduced,
+)
+from roboctrl.control import PD
+from roboctrl.errors import DimensionError, InfeasibleError
+from roboctrl.models import Planar2R
+from roboctrl.simulation.environment import simulate_constrained
+
+ROBOT = Planar2R(fv=(0.1, 0.05))
+X_LINE = 1.2
+
+
+def mv(A, x):
+    return np.einsum("...ij,...j->...i", A, x)
+
+
+def line_fd():
+    """End effector on the vertical line x = 1.2, numeric h only (finite differences)."""
+    return Constraint(lambda q: ROBOT.forward_kinematics(q)[..., :1] - X_LINE, 2)
+
+
+def line_exact():
+    return Constraint(
+        lambda q: ROBOT.forward_kinematics(q)[..., :1] - X_LINE, 2,
+        jacobian=lambda q: ROBOT.jacobian(q)[..., :1, :],
+        jacobian_dot=lambda q, dq: ROBOT.jacobian_dot(q, dq)[..., :1, :],
+    )
+
+
+def line_sympy():
+    q1, q2 = sp.symbols("q1 q2")
+    return Constraint.from_sympy([sp.cos(q1) + sp.cos(q1 + q2) - sp.Rational(6, 5)], [q1, q2])
+
+
+def states(k=20, seed=0):
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-np.pi, np.pi, (k, 2))
+    q[:, 1] = np.sign(q[:, 1]) * np.clip(np.abs(q[:, 1]), 0.3, None)  # away from A = 0
+    return q, rng.normal(size=(k, 2)), rng.normal(scale=5.0, size=(k, 2))
+
+
+# -- constraints ---------------------------------------------------------------------------
+def test_finite_difference_and_sympy_constraints_match_the_analytic_one():
+    q, dq, _ = states()
+    ex, fd, sy = line_exact(), line_fd(), line_sympy()
+    assert np.allclose(fd.jacobian(q), ex.jacobian(q), atol=1e-8)
+    assert np.allclose(fd.jacobian_dot(q, dq), ex.jacobian_dot(q, dq), atol=1e-6)
+    assert np.allclose(sy.jacobian(q), ex.jacobian(q), atol=1e-13)
+    assert np.allclose(sy.jacobian_dot(q, dq), ex.jacobian_dot(q, dq), atol=1e-13)
+    assert np.allclose(sy(q), ex(q), atol=1e-14)
+
+
+def test_constraint_rejects_too_many_constraints():
+    with pytest.raises(DimensionError, match="fewer constraints than joints"):
+        Constraint(lambda q: q, 2)
+
+
+# -- constrained dynamics --------------------------------------------------------------------
+@pytest.mark.parametrize("make", [line_exact, line_fd, line_sympy])
+def test_constrained_dynamics_identities_at_random_states(make):
+    c = make()
+    q, dq, tau = states()
+    ddq, lam = constrained_dynamics(ROBOT, c, q, dq, tau)
+    A = line_exact().jacobian(q)
+    Adq = line_exact().jacobian_dot_dq(q, dq)
+    tol = 1e-9 if make is not line_fd else 1e-5
+    assert np.allclose(mv(A, ddq) + Adq, 0.0, atol=tol)
+    # M q̈ + n = u + Aᵀλ
+    lhs = ROBOT.inverse_dynamics(q, dq, ddq)
+    assert np.allclose(lhs, tau + mv(np.swapaxes(A, -1, -2), lam), atol=100 * tol)
+
+
+def test_constrained_dynamics_equals_the_kkt_solution_and_batches():
+    c = line_exact()
+    q, dq, tau = states(8, seed=3)
+    ddq, lam = constrained_dynamics(ROBOT, c, q, dq, tau)
+    for i in range(len(q)):
+        M, nv = ROBOT.inertia(q[i]), ROBOT.bias(q[i], dq[i])
+        A = c.jacobian(q[i])
+        K = np.block([[M, -A.T], [A, np.zeros((1, 1))]])
+        sol = np.linalg.solve(K, np.concatenate([tau[i] - nv, -c.jacobian_dot_dq(q[i], dq[i])]))
+        assert np.allclose(ddq[i], sol[:2], atol=1e-10)
+        assert np.allclose(lam[i], sol[2:], atol=1e-10)
+        single = constrained_dynamics(ROBOT, c, q[i], dq[i], tau[i])
+        assert np.allclose(single[0], ddq[i]) and np.allclose(single[1], lam[i])
+
+
+def _formulary_constrained(q, dq, tau, c):
+    """The formulary's §14 formulas, uncorrected: Ȧq̇ inside the projector, λ sign."""
+    M, nv, A = ROBOT.inertia(q), ROBOT.bias(q, dq), c.jacobian(q)
+    Mi = np.linalg.inv(M)
+    AMA_inv = np.linalg.inv(A @ Mi @ A.T)
+    AMp = Mi @ A.T @ AMA_inv
+    P = np.eye(2) - A.T @ AMp.T
+    ddq = Mi @ P @ (tau - nv - M @ AMp @ c.jacobian_dot_dq(q, dq))
+    lam = AMp.T @ (nv - tau) + AMA_inv @ c.jacobian_dot_dq(q, dq)
+    return ddq, lam
+
+
+def test_the_formulary_uncorrected_constrained_formulas_fail():
+    c = line_exact()
+    q, dq, tau = states(10, seed=5)
+    worst_acc = worst_lam = 0.0
+    for i in range(len(q)):
+        ddq, lam = _formulary_constrained(q[i], dq[i], tau[i], c)
+        A = c.jacobian(q[i])
+        worst_acc = max(worst_acc, abs((A @ ddq + c.jacobian_dot_dq(q[i], dq[i]))[0]))
+        worst_lam = max(worst_lam, abs(lam - constrained_dynamics(ROBOT, c, q[i], dq[i], tau[i])[1])[0])
+    assert worst_acc > 1e-2  # the constraint acceleration is violated
+    assert worst_lam > 1e-2
+
+
+def test_singular_constraint_jacobian_is_reported():
+    c = line_exact()
+    with pytest.raises(InfeasibleError, match=r"A M⁻¹ Aᵀ is singular .* at q ="):
+        constrained_dynamics(ROBOT, c, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])  # A = 0 at q = 0
+
+
+# -- reduced dynamics ------------------------------------------------------------------------
+def varying_D():
+    """A configuration-dependent D(q) (its Ḋ by the default central difference)."""
+    return ReducedDynamics(ROBOT, line_exact(),
+                           D=lambda q: np.stack([1.0 + 0.3 * np.sin(q[..., 1]),
+                                                 0.2 * np.cos(q[..., 0])], -1)[..., None, :])
+
+
+def test_Fdot_matches_a_finite_difference_and_the_formulary_step7_does_not():
+    q, _, tau = states(10, seed=7)
+    rng = np.random.default_rng(8)
+    for red in (ReducedDynamics(ROBOT, line_exact(), q_ref=[0.5, 0.5]), varying_D()):
+        v = rng.normal(size=(10, 1))
+        st = red.evaluate(q, v, tau)
+        eps = 1e-6
+        Fp = red.matrices(q + eps * st.dq)[4]
+        Fm = red.matrices(q - eps * st.dq)[4]
+        Fdot_fd = (Fp - Fm) / (2 * eps)
+        assert np.allclose(st.Fdot, Fdot_fd, atol=1e-6)
+        wrong = (st.E @ st.Adot + st.F @ st.Ddot) @ st.F  # formulary step 7: sign lost
+        assert np.abs(wrong - Fdot_fd).max() > 1e-1
+
+
+def test_reduced_model_reproduces_the_constrained_dynamics():
+    q, _, tau = states(10, seed=9)
+    v = np.random.default_rng(10).normal(size=(10, 1))
+    for red in (ReducedDynamics(ROBOT, line_exact(), q_ref=[0.5, 0.5]), varying_D()):
+        st = red.evaluate(q, v, tau)
+        ddq, lam = constrained_dynamics(ROBOT, line_exact(), q, st.dq, tau)
+        assert np.allclose(st.ddq, ddq, atol=1e-9)
+        assert np.allclose(st.lam, lam, atol=1e-8)
+        assert np.allclose(st.Mr, np.swapaxes(st.F, -1, -2) @ st.M @ st.F)
+        # formulary step 9 (+MḞv) and step 10 (−MḞv): both wrong
+        MFv = mv(st.M @ st.Fdot, v)
+        Ft = np.swapaxes(st.F, -1, -2)
+        dv9 = np.linalg.solve(st.Mr, mv(Ft, tau - st.nvec + MFv)[..., None])[..., 0]
+        assert np.abs(mv(st.F, dv9) + mv(st.Fdot, v) - ddq).max() > 1e-2
+        lam10 = mv(np.swapaxes(st.E, -1, -2), mv(st.M @ st.F, st.dv) - MFv + st.nvec - tau)
+        assert np.abs(lam10 - lam).max() > 1e-2
+
+
+def test_automatic_D_and_singular_AD_are_reported():
+    red = ReducedDynamics(ROBOT, line_exact(), q_ref=[0.5, 0.5])
+    A0 = line_exact().jacobian([0.5, 0.5])[0]
+    # the joint kept as pseudo-velocity is the one whose A column is weaker
+    assert np.array_equal(red.D_constant, np.eye(2)[[int(np.argmin(np.abs(A0)))]])
+    red1 = ReducedDynamics(ROBOT, line_exact(), D=[[1.0, 0.0]])  # det[A; D] = sin(q1 + q2)
+    with pytest.raises(InfeasibleError, match=r"\[A; D\] is singular .* at q = \[ ?0.3, -0.3\]"):
+        red1.matrices([0.3, -0.3])
+    with pytest.raises(InfeasibleError, match="q_ref"):
+        ReducedDynamics(ROBOT, line_exact())  # A(0) = 0: no D completes it
+    with pytest.raises(DimensionError, match=r"D: expected shape \(1, 2\)"):
+        ReducedDynamics(ROBOT, line_exact(), D=np.eye(2))
+
+
+def _consistent_start(q1):
+    """q on the line x = 1.2 (elbow down) with joint 1 at q1."""
+    # l1 cos q1 + l2 cos(q1 + q2) = 1.2
+    q12 = -np.arccos(X_LINE - np.cos(q1))
+    return np.array([q1, q12 - q1])
+
+
+def test_reduced_and_constrained_simulations_agree_in_motion_and_lambda():
+    q0 = _consistent_start(0.9)
+    law = PD(Kp=[20.0, 10.0], Kd=[4.0, 2.0], q_d=[0.2, -0.5])
+    red = ReducedDynamics(ROBOT, line_exact(), D=[[1.0, 0.0]])  # v = q̇1
+    a = simulate_reduced(red, law, 1.0, q0, v0=[0.5], dt=1e-3)
+    dq0 = a.dq[0]
+    b = simulate_constrained(ROBOT, line_exact(), law, 1.0, q0, dq0, dt=1e-3)
+    assert np.allclose(a.q, b.q, atol=1e-6)
+    assert np.allclose(a.extras["lambda"], b.extras["lambda"], atol=1e-4)
+    assert np.abs(a.extras["lambda"]).max() > 1.0  # the constraint actually works
+    assert a.extras["constraint_violation"].max() < 1e-8
+    assert b.extras["constraint_violation"].max() < 1e-8
+    # and the tip stays on the line while it moves along it
+    p = ROBOT.forward_kinematics(b.q)
+    assert np.abs(p[:, 0] - X_LINE).max() < 1e-8 and np.ptp(p[:, 1]) > 0.1
+
+
+def test_baumgarte_removes_an_initial_violation_and_no_correction_keeps_it():
+    q0 = _consistent_start(0.9) + np.array([0.0, 0.02])
+    law = PD(Kp=5.0, Kd=1.0, q_d=[0.9, -1.0])
+    on = simulate_constrained(ROBOT, line_exact(), law, 1.5, q0, dt=2e-3, baumgarte=(10, 10))
+    off = simulate_constrained(ROBOT, line_exact(), law, 1.5, q0, dt=2e-3, baumgarte=(0, 0))
+    h0 = on.extras["constraint_violation"][0]
+    assert h0 > 1e-2
+    assert on.extras["constraint_violation"][-1] < 1e-4 * h0
+    assert off.extras["constraint_violation"][-1] > 0.5 * h0
+
+
+def test_joint_space_constraint_sum_of_angles_held():
+    c = Constraint(lambda q: q[..., :1] + q[..., 1:] - 0.4, 2)
+    law = PD(Kp=2.0, Kd=1.0, q_d=[1.0, 0.0])
+    red = ReducedDynamics(ROBOT, c, D=[[1.0, 0.0]])
+    a = simulate_reduced(red, law, 0.8, [0.1, 0.3], dt=2e-3)
+    b = simulate_constrained(ROBOT, c, law, 0.8, [0.1, 0.3], dt=2e-3)
+    assert np.allclose(a.q, b.q, atol=1e-6)
+    assert np.allclose(a.extras["lambda"], b.extras["lambda"], atol=1e-4)
+    assert np.abs(a.q.sum(-1) - 0.4).max() < 1e-9
+
+
+# -- symbolic --------------------------------------------------------------------------------
+def test_symbolic_pipeline_matches_the_numeric_one_and_prints_ten_steps():
+    robot = Planar2R()  # unit links: h is exact in rationals
+    M, n, q, dq = planar2r_symbolic(robot)
+    h = [sp.cos(q[0]) + sp.cos(q[0] + q[1]) - sp.Rational(6, 5)]
+    sym = SymbolicReducedDynamics(M, n, h, q, dq, sp.Matrix([[1, 0]]))
+    f = sym.lambdify()
+    c = Constraint(lambda x: robot.forward_kinematics(x)[..., :1] - X_LINE, 2,
+                   jacobian=lambda x: robot.jacobian(x)[..., :1, :],
+                   jacobian_dot=lambda x, v: robot.jacobian_dot(x, v)[..., :1, :])
+    num = ReducedDynamics(robot, c, D=[[1.0, 0.0]])
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        qq = rng.uniform(-1.2, 1.2, 2) + np.array([0.0, 1.6])
+        v, u = rng.normal(size=1), rng.normal(size=2)
+        st = num.evaluate(qq, v, u)
+        assert np.allclose(np.asarray(f["F"](qq), float), st.F)
+        assert np.allclose(np.asarray(f["E"](qq), float), st.E)
+        assert np.allclose(np.asarray(f["Fdot"](qq, st.dq), float), st.Fdot)
+        assert np.allclose(np.asarray(f["Mr"](qq), float), st.Mr)
+        assert np.allclose(np.asarray(f["dv"](qq, v, u), float).ravel(), st.dv)
+        assert np.allclose(np.asarray(f["lam"](qq, v, st.dv, u), float).ravel(), st.lam)
+    md = sym.to_markdown()
+    assert md.count("**Step") == 10 and "Step 10. Multipliers" in md
+    assert sym.to_latex().count(r"\item") == 10
+    # det[A; D] = sin(q1 + q2): singular where q1 + q2 = 0 or π
+    assert sp.simplify(sym.det_AD - sp.sin(q[0] + q[1])) == 0
+    sols = sym.singular_configurations()
+    assert all(sp.simplify(sp.sin(s[q[0]] + q[1])) == 0 for s in sols) and sols
