@@ -12,6 +12,7 @@ from .planar2r import Planar2R
 
 _LAZY = {
     "CartesianRobot": ".linear",
+    "PlanarArm": ".planar",
     "URDFRobot": ".urdf",
     "builtin_urdf": ".urdf",
     "SymbolicModel": ".symbolic",

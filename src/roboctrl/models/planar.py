@@ -1,0 +1,266 @@
+"""A planar nR arm in closed form (any number of revolute joints in a vertical plane).
+
+With absolute link angles :math:`\\varphi = Lq` (:math:`L` the lower-triangular matrix of
+ones), link :math:`i` of length :math:`l_i`, mass :math:`m_i`, centre of mass at
+:math:`d_i` along the link and barycentric inertia :math:`I_i`, the kinetic energy is
+:math:`T = \\tfrac12\\dot\\varphi^T H(\\varphi)\\dot\\varphi` with
+
+.. math::
+
+    H_{jk} = A_{jk}\\cos(\\varphi_j - \\varphi_k),\\quad
+    A_{jj} = \\alpha_j = I_j + m_j d_j^2 + l_j^2\\textstyle\\sum_{i>j} m_i,\\quad
+    A_{jk} = l_{\\min(j,k)}\\,\\beta_{\\max(j,k)}\\ (j \\neq k),
+
+    \\beta_j = m_j d_j + l_j\\textstyle\\sum_{i>j} m_i,\\qquad
+    U_g = g_0 \\textstyle\\sum_j \\beta_j \\sin\\varphi_j .
+
+Hence :math:`M = L^T H L`, the Christoffel matrix
+:math:`S = L^T S_\\varphi L` with :math:`(S_\\varphi)_{jk} = A_{jk}\\sin(\\varphi_j -
+\\varphi_k)\\dot\\varphi_k`, :math:`g = L^T g_0(\\beta_j\\cos\\varphi_j)_j`, and the dynamics
+are linear in :math:`a = (\\alpha_1 \\dots \\alpha_n, \\beta_1 \\dots \\beta_n)` (plus the
+viscous friction coefficients). For :math:`n = 2` this is the formulary's 2R
+(:math:`a_1 = \\alpha_1 + \\alpha_2`, :math:`a_2 = l_1\\beta_2`, :math:`a_3 = \\alpha_2`,
+:math:`a_4 = g_0\\beta_1`, :math:`a_5 = g_0\\beta_2`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._validate import as_array, as_positive, check_finite
+from ..errors import DimensionError, ParameterError
+from .base import ModelBase, matvec
+
+__all__ = ["PlanarArm"]
+
+
+def _tuple(name, x, n, *, strict):
+    a = as_array(name, x)
+    a = np.full(n, float(a)) if a.ndim == 0 else a
+    return tuple(float(v) for v in as_positive(name, a, shape=(n,), strict=strict))
+
+
+@dataclass(frozen=True)
+class PlanarArm(ModelBase):
+    """Closed-form planar arm with ``n = len(l)`` revolute joints, gravity :math:`g_0` along −y.
+
+    Parameters
+    ----------
+    l : sequence of float
+        Link lengths [m], positive; their number is the number of joints.
+    m : float or sequence
+        Link masses [kg], positive (default 1).
+    dc : float or sequence, optional
+        Distance of each centre of mass from its joint axis [m] (default: mid-link).
+    I : float or sequence, optional
+        Barycentric inertias [kg m²] (default: thin rods, :math:`m l^2/12`).
+    g0 : float
+        Gravity acceleration [m/s²] (0: horizontal arm).
+    fv : float or sequence
+        Viscous friction coefficients [N m s/rad].
+    regress_friction : bool or None
+        Whether the regressor carries the friction columns (default: when ``fv`` ≠ 0).
+
+    Examples
+    --------
+    >>> arm = PlanarArm(l=(1.0, 1.0, 0.5))
+    >>> arm.n, arm.forward_kinematics([0.0, 0.0, 0.0])
+    (3, array([2.5, 0. ]))
+    """
+
+    l: tuple[float, ...] = (1.0, 1.0, 1.0)
+    m: tuple[float, ...] | float = 1.0
+    dc: tuple[float, ...] | float | None = None
+    I: tuple[float, ...] | float | None = None
+    g0: float = 9.81
+    fv: tuple[float, ...] | float = 0.0
+    regress_friction: bool | None = None
+    n: int = field(default=0, init=False, repr=False)
+    joint_types: tuple[str, ...] = field(default=(), init=False, repr=False)
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)
+        lv = check_finite("l", as_array("l", self.l))
+        if lv.ndim != 1 or lv.shape[0] < 1:
+            raise DimensionError(f"l: expected a sequence of link lengths, got shape {lv.shape}")
+        n = lv.shape[0]
+        set_("l", _tuple("l", lv, n, strict=True))
+        set_("m", _tuple("m", self.m, n, strict=True))
+        set_("dc", _tuple("dc", [x / 2 for x in self.l] if self.dc is None else self.dc, n,
+                          strict=False))
+        I = [mi * li**2 / 12.0 for mi, li in zip(self.m, self.l)] if self.I is None else self.I
+        set_("I", _tuple("I", I, n, strict=False))
+        set_("fv", _tuple("fv", self.fv, n, strict=False))
+        g0 = check_finite("g0", as_array("g0", self.g0))
+        if g0.shape != () or g0 < 0:
+            raise ParameterError(f"g0: expected a non-negative scalar, got {self.g0!r}")
+        set_("g0", float(g0))
+        if self.regress_friction is None:
+            set_("regress_friction", bool(any(self.fv)))
+        set_("n", n)
+        set_("joint_types", ("R",) * n)
+        bad = [i + 1 for i in range(n) if self.dc[i] > self.l[i]]
+        if bad:
+            raise ParameterError(
+                f"dc: expected dc_i ≤ l_i (centre of mass on the link), got dc = {list(self.dc)} "
+                f"with l = {list(self.l)} (links {bad})"
+            )
+
+    # -- parameters ----------------------------------------------------------------
+    @property
+    def _L(self) -> np.ndarray:
+        return np.tril(np.ones((self.n, self.n)))
+
+    @property
+    def coefficients(self) -> dict[str, float]:
+        """:math:`\\alpha_j, \\beta_j` by name (``alpha1`` …, ``beta1`` …)."""
+        al, be = self._alpha_beta()
+        out = {f"alpha{j + 1}": float(al[j]) for j in range(self.n)}
+        out.update({f"beta{j + 1}": float(be[j]) for j in range(self.n)})
+        return out
+
+    def _alpha_beta(self):
+        m, l, d, In = (np.asarray(x) for x in (self.m, self.l, self.dc, self.I))
+        outer = np.array([m[j + 1:].sum() for j in range(self.n)])
+        return In + m * d**2 + l**2 * outer, m * d + l * outer
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        names = tuple(self.coefficients)
+        return names + tuple(f"fv{j + 1}" for j in range(self.n)) if self.regress_friction else names
+
+    @property
+    def parameters(self) -> np.ndarray:
+        a = list(self.coefficients.values())
+        return np.array(a + list(self.fv) if self.regress_friction else a)
+
+    def with_parameters(self, **changes) -> PlanarArm:
+        """A copy with physical parameters changed, e.g. ``arm.with_parameters(m=(2, 1, 1))``."""
+        allowed = {"l", "m", "dc", "I", "g0", "fv", "regress_friction"}
+        unknown = set(changes) - allowed
+        if unknown:
+            raise ParameterError(
+                f"with_parameters: unknown parameter(s) {sorted(unknown)}; expected some of "
+                f"{sorted(allowed)}"
+            )
+        if "fv" in changes and "regress_friction" not in changes:
+            changes["regress_friction"] = self.regress_friction or bool(np.any(changes["fv"]))
+        return dataclasses.replace(self, **changes)
+
+    # -- the terms, linear in (alpha, beta) -------------------------------------------
+    def _A(self, alpha, beta) -> np.ndarray:
+        n, l = self.n, np.asarray(self.l)
+        j, k = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        A = l[np.minimum(j, k)] * beta[np.maximum(j, k)]
+        A[j == k] = alpha
+        return A
+
+    def _phi(self, q):
+        return np.cumsum(q, axis=-1)
+
+    def _H(self, q, A):
+        phi = self._phi(q)
+        return A * np.cos(phi[..., :, None] - phi[..., None, :])
+
+    def _S_phi(self, q, dq, A):
+        phi, dphi = self._phi(q), self._phi(dq)
+        return A * np.sin(phi[..., :, None] - phi[..., None, :]) * dphi[..., None, :]
+
+    def _sandwich(self, X):
+        L = self._L
+        return L.T @ X @ L
+
+    def inertia(self, q) -> np.ndarray:
+        """:math:`M = L^T H(\\varphi) L`."""
+        q = self._q(q)
+        return self._sandwich(self._H(q, self._A(*self._alpha_beta())))
+
+    def coriolis_matrix(self, q, dq) -> np.ndarray:
+        """Christoffel matrix :math:`S = L^T S_\\varphi L`.
+
+        :math:`(S_\\varphi)_{jk} = A_{jk}\\sin(\\varphi_j-\\varphi_k)\\dot\\varphi_k`.
+        """
+        q, dq = self._q(q), self._q(dq, "dq")
+        return self._sandwich(self._S_phi(q, dq, self._A(*self._alpha_beta())))
+
+    def _gravity(self, q, beta):
+        return matvec(self._L.T, self.g0 * beta * np.cos(self._phi(q)))
+
+    def gravity(self, q) -> np.ndarray:
+        """:math:`g = L^T g_0(\\beta_j\\cos\\varphi_j)_j`."""
+        return self._gravity(self._q(q), self._alpha_beta()[1])
+
+    def potential_energy(self, q) -> np.ndarray:
+        """:math:`U_g = g_0\\sum_j\\beta_j\\sin\\varphi_j`."""
+        q = self._q(q)
+        return self.g0 * np.sum(self._alpha_beta()[1] * np.sin(self._phi(q)), axis=-1)
+
+    def friction(self, dq) -> np.ndarray:
+        return np.asarray(self.fv) * self._q(dq, "dq")
+
+    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
+        """:math:`Y` with :math:`Ya = M\\ddot q_r + S\\dot q_r + g\\ (+F_v\\dot q_r)`.
+
+        Shape ``(..., n, 2n)`` (``(..., n, 3n)`` with friction columns).
+
+        Column :math:`k` is the left side evaluated with the unit parameter vector
+        :math:`e_k` (the terms are linear in :math:`\\alpha, \\beta`).
+        """
+        q, dq = self._q(q), self._q(dq, "dq")
+        dqr, ddqr = self._q(dq_r, "dq_r"), self._q(ddq_r, "ddq_r")
+        shape = np.broadcast_shapes(q.shape, dq.shape, dqr.shape, ddqr.shape)
+        n, cols = self.n, []
+        for k in range(2 * n):
+            unit = np.zeros(2 * n)
+            unit[k] = 1.0
+            al, be = unit[:n], unit[n:]
+            A = self._A(al, be)
+            M = self._sandwich(self._H(q, A))
+            S = self._sandwich(self._S_phi(q, dq, A))
+            col = matvec(M, ddqr) + matvec(S, dqr) + self._gravity(q, be)
+            cols.append(np.broadcast_to(col, shape))
+        if self.regress_friction:
+            for k in range(n):
+                col = np.zeros(shape)
+                col[..., k] = np.broadcast_to(dqr, shape)[..., k]
+                cols.append(col)
+        return np.stack(cols, -1)
+
+    # -- kinematics ----------------------------------------------------------------
+    def forward_kinematics(self, q) -> np.ndarray:
+        """:math:`p = \\sum_j l_j(\\cos\\varphi_j, \\sin\\varphi_j)`."""
+        phi = self._phi(self._q(q))
+        l = np.asarray(self.l)
+        return np.stack([np.sum(l * np.cos(phi), -1), np.sum(l * np.sin(phi), -1)], -1)
+
+    def link_points(self, q) -> np.ndarray:
+        """Base, joint and tip positions, shape ``(..., n + 1, 2)``."""
+        phi = self._phi(self._q(q))
+        l = np.asarray(self.l)
+        pts = np.cumsum(np.stack([l * np.cos(phi), l * np.sin(phi)], -1), axis=-2)
+        return np.concatenate([np.zeros(pts.shape[:-2] + (1, 2)), pts], -2)
+
+    def orientation(self, q) -> np.ndarray:
+        """End-effector angle :math:`\\varphi_n = \\sum_i q_i`, shape ``(...)``."""
+        return np.sum(self._q(q), axis=-1)
+
+    def jacobian(self, q) -> np.ndarray:
+        """:math:`J = [\\,l_j(-\\sin\\varphi_j, \\cos\\varphi_j)\\,]_j\\,L`, shape ``(..., 2, n)``."""
+        phi = self._phi(self._q(q))
+        l = np.asarray(self.l)
+        Jphi = np.stack([-l * np.sin(phi), l * np.cos(phi)], -2)
+        return Jphi @ self._L
+
+    def jacobian_dot(self, q, dq) -> np.ndarray:
+        """:math:`\\dot J = [\\,-l_j\\dot\\varphi_j(\\cos\\varphi_j, \\sin\\varphi_j)\\,]_j\\,L`."""
+        phi, dphi = self._phi(self._q(q)), self._phi(self._q(dq, "dq"))
+        l = np.asarray(self.l)
+        dJphi = np.stack([-l * dphi * np.cos(phi), -l * dphi * np.sin(phi)], -2)
+        return dJphi @ self._L
+
+    @property
+    def task_dim(self) -> int:
+        return 2
