@@ -9,6 +9,24 @@ _LAZY = {
     "check_regulation": ".regulation",
     "ConditionReport": ".regulation",
     "pd_equilibrium": ".regulation",
+    "PDEquilibrium": ".regulation",
+    "Condition": ".regulation",
+    "closed_loop_jacobian": ".regulation",
+    # environment interaction (§14–16)
+    "Constraint": ".constrained",
+    "constrained_dynamics": ".constrained",
+    "ReducedDynamics": ".constrained",
+    "ReducedStep": ".constrained",
+    "simulate_reduced": ".constrained",
+    "SymbolicReducedDynamics": ".constrained",
+    "planar2r_symbolic": ".constrained",
+    "ForceLoop": ".force",
+    "mass_spring_plant": ".force",
+    "two_mass_plant": ".force",
+    "routh_array": ".force",
+    "routh_hurwitz_conditions": ".force",
+    "HybridTaskSpec": ".hybrid",
+    "check_conditions": ".conditions",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 

@@ -98,13 +98,14 @@ def _gravity_jacobian_fn(model):
             f"{type(model).__name__} has neither"
         )
 
-    def fd(q, step=1e-6):
+    def fd(q, step=1e-3):  # fourth-order central differences: error ~ 1e-12 relative
         q = np.asarray(q, float)
         cols = []
         for j in range(q.shape[-1]):
             d = np.zeros(q.shape[-1])
             d[j] = step
-            cols.append((grav(q + d) - grav(q - d)) / (2 * step))
+            cols.append((8 * (grav(q + d) - grav(q - d)) - (grav(q + 2 * d) - grav(q - 2 * d)))
+                        / (12 * step))
         return np.stack(cols, -1)
 
     return fd
@@ -263,6 +264,19 @@ def gravity_gradient_bound(
                                options=dict(xatol=1e-11, fatol=1e-15 * scale,
                                             maxiter=4000 * m, maxfev=8000 * m))
                 res_x, v = res.x, -float(res.fun)
+                # a gradient polish: exact at a maximiser on a bound, harmless elsewhere
+                res2 = minimize(neg, res_x, args=(fn,), method="L-BFGS-B",
+                                bounds=list(zip(lo[vary], hi[vary])) if bnds else None,
+                                options=dict(ftol=1e-16, gtol=1e-12, maxiter=200))
+                if -float(res2.fun) > v:
+                    res_x, v = res2.x, -float(res2.fun)
+                if bnds:  # a maximiser on a bound: snap coordinates that are almost there
+                    lo_v, hi_v = lo[vary], hi[vary]
+                    near = np.minimum(res_x - lo_v, hi_v - res_x) < 1e-6 * (hi_v - lo_v)
+                    snap = np.where(near & (res_x - lo_v < hi_v - res_x), lo_v,
+                                    np.where(near, hi_v, res_x))
+                    if -neg(snap, fn) > v:
+                        res_x, v = snap, -neg(snap, fn)
             if v > best_v:
                 qv = lo.copy()
                 qv[vary] = res_x
