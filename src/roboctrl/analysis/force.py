@@ -1,0 +1,301 @@
+"""Force control in the Laplace domain (formulary §15, corrections §15).
+
+A force loop with unity feedback on the contact force :math:`F_c`:
+
+.. math::
+
+    P(s) = \\frac{F_c(s)}{F(s)},\\quad C(s) = \\frac{F(s)}{F_e(s)},\\quad
+    W(s) = \\frac{F_c}{F_d} = \\frac{PC}{1 + PC},\\quad
+    W_e(s) = \\frac{F_e}{F_d} = \\frac{1}{1 + PC},
+
+:math:`F_e = F_d - F_c`. For a step :math:`F_d` the final value theorem gives
+:math:`F_{e,\\infty} = \\lim_{s\\to 0} s\\,W_e(s)F_d/s = W_e(0)F_d` — only when every
+closed-loop pole has :math:`\\mathrm{Re} < 0`; :meth:`ForceLoop.steady_state_error` refuses
+otherwise. With :math:`C = K_P`: :math:`F_{e,\\infty} = F_d/(1 + K_P P(0))`; with
+:math:`C = K_P + K_I/s` it is zero.
+
+Everything is SymPy (parameters may be symbols: the Routh–Hurwitz conditions and the
+stable gain range are then symbolic); numbers go through python-control.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+
+from ..errors import InfeasibleError, ParameterError
+
+__all__ = [
+    "s",
+    "mass_spring_plant",
+    "two_mass_plant",
+    "p_control",
+    "pi_control",
+    "routh_array",
+    "routh_hurwitz_conditions",
+    "ForceLoop",
+]
+
+#: the Laplace variable
+s = sp.Symbol("s")
+
+
+def _fmt(p) -> str:
+    """Poles as a readable list (complex entries kept)."""
+    return "[" + ", ".join(f"{complex(z).real:.4g}{complex(z).imag:+.4g}j" for z in p) + "]"
+
+
+def _sym(x):
+    if isinstance(x, str):
+        return sp.Symbol(x, positive=True)
+    return sp.sympify(x)
+
+
+def mass_spring_plant(m="m", k_e="k_e", d="d", d_e=0):
+    """Single mass on a compliant environment: :math:`P(s) = F_c/F` (§15).
+
+    The robot (a mass :math:`m` with viscous friction :math:`d`, driven by the force
+    :math:`F`) presses on a spring–damper :math:`(k_e, d_e)`; the measured force is
+    :math:`F_c = k_e x + d_e\\dot x`:
+
+    .. math::
+
+        m\\ddot x + d\\dot x + k_e x + d_e\\dot x = F \\;\\Rightarrow\\;
+        P(s) = \\frac{d_e s + k_e}{m s^2 + (d + d_e)s + k_e},\\qquad P(0) = 1.
+
+    Arguments are numbers, SymPy expressions, or names (positive symbols).
+
+    >>> mass_spring_plant()
+    k_e/(d*s + k_e + m*s**2)
+    """
+    m, k_e, d, d_e = (_sym(x) for x in (m, k_e, d, d_e))
+    return sp.cancel((d_e * s + k_e) / (m * s**2 + (d + d_e) * s + k_e))
+
+
+def two_mass_plant(m1="m_1", m2="m_2", k="k", k_e="k_e", d="d", d_e=0, d1=0):
+    """Two masses: the robot :math:`m_1` drives, through a spring :math:`k` (damper :math:`d`),
+    the tool :math:`m_2` that touches the environment :math:`(k_e, d_e)`.
+
+    .. math::
+
+        m_1\\ddot x_1 + d_1\\dot x_1 + d(\\dot x_1 - \\dot x_2) + k(x_1 - x_2) = F,\\quad
+        m_2\\ddot x_2 + d(\\dot x_2 - \\dot x_1) + k(x_2 - x_1) + d_e\\dot x_2 + k_e x_2 = 0,
+
+    and :math:`F_c = k_e x_2 + d_e\\dot x_2`; :math:`P(0) = 1`.
+
+    >>> sp.factor(two_mass_plant(d=0))
+    k*k_e/(k*k_e + k*m_1*s**2 + k*m_2*s**2 + k_e*m_1*s**2 + m_1*m_2*s**4)
+    """
+    m1, m2, k, k_e, d, d_e, d1 = (_sym(x) for x in (m1, m2, k, k_e, d, d_e, d1))
+    X1, X2, F = sp.symbols("X1 X2 F")
+    sol = sp.solve(
+        [(m1 * s**2 + (d1 + d) * s + k) * X1 - (d * s + k) * X2 - F,
+         -(d * s + k) * X1 + (m2 * s**2 + (d + d_e) * s + k + k_e) * X2],
+        [X1, X2], dict=True)[0]
+    return sp.cancel((d_e * s + k_e) * sol[X2] / F)
+
+
+def p_control(Kp="K_P"):
+    """:math:`C(s) = K_P`."""
+    return _sym(Kp)
+
+
+def pi_control(Kp="K_P", Ki="K_I"):
+    """:math:`C(s) = K_P + K_I/s` (PI on the force error)."""
+    return _sym(Kp) + _sym(Ki) / s
+
+
+def routh_array(poly) -> sp.Matrix:
+    """The Routh array of a polynomial in :data:`s` (coefficients may be symbolic).
+
+    A first-column entry that vanishes identically is replaced by a small positive
+    :math:`\\varepsilon` (symbol ``epsilon``), the classical device.
+
+    >>> routh_array(s**3 + 2*s**2 + 3*s + 4)[:, 0].T
+    Matrix([[1, 2, 1, 4]])
+    """
+    c = sp.Poly(sp.expand(poly), s).all_coeffs()
+    deg = len(c) - 1
+    cols = (deg // 2) + 1
+    R = sp.zeros(deg + 1, cols)
+    for j, a in enumerate(c[0::2]):
+        R[0, j] = a
+    for j, a in enumerate(c[1::2]):
+        R[1, j] = a
+    eps = sp.Symbol("epsilon", positive=True)
+    for i in range(2, deg + 1):
+        if sp.simplify(R[i - 1, 0]) == 0:
+            R[i - 1, 0] = eps
+        for j in range(cols - 1):
+            R[i, j] = sp.simplify(
+                (R[i - 1, 0] * R[i - 2, j + 1] - R[i - 2, 0] * R[i - 1, j + 1]) / R[i - 1, 0])
+    return R
+
+
+def routh_hurwitz_conditions(poly) -> list:
+    """Conditions ``expr > 0`` (as expressions) for all roots of ``poly`` in Re < 0.
+
+    The first column of the Routh array divided by the leading coefficient: the polynomial
+    is Hurwitz iff every returned expression is positive.
+    """
+    col = routh_array(poly)[:, 0]
+    lead = col[0]
+    out = []
+    for e in col[1:]:
+        e = sp.simplify(e / lead) if lead != 1 else e
+        if e.is_positive is True:
+            continue
+        out.append(e)
+    return out
+
+
+class ForceLoop:
+    """A unity-feedback force loop :math:`P(s)`, :math:`C(s)` (formulary §15, corrected).
+
+    Parameters
+    ----------
+    P : sympy expression in :data:`s`
+        The plant :math:`F_c/F`, e.g. :func:`mass_spring_plant`.
+    C : sympy expression in :data:`s`
+        The controller :math:`F/F_e`, e.g. :func:`p_control`, :func:`pi_control`.
+
+    Examples
+    --------
+    >>> loop = ForceLoop(mass_spring_plant(1, 100, 10), p_control(4))
+    >>> loop.steady_state_error(F_d=10.0)        # F_d/(1 + K_P P(0)) = 10/5
+    2.0
+    """
+
+    def __init__(self, P, C):
+        self.P, self.C = sp.sympify(P), sp.sympify(C)
+        L = sp.cancel(sp.together(self.P * self.C))
+        num, den = sp.fraction(L)
+        self.open_loop = L
+        self.W = sp.cancel(num / (num + den))
+        self.We = sp.cancel(den / (num + den))
+        self.characteristic_polynomial = sp.expand(num + den)
+
+    # -- parameters --------------------------------------------------------------------
+    @property
+    def parameters(self) -> set:
+        """The free symbols other than :data:`s`."""
+        return (self.P.free_symbols | self.C.free_symbols) - {s}
+
+    def _values(self, values) -> dict:
+        byname = {str(x): x for x in self.parameters}
+        unknown = set(values) - set(byname)
+        if unknown:
+            raise ParameterError(f"values: unknown parameter(s) {sorted(unknown)}; the loop has "
+                                 f"{sorted(byname)}")
+        return {byname[k]: sp.sympify(v) for k, v in values.items()}
+
+    def subs(self, **values) -> ForceLoop:
+        """The loop with some parameters given numbers (or expressions)."""
+        v = self._values(values)
+        return ForceLoop(self.P.subs(v), self.C.subs(v))
+
+    def _numeric(self, values):
+        loop = self.subs(**values) if values else self
+        if loop.parameters:
+            raise ParameterError(f"values: give numbers for {sorted(map(str, loop.parameters))}")
+        return loop
+
+    # -- stability ---------------------------------------------------------------------
+    def poles(self, **values) -> np.ndarray:
+        """Closed-loop poles (roots of the characteristic polynomial :math:`n_L + d_L`)."""
+        loop = self._numeric(values)
+        coeffs = [float(c) for c in sp.Poly(loop.characteristic_polynomial, s).all_coeffs()]
+        return np.roots(coeffs)
+
+    def is_stable(self, **values) -> bool:
+        """Asymptotic stability: every closed-loop pole with :math:`\\mathrm{Re} < 0`."""
+        return bool(np.all(self.poles(**values).real < 0))
+
+    def routh_conditions(self) -> list:
+        """Routh–Hurwitz conditions (expressions that must be > 0) on the parameters."""
+        return routh_hurwitz_conditions(self.characteristic_polynomial)
+
+    def stable_range(self, symbol, **values):
+        """The set of values of ``symbol`` (a name or Symbol) making the loop stable.
+
+        The other parameters take ``values``; the answer is a SymPy set, from the Routh
+        conditions solved as inequalities (``symbol`` assumed real).
+
+        >>> ForceLoop(mass_spring_plant(1, 100, 10), pi_control(4, "K_I")).stable_range("K_I")
+        Interval.open(0, 50)
+        """
+        loop = self.subs(**values) if values else self
+        name = str(symbol)
+        syms = {str(x): x for x in loop.parameters}
+        if name not in syms:
+            raise ParameterError(f"symbol: {name!r} is not a parameter of the loop "
+                                 f"({sorted(syms)})")
+        x = syms[name]
+        xr = sp.Symbol(name, real=True)
+        region = sp.S.Reals
+        for cond in loop.routh_conditions():
+            c = sp.simplify(cond.subs(x, xr))
+            if c.free_symbols - {xr}:
+                raise ParameterError(f"values: give numbers for "
+                                     f"{sorted(map(str, c.free_symbols - {xr}))} to get a range")
+            region = region & sp.solveset(c > 0, xr, domain=sp.S.Reals)
+        if x.is_positive:
+            region = region & sp.Interval.open(0, sp.oo)
+        return region
+
+    def stability(self, **values) -> dict:
+        """``{"poles": ..., "stable": bool, "verdict": str}`` for reports."""
+        p = self.poles(**values)
+        st = bool(np.all(p.real < 0))
+        verdict = ("asymptotically stable: every closed-loop pole has Re < 0" if st else
+                   f"not asymptotically stable: pole(s) {_fmt(p[p.real >= 0])} with Re ≥ 0")
+        return {"poles": p, "stable": st, "verdict": verdict}
+
+    # -- steady state and responses ----------------------------------------------------
+    def steady_state_error(self, F_d=1.0, **values) -> float:
+        """:math:`F_{e,\\infty} = \\lim_{s\\to0} s\\,W_e(s)\\,F_d/s = W_e(0)F_d` for a step :math:`F_d`.
+
+        Raises
+        ------
+        InfeasibleError
+            When the closed loop is not asymptotically stable: the final value theorem
+            does not apply (the error has no limit).
+        """
+        loop = self._numeric(values)
+        st = loop.stability()
+        if not st["stable"]:
+            raise InfeasibleError(
+                f"steady_state_error: the closed loop is {st['verdict']}; the final value "
+                f"theorem does not apply (poles {_fmt(st['poles'])})"
+            )
+        return float(sp.limit(s * loop.We * sp.sympify(F_d) / s, s, 0))
+
+    def steady_state_error_symbolic(self):
+        """:math:`W_e(0)` as an expression, valid only where :meth:`routh_conditions` hold."""
+        return sp.simplify(sp.limit(self.We, s, 0))
+
+    def to_control(self, which: str = "W", **values):
+        """The transfer function ``"W"``, ``"We"``, ``"P"``, ``"C"`` or ``"L"`` as a
+        :class:`control.TransferFunction`."""
+        import control
+
+        loop = self._numeric(values)
+        exprs = {"W": loop.W, "We": loop.We, "P": loop.P, "C": loop.C, "L": loop.open_loop}
+        if which not in exprs:
+            raise ParameterError(f"which: expected one of {sorted(exprs)}, got {which!r}")
+        num, den = sp.fraction(sp.cancel(exprs[which]))
+        nc = [float(c) for c in sp.Poly(num, s).all_coeffs()]
+        dc = [float(c) for c in sp.Poly(den, s).all_coeffs()]
+        return control.tf(nc, dc)
+
+    def step_response(self, t, F_d=1.0, which: str = "W", **values):
+        """``(t, y)``: the response of ``which`` (``"W"`` → :math:`F_c`, ``"We"`` →
+        :math:`F_e`) to the step :math:`F_d` (python-control)."""
+        import control
+
+        t = np.asarray(t, dtype=float)
+        res = control.step_response(self.to_control(which, **values), T=t)
+        return res.time, float(F_d) * np.asarray(res.outputs).reshape(-1)
+
+    def __repr__(self):
+        return f"ForceLoop(P={self.P}, C={self.C})"
