@@ -1,0 +1,32 @@
+"""Image-based visual servoing (formulary §17, corrections §17).
+
+- :mod:`.camera`: :class:`PinholeCamera`, :func:`project`, :func:`interaction_matrix`.
+- :mod:`.geometry`: camera poses (:func:`look_at`, :func:`points_in_camera`, …).
+- :mod:`.ibvs`: the law :class:`IBVS` and the simulations :func:`simulate_camera`
+  (free-flying camera) and :func:`simulate_eye_in_hand` (camera on an arm).
+- :mod:`.kinematics`: :class:`DHKinematics`, a kinematics-only serial chain.
+- :func:`tour_section`: one representative case with its figures, for the tour.
+"""
+
+from .._lazy import lazy_exports
+
+_LAZY = {
+    "PinholeCamera": ".camera",
+    "project": ".camera",
+    "interaction_matrix": ".camera",
+    "look_at": ".geometry",
+    "pose": ".geometry",
+    "rot_z": ".geometry",
+    "points_in_camera": ".geometry",
+    "IBVS": ".ibvs",
+    "VisualServoResult": ".ibvs",
+    "FeatureVisibilityError": ".ibvs",
+    "simulate_camera": ".ibvs",
+    "simulate_eye_in_hand": ".ibvs",
+    "camera_jacobian": ".ibvs",
+    "DHKinematics": ".kinematics",
+    "tour_section": ".tour",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
+
+__all__ = [*_LAZY]
