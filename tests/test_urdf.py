@@ -390,3 +390,58 @@ def test_import_roboctrl_does_not_load_pinocchio():
     code = ("import sys, roboctrl, roboctrl.models, roboctrl.control; "
             "assert 'pinocchio' not in sys.modules, 'pinocchio loaded'")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# -- the tracking laws on the 6-joint arm -------------------------------------------------------------
+def _ur5_tracking_setup():
+    from roboctrl.trajectory.joint import Sinusoid
+
+    robot = ROBOTS["ur5"]
+    ref = Sinusoid(offset=[0.0, -1.2, 1.0, -0.5, 0.8, 0.0], amplitude=0.4,
+                   omega=[1.0, 1.3, 0.7, 1.1, 0.9, 1.5])
+    q_d0, dq_d0, _ = ref.evaluate(0.0)
+    e0 = np.array([0.1, -0.1, 0.15, 0.05, -0.1, 0.1])
+    # torque gains scaled by the joint inertias (the wrist is ~10⁴ times lighter than the arm)
+    D = np.diag(robot.inertia(q_d0))
+    return robot, ref, q_d0 - e0, dq_d0, e0, D
+
+
+def test_feedback_linearization_on_ur5_imposes_the_linear_error_dynamics():
+    from roboctrl.control import FeedbackLinearization
+
+    robot, ref, q0, dq0, e0, _ = _ur5_tracking_setup()
+    law = FeedbackLinearization(robot, Kp=100.0, Kd=20.0, reference=ref)
+    res = simulate(robot, law, 1.5, q0, dq0, dt=2e-3, backend="numpy")
+    e = ref.evaluate(res.t)[0] - res.q
+    # ë + 20 ė + 100 e = 0, ė(0) = 0: e(t) = e0 (1 + 10 t) exp(-10 t) (double pole at -10)
+    t = res.t[:, None]
+    np.testing.assert_allclose(e, e0 * (1 + 10 * t) * np.exp(-10 * t), atol=1e-7)
+
+
+def test_paden_panja_on_ur5_converges_with_decreasing_lyapunov():
+    from roboctrl.control import PadenPanja
+
+    robot, ref, q0, dq0, e0, D = _ur5_tracking_setup()
+    Kp, Kd = 100.0 * D, 20.0 * D
+    res = simulate(robot, PadenPanja(robot, Kp=Kp, Kd=Kd, reference=ref), 3.0, q0, dq0,
+                   dt=2e-3, backend="numpy")
+    q_d, dq_d, _ = ref.evaluate(res.t)
+    e, de = q_d - res.q, dq_d - res.dq
+    V = 0.5 * np.einsum("ti,tij,tj->t", de, robot.inertia(res.q), de) \
+        + 0.5 * np.einsum("ti,i,ti->t", e, Kp, e)
+    assert np.diff(V).max() < 1e-9 * V[0]
+    assert np.abs(e[-1]).max() < 1e-6
+
+
+def test_slotine_li_on_ur5_converges_from_a_wrong_estimate():
+    from roboctrl.control import SlotineLi
+
+    robot, ref, q0, dq0, e0, D = _ur5_tracking_setup()
+    law = SlotineLi(robot, Kp=100.0 * D, Kd=20.0 * D, Gamma=0.5, reference=ref,
+                    a_hat0=0.6 * robot.parameters)
+    res = simulate(robot, law, 3.0, q0, dq0, dt=2e-3, backend="numpy")
+    V = law.lyapunov(res, robot)
+    assert np.diff(V).max() < 1e-6 * V[0]  # V̇ = -sᵀ K_D s ≤ 0 (up to RK4 error)
+    e = ref.evaluate(res.t)[0] - res.q
+    assert np.abs(e[-1]).max() < 0.1 * np.abs(e0).max()
+    assert np.sqrt(np.mean(e[-500:] ** 2)) < 0.01
