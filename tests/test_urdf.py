@@ -100,6 +100,19 @@ def test_2r_equals_planar2r(rng):
                                    ref.regressor(q, dq, a, b) @ ref.parameters, atol=1e-11)
 
 
+def test_3r_equals_the_closed_form_planar_arm(rng):
+    """The shipped 3R (uniform rods) against the closed-form planar nR (M = LᵀHL)."""
+    from roboctrl.models.planar import PlanarArm
+
+    urdf, ref = ROBOTS["3r"], PlanarArm(l=(1.0, 1.0, 1.0))
+    for q, dq, *_ in _states(rng, 3, 4):
+        for meth, args in [("inertia", (q,)), ("coriolis_matrix", (q, dq)), ("gravity", (q,)),
+                           ("forward_kinematics", (q,)), ("jacobian", (q,)),
+                           ("jacobian_dot", (q, dq))]:
+            np.testing.assert_allclose(getattr(urdf, meth)(*args), getattr(ref, meth)(*args),
+                                       atol=1e-11, err_msg=meth)
+
+
 # -- structure on every shipped robot ----------------------------------------------------------------
 def _dM(robot, q, h=1e-6):
     """∂M/∂q_k by central differences, shape (n, n, n) with k last."""
