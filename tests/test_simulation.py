@@ -5,7 +5,7 @@ import pytest
 import scipy.linalg
 
 from roboctrl import SimulationResult, simulate
-from roboctrl.control import PD, PID, Controller
+from roboctrl.control import PD, PID
 from roboctrl.errors import DimensionError, GainError, ModelError, ParameterError, SimulationError
 from roboctrl.models import CartesianRobot, Planar2R
 from roboctrl.trajectory import Constant, Cubic, Polynomial, Quintic, Sinusoid, Waypoints

@@ -1,4 +1,8 @@
-"""Entry point of the ``roboctrl`` command."""
+"""Entry point of the ``roboctrl`` command.
+
+Exit status: 0 on success, 1 when a simulation diverged (the message gives the time and
+the state), 2 for bad input (the message gives the key path or the argument).
+"""
 
 from __future__ import annotations
 
@@ -8,35 +12,124 @@ import sys
 __all__ = ["main", "build_parser"]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="roboctrl",
-        description="Dynamics and control of robot manipulators: every law of the Robotics II "
-        "formulary, checked and simulated.",
-    )
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    tour = sub.add_parser("tour", help="run every law on the 2R and write a report",
-                          description="Run every capability of the library on a robot, print a "
-                          "summary table and write an HTML and a Markdown report.")
-    tour.add_argument("--out", default="report", help="output folder (default: report)")
-    tour.add_argument("--robot", default="2r", help="2r, ur5 or a path to a URDF file")
-    tour.set_defaults(func=_tour)
+class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    pass
+
+
+def _add(sub, name, func, help_, description, epilog=""):
+    p = sub.add_parser(name, help=help_, description=description, epilog=epilog,
+                       formatter_class=_Formatter)
+    p.set_defaults(func=func)
     return p
 
 
-def _tour(args) -> int:
-    from ..report.tour import run_tour
+def build_parser() -> argparse.ArgumentParser:
+    from .commands import (
+        cmd_analyse_force,
+        cmd_check,
+        cmd_contact_force,
+        cmd_derive,
+        cmd_simulate,
+        cmd_sweep,
+        cmd_time_scaling,
+        cmd_tour,
+    )
 
-    return run_tour(out=args.out, robot=args.robot)
+    p = argparse.ArgumentParser(
+        prog="roboctrl",
+        description="Dynamics and control of robot manipulators: every law of the Robotics II "
+        "formulary, with its stability conditions checked and its closed loop simulated.",
+        epilog="Examples:\n  roboctrl tour --out report\n  roboctrl simulate examples/"
+        "pd_gravity_compensation.toml\n  roboctrl check examples/pd_gravity_compensation.toml\n"
+        "  roboctrl derive 2r --latex\n  roboctrl analyse-force examples/force_pi.toml",
+        formatter_class=_Formatter,
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    t = _add(sub, "tour", cmd_tour, "run every law on a robot and write a report",
+             "Run every capability of the library (regulation with its conditions, iterative "
+             "learning, tracking with an exact and a wrong model, adaptive, Cartesian and "
+             "task-frame control, constrained/reduced dynamics, force loops, impedance, hybrid, "
+             "visual servoing), print a summary table and write report.html (self-contained) "
+             "and report.md into the output folder.")
+    t.add_argument("--out", default="report", help="output folder")
+    t.add_argument("--robot", default="2r",
+                   help="robot for the joint-space sections: 2r, ur5 or a path to a URDF file")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    s = _add(sub, "simulate", cmd_simulate, "simulate a scenario file",
+             "Build the robot, the nominal model, the law and the reference of a TOML scenario "
+             "file, simulate the closed loop and print a summary (final and RMS error, peak "
+             "torque). Outputs named in [output] (plot, csv, json, gif) are written.")
+    s.add_argument("file", help="scenario TOML file")
+    s.add_argument("--plot", metavar="PNG", help="also write the time-series figure here")
+    s.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+    c = _add(sub, "check", cmd_check, "check a law's sufficient stability conditions",
+             "Evaluate the sufficient conditions of the scenario's law on its robot (gains "
+             "symmetric positive definite, λ_min(K_P) > α, γ ≥ 2, …) without simulating. Exit "
+             "status 0 whether or not they hold; the verdict is printed.")
+    c.add_argument("file", help="scenario TOML file")
+    c.add_argument("--markdown", action="store_true", help="print the report as Markdown")
+
+    d = _add(sub, "derive", cmd_derive, "derive a robot's dynamic model symbolically",
+             "Derive M(q), the Christoffel symbols, S(q, q̇), g(q), the energies, p(q), J(q) and "
+             "the regressor with its minimal dynamic coefficients from a DH table. ROBOT is a "
+             "built-in name (2r, 3r, ur5) or a TOML robot file with [[dh]] rows and [[link]] "
+             "tables.")
+    d.add_argument("robot", help="2r, 3r, ur5 or a robot TOML file")
+    d.add_argument("--latex", action="store_true", help="print LaTeX (default: Markdown)")
+    d.add_argument("--numeric", action="store_true",
+                   help="substitute the file's numeric parameters (default: symbols)")
+
+    f = _add(sub, "analyse-force", cmd_analyse_force, "analyse a force loop in the Laplace domain",
+             "Build the plant P(s) of a mass–spring–damper contact model and the controller C(s) "
+             "(P or PI) from a TOML file, print W(s), W_e(s), the poles, the stability verdict, "
+             "the steady-state error by the final value theorem (only when the loop is "
+             "asymptotically stable) and the gain range for stability.")
+    f.add_argument("file", help="force-loop TOML file")
+    f.add_argument("--markdown", action="store_true", help="print a worked solution in Markdown")
+
+    w = _add(sub, "sweep", cmd_sweep, "run a gain sweep / Monte-Carlo study",
+             "Run a scenario over a grid of gains and/or random model perturbations ([sweep] "
+             "section), print a summary and write the per-sample table (CSV) and plots.")
+    w.add_argument("file", help="sweep TOML file")
+    w.add_argument("--out", default="sweep", help="output folder")
+    w.add_argument("--scheduler", help="address of a Dask scheduler (default: run locally)")
+
+    ts = _add(sub, "time-scaling", cmd_time_scaling, "torque-limited uniform time scaling",
+              "Find the smallest uniform time scaling k of a joint trajectory such that the "
+              "scaled torques τ_k = (M q'' + c(q, q'))/k² + g stay within the bounds.")
+    ts.add_argument("file", help="TOML file with [robot], [reference] and [limits]")
+    ts.add_argument("--markdown", action="store_true", help="print a worked solution")
+
+    cf = _add(sub, "contact-force", cmd_contact_force, "maximum contact force under torque bounds",
+              "Largest end-effector force (in a direction, or of any direction) the arm can "
+              "exert at a configuration with |g(q) + Jᵀ F| ≤ τ_max, solved as a linear program.")
+    cf.add_argument("file", help="TOML file with [robot], q, tau_max and optional direction")
+    cf.add_argument("--markdown", action="store_true", help="print a worked solution")
+    return p
 
 
 def main(argv=None) -> int:
+    from ..errors import RoboctrlError, SimulationError
+
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except SimulationError as exc:
+        print(f"roboctrl {args.command}: {exc}", file=sys.stderr)
+        return 1
+    except (RoboctrlError, ValueError, FileNotFoundError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"roboctrl {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # pragma: no cover
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -97,7 +97,10 @@ class ModelBase(abc.ABC):
 
     @abc.abstractmethod
     def coriolis_matrix(self, q, dq) -> np.ndarray:
-        """Christoffel factorisation :math:`S(q, \\dot q)`: :math:`S\\dot q = c`, :math:`\\dot M - 2S` skew."""
+        """Christoffel factorisation :math:`S(q, \\dot q)`.
+
+        :math:`S\\dot q = c` and :math:`\\dot M - 2S` is skew-symmetric.
+        """
 
     @abc.abstractmethod
     def gravity(self, q) -> np.ndarray:

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import as_positive, as_vector, check_finite
+from .._validate import as_positive, check_finite
 from ..errors import ParameterError
 from .base import ModelBase
 
@@ -171,7 +171,13 @@ class Planar2R(ModelBase):
         return np.stack([a["a4"] * c1 + a["a5"] * c12, a["a5"] * c12], -1)
 
     def gravity_jacobian(self, q) -> np.ndarray:
-        """:math:`\\partial g/\\partial q = -\\begin{pmatrix} a_4 s_1 + a_5 s_{12} & a_5 s_{12}\\\\ a_5 s_{12} & a_5 s_{12}\\end{pmatrix}`."""
+        """The gravity Jacobian (a symmetric Hessian), exact.
+
+        .. math::
+
+            \\frac{\\partial g}{\\partial q} = -\\begin{pmatrix} a_4 s_1 + a_5 s_{12} & a_5 s_{12}\\\\
+                                                     a_5 s_{12} & a_5 s_{12}\\end{pmatrix}
+        """
         q = self._q(q)
         a = self.coefficients
         s1, s12 = np.sin(q[..., 0]), np.sin(q[..., 0] + q[..., 1])

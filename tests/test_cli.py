@@ -1,0 +1,157 @@
+"""The command line and scenario files: examples run, malformed files fail cleanly."""
+
+import copy
+import pathlib
+import re
+import tomllib
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from roboctrl.cli.main import build_parser, main
+from roboctrl.scenario import ScenarioError, build_scenario, load_scenario
+
+EXAMPLES = sorted((pathlib.Path(__file__).parent.parent / "examples").glob("*.toml"))
+SCENARIOS = [p for p in EXAMPLES if "[law]" in p.read_text()]
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_every_example_scenario_runs(path, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", str(path), "--json"]) == 0
+    out = capsys.readouterr().out
+    assert '"final_error"' in out or '"peak_torque"' in out
+
+
+def test_simulate_writes_outputs_and_summary_matches_library(tmp_path, capsys):
+    src = (pathlib.Path(__file__).parent.parent / "examples" / "pd_gravity_compensation.toml")
+    text = src.read_text().replace('json = "out/pd_gravity_compensation.json"',
+                                   'json = "s.json"\nplot = "s.png"\ncsv = "s.csv"')
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    assert main(["simulate", str(f)]) == 0
+    for name in ("s.json", "s.png", "s.csv"):
+        assert (tmp_path / name).stat().st_size > 0
+    res = load_scenario(f).run()
+    assert f"{float(res.final_error()):.6g}" in capsys.readouterr().out
+
+
+def test_check_prints_verdict(capsys):
+    path = next(p for p in SCENARIOS if p.stem == "pd_gravity_compensation")
+    assert main(["check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "PDGravityCompensation" in out and "satisfied" in out
+
+
+BAD = [
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = [[1, 2], [3, 4]]\nKd = 1\nq_d = [0, 0]\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0]\n", r"law\.Kp: expected a symmetric 2×2 matrix"),
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\nfoo = 1\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0]\n", r"law\.foo: unknown key for PD"),
+    ("[robot]\nmodel = '2r'\nmass = 3\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0]\n", r"robot\.mass: unknown key"),
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
+     "[simulation]\nt_final = -1\nq0 = [0, 0]\n", r"simulation\.t_final: expected a positive"),
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0, 0]\n", r"simulation\.q0: expected 2 values"),
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'Magic'\n[simulation]\nt_final = 1\nq0 = [0, 0]\n",
+     r"law\.type: unknown law 'Magic'"),
+    ("[robot]\nmodel = '2r'\nl = [1, -1]\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0]\n", r"robot\.l: expected positive values"),
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'FeedbackLinearization'\nKp = 1\nKd = 1\n"
+     "[reference]\ntype = 'expression'\nexpressions = ['sin(t)', '__import__(1)']\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0]\n", r"reference\.expressions\[1\]: .*unknown function"),
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\n[simulation]\nt_final = 1\nq0 = [0, 0]\n",
+     r"law\.Kp: missing"),
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0]\n[extra]\nx = 1\n", r"extra: unknown section"),
+    ("[robot\nmodel = '2r'\n", r"invalid TOML"),
+]
+
+
+@pytest.mark.parametrize("text, pattern", BAD)
+def test_malformed_files_give_one_line_errors(text, pattern, tmp_path, capsys):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    assert main(["simulate", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert re.search(pattern, err), err
+
+
+def test_divergence_exits_1_with_time(tmp_path, capsys):
+    f = tmp_path / "div.toml"
+    f.write_text("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1e4\nKd = 1e-6\nq_d = [1, 1]\n"
+                 "[simulation]\nt_final = 5\nq0 = [0, 0]\ndt = 0.05\ntorque_bound = 1e5\n")
+    assert main(["simulate", str(f)]) == 1
+    assert re.search(r"diverged at t = [0-9.e+-]+ s", capsys.readouterr().err)
+
+
+def _mutations(spec):
+    """Paths of every leaf value in a parsed scenario."""
+    out = []
+    for sec, table in spec.items():
+        for key in table:
+            out.append((sec, key))
+    return out
+
+
+JUNK = st.one_of(
+    st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
+    st.text(max_size=8), st.lists(st.floats(-1e3, 1e3), max_size=4),
+    st.lists(st.lists(st.integers(-5, 5), max_size=3), max_size=3),
+    st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
+)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_fuzz_mutated_examples_never_traceback(data):
+    path = data.draw(st.sampled_from(SCENARIOS))
+    spec = tomllib.loads(path.read_text())
+    spec.pop("output", None)
+    mutated = copy.deepcopy(spec)
+    action = data.draw(st.sampled_from(["replace", "delete", "add", "section"]))
+    sec, key = data.draw(st.sampled_from(_mutations(spec)))
+    if action == "replace":
+        value = data.draw(JUNK)
+        if value is None:
+            del mutated[sec][key]
+        else:
+            mutated[sec][key] = value
+    elif action == "delete":
+        del mutated[sec][key]
+    elif action == "add":
+        mutated[sec][data.draw(st.text(min_size=1, max_size=6))] = data.draw(JUNK)
+    else:
+        mutated[sec] = data.draw(JUNK)
+    try:
+        sc = build_scenario(mutated)
+    except ScenarioError as exc:
+        msg = str(exc)
+        assert "\n" not in msg.strip()
+        assert re.match(r'^([A-Za-z_][\w-]*|"[^"]*")(\.([\w-]+|"[^"]*"))*(\[\d+\])?: ', msg) \
+            or msg.startswith("scenario:"), msg
+        return
+    # a mutation that stays valid must still build objects that run
+    assert sc.law is not None and np.all(np.isfinite(sc.simulation["q0"]))
+
+
+def test_help_is_complete(capsys):
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    assert set(sub.choices) >= {"tour", "simulate", "check", "derive", "analyse-force", "sweep",
+                                "time-scaling", "contact-force"}
+    for name, p in sub.choices.items():
+        text = p.format_help()
+        assert p.description and len(p.description) > 40, name
+        for action in p._actions:
+            if action.dest != "help":
+                assert action.help, (name, action.dest)
+        assert "usage:" in text
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0
+    assert "tour" in capsys.readouterr().out
