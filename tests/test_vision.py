@@ -256,6 +256,29 @@ def test_ibvs_converges_with_approximate_depths(depth):
     assert res.final_error() < 1e-3 * res.error_norm()[0]
 
 
+class _ConstantTwist:
+    """A stand-in law that commands a constant twist (to check the pose integration)."""
+
+    def __init__(self, xi):
+        self.xi, self.s_d, self.k, self.model = np.asarray(xi, float), S_D, 1.0, CAM
+
+    def twist(self, s, Z=None):
+        return self.xi
+
+
+def test_free_flying_pose_integration_matches_the_exponential_map():
+    """With a constant body twist ξ the pose is T(t) = T₀ exp(t[ξ]^) (scipy expm)."""
+    xi = np.array([0.03, -0.02, 0.05, 0.2, -0.1, 0.6])
+    T0 = _start(dx=0.02, roll=0.3)
+    res = simulate_camera(_ConstantTwist(xi), SQUARE, T0, 1.0, 0.02,
+                          camera=PinholeCamera(800.0, image_size=(1e4, 1e4)))
+    for i in (10, 25, 50):
+        np.testing.assert_allclose(res.pose[i], T0 @ scipy.linalg.expm(res.t[i] * _hat(xi)),
+                                   atol=1e-9)
+    np.testing.assert_allclose(res.s[30], CAM.project(points_in_camera(res.pose[30], SQUARE))
+                               .reshape(-1))
+
+
 # -- the hard case: a large rotation about the optical axis ---------------------------------
 ROLL = np.deg2rad(160.0)
 

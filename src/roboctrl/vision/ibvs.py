@@ -22,11 +22,16 @@ verified in ``tests/test_vision.py``):
     comes back; it converges.
 ``"desired"``  :math:`L(s^*, Z^*)`: constant; for a large rotation the translation along the
     optical axis has the wrong sign and the camera *advances* towards the target: the
-    features spread out and leave the image (a :class:`FeatureVisibilityError`).
+    features spread out and leave the image (a :class:`FeatureVisibilityError`; for a
+    centred 0.2 m square at 1 m in a 640 × 480 px image with :math:`\\lambda = 800` px, at
+    :math:`t \\approx 0.24/k` s at 160°). At exactly 180° and with an unbounded image,
+    :math:`\\dot Z = -kZ^*(1 + Z^*/Z)` and the camera hits the target plane at
+    :math:`t = (1 - \\ln 2)/k`.
 ``"mean"``     :math:`\\tfrac12(L(s,\\hat Z) + L(s^*, Z^*))`: a near-pure rotation about the
     optical axis (the translation stays small); it converges for angles below
     :math:`\\pi` (at exactly :math:`\\pi` the error is orthogonal to the range of
-    :math:`\\hat L` and the camera does not move).
+    :math:`\\hat L` and the camera does not move). From an offset start at 150° its camera
+    travels :math:`0.036 Z^*` against :math:`2.9 Z^*` for ``"current"``.
 
 Depth :math:`\\hat Z` (``depth=``): ``"true"`` (the simulated depth of each point),
 ``"constant"`` (``Z_const``, by default the desired depths :math:`Z^*`) or ``"estimated"``
