@@ -218,7 +218,10 @@ def test_batch_equals_per_sample(rng, name):
         for i in range(2):
             for j in range(3):
                 single = getattr(robot, meth)(*(x[i, j] for x in args))
-                np.testing.assert_allclose(batched[i, j], single, atol=1e-13, err_msg=meth)
+                # forward dynamics of the light UR5 wrist is ill-conditioned (|ddq| ~ 1e4):
+                # the C++ batch loop and the single call differ in the last digits
+                np.testing.assert_allclose(batched[i, j], single, rtol=1e-11, atol=1e-11,
+                                           err_msg=meth)
     # broadcasting a single state against a batch
     assert robot.regressor(q[0, 0], dq, a[0, 0], b[0, 0]).shape == (2, 3, n, 10 * n)
 
@@ -276,6 +279,27 @@ def test_damping_gives_friction_and_regressor_columns(rng):
     np.testing.assert_allclose(robot.inertia(q), plain.inertia(q), atol=1e-14)
 
 
+def test_rotor_armature_is_in_M_and_in_the_regressor(rng):
+    """A Pinocchio model with rotor armature (as example-robot-data loads them)."""
+    plain = ROBOTS["3r"]
+    model = plain.pinocchio_model
+    model.armature = np.array([0.5, 0.2, 0.1])
+    robot = URDFRobot(model, source="armature test")
+    assert robot.parameters.shape == (33,) and robot.parameter_names[-1] == "joint3.armature"
+    q, dq, dq_r, ddq_r = _states(rng, 3, 1)[0]
+    np.testing.assert_allclose(robot.inertia(q), plain.inertia(q) + np.diag([0.5, 0.2, 0.1]),
+                               atol=1e-12)
+    lhs = robot.regressor(q, dq, dq_r, ddq_r) @ robot.parameters
+    rhs = robot.inertia(q) @ ddq_r + robot.coriolis_matrix(q, dq) @ dq_r + robot.gravity(q)
+    np.testing.assert_allclose(lhs, rhs, atol=1e-10)
+    tau = robot.inverse_dynamics(q, dq, ddq_r)
+    np.testing.assert_allclose(tau, robot.inertia(q) @ ddq_r + robot.coriolis(q, dq)
+                               + robot.gravity(q), atol=1e-10)
+    np.testing.assert_allclose(robot.forward_dynamics(q, dq, tau), ddq_r, atol=1e-10)
+    changed = robot.with_parameters(parameters=np.concatenate([plain.parameters, [1, 1, 1]]))
+    np.testing.assert_allclose(changed.inertia(q), plain.inertia(q) + np.eye(3), atol=1e-12)
+
+
 def test_with_parameters(rng):
     robot = ROBOTS["ur5"]
     q, dq, a, b = _states(rng, 6, 1)[0]
@@ -310,7 +334,7 @@ def test_with_parameters_rejects_bad_input():
     robot = ROBOTS["3r"]
     with pytest.raises(ParameterError, match=r"unknown parameter\(s\) \['mass'\]"):
         robot.with_parameters(mass=1.0)
-    with pytest.raises(DimensionError, match=r"parameters: expected shape \(30,\) or \(33,\)"):
+    with pytest.raises(DimensionError, match=r"parameters: expected shape \(30,\) \(inertial "):
         robot.with_parameters(parameters=np.ones(7))
     bad = robot.parameters.copy()
     bad[0] = -1.0

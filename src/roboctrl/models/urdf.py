@@ -380,6 +380,7 @@ class URDFRobot(ModelBase):
         set_("end_effector", end_effector)
         set_("_fid", int(fid))
         set_("fv", tuple(float(x) for x in np.asarray(model.damping)))
+        set_("armature", tuple(float(x) for x in np.asarray(model.armature)))
         set_("gravity_vector", np.array(model.gravity.linear, dtype=float))
         self.gravity_vector.setflags(write=False)
         set_("task_dims", self._task_dims(task_dims))
@@ -508,14 +509,25 @@ class URDFRobot(ModelBase):
     @property
     def parameters(self) -> np.ndarray:
         """:math:`a` with :math:`Y a = M\\ddot q_r + S\\dot q_r + g\\ (+F_v\\dot q_r)`."""
-        a = self.inertial_parameters
-        return np.concatenate([a, self.fv]) if self.regress_friction else a
+        parts = [self.inertial_parameters]
+        if self.regress_friction:
+            parts.append(np.asarray(self.fv))
+        if self._has_armature:
+            parts.append(np.asarray(self.armature))
+        return np.concatenate(parts)
+
+    @property
+    def _has_armature(self) -> bool:
+        return bool(any(self.armature))
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
         names = tuple(f"{j}.{p}" for j in self.joint_names for p in _PARAM_NAMES)
-        return names + tuple(f"{j}.fv" for j in self.joint_names) if self.regress_friction \
-            else names
+        if self.regress_friction:
+            names += tuple(f"{j}.fv" for j in self.joint_names)
+        if self._has_armature:
+            names += tuple(f"{j}.armature" for j in self.joint_names)
+        return names
 
     @property
     def masses(self) -> np.ndarray:
@@ -527,7 +539,7 @@ class URDFRobot(ModelBase):
 
         Keywords (applied in this order): ``parameters`` (an array of the
         ``10 n`` inertial parameters, or of ``len(self.parameters)`` entries with the
-        damping), ``masses`` (``(n,)``: each body's mass; centre of mass and radii of
+        damping and armature), ``masses`` (``(n,)``: each body's mass; centre of mass and radii of
         gyration kept), ``scale`` (a scalar or ``(n,)``: multiplies each body's mass and
         inertia), ``fv`` (``(n,)`` damping), ``gravity`` (``(3,)``), ``end_effector``,
         ``task_dims``, ``regress_friction``.
@@ -552,14 +564,21 @@ class URDFRobot(ModelBase):
         if "parameters" in changes:
             a = as_array("parameters", changes["parameters"])
             check_finite("parameters", a)
-            if a.shape == (10 * n + n,):
-                a, fv = a[: 10 * n], as_positive("parameters (damping part)", a[10 * n:],
-                                                  strict=False)
-            elif a.shape != (10 * n,):
+            full = len(self.parameters)
+            if a.shape not in ((10 * n,), (full,)):
                 raise DimensionError(
-                    f"parameters: expected shape ({10 * n},) or ({11 * n},), got shape {a.shape}"
+                    f"parameters: expected shape ({10 * n},) (inertial parameters) or "
+                    f"({full},) (all of self.parameters), got shape {a.shape}"
                 )
-            theta = a.reshape(n, 10).copy()
+            if a.shape == (full,) and full > 10 * n:
+                rest = a[10 * n:]
+                if self.regress_friction:
+                    fv, rest = as_positive("parameters (damping part)", rest[:n],
+                                           strict=False), rest[n:]
+                if self._has_armature:
+                    model.armature = np.array(
+                        as_positive("parameters (armature part)", rest, strict=False))
+            theta = a[: 10 * n].reshape(n, 10).copy()
         if "masses" in changes:
             new = as_positive("masses", changes["masses"], shape=(n,))
             old = theta[:, 0]
@@ -596,12 +615,27 @@ class URDFRobot(ModelBase):
             self._local.data = data
         return data
 
-    def _map(self, fn, out_shape: tuple[int, ...], *args):
-        """Apply ``fn`` (one sample, 1-D arrays) over the broadcast leading axes of ``args``."""
+    @property
+    def _pool(self):
+        pool = getattr(self._local, "pool", None)
+        if pool is None:
+            pool = _pinocchio().ModelPool(self._model, 1)
+            self._local.pool = pool
+        return pool
+
+    def _map(self, fn, out_shape: tuple[int, ...], *args, batched=None):
+        """Apply ``fn`` (one sample, 1-D arrays) over the broadcast leading axes of ``args``.
+
+        ``batched``, if given, evaluates a whole batch at once (arrays ``(n, B)``, one
+        column per sample, looping in C++) and is used when there are several samples.
+        """
         batch = np.broadcast_shapes(*(a.shape[:-1] for a in args))
         if batch == ():
             return np.asarray(fn(*args), dtype=float).reshape(out_shape)
         flat = [np.broadcast_to(a, batch + a.shape[-1:]).reshape(-1, a.shape[-1]) for a in args]
+        if batched is not None and flat[0].shape[0] > 1:
+            cols = [np.asfortranarray(f.T) for f in flat]
+            return np.asarray(batched(*cols)).T.reshape(batch + out_shape)
         out = np.empty((flat[0].shape[0],) + out_shape)
         for k in range(out.shape[0]):
             out[k] = fn(*(f[k] for f in flat))
@@ -650,18 +684,26 @@ class URDFRobot(ModelBase):
         return np.asarray(self.fv) * self._q(dq, "dq")
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
-        """:math:`\\tau = M\\ddot q + c + g + F_v\\dot q` (recursive Newton–Euler)."""
+        """:math:`\\tau = M\\ddot q + c + g + F_v\\dot q` (recursive Newton–Euler).
+
+        A batch is evaluated in one call of ``pinocchio.rneaInParallel`` (a C++ loop).
+        """
         pin, m, d = _pinocchio(), self._model, self._data
         q, dq, ddq = self._q(q), self._q(dq, "dq"), self._q(ddq, "ddq")
-        return self._map(lambda a, b, c: pin.rnea(m, d, a, b, c), (self.n,), q, dq, ddq) \
-            + self.friction(dq)
+        par = lambda a, b, c: pin.rneaInParallel(1, self._pool, a, b, c)
+        return self._map(lambda a, b, c: pin.rnea(m, d, a, b, c), (self.n,), q, dq, ddq,
+                         batched=par) + self.friction(dq)
 
     def forward_dynamics(self, q, dq, tau) -> np.ndarray:
-        """:math:`\\ddot q = M^{-1}(\\tau - c - g - F_v\\dot q)` (articulated-body algorithm)."""
+        """:math:`\\ddot q = M^{-1}(\\tau - c - g - F_v\\dot q)` (articulated-body algorithm).
+
+        A batch is evaluated in one call of ``pinocchio.abaInParallel`` (a C++ loop).
+        """
         pin, m, d = _pinocchio(), self._model, self._data
         q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
+        par = lambda a, b, c: pin.abaInParallel(1, self._pool, a, b, c)
         return self._map(lambda a, b, c: pin.aba(m, d, a, b, c), (self.n,), q, dq,
-                         tau - self.friction(dq))
+                         tau - self.friction(dq), batched=par)
 
     def potential_energy(self, q) -> np.ndarray:
         """:math:`U_g(q) = -\\sum_i m_i\\, g^T p_{ci}(q)`."""
@@ -670,12 +712,16 @@ class URDFRobot(ModelBase):
 
     def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
         """Two-velocity regressor :math:`Y(q, \\dot q, \\dot q_r, \\ddot q_r)`, shape
-        ``(..., n, 10 n [+ n])``.
+        ``(..., n, 10 n [+ n] [+ n])``.
 
         .. math::
 
             Y = Y_p(q, 0, \\ddot q_r) + \\tfrac14\\left[Y_p(q, \\dot q + \\dot q_r, 0)
-                - Y_p(q, \\dot q - \\dot q_r, 0)\\right]\\ (+\\operatorname{diag}\\dot q_r)
+                - Y_p(q, \\dot q - \\dot q_r, 0)\\right]
+                \\ (+\\operatorname{diag}\\dot q_r)\\ (+\\operatorname{diag}\\ddot q_r)
+
+        The last two blocks are present when the damping is regressed and when the
+        model has a rotor armature :math:`I_a` (``M`` includes :math:`\\operatorname{diag}I_a`).
 
         with :math:`Y_p` Pinocchio's joint-torque regressor (module docstring).
         """
@@ -683,18 +729,23 @@ class URDFRobot(ModelBase):
         q, dq = self._q(q), self._q(dq, "dq")
         dqr, ddqr = self._q(dq_r, "dq_r"), self._q(ddq_r, "ddq_r")
         zero = np.zeros(n)
-        extra = n if self.regress_friction else 0
+        fric, arm = self.regress_friction, self._has_armature
+        p = 10 * n + n * fric + n * arm
 
         def one(qk, vk, vr, ar):
-            Y = np.empty((n, 10 * n + extra))
+            Y = np.zeros((n, p))
             Y[:, : 10 * n] = pin.computeJointTorqueRegressor(m, d, qk, zero, ar)
             Y[:, : 10 * n] += 0.25 * pin.computeJointTorqueRegressor(m, d, qk, vk + vr, zero)
             Y[:, : 10 * n] -= 0.25 * pin.computeJointTorqueRegressor(m, d, qk, vk - vr, zero)
-            if extra:
-                Y[:, 10 * n:] = np.diag(vr)
+            k = 10 * n
+            if fric:
+                Y[:, k: k + n] = np.diag(vr)
+                k += n
+            if arm:
+                Y[:, k: k + n] = np.diag(ar)
             return Y
 
-        return self._map(one, (n, 10 * n + extra), q, dq, dqr, ddqr)
+        return self._map(one, (n, p), q, dq, dqr, ddqr)
 
     # -- kinematics --------------------------------------------------------------------
     def pose(self, q) -> np.ndarray:
