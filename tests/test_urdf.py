@@ -76,6 +76,49 @@ def test_ur5_centre_of_mass_and_mass_match_the_table(rng):
     np.testing.assert_allclose(robot.masses, masses)
 
 
+def _odd_robot():
+    """A 3-joint arm with DH offsets, a prismatic joint and full inertia tensors."""
+    from roboctrl.models.robots import DHRow, Link, RobotData
+
+    dh = (DHRow("R", 0.3, 0.4, 0.2, 0.7), DHRow("P", 0.1, -1.1, 0.5, 0.3),
+          DHRow("R", 0.2, 2.0, 0.1, -0.4))
+    inertia = lambda a, b, c: ((a, 0.01, -0.02), (0.01, b, 0.005), (-0.02, 0.005, c))
+    links = (Link(1.5, (0.1, -0.05, 0.02), inertia(0.1, 0.12, 0.08)),
+             Link(0.8, (-0.03, 0.04, 0.1), inertia(0.05, 0.07, 0.06)),
+             Link(0.5, (0.02, 0.01, -0.05), inertia(0.03, 0.04, 0.05)))
+    return RobotData("odd", dh, links, (0.0, 0.0, -9.81))
+
+
+def test_generator_with_offsets_prismatic_joints_and_full_inertias(rng):
+    """Pose from the DH chain; M = Σ m J_cᵀJ_c + J_ωᵀ R I Rᵀ J_ω by finite differences."""
+    data = _odd_robot()
+    robot = URDFRobot.from_xml(urdf_from_robot_data(data), gravity=data.gravity)
+    assert robot.joint_types == ("R", "P", "R") and robot.task_dims == (0, 1, 2)
+    h = 1e-6
+    for q, *_ in _states(rng, 3, 3):
+        np.testing.assert_allclose(robot.pose(q), _dh_chain(data, q), atol=1e-12)
+
+        def frame(i, x):
+            sub = type(data)(data.name, data.dh[: i + 1], data.links[: i + 1], data.gravity)
+            return _dh_chain(sub, x[: i + 1])
+
+        M = np.zeros((3, 3))
+        U = 0.0
+        for i, link in enumerate(data.links):
+            com = lambda x, i=i, link=link: frame(i, x)[:3, :3] @ link.com + frame(i, x)[:3, 3]
+            Jc = np.stack([(com(q + h * e) - com(q - h * e)) / (2 * h) for e in np.eye(3)], -1)
+            R = frame(i, q)[:3, :3]
+            Jw = []
+            for e in np.eye(3):
+                W = (frame(i, q + h * e)[:3, :3] - frame(i, q - h * e)[:3, :3]) / (2 * h) @ R.T
+                Jw.append([W[2, 1], W[0, 2], W[1, 0]])
+            Jw = np.array(Jw).T
+            M += link.mass * Jc.T @ Jc + Jw.T @ R @ np.array(link.inertia) @ R.T @ Jw
+            U += link.mass * 9.81 * com(q)[2]
+        np.testing.assert_allclose(robot.inertia(q), M, atol=1e-8)
+        np.testing.assert_allclose(robot.potential_energy(q), U, atol=1e-12)
+
+
 # -- the 2R against the closed form --------------------------------------------------------------
 def test_2r_equals_planar2r(rng):
     urdf, ref = ROBOTS["2r"], Planar2R()

@@ -97,18 +97,6 @@ def _clean(x: np.ndarray) -> np.ndarray:
     return x + 0.0  # no negative zeros
 
 
-def _rpy(R: np.ndarray) -> np.ndarray:
-    """URDF roll–pitch–yaw of a rotation: :math:`R = R_z(y) R_y(p) R_x(r)`."""
-    cp = np.hypot(R[0, 0], R[1, 0])
-    pitch = np.arctan2(-R[2, 0], cp)
-    if cp > 1e-12:
-        roll, yaw = np.arctan2(R[2, 1], R[2, 2]), np.arctan2(R[1, 0], R[0, 0])
-    else:  # gimbal lock: pitch = ±π/2, put everything in roll
-        yaw = 0.0
-        roll = np.arctan2(R[0, 1], R[1, 1]) if R[2, 0] < 0 else np.arctan2(-R[0, 1], R[1, 1])
-    return _clean([roll, pitch, yaw])
-
-
 def _num(x) -> str:
     return repr(float(x) + 0.0)
 
@@ -117,11 +105,15 @@ def _fmt(x) -> str:
     return " ".join(_num(v) for v in np.ravel(x))
 
 
-def _dh_transform(row) -> tuple[np.ndarray, np.ndarray]:
-    """Constant part :math:`R_z(\\theta) T_z(d) T_x(a) R_x(\\alpha)` of a standard DH row."""
+def _dh_transform(row) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Constant part :math:`R_z(\\theta) T_z(d) T_x(a) R_x(\\alpha)` of a standard DH row.
+
+    Returns the rotation, the translation and the URDF roll–pitch–yaw of the rotation:
+    URDF's :math:`R_z(y) R_y(p) R_x(r)` with :math:`(r, p, y) = (\\alpha, 0, \\theta)`.
+    """
     R = _clean(_rz(row.theta) @ _rx(row.alpha))
     p = _clean([row.a * np.cos(row.theta), row.a * np.sin(row.theta), row.d])
-    return R, p
+    return R, p, _clean([row.alpha, 0.0, row.theta])
 
 
 def urdf_from_robot_data(data: RobotData) -> str:
@@ -167,7 +159,7 @@ def urdf_from_robot_data(data: RobotData) -> str:
         f'<robot name="{data.name}">',
         '  <link name="base_link"/>',
     ]
-    parent, R_prev, p_prev = "base_link", np.eye(3), np.zeros(3)
+    parent, p_prev, rpy_prev = "base_link", np.zeros(3), np.zeros(3)
     for i, (row, link) in enumerate(zip(data.dh, data.links), start=1):
         if row.joint_type not in ("R", "P"):
             raise ModelError(
@@ -179,32 +171,32 @@ def urdf_from_robot_data(data: RobotData) -> str:
             f'  <joint name="joint{i}" type="{kind}">',
             f'    <parent link="{parent}"/>',
             f'    <child link="link{i}"/>',
-            f'    <origin xyz="{_fmt(p_prev)}" rpy="{_fmt(_rpy(R_prev))}"/>',
+            f'    <origin xyz="{_fmt(p_prev)}" rpy="{_fmt(rpy_prev)}"/>',
             '    <axis xyz="0 0 1"/>',
             f'    <limit lower="{_num(-limit)}" upper="{_num(limit)}" effort="1000.0" '
             'velocity="10.0"/>',
             f'    <dynamics damping="{_num(link.damping)}" friction="0.0"/>',
             "  </joint>",
         ]
-        R, p = _dh_transform(row)
+        R, p, rpy = _dh_transform(row)
         com = _clean(R @ np.asarray(link.com, dtype=float) + p)
         I = np.asarray(link.inertia, dtype=float)
         out += [
             f'  <link name="link{i}">',
             "    <inertial>",
-            f'      <origin xyz="{_fmt(com)}" rpy="{_fmt(_rpy(R))}"/>',
+            f'      <origin xyz="{_fmt(com)}" rpy="{_fmt(rpy)}"/>',
             f'      <mass value="{_num(link.mass)}"/>',
             f'      <inertia ixx="{_num(I[0, 0])}" ixy="{_num(I[0, 1])}" ixz="{_num(I[0, 2])}" '
             f'iyy="{_num(I[1, 1])}" iyz="{_num(I[1, 2])}" izz="{_num(I[2, 2])}"/>',
             "    </inertial>",
             "  </link>",
         ]
-        parent, R_prev, p_prev = f"link{i}", R, p
+        parent, p_prev, rpy_prev = f"link{i}", p, rpy
     out += [
         '  <joint name="ee_joint" type="fixed">',
         f'    <parent link="{parent}"/>',
         '    <child link="ee"/>',
-        f'    <origin xyz="{_fmt(p_prev)}" rpy="{_fmt(_rpy(R_prev))}"/>',
+        f'    <origin xyz="{_fmt(p_prev)}" rpy="{_fmt(rpy_prev)}"/>',
         "  </joint>",
         '  <link name="ee"/>',
         "</robot>",
