@@ -156,6 +156,21 @@ def test_3r_equals_the_closed_form_planar_arm(rng):
                                        atol=1e-11, err_msg=meth)
 
 
+def test_ur5_equals_the_symbolic_model(rng, tmp_path, monkeypatch):
+    """The 6-joint arm: Pinocchio on the shipped URDF == SymPy derivation from the DH table."""
+    symbolic = pytest.importorskip("roboctrl.models.symbolic")
+    monkeypatch.setenv("ROBOCTRL_CACHE", str(tmp_path))
+    sym, urdf = symbolic.derive(ur5()).numeric(), ROBOTS["ur5"]
+    for q, dq, a, b in _states(rng, 6, 3):
+        for meth, args in [("inertia", (q,)), ("coriolis_matrix", (q, dq)), ("gravity", (q,)),
+                           ("potential_energy", (q,)), ("forward_kinematics", (q,)),
+                           ("jacobian", (q,)), ("jacobian_dot", (q, dq))]:
+            np.testing.assert_allclose(getattr(urdf, meth)(*args), getattr(sym, meth)(*args),
+                                       atol=1e-11, err_msg=meth)
+        np.testing.assert_allclose(urdf.regressor(q, dq, a, b) @ urdf.parameters,
+                                   sym.regressor(q, dq, a, b) @ sym.parameters, atol=1e-10)
+
+
 # -- structure on every shipped robot ----------------------------------------------------------------
 def _dM(robot, q, h=1e-6):
     """∂M/∂q_k by central differences, shape (n, n, n) with k last."""
