@@ -1,41 +1,387 @@
-"""``roboctrl tour``: every law on the robot, with conditions checked and plots."""
+"""``roboctrl tour``: every capability of the library on the 2R, as a living report.
+
+Each formulary section is a function that runs its laws, checks their sufficient
+conditions, adds text, equations, tables and figures to the report, and returns summary
+rows ``(law, conditions verdict, final error, peak torque, wall time)``. A section that
+fails is reported (in the summary and in the report) and makes the exit status 1; the
+others still run.
+"""
 
 from __future__ import annotations
 
 import pathlib
+import sys
 import time
+import traceback
+from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["run_tour"]
+from .document import Report, Section
+
+__all__ = ["run_tour", "SECTIONS", "Row"]
 
 
-def run_tour(out="report", robot="2r") -> int:
-    """Run the tour and write the report into ``out``; returns the exit status."""
-    from .. import simulate
+@dataclass
+class Row:
+    section: str
+    law: str
+    verdict: str
+    final_error: float
+    peak_torque: float
+    wall_time: float
+    note: str = ""
+
+
+class Context:
+    """What every section shares: the robot, the report and the summary rows."""
+
+    def __init__(self, robot, robot_name: str, report: Report, gif_dir: pathlib.Path):
+        from ..models import Planar2R
+
+        self.robot = robot
+        self.robot_name = robot_name
+        self.arm = Planar2R()  # the planar sections always use the formulary's 2R
+        self.report = report
+        self.rows: list[Row] = []
+        self.gif_dir = gif_dir
+
+    @property
+    def n(self) -> int:
+        return self.robot.n
+
+    def run(self, section: str, name: str, law, t_final, q0, *, robot=None, verdict="—",
+            note="", **kw):
+        from .. import simulate
+
+        robot = robot if robot is not None else self.robot
+        t0 = time.perf_counter()
+        res = simulate(robot, law, t_final, q0, **kw)
+        wall = time.perf_counter() - t0
+        err = float(np.max(res.final_error())) if res.e is not None else float("nan")
+        self.rows.append(Row(section, name, verdict, err, float(np.max(res.peak_torque())), wall,
+                             note))
+        return res
+
+
+def _verdict(report) -> str:
+    return "satisfied" if report.satisfied else "not guaranteed"
+
+
+def _home(ctx):
+    """A reachable regulation target and a start for any robot."""
+    n = ctx.n
+    if ctx.robot_name == "2r":
+        return np.array([np.pi / 4, np.pi / 6]), np.zeros(2)
+    rng = np.random.default_rng(3)
+    q_d = rng.uniform(-0.6, 0.6, n)
+    return q_d, q_d + rng.uniform(-0.3, 0.3, n)
+
+
+# ---------------------------------------------------------------------------------------------
+def section_model(ctx, sec: Section):
+    from ..analysis import gravity_gradient_bound
+
+    robot = ctx.robot
+    sec.text(f"Robot: {type(robot).__name__} with {robot.n} joints. The laws of every section "
+             "use the model protocol: M(q), the Christoffel factorisation S(q, q̇), g(q), ∂g/∂q, "
+             "J(q), J̇(q, q̇) and the regressor Y(q, q̇, q̇_r, q̈_r) with Y a = M q̈_r + S q̇_r + g.")
+    rng = np.random.default_rng(0)
+    q, dq = rng.uniform(-np.pi, np.pi, (50, robot.n)), rng.normal(size=(50, robot.n))
+    h = 1e-6
+    Mdot = (robot.inertia(q + h * dq) - robot.inertia(q - h * dq)) / (2 * h)
+    N = Mdot - 2 * robot.coriolis_matrix(q, dq)
+    skew = float(np.abs(N + np.swapaxes(N, -1, -2)).max())
+    dqr, ddqr = rng.normal(size=q.shape), rng.normal(size=q.shape)
+    lhs = robot.regressor(q, dq, dqr, ddqr) @ robot.parameters
+    rhs = robot.inverse_dynamics(q, dq, ddqr) - robot.coriolis(q, dq) + np.einsum(
+        "...ij,...j", robot.coriolis_matrix(q, dq), dqr) - robot.friction(dq) + robot.friction(dqr)
+    t0 = time.perf_counter()
+    bound = gravity_gradient_bound(robot)
+    rows = [["max |Ṁ − 2S + (Ṁ − 2S)ᵀ| (50 random states)", f"{skew:.2e}"],
+            ["max |Y a − (M q̈_r + S q̇_r + g + F_v q̇_r)|", f"{np.abs(lhs - rhs).max():.2e}"],
+            ["α = max_q ‖∂g/∂q‖₂ (numerical)", f"{float(bound):.6f}"]]
+    closed = getattr(bound, "closed_form", None)
+    if closed is not None:
+        rows.append(["α closed form", f"{closed:.6f}"])
+    sec.table(["identity / bound", "value"], rows)
+    if hasattr(robot, "coefficients"):
+        sec.table(["coefficient", "value"], [[k, f"{v:.6g}"] for k, v in robot.coefficients.items()],
+                  caption="dynamic coefficients a1…a5 of the formulary's 2R")
+    ctx.rows.append(Row("models", "model identities", "skew ✓" if skew < 1e-6 else "skew ✗",
+                        float("nan"), float("nan"), time.perf_counter() - t0))
+    try:  # the symbolic derivation of the same arm, when SymPy's backend is there
+        from ..models.symbolic import derive_robot
+
+        t0 = time.perf_counter()
+        sym = derive_robot("2r") if ctx.robot_name == "2r" else None
+        if sym is not None:
+            sec.text("The symbolic derivation of the same arm from its DH table (SymPy) gives:")
+            sec.equation(sym.latex_term("M") if hasattr(sym, "latex_term") else "M(q)")
+            ctx.rows.append(Row("models", "symbolic 2R derivation", "—", float("nan"),
+                                float("nan"), time.perf_counter() - t0))
+    except ImportError:
+        pass
+
+
+def section_regulation(ctx, sec: Section):
+    from ..analysis import check_regulation, gravity_gradient_bound, pd_equilibrium
     from ..control import PD, PID, PDGravityCancellation, PDGravityCompensation
+
+    robot = ctx.robot
+    alpha = float(gravity_gradient_bound(robot))
+    q_d, q0 = _home(ctx)
+    k = max(2.0 * alpha, 50.0)
+    Kd = 2.0 * np.sqrt(k) * np.ones(ctx.n)
+    sec.text(f"Set-point q_d = {np.round(q_d, 3).tolist()}, gravity bound α = {alpha:.4g}; "
+             f"K_P = {k:.4g} I (so λ_min(K_P) > α), K_D = {Kd[0]:.3g} I.")
+    laws = {
+        "PD": PD(k, Kd, q_d),
+        "PD + g(q)": PDGravityCancellation(robot, k, Kd, q_d),
+        "PD + g(q_d)": PDGravityCompensation(robot, k, Kd, q_d),
+        "PID (disturbed)": PID(k, 0.5 * k, Kd, q_d),
+    }
+    dist = 0.05 * np.abs(robot.gravity(q_d)).max() * np.ones(ctx.n)
+    for name, law in laws.items():
+        rep = check_regulation(law, robot, alpha=alpha)
+        kw = {"disturbance": dist} if name.startswith("PID") else {}
+        res = ctx.run("§8", name, law, 4.0, q0, verdict=_verdict(rep), **kw)
+        sub = sec
+        sub.text(f"{name}:")
+        sub.equation(law.EQUATION)
+        sub.table(["condition", "statement", "value", "threshold", "holds"],
+                  [c._cells() for c in rep.conditions], caption=rep._header())
+        if name == "PD":
+            eq = pd_equilibrium(robot, law.Kp, q_d, alpha=alpha)
+            gap = float(np.abs(res.q[-1] - eq.q).max())
+            sec.text(f"PD settles where K_P(q_d − q) = g(q): predicted q_eq = "
+                     f"{np.round(eq.q, 5).tolist()}, simulated {np.round(res.q[-1], 5).tolist()} "
+                     f"(difference {gap:.1e}).")
+        sec.figure(res.plot(), caption=f"{name}: joints, errors, torques")
+
+
+def section_learning(ctx, sec: Section):
+    from ..analysis import gravity_gradient_bound
+    from ..control import IterativeLearning, run_iterative_learning
+
+    robot = ctx.robot
+    alpha = float(gravity_gradient_bound(robot))
+    q_d, q0 = _home(ctx)
+    Kp, gamma = 1.5 * alpha, 2.0
+    law = IterativeLearning(Kp, 2.0 * np.sqrt(gamma * Kp), gamma, q_d)
+    t0 = time.perf_counter()
+    out = run_iterative_learning(robot, law, q0, trials=12, settle_time=3.0, tol=1e-8,
+                                 alpha=alpha, dt=2e-3)
+    wall = time.perf_counter() - t0
+    sec.equation(IterativeLearning.EQUATION)
+    sec.text(f"γ = {gamma}, K_P = {Kp:.4g} I: ρ = α/(γλ_min(K_P) − α) = {out.rho:.4f}; "
+             f"iteration bound for tol = {out.tol:g}: {out.iteration_bound:.1f}; trials run: "
+             f"{out.trials}; measured contractions ≤ ρ: "
+             f"{bool(np.all(out.ratios <= out.rho + 1e-9))}.")
+    sec.table(["trial", "‖e_i‖", "bound ‖e_1‖ρ^(i−1)"],
+              [[i + 1, f"{e:.3e}", f"{b:.3e}"] for i, (e, b) in
+               enumerate(zip(np.ravel(out.errors), np.ravel(out.bound_curve())))])
+    sec.figure(out.plot(), caption="‖e_i‖ against the iteration with the a-priori bound")
+    ctx.rows.append(Row("§9", "IterativeLearning", _verdict(out.report),
+                        float(np.max(out.errors[-1])), float("nan"), wall,
+                        f"{out.trials} trials"))
+
+
+def _tracking_reference(ctx):
+    from ..trajectory import Sinusoid
+
+    q_d, _ = _home(ctx)
+    n = ctx.n
+    return Sinusoid(offset=q_d, amplitude=0.3 * np.ones(n), omega=np.linspace(1.0, 2.0, n))
+
+
+def _wrong(robot):
+    """The nominal model of the 'wrong model' runs: masses and inertias off by 30 %."""
+    if hasattr(robot, "m") and hasattr(robot, "I"):
+        return robot.with_parameters(m=tuple(np.multiply(robot.m, [1.3, 0.7])),
+                                     I=tuple(np.multiply(robot.I, [1.3, 0.7])))
+    return robot.with_parameters(scale=1.3)
+
+
+def section_tracking(ctx, sec: Section):
+    from ..analysis import check_conditions
+    from ..control import PID, FeedbackLinearization, PadenPanja, compare_laws
+    from ..plot.tracking import plot_tracking_error, plot_torques
+
+    robot = ctx.robot
+    ref = _tracking_reference(ctx)
+    wrong = _wrong(robot)
+    q0 = ref.evaluate(0.0)[0] + 0.1
+    laws = {
+        "FL exact": FeedbackLinearization(robot, 100.0, 20.0, ref),
+        "FL wrong model": FeedbackLinearization(wrong, 100.0, 20.0, ref),
+        "Paden–Panja exact": PadenPanja(robot, 100.0, 20.0, ref),
+        "PID tracking": PID(400.0, 200.0, 40.0, ref),
+    }
+    t0 = time.perf_counter()
+    table = compare_laws(robot, laws, 4.0, q0)
+    wall = time.perf_counter() - t0
+    sec.equation(FeedbackLinearization.EQUATION)
+    sec.equation(PadenPanja.EQUATION)
+    sec.text("Computed torque with the exact model imposes ë + K_D ė + K_P e = 0; with masses "
+             "and inertias off by 30 % a residual error remains. Paden–Panja uses the Christoffel "
+             "S and converges without cancelling the nonlinearities.")
+    sec.table(list(table.COLUMNS), [[r[c] for c in table.COLUMNS] for r in table.rows])
+    sec.figure(plot_tracking_error(table.results), caption="tracking-error norms")
+    sec.figure(plot_torques(table.results), caption="torques")
+    for r in table.rows:
+        law = laws[r["law"]]
+        ctx.rows.append(Row("§10", r["law"], _verdict(check_conditions(law, robot)),
+                            float(r["final_error"]), float(r["peak_torque"]), wall / len(laws)))
+
+
+def section_adaptive(ctx, sec: Section):
+    from ..analysis import check_conditions
+    from ..control import FeedbackLinearization, SlotineLi
+    from ..plot.tracking import plot_parameter_estimates
+
+    robot = ctx.robot
+    ref = _tracking_reference(ctx)
+    wrong = _wrong(robot)
+    q0 = ref.evaluate(0.0)[0] + 0.1
+    law = SlotineLi(wrong, 100.0, 20.0, 5.0, ref)
+    res = ctx.run("§12", "Slotine–Li (wrong model)", law, 8.0, q0,
+                  verdict=_verdict(check_conditions(law, robot)))
+    fl = ctx.run("§12", "FL (same wrong model)", FeedbackLinearization(wrong, 100.0, 20.0, ref),
+                 8.0, q0, verdict="not guaranteed")
+    sec.equation(SlotineLi.EQUATION)
+    sec.text(f"From a 30 % wrong initial estimate: final error {float(res.final_error()):.2e} "
+             f"with adaptation, {float(fl.final_error()):.2e} with computed torque on the same "
+             "wrong model.")
+    names = getattr(robot, "parameter_names", None)
+    sec.figure(plot_parameter_estimates(res, robot.parameters, names=names),
+               caption="â(t) against the true coefficients")
+    sec.figure(res.plot(), caption="Slotine–Li: joints, errors, torques")
+
+
+def section_cartesian(ctx, sec: Section):
+    from ..analysis import check_conditions
+    from ..control import CartesianFeedbackLinearization, TaskFrameControl
+    from ..plot.animation import arm_gif
+    from ..trajectory import Circle, Ellipse
+
+    arm = ctx.arm
+    circle = Circle([1.0, 0.5], 0.3, omega=2.0)
+    law = CartesianFeedbackLinearization(arm, 100.0, 20.0, circle)
+    res = ctx.run("§13", "Cartesian FL (circle)", law, 4.0, [0.3, 1.2], robot=arm,
+                  verdict=_verdict(check_conditions(law, arm)))
+    sec.equation(CartesianFeedbackLinearization.EQUATION)
+    try:
+        from ..plot.cartesian import plot_path
+
+        sec.figure(plot_path(res), caption="end-effector path against the circle")
+    except ImportError:
+        sec.figure(res.plot(), caption="Cartesian FL")
+    gif = arm_gif(res, frames=30)
+    (ctx.gif_dir / "arm.gif").write_bytes(gif)
+    sec.gif(gif, caption="the 2R drawing the circle (Cartesian feedback linearisation)")
+    ell = Ellipse([0.9, 0.6], 0.4, 0.2, omega=1.5)
+    tf = TaskFrameControl(arm, [100.0, 400.0], [20.0, 40.0], ell)
+    res2 = ctx.run("§13", "task frame (ellipse)", tf, 4.0, [0.2, 1.3], robot=arm,
+                   verdict=_verdict(check_conditions(tf, arm)))
+    sec.equation(TaskFrameControl.EQUATION)
+    try:
+        from ..plot.cartesian import plot_task_frame_errors
+
+        sec.figure(plot_task_frame_errors(res2), caption="tangential and normal errors")
+    except ImportError:
+        sec.figure(res2.plot(), caption="task-frame control")
+
+
+def section_vision(ctx, sec: Section):
+    from ..vision import IBVS
+    from ..vision.tour import tour_section
+
+    t0 = time.perf_counter()
+    res, figs = tour_section()
+    wall = time.perf_counter() - t0
+    sec.equation(IBVS.EQUATION)
+    sec.text("Eye-in-hand image-based visual servoing on the UR5 (DH kinematics): four point "
+             "features, the interaction matrix of corrections §17 at the current features with "
+             f"the true depth. Feature error {float(res.error_norm()[0]):.4g} → "
+             f"{float(res.final_error()):.3g} px.")
+    for key, cap in (("image", "feature trajectories in the image plane"),
+                     ("signals", "feature errors and camera twist"),
+                     ("path", "camera path in 3-D")):
+        sec.figure(figs[key], caption=cap)
+    ctx.rows.append(Row("§17", "IBVS eye-in-hand (UR5)", "—", float(res.final_error()),
+                        float("nan"), wall, "feature error [px]"))
+
+
+SECTIONS = [
+    ("Models: the planar 2R and the protocol", section_model),
+    ("§8 Regulation", section_regulation),
+    ("§9 Iterative learning of gravity compensation", section_learning),
+    ("§10 Trajectory tracking", section_tracking),
+    ("§12 Adaptive control (Slotine–Li)", section_adaptive),
+    ("§13 Cartesian and task-frame control", section_cartesian),
+    ("§17 Visual servoing", section_vision),
+]
+
+
+def _load_robot(name: str):
     from ..models import Planar2R
+
+    if name == "2r":
+        return Planar2R()
+    from ..models.urdf import URDFRobot
+
+    if name in ("ur5", "3r"):
+        return URDFRobot.builtin(name)
+    return URDFRobot.from_file(name)
+
+
+def _summary_table(rows) -> str:
+    head = ["section", "law", "conditions", "final error", "peak torque", "wall [s]"]
+    cells = [[r.section, r.law, r.verdict, f"{r.final_error:.3e}", f"{r.peak_torque:.4g}",
+              f"{r.wall_time:.2f}"] for r in rows]
+    widths = [max(len(h), *(len(c[i]) for c in cells)) if cells else len(h)
+              for i, h in enumerate(head)]
+    fmt = lambda r: "  ".join(s.ljust(w) for s, w in zip(r, widths))
+    return "\n".join([fmt(head), fmt(["-" * w for w in widths])] + [fmt(c) for c in cells])
+
+
+def run_tour(out="report", robot="2r", progress: bool = True) -> int:
+    """Run every section, print the summary table, write ``report.html`` and ``report.md``.
+
+    Returns the exit status: 0 when every section ran, 1 when one failed.
+    """
+    from tqdm import tqdm
 
     outdir = pathlib.Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
-    arm = Planar2R()
-    q_d = np.array([np.pi / 4, np.pi / 6])
-    laws = {
-        "PD": PD(200.0, 30.0, q_d),
-        "PD + g(q)": PDGravityCancellation(arm, 200.0, 30.0, q_d),
-        "PD + g(q_d)": PDGravityCompensation(arm, 200.0, 30.0, q_d),
-        "PID": PID(200.0, 100.0, 30.0, q_d),
-    }
-    rows = []
-    for name, law in laws.items():
-        t0 = time.perf_counter()
-        res = simulate(arm, law, 5.0, q0=[0.0, 0.0])
-        rows.append((name, float(res.final_error()), float(res.peak_torque().max()),
-                     time.perf_counter() - t0))
-    lines = ["| law | final error [rad] | peak torque [N m] | wall time [s] |",
-             "|---|---|---|---|"]
-    lines += [f"| {n} | {e:.3e} | {p:.2f} | {w:.3f} |" for n, e, p, w in rows]
-    text = "\n".join(lines)
-    print(text)
-    (outdir / "report.md").write_text("# roboctrl tour\n\n" + text + "\n")
-    return 0
+    model = _load_robot(robot)
+    report = Report(f"roboctrl tour — {robot}")
+    ctx = Context(model, robot, report, outdir)
+    failures = []
+    t_start = time.perf_counter()
+    bar = tqdm(SECTIONS, disable=not progress, file=sys.stderr, ncols=80)
+    for title, fn in bar:
+        bar.set_description(title[:28].ljust(28))
+        sec = report.section(title)
+        try:
+            fn(ctx, sec)
+        except Exception as exc:  # a failing section is reported, the others still run
+            failures.append((title, exc))
+            sec.text(f"This section FAILED: {type(exc).__name__}: {exc}")
+            ctx.rows.append(Row(title.split()[0], title, "FAILED", float("nan"), float("nan"),
+                                0.0, str(exc)))
+            if progress:
+                traceback.print_exc(file=sys.stderr)
+    total = time.perf_counter() - t_start
+    summary = report.section("Summary")
+    summary.table(["section", "law", "conditions", "final error", "peak torque", "wall [s]"],
+                  [[r.section, r.law, r.verdict, r.final_error, r.peak_torque, r.wall_time]
+                   for r in ctx.rows], caption=f"total wall time {total:.1f} s")
+    report.sections.insert(0, report.sections.pop())  # the summary first
+    paths = report.write(outdir)
+    print(_summary_table(ctx.rows))
+    print(f"\ntotal {total:.1f} s; report: {paths['html']} and {paths['markdown']}")
+    for title, exc in failures:
+        print(f"FAILED section {title!r}: {type(exc).__name__}: {exc}", file=sys.stderr)
+    return 1 if failures else 0

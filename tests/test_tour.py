@@ -1,0 +1,65 @@
+"""The main job: `roboctrl tour` writes a self-contained report whose figures all decode."""
+
+import base64
+import html.parser
+import io
+
+import pytest
+from PIL import Image
+
+from roboctrl.cli.main import main
+
+
+class _Images(html.parser.HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.srcs, self.sections = [], []
+        self._in_h2 = False
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "img":
+            self.srcs.append(dict(attrs)["src"])
+        self._in_h2 = tag == "h2"
+
+    def handle_data(self, data):
+        if self._in_h2:
+            self.sections.append(data)
+            self._in_h2 = False
+
+
+@pytest.fixture(scope="module")
+def tour(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tour")
+    status = main(["tour", "--out", str(out), "--quiet"])
+    return status, out
+
+
+def test_tour_runs_every_section(tour, capsys):
+    status, out = tour
+    assert status == 0
+    text = (out / "report.md").read_text()
+    for title in ("§8 Regulation", "§9 Iterative learning", "§10 Trajectory tracking",
+                  "§12 Adaptive", "§13 Cartesian", "§17 Visual servoing", "Summary"):
+        assert title in text, title
+    assert "FAILED" not in text
+
+
+def test_report_html_is_self_contained_and_every_image_decodes(tour):
+    _, out = tour
+    page = (out / "report.html").read_text()
+    parser = _Images()
+    parser.feed(page)
+    assert len(parser.srcs) >= 15
+    kinds = set()
+    for src in parser.srcs:
+        assert src.startswith("data:image/"), src[:40]
+        head, b64 = src.split(",", 1)
+        img = Image.open(io.BytesIO(base64.b64decode(b64)))
+        img.load()
+        assert img.size[0] > 50 and img.size[1] > 50
+        kinds.add(img.format)
+        if img.format == "GIF":
+            assert img.n_frames > 5
+    assert kinds == {"PNG", "GIF"}
+    assert "http://" not in page and "https://" not in page  # nothing to fetch
+    assert (out / "arm.gif").stat().st_size > 0
