@@ -430,6 +430,33 @@ def test_task_dims_rule_and_option():
     assert not np.allclose(wrist.forward_kinematics(q), ROBOTS["ur5"].forward_kinematics(q))
 
 
+def test_default_frame_protocol_and_example_robot_data(monkeypatch):
+    import types
+
+    from roboctrl.models import RobotModel
+
+    text = urdf_from_robot_data(planar_2r()).replace('"ee"', '"tool_tip"')
+    robot = URDFRobot.from_xml(text, gravity=(0, -9.81, 0))
+    assert robot.end_effector == "tool_tip"  # no "ee": the last frame
+    assert isinstance(robot, RobotModel)
+    # example-robot-data (not a dependency): a stand-in module with its load() API
+    stub = types.ModuleType("example_robot_data")
+    stub.load = lambda name: types.SimpleNamespace(model=ROBOTS["ur5"].pinocchio_model)
+    monkeypatch.setitem(sys.modules, "example_robot_data", stub)
+    erd = URDFRobot.builtin("ur5_like")
+    assert erd.source == "example-robot-data:ur5_like"
+    q = np.linspace(-1, 1, 6)
+    np.testing.assert_allclose(erd.inertia(q), ROBOTS["ur5"].inertia(q))
+
+    def fail(name):
+        raise ValueError(f"{name} not found")
+
+    stub.load = fail
+    with pytest.raises(ModelError, match="neither a shipped robot .* nor loadable from "
+                                         "example-robot-data"):
+        URDFRobot.builtin("nonesuch")
+
+
 # -- errors -----------------------------------------------------------------------------------------
 def test_missing_file(tmp_path):
     path = tmp_path / "nope.urdf"
