@@ -15,6 +15,7 @@ _LAZY = {
     "PlanarArm": ".planar",
     "URDFRobot": ".urdf",
     "builtin_urdf": ".urdf",
+    "urdf_from_robot_data": ".urdf",
     "SymbolicModel": ".symbolic",
     "derive": ".symbolic",
 }
