@@ -311,6 +311,18 @@ class URDFRobot(ModelBase):
     source : str
         Where the model comes from (used in messages and ``repr``).
 
+    Attributes
+    ----------
+    n, joint_types, joint_names : int, tuple of str, tuple of str
+        Joints (``"R"``/``"P"``) in Pinocchio's order.
+    fv, armature : tuple of float
+        Viscous damping (URDF ``<dynamics damping>``) and rotor armature per joint.
+    gravity_vector : numpy.ndarray, shape (3,)
+        Gravity acceleration in the world frame [m/s²].
+    parameters, parameter_names
+        The vector :math:`a` of the regressor and the names of its entries
+        (``"joint1.m"``, ``"joint1.mcx"``, …, ``"joint1.fv"``, …).
+
     Examples
     --------
     >>> robot = URDFRobot.builtin("2r")
