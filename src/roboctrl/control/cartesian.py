@@ -25,7 +25,8 @@ import numpy as np
 
 from .._validate import as_gain, as_positive
 from ..errors import DimensionError, ParameterError
-from ..trajectory.cartesian import path_frame
+from ..trajectory.base import as_time
+from ..trajectory.cartesian import CartesianReference, frame_from_derivatives, path_frame
 from .base import JointLaw, matvec
 
 __all__ = ["CartesianFeedbackLinearization", "TaskFrameControl", "JointDamping"]
@@ -188,7 +189,8 @@ class _CartesianLaw(JointLaw):
         name = "σ_min(J)" if self.measure == "singular_value" else "√det(JJᵀ)"
         msgs = []
         for b in range(mu2.shape[1]):
-            who = f" (batch member {np.unravel_index(b, mu.shape[1:])})" if mu.ndim > 1 else ""
+            idx = tuple(int(i) for i in np.unravel_index(b, mu.shape[1:]))
+            who = f" (batch member {idx})" if mu.ndim > 1 else ""
             for i, j in _intervals(result.t, mu2[:, b] < self.damping_threshold):
                 left = (f"left it at t = {result.t[j + 1]:.4g} s" if j + 1 < len(result.t)
                         else "was still in it at the end of the run")
@@ -313,11 +315,15 @@ class TaskFrameControl(_CartesianLaw):
         path_frame(reference, 0.0)  # fail now, with the reason, if the frame is undefined
         self._gains(2, Kp_t=Kp_t, Kd_t=Kd_t)
         self.rotating_terms = bool(rotating_terms)
+        own = getattr(type(reference), "path_frame", None)
+        self._generic_frame = own is None or own is CartesianReference.path_frame
         self._freeze()
 
     def commanded_acceleration(self, t, p, dp):
-        p_d, dp_d, ddp_d = self.reference.evaluate(t)
-        fr = path_frame(self.reference, t)
+        t = as_time(t)
+        p_d, dp_d, ddp_d, jerk = self.reference.derivatives(t, 3)
+        fr = (frame_from_derivatives(t, dp_d, ddp_d, jerk) if self._generic_frame
+              else self.reference.path_frame(t))
         Rt, dRt, ddRt = (np.swapaxes(x, -1, -2) for x in (fr.R, fr.dR, fr.ddR))
         e, de = p_d - p, dp_d - dp
         e_t = matvec(Rt, e)

@@ -80,6 +80,7 @@ class PlanarArm(ModelBase):
     regress_friction: bool | None = None
     n: int = field(default=0, init=False, repr=False)
     joint_types: tuple[str, ...] = field(default=(), init=False, repr=False)
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)
@@ -102,6 +103,9 @@ class PlanarArm(ModelBase):
             set_("regress_friction", bool(any(self.fv)))
         set_("n", n)
         set_("joint_types", ("R",) * n)
+        al, be = self._alpha_beta()
+        self._cache.update(L=np.tril(np.ones((n, n))), A=self._A(al, be), beta=be,
+                           lv=np.asarray(self.l), fv=np.asarray(self.fv))
         bad = [i + 1 for i in range(n) if self.dc[i] > self.l[i]]
         if bad:
             raise ParameterError(
@@ -112,7 +116,7 @@ class PlanarArm(ModelBase):
     # -- parameters ----------------------------------------------------------------
     @property
     def _L(self) -> np.ndarray:
-        return np.tril(np.ones((self.n, self.n)))
+        return self._cache["L"]
 
     @property
     def coefficients(self) -> dict[str, float]:
@@ -176,7 +180,7 @@ class PlanarArm(ModelBase):
     def inertia(self, q) -> np.ndarray:
         """:math:`M = L^T H(\\varphi) L`."""
         q = self._q(q)
-        return self._sandwich(self._H(q, self._A(*self._alpha_beta())))
+        return self._sandwich(self._H(q, self._cache["A"]))
 
     def coriolis_matrix(self, q, dq) -> np.ndarray:
         """Christoffel matrix :math:`S = L^T S_\\varphi L`.
@@ -184,14 +188,21 @@ class PlanarArm(ModelBase):
         :math:`(S_\\varphi)_{jk} = A_{jk}\\sin(\\varphi_j-\\varphi_k)\\dot\\varphi_k`.
         """
         q, dq = self._q(q), self._q(dq, "dq")
-        return self._sandwich(self._S_phi(q, dq, self._A(*self._alpha_beta())))
+        return self._sandwich(self._S_phi(q, dq, self._cache["A"]))
 
+    def coriolis(self, q, dq) -> np.ndarray:
+        """:math:`c = L^T c_\\varphi` with
+        :math:`(c_\\varphi)_j = \\sum_k A_{jk}\\sin(\\varphi_j - \\varphi_k)\\dot\\varphi_k^2`."""
+        q, dq = self._q(q), self._q(dq, "dq")
+        phi, dphi = self._phi(q), self._phi(dq)
+        s = np.sin(phi[..., :, None] - phi[..., None, :])
+        return matvec(self._L.T, matvec(self._cache["A"] * s, dphi**2))
     def _gravity(self, q, beta):
         return matvec(self._L.T, self.g0 * beta * np.cos(self._phi(q)))
 
     def gravity(self, q) -> np.ndarray:
         """:math:`g = L^T g_0(\\beta_j\\cos\\varphi_j)_j`."""
-        return self._gravity(self._q(q), self._alpha_beta()[1])
+        return self._gravity(self._q(q), self._cache["beta"])
 
     def potential_energy(self, q) -> np.ndarray:
         """:math:`U_g = g_0\\sum_j\\beta_j\\sin\\varphi_j`."""
@@ -199,7 +210,7 @@ class PlanarArm(ModelBase):
         return self.g0 * np.sum(self._alpha_beta()[1] * np.sin(self._phi(q)), axis=-1)
 
     def friction(self, dq) -> np.ndarray:
-        return np.asarray(self.fv) * self._q(dq, "dq")
+        return self._cache["fv"] * self._q(dq, "dq")
 
     def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
         """:math:`Y` with :math:`Ya = M\\ddot q_r + S\\dot q_r + g\\ (+F_v\\dot q_r)`.

@@ -32,6 +32,7 @@ __all__ = [
     "Circle",
     "PathFrame",
     "path_frame",
+    "frame_from_derivatives",
     "rotation",
     "task_frame_errors",
 ]
@@ -110,6 +111,11 @@ def path_frame(reference, t, *, speed_tol: float = 1e-9) -> PathFrame:
         )
     t = as_time(t)
     _, v, a, j = reference.derivatives(t, 3)
+    return frame_from_derivatives(t, v, a, j, speed_tol=speed_tol)
+
+
+def frame_from_derivatives(t, v, a, j, *, speed_tol: float = 1e-9) -> PathFrame:
+    """:func:`path_frame` from :math:`\\dot p_d, \\ddot p_d, \\dddot p_d` already evaluated at ``t``."""
     v2 = np.sum(v**2, axis=-1)
     bad = v2 <= speed_tol**2
     if np.any(bad):
