@@ -264,7 +264,14 @@ def _parse_link(i: int, link, defaults: dict, structural_zeros: bool, friction) 
     if inertia.shape != (3, 3):
         raise ModelError(f"{where}: inertia: expected a 3×3 tensor or 3 principal moments, got "
                          f"shape {inertia.shape}")
-    if any(sp.simplify(inertia[r, c] - inertia[c, r]) != 0 for r in range(3) for c in range(r)):
+    def asym(r, c):
+        dif = sp.simplify(sp.sympify(inertia[r, c] - inertia[c, r]))
+        if dif.free_symbols:
+            return True
+        scale = max(abs(float(x)) for x in inertia if not sp.sympify(x).free_symbols) or 1.0
+        return abs(float(dif)) > 1e-12 * scale
+
+    if any(asym(r, c) for r in range(3) for c in range(r)):
         raise ModelError(f"{where}: inertia: expected a symmetric tensor, got {inertia.tolist()}")
     m = _param(mass, f"m{k}", defaults, structural_zeros, f"{where}: mass")
     c = tuple(_param(x, f"c{ax}{k}", defaults, structural_zeros, f"{where}: com")
@@ -605,6 +612,9 @@ def _run_derivation(rows, links, gravity, phys, friction_syms):
         den = math.lcm(*[int(x.denominator) for x in vals])
         num = math.gcd(*[int(x * den) for x in vals])
         scale = QQ(num, den) * (1 if poly.LC > 0 else -1)
+        big = max(abs(x) for x in vals) / abs(scale)
+        if not QQ(1, 10**6) <= big <= 10**6:  # inexact data (long rationals): unit max-norm
+            scale = scale * big
         k = len(coef_polys)
         coef_polys.append(poly * (1 / scale) if scale != 1 else poly)
         # basis vector: residual v = poly - sum comb a  ==  scale a_k - sum comb a
@@ -741,10 +751,12 @@ class _Printer(PythonCodePrinter):
     """Plain Python arithmetic (no module functions are ever needed: polynomials only)."""
 
     def _print_Rational(self, expr):
+        if abs(expr.p) >= 2**53 or expr.q >= 2**53:  # keep literals within int64 (numba)
+            return repr(float(expr))
         return f"({expr.p}/{expr.q})" if expr.q != 1 else f"{expr.p}.0"
 
     def _print_Integer(self, expr):
-        return f"{int(expr)}.0"
+        return repr(float(expr)) if abs(expr.p) >= 2**53 else f"{int(expr)}.0"
 
 
 _PR = _Printer({"order": "none"})
