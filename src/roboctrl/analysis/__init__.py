@@ -27,6 +27,14 @@ _LAZY = {
     "routh_hurwitz_conditions": ".force",
     "HybridTaskSpec": ".hybrid",
     "check_conditions": ".conditions",
+    # redundancy (§13, exercises with null space)
+    "pseudo_inverse": ".redundancy",
+    "null_space_projector": ".redundancy",
+    "damped_least_squares": ".redundancy",
+    "manipulability": ".redundancy",
+    "task_priority_velocity": ".redundancy",
+    "task_priority_acceleration": ".redundancy",
+    "TaskPriorityResult": ".redundancy",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 

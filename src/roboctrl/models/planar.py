@@ -254,6 +254,29 @@ class PlanarArm(ModelBase):
         pts = np.cumsum(np.stack([l * np.cos(phi), l * np.sin(phi)], -1), axis=-2)
         return np.concatenate([np.zeros(pts.shape[:-2] + (1, 2)), pts], -2)
 
+    def _lengths_to(self, k) -> np.ndarray:
+        if not isinstance(k, int | np.integer) or not 1 <= k <= self.n:
+            raise ParameterError(f"k: expected a link index in 1 … {self.n}, got {k!r}")
+        lk = np.asarray(self.l).copy()
+        lk[k:] = 0.0
+        return lk
+
+    def point_position(self, q, k: int) -> np.ndarray:
+        """Position of the distal end of link ``k`` (1 … n; ``k = n`` is the tip), shape ``(..., 2)``."""
+        phi, l = self._phi(self._q(q)), self._lengths_to(k)
+        return np.stack([np.sum(l * np.cos(phi), -1), np.sum(l * np.sin(phi), -1)], -1)
+
+    def point_jacobian(self, q, k: int) -> np.ndarray:
+        """Jacobian of :meth:`point_position` (columns beyond ``k`` are zero), shape ``(..., 2, n)``."""
+        phi, l = self._phi(self._q(q)), self._lengths_to(k)
+        return np.stack([-l * np.sin(phi), l * np.cos(phi)], -2) @ self._L
+
+    def point_jacobian_dot(self, q, dq, k: int) -> np.ndarray:
+        """Time derivative of :meth:`point_jacobian`, shape ``(..., 2, n)``."""
+        phi, dphi = self._phi(self._q(q)), self._phi(self._q(dq, "dq"))
+        l = self._lengths_to(k)
+        return np.stack([-l * dphi * np.cos(phi), -l * dphi * np.sin(phi)], -2) @ self._L
+
     def orientation(self, q) -> np.ndarray:
         """End-effector angle :math:`\\varphi_n = \\sum_i q_i`, shape ``(...)``."""
         return np.sum(self._q(q), axis=-1)
