@@ -18,6 +18,9 @@ _LAZY = {
     "urdf_from_robot_data": ".urdf",
     "SymbolicModel": ".symbolic",
     "derive": ".symbolic",
+    "derive_robot": ".symbolic",
+    "planar": ".symbolic",
+    "GeneratedModel": ".symbolic",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 
