@@ -364,3 +364,39 @@ def test_law_errors():
     with pytest.raises(AttributeError, match="immutable"):
         law.Kp = 3.0
     assert law.EQUATION.startswith("u = M(q)J^{\\#}") and law.reference is circ
+
+
+# ---------------------------------------------------------------- views
+def test_cartesian_views():
+    from matplotlib.figure import Figure
+
+    from roboctrl.plot.cartesian import (
+        plot_cartesian,
+        plot_manipulability,
+        plot_path,
+        plot_task_frame_errors,
+        task_errors,
+    )
+
+    ref = Circle([1.3, 0.0], 0.8, omega=1.5, phase=-0.8)  # starts near the boundary
+    q0 = ik_2r(ref.evaluate(0.0)[0])
+    law = CartesianFeedbackLinearization(ROBOT, 100.0, 20.0, ref, damping_threshold=0.3,
+                                         damping=0.1)
+    res = simulate(ROBOT, law, 0.4, q0, dt=5e-3)
+    fig = plot_path(res)
+    assert isinstance(fig, Figure)
+    line = fig.axes[0].lines[1]
+    np.testing.assert_allclose(line.get_xydata(), res.p)
+    fig = plot_task_frame_errors(res)
+    e_t, _ = task_errors(res)
+    np.testing.assert_allclose(fig.axes[1].lines[0].get_ydata(), e_t[:, 1])
+    fig = plot_manipulability(res)
+    w = np.abs(np.linalg.det(ROBOT.jacobian(res.q)))  # square J: √det(JJᵀ) = |det J|
+    np.testing.assert_allclose(fig.axes[0].lines[0].get_ydata(), w, rtol=1e-10)
+    assert res.warnings and len(fig.axes[0].collections) == 1  # the damped interval is shaded
+    fig = plot_cartesian(res)
+    assert len(fig.axes) == 4
+    with pytest.raises(ValueError, match="plot_path: expected a run with a task-space"):
+        from roboctrl.control import PD
+
+        plot_path(simulate(ROBOT, PD(10.0, 2.0, [0.0, 0.0]), 0.01, [0.0, 0.0]))
