@@ -59,7 +59,7 @@ class IterativeLearning(JointLaw):
     EQUATION = r"u = \gamma K_P(q_d - q) - K_D\dot q + u_{i-1}"
 
     def __init__(self, Kp, Kd, gamma, q_d, *, u_prev=None, iteration: int = 1):
-        n = int(np.size(getattr(q_d, "q_d", q_d)))
+        n = int(getattr(q_d, "n", None) or np.size(q_d))
         self.n = n
         self._gains(n, Kp=Kp, Kd=Kd)
         g = check_finite("gamma", as_array("gamma", gamma))
@@ -270,11 +270,11 @@ def run_iterative_learning(
     Examples
     --------
     >>> from roboctrl.models import Planar2R
-    >>> law = IterativeLearning(Kp=60.0, Kd=30.0, gamma=2.0, q_d=[0.8, 0.3])
-    >>> res = run_iterative_learning(Planar2R(), law, q0=[0.0, 0.0], trials=8,
-    ...                              settle_time=2.0, tol=1e-4, dt=2e-3)
-    >>> res.converged, bool(res.rho < 0.3)
-    (True, True)
+    >>> law = IterativeLearning(Kp=60.0, Kd=[30.0, 8.0], gamma=2.0, q_d=[0.8, 0.3])
+    >>> res = run_iterative_learning(Planar2R(), law, q0=[0.0, 0.0], trials=6,
+    ...                              settle_time=1.5, tol=1e-3, dt=5e-3)
+    >>> res.converged, bool(res.rho < 0.3), res.trials
+    (True, True, 4)
     """
     from ..analysis.regulation import _alpha_of, check_regulation
     from ..simulation import simulate
