@@ -27,6 +27,14 @@ _LAZY = {
     "routh_hurwitz_conditions": ".force",
     "HybridTaskSpec": ".hybrid",
     "check_conditions": ".conditions",
+    # worked-exercise tools
+    "time_scaling": ".exercises",
+    "TimeScaling": ".exercises",
+    "max_contact_force": ".exercises",
+    "ContactForce": ".exercises",
+    "rest_to_rest_duration": ".exercises",
+    "lyapunov_along": ".exercises",
+    "LyapunovTrace": ".exercises",
     # redundancy (§13, exercises with null space)
     "pseudo_inverse": ".redundancy",
     "null_space_projector": ".redundancy",

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
@@ -50,8 +48,10 @@ class Polynomial(Reference):
 
     ``s`` is the normalised timing law of the given ``degree``: 3 (cubic,
     :math:`3\\tau^2 - 2\\tau^3`, zero boundary velocity), 5 (quintic,
-    :math:`10\\tau^3 - 15\\tau^4 + 6\\tau^5`, zero boundary velocity and acceleration) or 7
-    (also zero boundary jerk). The reference holds :math:`q_0` before :math:`t_0` and
+    :math:`10\\tau^3 - 15\\tau^4 + 6\\tau^5`, zero boundary velocity and acceleration), 7
+    (:math:`35\\tau^4 - 84\\tau^5 + 70\\tau^6 - 20\\tau^7`, also zero boundary jerk) or 9
+    (:math:`126\\tau^5 - 420\\tau^6 + 540\\tau^7 - 315\\tau^8 + 70\\tau^9`, also zero
+    boundary snap). The reference holds :math:`q_0` before :math:`t_0` and
     :math:`q_f` after :math:`t_0 + T`.
     """
 
@@ -59,6 +59,7 @@ class Polynomial(Reference):
         3: [0, 0, 3, -2],
         5: [0, 0, 0, 10, -15, 6],
         7: [0, 0, 0, 0, 35, -84, 70, -20],
+        9: [0, 0, 0, 0, 0, 126, -420, 540, -315, 70],
     }
 
     def __init__(self, q0, qf, T, t0=0.0, degree=5):
@@ -70,7 +71,7 @@ class Polynomial(Reference):
             raise ParameterError(f"degree: expected one of {sorted(self._COEFFS)}, got {degree!r}")
         self.degree = degree
         self.n = self.q0.shape[0]
-        c = np.polynomial.Polynomial(self._COEFFS[degree][: degree + 1])
+        c = np.polynomial.Polynomial(self._COEFFS[degree])
         self._s = [c.deriv(k) for k in range(4)]
 
     def derivatives(self, t, order):
@@ -91,8 +92,9 @@ class Polynomial(Reference):
         For the cubic: :math:`1.5\\,\\Delta/T`, :math:`6\\Delta/T^2`, :math:`12\\Delta/T^3`;
         for the quintic: :math:`1.875\\,\\Delta/T`, :math:`(10/\\sqrt3)\\Delta/T^2`,
         :math:`60\\Delta/T^3`; for the septic: :math:`2.1875\\,\\Delta/T`,
-        :math:`7.5132\\,\\Delta/T^2`, :math:`52.5\\,\\Delta/T^3` (maxima of :math:`|s^{(k)}|`
-        on [0, 1], found from the roots of :math:`s^{(k+1)}`).
+        :math:`7.5132\\,\\Delta/T^2`, :math:`52.5\\,\\Delta/T^3`; for degree 9:
+        :math:`(315/128)\\Delta/T`, :math:`9.3720\\,\\Delta/T^2`, :math:`78.75\\,\\Delta/T^3`
+        (maxima of :math:`|s^{(k)}|` on [0, 1], at the roots of :math:`s^{(k+1)}`).
         """
         d = np.abs(self.qf - self.q0)
         res = {}
