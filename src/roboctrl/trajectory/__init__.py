@@ -10,6 +10,7 @@ from .cartesian import (
     path_frame,
     task_frame_errors,
 )
+from .expression import ExpressionReference, parse_expression
 from .joint import Constant, Cubic, Polynomial, Quintic, Sinusoid, Waypoints, as_reference
 
 __all__ = [
@@ -29,4 +30,6 @@ __all__ = [
     "PathFrame",
     "path_frame",
     "task_frame_errors",
+    "ExpressionReference",
+    "parse_expression",
 ]
