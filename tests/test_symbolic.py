@@ -290,25 +290,28 @@ def test_kernels_agree_with_numpy_methods(models, name):
     n, r, m = num.n, num.parameters.size, num.task_dim
     rng = np.random.default_rng(8)
     q, dq, dqr, ddqr = _states(rng, n)
+    Q, DQ, DQR, DDQR = (x[None] for x in (q, dq, dqr, ddqr))  # a batch of one: numpy code
     calls = {
-        "inertia": ((q, p), (n, n), num.inertia(q)),
-        "coriolis_matrix": ((q, dq, p), (n, n), num.coriolis_matrix(q, dq)),
-        "gravity": ((q, p), (n,), num.gravity(q)),
-        "friction": ((dq, p), (n,), num.friction(dq)),
-        "forward_kinematics": ((q, p), (m,), num.forward_kinematics(q)),
-        "jacobian": ((q, p), (m, n), num.jacobian(q)),
-        "jacobian_dot": ((q, dq, p), (m, n), num.jacobian_dot(q, dq)),
-        "regressor": ((q, dq, dqr, ddqr, p), (n, r), num.regressor(q, dq, dqr, ddqr)),
+        "inertia": ((q, p), (n, n), num.inertia(Q)[0]),
+        "coriolis_matrix": ((q, dq, p), (n, n), num.coriolis_matrix(Q, DQ)[0]),
+        "gravity": ((q, p), (n,), num.gravity(Q)[0]),
+        "friction": ((dq, p), (n,), num.friction(DQ)[0]),
+        "forward_kinematics": ((q, p), (m,), num.forward_kinematics(Q)[0]),
+        "jacobian": ((q, p), (m, n), num.jacobian(Q)[0]),
+        "jacobian_dot": ((q, dq, p), (m, n), num.jacobian_dot(Q, DQ)[0]),
+        "regressor": ((q, dq, dqr, ddqr, p), (n, r), num.regressor(Q, DQ, DQR, DDQR)[0]),
+        "coriolis": ((q, dq, p), (n,), num.coriolis(Q, DQ)[0]),
     }
     for key, (args, shape, expected) in calls.items():
         out = np.full(shape, np.nan)
         kernels[key](*args, out)
         np.testing.assert_allclose(out, expected, rtol=1e-13, atol=1e-13, err_msg=key)
     # parameters travel in p: another parameter set through the same kernel
-    other = num.with_parameters(**{num.physical_parameter_names[-1]: 0.5})
+    other = num.with_parameters(m2=1.5 * num.physical_parameters["m2"])
     out = np.empty((n, n))
     kernels["inertia"](q, other.p, out)
-    np.testing.assert_allclose(out, other.inertia(q), rtol=1e-13)
+    np.testing.assert_allclose(out, other.inertia(Q)[0], rtol=1e-13)
+    assert not np.allclose(out, num.inertia(q))
 
 
 def test_kernels_compile_with_numba(models):

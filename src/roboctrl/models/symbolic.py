@@ -847,6 +847,18 @@ def _import_file(path: Path, key: str):
 # ---------------------------------------------------------------------------------------
 # the symbolic model
 # ---------------------------------------------------------------------------------------
+def _canonical(x) -> str:
+    """A stable text form of nested tuples, dataclasses and SymPy objects (for hashing)."""
+    if isinstance(x, sp.Basic):
+        return sp.srepr(x)
+    if dataclasses.is_dataclass(x):
+        return f"{type(x).__name__}(" + ",".join(
+            _canonical(getattr(x, f.name)) for f in dataclasses.fields(x)) + ")"
+    if isinstance(x, (tuple, list)):
+        return "(" + ",".join(_canonical(v) for v in x) + ")"
+    return repr(x)
+
+
 def _display_map(kinds):
     out = {}
     for i, kind in enumerate(kinds, 1):
@@ -913,12 +925,8 @@ class SymbolicModel:
     @functools.cached_property
     def key(self) -> str:
         """Hash of the structure (the cache key of the generated code; values excluded)."""
-        h = hashlib.sha256(_VERSION.encode())
-        for part in (self.rows, self.links, self.gravity, self.friction, self.parameters):
-            h.update(sp.srepr(part).encode() if not isinstance(part, tuple) else
-                     repr([sp.srepr(x) if isinstance(x, sp.Basic) else
-                           (dataclasses.astuple(x) if dataclasses.is_dataclass(x) else x)
-                           for x in part]).encode())
+        parts = (self.rows, self.links, self.gravity, self.friction, self.parameters)
+        h = hashlib.sha256((_VERSION + _canonical(parts)).encode())
         return h.hexdigest()[:20]
 
     @functools.cached_property
@@ -1289,18 +1297,26 @@ class GeneratedModel(ModelBase):
         kernels = {k: getattr(self.module, "k_" + k) for k in _KERNEL_NAMES + extra}
         return kernels, self.p
 
+    def _eval(self, name, shape, *args):
+        """Generated function ``name``: the scalar kernel for one state, numpy for batches."""
+        if all(a.ndim == 1 for a in args):
+            out = np.empty(shape(self))
+            getattr(self.module, "k_" + name)(*args, self.p, out)
+            return out
+        return getattr(self.module, "v_" + name)(*args, self.p)
+
     # -- protocol --------------------------------------------------------------------
     def inertia(self, q):
-        return self.module.v_inertia(self._q(q), self.p)
+        return self._eval("inertia", lambda s: (s.n, s.n), self._q(q))
 
     def coriolis_matrix(self, q, dq):
-        return self.module.v_coriolis_matrix(self._q(q), self._q(dq, "dq"), self.p)
+        return self._eval("coriolis_matrix", lambda s: (s.n, s.n), self._q(q), self._q(dq, "dq"))
 
     def coriolis(self, q, dq):
-        return self.module.v_coriolis(self._q(q), self._q(dq, "dq"), self.p)
+        return self._eval("coriolis", lambda s: (s.n,), self._q(q), self._q(dq, "dq"))
 
     def gravity(self, q):
-        return self.module.v_gravity(self._q(q), self.p)
+        return self._eval("gravity", lambda s: (s.n,), self._q(q))
 
     def gravity_jacobian(self, q):
         """Exact :math:`\\partial g/\\partial q`, shape ``(..., n, n)``."""
