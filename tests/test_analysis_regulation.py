@@ -316,3 +316,24 @@ def test_batched_gains_report_worst_member():
     assert not rep.satisfied
     assert rep["λ_min(Kp) > α"].value == pytest.approx(alpha - 5)
     assert any("batch" in s for s in rep.notes)
+
+
+def test_planar_3r_search_matches_the_perron_frobenius_closed_form():
+    # U = Σ_k β_k sin φ_k, φ_k = q_1 + … + q_k, β_k = g0 (m_k d_ck + l_k Σ_{j>k} m_j), so
+    # ∂g/∂q = −Σ_k β_k sin φ_k E_k (E_k: ones on the leading k×k block). The sin φ_k range
+    # independently over [−1, 1] and |∂g/∂q| ≤ Σ β_k E_k entrywise: α = λ_max(Σ β_k E_k).
+    from roboctrl.models import PlanarArm
+
+    l, m, dc, g0 = (1.0, 0.8, 0.5), (2.0, 1.5, 1.0), (0.4, 0.3, 0.2), 9.81
+    arm = PlanarArm(l=l, m=m, dc=dc, g0=g0)
+    E = np.zeros((3, 3))
+    for k in range(3):
+        beta = g0 * (m[k] * dc[k] + l[k] * sum(m[k + 1:]))
+        E[: k + 1, : k + 1] += beta
+    closed = np.linalg.eigvalsh(E).max()
+    b = gravity_gradient_bound(arm)
+    assert b.alpha == pytest.approx(closed, rel=1e-7)
+    assert b.entrywise == pytest.approx(closed, rel=1e-6)
+    # the maximiser is a stretched horizontal pose: sin φ_k all equal to ±1
+    phi = np.cumsum(b.maximiser)
+    np.testing.assert_allclose(np.abs(np.sin(phi)), 1.0, atol=1e-6)

@@ -179,3 +179,16 @@ def test_unsettled_trial_is_reported_in_warnings():
     law = IterativeLearning(Kp=KP, Kd=KD, gamma=GAMMA, q_d=Q_D)
     res = simulate(ROBOT, law, 0.1, [0.0, 0.0], dt=5e-3)
     assert any("still moving" in w for w in res.warnings)
+
+
+def test_batch_of_learning_gains_equals_single_runs():
+    law = IterativeLearning(Kp=KP, Kd=KD, gamma=[2.0, 3.0], q_d=Q_D)
+    assert law.batch_shape == (2,)
+    res = run_iterative_learning(ROBOT, law, [0.0, 0.0], trials=4, tol=1e-12, **RUN)
+    assert res.errors.shape == (4, 2) and res.feedforward.shape == (5, 2, 2)
+    assert res.rho == pytest.approx(ALPHA / (2.0 * KP - ALPHA))  # the worst member
+    single = run_iterative_learning(ROBOT, IterativeLearning(KP, KD, 3.0, Q_D), [0.0, 0.0],
+                                    trials=4, tol=1e-12, **RUN)
+    np.testing.assert_allclose(res.errors[:, 1], single.errors, rtol=1e-9)
+    np.testing.assert_allclose(res.feedforward[:, 1], single.feedforward, rtol=1e-9)
+    assert np.all(res.ratios[1:, 1] <= ALPHA / (3.0 * KP - ALPHA))
