@@ -223,3 +223,35 @@ def test_errors():
         task_priority_velocity(np.ones((2, 3)), [0, 0], np.ones((1, 3)), [0, 0])
     with pytest.raises(ParameterError, match="damping: expected non-negative"):
         damped_least_squares(np.ones((2, 3)), -0.1)
+
+
+def test_named_tasks_and_the_exercise_file(tmp_path, rng):
+    from roboctrl.analysis import redundancy_file, solve_redundancy
+    from roboctrl.scenario.build import ScenarioError
+
+    q, dq = np.array([0.3, 0.6, 0.9]), rng.normal(size=3)
+    res = solve_redundancy(ARM3, q, {"task": "position", "target": [0.1, 0.0]},
+                           {"task": "point", "link": 2, "target": [0.0, 0.2]})
+    ref = task_priority_velocity(ARM3.jacobian(q), [0.1, 0.0], ARM3.point_jacobian(q, 2),
+                                 [0.0, 0.2])
+    np.testing.assert_allclose(res.solution, ref.solution, atol=1e-14)
+    acc = solve_redundancy(ARM3, q, {"task": "position", "target": [1.0, 0.0]},
+                           {"task": "orientation", "target": [0.5]}, level="acceleration", dq=dq)
+    np.testing.assert_allclose(ARM3.jacobian(q) @ acc.solution + ARM3.jacobian_dot_dq(q, dq),
+                               [1.0, 0.0], atol=1e-10)
+    np.testing.assert_allclose(acc.solution.sum(), 0.5, atol=1e-10)
+    f = tmp_path / "red.toml"
+    f.write_text('[robot]\nl = [1.0, 0.8, 0.6]\n[redundancy]\nq = [0.3, 0.6, 0.9]\n'
+                 'primary = { task = "position", target = [0.1, 0.0] }\n'
+                 'secondary = { task = "point", link = 2, target = [0.0, 0.2] }\n')
+    sol = redundancy_file(f)
+    np.testing.assert_allclose(sol.solution, res.solution, atol=1e-14)
+    assert "least squares" in sol.to_text() and "## Task-priority" in sol.to_markdown()
+    f.write_text('[robot]\nl = [1.0, 0.8, 0.6]\n[redundancy]\nq = [0.3, 0.6, 0.9]\n'
+                 'primary = { task = "tip", target = [0.1, 0.0] }\n'
+                 'secondary = { task = "orientation", target = [0.0] }\n')
+    with pytest.raises(ScenarioError, match="task: expected one of"):
+        redundancy_file(f)
+    with pytest.raises(ParameterError, match="dq: the acceleration level needs"):
+        solve_redundancy(ARM3, q, {"task": "position", "target": [0, 0]},
+                         {"task": "orientation", "target": [0]}, level="acceleration")

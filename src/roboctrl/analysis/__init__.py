@@ -43,6 +43,8 @@ _LAZY = {
     "task_priority_velocity": ".redundancy",
     "task_priority_acceleration": ".redundancy",
     "TaskPriorityResult": ".redundancy",
+    "solve_redundancy": ".redundancy",
+    "redundancy_file": ".redundancy",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import as_array, as_positive, check_finite, describe
-from ..errors import DimensionError
+from ..errors import DimensionError, ParameterError
 
 __all__ = [
     "pseudo_inverse",
@@ -44,6 +44,9 @@ __all__ = [
     "TaskPriorityResult",
     "task_priority_velocity",
     "task_priority_acceleration",
+    "planar_task",
+    "solve_redundancy",
+    "redundancy_file",
 ]
 
 
@@ -187,6 +190,18 @@ class TaskPriorityResult:
     damping: float = 0.0
     extras: dict = field(default_factory=dict)
 
+    def to_text(self) -> str:
+        """A short plain-text summary (single problem)."""
+        name = "dq" if self.level == "velocity" else "ddq"
+        return "\n".join([
+            f"task priority ({self.level} level): {name} = "
+            f"{np.array2string(np.asarray(self.solution), precision=6, separator=', ')}",
+            f"primary residual {float(np.max(self.primary_residual)):.3e}; secondary residual "
+            f"{float(np.max(self.secondary_residual)):.3e} "
+            "(" + ("feasible" if bool(np.all(self.secondary_feasible))
+                   else "least squares: J2 P1 is rank deficient") + ")",
+        ])
+
     def to_markdown(self, *, digits: int = 4) -> str:
         """A worked solution in Markdown (LaTeX matrices), for one problem (no batch axes)."""
         if self.solution.ndim != 1:
@@ -303,3 +318,111 @@ def task_priority_acceleration(J1, dJ1_dq, ddx1, J2, dJ2_dq, ddx2, *, ddq0=None,
     t1 = _vec("ddx1", ddx1, J1.shape[-2]) - _vec("dJ1_dq", dJ1_dq, J1.shape[-2])
     t2 = _vec("ddx2", ddx2, J2.shape[-2]) - _vec("dJ2_dq", dJ2_dq, J2.shape[-2])
     return _priority("acceleration", J1, t1, J2, t2, ddq0, damping, rcond)
+
+
+# ------------------------------------------------------------------ on a planar arm
+_TASKS = ("position", "orientation", "point")
+
+
+def planar_task(arm, task: str, q, dq=None, *, link: int | None = None):
+    """Jacobian :math:`J` and :math:`\\dot J\\dot q` of a named task of a planar arm.
+
+    ``task`` is ``"position"`` (the tip, 2 rows), ``"orientation"`` (the tip angle
+    :math:`\\sum q_i`, 1 row) or ``"point"`` (the distal end of link ``link``, 2 rows), for a
+    :class:`~roboctrl.models.PlanarArm` (or any model with the same methods).
+    """
+    q = np.asarray(q, float)
+    dq = np.zeros_like(q) if dq is None else np.asarray(dq, float)
+    n = q.shape[-1]
+    if task == "position":
+        J, Jd = arm.jacobian(q), arm.jacobian_dot(q, dq)
+    elif task == "orientation":
+        J = np.broadcast_to(np.ones((1, n)), q.shape[:-1] + (1, n))
+        Jd = np.zeros_like(J)
+    elif task == "point":
+        if link is None:
+            raise ParameterError("link: the 'point' task needs the link index (1 … n)")
+        J, Jd = arm.point_jacobian(q, link), arm.point_jacobian_dot(q, dq, link)
+    else:
+        raise ParameterError(f"task: expected one of {_TASKS}, got {task!r}")
+    return J, _mv(Jd, dq)
+
+
+def solve_redundancy(arm, q, primary: dict, secondary: dict, *, level: str = "velocity",
+                     dq=None, damping: float = 0.0) -> TaskPriorityResult:
+    """Two named tasks with priority on a planar arm (a worked exercise in one call).
+
+    ``primary`` and ``secondary`` are dicts ``{"task": ..., "target": ..., "link": ...}``
+    with ``target`` the task velocity (``level="velocity"``) or acceleration
+    (``"acceleration"``, which needs the joint velocity ``dq``).
+
+    >>> from roboctrl.models import PlanarArm
+    >>> res = solve_redundancy(PlanarArm(l=(1.0, 1.0, 1.0)), [0.3, 0.6, 0.9],
+    ...                        {"task": "position", "target": [0.1, 0.0]},
+    ...                        {"task": "orientation", "target": [0.0]})
+    >>> bool(res.secondary_feasible), bool(res.primary_residual < 1e-12)
+    (True, True)
+    """
+    if level not in ("velocity", "acceleration"):
+        raise ParameterError(f"level: expected 'velocity' or 'acceleration', got {level!r}")
+    if level == "acceleration" and dq is None:
+        raise ParameterError("dq: the acceleration level needs the joint velocity dq")
+    tasks = []
+    for name, spec in (("primary", primary), ("secondary", secondary)):
+        unknown = set(spec) - {"task", "target", "link"}
+        if unknown or "task" not in spec or "target" not in spec:
+            raise ParameterError(
+                f"{name}: expected keys 'task', 'target' (and 'link' for a point), got "
+                f"{sorted(spec)}"
+            )
+        J, Jdq = planar_task(arm, spec["task"], q, dq, link=spec.get("link"))
+        tasks.append((J, Jdq, spec["target"]))
+    (J1, J1dq, x1), (J2, J2dq, x2) = tasks
+    if level == "velocity":
+        return task_priority_velocity(J1, x1, J2, x2, damping=damping)
+    return task_priority_acceleration(J1, J1dq, x1, J2, J2dq, x2, damping=damping)
+
+
+def redundancy_file(path) -> TaskPriorityResult:
+    """Solve the redundancy exercise of a TOML file (for a ``roboctrl redundancy FILE`` command).
+
+    ::
+
+        [robot]            # a planar arm: link lengths (masses are irrelevant here)
+        l = [1.0, 0.8, 0.6]
+
+        [redundancy]
+        level = "velocity" # or "acceleration" (then dq is required)
+        q = [0.3, 0.6, 0.9]
+        damping = 0.0
+        primary = { task = "position", target = [0.1, 0.0] }
+        secondary = { task = "point", link = 2, target = [0.0, 0.2] }
+    """
+    import pathlib
+
+    from ..models.planar import PlanarArm
+    from ..scenario.build import ScenarioError, parse_toml
+
+    spec = parse_toml(pathlib.Path(path))
+    for k in spec:
+        if k not in ("robot", "redundancy"):
+            raise ScenarioError(f"{k}: unknown section; expected 'robot' and 'redundancy'")
+    robot, red = spec.get("robot"), spec.get("redundancy")
+    if not isinstance(robot, dict) or "l" not in robot:
+        raise ScenarioError("robot.l: missing; expected the link lengths of a planar arm")
+    if not isinstance(red, dict):
+        raise ScenarioError("redundancy: missing section")
+    allowed = {"level", "q", "dq", "damping", "primary", "secondary"}
+    if set(red) - allowed:
+        raise ScenarioError(f"redundancy.{sorted(set(red) - allowed)[0]}: unknown key; expected "
+                            f"some of {sorted(allowed)}")
+    for req in ("q", "primary", "secondary"):
+        if req not in red:
+            raise ScenarioError(f"redundancy.{req}: missing")
+    try:
+        arm = PlanarArm(**{k: v for k, v in robot.items() if k != "model"})
+        return solve_redundancy(arm, red["q"], dict(red["primary"]), dict(red["secondary"]),
+                                level=red.get("level", "velocity"), dq=red.get("dq"),
+                                damping=red.get("damping", 0.0))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"redundancy: {exc}") from None
