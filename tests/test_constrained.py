@@ -262,4 +262,16 @@ def test_symbolic_pipeline_matches_the_numeric_one_and_prints_ten_steps():
     # det[A; D] = sin(q1 + q2): singular where q1 + q2 = 0 or π
     assert sp.simplify(sym.det_AD - sp.sin(q[0] + q[1])) == 0
     sols = sym.singular_configurations()
-    assert all(sp.simplify(sp.sin(s[q[0]] + q[1])) == 0 for s in sols) and sols
+    assert sols and all(sp.simplify(sym.det_AD.subs(sol)) == 0 for sol in sols)
+    assert {sp.simplify(sol[q[0]] + q[1]) for sol in sols} == {0, sp.pi}
+
+
+def test_constraint_plot():
+    from roboctrl.plot.interaction import plot_constraint
+
+    c = Constraint(lambda q: q[..., :1] + q[..., 1:] - 0.4, 2)
+    res = simulate_constrained(ROBOT, c, PD(Kp=2.0, Kd=1.0, q_d=[1.0, 0.0]), 0.1, [0.1, 0.3],
+                               dt=5e-3)
+    fig = plot_constraint(res)
+    assert len(fig.axes) == 2
+    assert np.allclose(fig.axes[1].lines[0].get_ydata(), res.extras["lambda"][:, 0])

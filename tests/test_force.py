@@ -144,3 +144,12 @@ def test_parameter_errors_name_the_problem():
         loop.poles()
     with pytest.raises(ParameterError, match="unknown parameter"):
         loop.subs(zeta=1.0)
+
+
+def test_force_step_plot_marks_the_fvt_level():
+    from roboctrl.plot.interaction import plot_force_step
+
+    loop = ForceLoop(mass_spring_plant(M, KE, D, DE), p_control(3.0))
+    fig = plot_force_step(loop, np.linspace(0, 5, 200), F_d=8.0)
+    levels = [ln.get_ydata()[0] for ln in fig.axes[0].lines[2:]]
+    assert levels == pytest.approx([8.0, 2.0])  # F_d and F_d/(1 + K_P)

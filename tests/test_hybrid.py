@@ -106,3 +106,12 @@ def test_hybrid_validation():
         HybridForceMotion(ROBOT, CompliantSurface([1.0, 0, 0], [1.0, 0, 0], 10.0), 1.0, 0.0)
     with pytest.raises(ParameterError, match="Kf: expected positive"):
         HybridForceMotion(ROBOT, WALL, 1.0, 0.0, Kf=-1.0)
+
+
+def test_hybrid_plot():
+    from roboctrl.plot.interaction import plot_hybrid
+
+    law = HybridForceMotion(ROBOT, WALL, f_d=10.0, s_d=-0.2)
+    res = roboctrl.simulate(ROBOT, law, 0.1, ik([1.2, 0.2]), environment=WALL, dt=2e-3)
+    fig = plot_hybrid(res, law)
+    assert len(fig.axes) == 2 and fig.axes[1].lines[1].get_ydata()[0] == 10.0

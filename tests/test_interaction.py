@@ -157,3 +157,15 @@ def test_pd_contact_force_cancellation_settles_at_qd_despite_the_contact():
     plain = PDGravityCancellation(ROBOT, Kp=80.0, Kd=15.0, q_d=q_d)
     r2 = roboctrl.simulate(ROBOT, plain, 1.0, ik([1.2, 0.2]), environment=WALL, dt=2e-3)
     assert np.linalg.norm(r2.q[-1] - q_d) > 1e-2
+
+
+def test_contact_plot_returns_a_figure():
+    from matplotlib.figure import Figure
+
+    from roboctrl.plot.interaction import plot_contact
+
+    law = PDContactForceCancellation(ROBOT, Kp=50.0, Kd=10.0, q_d=ik([1.4, 0.3]), environment=WALL)
+    res = roboctrl.simulate(ROBOT, law, 0.2, ik([1.25, 0.3]), environment=WALL, dt=2e-3)
+    fig = plot_contact(res)
+    assert isinstance(fig, Figure) and len(fig.axes) == 2
+    assert np.allclose(fig.axes[0].lines[0].get_ydata(), res.extras["contact_force"][:, 0])

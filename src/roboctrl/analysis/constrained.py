@@ -514,6 +514,9 @@ class SymbolicReducedDynamics:
     q, dq : lists of sympy symbols
     D : sympy.Matrix (N - m, N)
         The chosen complement of :math:`A` (may depend on q).
+    simplify : bool or "full"
+        ``True`` simplifies A, E, F, Ȧ, Ḋ, Ḟ and FᵀMF; ``"full"`` also the reduced
+        equation and λ (slow: tens of seconds for the 2R); ``False`` nothing.
 
     Attributes
     ----------
@@ -534,10 +537,12 @@ class SymbolicReducedDynamics:
     1
     """
 
-    def __init__(self, M, n, h, q, dq, D, *, simplify: bool = True):
+    def __init__(self, M, n, h, q, dq, D, *, simplify=True):
         import sympy as sp
 
         simp = sp.simplify if simplify else (lambda e: e)
+        # the composed reduced equation and λ are costly to simplify: only on request
+        simp_final = sp.simplify if simplify == "full" else (lambda e: e)
         self.q, self.dq = list(q), list(dq)
         N = len(self.q)
         self.M, self.n_vec = sp.Matrix(M), sp.Matrix(n)
@@ -566,18 +571,21 @@ class SymbolicReducedDynamics:
         Fdot_v = self.Fdot.subs(sub)
         n_v = self.n_vec.subs(sub)
         self.Mr = simp(self.F.T * self.M * self.F)
-        self.reduced_rhs = simp(self.F.T * (uu - n_v - self.M * Fdot_v * vv))
+        self.reduced_rhs = simp_final(self.F.T * (uu - n_v - self.M * Fdot_v * vv))
         self.reduced_equation = sp.Eq(self.Mr * dvv, self.reduced_rhs)
-        self.lam = simp(self.E.T * (self.M * self.F * dvv + self.M * Fdot_v * vv + n_v - uu))
+        self.lam = simp_final(self.E.T * (self.M * self.F * dvv + self.M * Fdot_v * vv
+                                          + n_v - uu))
         self.steps = self._steps(sp, dvv, vv, uu)
 
     def singular_configurations(self):
-        """Solutions of :math:`\\det[A; D] = 0` (SymPy ``solve``; ``[]`` when never singular)."""
+        """Solutions of :math:`\\det[A; D] = 0` for the first joint variable it contains (SymPy
+        ``solve``, a list of dicts; ``[]`` when :math:`[A; D]` is never singular)."""
         import sympy as sp
 
-        if not self.det_AD.free_symbols:
+        qs = [x for x in self.q if x in self.det_AD.free_symbols]
+        if not qs:
             return []
-        return sp.solve(self.det_AD, list(self.det_AD.free_symbols), dict=True)
+        return sp.solve(self.det_AD, qs[0], dict=True)
 
     def _steps(self, sp, dvv, vv, uu):
         L = sp.latex
