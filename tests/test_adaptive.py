@@ -339,3 +339,18 @@ def test_parameter_estimate_plot(robot, wrong):
     assert [ax.get_ylabel() for ax in fig.axes] == list(wrong.parameter_names)
     np.testing.assert_allclose(fig.axes[3].lines[0].get_ydata(), res.z[:, 3])
     np.testing.assert_allclose(fig.axes[3].lines[1].get_ydata(), robot.parameters[3])
+
+
+def test_compiled_backend_agrees(robot, wrong):
+    """When the compiled loop supports the law it must reproduce the numpy path."""
+    from roboctrl.simulation import compiled
+
+    law = SlotineLi(wrong, np.array([[80.0, 10.0], [10.0, 50.0]]), 20.0,
+                    np.diag(np.arange(1.0, 8.0)), Sinusoid([0.3, -0.2], 0.5, [1.5, 2.3]))
+    if not compiled.plan(robot, law).ok:
+        pytest.skip("no compiled kernel for this law")
+    q0, dq0 = _start(law.reference, (0.3, -0.2))
+    fast = roboctrl.simulate(robot, law, 0.5, q0, dq0, dt=1e-3, backend="compiled")
+    slow = simulate(robot, law, 0.5, q0, dq0, dt=1e-3)
+    np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(fast.z, slow.z, rtol=0, atol=1e-9)

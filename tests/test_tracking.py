@@ -16,8 +16,14 @@ import scipy.linalg as sla
 from scipy.integrate import cumulative_simpson
 
 import roboctrl
-from roboctrl.control import PD, PID, FeedbackLinearization, PadenPanja, compare_laws
-from roboctrl.control.tracking import ComparisonTable
+from roboctrl.control import (
+    PD,
+    PID,
+    ComparisonTable,
+    FeedbackLinearization,
+    PadenPanja,
+    compare_laws,
+)
 from roboctrl.errors import DimensionError, GainError, ModelError, ParameterError
 from roboctrl.models import CartesianRobot, Planar2R
 from roboctrl.trajectory import Quintic, Sinusoid

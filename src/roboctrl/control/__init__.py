@@ -23,6 +23,7 @@ _LAZY = {
     "FeedbackLinearization": ".tracking",
     "PadenPanja": ".tracking",
     "compare_laws": ".tracking",
+    "ComparisonTable": ".tracking",
     "SlotineLi": ".adaptive",
     "CartesianFeedbackLinearization": ".cartesian",
     "TaskFrameControl": ".cartesian",
