@@ -346,6 +346,18 @@ def test_with_parameters_changes_physical_values(models):
         ur.with_parameters(cx1=0.1)  # zero in the published data
 
 
+def test_pickle_and_equality(models):
+    import pickle
+
+    num, _ = models["ur5"]
+    back = pickle.loads(pickle.dumps(num))
+    q = np.random.default_rng(11).uniform(-2, 2, 6)
+    np.testing.assert_array_equal(back.inertia(q), num.inertia(q))
+    assert back == num and back != num.with_parameters(m2=1.0)
+    other, _ = models["2r"]
+    assert other != num and hash(back) == hash(num)
+
+
 def test_numeric_value_errors():
     model = planar(2)
     with pytest.raises(ParameterError, match=r"missing value\(s\) for parameter\(s\) \['l1'"):

@@ -847,6 +847,20 @@ def _import_file(path: Path, key: str):
 # ---------------------------------------------------------------------------------------
 # the symbolic model
 # ---------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=1)
+def _source_hash() -> str:
+    """Hash of this file: a change of the generator invalidates the cached code."""
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:12]
+
+
+def _restore(path: str, key: str, values: tuple) -> GeneratedModel:
+    """Unpickle a :class:`GeneratedModel` (e.g. in a dask worker): re-import its code."""
+    mod = _MODULES.get(key)
+    if mod is None:
+        mod = _MODULES[key] = _import_file(Path(path), key)
+    return GeneratedModel(mod, values)
+
+
 def _canonical(x) -> str:
     """A stable text form of nested tuples, dataclasses and SymPy objects (for hashing)."""
     if isinstance(x, sp.Basic):
@@ -926,7 +940,7 @@ class SymbolicModel:
     def key(self) -> str:
         """Hash of the structure (the cache key of the generated code; values excluded)."""
         parts = (self.rows, self.links, self.gravity, self.friction, self.parameters)
-        h = hashlib.sha256((_VERSION + _canonical(parts)).encode())
+        h = hashlib.sha256((_VERSION + _source_hash() + _canonical(parts)).encode())
         return h.hexdigest()[:20]
 
     @functools.cached_property
@@ -1222,9 +1236,11 @@ class GeneratedModel(ModelBase):
     values: tuple = ()
     n: int = field(default=0, init=False, repr=False)
     joint_types: tuple = field(default=(), init=False, repr=False)
+    structure: str = field(default="", init=False, repr=False)
 
     def __post_init__(self):
         meta = self.module.META
+        object.__setattr__(self, "structure", meta["key"])
         names = meta["parameters"]
         vals = check_finite("values", np.asarray(self.values, dtype=float))
         if vals.shape != (len(names),):
@@ -1233,6 +1249,9 @@ class GeneratedModel(ModelBase):
         object.__setattr__(self, "values", tuple(float(v) for v in vals))
         object.__setattr__(self, "n", len(meta["joint_types"]))
         object.__setattr__(self, "joint_types", tuple(meta["joint_types"]))
+
+    def __reduce__(self):
+        return _restore, (self.module.__file__, self.structure, self.values)
 
     # -- parameters ----------------------------------------------------------------
     @property
