@@ -400,3 +400,26 @@ def test_cartesian_views():
         from roboctrl.control import PD
 
         plot_path(simulate(ROBOT, PD(10.0, 2.0, [0.0, 0.0]), 0.01, [0.0, 0.0]))
+
+
+def test_task_frame_on_a_segment_is_feedback_linearization_with_rotated_gains(rng):
+    """The segment's frame is constant (Ṙ = 0): K_P = R K_P,t Rᵀ, defined even at rest."""
+    seg = Segment([0.6, 0.2], [1.2, 1.0], T=2.0)
+    th = np.arctan2(0.8, 0.6)
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    tf = TaskFrameControl(ROBOT, TF_KP, TF_KD, seg)
+    fl = CartesianFeedbackLinearization(ROBOT, R @ np.diag(TF_KP) @ R.T,
+                                        R @ np.diag(TF_KD) @ R.T, seg)
+    for t in (0.0, 0.7, 2.5):  # at rest, moving, after the end
+        q, dq = np.array([0.2, 1.4]) + rng.normal(0, 0.1, 2), rng.normal(size=2)
+        np.testing.assert_allclose(tf.torque(t, q, dq, None), fl.torque(t, q, dq, None),
+                                   atol=1e-10)
+
+
+def test_redundant_task_frame_law_imposes_its_acceleration(rng):
+    law = TaskFrameControl(ARM3, TF_KP, TF_KD, CIRCLE3, null_space=2.0)
+    q, dq = np.array([0.3, 0.6, 0.8]), rng.normal(size=3)
+    ddq = ARM3.forward_dynamics(q, dq, law.torque(0.5, q, dq, None))
+    p, dp = ARM3.forward_kinematics(q), ARM3.jacobian(q) @ dq
+    np.testing.assert_allclose(ARM3.jacobian(q) @ ddq + ARM3.jacobian_dot_dq(q, dq),
+                               law.commanded_acceleration(0.5, p, dp), atol=1e-10)

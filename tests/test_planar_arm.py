@@ -120,3 +120,19 @@ def test_errors():
     with pytest.raises(ParameterError, match="unknown parameter"):
         PlanarArm().with_parameters(mass=1)
     assert PlanarArm().with_parameters(m=(2, 1, 1)).m == (2.0, 1.0, 1.0)
+
+
+def test_planar_3r_equals_pinocchio_on_the_shipped_urdf(rng):
+    """The closed form against Pinocchio (RNEA/CRBA) on the same robot (robots.planar_3r)."""
+    pytest.importorskip("pinocchio")
+    from roboctrl.models.urdf import URDFRobot
+
+    urdf = URDFRobot.builtin("3r")
+    arm = PlanarArm(l=(1.0, 1.0, 1.0), m=(1.0, 1.0, 1.0))  # uniform rods, like the table
+    q, dq = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
+    np.testing.assert_allclose(arm.inertia(q), urdf.inertia(q), atol=1e-12)
+    np.testing.assert_allclose(arm.gravity(q), urdf.gravity(q), atol=1e-12)
+    np.testing.assert_allclose(arm.coriolis(q, dq), urdf.coriolis(q, dq), atol=1e-12)
+    np.testing.assert_allclose(arm.forward_kinematics(q), urdf.forward_kinematics(q)[..., :2],
+                               atol=1e-12)
+    np.testing.assert_allclose(arm.jacobian(q), urdf.jacobian(q)[..., :2, :], atol=1e-12)
