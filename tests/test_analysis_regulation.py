@@ -337,3 +337,10 @@ def test_planar_3r_search_matches_the_perron_frobenius_closed_form():
     # the maximiser is a stretched horizontal pose: sin φ_k all equal to ±1
     phi = np.cumsum(b.maximiser)
     np.testing.assert_allclose(np.abs(np.sin(phi)), 1.0, atol=1e-6)
+
+
+def test_bound_is_reused_for_the_same_constant_model():
+    robot = Planar2R(m=(1.7, 0.9))
+    assert gravity_gradient_bound(robot) is gravity_gradient_bound(Planar2R(m=(1.7, 0.9)))
+    other = gravity_gradient_bound(robot.with_parameters(m=(1.7, 1.9)))
+    assert other.alpha > gravity_gradient_bound(robot).alpha

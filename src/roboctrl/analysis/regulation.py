@@ -174,6 +174,27 @@ def gravity_gradient_bound(
     >>> round(b.alpha, 6), round(b.closed_form, 6)
     (21.105115, 21.105115)
     """
+    try:  # models are constant: a bound once found is reused (frozen result)
+        key = (model, None if bounds is None else tuple(
+            None if x is None else tuple(np.asarray(x, float).tolist()) for x in bounds),
+            int(samples), int(refine), int(seed))
+        hash(key)
+    except (TypeError, ValueError):
+        key = None
+    if key is not None and key in _BOUND_CACHE:
+        return _BOUND_CACHE[key]
+    out = _gravity_gradient_bound(model, bounds, samples, refine, seed)
+    if key is not None:
+        if len(_BOUND_CACHE) >= 64:
+            _BOUND_CACHE.pop(next(iter(_BOUND_CACHE)))
+        _BOUND_CACHE[key] = out
+    return out
+
+
+_BOUND_CACHE: dict = {}
+
+
+def _gravity_gradient_bound(model, bounds, samples, refine, seed) -> GravityBound:
     n = int(getattr(model, "n", 0) or 0)
     if n <= 0:
         raise ModelError(f"model: expected a robot model with n ≥ 1 joints, got {model!r}")
