@@ -19,7 +19,7 @@ from roboctrl.analysis.constrained import (
     simulate_reduced,
 )
 from roboctrl.control import PD
-from roboctrl.errors import DimensionError, InfeasibleError
+from roboctrl.errors import DimensionError, InfeasibleError, SimulationError
 from roboctrl.models import Planar2R
 from roboctrl.simulation.environment import simulate_constrained
 
@@ -275,3 +275,24 @@ def test_constraint_plot():
     fig = plot_constraint(res)
     assert len(fig.axes) == 2
     assert np.allclose(fig.axes[1].lines[0].get_ydata(), res.extras["lambda"][:, 0])
+
+
+def test_reduced_simulation_reports_crossing_a_singular_D():
+    c = Constraint(lambda q: q[..., :1] + q[..., 1:] - 0.4, 2)
+    # [A; D] = [[1, 1], [cos q1, 1]]: det = 1 − cos q1 vanishes at q1 = 0
+    red = ReducedDynamics(ROBOT, c, D=lambda q: np.stack([np.cos(q[..., 0]),
+                                                          np.ones_like(q[..., 0])], -1)[..., None, :])
+    law = PD(Kp=30.0, Kd=5.0, q_d=[-0.6, 1.0])
+    with pytest.raises(SimulationError, match=r"\[A; D\] .*singular"):
+        simulate_reduced(red, law, 1.0, [0.5, -0.1], v0=[0.0], dt=2e-3)
+
+
+def test_constrained_simulation_batches():
+    c = line_exact()
+    q0 = np.stack([_consistent_start(0.9), _consistent_start(0.6)])
+    law = PD(Kp=5.0, Kd=1.0, q_d=[0.2, -0.5])
+    both = simulate_constrained(ROBOT, c, law, 0.2, q0, dt=2e-3)
+    one = simulate_constrained(ROBOT, c, law, 0.2, q0[1], dt=2e-3)
+    assert both.q.shape == (101, 2, 2) and both.extras["lambda"].shape == (101, 2, 1)
+    assert np.allclose(both.q[:, 1], one.q, atol=1e-12)
+    assert np.allclose(both.extras["lambda"][:, 1], one.extras["lambda"], atol=1e-9)

@@ -424,7 +424,9 @@ def simulate_reduced(reduced: ReducedDynamics, controller, t_final: float, q0, v
     :class:`~roboctrl.simulation.SimulationResult` with ``dq = F v`` and extras ``"v"``
     (T, ..., N-m), ``"lambda"`` (T, ..., m, from step 10) and ``"constraint_violation"``
     (:math:`\\|h(q)\\|`, T, ...). Stops with :class:`~roboctrl.errors.SimulationError`
-    (time and configuration) where :math:`[A; D]` becomes singular.
+    (time and configuration) where :math:`[A; D]` becomes singular: at a stage whose
+    condition number exceeds ``reduced.cond_limit``, or, after the run, where
+    :math:`\\det[A; D]` changes sign between two samples (a crossing the steps jumped over).
     """
     from ..simulation import core
 
@@ -461,6 +463,15 @@ def simulate_reduced(reduced: ReducedDynamics, controller, t_final: float, q0, v
         out = core._adaptive(f, x0, float(t_final), float(dt), n, rtol=rtol, atol=atol, **opts)
     X = out["x"]
     q, v, z = X[..., :n], X[..., n : n + k], X[..., n + k :]
+    A = reduced.constraint.jacobian(q)
+    det = np.linalg.det(np.concatenate([A, reduced.D(q)], axis=-2))
+    flips = np.nonzero(np.any(np.sign(det[1:]) != np.sign(det[:-1]), axis=tuple(range(1, det.ndim))))[0]
+    if flips.size:
+        i = int(flips[0])
+        raise SimulationError(
+            f"reduced simulation: [A; D] became singular (det changed sign) between "
+            f"t = {out['t'][i]:.6g} s and {out['t'][i + 1]:.6g} s, near q = {describe(q[i + 1])}; "
+            f"choose another D(q)", time=float(out["t"][i + 1]), state=np.array(X[i + 1]))
     st = reduced.evaluate(q, v, out["u"])
     full = dict(out)
     full["x"] = np.concatenate([q, st.dq, z], axis=-1)
