@@ -75,7 +75,7 @@ def cmd_derive(args) -> int:
 
 
 def cmd_analyse_force(args) -> int:
-    from ..analysis.force import analyse_force_file
+    from ..analysis.force_file import analyse_force_file
 
     report = analyse_force_file(args.file)
     print(report.to_markdown() if args.markdown else report.to_text())

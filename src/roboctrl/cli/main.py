@@ -128,6 +128,9 @@ def main(argv=None) -> int:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"roboctrl {args.command}: error: {msg}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # pragma: no cover - output piped into `head`
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:  # pragma: no cover
         return 130
 
