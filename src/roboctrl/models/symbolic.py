@@ -927,6 +927,16 @@ class SymbolicModel:
     defaults: dict = field(default_factory=dict, compare=False)
     simplify: bool = field(default=True, repr=False)
 
+    @classmethod
+    def from_robot_data(cls, data: RobotData, **kw) -> SymbolicModel:
+        """Derive from published robot data, e.g. ``SymbolicModel.from_robot_data(ur5())``.
+
+        Same as :func:`derive` (keywords are passed on).
+        """
+        if not isinstance(data, RobotData):
+            raise ModelError(f"data: expected a RobotData, got {type(data).__name__}")
+        return derive(data, **kw)
+
     # -- structure -----------------------------------------------------------------
     @property
     def n(self) -> int:
@@ -1428,8 +1438,8 @@ def derive(dh_table, links=None, gravity=_UNSET, *, friction=None, structural_ze
     >>> len(model.coefficients)
     5
     >>> model.numeric().inertia([0.0, 0.0]).round(4)
-    array([[3.6667, 1.3333],
-           [1.3333, 0.3333]])
+    array([[2.6667, 0.8333],
+           [0.8333, 0.3333]])
     """
     defaults: dict = {}
     if isinstance(dh_table, RobotData):
@@ -1520,6 +1530,3 @@ def derive_robot(name: str, **kw) -> SymbolicModel:
                          f"{sorted(CATALOG)}")
     return derive(CATALOG[key](), **kw)
 
-
-SymbolicModel.from_robot_data = staticmethod(derive)
-SymbolicModel.from_robot_data.__doc__ = "Same as :func:`derive` (``SymbolicModel.from_robot_data(ur5())``)."
