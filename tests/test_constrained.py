@@ -296,3 +296,21 @@ def test_constrained_simulation_batches():
     assert both.q.shape == (101, 2, 2) and both.extras["lambda"].shape == (101, 2, 1)
     assert np.allclose(both.q[:, 1], one.q, atol=1e-12)
     assert np.allclose(both.extras["lambda"][:, 1], one.extras["lambda"], atol=1e-9)
+
+
+def test_symbolic_reduced_model_from_the_derived_symbolic_2r():
+    """The DH-derived symbolic 2R (models.symbolic) gives the closed-form reduced model."""
+    from roboctrl.models.symbolic import planar
+
+    sym_model = planar(2)
+    q1, q2 = sym_model.q
+    red = SymbolicReducedDynamics.from_model(sym_model, [q1 + q2], sp.Matrix([[1, 0]]))
+    M, n, q, dq = planar2r_symbolic()
+    ren = {sp.Symbol(f"a_{k}"): sp.Symbol(f"a{k}", positive=True) for k in range(1, 6)}
+    ren.update({q1: q[0], q2: q[1]})
+    ref = SymbolicReducedDynamics(M, n, [q[0] + q[1]], q, dq, sp.Matrix([[1, 0]]))
+    assert sp.simplify(red.Mr.xreplace(ren) - ref.Mr) == sp.zeros(1, 1)
+    assert red.F == ref.F  # constant for a joint-space constraint: [1, -1]ᵀ
+    # FᵀMF = a1 + 2a2 c2 − 2(a3 + a2 c2) + a3 = a1 − a3 (the rigid-body inertia about joint 1)
+    a1, a3 = sp.Symbol("a1", positive=True), sp.Symbol("a3", positive=True)
+    assert sp.simplify(ref.Mr[0, 0] - (a1 - a3)) == 0

@@ -588,6 +588,24 @@ class SymbolicReducedDynamics:
                                           + n_v - uu))
         self.steps = self._steps(sp, dvv, vv, uu)
 
+    @classmethod
+    def from_model(cls, model, h, D, **kw) -> SymbolicReducedDynamics:
+        """From a symbolic model (e.g. :func:`roboctrl.models.symbolic.derive`): any object
+        with SymPy ``M``, ``c``, ``g`` and symbols ``q``, ``dq``; :math:`n = c + g`.
+
+        ``h`` is a list of expressions in ``model.q``, or a callable ``q -> list``.
+        """
+        import sympy as sp
+
+        for attr in ("M", "c", "g", "q", "dq"):
+            if not hasattr(model, attr):
+                raise ModelError(f"model: expected a symbolic model with M, c, g, q, dq; "
+                                 f"{type(model).__name__} has no {attr!r}")
+        q, dq = list(model.q), list(model.dq)
+        exprs = h(q) if callable(h) else h
+        nvec = sp.Matrix(model.c) + sp.Matrix(model.g)
+        return cls(sp.Matrix(model.M), nvec, exprs, q, dq, D, **kw)
+
     def singular_configurations(self):
         """Solutions of :math:`\\det[A; D] = 0` for the first joint variable it contains (SymPy
         ``solve``, a list of dicts; ``[]`` when :math:`[A; D]` is never singular)."""
