@@ -75,7 +75,10 @@ def _damped_solve(J, b, threshold, damping, measure):
         lam2 = np.where(mu < threshold, damping**2 * (1.0 - r**2), 0.0)
     else:
         lam2 = np.zeros_like(mu)
-    f = s / (s**2 + lam2[..., None])  # σ/(σ² + λ²) — finite even at σ = 0 when λ > 0
+    denom = s**2 + lam2[..., None]
+    # σ/(σ² + λ²): finite at σ = 0 when λ > 0; a zero singular value without damping gets
+    # gain 0 (the Moore–Penrose limit) instead of a division by zero
+    f = np.divide(s, denom, out=np.zeros_like(s), where=denom > 0)
     Utb = np.einsum("...ji,...j->...i", U, b)
     x = np.einsum("...ji,...j->...i", Vt, f * Utb)
     w = s * f  # σ²/(σ² + λ²)
