@@ -305,7 +305,8 @@ def test_bad_input_messages(wrong):
         SlotineLi(wrong, 100.0, 20.0, np.triu(np.ones((7, 7))), ref)
     with pytest.raises(DimensionError, match=r"Gamma: expected a scalar, a vector of 7"):
         SlotineLi(wrong, 100.0, 20.0, np.ones(5), ref)
-    with pytest.raises(DimensionError, match=r"a_hat0: expected shape \(\.\.\., 7\), got shape \(5,\)"):
+    with pytest.raises(DimensionError,
+                       match=r"a_hat0: expected shape \(\.\.\., 7\), got shape \(5,\)"):
         SlotineLi(wrong, 100.0, 20.0, 1.0, ref, a_hat0=np.ones(5))
     with pytest.raises(ModelError, match=r"does not provide \['regressor'\]"):
         SlotineLi(_NoRegressor(), 100.0, 20.0, 1.0, ref)

@@ -75,6 +75,13 @@ def test_feedback_linearization_exact_model_matches_analytic_error(robot, ref, g
     assert np.abs(res.e[0]).min() > 0.2  # a real initial error
     np.testing.assert_allclose(res.e, e_an, rtol=0, atol=1e-8)
     np.testing.assert_allclose(res.de, de_an, rtol=0, atol=1e-8)
+    # the law's own view of the imposed dynamics agrees (for a batch of initial errors too)
+    e_law, de_law = law.imposed_error(res.t[::100], res.e[0], res.de[0])
+    np.testing.assert_allclose(e_law, e_an[::100], atol=1e-12)
+    np.testing.assert_allclose(de_law, de_an[::100], atol=1e-12)
+    e_b, _ = law.imposed_error([0.0, 0.5], np.stack([res.e[0], -res.e[0]]), np.zeros((2, 2)))
+    assert e_b.shape == (2, 2, 2)
+    np.testing.assert_allclose(e_b[:, 1], -e_b[:, 0], atol=1e-14)
 
 
 def test_feedback_linearization_uses_measured_state_and_ddq_d(robot, ref):
@@ -117,6 +124,7 @@ def test_paden_panja_drives_error_to_zero_and_V_never_increases(robot, ref):
     q0, dq0 = _offset_start(ref)
     res = simulate(robot, law, 4.0, q0, dq0, dt=1e-3)
     V = _paden_panja_V(robot, res, law.Kp)
+    np.testing.assert_allclose(law.lyapunov(res, robot), V, rtol=1e-12)
     assert res.error_norm()[0] > 0.4
     assert res.final_error() < 1e-3 * res.error_norm()[0]
     assert np.diff(V).max() <= 1e-9 * V[0]
@@ -279,7 +287,8 @@ def test_compare_laws_table(robot, ref):
     assert md.splitlines()[0].startswith("| law | RMS")
     assert "| Paden–Panja |" in md and len(md.splitlines()) == 6
     df = table.to_dataframe()
-    assert list(df.index) == list(laws) and df.loc["PID", "final_error"] == table["PID"]["final_error"]
+    assert list(df.index) == list(laws)
+    assert df.loc["PID", "final_error"] == table["PID"]["final_error"]
     assert set(table.results) == set(laws)
 
 

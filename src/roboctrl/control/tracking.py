@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import describe
+from .._validate import as_vector, describe
 from ..errors import ModelError, ParameterError
 from ..trajectory import as_reference
 from .base import JointLaw, matvec
@@ -102,6 +102,50 @@ class FeedbackLinearization(_TrackingLaw):
         m = self.model
         return matvec(m.inertia(q), a) + m.coriolis(q, dq) + m.gravity(q) + m.friction(dq)
 
+    def imposed_error(self, t, e0, de0) -> tuple[np.ndarray, np.ndarray]:
+        """The error an exact model imposes, solving :math:`\\ddot e + K_D\\dot e + K_P e = 0`.
+
+        .. math::
+
+            \\begin{pmatrix} e(t) \\\\ \\dot e(t) \\end{pmatrix}
+            = \\exp\\left(\\begin{pmatrix} 0 & I \\\\ -K_P & -K_D \\end{pmatrix} t\\right)
+              \\begin{pmatrix} e_0 \\\\ \\dot e_0 \\end{pmatrix}
+
+        Parameters
+        ----------
+        t : array (T,)
+            Times [s] from the start of the transient.
+        e0, de0 : array (n,) or (*batch, n)
+            Initial error and error rate.
+
+        Returns
+        -------
+        e, de : arrays (T, *batch, n)
+
+        >>> from roboctrl.models import CartesianRobot
+        >>> law = FeedbackLinearization(CartesianRobot(m=(1.0,)), 4.0, 4.0, reference=[0.0])
+        >>> e, de = law.imposed_error([0.0, 1.0], [1.0], [0.0])  # (1 + 2t) exp(-2t)
+        >>> bool(np.isclose(e[1, 0], 3 * np.exp(-2.0)))
+        True
+        """
+        from scipy.linalg import expm
+
+        from ..trajectory import as_time
+
+        t = np.atleast_1d(as_time(t))
+        n = self.n
+        e0, de0 = as_vector("e0", e0, n), as_vector("de0", de0, n)
+        batch = np.broadcast_shapes(self.batch_shape, e0.shape[:-1], de0.shape[:-1])
+        A = np.zeros(batch + (2 * n, 2 * n))
+        A[..., :n, n:] = np.eye(n)
+        A[..., n:, :n] = -self.Kp
+        A[..., n:, n:] = -self.Kd
+        x0 = np.concatenate([np.broadcast_to(e0, batch + (n,)),
+                             np.broadcast_to(de0, batch + (n,))], -1)
+        Phi = expm(A * t.reshape((-1,) + (1,) * (len(batch) + 2)))
+        X = matvec(Phi, x0)
+        return X[..., :n], X[..., n:]
+
 
 class PadenPanja(_TrackingLaw):
     """The Paden–Panja global tracking law (formulary §10, corrections §10).
@@ -147,6 +191,21 @@ class PadenPanja(_TrackingLaw):
         m = self.model
         return (matvec(m.inertia(q), ddq_d) + matvec(m.coriolis_matrix(q, dq), dq_d)
                 + m.gravity(q) + m.friction(dq_d) + matvec(self.Kp, e) + matvec(self.Kd, de))
+
+    def lyapunov(self, result, robot) -> np.ndarray:
+        """:math:`V = \\tfrac12\\dot e^T M(q)\\dot e + \\tfrac12 e^T K_P e` along a run.
+
+        Returns shape ``(T, *batch)``.
+
+        ``robot`` is the simulated robot, whose :math:`M(q)` enters :math:`V`; with an
+        exact model :math:`\\dot V = -\\dot e^T(K_D + F_v)\\dot e \\le 0`.
+        """
+        if result.e is None:
+            raise ParameterError("result: this run has no joint reference, so no error")
+        M = robot.inertia(result.q)
+        de, e = result.de, result.e
+        return 0.5 * np.einsum("...i,...i->...", de, matvec(M, de)) + 0.5 * np.einsum(
+            "...i,...i->...", e, matvec(self.Kp, e))
 
 
 # -- comparison ------------------------------------------------------------------------
