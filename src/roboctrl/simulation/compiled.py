@@ -1,20 +1,46 @@
 """The compiled fast path: a fused numba loop of robot, law, reference and integrator.
 
 :func:`plan` inspects the parts of a closed loop and returns a :class:`Plan`. When every
-part has a compiled kernel the plan runs the whole loop in machine code; otherwise
-``plan.ok`` is False and ``plan.reason`` says which part has none, and
-:func:`roboctrl.simulate` falls back to the numpy path.
+part has a compiled kernel the plan runs the whole loop in machine code
+(:mod:`roboctrl.simulation.kernels`: model kernel + law kernel + reference kernel + RK4,
+batched over the leading axes and parallel across cores); otherwise ``plan.ok`` is False
+and ``plan.reason`` says which part has none, and :func:`roboctrl.simulate` falls back to
+the numpy path, which stays the reference (design principle 8).
+
+Supported: robots :class:`~roboctrl.models.Planar2R` and
+:class:`~roboctrl.models.CartesianRobot` (as the simulated robot and as a law's nominal
+model); laws ``PD``, ``PDGravityCancellation``, ``PDGravityCompensation``, ``PID``,
+``FeedbackLinearization``, ``PadenPanja``, ``SlotineLi``; references ``Constant``,
+``Polynomial`` (``Cubic``, ``Quintic``), ``Sinusoid`` and two-point ``Waypoints``; a
+constant disturbance vector; ``method="rk4"``.
+
+>>> from roboctrl.models import Planar2R
+>>> from roboctrl.control import PD
+>>> plan(Planar2R(), PD(Kp=50.0, Kd=10.0, q_d=[0.3, 0.2])).ok
+True
+>>> plan(Planar2R(), PD(Kp=50.0, Kd=10.0, q_d=[0.3, 0.2]), method="adaptive").reason
+"method='adaptive' runs on the numpy path (the compiled loop is fixed-step RK4)"
 """
 
 from __future__ import annotations
 
+import time as _time
 from dataclasses import dataclass
+
+import numpy as np
 
 __all__ = ["Plan", "plan"]
 
 
 @dataclass(frozen=True)
 class Plan:
+    """The decision of :func:`plan`: ``ok``, the ``reason`` when not, and the ``runner``.
+
+    ``run(x0, t_final, dt, state_bound=, torque_bound=)`` returns the dict
+    ``{"t", "x", "u", "dt", "wall_time"}`` that :func:`roboctrl.simulate` expects, or
+    raises :class:`~roboctrl.errors.SimulationError` with the partial result attached.
+    """
+
     ok: bool
     reason: str = ""
     runner: object = None
@@ -23,6 +49,205 @@ class Plan:
         return self.runner(x0, t_final, dt, **opts)
 
 
+class _Unsupported(Exception):
+    pass
+
+
+def _law_classes():
+    """The built-in law classes by name, importing only the modules that exist."""
+    import importlib
+
+    out = {}
+    for mod, names in (("regulation", ("PD", "PDGravityCancellation", "PDGravityCompensation",
+                                       "PID")),
+                       ("tracking", ("FeedbackLinearization", "PadenPanja")),
+                       ("adaptive", ("SlotineLi",))):
+        try:
+            m = importlib.import_module(f"roboctrl.control.{mod}")
+        except ImportError:
+            continue
+        for name in names:
+            cls = getattr(m, name, None)
+            if cls is not None:
+                out[cls] = name
+    return out
+
+
+def _reference_params(ref, n):
+    """``(code, rp)`` of a built-in joint reference."""
+    from ..trajectory.joint import Constant, Polynomial, Sinusoid, Waypoints
+    from . import kernels as K
+
+    if type(ref) is Waypoints and ref._poly is not None:
+        ref = ref._poly
+    if type(ref) is Constant:
+        return K.REF_CONSTANT, np.array(ref.q_d, float)
+    if type(ref) is Polynomial:
+        coeffs = []
+        for k in range(3):
+            c = np.zeros(8)
+            ck = ref._s[k].coef
+            c[: len(ck)] = ck
+            coeffs.append(c)
+        return K.REF_POLYNOMIAL, np.concatenate([[ref.t0, ref.T], *coeffs, ref.q0, ref.qf])
+    if type(ref) is Sinusoid:
+        return K.REF_SINUSOID, np.concatenate([ref.offset, ref.amplitude, ref.omega, ref.phase])
+    what = type(ref).__name__
+    if type(ref) is Waypoints:
+        what = "Waypoints with more than two points (a spline)"
+    raise _Unsupported(f"the reference {what} has no compiled kernel")
+
+
+def _nominal(law, name, n):
+    from . import kernels as K
+
+    model = getattr(law, "model", None)
+    code = K.model_code(model)
+    if code is None:
+        raise _Unsupported(f"the nominal model {type(model).__name__} of {name} has no compiled "
+                           f"kernels")
+    if model.n != n:
+        raise _Unsupported(f"the nominal model of {name} has {model.n} joints, the robot {n}")
+    return code, K.model_parameters(model)
+
+
+def _law_params(law, n):
+    """Everything the law kernel needs: code, gains (with batch axes), vectors, model."""
+    from . import kernels as K
+
+    classes = _law_classes()
+    name = classes.get(type(law))
+    if name is None:
+        raise _Unsupported(f"the law {type(law).__name__} has no compiled kernel (user-written "
+                           f"laws run on the numpy path)")
+    if getattr(law, "n", n) != n:
+        raise _Unsupported(f"the law {name} is for {law.n} joints, the robot has {n}")
+    eye = np.zeros((n, n))
+    gains = {"Kp": eye, "Kd": eye, "K3": eye, "K4": np.zeros((1, 1))}
+    v1 = np.zeros(n)
+    v2 = np.zeros(n)
+    mkn, pn = K.MODEL_2R, np.zeros(1)
+    rk, rp = K.REF_CONSTANT, np.zeros(n)
+    nz, nr = 0, 0
+    gains["Kp"], gains["Kd"] = law.Kp, law.Kd
+    if name in ("PD", "PDGravityCancellation", "PDGravityCompensation"):
+        code = {"PD": K.LAW_PD, "PDGravityCancellation": K.LAW_PD_GCANCEL,
+                "PDGravityCompensation": K.LAW_PD_GCOMP}[name]
+        v1 = np.asarray(law.q_d, float)
+        if name == "PDGravityCancellation":
+            mkn, pn = _nominal(law, name, n)
+        if name == "PDGravityCompensation":
+            v2 = np.asarray(law.g_d, float)
+    else:
+        rk, rp = _reference_params(law.reference, n)
+        if name == "PID":
+            code, nz = K.LAW_PID, n
+            gains["K3"] = law.Ki
+        elif name in ("FeedbackLinearization", "PadenPanja"):
+            code = K.LAW_FEEDBACK_LIN if name == "FeedbackLinearization" else K.LAW_PADEN_PANJA
+            mkn, pn = _nominal(law, name, n)
+        else:  # SlotineLi
+            code = K.LAW_SLOTINE_LI
+            mkn, pn = _nominal(law, name, n)
+            gains["K3"] = law.Lambda
+            gains["K4"] = law.Gamma
+            nr = nz = int(law.state_size)
+            if np.shape(law.Gamma)[-1] != nr:
+                raise _Unsupported("SlotineLi: Gamma does not match the adaptive state")
+    if int(law.state_size) != nz:
+        raise _Unsupported(f"the law {name} has state_size {law.state_size}, its kernel {nz}")
+    return dict(lk=code, gains=gains, v1=v1, v2=v2, mkn=mkn, pn=np.asarray(pn, float), rk=rk,
+                rp=np.asarray(rp, float), nr=nr, name=name)
+
+
 def plan(robot, controller, *, disturbance=None, environment=None, method="rk4") -> Plan:
-    """Decide whether this closed loop can run compiled, and prepare the runner."""
-    return Plan(False, "the compiled backend has no kernels yet")
+    """Decide whether this closed loop can run compiled, and prepare the runner.
+
+    Returns ``Plan(False, reason)`` naming the unsupported part (the method, the robot, the
+    law, its nominal model, its reference, a callable disturbance or an environment).
+    """
+    from . import kernels as K
+
+    if method != "rk4":
+        return Plan(False, f"method={method!r} runs on the numpy path (the compiled loop is "
+                           f"fixed-step RK4)")
+    if environment is not None:
+        return Plan(False, "an environment (contact model) has no compiled kernel")
+    mk = K.model_code(robot)
+    if mk is None:
+        return Plan(False, f"the robot model {type(robot).__name__} has no compiled kernels")
+    n = robot.n
+    if disturbance is not None and callable(disturbance):
+        return Plan(False, "a callable disturbance has no compiled kernel (a constant vector "
+                           "has)")
+    dist = np.zeros(n) if disturbance is None else np.asarray(disturbance, float)
+    if dist.shape[-1:] != (n,):
+        return Plan(False, "the disturbance is not a vector of shape (..., n)")
+    try:
+        lp = _law_params(controller, n)
+    except _Unsupported as exc:
+        return Plan(False, str(exc))
+    p = K.model_parameters(robot)
+
+    def runner(x0, t_final, dt, *, state_bound=1e6, torque_bound=None):
+        return _run(robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
+                    torque_bound)
+
+    return Plan(True, "", runner)
+
+
+def _flat(a, batch, tail):
+    """Broadcast ``a`` to ``batch + tail`` and flatten the batch: ``(B, *tail)``, contiguous."""
+    a = np.broadcast_to(np.asarray(a, float), batch + tail)
+    return np.ascontiguousarray(a.reshape((-1,) + tail))
+
+
+def _run(robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound, torque_bound):
+    from ..errors import SimulationError
+    from . import core
+    from . import kernels as K
+
+    n = robot.n
+    batch = x0.shape[:-1]
+    nx = x0.shape[-1]
+    steps = max(1, int(round(t_final / dt)))
+    h = t_final / steps
+    t = np.linspace(0.0, t_final, steps + 1)
+    g = lp["gains"]
+    B = int(np.prod(batch, dtype=int))
+    X = np.empty((steps + 1, B, nx))
+    U = np.empty((steps + 1, B, n))
+    X[0] = x0.reshape(B, nx)
+    status = np.zeros(B, dtype=np.int64)
+    fail = np.full(B, -1, dtype=np.int64)
+    args = (t, n, mk, np.ascontiguousarray(p), lp["lk"], _flat(g["Kp"], batch, (n, n)),
+            _flat(g["Kd"], batch, (n, n)), _flat(g["K3"], batch, (n, n)),
+            _flat(g["K4"], batch, np.shape(g["K4"])[-2:]), _flat(lp["v1"], batch, (n,)),
+            _flat(lp["v2"], batch, (n,)), lp["mkn"], np.ascontiguousarray(lp["pn"]), lp["rk"],
+            np.ascontiguousarray(lp["rp"]), _flat(dist, batch, (n,)), lp["nr"],
+            float(state_bound), float("inf") if torque_bound is None else float(torque_bound),
+            X, U, status, fail)
+    t0 = _time.perf_counter()
+    if B == 1:
+        K.run_member(0, *args)
+    else:
+        K.run_batch(*args)
+    wall = _time.perf_counter() - t0
+    X = X.reshape((steps + 1,) + batch + (nx,))
+    U = U.reshape((steps + 1,) + batch + (n,))
+    if np.any(status != K.OK):
+        # the first bad sample over the batch; a non-finite RK4 step is detected before the
+        # check of that sample, as in the numpy path
+        sample = np.where(status != K.OK, fail, steps + 1)
+        s = int(sample.min())
+        at = status[sample == s]
+        try:
+            if np.any(at == K.NONFINITE_STEP):
+                core._diverged("the state became non-finite", t, X, U, s, X[s], U[s - 1], n, h)
+            why = core._bad(X[s], U[s], n, state_bound, torque_bound)
+            core._diverged(why, t, X, U, s, X[s], U[s], n, h)
+        except SimulationError as err:
+            err.result = core.attach_partial(robot, controller, err.result, "rk4", "compiled",
+                                             None)
+            raise
+    return {"t": t, "x": X, "u": U, "dt": h, "wall_time": wall}

@@ -1,0 +1,264 @@
+"""The compiled fast path: same results as the numpy reference path, same failures.
+
+Every supported (robot, law, reference) combination is run through both backends and
+compared sample by sample to 1e-10; the model kernels are checked against the models'
+own methods; divergence is reported like the numpy path; unsupported parts fall back.
+"""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+import roboctrl
+from roboctrl.control import (
+    PD,
+    PID,
+    FeedbackLinearization,
+    PadenPanja,
+    PDGravityCancellation,
+    PDGravityCompensation,
+    SlotineLi,
+)
+from roboctrl.errors import ModelError, SimulationError
+from roboctrl.models import CartesianRobot, Planar2R
+from roboctrl.simulation import compiled, kernels
+from roboctrl.trajectory import Constant, Cubic, Quintic, Sinusoid, Waypoints
+
+TOL = 1e-10
+
+ROBOT = Planar2R(fv=(0.3, 0.2))
+NOMINAL = ROBOT.with_parameters(m=(1.3, 0.7), fv=(0.1, 0.4))  # a wrong nominal model
+Q0 = np.array([0.3, -0.4])
+REFS = {
+    "constant": Constant([0.6, 0.2]),
+    "cubic": Cubic([0.3, -0.4], [1.0, 0.5], T=0.6, t0=0.1),
+    "quintic": Quintic([0.3, -0.4], [-0.5, 0.9], T=0.5),
+    "sinusoid": Sinusoid([0.3, -0.4], [0.5, 0.3], [1.5, 2.0], [0.0, 0.4]),
+    "waypoints2": Waypoints([0.0, 0.7], [[0.3, -0.4], [0.8, 0.1]]),
+}
+
+
+def _laws(robot, nominal, ref):
+    q_d = [0.6, 0.2] if robot.n == 2 else np.linspace(0.2, 0.5, robot.n)
+    return {
+        "PD": PD(Kp=[60.0, 40.0][: robot.n] if robot.n == 2 else 50.0, Kd=12.0, q_d=q_d),
+        "PDGravityCancellation": PDGravityCancellation(nominal, Kp=50.0, Kd=[10.0] * robot.n,
+                                                       q_d=q_d),
+        "PDGravityCompensation": PDGravityCompensation(nominal, Kp=80.0, Kd=15.0, q_d=q_d),
+        "PID": PID(Kp=80.0, Ki=30.0, Kd=15.0, q_d=ref),
+        "FeedbackLinearization": FeedbackLinearization(nominal, Kp=100.0, Kd=20.0, reference=ref),
+        "PadenPanja": PadenPanja(nominal, Kp=100.0, Kd=20.0, reference=ref),
+        "SlotineLi": SlotineLi(nominal, Kp=100.0, Kd=20.0, Gamma=0.8, reference=ref),
+    }
+
+
+def _both(robot, law, t_final=0.5, q0=Q0, **kw):
+    a = roboctrl.simulate(robot, law, t_final, q0, backend="compiled", **kw)
+    b = roboctrl.simulate(robot, law, t_final, q0, backend="numpy", **kw)
+    assert a.backend == "compiled" and b.backend == "numpy"
+    return a, b
+
+
+def _agree(a, b):
+    assert a.q.shape == b.q.shape and a.z.shape == b.z.shape
+    np.testing.assert_array_equal(a.t, b.t)
+    for name in ("q", "dq", "z", "tau"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=TOL,
+                                   err_msg=name)
+
+
+@pytest.mark.parametrize("law_name", list(_laws(ROBOT, NOMINAL, REFS["sinusoid"])))
+def test_every_law_agrees_with_numpy_2r(law_name):
+    law = _laws(ROBOT, NOMINAL, REFS["sinusoid"])[law_name]
+    a, b = _both(ROBOT, law, disturbance=[0.5, -0.3])
+    _agree(a, b)
+    assert np.ptp(a.q[:, 0]) > 1e-2  # the run moved
+
+
+@pytest.mark.parametrize("ref_name", list(REFS))
+def test_every_reference_agrees_with_numpy(ref_name):
+    law = FeedbackLinearization(NOMINAL, Kp=100.0, Kd=20.0, reference=REFS[ref_name])
+    _agree(*_both(ROBOT, law, t_final=0.8))
+
+
+@pytest.mark.parametrize("law_name", ["PD", "PDGravityCancellation", "PID",
+                                      "FeedbackLinearization", "SlotineLi"])
+def test_cartesian_robot_agrees_with_numpy(law_name):
+    robot = CartesianRobot(m=(2.0, 1.0, 0.5), g0=9.81, gravity_axis=2, fv=(0.5, 0.0, 0.2))
+    nominal = robot.with_parameters(m=(1.5, 1.2, 0.4))
+    ref = Sinusoid([0.1, 0.2, 0.3], 0.2, [1.0, 2.0, 3.0])
+    law = _laws(robot, nominal, ref)[law_name]
+    _agree(*_both(robot, law, q0=[0.0, 0.1, -0.1]))
+
+
+def test_batched_gains_and_states_agree_and_match_single_runs():
+    Kp = np.linspace(50.0, 200.0, 4)[:, None, None] * np.eye(2)
+    law = FeedbackLinearization(NOMINAL, Kp=Kp, Kd=20.0, reference=REFS["sinusoid"])
+    q0 = Q0 + np.array([[0.0, 0.0], [0.1, 0.0], [0.0, -0.1], [0.2, 0.2]])
+    a, b = _both(ROBOT, law, t_final=0.5, q0=q0)
+    assert a.q.shape == (501, 4, 2)
+    _agree(a, b)
+    single = FeedbackLinearization(NOMINAL, Kp=Kp[2], Kd=20.0, reference=REFS["sinusoid"])
+    c = roboctrl.simulate(ROBOT, single, 0.5, q0[2], backend="compiled")
+    np.testing.assert_array_equal(a.q[:, 2], c.q)
+
+
+def test_slotine_li_batch_of_gamma_and_a_hat_agrees():
+    law = SlotineLi(NOMINAL, Kp=100.0, Kd=20.0, Gamma=np.array([0.2, 1.0, 3.0])[:, None, None]
+                    * np.eye(7), reference=REFS["quintic"])
+    a, b = _both(ROBOT, law, t_final=0.6)
+    assert a.z.shape == (601, 3, 7)
+    _agree(a, b)
+
+
+def test_feedback_linearization_error_is_the_analytic_solution():
+    # independent route: with an exact model e(t) solves ë + Kd ė + Kp e = 0
+    kp, kd = 100.0, 15.0
+    ref = Sinusoid([0.2, -0.1], 0.4, 1.3)
+    law = FeedbackLinearization(ROBOT, Kp=kp, Kd=kd, reference=ref)
+    res = roboctrl.simulate(ROBOT, law, 1.0, Q0, backend="compiled")
+    A = np.array([[0.0, 1.0], [-kp, -kd]])
+    for i in range(2):
+        x0 = np.array([res.e[0, i], res.de[0, i]])
+        for k in (100, 400, 1000):
+            np.testing.assert_allclose(res.e[k, i], (expm(A * res.t[k]) @ x0)[0], atol=1e-9)
+
+
+def test_pd_gravity_compensation_converges_to_the_set_point():
+    law = PDGravityCompensation(ROBOT, Kp=100.0, Kd=20.0, q_d=[0.5, 0.5])
+    res = roboctrl.simulate(ROBOT, law, 4.0, [0.0, 0.0])
+    assert res.backend == "compiled"  # chosen automatically
+    assert res.final_error() < 1e-4
+
+
+# ------------------------------------------------------------------------ model kernels --
+@pytest.mark.parametrize("robot", [ROBOT, Planar2R(l=(0.7, 0.4), m=(2.0, 1.5), dc=(0.3, 0.2)),
+                                   CartesianRobot(m=(2.0, 1.0), g0=9.81, gravity_axis=1,
+                                                  fv=(0.4, 0.1))])
+def test_model_kernels_match_the_model_methods(robot, rng):
+    ker, p = kernels.model_kernels(robot)
+    n = robot.n
+    for _ in range(5):
+        q, dq, dqr, ddqr, tau = rng.uniform(-2, 2, (5, n))
+        checks = {
+            "inertia": ((q,), robot.inertia(q)),
+            "coriolis_matrix": ((q, dq), robot.coriolis_matrix(q, dq)),
+            "gravity": ((q,), robot.gravity(q)),
+            "friction": ((dq,), robot.friction(dq)),
+            "forward_kinematics": ((q,), robot.forward_kinematics(q)),
+            "jacobian": ((q,), robot.jacobian(q)),
+            "jacobian_dot": ((q, dq), robot.jacobian_dot(q, dq)),
+            "regressor": ((q, dq, dqr, ddqr), robot.regressor(q, dq, dqr, ddqr)),
+            "forward_dynamics": ((q, dq, tau), robot.forward_dynamics(q, dq, tau)),
+        }
+        for name, (args, want) in checks.items():
+            out = np.full(np.shape(want), np.nan)
+            ker[name](*args, p, out)
+            np.testing.assert_allclose(out, want, rtol=1e-13, atol=1e-13, err_msg=name)
+        # and the jitted versions (what the loop calls) agree with the plain ones
+        out = np.empty((n, n))
+        getattr(kernels, ("r2_" if n == 2 and isinstance(robot, Planar2R) else "cart_")
+                + "inertia")(q, p, out)
+        np.testing.assert_allclose(out, robot.inertia(q), rtol=1e-13)
+
+
+def test_regressor_kernel_times_parameters_is_inverse_dynamics(rng):
+    ker, p = kernels.model_kernels(ROBOT)
+    q, dq, ddq = rng.uniform(-2, 2, (3, 2))
+    Y = np.empty((2, 7))
+    ker["regressor"](q, dq, dq, ddq, p, Y)
+    np.testing.assert_allclose(Y @ ROBOT.parameters, ROBOT.inverse_dynamics(q, dq, ddq),
+                               rtol=1e-12)
+
+
+# ----------------------------------------------------------------------------- failures --
+def _fail(robot, law, backend, t_final=3.0, q0=Q0, **kw):
+    with pytest.raises(SimulationError, match="simulation diverged at t = ") as info:
+        roboctrl.simulate(robot, law, t_final, q0, backend=backend, **kw)
+    return info.value
+
+
+def test_torque_bound_stops_like_the_numpy_path():
+    law = PD(Kp=400.0, Kd=5.0, q_d=[1.5, 1.0])
+    ea = _fail(ROBOT, law, "compiled", torque_bound=300.0)
+    eb = _fail(ROBOT, law, "numpy", torque_bound=300.0)
+    assert "torque_bound = 300" in str(ea)
+    assert str(ea) == str(eb) and ea.time == eb.time == 0.0
+    law = PID(Kp=50.0, Ki=200.0, Kd=5.0, q_d=[1.0, 1.0])
+    ea = _fail(ROBOT, law, "compiled", torque_bound=80.0)
+    eb = _fail(ROBOT, law, "numpy", torque_bound=80.0)
+    assert ea.time == eb.time > 0 and str(ea) == str(eb)
+    assert ea.result.backend == "compiled" and len(ea.result.t) == len(eb.result.t)
+    np.testing.assert_allclose(ea.result.q, eb.result.q, atol=TOL)
+    np.testing.assert_allclose(ea.torque, eb.torque, atol=TOL)
+
+
+def test_state_bound_and_non_finite_state_are_reported():
+    # a weak PD lets the arm fall under gravity: |dq| leaves the bound
+    law = PD(Kp=1e-6, Kd=1e-6, q_d=[0, 0])
+    ea = _fail(ROBOT, law, "compiled", t_final=5.0, state_bound=3.0)
+    eb = _fail(ROBOT, law, "numpy", t_final=5.0, state_bound=3.0)
+    assert "state_bound = 3" in str(ea) and ea.time == eb.time > 0
+    np.testing.assert_allclose(ea.state, eb.state, atol=TOL)
+    # a huge step makes RK4 blow up to non-finite numbers
+    law = PD(Kp=1e6, Kd=1e3, q_d=[1.0, 1.0])
+    ea = _fail(ROBOT, law, "compiled", t_final=5.0, dt=0.05, state_bound=float("inf"))
+    with np.errstate(all="ignore"):
+        eb = _fail(ROBOT, law, "numpy", t_final=5.0, dt=0.05, state_bound=float("inf"))
+    assert "non-finite" in str(ea)
+    assert ea.time == eb.time and str(ea) == str(eb)
+
+
+def test_one_diverging_member_stops_the_batch_at_its_time():
+    Kp = np.array([50.0, 400.0, 100.0])[:, None, None] * np.eye(2)
+    law = PD(Kp=Kp, Kd=5.0, q_d=[1.0, 0.5])
+    ea = _fail(ROBOT, law, "compiled", torque_bound=200.0)
+    eb = _fail(ROBOT, law, "numpy", torque_bound=200.0)
+    assert str(ea) == str(eb)
+
+
+# ------------------------------------------------------------------------ fallback plans --
+class _MyLaw:
+    state_size = 0
+
+    def initial_state(self):
+        return np.zeros(0)
+
+    def torque(self, t, q, dq, z):
+        return -10.0 * np.asarray(q) - 2.0 * np.asarray(dq)
+
+    def state_derivative(self, t, q, dq, z):
+        return np.zeros(np.shape(q)[:-1] + (0,))
+
+
+class _Env:
+    def generalized_force(self, robot, q, dq):
+        return np.zeros_like(q)
+
+
+@pytest.mark.parametrize("case, match", [
+    (dict(method="adaptive"), "method='adaptive'"),
+    (dict(disturbance=lambda t, q, dq: np.zeros(2)), "callable disturbance"),
+    (dict(environment=_Env()), "environment"),
+    (dict(law=_MyLaw()), "_MyLaw has no compiled kernel"),
+    (dict(law=FeedbackLinearization(ROBOT, 50.0, 10.0,
+                                    Waypoints([0, 1, 2], [[0, 0], [1, 1], [0, 1]]))),
+     "Waypoints with more than two points"),
+])
+def test_unsupported_parts_are_named_and_fall_back(case, match):
+    law = case.pop("law", PD(Kp=50.0, Kd=10.0, q_d=[0.5, 0.5]))
+    method = case.pop("method", "rk4")
+    p = compiled.plan(ROBOT, law, method=method, **case)
+    assert not p.ok and match in p.reason
+    with pytest.raises(ModelError, match="backend='compiled': .*" + match.replace("(", r"\(")):
+        roboctrl.simulate(ROBOT, law, 0.01, Q0, backend="compiled", method=method, **case)
+    res = roboctrl.simulate(ROBOT, law, 0.01, Q0, method=method, **case)
+    assert res.backend == "numpy"
+
+
+def test_unsupported_robot_model_is_named():
+    class Other(Planar2R):
+        pass
+
+    p = compiled.plan(Other(), PD(Kp=50.0, Kd=10.0, q_d=[0.5, 0.5]))
+    assert not p.ok and "robot model Other has no compiled kernels" in p.reason
