@@ -143,7 +143,7 @@ def test_help_is_complete(capsys):
     parser = build_parser()
     sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
     assert set(sub.choices) >= {"tour", "simulate", "check", "derive", "analyse-force", "sweep",
-                                "time-scaling", "contact-force"}
+                                "time-scaling", "contact-force", "redundancy"}
     for name, p in sub.choices.items():
         text = p.format_help()
         assert p.description and len(p.description) > 40, name
@@ -155,3 +155,24 @@ def test_help_is_complete(capsys):
         main(["--help"])
     assert info.value.code == 0
     assert "tour" in capsys.readouterr().out
+
+
+def test_derive_command(capsys):
+    assert main(["derive", "2r"]) == 0
+    out = capsys.readouterr().out
+    assert "a_{2} = dc_{2} l_{1} m_{2}" in out
+    assert main(["derive", "examples/robot_rp.toml", "--latex"]) == 0
+    out = capsys.readouterr().out
+    assert "m_{2}" in out and "q_{2}^{2}" in out  # the RP inertia grows with the extension
+
+
+def test_derive_bad_robot_file(tmp_path, capsys):
+    f = tmp_path / "r.toml"
+    f.write_text("[[dh]]\ntype = 'R'\na = 1.0\nalpha = 0.0\nfoo = 2\n")
+    assert main(["derive", str(f)]) == 2
+    assert "dh[0].foo: unknown key" in capsys.readouterr().err
+
+
+def test_redundancy_command(capsys):
+    assert main(["redundancy", "examples/redundancy_3r.toml", "--markdown"]) == 0
+    assert "null" in capsys.readouterr().out.lower()

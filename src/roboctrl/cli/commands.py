@@ -7,7 +7,7 @@ import pathlib
 
 __all__ = [
     "cmd_tour", "cmd_simulate", "cmd_check", "cmd_derive", "cmd_analyse_force", "cmd_sweep",
-    "cmd_time_scaling", "cmd_contact_force",
+    "cmd_time_scaling", "cmd_contact_force", "cmd_redundancy",
 ]
 
 
@@ -66,10 +66,68 @@ def cmd_check(args) -> int:
     return 0
 
 
+def _robot_file(path):
+    """A DH robot file: ``[[dh]]`` rows (type, a, alpha, d, theta), ``[[link]]`` tables
+    (mass, com, inertia, damping; numbers or symbol names) and an optional ``gravity``."""
+    import sympy as sp
+
+    from ..scenario.build import ScenarioError, parse_toml
+
+    spec = parse_toml(path)
+    for k in spec:
+        if k not in ("dh", "link", "gravity", "name"):
+            raise ScenarioError(f"{k}: unknown key; expected dh, link, gravity, name")
+    rows = spec.get("dh")
+    if not isinstance(rows, list) or not rows:
+        raise ScenarioError("dh: expected one or more [[dh]] tables")
+
+    def val(path_, v):
+        if isinstance(v, bool):
+            raise ScenarioError(f"{path_}: expected a number or a symbol name, got {v!r}")
+        if isinstance(v, int | float):
+            return v
+        if isinstance(v, str) and v.isidentifier():
+            return sp.Symbol(v)
+        if isinstance(v, list):
+            return [val(f"{path_}[{i}]", x) for i, x in enumerate(v)]
+        raise ScenarioError(f"{path_}: expected a number or a symbol name, got {v!r}")
+
+    dh = []
+    for i, r in enumerate(rows):
+        if not isinstance(r, dict):
+            raise ScenarioError(f"dh[{i}]: expected a table")
+        bad = set(r) - {"type", "a", "alpha", "d", "theta"}
+        if bad:
+            raise ScenarioError(f"dh[{i}].{sorted(bad)[0]}: unknown key")
+        dh.append({"joint_type": r.get("type", "R"),
+                   **{k: val(f"dh[{i}].{k}", r.get(k, 0.0)) for k in ("a", "alpha", "d", "theta")}})
+    links = None
+    if "link" in spec:
+        links = []
+        for i, ln in enumerate(spec["link"]):
+            bad = set(ln) - {"mass", "com", "inertia", "damping"}
+            if bad:
+                raise ScenarioError(f"link[{i}].{sorted(bad)[0]}: unknown key")
+            links.append({k: val(f"link[{i}].{k}", v) for k, v in ln.items()})
+    gravity = val("gravity", spec["gravity"]) if "gravity" in spec else (0.0, 0.0, -9.81)
+    return dh, links, gravity, spec.get("name")
+
+
 def cmd_derive(args) -> int:
+    import pathlib
+
     from ..models import symbolic
 
-    model = symbolic.derive_from_cli(args.robot, numeric=args.numeric)
+    name = args.robot.lower()
+    if name in ("2r", "3r") and not args.numeric:
+        model = symbolic.planar(int(name[0]))  # the course's symbols l_i, m_i, dc_i, I_i
+    elif name in ("2r", "3r", "ur5"):
+        model = symbolic.derive_robot(name)
+    elif pathlib.Path(args.robot).suffix == ".toml":
+        dh, links, gravity, title = _robot_file(pathlib.Path(args.robot))
+        model = symbolic.derive(dh, links, gravity, name=title)
+    else:
+        raise ValueError(f"robot: expected 2r, 3r, ur5 or a .toml robot file, got {args.robot!r}")
     print(model.to_latex() if args.latex else model.to_markdown())
     return 0
 
@@ -100,5 +158,13 @@ def cmd_contact_force(args) -> int:
     from ..analysis.exercises import contact_force_file
 
     sol = contact_force_file(args.file)
+    print(sol.to_markdown() if args.markdown else sol.to_text())
+    return 0
+
+
+def cmd_redundancy(args) -> int:
+    from ..analysis.redundancy import redundancy_file
+
+    sol = redundancy_file(args.file)
     print(sol.to_markdown() if args.markdown else sol.to_text())
     return 0

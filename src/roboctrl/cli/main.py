@@ -29,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
         cmd_check,
         cmd_contact_force,
         cmd_derive,
+        cmd_redundancy,
         cmd_simulate,
         cmd_sweep,
         cmd_time_scaling,
@@ -108,6 +109,13 @@ def build_parser() -> argparse.ArgumentParser:
               "exert at a configuration with |g(q) + Jᵀ F| ≤ τ_max, solved as a linear program.")
     cf.add_argument("file", help="TOML file with [robot], q, tau_max and optional direction")
     cf.add_argument("--markdown", action="store_true", help="print a worked solution")
+
+    rd = _add(sub, "redundancy", cmd_redundancy, "task-priority redundancy resolution",
+              "Resolve two tasks on a planar redundant arm with priorities, at the velocity or "
+              "the acceleration level (pseudo-inverse, null-space projector, damped least "
+              "squares), and print the steps of the worked solution.")
+    rd.add_argument("file", help="TOML file with [robot] l and [redundancy] q, tasks, level")
+    rd.add_argument("--markdown", action="store_true", help="print a worked solution")
     return p
 
 

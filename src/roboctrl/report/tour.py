@@ -110,18 +110,21 @@ def section_model(ctx, sec: Section):
                   caption="dynamic coefficients a1…a5 of the formulary's 2R")
     ctx.rows.append(Row("models", "model identities", "skew ✓" if skew < 1e-6 else "skew ✗",
                         float("nan"), float("nan"), time.perf_counter() - t0))
-    try:  # the symbolic derivation of the same arm, when SymPy's backend is there
-        from ..models.symbolic import derive_robot
+    if ctx.robot_name == "2r":  # the symbolic derivation of the same arm (SymPy)
+        import sympy as sp
+
+        from ..models.symbolic import planar
 
         t0 = time.perf_counter()
-        sym = derive_robot("2r") if ctx.robot_name == "2r" else None
-        if sym is not None:
-            sec.text("The symbolic derivation of the same arm from its DH table (SymPy) gives:")
-            sec.equation(sym.latex_term("M") if hasattr(sym, "latex_term") else "M(q)")
-            ctx.rows.append(Row("models", "symbolic 2R derivation", "—", float("nan"),
-                                float("nan"), time.perf_counter() - t0))
-    except ImportError:
-        pass
+        sym = planar(2)
+        sec.text("The symbolic derivation of the same arm from its DH table (SymPy) finds the "
+                 "minimal dynamic coefficients and writes M(q) in them:")
+        sec.table(["coefficient", "expression"],
+                  [[str(k), str(v)] for k, v in sym.coefficients.items()])
+        sec.equation("M(q) = " + sp.latex(sym.M))
+        sec.equation("S(q, \\dot q) = " + sp.latex(sym.S))
+        ctx.rows.append(Row("models", "symbolic 2R derivation", "—", float("nan"),
+                            float("nan"), time.perf_counter() - t0))
 
 
 def section_regulation(ctx, sec: Section):
@@ -206,7 +209,7 @@ def _wrong(robot):
 def section_tracking(ctx, sec: Section):
     from ..analysis import check_conditions
     from ..control import PID, FeedbackLinearization, PadenPanja, compare_laws
-    from ..plot.tracking import plot_tracking_error, plot_torques
+    from ..plot.tracking import plot_torques, plot_tracking_error
 
     robot = ctx.robot
     ref = _tracking_reference(ctx)
