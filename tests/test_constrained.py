@@ -314,3 +314,9 @@ def test_symbolic_reduced_model_from_the_derived_symbolic_2r():
     # FᵀMF = a1 + 2a2 c2 − 2(a3 + a2 c2) + a3 = a1 − a3 (the rigid-body inertia about joint 1)
     a1, a3 = sp.Symbol("a1", positive=True), sp.Symbol("a3", positive=True)
     assert sp.simplify(ref.Mr[0, 0] - (a1 - a3)) == 0
+
+
+def test_symbolic_D_that_never_completes_A_is_refused():
+    M, n, q, dq = planar2r_symbolic()
+    with pytest.raises(InfeasibleError, match=r"\[A; D\] is singular for every q"):
+        SymbolicReducedDynamics(M, n, [q[0] + q[1]], q, dq, sp.Matrix([[2, 2]]))
