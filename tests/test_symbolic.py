@@ -242,6 +242,21 @@ def test_structure(models, name):
         np.testing.assert_allclose(num.jacobian_dot(q, dq), Jd, atol=1e-7)
 
 
+@pytest.mark.parametrize("name", ["3r", "rpr"])
+def test_free_motion_conserves_energy(models, name):
+    """τ = 0, no friction: T + U constant along the integrated M q̈ + c + g = 0."""
+    from scipy.integrate import solve_ivp
+
+    num, _ = models[name]
+    n = num.n
+    rhs = lambda t, x: np.concatenate([x[n:], num.forward_dynamics(x[:n], x[n:], np.zeros(n))])
+    x0 = np.concatenate(_states(np.random.default_rng(12), n)[:2]) * 0.5
+    sol = solve_ivp(rhs, (0.0, 1.0), x0, rtol=1e-10, atol=1e-12, t_eval=[0.0, 0.5, 1.0])
+    E = [num.total_energy(x[:n], x[n:]) for x in sol.y.T]
+    np.testing.assert_allclose(E, E[0], rtol=1e-7, atol=1e-8)
+    assert np.ptp(sol.y[0]) > 0.1  # it did move
+
+
 @pytest.mark.parametrize("name", ALL)
 def test_coefficients_are_minimal(models, name):
     """The regressor's columns are linearly independent on random samples."""

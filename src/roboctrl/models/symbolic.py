@@ -607,14 +607,18 @@ def _run_derivation(rows, links, gravity, phys, friction_syms):
         if not v:
             beta[(e, mon)] = comb
             continue
-        # new coefficient: the primitive part of this form
+        # new coefficient: the form itself, positive leading term; integer forms lose
+        # their content (2 m2 l1 dc2 -> a2 = m2 l1 dc2); long rationals (inexact data)
+        # are scaled to a unit largest coefficient
         vals = list(poly.values())
-        den = math.lcm(*[int(x.denominator) for x in vals])
-        num = math.gcd(*[int(x * den) for x in vals])
-        scale = QQ(num, den) * (1 if poly.LC > 0 else -1)
-        big = max(abs(x) for x in vals) / abs(scale)
-        if not QQ(1, 10**6) <= big <= 10**6:  # inexact data (long rationals): unit max-norm
-            scale = scale * big
+        sign = 1 if poly.LC > 0 else -1
+        if all(x.denominator == 1 for x in vals):
+            scale = QQ(math.gcd(*[int(x) for x in vals])) * sign
+        else:
+            scale = QQ(sign)
+            big = max(abs(x) for x in vals)
+            if not QQ(1, 10**6) <= big <= 10**6 or max(x.denominator for x in vals) > 10**12:
+                scale = big * sign
         k = len(coef_polys)
         coef_polys.append(poly * (1 / scale) if scale != 1 else poly)
         # basis vector: residual v = poly - sum comb a  ==  scale a_k - sum comb a
@@ -993,8 +997,11 @@ class SymbolicModel:
     @functools.cached_property
     def coefficients(self) -> dict:
         """The minimal dynamic coefficients: ``{a_k: expression in the physical parameters}``."""
-        return {s: sp.factor_terms(e) for s, e in zip(self.coefficient_symbols,
-                                                      self._d.coef_exprs)}
+        def tidy(e):  # g0*(dc1*m1 + l1*m2), but not 1569*(…)/40000000
+            f = sp.factor_terms(e)
+            return f if f.as_coeff_Mul()[0].is_Integer else sp.expand(e)
+
+        return {s: tidy(e) for s, e in zip(self.coefficient_symbols, self._d.coef_exprs)}
 
     @functools.cached_property
     def M(self) -> sp.Matrix:
