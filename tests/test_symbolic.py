@@ -144,6 +144,34 @@ def test_2r_numeric_equals_planar2r():
     np.testing.assert_allclose(data.inertia(q), Planar2R().inertia(q), atol=1e-12)
 
 
+def test_all_numeric_entries_as_parameters():
+    """structural_zeros=False: every entry is a parameter; more coefficients, same robot."""
+    full = derive(planar_2r(), structural_zeros=False)
+    assert {"cy1", "cz2", "Ixy1", "Ixx2"} <= {str(s) for s in full.parameters}
+    num = full.numeric()
+    ref = Planar2R()
+    q, dq, dqr, ddqr = _states(np.random.default_rng(13), 2, (6,))
+    np.testing.assert_allclose(num.inertia(q), ref.inertia(q), atol=1e-12)
+    np.testing.assert_allclose(num.coriolis(q, dq), ref.coriolis(q, dq), atol=1e-12)
+    np.testing.assert_allclose(num.gravity(q), ref.gravity(q), atol=1e-12)
+    # an off-axis centre of mass (cy2) adds the sin q2 coupling the course model lacks
+    off = num.with_parameters(cy2=0.1)
+    Y = off.regressor(q, dq, dqr, ddqr)
+    mv = lambda A, x: np.einsum("...ij,...j->...i", A, x)
+    np.testing.assert_allclose(
+        mv(Y, off.parameters),
+        mv(off.inertia(q), ddqr) + mv(off.coriolis_matrix(q, dq), dqr) + off.gravity(q),
+        atol=1e-12)
+    assert len(full.coefficients) > 5
+    assert not np.allclose(off.inertia(q), num.inertia(q))
+
+
+def test_no_gravity():
+    num = derive(planar_2r(), gravity=None).numeric()
+    q = np.random.default_rng(14).uniform(-2, 2, (3, 2))
+    assert np.all(num.gravity(q) == 0) and len(num.parameters) == 3
+
+
 def test_friction_columns_match_planar2r():
     rng = np.random.default_rng(2)
     ref = Planar2R(l=(0.8, 0.6), m=(1.3, 0.9), dc=(0.35, 0.25), I=(0.07, 0.04), fv=(0.3, 0.2))

@@ -73,6 +73,7 @@ import tempfile
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 import sympy as sp
@@ -629,7 +630,6 @@ def _run_derivation(rows, links, gravity, phys, friction_syms):
         basis.append((piv, {mm: val / pv for mm, val in v.items()},
                       {kk: val / pv for kk, val in comb_new.items() if val}))
         beta[(e, mon)] = {k: scale}
-        # fold back combinations already recorded? not needed: earlier forms used older basis
     r = len(coef_polys)
     a_syms = [sp.Symbol(f"a_{k + 1}") for k in range(r)]
     nf = len(friction_syms)
@@ -684,7 +684,6 @@ def _run_derivation(rows, links, gravity, phys, friction_syms):
         return out
 
     Rn, on = frames[-1]
-    zs = [frames[j][0] for j in range(n)]
     planar = all(k == "R" for k in kinds) and all(
         Rz[0][2] == 0 and Rz[1][2] == 0 for Rz, _ in frames)
     planar = planar and all(f == D.zero or all(m[:nst] == (0,) * nst for m in f)
@@ -706,7 +705,6 @@ def _run_derivation(rows, links, gravity, phys, friction_syms):
         for x in range(3):
             geo[x][j] = to_E(v[x])
             geo[3 + x][j] = to_E(w[x])
-    del zs
     pose = [[to_E(Rn[x][y]) for y in range(3)] + [to_E(on[x])] for x in range(3)]
     pose.append([E.zero, E.zero, E.zero, E.one])
 
@@ -1496,7 +1494,7 @@ def derive(dh_table, links=None, gravity=_UNSET, *, friction=None, structural_ze
         gravity=tuple(sp.sympify(x) for x in grav),
         friction=fric,
         parameters=tuple(params),
-        defaults={str(k): v for k, v in defaults.items()},
+        defaults=MappingProxyType({str(k): v for k, v in defaults.items()}),
         simplify=simplify,
     )
 
