@@ -1082,33 +1082,34 @@ class SymbolicModel:
 
     # -- output --------------------------------------------------------------------
     def _terms(self):
-        a = [sp.Eq(k, v) for k, v in self.coefficients.items()]
-        chris = [sp.Eq(sp.Symbol(f"c_{{{i + 1}{j + 1}{k + 1}}}"), self.christoffel[i, j, k])
+        """(title, [(left-hand side in LaTeX, expression), …]) for every term."""
+        L = sp.latex
+        a = [(L(k), v) for k, v in self.coefficients.items()]
+        chris = [(f"c_{{{i + 1}{j + 1}{k + 1}}}", self.christoffel[i, j, k])
                  for i in range(self.n) for j in range(self.n) for k in range(j, self.n)
                  if self.christoffel[i, j, k] != 0]
         return [
             ("Dynamic coefficients", a),
-            ("Inertia matrix M(q)", [self.M]),
-            ("Christoffel symbols (non-zero, j ≤ k)", chris),
-            ("Factorisation S(q, q̇)", [self.S]),
-            ("Gravity vector g(q)", [self.g]),
-            ("Kinetic energy T", [self.kinetic_energy]),
-            ("Potential energy U", [self.potential_energy]),
-            ("Direct kinematics p(q)", [self.p]),
-            ("Jacobian J(q)", [self.J]),
-            ("Jacobian derivative J̇(q, q̇)", [self.J_dot]),
-            ("Regressor Y(q, q̇, q̇_r, q̈_r)", [self.Y]),
+            ("Inertia matrix M(q)", [("M(q)", self.M)]),
+            ("Christoffel symbols (non-zero, j ≤ k; c_ijk = c_ikj)", chris),
+            ("Factorisation S(q, q̇)", [(r"S(q, \dot q)", self.S)]),
+            ("Gravity vector g(q)", [("g(q)", self.g)]),
+            ("Kinetic energy T", [("T", self.kinetic_energy)]),
+            ("Potential energy U", [("U", self.potential_energy)]),
+            ("Direct kinematics p(q)", [("p(q)", self.p)]),
+            ("Jacobian J(q)", [("J(q)", self.J)]),
+            ("Jacobian derivative J̇(q, q̇)", [(r"\dot J(q, \dot q)", self.J_dot)]),
+            ("Regressor Y(q, q̇, q̇_r, q̈_r)",
+             [(r"Y(q, \dot q, \dot q_r, \ddot q_r)", self.Y)]),
         ]
 
     def to_latex(self) -> str:
         """Every term as LaTeX (``align*`` environments), for lecture notes and exam checks."""
         out = [f"% {self.name}: symbolic model (roboctrl)"]
         for title, items in self._terms():
-            out.append(f"% {title}")
-            out.append("\\begin{align*}")
-            out.append(" \\\\\n".join(
-                (sp.latex(x.lhs) + " &= " + sp.latex(x.rhs)) if isinstance(x, sp.Eq)
-                else "&" + sp.latex(x) for x in items) or "&\\text{(none)}")
+            out += [f"% {title}", "\\begin{align*}"]
+            out.append(" \\\\\n".join(f"{lhs} &= {sp.latex(rhs)}" for lhs, rhs in items)
+                       or "&\\text{(none)}")
             out.append("\\end{align*}")
         return "\n".join(out) + "\n"
 
@@ -1119,10 +1120,8 @@ class SymbolicModel:
             out += [f"## {title}", ""]
             if not items:
                 out += ["(none)", ""]
-            for x in items:
-                body = (sp.latex(x.lhs) + " = " + sp.latex(x.rhs)) if isinstance(x, sp.Eq) \
-                    else sp.latex(x)
-                out += ["$$", body, "$$", ""]
+            for lhs, rhs in items:
+                out += ["$$", f"{lhs} = {sp.latex(rhs)}", "$$", ""]
         return "\n".join(out)
 
     # -- code ----------------------------------------------------------------------
