@@ -234,6 +234,38 @@ def test_agrees_with_pinocchio(models, name):
         np.testing.assert_allclose(num.forward_kinematics(q), p[:num.task_dim], atol=1e-9)
 
 
+def test_symbolic_lengths_and_links_agree_with_pinocchio():
+    """Anthropomorphic arm, every length and inertial quantity a symbol, then numbers."""
+    d1, a2, a3 = sp.symbols("d1 a2 a3")
+    model = derive([("R", 0, np.pi / 2, d1), ("R", a2, 0, 0), ("R", a3, 0, 0)])
+    rng = np.random.default_rng(15)
+    links, values = [], {"d1": 0.4, "a2": 0.5, "a3": 0.35, "g0": 9.81}
+    for k in (1, 2, 3):
+        m, c = rng.uniform(0.5, 2.0), rng.normal(scale=0.1, size=3)
+        A = rng.normal(size=(3, 3))
+        I = 0.01 * A @ A.T + 0.01 * np.eye(3)
+        values.update({f"m{k}": m, f"cx{k}": c[0], f"cy{k}": c[1], f"cz{k}": c[2]})
+        values.update({f"I{ab}{k}": I["xyz".index(ab[0]), "xyz".index(ab[1])]
+                       for ab in ("xx", "xy", "xz", "yy", "yz", "zz")})
+        links.append(Link(m, tuple(c), tuple(map(tuple, I))))
+    num = model.numeric(**values)
+    data = RobotData("anthropomorphic", (DHRow("R", 0.0, np.pi / 2, 0.4), DHRow("R", 0.5, 0, 0),
+                                         DHRow("R", 0.35, 0, 0)), tuple(links), (0, 0, -9.81))
+    pm, fid = _pinocchio(data)
+    pd = pm.createData()
+    for _ in range(3):
+        q, dq, _, _ = _states(rng, 3)
+        M = pin.crba(pm, pd, q)
+        np.testing.assert_allclose(num.inertia(q), np.triu(M) + np.triu(M, 1).T, atol=1e-9)
+        np.testing.assert_allclose(num.inertia(q[None])[0], num.inertia(q), atol=1e-12)
+        g = pin.computeGeneralizedGravity(pm, pd, q)
+        np.testing.assert_allclose(num.gravity(q), g, atol=1e-9)
+        np.testing.assert_allclose(num.coriolis(q, dq), pin.rnea(pm, pd, q, dq, np.zeros(3)) - g,
+                                   atol=1e-9)
+        pin.framesForwardKinematics(pm, pd, q)
+        np.testing.assert_allclose(num.pose(q), pd.oMf[fid].homogeneous, atol=1e-9)
+
+
 # ---------------------------------------------------------------------------------------
 # structural identities on every generated model
 # ---------------------------------------------------------------------------------------
