@@ -524,3 +524,13 @@ def test_second_process_does_not_derive(tmp_path):
     derive_robot("3r").numeric(m1=3.0)
     derive_robot("3r").numeric(m1=4.0)
     assert DERIVATIONS[0] - before <= 1
+
+
+def test_unwritable_cache_falls_back_to_memory(tmp_path, monkeypatch):
+    blocker = tmp_path / "not_a_directory"
+    blocker.write_text("")
+    monkeypatch.setenv("ROBOCTRL_CACHE", str(blocker / "cache"))
+    num = planar(1).numeric(l1=1.0, m1=2.0, dc1=0.5, I1=0.1, g0=9.81)
+    # one link: M = I1 + m1 dc1², g = g0 m1 dc1 cos q1
+    np.testing.assert_allclose(num.inertia([0.3]), [[0.1 + 2.0 * 0.25]])
+    np.testing.assert_allclose(num.gravity([0.3]), [9.81 * 2.0 * 0.5 * np.cos(0.3)])

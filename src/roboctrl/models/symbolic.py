@@ -49,6 +49,11 @@ rational points of the unit circle (exact multiples of :math:`\\pi/2` exactly, o
 structural zeros. A numeric gravity vector becomes :math:`g_0 u` with the unit direction
 :math:`u` fixed and :math:`g_0` a parameter.
 
+Kinematics: :attr:`SymbolicModel.p` / ``forward_kinematics`` is the origin of the last DH
+frame, ``(x, y)`` for a *planar chain* (all joints revolute about axes parallel to the base
+z, like :class:`~roboctrl.models.Planar2R`) and ``(x, y, z)`` otherwise; ``pose`` and
+``geometric_jacobian`` give the full frame and :math:`[v; \\omega]` in the base frame.
+
 Code generation
 ---------------
 :meth:`SymbolicModel.numeric` generates Python source with common-subexpression
@@ -70,6 +75,7 @@ import math
 import os
 import sys
 import tempfile
+import types
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -1192,11 +1198,18 @@ class SymbolicModel:
         path = cache_dir() / f"roboctrl_sym_{key}.py"
         if not path.exists():
             source = self.generate_source()
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-            with os.fdopen(fd, "w") as fh:
-                fh.write(source)
-            os.replace(tmp, path)
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+                with os.fdopen(fd, "w") as fh:
+                    fh.write(source)
+                os.replace(tmp, path)  # atomic: concurrent writers are harmless
+            except OSError:  # read-only cache: keep the code in memory for this process
+                mod = types.ModuleType(f"roboctrl_generated_{key}")
+                mod.__file__ = ""
+                exec(compile(source, f"<roboctrl generated {key}>", "exec"), mod.__dict__)
+                _MODULES[key] = mod
+                return mod
         try:
             mod = _import_file(path, key)
         except Exception:  # a broken cache file: remove it so that the next call regenerates
