@@ -295,9 +295,6 @@ def _parse_link(i: int, link, defaults: dict, structural_zeros: bool, friction) 
 
 
 def _parse_gravity(gravity, defaults: dict) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
-    if gravity is None:
-        g0 = sp.Symbol("g0")
-        return (sp.S.Zero, sp.S.Zero, -g0)
     try:
         vec = list(gravity)
     except TypeError as exc:
