@@ -39,7 +39,8 @@ def test_tour_runs_every_section(tour, capsys):
     assert status == 0
     text = (out / "report.md").read_text()
     for title in ("§8 Regulation", "§9 Iterative learning", "§10 Trajectory tracking",
-                  "§12 Adaptive", "§13 Cartesian", "§17 Visual servoing", "Summary"):
+                  "§12 Adaptive", "§13 Cartesian", "§14 Constrained", "§15 Force",
+                  "§16 Hybrid", "§17 Visual servoing", "Summary"):
         assert title in text, title
     assert "FAILED" not in text
 

@@ -296,6 +296,138 @@ def section_cartesian(ctx, sec: Section):
         sec.figure(res2.plot(), caption="task-frame control")
 
 
+def _ik(p, elbow=-1.0):
+    """Inverse kinematics of the unit 2R (l1 = l2 = 1)."""
+    x, y = p
+    q2 = elbow * np.arccos((x * x + y * y - 2.0) / 2.0)
+    return np.array([np.arctan2(y, x) - np.arctan2(np.sin(q2), 1.0 + np.cos(q2)), q2])
+
+
+def section_constrained(ctx, sec: Section):
+    from ..analysis import Constraint, ReducedDynamics, simulate_reduced
+    from ..analysis.constrained import SymbolicReducedDynamics
+    from ..control import PD
+    from ..models.symbolic import planar
+    from ..plot.interaction import plot_constraint
+    from ..simulation.environment import simulate_constrained
+
+    arm = ctx.arm
+    x_line = 1.2
+    line = Constraint(lambda q: arm.forward_kinematics(q)[..., :1] - x_line, 2,
+                      jacobian=lambda q: arm.jacobian(q)[..., :1, :],
+                      jacobian_dot=lambda q, dq: arm.jacobian_dot(q, dq)[..., :1, :], name="x = 1.2")
+    q1 = 0.9
+    q0 = np.array([q1, -np.arccos(x_line - np.cos(q1)) - q1])
+    law = PD(Kp=[20.0, 10.0], Kd=[4.0, 2.0], q_d=[0.2, -0.5])
+    red = ReducedDynamics(arm, line, D=[[1.0, 0.0]])
+    t0 = time.perf_counter()
+    a = simulate_reduced(red, law, 2.0, q0, v0=[0.5], dt=1e-3)
+    b = simulate_constrained(arm, line, law, 2.0, q0, a.dq[0], dt=1e-3)
+    wall = time.perf_counter() - t0
+    dq_gap = float(np.abs(a.q - b.q).max())
+    dl_gap = float(np.abs(a.extras["lambda"] - b.extras["lambda"]).max())
+    sec.text("The 2R's tip is held on the line x = 1.2 (h(q) = p_x(q) − 1.2) while a joint PD "
+             "drives it. The reduced model in the pseudo-velocity v = q̇₁ (D = [1 0]) and the "
+             "constrained full model (corrected §14 formulas, Baumgarte drift correction) give "
+             f"the same motion (max |Δq| = {dq_gap:.1e}) and the same multiplier "
+             f"(max |Δλ| = {dl_gap:.1e}).")
+    sec.equation(r"M\ddot q = [I - A^T(A_M^\#)^T](u - n) - M A_M^\#\dot A\dot q,\quad "
+                 r"\lambda = (A_M^\#)^T(n - u) - (AM^{-1}A^T)^{-1}\dot A\dot q")
+    sec.equation(r"(F^TMF)\dot v = F^T(u - n - M\dot F v),\quad \dot F = -(E\dot A + F\dot D)F")
+    sec.figure(plot_constraint(b), caption="constraint violation ‖h(q)‖ and λ(t), full model")
+    ctx.rows.append(Row("§14", "reduced vs constrained (line)", "—", dq_gap, float("nan"), wall,
+                        "max |Δq| between the two models"))
+    import sympy as sp
+
+    sym = planar(2)
+    l1, l2, x0 = sp.symbols("l1 l2 x_0")
+    h = lambda q: [l1 * sp.cos(q[0]) + l2 * sp.cos(q[0] + q[1]) - x0]
+    try:
+        steps = SymbolicReducedDynamics.from_model(sym, h, D=[[1, 0]])
+        sec.text("The same reduction done symbolically, step by step (a worked solution):")
+        for line_md in steps.to_markdown().split("\n\n")[:6]:
+            sec.text(line_md.replace("$$", " ").strip())
+    except (TypeError, ValueError) as exc:  # pragma: no cover - reported, not hidden
+        sec.text(f"(symbolic reduction unavailable: {exc})")
+
+
+def section_force(ctx, sec: Section):
+    from ..analysis import ForceLoop, mass_spring_plant
+    from ..analysis.force import p_control, pi_control
+    from ..control import ImpedanceControl
+    from ..plot.interaction import plot_contact, plot_force_step
+    from ..simulation.environment import CompliantSurface
+
+    t0 = time.perf_counter()
+    P = mass_spring_plant(1, 100, 10)
+    rows = []
+    for name, C in (("P, K_P = 4", p_control(4)), ("PI, K_P = 4, K_I = 20", pi_control(4, 20)),
+                    ("PI, K_P = 4, K_I = 80", pi_control(4, 80))):
+        loop = ForceLoop(P, C)
+        st = loop.stability()
+        try:
+            e = f"{loop.steady_state_error(10.0):.4g}"
+        except ValueError as exc:
+            e = "refused: " + str(exc).split(";")[0]
+        rows.append([name, "yes" if st["stable"] else "no", e])
+    rng = ForceLoop(P, pi_control(4, "K_I")).stable_range("K_I")
+    sec.text("A mass pressing on a compliant environment, P(s) = k_e/(m s² + d s + k_e) with "
+             "m = 1, d = 10, k_e = 100, under force control; F_d = 10. The final value theorem "
+             f"is applied only to asymptotically stable loops; PI is stable for K_I ∈ {rng}.")
+    sec.table(["controller", "asymptotically stable", "F_e,∞ (FVT)"], rows)
+    sec.figure(plot_force_step(ForceLoop(P, pi_control(4, 20)), np.linspace(0, 3, 600), F_d=10.0),
+               caption="PI force loop: F_c and F_e step responses")
+    ctx.rows.append(Row("§15", "force loops (P, PI)", "Routh", float("nan"), float("nan"),
+                        time.perf_counter() - t0))
+    arm = ctx.arm.with_parameters(g0=0.0)
+    wall = CompliantSurface(point=[1.3, 0.0], normal=[-1.0, 0.0], stiffness=3000.0, damping=20.0)
+    p_d = np.array([1.4, 0.3])  # behind the wall: the arm presses on it
+    Kd = np.diag([200.0, 400.0])
+    law = ImpedanceControl(arm, Md=np.diag([2.0, 2.0]), Dd=60.0, Kd=Kd, p_d=p_d, environment=wall)
+    res = ctx.run("§15", "impedance (wall)", law, 3.0, _ik([1.2, 0.4]), robot=arm,
+                  environment=wall, dt=2e-3)
+    Fc = res.extras["contact_force"][-1]
+    defl = arm.forward_kinematics(res.q[-1]) - p_d
+    sec.equation(ImpedanceControl.EQUATION)
+    sec.text(f"Impedance control against a wall at x = 1.3 with the rest point behind it: at "
+             f"rest p − p_d = {np.round(defl, 5).tolist()} and K_d⁻¹F_c = "
+             f"{np.round(np.linalg.solve(Kd, Fc), 5).tolist()}.")
+    sec.figure(plot_contact(res), caption="contact force and penetration")
+
+
+def section_hybrid(ctx, sec: Section):
+    from ..analysis import HybridTaskSpec
+    from ..control import HybridForceMotion
+    from ..plot.interaction import plot_hybrid
+    from ..simulation.environment import CompliantSurface
+    from ..trajectory import Polynomial
+
+    spec = HybridTaskSpec(velocity=["x", "y", "rz"])
+    sec.text("Natural and artificial constraints of a peg sliding on a table (K = 3 "
+             "velocity-controlled directions, 6 − K = 3 force-controlled ones):")
+    sec.text(spec.table())
+    arm = ctx.arm
+    wall = CompliantSurface(point=[1.2, 0.0], normal=[-1.0, 0.0], stiffness=5000.0, damping=20.0)
+    s_d = Polynomial(q0=[-0.3], qf=[0.3], T=1.5)
+    law = HybridForceMotion(arm, wall, f_d=25.0, s_d=s_d, Kp_t=100.0, Kd_t=20.0, Kf=200.0,
+                            Ki=1000.0, Kd_n=30.0)
+    t0 = time.perf_counter()
+    from .. import simulate
+
+    res = simulate(arm, law, 2.5, _ik([1.2, 0.3]), environment=wall, dt=2e-3)
+    wall_t = time.perf_counter() - t0
+    f = -res.extras["contact_force"][:, 0]
+    y_d = -s_d.evaluate(res.t)[0][:, 0]
+    e_t = float(abs(y_d[-1] - arm.forward_kinematics(res.q[-1])[1]))
+    e_f = float(abs(25.0 - f[-1]))
+    sec.equation(HybridForceMotion.EQUATION)
+    sec.text(f"The 2R slides 0.6 m along the wall x = 1.2 pressing with f_d = 25 N: final normal "
+             f"force error {e_f:.2e} N, tangential error {e_t:.2e} m.")
+    sec.figure(plot_hybrid(res, law), caption="path along the wall and normal force")
+    ctx.rows.append(Row("§16", "hybrid force/motion (wall)", "—", e_t, float(np.abs(res.tau).max()),
+                        wall_t, f"force error {e_f:.1e} N"))
+
+
 def section_vision(ctx, sec: Section):
     from ..vision import IBVS
     from ..vision.tour import tour_section
@@ -323,6 +455,9 @@ SECTIONS = [
     ("§10 Trajectory tracking", section_tracking),
     ("§12 Adaptive control (Slotine–Li)", section_adaptive),
     ("§13 Cartesian and task-frame control", section_cartesian),
+    ("§14 Constrained and reduced dynamics", section_constrained),
+    ("§15 Force control and impedance", section_force),
+    ("§16 Hybrid force/motion control", section_hybrid),
     ("§17 Visual servoing", section_vision),
 ]
 
