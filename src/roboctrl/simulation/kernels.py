@@ -59,6 +59,80 @@ _leaf = njit(cache=True, error_model="numpy", _nrt=False, inline="always")
 
 
 # ---------------------------------------------------------------------------- Planar 2R --
+# The loop computes the trigonometric functions of a state once per stage into
+# T = (c1, s1, c2, s2, c12, s12) and shares them between the robot and the law's nominal
+# model; the contract kernels (q-based) compute them and call the same T-based bodies.
+@_leaf
+def r2_trig(q, T):
+    s1, c1 = math.sin(q[0]), math.cos(q[0])
+    s2, c2 = math.sin(q[1]), math.cos(q[1])
+    T[0] = c1
+    T[1] = s1
+    T[2] = c2
+    T[3] = s2
+    T[4] = c1 * c2 - s1 * s2
+    T[5] = s1 * c2 + c1 * s2
+
+
+@_leaf
+def _r2_inertia(T, p, out):
+    out[0, 0] = p[0] + 2.0 * p[1] * T[2]
+    out[0, 1] = p[2] + p[1] * T[2]
+    out[1, 0] = out[0, 1]
+    out[1, 1] = p[2]
+
+
+@_leaf
+def _r2_coriolis_matrix(T, dq, p, out):
+    h = p[1] * T[3]
+    out[0, 0] = -h * dq[1]
+    out[0, 1] = -h * (dq[0] + dq[1])
+    out[1, 0] = h * dq[0]
+    out[1, 1] = 0.0
+
+
+@_leaf
+def _r2_gravity(T, p, out):
+    out[0] = p[3] * T[0] + p[4] * T[4]
+    out[1] = p[4] * T[4]
+
+
+@_leaf
+def _r2_regressor(T, dq, dqr, ddqr, p, out):
+    c1, c2, s2, c12 = T[0], T[2], T[3], T[4]
+    d1, d2, r1, r2, a1, a2 = dq[0], dq[1], dqr[0], dqr[1], ddqr[0], ddqr[1]
+    out[0, 0] = a1
+    out[0, 1] = c2 * (2 * a1 + a2) - s2 * (d2 * r1 + (d1 + d2) * r2)
+    out[0, 2] = a2
+    out[0, 3] = c1
+    out[0, 4] = c12
+    out[1, 0] = 0.0
+    out[1, 1] = c2 * a1 + s2 * d1 * r1
+    out[1, 2] = a1 + a2
+    out[1, 3] = 0.0
+    out[1, 4] = c12
+    if out.shape[1] == 7:
+        out[0, 5] = r1
+        out[0, 6] = 0.0
+        out[1, 5] = 0.0
+        out[1, 6] = r2
+
+
+@_leaf
+def _r2_forward_dynamics(T, dq, tau, p, out):
+    c2 = T[2]
+    m11 = p[0] + 2 * p[1] * c2
+    m12 = p[2] + p[1] * c2
+    m22 = p[2]
+    h = p[1] * T[3]
+    r0 = tau[0] - (-h * (2 * dq[0] + dq[1]) * dq[1]) - (p[3] * T[0] + p[4] * T[4]) \
+        - p[5] * dq[0]
+    r1 = tau[1] - h * dq[0] * dq[0] - p[4] * T[4] - p[6] * dq[1]
+    det = m11 * m22 - m12 * m12
+    out[0] = (m22 * r0 - m12 * r1) / det
+    out[1] = (m11 * r1 - m12 * r0) / det
+
+
 @_jit
 def r2_inertia(q, p, out):
     c2 = math.cos(q[1])
@@ -234,26 +308,27 @@ def cart_forward_dynamics(q, dq, tau, p, out):
 
 
 # --------------------------------------------------------------------- model dispatch --
+# ``T`` carries the per-stage trigonometric functions of the 2R (see :func:`r2_trig`).
 @_leaf
-def m_inertia(kind, q, p, out):
+def m_inertia(kind, q, T, p, out):
     if kind == MODEL_2R:
-        r2_inertia(q, p, out)
+        _r2_inertia(T, p, out)
     else:
         cart_inertia(q, p, out)
 
 
 @_leaf
-def m_coriolis_matrix(kind, q, dq, p, out):
+def m_coriolis_matrix(kind, q, T, dq, p, out):
     if kind == MODEL_2R:
-        r2_coriolis_matrix(q, dq, p, out)
+        _r2_coriolis_matrix(T, dq, p, out)
     else:
         cart_coriolis_matrix(q, dq, p, out)
 
 
 @_leaf
-def m_gravity(kind, q, p, out):
+def m_gravity(kind, q, T, p, out):
     if kind == MODEL_2R:
-        r2_gravity(q, p, out)
+        _r2_gravity(T, p, out)
     else:
         cart_gravity(q, p, out)
 
@@ -267,17 +342,17 @@ def m_friction(kind, dq, p, out):
 
 
 @_leaf
-def m_regressor(kind, q, dq, dqr, ddqr, p, out):
+def m_regressor(kind, q, T, dq, dqr, ddqr, p, out):
     if kind == MODEL_2R:
-        r2_regressor(q, dq, dqr, ddqr, p, out)
+        _r2_regressor(T, dq, dqr, ddqr, p, out)
     else:
         cart_regressor(q, dq, dqr, ddqr, p, out)
 
 
 @_leaf
-def m_forward_dynamics(kind, q, dq, tau, p, out):
+def m_forward_dynamics(kind, q, T, dq, tau, p, out):
     if kind == MODEL_2R:
-        r2_forward_dynamics(q, dq, tau, p, out)
+        _r2_forward_dynamics(T, dq, tau, p, out)
     else:
         cart_forward_dynamics(q, dq, tau, p, out)
 
@@ -321,10 +396,13 @@ def ref_eval(kind, rp, n, t, W):
             W[R_DDR, i] = 0.0 + s2 * d
     else:
         # rp = (offset[n], amplitude[n], omega[n], phase[n])
+        prev, s, c = math.nan, 0.0, 0.0
         for i in range(n):
             A, w = rp[n + i], rp[2 * n + i]
             arg = w * t + rp[3 * n + i]
-            s, c = math.sin(arg), math.cos(arg)
+            if arg != prev:  # joints with the same frequency and phase share sin, cos
+                s, c = math.sin(arg), math.cos(arg)
+                prev = arg
             W[R_R, i] = rp[i] + A * s
             W[R_DR, i] = A * w * c
             W[R_DDR, i] = A * w**2 * (-s)
@@ -361,8 +439,8 @@ def _mvrow(A, x, n, W, row):
         W[row, i] += acc
 
 
-@_jit
-def law_eval(lk, t, q, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, u, dz,
+@_leaf
+def law_eval(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, u, dz,
              W, va, vb, vc, M, S, Y):
     """The command ``u`` and the law's ``dz`` at ``(t, q, dq, z)``.
 
@@ -382,14 +460,16 @@ def law_eval(lk, t, q, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, u, dz,
         for i in range(n):
             u[i] -= vb[i]
         if lk == LAW_PD_GCANCEL:
-            m_gravity(mkn, q, pn, vc)
+            m_gravity(mkn, q, T, pn, vc)
             for i in range(n):
                 u[i] += vc[i]
         elif lk == LAW_PD_GCOMP:
             for i in range(n):
                 u[i] += V2[i]
         return
-    ref_eval(rk, rp, n, t, W)
+    if t != W[6, 0]:  # stages 2 and 3 share their time
+        ref_eval(rk, rp, n, t, W)
+        W[6, 0] = t
     for i in range(n):
         W[R_E, i] = W[R_R, i] - q[i]
         W[R_DE, i] = W[R_DR, i] - dq[i]
@@ -407,11 +487,11 @@ def law_eval(lk, t, q, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, u, dz,
             va[i] = W[R_DDR, i]
         _mv(K1, W, R_E, n, va)
         _mv(K2, W, R_DE, n, va)
-        m_inertia(mkn, q, pn, M)
+        m_inertia(mkn, q, T, pn, M)
         _mva(M, va, n, u)
-        m_coriolis_matrix(mkn, q, dq, pn, S)
+        m_coriolis_matrix(mkn, q, T, dq, pn, S)
         _mva(S, dq, n, u)
-        m_gravity(mkn, q, pn, vb)
+        m_gravity(mkn, q, T, pn, vb)
         m_friction(mkn, dq, pn, vc)
         for i in range(n):
             u[i] += vb[i] + vc[i]
@@ -420,11 +500,11 @@ def law_eval(lk, t, q, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, u, dz,
         # u = M^ ddq_d + S^(q, dq) dq_d + g^ + F^_v dq_d + K_P e + K_D de
         for i in range(n):
             va[i] = W[R_DR, i]
-        m_inertia(mkn, q, pn, M)
+        m_inertia(mkn, q, T, pn, M)
         _mv(M, W, R_DDR, n, u)
-        m_coriolis_matrix(mkn, q, dq, pn, S)
+        m_coriolis_matrix(mkn, q, T, dq, pn, S)
         _mva(S, va, n, u)
-        m_gravity(mkn, q, pn, vb)
+        m_gravity(mkn, q, T, pn, vb)
         m_friction(mkn, va, pn, vc)
         for i in range(n):
             u[i] += vb[i] + vc[i]
@@ -440,7 +520,7 @@ def law_eval(lk, t, q, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, u, dz,
     _mv(K3, W, R_DE, n, vb)
     for i in range(n):
         vc[i] = va[i] - dq[i]
-    m_regressor(mkn, q, dq, va, vb, pn, Y)
+    m_regressor(mkn, q, T, dq, va, vb, pn, Y)
     nr = Y.shape[1]
     for i in range(n):
         acc = 0.0
@@ -491,14 +571,15 @@ def run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist
     _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist,
                  sb, tb, X, U, status, fail, X[0, b].copy(), np.empty(nx), np.empty((4, nx)),
                  np.empty(n), np.empty(n), np.empty(n), np.empty(nz), np.empty(nz),
-                 np.empty(n), np.empty(n), np.zeros((6, n)), np.zeros(n), np.zeros(n),
-                 np.zeros(n), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, max(nr, 1))))
+                 np.empty(n), np.empty(n), np.full((7, n), np.nan), np.zeros(n), np.zeros(n),
+                 np.zeros(n), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, max(nr, 1))),
+                 np.zeros(8))
 
 
 @_jit
 def _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist,
                  sb, tb, X, U, status, fail, x, xs, kk, u, q, dq, z, dz, tau, ddq,
-                 W, va, vb, vc, M, S, Y):
+                 W, va, vb, vc, M, S, Y, T):
     """The RK4 loop of one member. The four stages run in one loop with the vector field
     written out in place."""
     nx = X.shape[2]
@@ -532,7 +613,9 @@ def _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, di
                 dq[i] = xs[n + i]
             for i in range(nz):
                 z[i] = xs[2 * n + i]
-            law_eval(lk, ts, q, dq, z, Kb1, Kb2, Kb3, Kb4, Vb1, Vb2, mkn, pn, rk, rp, u, dz,
+            if mk == MODEL_2R or mkn == MODEL_2R:
+                r2_trig(q, T)
+            law_eval(lk, ts, q, T, dq, z, Kb1, Kb2, Kb3, Kb4, Vb1, Vb2, mkn, pn, rk, rp, u, dz,
                      W, va, vb, vc, M, S, Y)
             if st == 0:
                 for i in range(n):
@@ -545,7 +628,7 @@ def _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, di
                     break
             for i in range(n):
                 tau[i] = u[i] + db[i]
-            m_forward_dynamics(mk, q, dq, tau, p, ddq)
+            m_forward_dynamics(mk, q, T, dq, tau, p, ddq)
             for i in range(n):
                 kk[st, i] = dq[i]
                 kk[st, n + i] = ddq[i]

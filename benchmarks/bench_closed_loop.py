@@ -1,0 +1,211 @@
+"""Closed-loop benchmarks of the compiled path on the planar 2R (issue 12: a, b, d).
+
+(a) W2: computed torque (feedback linearisation, exact model), q_d = q0 + 0.5 sin t,
+    Kp = 100, Kd = 20, 10 s at 1 kHz RK4, one run, through ``roboctrl.simulate``.
+(b) W3: 1000 batched 2-s runs of the same law with Kp = linspace(50, 200, 1000).
+(d) First-call compile time in a fresh process: cold (empty numba cache) and warm.
+
+Peers (Pinocchio, MuJoCo, Drake, Robotics Toolbox) run the same workload when they are
+importable in this interpreter; the ratios are from the same run. Prints JSON lines.
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_closed_loop.py [--quick] [--only a,b,d]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import (  # noqa: E402
+    B_W3,
+    DT,
+    KD,
+    KP,
+    Q0_2R,
+    T_W2,
+    T_W3,
+    best_of,
+    emit,
+    not_installed,
+    peer,
+    pin_model_from_data,
+    pin_w2,
+    sinusoid_reference,
+    track_error,
+)
+
+import roboctrl  # noqa: E402
+from roboctrl.control import FeedbackLinearization  # noqa: E402
+from roboctrl.models import Planar2R  # noqa: E402
+from roboctrl.models.robots import planar_2r  # noqa: E402
+
+
+def w2_roboctrl(robot, T, repeats):
+    law = FeedbackLinearization(robot, Kp=KP, Kd=KD, reference=sinusoid_reference(Q0_2R))
+    roboctrl.simulate(robot, law, 0.01, Q0_2R)  # compile / load the cache
+    wall, cpu, res = best_of(lambda: roboctrl.simulate(robot, law, T, Q0_2R, dt=DT), repeats)
+    emit(workload="W2", case="a", robot="2r", tool="roboctrl", backend=res.backend,
+         method="RK4 dt=1ms, fused compiled loop", sim_time=T, wall_s=wall, cpu_s=cpu,
+         loop_wall_s=res.wall_time, realtime_factor=T / wall,
+         final_err=track_error(res.q[-1], Q0_2R, T), target_s=0.005 * T / 10.0)
+    return wall
+
+
+def w2_numpy(robot, T):
+    law = FeedbackLinearization(robot, Kp=KP, Kd=KD, reference=sinusoid_reference(Q0_2R))
+    wall, cpu, res = best_of(lambda: roboctrl.simulate(robot, law, T, Q0_2R, backend="numpy"),
+                             1)
+    emit(workload="W2", case="a", robot="2r", tool="roboctrl", backend="numpy", sim_time=T,
+         wall_s=wall, cpu_s=cpu, final_err=track_error(res.q[-1], Q0_2R, T))
+    return wall
+
+
+def w2_pinocchio(T, repeats, ours):
+    pin = peer("pinocchio")
+    if pin is None:
+        return not_installed("pinocchio", "W2")
+    model = pin_model_from_data(pin, planar_2r())
+    # the same robot: M(q) of Pinocchio and of Planar2R agree
+    q = np.array([0.3, -0.7])
+    dM = np.abs(pin.crba(model, model.createData(), q) - Planar2R().inertia(q)).max()
+    pin_w2(pin, model, Q0_2R, T=0.2)
+    wall, cpu, qf = best_of(lambda: pin_w2(pin, model, Q0_2R, T=T), repeats)
+    emit(workload="W2", case="a", robot="2r", tool="pinocchio", version=pin.__version__,
+         method="python RK4 dt=1ms, rnea (law) + aba (plant) per stage", sim_time=T,
+         wall_s=wall, cpu_s=cpu, final_err=track_error(qf, Q0_2R, T),
+         same_model_max_dM=float(dM), ratio_peer_over_roboctrl=wall / ours)
+
+
+def w3_roboctrl(robot, T, B, repeats):
+    Kp = np.linspace(50.0, 200.0, B)[:, None, None] * np.eye(2)
+    law = FeedbackLinearization(robot, Kp=Kp, Kd=KD, reference=sinusoid_reference(Q0_2R))
+    roboctrl.simulate(robot, law, 0.01, Q0_2R)
+    wall, cpu, res = best_of(lambda: roboctrl.simulate(robot, law, T, Q0_2R, dt=DT), repeats)
+    steps = B * int(round(T / DT))
+    emit(workload="W3", case="b", robot="2r", tool="roboctrl", backend=res.backend, batch=B,
+         sim_time=T, wall_s=wall, cpu_s=cpu, loop_wall_s=res.wall_time,
+         robot_steps_per_s=steps / wall, loop_robot_steps_per_s=steps / res.wall_time,
+         max_final_err=track_error(res.q[-1], Q0_2R, T), target_robot_steps_per_s=1e7)
+    return steps / wall
+
+
+def w3_pinocchio(T, B, repeats, ours, nthreads=2):
+    pin = peer("pinocchio")
+    if pin is None or not hasattr(pin, "rneaInParallel"):
+        return not_installed("pinocchio (with rneaInParallel)", "W3")
+    model = pin_model_from_data(pin, planar_2r())
+    n = model.nv
+    kp = np.linspace(50.0, 200.0, B)[:, None]
+    pool = pin.ModelPool(model, nthreads)
+    tau = np.zeros((n, B), order="F")
+    ddq = np.zeros((n, B), order="F")
+
+    def acc(t, q, v):
+        s, c = np.sin(t), np.cos(t)
+        a = np.ascontiguousarray(-0.5 * s + kp * (Q0_2R + 0.5 * s - q) + KD * (0.5 * c - v))
+        pin.rneaInParallel(nthreads, pool, q.T, v.T, a.T, tau)
+        pin.abaInParallel(nthreads, pool, q.T, v.T, tau, ddq)
+        return ddq.T.copy()
+
+    def run(T):
+        q, v, h = np.tile(Q0_2R, (B, 1)), np.zeros((B, n)), DT
+        for k in range(int(round(T / h))):
+            t = k * h
+            a1 = acc(t, q, v)
+            a2 = acc(t + h / 2, q + h / 2 * v, v + h / 2 * a1)
+            v2 = v + h / 2 * a1
+            a3 = acc(t + h / 2, q + h / 2 * v2, v + h / 2 * a2)
+            v3 = v + h / 2 * a2
+            a4 = acc(t + h, q + h * v3, v + h * a3)
+            v4 = v + h * a3
+            q = q + h / 6 * (v + 2 * (v2 + v3) + v4)
+            v = v + h / 6 * (a1 + 2 * (a2 + a3) + a4)
+        return q
+
+    run(0.02)
+    wall, cpu, q = best_of(lambda: run(T), repeats)
+    steps = B * int(round(T / DT))
+    emit(workload="W3", case="b", robot="2r", tool="pinocchio", version=pin.__version__,
+         method=f"batched python RK4, rneaInParallel/abaInParallel on {nthreads} threads",
+         batch=B, sim_time=T, wall_s=wall, cpu_s=cpu, robot_steps_per_s=steps / wall,
+         max_final_err=track_error(q, Q0_2R, T), ratio_roboctrl_over_peer=ours / (steps / wall))
+
+
+_PROBE = r"""
+import time, json
+t0 = time.perf_counter()
+import roboctrl
+from roboctrl.control import FeedbackLinearization
+from roboctrl.models import Planar2R
+from roboctrl.trajectory import Sinusoid
+import numpy as np
+t1 = time.perf_counter()
+robot = Planar2R()
+law = FeedbackLinearization(robot, 100.0, 20.0, Sinusoid([0.3, 0.6], 0.5, 1.0))
+roboctrl.simulate(robot, law, 0.01, [0.3, 0.6], backend="compiled")
+t2 = time.perf_counter()
+law = FeedbackLinearization(robot, np.linspace(50, 200, 8)[:, None, None] * np.eye(2), 20.0,
+                            Sinusoid([0.3, 0.6], 0.5, 1.0))
+roboctrl.simulate(robot, law, 0.01, [0.3, 0.6], backend="compiled")
+t3 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "first_single_s": t2 - t1, "first_batch_s": t3 - t2}))
+"""
+
+
+def compile_times():
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for label in ("cold", "warm"):
+            c0 = time.perf_counter()
+            out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
+                                 text=True, check=True).stdout
+            import json
+
+            d = json.loads(out.strip().splitlines()[-1])
+            emit(workload="compile", case="d", cache=label, process_s=time.perf_counter() - c0,
+                 **d, target_first_single_s=3.0 if label == "cold" else 0.5)
+
+
+def other_peers():
+    for tool in ("mujoco", "pydrake", "roboticstoolbox"):
+        if peer(tool) is None:
+            not_installed(tool, "W2/W3")
+        else:
+            emit(workload="W2/W3", tool=tool, status="installed; use /work/shared/peers-style "
+                 "scripts of that tool for its own simulator (not reproduced here)")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", default="a,b,d")
+    a = ap.parse_args()
+    only = a.only.split(",")
+    R = 2 if a.quick else 5
+    robot = Planar2R()
+    emit(workload="env", python=sys.version.split()[0], numpy=np.__version__,
+         cores=os.cpu_count(), omp=os.environ.get("OMP_NUM_THREADS"))
+    if "a" in only:
+        T = 1.0 if a.quick else T_W2
+        ours = w2_roboctrl(robot, T, R)
+        w2_numpy(robot, min(T, 1.0))
+        w2_pinocchio(T, max(1, R // 2), ours)
+    if "b" in only:
+        B = 100 if a.quick else B_W3
+        ours = w3_roboctrl(robot, T_W3, B, R)
+        w3_pinocchio(T_W3 if not a.quick else 0.2, B, 1 if a.quick else 3, ours)
+    if "d" in only:
+        compile_times()
+    other_peers()
+
+
+if __name__ == "__main__":
+    main()
