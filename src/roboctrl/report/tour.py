@@ -271,7 +271,7 @@ def section_cartesian(ctx, sec: Section):
     arm = ctx.arm
     circle = Circle([1.0, 0.5], 0.3, omega=2.0)
     law = CartesianFeedbackLinearization(arm, 100.0, 20.0, circle)
-    res = ctx.run("§13", "Cartesian FL (circle)", law, 4.0, [0.3, 1.2], robot=arm,
+    res = ctx.run("§13", "Cartesian FL (circle)", law, 3.2, [0.3, 1.2], robot=arm, dt=2e-3,
                   verdict=_verdict(check_conditions(law, arm)))
     sec.equation(CartesianFeedbackLinearization.EQUATION)
     try:
@@ -285,7 +285,7 @@ def section_cartesian(ctx, sec: Section):
     sec.gif(gif, caption="the 2R drawing the circle (Cartesian feedback linearisation)")
     ell = Ellipse([0.9, 0.6], 0.4, 0.2, omega=1.5)
     tf = TaskFrameControl(arm, [100.0, 400.0], [20.0, 40.0], ell)
-    res2 = ctx.run("§13", "task frame (ellipse)", tf, 4.0, [0.2, 1.3], robot=arm,
+    res2 = ctx.run("§13", "task frame (ellipse)", tf, 4.2, [0.2, 1.3], robot=arm, dt=2e-3,
                    verdict=_verdict(check_conditions(tf, arm)))
     sec.equation(TaskFrameControl.EQUATION)
     try:
@@ -321,8 +321,8 @@ def section_constrained(ctx, sec: Section):
     law = PD(Kp=[20.0, 10.0], Kd=[4.0, 2.0], q_d=[0.2, -0.5])
     red = ReducedDynamics(arm, line, D=[[1.0, 0.0]])
     t0 = time.perf_counter()
-    a = simulate_reduced(red, law, 2.0, q0, v0=[0.5], dt=1e-3)
-    b = simulate_constrained(arm, line, law, 2.0, q0, a.dq[0], dt=1e-3)
+    a = simulate_reduced(red, law, 1.5, q0, v0=[0.5], dt=2e-3)
+    b = simulate_constrained(arm, line, law, 1.5, q0, a.dq[0], dt=2e-3)
     wall = time.perf_counter() - t0
     dq_gap = float(np.abs(a.q - b.q).max())
     dl_gap = float(np.abs(a.extras["lambda"] - b.extras["lambda"]).max())
