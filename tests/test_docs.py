@@ -12,3 +12,11 @@ def test_formulary_examples_run(capsys):
     namespace: dict = {}
     for i, code in enumerate(blocks):
         exec(compile(code, f"{DOC.name}[block {i}]", "exec"), namespace)  # noqa: S102 - our own doc
+
+
+def test_readme_example_runs():
+    readme = DOC.parent.parent / "README.md"
+    blocks = re.findall(r"```python\n(.*?)```", readme.read_text(), flags=re.S)
+    assert blocks
+    for i, code in enumerate(blocks):
+        exec(compile(code, f"README.md[block {i}]", "exec"), {})  # noqa: S102 - our own doc
