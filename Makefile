@@ -1,32 +1,38 @@
 # The two commands a newcomer types: `make tour` and `make test`.
-# Each creates .venv with Python 3.11 and installs the pinned dependencies itself.
+# Each creates .venv with Python 3.11 and installs the pinned dependencies (constraints.txt)
+# itself: the tour needs only the run-time set, the tests add the development tools.
 PYTHON ?= python3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed
+PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt
+RUN    := $(VENV)/.installed-run
+DEV    := $(VENV)/.installed-dev
 
 .PHONY: tour test test-all lint bench clean
 
-$(STAMP): pyproject.toml constraints.txt
+$(RUN): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 1; }
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
-	@touch $(STAMP)
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(PIP) -e ".[urdf]"
+	@touch $(RUN)
 
-tour: $(STAMP)
+$(DEV): $(RUN)
+	$(PIP) -e ".[dev]"
+	@touch $(DEV)
+
+tour: $(RUN)
 	$(BIN)/roboctrl tour --out report
 
-test: $(STAMP)
+test: $(DEV)
 	$(BIN)/python -m pytest -m "not slow" src tests
 
-test-all: $(STAMP)
+test-all: $(DEV)
 	$(BIN)/python -m pytest src tests
 
-lint: $(STAMP)
+lint: $(DEV)
 	$(BIN)/ruff check src tests benchmarks
 
-bench: $(STAMP)
+bench: $(DEV)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(BIN)/python $$f; done
 
 clean:
