@@ -185,3 +185,51 @@ def test_bad_state_shapes():
         r.forward_dynamics([0.0, 0.0], [0.0, 0.0], [1.0])
     with pytest.raises(ParameterError, match="gravity_axis"):
         CartesianRobot(m=(1.0,), g0=9.81, gravity_axis=3)
+
+
+# -- batch contract with broadcasting between arguments, and argument checks --------------
+
+_METHODS = [("inertia", 1), ("coriolis_matrix", 2), ("coriolis", 2), ("gravity", 1),
+            ("gravity_jacobian", 1), ("friction", 1), ("bias", 2), ("inverse_dynamics", 3),
+            ("forward_dynamics", 3), ("kinetic_energy", 2), ("potential_energy", 1),
+            ("forward_kinematics", 1), ("jacobian", 1), ("jacobian_dot", 2),
+            ("jacobian_dot_dq", 2), ("regressor", 4)]
+
+
+def _all_models():
+    from roboctrl.models import PlanarArm
+
+    return ROBOTS + [PlanarArm(l=(1.0, 0.8, 0.5), fv=0.1)]
+
+
+@pytest.mark.parametrize("robot", _all_models(), ids=lambda r: type(r).__name__)
+@pytest.mark.parametrize("method, nargs", _METHODS, ids=[m for m, _ in _METHODS])
+def test_broadcast_batch_equals_per_sample(robot, method, nargs):
+    """Arguments with different leading axes broadcast; each sample equals the single call
+    (the CartesianRobot once dropped the batch of q in forward_dynamics and of dq in
+    jacobian_dot)."""
+    rng = np.random.default_rng(7)
+    n, fn = robot.n, getattr(robot, method)
+    for shapes in ([(3, 1, n)] + [(4, n)] * (nargs - 1), [(4, n)] + [(n,)] * (nargs - 1),
+                   [(n,)] + [(4, n)] * (nargs - 1)):
+        args = [rng.normal(size=s) for s in shapes]
+        out = np.asarray(fn(*args))
+        batch = np.broadcast_shapes(*(s[:-1] for s in shapes))
+        assert out.shape[: len(batch)] == batch, (method, shapes, out.shape)
+        full = [np.broadcast_to(a, batch + (n,)) for a in args]
+        for idx in np.ndindex(*batch):
+            np.testing.assert_allclose(out[idx], fn(*(a[idx] for a in full)), atol=1e-12)
+
+
+@pytest.mark.parametrize("robot", _all_models(), ids=lambda r: type(r).__name__)
+@pytest.mark.parametrize("method, nargs", _METHODS, ids=[m for m, _ in _METHODS])
+def test_every_argument_is_validated(robot, method, nargs):
+    n, fn = robot.n, getattr(robot, method)
+    for k in range(nargs):
+        args = [np.zeros(n) for _ in range(nargs)]
+        args[k] = np.full(n, np.nan)
+        with pytest.raises(DimensionError, match="expected finite values"):
+            fn(*args)
+        args[k] = np.zeros(n + 1)
+        with pytest.raises(DimensionError, match=rf"expected shape \(\.\.\., {n}\), got shape"):
+            fn(*args)

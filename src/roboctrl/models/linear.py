@@ -123,7 +123,8 @@ class CartesianRobot(ModelBase):
 
     def forward_dynamics(self, q, dq, tau):
         q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
-        return (tau - self._gvec - np.asarray(self.fv) * dq) / self._mu
+        ddq = (tau - self._gvec - np.asarray(self.fv) * dq) / self._mu
+        return np.broadcast_to(ddq, np.broadcast_shapes(q.shape, ddq.shape)).copy()
 
     def forward_kinematics(self, q):
         return self._q(q).copy()
@@ -132,12 +133,13 @@ class CartesianRobot(ModelBase):
         return np.broadcast_to(np.eye(self.n), self._q(q).shape + (self.n,)).copy()
 
     def jacobian_dot(self, q, dq):
-        q = self._q(q)
-        return np.zeros(q.shape + (self.n,))
+        q, dq = self._q(q), self._q(dq, "dq")
+        return np.zeros(np.broadcast_shapes(q.shape, dq.shape) + (self.n,))
 
     def regressor(self, q, dq, dq_r, ddq_r):
-        q, ddq_r, dq_r = self._q(q), self._q(ddq_r, "ddq_r"), self._q(dq_r, "dq_r")
-        shape = np.broadcast_shapes(q.shape, ddq_r.shape, dq_r.shape)
+        q, dq = self._q(q), self._q(dq, "dq")
+        ddq_r, dq_r = self._q(ddq_r, "ddq_r"), self._q(dq_r, "dq_r")
+        shape = np.broadcast_shapes(q.shape, dq.shape, ddq_r.shape, dq_r.shape)
         eye = np.eye(self.n)
         Ym = eye * np.broadcast_to(ddq_r, shape)[..., None, :]
         yg = np.zeros(shape + (1,))
