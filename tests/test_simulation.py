@@ -234,3 +234,31 @@ def test_reference_errors():
         Quintic([0.0], [1.0], 0.0)
     with pytest.raises(DimensionError, match=r"t: expected a scalar or an array of shape \(T,\)"):
         Constant([0.0]).evaluate(np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize("ref", REFERENCES + [
+    Polynomial([0.0, 1.0], [1.0, 3.0], T=1.5, t0=0.2, degree=9),
+    __import__("roboctrl.trajectory", fromlist=["x"]).ExpressionReference(
+        ["0.5*sin(2*t) + t**3", "exp(-t)*cos(3*t)"]),
+], ids=lambda r: type(r).__name__)
+def test_higher_derivatives_by_finite_differences(ref):
+    """Orders 4 and 5 (snap, crackle) are the derivatives of orders 3 and 4 (the polynomial
+    references once returned zeros above order 3, the expression reference raised)."""
+    t = np.linspace(0.25, 1.6, 30)
+    h = 1e-4
+    d = ref.derivatives(t, 5)
+    assert len(d) == 6 and all(x.shape == (30, ref.n) for x in d)
+    for k in (3, 4):
+        fd = (ref.derivatives(t + h, 5)[k] - ref.derivatives(t - h, 5)[k]) / (2 * h)
+        np.testing.assert_allclose(d[k + 1], fd, atol=1e-5 * max(1.0, np.abs(d[k + 1]).max()))
+    if isinstance(ref, Polynomial) and ref.degree >= 5:
+        assert np.abs(d[4]).max() > 1.0  # a real snap, not zeros
+
+
+def test_expression_reference_checks():
+    from roboctrl.trajectory import ExpressionReference
+
+    with pytest.raises(ParameterError, match="space: expected 'joint' or 'task', got 'cartesian'"):
+        ExpressionReference(["t"], space="cartesian")
+    with pytest.raises(ParameterError, match="order: expected an integer ≥ 0, got -1"):
+        ExpressionReference(["t"]).derivatives(np.zeros(2), -1)

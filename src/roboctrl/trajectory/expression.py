@@ -100,12 +100,26 @@ class ExpressionReference(Reference):
         if not self.expressions:
             raise ParameterError("expressions: expected at least one formula")
         self.n = len(self.expressions)
+        if space not in ("joint", "task"):
+            raise ParameterError(f"space: expected 'joint' or 'task', got {space!r}")
         self.space = space
-        t = sp.Symbol("t", real=True)
-        exprs = [parse_expression(e) for e in self.expressions]
-        self._fns = [sp.lambdify(t, [sp.diff(e, t, k) for e in exprs], "numpy") for k in range(4)]
+        self._t = sp.Symbol("t", real=True)
+        self._exprs = [parse_expression(e) for e in self.expressions]
+        self._fns = []
+        self._lambdify(3)
+
+    def _lambdify(self, order: int):
+        """Compile the derivatives up to ``order`` (once each; higher orders on demand)."""
+        import sympy as sp
+
+        for k in range(len(self._fns), order + 1):
+            self._fns.append(sp.lambdify(
+                self._t, [sp.diff(e, self._t, k) for e in self._exprs], "numpy"))
 
     def derivatives(self, t, order):
+        if not isinstance(order, int | np.integer) or order < 0:
+            raise ParameterError(f"order: expected an integer ≥ 0, got {order!r}")
+        self._lambdify(int(order))
         out = []
         for k in range(order + 1):
             vals = self._fns[k](t)

@@ -72,7 +72,7 @@ class Polynomial(Reference):
         self.degree = degree
         self.n = self.q0.shape[0]
         c = np.polynomial.Polynomial(self._COEFFS[degree])
-        self._s = [c.deriv(k) for k in range(4)]
+        self._s = [c.deriv(k) for k in range(degree + 1)]  # s^(k) = 0 for k > degree
 
     def derivatives(self, t, order):
         tau = np.clip((t - self.t0) / self.T, 0.0, 1.0)
@@ -80,7 +80,8 @@ class Polynomial(Reference):
         dq = self.qf - self.q0
         out = []
         for k in range(order + 1):
-            sk = self._s[k](tau) / self.T**k if k < 4 else np.zeros_like(tau)
+            sk = (self._s[k](tau) / self.T**k if k < len(self._s)
+                  else np.zeros(np.shape(tau)))
             if k > 0:
                 sk = sk * inside
             out.append((self.q0 if k == 0 else 0.0) + sk[..., None] * dq)
