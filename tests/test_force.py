@@ -153,3 +153,49 @@ def test_force_step_plot_marks_the_fvt_level():
     fig = plot_force_step(loop, np.linspace(0, 5, 200), F_d=8.0)
     levels = [ln.get_ydata()[0] for ln in fig.axes[0].lines[2:]]
     assert levels == pytest.approx([8.0, 2.0])  # F_d and F_d/(1 + K_P)
+
+
+# -- marginal loops (poles on the imaginary axis) --------------------------------------------
+def test_routh_conditions_refuse_polynomials_with_imaginary_roots():
+    """A first-column zero (ε device) means a root with Re ≥ 0: never Hurwitz."""
+    for poly in (s**2 + 1, s**3 + s**2 + s + 1, (s + 2) * (s**2 + 200), s**3 + s + 1,
+                 s**4 + 2 * s**3 + 5 * s**2 + 8 * s + 4):
+        conds = routh_hurwitz_conditions(poly)
+        roots = np.roots([float(c) for c in sp.Poly(poly, s).all_coeffs()])
+        assert roots.real.max() > -1e-6  # by construction: not Hurwitz
+        assert not all(sp.sympify(c).is_positive for c in conds), poly
+    # an undamped mass under P force control oscillates for every K_P: no stable range
+    undamped = ForceLoop(mass_spring_plant(1, 100, 0), p_control("K_P"))
+    assert undamped.stable_range("K_P") == sp.EmptySet
+
+
+def test_routh_agrees_with_known_roots_including_imaginary_pairs():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        roots = [-int(rng.integers(1, 4))]
+        for _ in range(int(rng.integers(1, 3))):
+            re, im = int(rng.integers(-1, 2)), int(rng.integers(1, 4))  # Re ∈ {−1, 0, 1}
+            roots += [complex(re, im), complex(re, -im)]
+        poly = sp.expand(sp.prod([s - sp.nsimplify(r) for r in roots]))
+        hurwitz = all(sp.sympify(c).is_positive for c in routh_hurwitz_conditions(poly))
+        assert hurwitz == all(r.real < 0 for r in roots), (roots, poly)
+
+
+def test_marginally_stable_loop_is_not_called_stable_despite_round_off():
+    """PI on K_P=1, K_I=d(1+K_P)/m: poles ±j√200 exactly, np.roots puts them at Re ≈ −1e-16."""
+    m, ke, d, Kp, Ki = 1.0, 100.0, 2.0, 1.0, 4.0
+    loop = ForceLoop(mass_spring_plant(m, ke, d), pi_control(Kp, Ki))
+    assert np.all(loop.poles().real < 0)  # what the sign test alone would trust
+    assert not loop.is_stable()
+    assert "not asymptotically stable" in loop.stability()["verdict"]
+    with pytest.raises(InfeasibleError, match="final value theorem does not apply"):
+        loop.steady_state_error(10.0)
+    # the physical loop as an ODE: the force error keeps oscillating, it has no limit
+    def f(t, y):
+        x, dx, z = y
+        Fe = 10.0 - ke * x
+        return [dx, (Kp * Fe + Ki * z - d * dx - ke * x) / m, Fe]
+
+    sol = solve_ivp(f, (0, 40), [0.0, 0.0, 0.0], rtol=1e-10, atol=1e-12, dense_output=True)
+    late = 10.0 - ke * sol.sol(np.linspace(30, 40, 2001))[0]
+    assert np.ptp(late) > 1.0

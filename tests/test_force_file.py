@@ -42,3 +42,12 @@ def test_cli_analyse_force(capsys, tmp_path):
     bad.write_text("[plant]\ntype = 'mass_spring'\nm = -1\n[controller]\ntype = 'P'\nKp = 1\n")
     assert main(["analyse-force", str(bad)]) == 2
     assert "plant.m: expected a non-negative value" in capsys.readouterr().err
+
+
+def test_undamped_plant_has_no_stable_range_and_says_why():
+    loop, rep = analyse_force("mass_spring", {"m": 1.0, "k_e": 100.0, "d": 0.0}, "P",
+                              {"Kp": "K_P"}, gain="K_P")
+    text = rep.to_text()
+    assert "never satisfied" in text and "stable range of K_P: EmptySet" in text
+    for kp in (0.5, 3.0, 50.0):  # undamped: the poles sit on the imaginary axis
+        assert np.abs(loop.poles(K_P=kp).real).max() < 1e-9

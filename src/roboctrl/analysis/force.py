@@ -105,15 +105,8 @@ def pi_control(Kp="K_P", Ki="K_I"):
     return _sym(Kp) + _sym(Ki) / s
 
 
-def routh_array(poly) -> sp.Matrix:
-    """The Routh array of a polynomial in :data:`s` (coefficients may be symbolic).
-
-    A first-column entry that vanishes identically is replaced by a small positive
-    :math:`\\varepsilon` (symbol ``epsilon``), the classical device.
-
-    >>> routh_array(s**3 + 2*s**2 + 3*s + 4)[:, 0].T
-    Matrix([[1, 2, 1, 4]])
-    """
+def _routh(poly):
+    """The Routh array and whether the ε device was needed (a first-column zero)."""
     c = sp.Poly(sp.expand(poly), s).all_coeffs()
     deg = len(c) - 1
     cols = (deg // 2) + 1
@@ -123,22 +116,47 @@ def routh_array(poly) -> sp.Matrix:
     for j, a in enumerate(c[1::2]):
         R[1, j] = a
     eps = sp.Symbol("epsilon", positive=True)
+    replaced = False
     for i in range(2, deg + 1):
         if sp.simplify(R[i - 1, 0]) == 0:
             R[i - 1, 0] = eps
+            replaced = True
         for j in range(cols - 1):
             R[i, j] = sp.simplify(
                 (R[i - 1, 0] * R[i - 2, j + 1] - R[i - 2, 0] * R[i - 1, j + 1]) / R[i - 1, 0])
-    return R
+    return R, replaced
+
+
+def routh_array(poly) -> sp.Matrix:
+    """The Routh array of a polynomial in :data:`s` (coefficients may be symbolic).
+
+    A first-column entry that vanishes identically is replaced by a small positive
+    :math:`\\varepsilon` (symbol ``epsilon``), the classical device for counting the roots
+    in the right half-plane. Such a polynomial is never Hurwitz (it has roots on the
+    imaginary axis or in the right half-plane): :func:`routh_hurwitz_conditions` says so.
+
+    >>> routh_array(s**3 + 2*s**2 + 3*s + 4)[:, 0].T
+    Matrix([[1, 2, 1, 4]])
+    """
+    return _routh(poly)[0]
 
 
 def routh_hurwitz_conditions(poly) -> list:
     """Conditions ``expr > 0`` (as expressions) for all roots of ``poly`` in Re < 0.
 
     The first column of the Routh array divided by the leading coefficient: the polynomial
-    is Hurwitz iff every returned expression is positive.
+    is Hurwitz iff every returned expression is positive. A first-column entry that
+    vanishes identically (whatever the parameters) means a root with
+    :math:`\\mathrm{Re} \\ge 0`; the answer is then the single condition ``0`` (never
+    satisfied), not the conditions of the :math:`\\varepsilon` device.
+
+    >>> routh_hurwitz_conditions(s**2 + 1)            # roots ±j: not Hurwitz
+    [0]
     """
-    col = routh_array(poly)[:, 0]
+    R, replaced = _routh(poly)
+    if replaced:
+        return [sp.S.Zero]
+    col = R[:, 0]
     lead = col[0]
     out = []
     for e in col[1:]:
@@ -208,8 +226,14 @@ class ForceLoop:
         return np.roots(coeffs)
 
     def is_stable(self, **values) -> bool:
-        """Asymptotic stability: every closed-loop pole with :math:`\\mathrm{Re} < 0`."""
-        return bool(np.all(self.poles(**values).real < 0))
+        """Asymptotic stability: every closed-loop pole with :math:`\\mathrm{Re} < 0`.
+
+        Decided exactly (Routh–Hurwitz on the characteristic polynomial with its numbers
+        made rational), not from the signs of numerically computed poles: a loop with poles
+        on the imaginary axis is not stable even when round-off puts them at
+        :math:`\\mathrm{Re} = -10^{-16}`.
+        """
+        return self.stability(**values)["stable"]
 
     def routh_conditions(self) -> list:
         """Routh–Hurwitz conditions (expressions that must be > 0) on the parameters."""
@@ -245,10 +269,17 @@ class ForceLoop:
 
     def stability(self, **values) -> dict:
         """``{"poles": ..., "stable": bool, "verdict": str}`` for reports."""
-        p = self.poles(**values)
-        st = bool(np.all(p.real < 0))
+        loop = self._numeric(values)
+        p = loop.poles()
+        exact = sp.nsimplify(loop.characteristic_polynomial, rational=True)
+        st = all(bool(c > 0) for c in routh_hurwitz_conditions(exact))
+        # the poles that break it (Re ≥ 0 up to the round-off of the root finder)
+        tol = 1e-9 * max(1.0, float(np.abs(p).max(initial=0.0)))
+        worst = p[p.real >= -tol]
+        worst = np.where(np.abs(worst.real) < tol, 1j * worst.imag, worst)
         verdict = ("asymptotically stable: every closed-loop pole has Re < 0" if st else
-                   f"not asymptotically stable: pole(s) {_fmt(p[p.real >= 0])} with Re ≥ 0")
+                   f"not asymptotically stable: pole(s) {_fmt(worst if worst.size else p)} "
+                   f"with Re ≥ 0")
         return {"poles": p, "stable": st, "verdict": verdict}
 
     # -- steady state and responses ----------------------------------------------------

@@ -79,7 +79,11 @@ def analyse_force(plant: str, plant_params: dict, controller: str, gains: dict, 
     rep.add("characteristic polynomial", str(loop.characteristic_polynomial),
             sp.latex(loop.characteristic_polynomial))
     conds = loop.routh_conditions()
-    if conds:
+    if conds == [0]:
+        rep.add("Routh conditions (> 0)", "never satisfied: a first-column entry of the Routh "
+                "array vanishes identically (a closed-loop pole with Re ≥ 0 for every value "
+                "of the parameters)")
+    elif conds:
         rep.add("Routh conditions (> 0)", "; ".join(str(c) for c in conds),
                 r",\ ".join(sp.latex(c) + " > 0" for c in conds))
     else:
