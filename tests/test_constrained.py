@@ -320,3 +320,32 @@ def test_symbolic_D_that_never_completes_A_is_refused():
     M, n, q, dq = planar2r_symbolic()
     with pytest.raises(InfeasibleError, match=r"\[A; D\] is singular for every q"):
         SymbolicReducedDynamics(M, n, [q[0] + q[1]], q, dq, sp.Matrix([[2, 2]]))
+
+
+def test_simulation_arguments_are_validated():
+    from roboctrl.errors import ModelError, ParameterError
+
+    c = Constraint(lambda q: q[..., :1] + q[..., 1:] - 0.4, 2)
+    law = PD(Kp=2.0, Kd=1.0, q_d=[1.0, 0.0])
+    red = ReducedDynamics(ROBOT, c, D=[[1.0, 0.0]])
+    with pytest.raises(ParameterError, match="method: expected 'rk4' or 'adaptive', got 'euler'"):
+        simulate_reduced(red, law, 0.1, [0.1, 0.3], method="euler")
+    with pytest.raises(ParameterError, match="dt: expected positive values, got -0.01"):
+        simulate_reduced(red, law, 0.1, [0.1, 0.3], dt=-0.01)  # was one step of length t_final
+    with pytest.raises(ParameterError, match="t_final: expected positive"):
+        simulate_reduced(red, law, 0.0, [0.1, 0.3])
+    with pytest.raises(ModelError, match="reduced: expected a ReducedDynamics"):
+        simulate_reduced(c, law, 0.1, [0.1, 0.3])
+    with pytest.raises(ParameterError, match="method: expected 'rk4' or 'adaptive'"):
+        simulate_constrained(ROBOT, c, law, 0.1, [0.1, 0.3], method="euler")
+    with pytest.raises(ParameterError, match="dt: expected positive"):
+        simulate_constrained(ROBOT, c, law, 0.1, [0.1, 0.3], dt=0.0)
+    with pytest.raises(ParameterError, match=r"baumgarte: expected non-negative finite \(alpha, "
+                                             r"beta\), got \(10.0, -1.0\)"):
+        simulate_constrained(ROBOT, c, law, 0.1, [0.1, 0.3], baumgarte=(10.0, -1.0))
+    with pytest.raises(ParameterError, match="baumgarte: expected"):
+        simulate_constrained(ROBOT, c, law, 0.1, [0.1, 0.3], baumgarte=(10.0,))
+    # the adaptive integrator is reachable and agrees with RK4
+    a = simulate_reduced(red, law, 0.3, [0.1, 0.3], dt=1e-2, method="adaptive")
+    b = simulate_reduced(red, law, 0.3, [0.1, 0.3], dt=1e-3)
+    assert np.allclose(a.q[-1], b.q[-1], atol=1e-7)

@@ -169,3 +169,18 @@ def test_contact_plot_returns_a_figure():
     fig = plot_contact(res)
     assert isinstance(fig, Figure) and len(fig.axes) == 2
     assert np.allclose(fig.axes[0].lines[0].get_ydata(), res.extras["contact_force"][:, 0])
+
+
+def test_surface_damping_acts_on_the_penetration_rate():
+    """f = K δ + B δ̇ with δ̇ by a finite difference of δ along the motion (bilateral)."""
+    rng = np.random.default_rng(3)
+    q, dq = rng.uniform(-1.0, 1.0, (20, 2)), rng.normal(size=(20, 2))
+    wall = CompliantSurface([1.3, 0.2], [-0.6, 0.8], stiffness=500.0, damping=40.0,
+                            unilateral=False)
+    h = 1e-6
+    ddelta = (wall.penetration(ROBOT, q + h * dq) - wall.penetration(ROBOT, q - h * dq)) / (2 * h)
+    f = wall.normal_force(ROBOT, q, dq)
+    assert np.allclose(f, 500.0 * wall.penetration(ROBOT, q) + 40.0 * ddelta, atol=1e-6)
+    # and the joint torque is Jᵀ n̂ f, the same force through the same Jacobian
+    assert np.allclose(wall.generalized_force(ROBOT, q, dq),
+                       np.einsum("tji,tj->ti", ROBOT.jacobian(q), f[:, None] * wall.normal))

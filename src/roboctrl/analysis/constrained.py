@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_vector, describe
-from ..errors import DimensionError, InfeasibleError, ModelError, SimulationError
+from .._validate import as_positive, as_vector, describe
+from ..errors import DimensionError, InfeasibleError, ModelError, ParameterError, SimulationError
 from ..models.base import matvec
 
 __all__ = [
@@ -188,6 +188,15 @@ def _check_pair(model, constraint):
     if constraint.n != model.n:
         raise DimensionError(f"constraint: expected a constraint on {model.n} joints, got one "
                              f"on {constraint.n}")
+
+
+def _run_options(t_final, dt, method):
+    """Validated ``(t_final, dt)`` and ``method`` of a constrained/reduced simulation."""
+    t_final = float(as_positive("t_final", t_final, shape=()))
+    dt = float(as_positive("dt", dt, shape=()))
+    if method not in ("rk4", "adaptive"):
+        raise ParameterError(f"method: expected 'rk4' or 'adaptive', got {method!r}")
+    return t_final, dt
 
 
 def _multiplier(M, nvec, A, gamma, u, q):
@@ -430,6 +439,9 @@ def simulate_reduced(reduced: ReducedDynamics, controller, t_final: float, q0, v
     """
     from ..simulation import core
 
+    if not isinstance(reduced, ReducedDynamics):
+        raise ModelError(f"reduced: expected a ReducedDynamics, got {type(reduced).__name__}")
+    t_final, dt = _run_options(t_final, dt, method)
     n, k = reduced.n, reduced.k
     size = core._check_controller(controller, n)
     q0 = as_vector("q0", q0, n)
@@ -458,9 +470,9 @@ def simulate_reduced(reduced: ReducedDynamics, controller, t_final: float, q0, v
 
     opts = dict(state_bound=1e6, torque_bound=None)
     if method == "rk4":
-        out = core._rk4(f, x0, float(t_final), float(dt), n, **opts)
+        out = core._rk4(f, x0, t_final, dt, n, **opts)
     else:
-        out = core._adaptive(f, x0, float(t_final), float(dt), n, rtol=rtol, atol=atol, **opts)
+        out = core._adaptive(f, x0, t_final, dt, n, rtol=rtol, atol=atol, **opts)
     X = out["x"]
     q, v, z = X[..., :n], X[..., n : n + k], X[..., n + k :]
     A = reduced.constraint.jacobian(q)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_positive, as_vector
+from .._validate import as_array, as_positive, as_vector
 from ..errors import DimensionError, ParameterError
 from ..models.base import matvec
 
@@ -91,14 +91,18 @@ class CompliantSurface:
         p, _, _ = self._task(robot, q, dq)
         return (self.point - p) @ self.normal
 
-    def normal_force(self, robot, q, dq) -> np.ndarray:
-        """The scalar normal force :math:`f` the surface exerts, shape ``(...)``."""
-        p, dp, _ = self._task(robot, q, dq)
+    def _force(self, p, dp):
+        """:math:`f = K\\delta + B\\dot\\delta` (clipped when unilateral) at task state (p, ṗ)."""
         delta = (self.point - p) @ self.normal
         f = self.stiffness * delta - self.damping * (dp @ self.normal)
         if self.unilateral:
             f = np.where(delta > 0, np.maximum(f, 0.0), 0.0)
         return f
+
+    def normal_force(self, robot, q, dq) -> np.ndarray:
+        """The scalar normal force :math:`f` the surface exerts, shape ``(...)``."""
+        p, dp, _ = self._task(robot, q, dq)
+        return self._force(p, dp)
 
     def contact_force(self, robot, q, dq) -> np.ndarray:
         """:math:`F_c`, the force on the robot's end effector, shape ``(..., d)`` (a force sensor)."""
@@ -107,11 +111,7 @@ class CompliantSurface:
     def generalized_force(self, robot, q, dq) -> np.ndarray:
         """:math:`J^T(q)F_c`, the joint torque of the contact, shape ``(..., n)``."""
         p, dp, J = self._task(robot, q, dq)
-        delta = (self.point - p) @ self.normal
-        f = self.stiffness * delta - self.damping * (dp @ self.normal)
-        if self.unilateral:
-            f = np.where(delta > 0, np.maximum(f, 0.0), 0.0)
-        return matvec(np.swapaxes(J, -1, -2), f[..., None] * self.normal)
+        return matvec(np.swapaxes(J, -1, -2), self._force(p, dp)[..., None] * self.normal)
 
     def signals(self, robot, q, dq) -> dict:
         """``{"contact_force": (T, ..., d), "penetration": (T, ...)}`` for ``result.extras``."""
@@ -146,14 +146,17 @@ def simulate_constrained(model, constraint, controller, t_final: float, q0, dq0=
         With extras ``"lambda"`` (T, ..., m) and ``"constraint_violation"``
         :math:`\\|h(q(t))\\|` (T, ...).
     """
-    from ..analysis.constrained import _check_pair, constrained_dynamics
+    from ..analysis.constrained import _check_pair, _run_options, constrained_dynamics
     from . import core
 
     _check_pair(model, constraint)
+    t_final, dt = _run_options(t_final, dt, method)
     n = model.n
-    alpha, beta = (float(x) for x in baumgarte)
-    if alpha < 0 or beta < 0:
-        raise ParameterError(f"baumgarte: expected non-negative (alpha, beta), got {baumgarte}")
+    ab = as_array("baumgarte", baumgarte)
+    if ab.shape != (2,) or not np.all(np.isfinite(ab)) or np.any(ab < 0):
+        raise ParameterError(f"baumgarte: expected non-negative finite (alpha, beta), got "
+                             f"{baumgarte!r}")
+    alpha, beta = float(ab[0]), float(ab[1])
     size = core._check_controller(controller, n)
     q0 = as_vector("q0", q0, n)
     dq0 = np.zeros_like(q0) if dq0 is None else as_vector("dq0", dq0, n)
@@ -175,11 +178,9 @@ def simulate_constrained(model, constraint, controller, t_final: float, q0, dq0=
 
     opts = dict(state_bound=1e6, torque_bound=None)
     if method == "rk4":
-        out = core._rk4(f, x0, float(t_final), float(dt), n, **opts)
-    elif method == "adaptive":
-        out = core._adaptive(f, x0, float(t_final), float(dt), n, rtol=rtol, atol=atol, **opts)
+        out = core._rk4(f, x0, t_final, dt, n, **opts)
     else:
-        raise ParameterError(f"method: expected 'rk4' or 'adaptive', got {method!r}")
+        out = core._adaptive(f, x0, t_final, dt, n, rtol=rtol, atol=atol, **opts)
     res = core._finish(model, controller, out, method, "numpy", None)
     q, dq = res.q, res.dq
     _, lam = constrained_dynamics(model, constraint, q, dq, res.tau, stabilization=(alpha, beta))
