@@ -344,3 +344,16 @@ def test_bound_is_reused_for_the_same_constant_model():
     assert gravity_gradient_bound(robot) is gravity_gradient_bound(Planar2R(m=(1.7, 0.9)))
     other = gravity_gradient_bound(robot.with_parameters(m=(1.7, 1.9)))
     assert other.alpha > gravity_gradient_bound(robot).alpha
+
+
+def test_pd_equilibrium_refuses_to_return_an_unconverged_point():
+    """Newton stopped by max_iter once returned its last iterate as the equilibrium."""
+    from roboctrl.errors import InfeasibleError
+
+    with pytest.raises(InfeasibleError, match=r"did not solve K_P\(q_d − q\) = g\(q\) within "
+                                              r"max_iter = 1 iterations.*got"):
+        pd_equilibrium(Planar2R(), 30.0, [0.0, 0.0], max_iter=1)
+    with pytest.raises(ParameterError, match="max_iter: expected an integer ≥ 1, got 0"):
+        pd_equilibrium(Planar2R(), 30.0, [0.0, 0.0], max_iter=0)
+    eq = pd_equilibrium(Planar2R(), 30.0, [0.0, 0.0])  # the default converges
+    assert eq.residual <= 30.0 * 1e-12 and eq.iterations >= 2

@@ -302,3 +302,31 @@ def test_bad_set_point_and_model():
         PDGravityCompensation(ROBOT, 30.0, 5.0, [0.0, 0.0, 0.0])
     with pytest.raises(ModelError, match=r"does not provide \['gravity'\]"):
         PDGravityCancellation(object(), 30.0, 5.0, [0.0, 0.0])
+
+
+@pytest.mark.parametrize("make", [
+    lambda q_d: PD(30.0, 5.0, q_d),
+    lambda q_d: PDGravityCancellation(ROBOT, 30.0, 5.0, q_d),
+    lambda q_d: PDGravityCompensation(ROBOT, 30.0, 5.0, q_d),
+    lambda q_d: IterativeLearning(30.0, 5.0, 2.0, q_d),
+], ids=["PD", "PDGravityCancellation", "PDGravityCompensation", "IterativeLearning"])
+def test_set_point_laws_refuse_a_moving_reference(make):
+    """A set-point law given a trajectory once silently held q_d(0) (PD even misread its
+    size); a moving reference is refused, a Constant accepted with its own dimension."""
+    from roboctrl.errors import ParameterError
+    from roboctrl.trajectory import Constant, Quintic, Sinusoid
+
+    law = make(Constant([0.4, -0.2]))
+    assert law.n == 2 and law.q_d.tolist() == [0.4, -0.2]
+    # the motion of this quintic ends at t = 1 s, so ṗ_d(0) = ṗ_d(1) = ṗ_d(100) = 0
+    for moving in (Quintic([0.0, 0.0], [1.0, 0.5], T=1.0), Sinusoid([0.0, 0.0], 0.1, 2.0)):
+        with pytest.raises(ParameterError, match=r"q_d: expected a constant set-point .*"
+                                                 r"got the moving reference"):
+            make(moving)
+
+
+def test_pid_takes_its_size_from_a_reference():
+    from roboctrl.trajectory import Quintic
+
+    pid = PID(30.0, 1.0, 5.0, Quintic([0.0, 0.0, 0.0], [1.0, 0.5, 0.2], T=1.0))
+    assert pid.n == 3 and pid.state_size == 3

@@ -262,3 +262,22 @@ def test_expression_reference_checks():
         ExpressionReference(["t"], space="cartesian")
     with pytest.raises(ParameterError, match="order: expected an integer ≥ 0, got -1"):
         ExpressionReference(["t"]).derivatives(np.zeros(2), -1)
+
+
+def test_bounds_tolerances_law_size_and_disturbance_shape_are_checked():
+    robot, law = Planar2R(), PD(10.0, 2.0, [0.0, 0.0])
+    for kw, what in ((dict(state_bound=-1.0), "state_bound: expected a positive scalar"),
+                     (dict(torque_bound=np.nan), "torque_bound: expected a positive scalar or None"),
+                     (dict(method="adaptive", rtol=0.0), "rtol: expected a positive scalar"),
+                     (dict(method="adaptive", atol=-1e-9), "atol: expected a positive scalar")):
+        with pytest.raises(ParameterError, match=what):
+            simulate(robot, law, 0.01, [0.0, 0.0], **kw)
+    with pytest.raises(DimensionError, match="controller: expected a law for the robot's 2 "
+                                             "joints, got a PD for n = 3"):
+        simulate(robot, PD(10.0, 2.0, [0.0, 0.0, 0.0]), 0.01, [0.0, 0.0])
+    with pytest.raises(DimensionError, match=r"disturbance: expected a callable returning "
+                                             r"shape \(\.\.\., 2\), got shape \(3,\)"):
+        simulate(robot, law, 0.01, [0.0, 0.0], disturbance=lambda t, q, dq: np.ones(3),
+                 backend="numpy")
+    # no bound at all is allowed
+    assert simulate(robot, law, 0.01, [0.1, 0.0], state_bound=np.inf).q.shape == (11, 2)

@@ -19,7 +19,7 @@ from scipy.optimize import minimize
 from scipy.stats import qmc
 
 from .._validate import as_array, as_gain, as_vector, check_finite, describe
-from ..errors import DimensionError, ModelError, ParameterError
+from ..errors import DimensionError, InfeasibleError, ModelError, ParameterError
 from ..models.base import matvec
 
 __all__ = [
@@ -404,6 +404,14 @@ def pd_equilibrium(model, Kp, q_d, *, q0=None, alpha=None, tol: float = 1e-12,
         Initial guess (matters only when the root is not unique).
     alpha : float or GravityBound, optional
         The gravity bound (default: computed from the model).
+    tol, max_iter : float, int
+        Residual tolerance (relative to the largest entry of :math:`K_P`) and iteration cap.
+
+    Raises
+    ------
+    InfeasibleError
+        When Newton's method has not met ``tol`` after ``max_iter`` iterations (no
+        half-converged point is returned).
 
     Examples
     --------
@@ -422,11 +430,14 @@ def pd_equilibrium(model, Kp, q_d, *, q0=None, alpha=None, tol: float = 1e-12,
     def F(x):
         return matvec(Kp, x - q_d) + np.asarray(model.gravity(x), float)
 
+    if int(max_iter) != max_iter or max_iter < 1:
+        raise ParameterError(f"max_iter: expected an integer ≥ 1, got {max_iter!r}")
     r = F(q)
     it = 0
-    for _ in range(max_iter):
+    done = tol * max(1.0, float(np.abs(Kp).max()))
+    for _ in range(int(max_iter)):
         nr = np.linalg.norm(r, axis=-1)
-        if np.all(nr <= tol * max(1.0, float(np.abs(Kp).max()))):
+        if np.all(nr <= done):
             break
         it += 1
         J = Kp + np.asarray(gj(q), float)
@@ -440,13 +451,20 @@ def pd_equilibrium(model, Kp, q_d, *, q0=None, alpha=None, tol: float = 1e-12,
                 break
             t = np.where(worse[..., None], 0.5 * t, t)
         q, r = trial, rt
+    res = float(np.max(np.linalg.norm(r, axis=-1)))
+    if not res <= done:
+        raise InfeasibleError(
+            f"pd_equilibrium: Newton's method did not solve K_P(q_d − q) = g(q) within "
+            f"max_iter = {max_iter} iterations; expected a residual ≤ {done:.3g}, got "
+            f"{res:.3g} at q = {describe(q)} (raise max_iter, or give q0 near a root)"
+        )
     a, _ = _alpha_of(model, alpha)
     unique = bool(np.all(np.linalg.eigvalsh(Kp)[..., 0] > a))
     err = q_d - q
     for arr in (q, err):
         arr.setflags(write=False)
     return PDEquilibrium(q=q, error=err, error_norm=np.linalg.norm(err, axis=-1),
-                         residual=float(np.max(np.linalg.norm(r, axis=-1))), unique=unique,
+                         residual=res, unique=unique,
                          iterations=it)
 
 
@@ -707,8 +725,9 @@ def check_regulation(controller, model=None, *, alpha=None) -> ConditionReport:
         Ki = np.asarray(controller.Ki)
         conds += [_spd("Kp", Kp), _spd("Kd", Kd)]
         ref = controller.reference
-        const = not np.any(np.asarray(ref.evaluate(np.array([0.0, 1.0, 10.0]))[1]))
-        if not const:
+        from ..trajectory import is_constant
+
+        if not is_constant(ref):
             notes.append("the reference moves: the check is at q_d(0) as for a set-point")
         Kps = Kp.reshape((-1, n, n))
         Kis = np.broadcast_to(Ki, Kp.shape[:-2] + (n, n)).reshape((-1, n, n))

@@ -23,7 +23,7 @@ import numpy as np
 
 from .._validate import as_array, as_positive, as_vector, check_finite, describe
 from ..errors import DimensionError, GainError, ParameterError
-from ..trajectory import as_reference
+from ..trajectory import as_setpoint
 from .base import JointLaw, matvec
 
 __all__ = ["IterativeLearning", "run_iterative_learning", "ILCResult"]
@@ -59,7 +59,7 @@ class IterativeLearning(JointLaw):
     EQUATION = r"u = \gamma K_P(q_d - q) - K_D\dot q + u_{i-1}"
 
     def __init__(self, Kp, Kd, gamma, q_d, *, u_prev=None, iteration: int = 1):
-        n = int(getattr(q_d, "n", None) or np.size(q_d))
+        n = int(q_d.n if hasattr(q_d, "evaluate") else np.size(q_d))
         self.n = n
         self._gains(n, Kp=Kp, Kd=Kd)
         g = check_finite("gamma", as_array("gamma", gamma))
@@ -69,10 +69,7 @@ class IterativeLearning(JointLaw):
         g = g.copy()
         g.setflags(write=False)
         self.gamma = g
-        self.reference = as_reference("q_d", q_d, n)
-        if np.any(self.reference.evaluate(np.array([0.0, 1.0, 100.0]))[1]):
-            raise ParameterError("q_d: expected a constant set-point for iterative learning, "
-                                 f"got the moving reference {self.reference!r}")
+        self.reference = as_setpoint("q_d", q_d, n, law="iterative learning")
         self.q_d = self.reference.evaluate(0.0)[0]
         try:
             batch = np.broadcast_shapes(self._batch, g.shape)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..trajectory import as_reference
+from ..trajectory import as_reference, as_setpoint
 from .base import JointLaw, matvec
 
 __all__ = ["PD", "PDGravityCancellation", "PDGravityCompensation", "PID"]
@@ -17,10 +17,11 @@ __all__ = ["PD", "PDGravityCancellation", "PDGravityCompensation", "PID"]
 
 class _PDBase(JointLaw):
     def __init__(self, Kp, Kd, q_d, n=None):
-        n = n if n is not None else np.size(getattr(q_d, "q_d", q_d))
+        if n is None:
+            n = q_d.n if hasattr(q_d, "evaluate") else np.size(q_d)
         self.n = int(n)
         self._gains(self.n, Kp=Kp, Kd=Kd)
-        self.reference = as_reference("q_d", q_d, self.n)
+        self.reference = as_setpoint("q_d", q_d, self.n, law=type(self).__name__)
         self.q_d = self.reference.evaluate(0.0)[0]
 
     def _pd(self, q, dq):
@@ -112,7 +113,7 @@ class PID(JointLaw):
     EQUATION = r"u = K_P e + K_I\int_0^t e\,d\tau + K_D\dot e"
 
     def __init__(self, Kp, Ki, Kd, q_d):
-        n = getattr(q_d, "n", None) or np.size(q_d)
+        n = q_d.n if hasattr(q_d, "evaluate") else np.size(q_d)
         self.n = int(n)
         self._gains(self.n, Kp=Kp, Ki=Ki, Kd=Kd)
         self.reference = as_reference("q_d", q_d, self.n)

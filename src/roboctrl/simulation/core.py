@@ -67,6 +67,17 @@ def closed_loop_dynamics(robot, controller, *, disturbance=None, environment=Non
     return f
 
 
+def _positive_bound(name, x, *, allow_none=False):
+    """A positive float (``inf`` allowed: no bound), or ``None`` when ``allow_none``."""
+    if x is None and allow_none:
+        return None
+    a = as_array(name, x)
+    if a.shape != () or not a > 0:
+        raise ParameterError(f"{name}: expected a positive scalar{' or None' * allow_none}, "
+                             f"got {describe(x)}")
+    return float(a)
+
+
 def _check_controller(controller, n):
     for member in ("torque", "state_derivative", "initial_state"):
         if not callable(getattr(controller, member, None)):
@@ -78,6 +89,12 @@ def _check_controller(controller, n):
     size = getattr(controller, "state_size", None)
     if not isinstance(size, int | np.integer) or size < 0:
         raise ModelError(f"controller.state_size: expected a non-negative int, got {size!r}")
+    law_n = getattr(controller, "n", None)
+    if isinstance(law_n, int | np.integer) and law_n != n:
+        raise DimensionError(
+            f"controller: expected a law for the robot's {n} joints, got a "
+            f"{type(controller).__name__} for n = {law_n}"
+        )
     return int(size)
 
 
@@ -151,6 +168,10 @@ def simulate(
         raise ParameterError(f"backend: expected one of {_BACKENDS}, got {backend!r}")
     t_final = float(as_positive("t_final", t_final, shape=()))
     dt = float(as_positive("dt", dt, shape=()))
+    state_bound = _positive_bound("state_bound", state_bound)
+    torque_bound = _positive_bound("torque_bound", torque_bound, allow_none=True)
+    if method == "adaptive":
+        rtol, atol = _positive_bound("rtol", rtol), _positive_bound("atol", atol)
     q0 = as_vector("q0", q0, n)
     dq0 = np.zeros_like(q0) if dq0 is None else as_vector("dq0", dq0, n)
     z0 = np.asarray(controller.initial_state(), dtype=float) if z0 is None else as_array("z0", z0)
@@ -166,6 +187,12 @@ def simulate(
         axis=-1,
     )
     opts = dict(state_bound=state_bound, torque_bound=torque_bound)
+    if callable(disturbance):  # a wrong shape would surface as a bare broadcasting error
+        d = np.shape(disturbance(0.0, x0[..., :n], x0[..., n : 2 * n]))
+        if d[-1:] != (n,):
+            raise DimensionError(
+                f"disturbance: expected a callable returning shape (..., {n}), got shape {d}"
+            )
 
     if backend in ("auto", "compiled"):
         from . import compiled

@@ -11,7 +11,17 @@ from .cartesian import (
     task_frame_errors,
 )
 from .expression import ExpressionReference, parse_expression
-from .joint import Constant, Cubic, Polynomial, Quintic, Sinusoid, Waypoints, as_reference
+from .joint import (
+    Constant,
+    Cubic,
+    Polynomial,
+    Quintic,
+    Sinusoid,
+    Waypoints,
+    as_reference,
+    as_setpoint,
+    is_constant,
+)
 
 __all__ = [
     "Reference",
@@ -23,6 +33,8 @@ __all__ = [
     "Sinusoid",
     "Waypoints",
     "as_reference",
+    "as_setpoint",
+    "is_constant",
     "CartesianReference",
     "Segment",
     "Ellipse",

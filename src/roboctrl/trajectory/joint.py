@@ -9,7 +9,8 @@ from .._validate import as_array, as_positive, check_finite
 from ..errors import DimensionError, ParameterError
 from .base import Reference
 
-__all__ = ["Constant", "Cubic", "Quintic", "Polynomial", "Sinusoid", "Waypoints", "as_reference"]
+__all__ = ["Constant", "Cubic", "Quintic", "Polynomial", "Sinusoid", "Waypoints", "as_reference",
+           "as_setpoint", "is_constant"]
 
 
 def _vec(name, x, n=None) -> np.ndarray:
@@ -216,4 +217,38 @@ def as_reference(name: str, x, n: int) -> Reference:
     ref = Constant(x)
     if ref.n != n:
         raise DimensionError(f"{name}: expected shape ({n},), got shape ({ref.n},)")
+    return ref
+
+
+#: times at which :func:`is_constant` samples a reference that is not a :class:`Constant`
+_PROBE_TIMES = np.concatenate([np.linspace(0.0, 20.0, 2001), np.geomspace(20.0, 1e4, 400)])
+
+
+def is_constant(ref) -> bool:
+    """Whether a reference holds one set-point: a :class:`Constant`, or a reference whose
+    position never leaves :math:`q_d(0)` and whose velocity is zero at every probe time
+    (a dense grid over [0, 20] s and a geometric one up to 10⁴ s, and the span of a
+    :class:`Polynomial` or :class:`Waypoints`)."""
+    if isinstance(ref, Constant):
+        return True
+    spans = [_PROBE_TIMES]
+    t0, T, times = (getattr(ref, k, None) for k in ("t0", "T", "times"))
+    if t0 is not None and T is not None:
+        spans.append(np.linspace(float(t0), float(t0) + float(T), 201))
+    if times is not None:
+        spans.append(np.linspace(float(times[0]), float(times[-1]), 201))
+    q, dq, _ = ref.evaluate(np.concatenate(spans))
+    q0 = ref.evaluate(0.0)[0]
+    return bool(np.all(dq == 0.0) and np.all(q == q0))
+
+
+def as_setpoint(name: str, x, n: int, *, law: str) -> Reference:
+    """:func:`as_reference` for set-point laws: a moving reference is refused (a law that
+    regulates would silently hold :math:`q_d(0)`)."""
+    ref = as_reference(name, x, n)
+    if not is_constant(ref):
+        raise ParameterError(
+            f"{name}: expected a constant set-point for {law} (a vector or a Constant), got "
+            f"the moving reference {ref!r}; track it with a tracking law or PID"
+        )
     return ref
