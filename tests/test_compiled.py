@@ -262,3 +262,37 @@ def test_unsupported_robot_model_is_named():
 
     p = compiled.plan(Other(), PD(Kp=50.0, Kd=10.0, q_d=[0.5, 0.5]))
     assert not p.ok and "robot model Other has no compiled kernels" in p.reason
+
+
+# ------------------------------------------------------------------ generated models --
+@pytest.fixture(scope="module")
+def planar3():
+    from roboctrl.models.symbolic import derive_robot
+
+    return derive_robot("planar_3r").numeric()
+
+
+def test_generated_model_every_law_agrees_with_numpy(planar3):
+    robot = planar3
+    nominal = robot.with_parameters(m2=1.3, m3=0.7, cx3=-0.4)
+    q0 = np.array([0.3, -0.4, 0.2])
+    ref = Sinusoid(q0, [0.5, 0.3, 0.2], [1.5, 2.0, 1.0])
+    laws = [
+        FeedbackLinearization(robot, Kp=100.0, Kd=20.0, reference=ref),  # exact model
+        FeedbackLinearization(nominal, Kp=100.0, Kd=20.0, reference=ref),
+        PadenPanja(robot, Kp=100.0, Kd=20.0, reference=ref),
+        SlotineLi(nominal, Kp=100.0, Kd=20.0, Gamma=0.5, reference=ref),
+        PDGravityCancellation(nominal, Kp=50.0, Kd=10.0, q_d=[0.2, 0.1, 0.0]),
+        PID(Kp=80.0, Ki=20.0, Kd=15.0, q_d=ref),
+    ]
+    for law in laws:
+        _agree(*_both(robot, law, t_final=0.4, q0=q0))
+
+
+def test_generated_model_and_builtin_nominal_do_not_mix(planar3):
+    law = PDGravityCancellation(Planar2R(), Kp=50.0, Kd=10.0, q_d=[0.2, 0.1])
+    p = compiled.plan(Planar2R(), law)
+    assert p.ok
+    law = FeedbackLinearization(planar3, Kp=50.0, Kd=10.0, reference=[0.2, 0.1, 0.0])
+    p = compiled.plan(CartesianRobot(m=(1.0, 1.0, 1.0)), law)
+    assert not p.ok and "different structures" in p.reason

@@ -98,7 +98,7 @@ def _reference_params(ref, n):
     raise _Unsupported(f"the reference {what} has no compiled kernel")
 
 
-def _nominal(law, name, n):
+def _nominal(law, name, n, robot):
     from . import kernels as K
 
     model = getattr(law, "model", None)
@@ -108,10 +108,15 @@ def _nominal(law, name, n):
                            f"kernels")
     if model.n != n:
         raise _Unsupported(f"the nominal model of {name} has {model.n} joints, the robot {n}")
+    robot_generated = K.model_code(robot) == K.MODEL_GENERATED
+    if (code == K.MODEL_GENERATED) != robot_generated or (
+            robot_generated and model.module is not robot.module):
+        raise _Unsupported(f"the nominal model of {name} and the robot are generated from "
+                           f"different structures (one compiled loop serves one structure)")
     return code, K.model_parameters(model)
 
 
-def _law_params(law, n):
+def _law_params(law, n, robot):
     """Everything the law kernel needs: code, gains (with batch axes), vectors, model."""
     from . import kernels as K
 
@@ -126,7 +131,7 @@ def _law_params(law, n):
     gains = {"Kp": eye, "Kd": eye, "K3": eye, "K4": np.zeros((1, 1))}
     v1 = np.zeros(n)
     v2 = np.zeros(n)
-    mkn, pn = K.MODEL_2R, np.zeros(1)
+    mkn, pn = -1, np.zeros(1)
     rk, rp = K.REF_CONSTANT, np.zeros(n)
     nz, nr = 0, 0
     gains["Kp"], gains["Kd"] = law.Kp, law.Kd
@@ -135,7 +140,7 @@ def _law_params(law, n):
                 "PDGravityCompensation": K.LAW_PD_GCOMP}[name]
         v1 = np.asarray(law.q_d, float)
         if name == "PDGravityCancellation":
-            mkn, pn = _nominal(law, name, n)
+            mkn, pn = _nominal(law, name, n, robot)
         if name == "PDGravityCompensation":
             v2 = np.asarray(law.g_d, float)
     else:
@@ -145,10 +150,10 @@ def _law_params(law, n):
             gains["K3"] = law.Ki
         elif name in ("FeedbackLinearization", "PadenPanja"):
             code = K.LAW_FEEDBACK_LIN if name == "FeedbackLinearization" else K.LAW_PADEN_PANJA
-            mkn, pn = _nominal(law, name, n)
+            mkn, pn = _nominal(law, name, n, robot)
         else:  # SlotineLi
             code = K.LAW_SLOTINE_LI
-            mkn, pn = _nominal(law, name, n)
+            mkn, pn = _nominal(law, name, n, robot)
             gains["K3"] = law.Lambda
             gains["K4"] = law.Gamma
             nr = nz = int(law.state_size)
@@ -184,13 +189,15 @@ def plan(robot, controller, *, disturbance=None, environment=None, method="rk4")
     if dist.shape[-1:] != (n,):
         return Plan(False, "the disturbance is not a vector of shape (..., n)")
     try:
-        lp = _law_params(controller, n)
+        lp = _law_params(controller, n, robot)
     except _Unsupported as exc:
         return Plan(False, str(exc))
     p = K.model_parameters(robot)
+    loop = K if mk != K.MODEL_GENERATED else None  # generated loops are built on first run
 
     def runner(x0, t_final, dt, *, state_bound=1e6, torque_bound=None):
-        return _run(robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
+        mod = loop if loop is not None else K.loop_module(robot)
+        return _run(mod, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
                     torque_bound)
 
     return Plan(True, "", runner)
@@ -202,7 +209,8 @@ def _flat(a, batch, tail):
     return np.ascontiguousarray(a.reshape((-1,) + tail))
 
 
-def _run(robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound, torque_bound):
+def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
+         torque_bound):
     from ..errors import SimulationError
     from . import core
     from . import kernels as K
@@ -220,18 +228,22 @@ def _run(robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound, torqu
     X[0] = x0.reshape(B, nx)
     status = np.zeros(B, dtype=np.int64)
     fail = np.full(B, -1, dtype=np.int64)
+    # the law's nominal model is the robot itself (same generated model, same parameters):
+    # the forward dynamics reuse the M, S, g the law computed at the same state
+    share = int(lp["lk"] in (K.LAW_FEEDBACK_LIN, K.LAW_PADEN_PANJA) and mk == lp["mkn"]
+                == K.MODEL_GENERATED and np.array_equal(p, lp["pn"]))
     args = (t, n, mk, np.ascontiguousarray(p), lp["lk"], _flat(g["Kp"], batch, (n, n)),
             _flat(g["Kd"], batch, (n, n)), _flat(g["K3"], batch, (n, n)),
             _flat(g["K4"], batch, np.shape(g["K4"])[-2:]), _flat(lp["v1"], batch, (n,)),
             _flat(lp["v2"], batch, (n,)), lp["mkn"], np.ascontiguousarray(lp["pn"]), lp["rk"],
-            np.ascontiguousarray(lp["rp"]), _flat(dist, batch, (n,)), lp["nr"],
+            np.ascontiguousarray(lp["rp"]), _flat(dist, batch, (n,)), share, lp["nr"],
             float(state_bound), float("inf") if torque_bound is None else float(torque_bound),
             X, U, status, fail)
     t0 = _time.perf_counter()
     if B == 1:
-        K.run_member(0, *args)
+        loop.run_member(0, *args)
     else:
-        K.run_batch(*args)
+        loop.run_batch(*args)
     wall = _time.perf_counter() - t0
     X = X.reshape((steps + 1,) + batch + (nx,))
     U = U.reshape((steps + 1,) + batch + (n,))

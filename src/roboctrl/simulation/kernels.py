@@ -30,6 +30,7 @@ __all__ = ["MODEL_2R", "MODEL_CARTESIAN", "model_code", "model_kernels", "model_
 
 MODEL_2R = 0
 MODEL_CARTESIAN = 1
+MODEL_GENERATED = 2  # a generated symbolic model: its own loop module, see loop_module
 
 # law codes
 LAW_PD = 0
@@ -350,7 +351,9 @@ def m_regressor(kind, q, T, dq, dqr, ddqr, p, out):
 
 
 @_leaf
-def m_forward_dynamics(kind, q, T, dq, tau, p, out):
+def m_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
+    """``M``, ``S``, ``va``, ``vb``, ``vc`` are scratch of the generic n-joint solve; with
+    ``share`` the law left there M(q), S(q, dq) and g(q) of the same model and state."""
     if kind == MODEL_2R:
         _r2_forward_dynamics(T, dq, tau, p, out)
     else:
@@ -557,7 +560,7 @@ def _bad(x, u, n, sb, tb):
 
 
 @_alloc
-def run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist,
+def run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
                nr, sb, tb, X, U, status, fail):
     """Integrate batch member ``b`` with RK4 on the grid ``t``; write ``X[:, b]``, ``U[:, b]``.
 
@@ -568,7 +571,7 @@ def run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist
     """
     nx = X.shape[2]
     nz = nx - 2 * n
-    _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist,
+    _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
                  sb, tb, X, U, status, fail, X[0, b].copy(), np.empty(nx), np.empty((4, nx)),
                  np.empty(n), np.empty(n), np.empty(n), np.empty(nz), np.empty(nz),
                  np.empty(n), np.empty(n), np.full((7, n), np.nan), np.zeros(n), np.zeros(n),
@@ -577,7 +580,7 @@ def run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist
 
 
 @_jit
-def _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist,
+def _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
                  sb, tb, X, U, status, fail, x, xs, kk, u, q, dq, z, dz, tau, ddq,
                  W, va, vb, vc, M, S, Y, T):
     """The RK4 loop of one member. The four stages run in one loop with the vector field
@@ -628,7 +631,7 @@ def _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, di
                     break
             for i in range(n):
                 tau[i] = u[i] + db[i]
-            m_forward_dynamics(mk, q, T, dq, tau, p, ddq)
+            m_forward_dynamics(mk, share, q, T, dq, tau, p, ddq, M, S, va, vb, vc)
             for i in range(n):
                 kk[st, i] = dq[i]
                 kk[st, n + i] = ddq[i]
@@ -651,11 +654,11 @@ def _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, di
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def run_batch(t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist,
+def run_batch(t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
               nr, sb, tb, X, U, status, fail):
     """:func:`run_member` over every batch member, in parallel across cores."""
     for b in prange(X.shape[1]):
-        run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist,
+        run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
                    nr, sb, tb, X, U, status, fail)
 
 
@@ -669,6 +672,8 @@ def model_code(model) -> int | None:
         return MODEL_2R
     if type(model) is CartesianRobot:
         return MODEL_CARTESIAN
+    if type(model).__name__ == "GeneratedModel" and hasattr(model, "compiled_kernels"):
+        return MODEL_GENERATED
     return None
 
 
@@ -682,6 +687,8 @@ def model_parameters(model) -> np.ndarray:
     if code == MODEL_CARTESIAN:
         ax = -1.0 if model.gravity_axis is None else float(model.gravity_axis)
         return np.concatenate([model._mu, model._gvec, np.asarray(model.fv, float), [ax]])
+    if code == MODEL_GENERATED:
+        return np.ascontiguousarray(model.compiled_kernels()[1], dtype=float)
     raise TypeError(f"model: no compiled kernels for {type(model).__name__}")
 
 
@@ -703,3 +710,132 @@ def model_kernels(model):
              "jacobian", "jacobian_dot", "regressor", "forward_dynamics")
     mod = globals()
     return {k: mod[prefix + k].py_func for k in names}, model_parameters(model)
+
+
+# ------------------------------------------------------------- generated-model loops --
+# A generated symbolic model brings its own kernels (plain Python in a generated file).
+# Its loop is this module's loop source with the model dispatch bound to those kernels,
+# written next to the model's file and compiled with cache=True, so each model structure
+# compiles once per machine, and one compiled loop serves every parameter set of it.
+_LOOP_PARTS = ("_horner", "ref_eval", "_mv", "_mva", "law_eval", "_bad", "r2_trig",
+               "_member_loop", "run_member", "run_batch")
+
+_GENERATED_DISPATCH = r"""
+_s_inertia = _jit(_sym.k_inertia)
+_s_coriolis_matrix = _jit(_sym.k_coriolis_matrix)
+_s_gravity = _jit(_sym.k_gravity)
+_s_friction = _jit(_sym.k_friction)
+_s_regressor = _jit(_sym.k_regressor)
+
+
+@_leaf
+def m_inertia(kind, q, T, p, out):
+    _s_inertia(q, p, out)
+
+
+@_leaf
+def m_coriolis_matrix(kind, q, T, dq, p, out):
+    _s_coriolis_matrix(q, dq, p, out)
+
+
+@_leaf
+def m_gravity(kind, q, T, p, out):
+    _s_gravity(q, p, out)
+
+
+@_leaf
+def m_friction(kind, dq, p, out):
+    _s_friction(dq, p, out)
+
+
+@_leaf
+def m_regressor(kind, q, T, dq, dqr, ddqr, p, out):
+    _s_regressor(q, dq, dqr, ddqr, p, out)
+
+
+@_jit
+def m_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
+    # M ddq = tau - S dq - g - F dq, by an in-place Cholesky factorisation of M; with
+    # share the law (same model, same state) has left M, S and g in M, S and vb
+    n = q.shape[0]
+    if share == 0:
+        _s_inertia(q, p, M)
+        _s_coriolis_matrix(q, dq, p, S)
+        _s_gravity(q, p, vb)
+    _s_friction(dq, p, vc)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += S[i, j] * dq[j]
+        out[i] = tau[i] - acc - vb[i] - vc[i]
+    for j in range(n):
+        d = M[j, j]
+        for k in range(j):
+            d -= M[j, k] * M[j, k]
+        d = math.sqrt(d)
+        M[j, j] = d
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for k in range(j):
+                s -= M[i, k] * M[j, k]
+            M[i, j] = s / d
+    for i in range(n):
+        s = out[i]
+        for k in range(i):
+            s -= M[i, k] * out[k]
+        out[i] = s / M[i, i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, n):
+            s -= M[k, i] * out[k]
+        out[i] = s / M[i, i]
+"""
+
+_LOOP_MODULES: dict = {}
+
+
+def loop_module(model):
+    """The compiled-loop module of a generated symbolic ``model`` (written once, cached)."""
+    import hashlib
+    import importlib.util
+    import inspect
+    import os
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    sym_file = Path(model.module.__file__)
+    body = [inspect.getsource(globals()[name].py_func) for name in _LOOP_PARTS]
+    consts = [k for k, v in globals().items()
+              if k.isupper() and isinstance(v, int) and not k.startswith("_")]
+    src = "\n".join([
+        f'"""Compiled closed loop for the generated model {sym_file.name}; do not edit."""',
+        "import importlib.util", "import math", "import sys", "", "import numpy as np",
+        "from numba import njit, prange", "",
+        f"from roboctrl.simulation.kernels import {', '.join(sorted(consts))}",
+        "", f"_spec = importlib.util.spec_from_file_location({model.module.__name__!r}, "
+        f"{str(sym_file)!r})", "_sym = sys.modules.get(_spec.name)", "if _sym is None:",
+        "    _sym = importlib.util.module_from_spec(_spec)",
+        "    sys.modules[_spec.name] = _sym  # numba's cache re-imports it by name",
+        "    _spec.loader.exec_module(_sym)", "",
+        '_jit = njit(cache=True, error_model="numpy", _nrt=False)',
+        '_alloc = njit(cache=True, error_model="numpy")',
+        '_leaf = njit(cache=True, error_model="numpy", _nrt=False, inline="always")',
+        _GENERATED_DISPATCH, "", *body])
+    key = hashlib.sha1((src + sym_file.read_text()).encode()).hexdigest()[:16]
+    mod = _LOOP_MODULES.get(key)
+    if mod is not None:
+        return mod
+    path = sym_file.parent / f"roboctrl_loop_{key}.py"
+    if not path.exists():
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(src)
+        os.replace(tmp, path)
+    name = f"roboctrl_loop_{key}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    _LOOP_MODULES[key] = mod
+    return mod
