@@ -423,3 +423,19 @@ def test_redundant_task_frame_law_imposes_its_acceleration(rng):
     p, dp = ARM3.forward_kinematics(q), ARM3.jacobian(q) @ dq
     np.testing.assert_allclose(ARM3.jacobian(q) @ ddq + ARM3.jacobian_dot_dq(q, dq),
                                law.commanded_acceleration(0.5, p, dp), atol=1e-10)
+
+
+def test_joint_damping_validates_its_gain():
+    """a_0 = −K_0 q̇ must damp the self-motion: K_0 symmetric positive semi-definite."""
+    with pytest.raises(ParameterError, match="K0: expected non-negative values, got -1"):
+        JointDamping(-1.0)
+    with pytest.raises(GainError, match=r"K0: expected a symmetric positive semi-definite 2×2 "
+                                        r"matrix, got .* with eigenvalues"):
+        JointDamping([1.0, -2.0])
+    with pytest.raises(GainError, match="K0: expected a symmetric 2×2 matrix"):
+        JointDamping([[1.0, 2.0], [0.0, 1.0]])
+    with pytest.raises(DimensionError, match="K0: expected finite values"):
+        JointDamping(np.nan)
+    K0 = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.0], [0.0, 0.0, 3.0]])
+    dq = np.array([0.3, -1.0, 0.7])
+    np.testing.assert_allclose(JointDamping(K0)(0.0, np.zeros(3), dq), -K0 @ dq)

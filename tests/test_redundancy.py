@@ -255,3 +255,20 @@ def test_named_tasks_and_the_exercise_file(tmp_path, rng):
     with pytest.raises(ParameterError, match="dq: the acceleration level needs"):
         solve_redundancy(ARM3, q, {"task": "position", "target": [0, 0]},
                          {"task": "orientation", "target": [0]}, level="acceleration")
+
+
+def test_weighted_pseudo_inverse_full_weight_and_non_symmetric_refused(rng):
+    """A full SPD W: J W⁻¹-weighted inverse by the KKT system of min vᵀWv s.t. Jv = x."""
+    J = ARM3.jacobian(rng.uniform(-2, 2, 3))
+    B = rng.normal(size=(3, 3))
+    W = B @ B.T + 3 * np.eye(3)
+    JW = pseudo_inverse(J, weight=W)
+    x = rng.normal(size=2)
+    K = np.block([[W, J.T], [J, np.zeros((2, 2))]])
+    v = np.linalg.solve(K, np.r_[np.zeros(3), x])[:3]
+    np.testing.assert_allclose(JW @ x, v, atol=1e-12)
+    Wn = W.copy()
+    Wn[0, 2] += 1.0  # one triangle changed: Cholesky alone would not notice
+    with pytest.raises(DimensionError, match=r"weight: expected a symmetric positive definite "
+                                             r"matrix, got .* \(not symmetric\)"):
+        pseudo_inverse(J, weight=Wn)

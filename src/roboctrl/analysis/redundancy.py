@@ -93,6 +93,12 @@ def pseudo_inverse(J, *, weight=None, rcond: float = 1e-12) -> np.ndarray:
     if W.shape[-2:] != (n, n):
         raise DimensionError(f"weight: expected an {n}×{n} matrix or {n} diagonal entries, "
                              f"got shape {W.shape}")
+    if not np.allclose(W, np.swapaxes(W, -1, -2), rtol=1e-10, atol=1e-12):
+        # Cholesky reads one triangle only: a non-symmetric W would be used silently
+        raise DimensionError(
+            f"weight: expected a symmetric positive definite matrix, got {describe(W)} "
+            f"(not symmetric)"
+        )
     try:
         L = np.linalg.cholesky(W)
     except np.linalg.LinAlgError:

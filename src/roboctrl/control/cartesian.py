@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_gain, as_positive
+from .._validate import as_array, as_gain, as_positive, check_finite
 from ..errors import DimensionError, ParameterError
 from ..trajectory.base import as_time
 from ..trajectory.cartesian import CartesianReference, frame_from_derivatives, path_frame
@@ -42,8 +42,12 @@ class JointDamping:
     """
 
     def __init__(self, K0, n: int | None = None):
-        K0 = np.asarray(K0, float)
+        K0 = check_finite("K0", as_array("K0", K0))
         self.n = n if n is not None else (K0.shape[-1] if K0.ndim else None)
+        if self.n is None:  # a scalar for any number of joints: k0 ≥ 0
+            K0 = as_positive("K0", K0, shape=(), strict=False)
+        else:  # symmetric positive semi-definite: damping, never energy injection
+            K0 = as_gain("K0", K0, int(self.n), definite="semi")
         self.K0 = K0
 
     def __call__(self, t, q, dq):
