@@ -281,3 +281,19 @@ def test_bounds_tolerances_law_size_and_disturbance_shape_are_checked():
                  backend="numpy")
     # no bound at all is allowed
     assert simulate(robot, law, 0.01, [0.1, 0.0], state_bound=np.inf).q.shape == (11, 2)
+
+
+@pytest.mark.parametrize("ref", REFERENCES, ids=lambda r: type(r).__name__)
+def test_derivative_order_is_checked(ref):
+    """A negative order once returned an empty list."""
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ParameterError, match=r"order: expected an integer ≥ 0, got"):
+            ref.derivatives(np.zeros(3), bad)
+
+
+def test_scalar_parameters_of_references_and_models():
+    with pytest.raises(DimensionError, match=r"t0: expected a scalar start time, got shape \(2,\)"):
+        Polynomial([0.0], [1.0], 1.0, t0=[0.0, 1.0])
+    for axis in (1.5, True):
+        with pytest.raises(ParameterError, match=r"gravity_axis: expected an index in 0…1"):
+            CartesianRobot(m=(1.0, 1.0), g0=9.81, gravity_axis=axis)

@@ -64,7 +64,9 @@ class CartesianRobot(ModelBase):
         n = m.size
         fv = np.zeros(n) if self.fv is None else as_positive("fv", self.fv, shape=(n,), strict=False)
         g0 = float(check_finite("g0", np.asarray(self.g0, float)))
-        if self.gravity_axis is not None and not (0 <= int(self.gravity_axis) < n):
+        ga = self.gravity_axis
+        if ga is not None and (isinstance(ga, bool) or not isinstance(ga, int | np.integer)
+                               or not 0 <= ga < n):
             raise ParameterError(
                 f"gravity_axis: expected an index in 0…{n - 1} or None, got {self.gravity_axis!r}"
             )

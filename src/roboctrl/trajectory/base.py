@@ -13,9 +13,9 @@ import abc
 import numpy as np
 
 from .._validate import as_array, check_finite
-from ..errors import DimensionError
+from ..errors import DimensionError, ParameterError
 
-__all__ = ["Reference", "as_time"]
+__all__ = ["Reference", "as_time", "check_order"]
 
 
 def as_time(t) -> np.ndarray:
@@ -24,6 +24,15 @@ def as_time(t) -> np.ndarray:
     if t.ndim > 1:
         raise DimensionError(f"t: expected a scalar or an array of shape (T,), got shape {t.shape}")
     return t
+
+
+def check_order(order, max_order=None) -> int:
+    """A derivative order: an integer ≥ 0 (and ≤ ``max_order`` when given)."""
+    if (isinstance(order, bool) or not isinstance(order, int | np.integer) or order < 0
+            or (max_order is not None and order > max_order)):
+        span = f"in [0, {max_order}]" if max_order is not None else "≥ 0"
+        raise ParameterError(f"order: expected an integer {span}, got {order!r}")
+    return int(order)
 
 
 class Reference(abc.ABC):

@@ -22,7 +22,7 @@ import numpy as np
 
 from .._validate import as_array, as_positive, check_finite
 from ..errors import DimensionError, ParameterError
-from .base import Reference, as_time
+from .base import Reference, as_time, check_order
 from .joint import Polynomial
 
 __all__ = [
@@ -154,12 +154,7 @@ class CartesianReference(Reference):
     max_order = 3
 
     def _order(self, order: int) -> int:
-        if not isinstance(order, int | np.integer) or not 0 <= order <= self.max_order:
-            raise ParameterError(
-                f"order: expected an integer in [0, {self.max_order}] (p_d … its jerk), "
-                f"got {order!r}"
-            )
-        return int(order)
+        return check_order(order, self.max_order)
 
     def path_frame(self, t, *, speed_tol: float = 1e-9) -> PathFrame:
         """:func:`path_frame` of this reference."""
@@ -204,9 +199,7 @@ class Segment(Polynomial):
         return self.qf
 
     def derivatives(self, t, order):
-        if not isinstance(order, int | np.integer) or not 0 <= order <= 3:
-            raise ParameterError(f"order: expected an integer in [0, 3], got {order!r}")
-        return super().derivatives(as_time(t), order)
+        return super().derivatives(as_time(t), check_order(order, 3))
 
     def path_frame(self, t, *, speed_tol: float = 1e-9) -> PathFrame:
         if self.n != 2:

@@ -13,7 +13,7 @@ import ast
 import numpy as np
 
 from ..errors import ParameterError
-from .base import Reference
+from .base import Reference, check_order
 
 __all__ = ["parse_expression", "ExpressionReference", "FUNCTIONS"]
 
@@ -117,9 +117,8 @@ class ExpressionReference(Reference):
                 self._t, [sp.diff(e, self._t, k) for e in self._exprs], "numpy"))
 
     def derivatives(self, t, order):
-        if not isinstance(order, int | np.integer) or order < 0:
-            raise ParameterError(f"order: expected an integer ≥ 0, got {order!r}")
-        self._lambdify(int(order))
+        order = check_order(order)
+        self._lambdify(order)
         out = []
         for k in range(order + 1):
             vals = self._fns[k](t)

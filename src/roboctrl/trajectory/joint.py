@@ -7,7 +7,7 @@ from scipy.interpolate import make_interp_spline
 
 from .._validate import as_array, as_positive, check_finite
 from ..errors import DimensionError, ParameterError
-from .base import Reference
+from .base import Reference, check_order
 
 __all__ = ["Constant", "Cubic", "Quintic", "Polynomial", "Sinusoid", "Waypoints", "as_reference",
            "as_setpoint", "is_constant"]
@@ -37,6 +37,7 @@ class Constant(Reference):
         self.n = self.q_d.shape[0]
 
     def derivatives(self, t, order):
+        order = check_order(order)
         q = np.broadcast_to(self.q_d, t.shape + (self.n,)).copy()
         return [q] + [np.zeros_like(q) for _ in range(order)]
 
@@ -67,7 +68,10 @@ class Polynomial(Reference):
         self.q0 = _vec("q0", q0)
         self.qf = _vec("qf", qf, self.q0.shape[0])
         self.T = float(as_positive("T", T, shape=()))
-        self.t0 = float(check_finite("t0", as_array("t0", t0)))
+        t0 = check_finite("t0", as_array("t0", t0))
+        if t0.shape != ():
+            raise DimensionError(f"t0: expected a scalar start time, got shape {t0.shape}")
+        self.t0 = float(t0)
         if degree not in self._COEFFS:
             raise ParameterError(f"degree: expected one of {sorted(self._COEFFS)}, got {degree!r}")
         self.degree = degree
@@ -76,6 +80,7 @@ class Polynomial(Reference):
         self._s = [c.deriv(k) for k in range(degree + 1)]  # s^(k) = 0 for k > degree
 
     def derivatives(self, t, order):
+        order = check_order(order)
         tau = np.clip((t - self.t0) / self.T, 0.0, 1.0)
         inside = ((t >= self.t0) & (t <= self.t0 + self.T)).astype(float)
         dq = self.qf - self.q0
@@ -144,6 +149,7 @@ class Sinusoid(Reference):
         self.phase = _vec("phase", phase, n)
 
     def derivatives(self, t, order):
+        order = check_order(order)
         arg = self.omega * t[..., None] + self.phase
         s, c = np.sin(arg), np.cos(arg)
         A, w = self.amplitude, self.omega
@@ -195,6 +201,7 @@ class Waypoints(Reference):
             self._poly = None
 
     def derivatives(self, t, order):
+        order = check_order(order)
         if self._poly is not None:
             return self._poly.derivatives(t, order)
         tc = np.clip(t, self.times[0], self.times[-1])
