@@ -330,3 +330,20 @@ def test_pid_takes_its_size_from_a_reference():
 
     pid = PID(30.0, 1.0, 5.0, Quintic([0.0, 0.0, 0.0], [1.0, 0.5, 0.2], T=1.0))
     assert pid.n == 3 and pid.state_size == 3
+
+
+@pytest.mark.parametrize("factor", [0.99, 1.01])
+def test_pid_routh_condition_counts_viscous_friction(factor):
+    """m s³ + (k_D + f_v) s² + k_P s + k_I: friction adds to the damping. The margin once
+    ignored f_v and called this stable loop (Hurwitz linearisation) not guaranteed."""
+    m, kp, kd, fv = 2.0, 20.0, 4.0, 3.0
+    robot = CartesianRobot(m=(m,), g0=9.81, gravity_axis=0, fv=(fv,))
+    ki = factor * (kd + fv) * kp / m
+    pid = PID(Kp=kp, Ki=ki, Kd=kd, q_d=[0.3])
+    rep = check_regulation(pid, robot)
+    z_eq = robot.gravity([0.3])[0] / ki
+    re = np.linalg.eigvals(fd_jacobian(robot, pid, np.array([0.3, 0.0, z_eq]))).real.max()
+    assert bool(re < 0) is (factor < 1)  # the simulator's own vector field decides
+    assert rep["Routh per joint"].value == pytest.approx((kd + fv) * kp - m * ki)
+    assert rep["Routh per joint"].satisfied is rep["linearisation Hurwitz"].satisfied
+    assert rep.satisfied is (factor < 1)

@@ -624,8 +624,9 @@ def check_regulation(controller, model=None, *, alpha=None) -> ConditionReport:
                                :math:`\\hat g(q_d) = g(q_d)`
     ``PID``                    local: every eigenvalue of the closed-loop linearisation at
                                :math:`(q_d, 0)` in the open left half-plane; per joint the
-                               1-DOF Routh condition :math:`K_{D,i}(K_{P,i} +
-                               \\partial g_i/\\partial q_i) > M_{ii} K_{I,i}`
+                               1-DOF Routh condition :math:`(K_{D,i} + F_{v,i})(K_{P,i} +
+                               \\partial g_i/\\partial q_i) > M_{ii} K_{I,i}` (the
+                               corrections' frictionless form when :math:`F_v = 0`)
     ``IterativeLearning``      :math:`K_P, K_D` SPD; contraction
                                :math:`\\gamma\\lambda_{min}(K_P) > 2\\alpha`
                                (:math:`\\rho < 1`); the formulary's
@@ -734,6 +735,7 @@ def check_regulation(controller, model=None, *, alpha=None) -> ConditionReport:
         Kds = np.broadcast_to(Kd, Kp.shape[:-2] + (n, n)).reshape((-1, n, n))
         M = np.asarray(model.inertia(q_d), float)
         G = np.asarray(_gravity_jacobian_fn(model)(q_d), float)
+        fv = np.broadcast_to(np.asarray(getattr(model, "fv", np.zeros(n)), float), (n,))
         worst_re, worst_margin = -np.inf, np.inf
         for P, I_, D in zip(Kps, Kis, Kds):
             A = _pid_linearization(model, P, I_, D, q_d)
@@ -741,13 +743,14 @@ def check_regulation(controller, model=None, *, alpha=None) -> ConditionReport:
             if np.allclose(I_, 0):  # no integral action: z does not feed back
                 eig = np.linalg.eigvals(A[: 2 * n, : 2 * n])
             worst_re = max(worst_re, float(eig.real.max()))
-            margin = np.diag(D) * (np.diag(P) + np.diag(G)) - np.diag(M) * np.diag(I_)
+            margin = (np.diag(D) + fv) * (np.diag(P) + np.diag(G)) - np.diag(M) * np.diag(I_)
             worst_margin = min(worst_margin, float(margin.min()))
         conds += [
             Condition("linearisation Hurwitz", "max Re λ(A) < 0 at (q_d, 0, z*)", worst_re, 0.0,
                       worst_re < 0, detail="A = ∂f/∂(q, q̇, z) with z* = Ki⁻¹ g(q_d)"),
             Condition("Routh per joint",
-                      "min_i K_D,i(K_P,i + ∂g_i/∂q_i) − M_ii K_I,i > 0 (1-DOF, decoupled)",
+                      "min_i (K_D,i + F_v,i)(K_P,i + ∂g_i/∂q_i) − M_ii K_I,i > 0 "
+                      "(1-DOF, decoupled)",
                       worst_margin, 0.0, worst_margin > 0, required=n == 1),
         ]
         notes.append("PID stability is local (linearisation at q_d); for n > 1 the per-joint "
