@@ -14,7 +14,9 @@ from roboctrl.cli.main import build_parser, main
 from roboctrl.scenario import ScenarioError, build_scenario, load_scenario
 
 EXAMPLES = sorted((pathlib.Path(__file__).parent.parent / "examples").glob("*.toml"))
-SCENARIOS = [p for p in EXAMPLES if "[law]" in p.read_text()]
+# simulation scenarios (sweep files also have a [law] table but run with `roboctrl sweep`)
+SCENARIOS = [p for p in EXAMPLES
+             if "[law]" in p.read_text() and "\n[sweep" not in "\n" + p.read_text()]
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
@@ -176,3 +178,13 @@ def test_derive_bad_robot_file(tmp_path, capsys):
 def test_redundancy_command(capsys):
     assert main(["redundancy", "examples/redundancy_3r.toml", "--markdown"]) == 0
     assert "null" in capsys.readouterr().out.lower()
+
+
+def test_gif_of_a_robot_that_cannot_be_drawn_fails_cleanly(tmp_path, capsys):
+    """arm_gif raised a bare TypeError, which the CLI let through as a traceback."""
+    f = tmp_path / "c.toml"
+    f.write_text("[robot]\nmodel = 'cartesian'\n[law]\ntype = 'PD'\nKp = 10.0\nKd = 5.0\n"
+                 "q_d = [0.1, 0.2]\n[simulation]\nt_final = 0.02\nq0 = [0.0, 0.0]\n"
+                 "[output]\ngif = 'a.gif'\n")
+    assert main(["simulate", str(f)]) == 2
+    assert "arm_gif: expected a planar arm with link_points(q)" in capsys.readouterr().err

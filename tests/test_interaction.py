@@ -184,3 +184,12 @@ def test_surface_damping_acts_on_the_penetration_rate():
     # and the joint torque is Jᵀ n̂ f, the same force through the same Jacobian
     assert np.allclose(wall.generalized_force(ROBOT, q, dq),
                        np.einsum("tji,tj->ti", ROBOT.jacobian(q), f[:, None] * wall.normal))
+
+
+def test_contact_plot_of_a_run_without_contact_names_the_problem():
+    from roboctrl.control import PD
+    from roboctrl.plot.interaction import plot_contact
+
+    res = roboctrl.simulate(ROBOT, PD(10.0, 2.0, [0.0, 0.0]), 0.01, [0.0, 0.0])
+    with pytest.raises(ParameterError, match="plot_contact: expected a run with contact signals"):
+        plot_contact(res)

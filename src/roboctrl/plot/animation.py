@@ -6,6 +6,8 @@ import io
 
 import numpy as np
 
+from ..errors import ModelError, ParameterError
+
 __all__ = ["arm_gif"]
 
 
@@ -22,10 +24,12 @@ def arm_gif(result, *, frames: int = 40, size=(3.2, 3.2), dpi: int = 72, duratio
 
     robot = result.robot
     if not callable(getattr(robot, "link_points", None)):
-        raise TypeError(f"arm_gif: {type(robot).__name__} has no link_points(q) to draw")
+        raise ModelError(f"arm_gif: expected a planar arm with link_points(q) to draw, got "
+                         f"{type(robot).__name__}, which has none")
     q = result.q if member is None else result.q[(slice(None),) + np.index_exp[member]]
     if q.ndim != 2:
-        raise ValueError("arm_gif: select one member of a batched run with member=")
+        raise ParameterError(f"member: expected the index of one run of the batch "
+                             f"{result.q.shape[1:-1]} (arm_gif draws one arm), got {member!r}")
     idx = np.linspace(0, len(result.t) - 1, frames).round().astype(int)
     pts = robot.link_points(q[idx])
     reach = float(np.abs(robot.link_points(q)).max()) * 1.1 + 1e-9

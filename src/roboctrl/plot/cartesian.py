@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ParameterError
 from .timeseries import new_figure
 
 __all__ = ["plot_path", "plot_task_frame_errors", "plot_manipulability", "plot_cartesian"]
@@ -15,7 +16,7 @@ __all__ = ["plot_path", "plot_task_frame_errors", "plot_manipulability", "plot_c
 
 def _need_task(result, what):
     if result.p is None or result.p_d is None:
-        raise ValueError(
+        raise ParameterError(
             f"{what}: expected a run with a task-space reference (result.p, result.p_d), "
             f"got a run without one"
         )
@@ -57,7 +58,8 @@ def task_errors(result):
     _need_task(result, "task_errors")
     ref = getattr(result.controller, "reference", None)
     if ref is None:
-        raise ValueError("task_errors: the run's controller has no reference")
+        raise ParameterError("task_errors: expected a run whose controller has a reference, "
+                             f"got {type(result.controller).__name__} without one")
     return task_frame_errors(path_frame(ref, result.t), result.e, result.de)
 
 

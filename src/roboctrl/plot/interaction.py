@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ParameterError
 from .timeseries import new_figure
 
 __all__ = ["plot_contact", "plot_constraint", "plot_force_step", "plot_hybrid"]
@@ -22,7 +23,8 @@ def plot_contact(result, fig=None):
     """Contact force components and penetration against time (``result.extras``)."""
     ex = result.extras
     if "contact_force" not in ex:
-        raise KeyError("plot_contact: the result has no 'contact_force' (run with environment=)")
+        raise ParameterError("plot_contact: expected a run with contact signals (simulate(..., "
+                             "environment=...)), got one without 'contact_force'")
     fig, axes = new_figure(2, 1, fig=fig, figsize=(6.4, 4.4), sharex=True)
     t = result.t
     F = _flat(ex["contact_force"])
