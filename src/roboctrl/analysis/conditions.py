@@ -47,6 +47,17 @@ def _spd_condition(name: str, K: np.ndarray) -> Condition:
                      value=lam, threshold=0.0, satisfied=sym and lam > 0)
 
 
+def _hurwitz_condition(name: str, K: np.ndarray) -> Condition:
+    """Eigenvalues with positive real parts (Λ of Slotine–Li need not be symmetric)."""
+    lam = float(np.min(np.linalg.eigvals(np.asarray(K, float)).real))
+    return Condition(name=f"{name} Re λ > 0", statement=f"min Re λ({name}) > 0 (s → 0 ⇒ e → 0)",
+                     value=lam, threshold=0.0, satisfied=lam > 0)
+
+
+#: gains that need only eigenvalues in the right half-plane, not symmetry
+_NON_SYMMETRIC = {"Lambda"}
+
+
 def _model_gap(law_model, robot) -> float | None:
     """Relative distance between the nominal and the true parameter vectors (None: unknown)."""
     a = getattr(law_model, "parameters", None)
@@ -59,17 +70,38 @@ def _model_gap(law_model, robot) -> float | None:
     return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300))
 
 
+#: laws whose theorem needs the nominal kinematics too (p, J, J̇ enter the law)
+_TASK_SPACE = {"CartesianFeedbackLinearization", "TaskFrameControl", "ImpedanceControl",
+               "PDContactForceCancellation", "HybridForceMotion"}
+
+
+def _kinematic_gap(law_model, robot, seed=0) -> float:
+    """max ‖p̂(q) − p(q)‖ over seeded configurations (the dynamic parameters miss l_n)."""
+    n = int(robot.n)
+    q = np.random.default_rng(seed).uniform(-np.pi, np.pi, (64, n))
+    try:
+        p_hat = np.asarray(law_model.forward_kinematics(q), float)
+        p = np.asarray(robot.forward_kinematics(q), float)
+    except (AttributeError, NotImplementedError, ValueError):
+        return 0.0
+    if p_hat.shape != p.shape:
+        return float("inf")
+    return float(np.max(np.linalg.norm(p_hat - p, axis=-1)))
+
+
 def check_conditions(law, robot=None) -> ConditionReport:
     """The sufficient conditions of ``law`` on ``robot`` (default: the law's nominal model)."""
-    name = type(law).__name__
-    if name in _REGULATION:
+    mro = [c.__name__ for c in type(law).__mro__]
+    if any(k in _REGULATION for k in mro):
         return check_regulation(law, robot)
+    name = next((k for k in mro if k in _CLAIMS), type(law).__name__)
     robot = robot if robot is not None else getattr(law, "model", None)
     conds = []
     for g in _GAINS:
         K = getattr(law, g, None)
         if isinstance(K, np.ndarray) and K.ndim >= 2 and K.shape[-1] == K.shape[-2]:
-            conds.append(_spd_condition(g, K))
+            conds.append(_hurwitz_condition(g, K) if g in _NON_SYMMETRIC
+                         else _spd_condition(g, K))
     exact, claim = _CLAIMS.get(name, (False, "no stability theorem is recorded for this law"))
     law_model = getattr(law, "model", None)
     notes = [claim]
@@ -83,5 +115,12 @@ def check_conditions(law, robot=None) -> ConditionReport:
                 name="exact model", statement="‖â − a‖/‖a‖ = 0 (nominal model = robot)",
                 value=gap, threshold=0.0, satisfied=gap < 1e-12, required=exact,
                 detail="" if exact else "not needed: the law adapts or is robust to it"))
-    return ConditionReport(law=name, equation=getattr(law, "EQUATION", ""),
+        if name in _TASK_SPACE:
+            kg = _kinematic_gap(law_model, robot)
+            scale = max(1.0, float(np.abs(robot.forward_kinematics(np.zeros(robot.n))).max()))
+            conds.append(Condition(
+                name="exact kinematics", statement="max_q ‖p̂(q) − p(q)‖ = 0", value=kg,
+                threshold=0.0, satisfied=kg <= 1e-12 * scale,
+                detail="sampled at 64 seeded configurations"))
+    return ConditionReport(law=type(law).__name__, equation=getattr(law, "EQUATION", ""),
                            conditions=tuple(conds), notes=tuple(notes))
