@@ -805,6 +805,9 @@ def loop_module(model):
     from pathlib import Path
 
     sym_file = Path(model.module.__file__)
+    memo = (str(sym_file), model.module.__name__)
+    if memo in _LOOP_MODULES:
+        return _LOOP_MODULES[memo]
     body = [inspect.getsource(globals()[name].py_func) for name in _LOOP_PARTS]
     consts = [k for k, v in globals().items()
               if k.isupper() and isinstance(v, int) and not k.startswith("_")]
@@ -825,6 +828,7 @@ def loop_module(model):
     key = hashlib.sha1((src + sym_file.read_text()).encode()).hexdigest()[:16]
     mod = _LOOP_MODULES.get(key)
     if mod is not None:
+        _LOOP_MODULES[memo] = mod
         return mod
     path = sym_file.parent / f"roboctrl_loop_{key}.py"
     if not path.exists():
@@ -837,5 +841,5 @@ def loop_module(model):
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
-    _LOOP_MODULES[key] = mod
+    _LOOP_MODULES[key] = _LOOP_MODULES[memo] = mod
     return mod
