@@ -188,3 +188,19 @@ def test_gif_of_a_robot_that_cannot_be_drawn_fails_cleanly(tmp_path, capsys):
                  "[output]\ngif = 'a.gif'\n")
     assert main(["simulate", str(f)]) == 2
     assert "arm_gif: expected a planar arm with link_points(q)" in capsys.readouterr().err
+
+
+SEGMENT = ("[robot]\nmodel = '2r'\n[law]\ntype = 'CartesianFeedbackLinearization'\nKp = 100.0\n"
+           "Kd = 20.0\n[reference]\ntype = 'segment'\np0 = [1.0, 0.5]\npf = [1.2, 0.8]\n"
+           "T = 1.0\ndegree = {}\n[simulation]\nt_final = 0.05\nq0 = [0.3, 1.2]\n")
+
+
+def test_segment_degree_is_an_integer_key(tmp_path, capsys):
+    """`degree = 5` used to reach Polynomial as 5.0 and fail with a bare TypeError text."""
+    sc = build_scenario(tomllib.loads(SEGMENT.format(7)))
+    assert sc.reference.degree == 7 and isinstance(sc.reference.degree, int)
+    with pytest.raises(ScenarioError, match=r"reference\.degree: expected an integer, got 5.5"):
+        build_scenario(tomllib.loads(SEGMENT.format(5.5)))
+    f = tmp_path / "seg.toml"
+    f.write_text(SEGMENT.format(5))
+    assert main(["simulate", str(f)]) == 0

@@ -258,8 +258,10 @@ def _reference_types():
         cls = getattr(tr, name, None)
         if cls is not None:
             sig = inspect.signature(cls)
-            types[name.lower()] = (cls, {p: "numeric" for p in sig.parameters
-                                         if p not in ("self",)})
+            # an integer default (Segment's degree) asks for an integer, not a float
+            types[name.lower()] = (cls, {
+                p: "int" if type(par.default) is int else "numeric"
+                for p, par in sig.parameters.items() if p not in ("self",)})
     return types
 
 
