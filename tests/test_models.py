@@ -233,3 +233,27 @@ def test_every_argument_is_validated(robot, method, nargs):
         args[k] = np.zeros(n + 1)
         with pytest.raises(DimensionError, match=rf"expected shape \(\.\.\., {n}\), got shape"):
             fn(*args)
+
+
+@pytest.mark.parametrize("make", [lambda: Planar2R(),
+                                  lambda: __import__("roboctrl.models", fromlist=["x"])
+                                  .PlanarArm(l=(1.0, 0.8, 0.5))],
+                         ids=["Planar2R", "PlanarArm"])
+def test_with_parameters_of_the_closed_form_arms(make):
+    """One replace helper serves both arms: unknown names refused, a non-zero fv turns the
+    friction columns on, and the regressor identity holds for the copy."""
+    arm = make()
+    n = arm.n
+    with pytest.raises(ParameterError, match=r"unknown parameter\(s\) \['mass'\]; expected "
+                                             r"some of \['I', 'dc', 'fv', 'g0', 'l', 'm', "):
+        arm.with_parameters(mass=1.0)
+    rough = arm.with_parameters(fv=(0.3,) * n)
+    assert rough.regress_friction and not arm.regress_friction
+    assert len(rough.parameters) == len(arm.parameters) + n
+    rng = np.random.default_rng(11)
+    q, dq, dqr, ddqr = rng.normal(size=(4, 3, n))
+    rhs = (matvec(rough.inertia(q), ddqr) + matvec(rough.coriolis_matrix(q, dq), dqr)
+           + rough.gravity(q) + rough.friction(dqr))
+    np.testing.assert_allclose(rough.regressor(q, dq, dqr, ddqr) @ rough.parameters, rhs,
+                               atol=1e-12)
+    assert not arm.with_parameters(fv=(0.3,) * n, regress_friction=False).regress_friction

@@ -25,7 +25,6 @@ viscous friction coefficients). For :math:`n = 2` this is the formulary's 2R
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +32,7 @@ import numpy as np
 from .._validate import as_array, as_positive, check_finite
 from ..errors import DimensionError, ParameterError
 from .base import ModelBase, matvec
+from .planar2r import replace_physical
 
 __all__ = ["PlanarArm"]
 
@@ -143,16 +143,7 @@ class PlanarArm(ModelBase):
 
     def with_parameters(self, **changes) -> PlanarArm:
         """A copy with physical parameters changed, e.g. ``arm.with_parameters(m=(2, 1, 1))``."""
-        allowed = {"l", "m", "dc", "I", "g0", "fv", "regress_friction"}
-        unknown = set(changes) - allowed
-        if unknown:
-            raise ParameterError(
-                f"with_parameters: unknown parameter(s) {sorted(unknown)}; expected some of "
-                f"{sorted(allowed)}"
-            )
-        if "fv" in changes and "regress_friction" not in changes:
-            changes["regress_friction"] = self.regress_friction or bool(np.any(changes["fv"]))
-        return dataclasses.replace(self, **changes)
+        return replace_physical(self, changes)
 
     # -- the terms, linear in (alpha, beta) -------------------------------------------
     def _A(self, alpha, beta) -> np.ndarray:

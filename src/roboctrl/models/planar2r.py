@@ -36,6 +36,26 @@ from .base import ModelBase
 __all__ = ["Planar2R"]
 
 
+_PHYSICAL = frozenset({"l", "m", "dc", "I", "g0", "fv", "regress_friction"})
+
+
+def replace_physical(model, changes: dict):
+    """``dataclasses.replace`` for the closed-form arms, refusing unknown names.
+
+    Giving a non-zero ``fv`` turns the friction columns of the regressor on (unless
+    ``regress_friction`` is given too).
+    """
+    unknown = set(changes) - _PHYSICAL
+    if unknown:
+        raise ParameterError(
+            f"with_parameters: unknown parameter(s) {sorted(unknown)}; expected some of "
+            f"{sorted(_PHYSICAL)}"
+        )
+    if "fv" in changes and "regress_friction" not in changes:
+        changes["regress_friction"] = model.regress_friction or bool(np.any(changes["fv"]))
+    return dataclasses.replace(model, **changes)
+
+
 def _pair(name: str, x, *, strict: bool) -> tuple[float, float]:
     a = as_positive(name, x, shape=(2,), strict=strict)
     return (float(a[0]), float(a[1]))
@@ -127,16 +147,7 @@ class Planar2R(ModelBase):
 
     def with_parameters(self, **changes) -> Planar2R:
         """A copy with physical parameters changed, e.g. ``robot.with_parameters(m=(1.5, 0.8))``."""
-        allowed = {"l", "m", "dc", "I", "g0", "fv", "regress_friction"}
-        unknown = set(changes) - allowed
-        if unknown:
-            raise ParameterError(
-                f"with_parameters: unknown parameter(s) {sorted(unknown)}; expected some of "
-                f"{sorted(allowed)}"
-            )
-        if "fv" in changes and "regress_friction" not in changes:
-            changes["regress_friction"] = self.regress_friction or bool(np.any(changes["fv"]))
-        return dataclasses.replace(self, **changes)
+        return replace_physical(self, changes)
 
     # -- dynamics ------------------------------------------------------------------
     def inertia(self, q) -> np.ndarray:
