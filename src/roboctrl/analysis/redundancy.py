@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import as_array, as_positive, check_finite, describe
+from ..control.cartesian import _damped_gains
 from ..errors import DimensionError, ParameterError
 
 __all__ = [
@@ -136,15 +137,9 @@ def damped_least_squares(J, damping: float, *, threshold: float | None = None) -
     """
     J = _matrix("J", J)
     lam = float(as_positive("damping", damping, shape=(), strict=False))
+    eps = None if threshold is None else float(as_positive("threshold", threshold, shape=()))
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    if threshold is None:
-        lam2 = np.full(s.shape[:-1], lam**2)
-    else:
-        eps = float(as_positive("threshold", threshold, shape=()))
-        smin = s[..., -1]
-        lam2 = np.where(smin < eps, lam**2 * (1.0 - np.clip(smin / eps, 0, 1) ** 2), 0.0)
-    denom = s**2 + lam2[..., None]
-    f = np.divide(s, denom, out=np.zeros_like(s), where=denom > 0)
+    _, f = _damped_gains(s, s[..., -1], eps, lam)
     return np.swapaxes(Vt, -1, -2) @ (f[..., :, None] * np.swapaxes(U, -1, -2))
 
 

@@ -66,6 +66,26 @@ def _measure(J, kind):
     return np.sqrt(np.maximum(np.linalg.det(JJt), 0.0))
 
 
+def _damped_gains(s, mu, threshold, damping):
+    """:math:`\\lambda^2` and the inverse gains :math:`\\sigma_i/(\\sigma_i^2 + \\lambda^2)`.
+
+    ``s`` are the singular values ``(..., r)``, ``mu`` the singularity measure ``(...)``.
+    ``threshold`` None: constant damping :math:`\\lambda^2 = ` ``damping``²; > 0: the
+    variable damping :math:`\\lambda_{max}^2(1 - (\\mu/\\varepsilon)^2)` below it, 0 above;
+    0: no damping. A zero singular value without damping gets gain 0 (the Moore–Penrose
+    limit) instead of a division by zero.
+    """
+    if threshold is None:
+        lam2 = np.full(np.shape(mu), damping**2)
+    elif threshold > 0:
+        r = np.clip(mu / threshold, 0.0, 1.0)
+        lam2 = np.where(mu < threshold, damping**2 * (1.0 - r**2), 0.0)
+    else:
+        lam2 = np.zeros_like(mu)
+    denom = s**2 + lam2[..., None]
+    return lam2, np.divide(s, denom, out=np.zeros_like(s), where=denom > 0)
+
+
 def _damped_solve(J, b, threshold, damping, measure):
     """:math:`J^{\\#}b` (damped when the measure is below the threshold) and the projector.
 
@@ -74,15 +94,7 @@ def _damped_solve(J, b, threshold, damping, measure):
     """
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
     mu = s[..., -1] if measure == "singular_value" else np.prod(s, axis=-1)
-    if threshold > 0:
-        r = np.clip(mu / threshold, 0.0, 1.0)
-        lam2 = np.where(mu < threshold, damping**2 * (1.0 - r**2), 0.0)
-    else:
-        lam2 = np.zeros_like(mu)
-    denom = s**2 + lam2[..., None]
-    # σ/(σ² + λ²): finite at σ = 0 when λ > 0; a zero singular value without damping gets
-    # gain 0 (the Moore–Penrose limit) instead of a division by zero
-    f = np.divide(s, denom, out=np.zeros_like(s), where=denom > 0)
+    lam2, f = _damped_gains(s, mu, threshold, damping)
     Utb = np.einsum("...ji,...j->...i", U, b)
     x = np.einsum("...ji,...j->...i", Vt, f * Utb)
     w = s * f  # σ²/(σ² + λ²)
