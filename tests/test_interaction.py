@@ -193,3 +193,30 @@ def test_contact_plot_of_a_run_without_contact_names_the_problem():
     res = roboctrl.simulate(ROBOT, PD(10.0, 2.0, [0.0, 0.0]), 0.01, [0.0, 0.0])
     with pytest.raises(ParameterError, match="plot_contact: expected a run with contact signals"):
         plot_contact(res)
+
+
+@pytest.mark.parametrize("Md", [np.array([[2.0, 0.3], [0.3, 1.0]]), "robot"])
+def test_impedance_law_imposes_the_target_impedance_at_random_states(Md):
+    """Forward dynamics of τ + Jᵀ F_c give M_d(p̈ − p̈_d) + D_d(ṗ − ṗ_d) + K_d(p − p_d) = F_c
+    at each state (M_d = M_p(q) = J⁻ᵀMJ⁻¹ for "robot"), wall in contact or not."""
+    rng = np.random.default_rng(7)
+    Dd, Kd = np.array([[30.0, 4.0], [4.0, 20.0]]), np.array([[300.0, 20.0], [20.0, 200.0]])
+    ref = Sinusoid(offset=[1.35, 0.3], amplitude=[0.08, 0.1], omega=3.0)
+    law = ImpedanceControl(ROBOT, Md=Md, Dd=Dd, Kd=Kd, p_d=ref, environment=WALL)
+    touched = 0
+    for _ in range(12):
+        q = ik([rng.uniform(1.15, 1.4), rng.uniform(0.0, 0.5)])
+        dq, t = rng.normal(size=2), rng.uniform(0, 2)
+        tau = law.torque(t, q, dq, None)
+        Fc = WALL.contact_force(ROBOT, q, dq)
+        touched += bool(np.any(Fc != 0))
+        ddq = ROBOT.forward_dynamics(q, dq, tau + WALL.generalized_force(ROBOT, q, dq))
+        J = ROBOT.jacobian(q)
+        p, dp = ROBOT.forward_kinematics(q), J @ dq
+        ddp = J @ ddq + ROBOT.jacobian_dot_dq(q, dq)
+        pd, dpd, ddpd = ref.evaluate(t)
+        Mdq = (np.linalg.inv(J).T @ ROBOT.inertia(q) @ np.linalg.inv(J)) if isinstance(Md, str) \
+            else Md
+        np.testing.assert_allclose(Mdq @ (ddp - ddpd) + Dd @ (dp - dpd) + Kd @ (p - pd), Fc,
+                                   atol=1e-8 * max(1.0, np.abs(Fc).max()))
+    assert touched >= 3
