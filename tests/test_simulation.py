@@ -297,3 +297,16 @@ def test_scalar_parameters_of_references_and_models():
     for axis in (1.5, True):
         with pytest.raises(ParameterError, match=r"gravity_axis: expected an index in 0…1"):
             CartesianRobot(m=(1.0, 1.0), g0=9.81, gravity_axis=axis)
+
+
+def test_result_views_raise_named_errors():
+    robot = Planar2R()
+    free = simulate(robot, ZeroTorque(), 0.01, [0.1, 0.0])
+    with pytest.raises(ParameterError, match=r"result: expected a run of a law with a "
+                                             r"reference .*got one without \(ZeroTorque\)"):
+        free.error_norm()
+    batch = simulate(robot, PD(10.0, 2.0, [0.0, 0.0]), 0.01, [[0.1, 0.0], [0.2, 0.0]])
+    with pytest.raises(DimensionError, match=r"to_dataframe: expected a single run, got a "
+                                             r"batch of shape \(2,\)"):
+        batch.to_dataframe()
+    assert batch.member(1).to_dataframe().shape[0] == 11

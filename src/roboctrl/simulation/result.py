@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import DimensionError, ParameterError
+
 __all__ = ["SimulationResult"]
 
 
@@ -65,7 +67,10 @@ class SimulationResult:
 
     def _err(self) -> np.ndarray:
         if self.e is None:
-            raise AttributeError("this run has no reference, so it has no tracking error")
+            raise ParameterError(
+                "result: expected a run of a law with a reference (law.reference), got one "
+                f"without ({type(self.controller).__name__}), so it has no tracking error"
+            )
         return self.e
 
     def error_norm(self) -> np.ndarray:
@@ -128,7 +133,10 @@ class SimulationResult:
         except ImportError as exc:  # pragma: no cover - pandas is a test dependency
             raise ImportError("to_dataframe needs pandas: pip install pandas") from exc
         if self.batch_shape:
-            raise ValueError("to_dataframe: select a batch member first, e.g. result.member(0)")
+            raise DimensionError(
+                f"to_dataframe: expected a single run, got a batch of shape {self.batch_shape}; "
+                f"select a member first, e.g. result.member(0)"
+            )
         cols = {"t": self.t}
         for name in ("q", "dq", "tau", "q_d", "e", "p", "p_d", "z"):
             a = getattr(self, name)
