@@ -479,3 +479,23 @@ def test_plots_and_tour_section():
     fig3 = plot_camera_path(res)
     assert fig3.axes[0].name == "3d"
     assert isinstance(res.plot_features(), Figure)
+
+
+def test_depths_and_camera_mounts_are_validated():
+    law = IBVS(CAM, S_D)
+    with pytest.raises(DimensionError, match=r"Z: expected the depths of the 4 points, shape "
+                                             r"\(\.\.\., 4\) or a scalar, got shape \(3,\)"):
+        law.twist(1.1 * S_D, [1.0, 1.0, 1.0])
+    np.testing.assert_allclose(law.twist(1.1 * S_D, 1.0), law.twist(1.1 * S_D, np.ones(4)))
+    arm = DHKinematics(ur5())
+    q = np.zeros(6)
+    skewed = np.eye(4)
+    skewed[:3, :3] = 2.0 * np.eye(3)  # not a rotation: the twist mapping would be wrong
+    with pytest.raises(ParameterError, match="hand_eye: expected a rigid transform"):
+        camera_jacobian(arm, q, skewed)
+    with pytest.raises(ParameterError, match="hand_eye: expected a rigid transform"):
+        simulate_eye_in_hand(law, arm, q, SQUARE, 0.1, hand_eye=skewed)
+    mirrored = T_GOAL.copy()
+    mirrored[:3, 0] *= -1.0  # det R = −1
+    with pytest.raises(ParameterError, match="pose0: expected a rigid transform"):
+        simulate_camera(law, SQUARE, mirrored, 0.1)

@@ -187,7 +187,14 @@ class IBVS(Controller):
         if self.depth == "true":
             if Z is None:
                 raise ParameterError("Z: depth='true' needs the measured depths, got None")
-            return np.broadcast_to(as_positive("Z", Z), s.shape[:-1] + (self.n_points,))
+            Z = as_positive("Z", Z)
+            want = s.shape[:-1] + (self.n_points,)
+            try:
+                return np.broadcast_to(Z, np.broadcast_shapes(Z.shape, want))
+            except ValueError:
+                raise DimensionError(f"Z: expected the depths of the {self.n_points} points, "
+                                     f"shape (..., {self.n_points}) or a scalar, got shape "
+                                     f"{Z.shape}") from None
         if self.depth == "constant":
             return np.broadcast_to(self.Z_const, s.shape[:-1] + (self.n_points,))
         ratio = _spread(self.s_d) / _spread(s)
@@ -363,6 +370,19 @@ class _Recorder:
         return FeatureVisibilityError(message, time=t, feature=i, reason=reason, result=part)
 
 
+def _rigid(name, T) -> np.ndarray:
+    """A homogeneous rigid transform ``(4, 4)``: rotation block in SO(3), last row (0, 0, 0, 1)."""
+    T = as_square(name, T, 4)
+    if T.ndim != 2:
+        raise DimensionError(f"{name}: expected shape (4, 4), got shape {T.shape}")
+    R = T[:3, :3]
+    if (not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0
+            or not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=0.0)):
+        raise ParameterError(f"{name}: expected a rigid transform [R p; 0 0 0 1] with R a "
+                             f"rotation (RᵀR = I, det R = 1), got {describe(T)}")
+    return T
+
+
 def _grid(T, dt):
     T = float(as_positive("T", T, ()))
     dt = float(as_positive("dt", dt, ()))
@@ -403,9 +423,7 @@ def simulate_camera(law, points, pose0, T, dt=0.01, *, camera=None) -> VisualSer
     _check_law(law)
     camera = law.model if camera is None else camera
     P = _points(points, law)
-    T0 = as_square("pose0", pose0, 4)
-    if T0.ndim != 2:
-        raise DimensionError(f"pose0: expected shape (4, 4), got shape {T0.shape}")
+    T0 = _rigid("pose0", pose0)
     n, h = _grid(T, dt)
     rec = _Recorder(camera, law, P)
 
@@ -451,7 +469,7 @@ def camera_jacobian(arm, q, hand_eye=None) -> np.ndarray:
         if not callable(getattr(arm, m, None)):
             raise ModelError(f"arm: the model {type(arm).__name__} does not provide {m}(q), "
                              f"which an eye-in-hand camera needs")
-    Tec = np.eye(4) if hand_eye is None else as_square("hand_eye", hand_eye, 4)
+    Tec = np.eye(4) if hand_eye is None else _rigid("hand_eye", hand_eye)
     Te = arm.pose(q)
     J = arm.geometric_jacobian(q)
     Re = Te[..., :3, :3]
@@ -488,7 +506,7 @@ def simulate_eye_in_hand(law, arm, q0, points, T, dt=0.01, *, hand_eye=None,
     _check_law(law)
     camera = law.model if camera is None else camera
     P = _points(points, law)
-    Tec = np.eye(4) if hand_eye is None else as_square("hand_eye", hand_eye, 4)
+    Tec = np.eye(4) if hand_eye is None else _rigid("hand_eye", hand_eye)
     q = as_vector("q0", q0, np.size(q0), batch=False).copy()
     nq = getattr(arm, "n", None)
     nq = camera_jacobian(arm, q, Tec).shape[-1] if nq is None else int(nq)
