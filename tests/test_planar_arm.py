@@ -136,3 +136,22 @@ def test_planar_3r_equals_pinocchio_on_the_shipped_urdf(rng):
     np.testing.assert_allclose(arm.forward_kinematics(q), urdf.forward_kinematics(q)[..., :2],
                                atol=1e-12)
     np.testing.assert_allclose(arm.jacobian(q), urdf.jacobian(q)[..., :2, :], atol=1e-12)
+
+
+@pytest.mark.parametrize("arm", ARMS, ids=lambda a: f"{a.n}R")
+def test_exact_gravity_jacobian(arm):
+    """The closed form (it was a step-1e-6 difference quotient) against a fourth-order
+    difference of g, symmetric, batched; and the 2R case against Planar2R's closed form."""
+    rng = np.random.default_rng(21)
+    q = rng.uniform(-np.pi, np.pi, (3, 4, arm.n))
+    G = arm.gravity_jacobian(q)
+    h = 1e-3
+    fd4 = np.stack([(8 * (arm.gravity(q + h * e) - arm.gravity(q - h * e))
+                     - (arm.gravity(q + 2 * h * e) - arm.gravity(q - 2 * h * e))) / (12 * h)
+                    for e in np.eye(arm.n)], -1)
+    np.testing.assert_allclose(G, fd4, atol=1e-9 * max(1.0, np.abs(G).max()))
+    np.testing.assert_array_equal(G, np.swapaxes(G, -1, -2))
+    two = PlanarArm(l=(0.7, 0.5), m=(2.0, 1.0), dc=(0.35, 0.2), I=(0.1, 0.03))
+    ref = Planar2R(l=(0.7, 0.5), m=(2.0, 1.0), dc=(0.35, 0.2), I=(0.1, 0.03))
+    np.testing.assert_allclose(two.gravity_jacobian(q[..., :2]), ref.gravity_jacobian(q[..., :2]),
+                               atol=1e-13)

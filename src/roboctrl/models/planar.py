@@ -195,6 +195,14 @@ class PlanarArm(ModelBase):
         """:math:`g = L^T g_0(\\beta_j\\cos\\varphi_j)_j`."""
         return self._gravity(self._q(q), self._cache["beta"])
 
+    def gravity_jacobian(self, q) -> np.ndarray:
+        """Exact :math:`\\partial g/\\partial q = -L^T\\operatorname{diag}(g_0\\beta_j
+        \\sin\\varphi_j)\\,L` (symmetric: the Hessian of :math:`U_g`), shape ``(..., n, n)``."""
+        q = self._q(q)
+        d = self.g0 * self._cache["beta"] * np.sin(self._phi(q))
+        L = self._L
+        return -np.einsum("ji,...j,jk->...ik", L, d, L)
+
     def potential_energy(self, q) -> np.ndarray:
         """:math:`U_g = g_0\\sum_j\\beta_j\\sin\\varphi_j`."""
         q = self._q(q)
