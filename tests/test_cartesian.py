@@ -439,3 +439,13 @@ def test_joint_damping_validates_its_gain():
     K0 = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.0], [0.0, 0.0, 3.0]])
     dq = np.array([0.3, -1.0, 0.7])
     np.testing.assert_allclose(JointDamping(K0)(0.0, np.zeros(3), dq), -K0 @ dq)
+
+
+def test_task_frame_errors_validate_shapes():
+    fr = path_frame(Circle([1.0, 0.0], 0.3, 1.0), np.array([0.0, 0.5, 1.0]))
+    with pytest.raises(DimensionError, match=r"e: expected shape \(\.\.\., 2\), got shape \(3, 3\)"):
+        task_frame_errors(fr, np.zeros((3, 3)), np.zeros((3, 3)))
+    with pytest.raises(DimensionError, match=r"de: expected the shape of e \(3, 2\)"):
+        task_frame_errors(fr, np.zeros((3, 2)), np.zeros((2,)))
+    with pytest.raises(DimensionError, match=r"e: expected leading axes \(3,\)"):
+        task_frame_errors(fr, np.zeros((4, 2)), np.zeros((4, 2)))

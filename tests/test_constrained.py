@@ -349,3 +349,15 @@ def test_simulation_arguments_are_validated():
     a = simulate_reduced(red, law, 0.3, [0.1, 0.3], dt=1e-2, method="adaptive")
     b = simulate_reduced(red, law, 0.3, [0.1, 0.3], dt=1e-3)
     assert np.allclose(a.q[-1], b.q[-1], atol=1e-7)
+
+
+def test_reduced_model_arguments_are_validated():
+    from roboctrl.errors import ParameterError
+
+    c = Constraint(lambda q: q[..., :1] + q[..., 1:] - 0.4, 2)
+    bad = ReducedDynamics(ROBOT, c, D=lambda q: np.ones(np.shape(q)[:-1] + (2, 2)))
+    with pytest.raises(DimensionError, match=r"D: expected D\(q\) of shape \(1, 2\) .* got shape "
+                                             r"\(2, 2\)"):
+        bad.matrices([0.1, 0.2])
+    with pytest.raises(ParameterError, match="cond_limit: expected positive values"):
+        ReducedDynamics(ROBOT, c, D=[[1.0, 0.0]], cond_limit=-1.0)

@@ -19,7 +19,7 @@ from roboctrl.analysis.force import (
     s,
     two_mass_plant,
 )
-from roboctrl.errors import InfeasibleError, ParameterError
+from roboctrl.errors import DimensionError, InfeasibleError, ParameterError
 
 M, KE, D, DE = 2.0, 400.0, 8.0, 3.0
 
@@ -199,3 +199,16 @@ def test_marginally_stable_loop_is_not_called_stable_despite_round_off():
     sol = solve_ivp(f, (0, 40), [0.0, 0.0, 0.0], rtol=1e-10, atol=1e-12, dense_output=True)
     late = 10.0 - ke * sol.sol(np.linspace(30, 40, 2001))[0]
     assert np.ptp(late) > 1.0
+
+
+def test_plant_parameters_and_force_step_are_validated():
+    with pytest.raises(ParameterError, match="m: expected a positive finite number, got -1"):
+        mass_spring_plant(-1, 100, 10)
+    with pytest.raises(ParameterError, match="d: expected a non-negative finite number"):
+        mass_spring_plant(1, 100, -10)
+    with pytest.raises(ParameterError, match="k: expected a positive finite number"):
+        two_mass_plant(1, 1, 0, 100)
+    assert mass_spring_plant(1, 100, 0) == 100 / (s**2 + 100)  # d = 0 is allowed
+    loop = ForceLoop(mass_spring_plant(1, 100, 10), p_control(4))
+    with pytest.raises(DimensionError, match="F_d: expected finite values, got nan"):
+        loop.steady_state_error(np.nan)

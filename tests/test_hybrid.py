@@ -115,3 +115,10 @@ def test_hybrid_plot():
     res = roboctrl.simulate(ROBOT, law, 0.1, ik([1.2, 0.2]), environment=WALL, dt=2e-3)
     fig = plot_hybrid(res, law)
     assert len(fig.axes) == 2 and fig.axes[1].lines[1].get_ydata()[0] == 10.0
+
+
+def test_spec_rejects_a_string_of_directions_and_non_numeric_targets():
+    with pytest.raises(ParameterError, match="velocity: expected a sequence of direction names"):
+        HybridTaskSpec(velocity="xy")  # would silently mean ["x", "y"]
+    with pytest.raises(ParameterError, match=r"desired\['x'\]: expected a finite number, got 'a'"):
+        HybridTaskSpec(velocity=["x"], desired={"x": "a"})

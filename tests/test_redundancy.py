@@ -272,3 +272,12 @@ def test_weighted_pseudo_inverse_full_weight_and_non_symmetric_refused(rng):
     with pytest.raises(DimensionError, match=r"weight: expected a symmetric positive definite "
                                              r"matrix, got .* \(not symmetric\)"):
         pseudo_inverse(J, weight=Wn)
+
+
+def test_planar_task_validates_the_state():
+    from roboctrl.analysis.redundancy import planar_task
+
+    with pytest.raises(DimensionError, match="q: expected finite values"):
+        planar_task(ARM3, "orientation", [np.nan, 0.0, 0.0])
+    with pytest.raises(DimensionError, match=r"dq: expected shape \(\.\.\., 3\) like q"):
+        planar_task(ARM3, "position", [0.1, 0.2, 0.3], [0.0, 0.0])

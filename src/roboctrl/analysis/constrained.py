@@ -337,7 +337,7 @@ class ReducedDynamics:
         self.model, self.constraint = model, constraint
         self.n, self.m = model.n, constraint.m
         self.k = self.n - self.m
-        self.cond_limit = float(cond_limit)
+        self.cond_limit = float(as_positive("cond_limit", cond_limit, shape=()))
         if D is None:
             q_ref = np.zeros(self.n) if q_ref is None else as_vector("q_ref", q_ref, self.n, batch=False)
             A0 = constraint.jacobian(q_ref)
@@ -370,7 +370,11 @@ class ReducedDynamics:
     def D(self, q) -> np.ndarray:
         q = as_vector("q", q, self.n)
         out = np.asarray(self._D(q), dtype=float)
-        return out.reshape(q.shape[:-1] + (self.k, self.n))
+        want = q.shape[:-1] + (self.k, self.n)
+        if out.size != int(np.prod(want)):
+            raise DimensionError(f"D: expected D(q) of shape {want} (N - m = {self.k} rows of "
+                                 f"{self.n}), got shape {out.shape}")
+        return out.reshape(want)
 
     def D_dot(self, q, dq) -> np.ndarray:
         q, dq = as_vector("q", q, self.n), as_vector("dq", dq, self.n)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
+from .._validate import as_array, check_finite
 from ..errors import InfeasibleError, ParameterError
 
 __all__ = [
@@ -51,6 +52,19 @@ def _sym(x):
     return sp.sympify(x)
 
 
+def _physical(strict, loose, values):
+    """SymPy values of plant parameters; numbers must be positive (``strict``) or ≥ 0."""
+    out = []
+    for name, x in values.items():
+        v = _sym(x)
+        if v.is_number:
+            if not (v.is_real and v.is_finite) or (v <= 0 if name in strict else v < 0):
+                want = "a positive" if name in strict else "a non-negative"
+                raise ParameterError(f"{name}: expected {want} finite number, got {x!r}")
+        out.append(v)
+    return out
+
+
 def mass_spring_plant(m="m", k_e="k_e", d="d", d_e=0):
     """Single mass on a compliant environment: :math:`P(s) = F_c/F` (§15).
 
@@ -68,7 +82,8 @@ def mass_spring_plant(m="m", k_e="k_e", d="d", d_e=0):
     >>> mass_spring_plant()
     k_e/(d*s + k_e + m*s**2)
     """
-    m, k_e, d, d_e = (_sym(x) for x in (m, k_e, d, d_e))
+    m, k_e, d, d_e = _physical(("m", "k_e"), ("d", "d_e"),
+                               {"m": m, "k_e": k_e, "d": d, "d_e": d_e})
     return sp.cancel((d_e * s + k_e) / (m * s**2 + (d + d_e) * s + k_e))
 
 
@@ -86,7 +101,9 @@ def two_mass_plant(m1="m_1", m2="m_2", k="k", k_e="k_e", d="d", d_e=0, d1=0):
     >>> sp.factor(two_mass_plant(d=0))
     k*k_e/(k*k_e + k*m_1*s**2 + k*m_2*s**2 + k_e*m_1*s**2 + m_1*m_2*s**4)
     """
-    m1, m2, k, k_e, d, d_e, d1 = (_sym(x) for x in (m1, m2, k, k_e, d, d_e, d1))
+    m1, m2, k, k_e, d, d_e, d1 = _physical(
+        ("m1", "m2", "k", "k_e"), ("d", "d_e", "d1"),
+        {"m1": m1, "m2": m2, "k": k, "k_e": k_e, "d": d, "d_e": d_e, "d1": d1})
     X1, X2, F = sp.symbols("X1 X2 F")
     sol = sp.solve(
         [(m1 * s**2 + (d1 + d) * s + k) * X1 - (d * s + k) * X2 - F,
@@ -292,6 +309,7 @@ class ForceLoop:
             When the closed loop is not asymptotically stable: the final value theorem
             does not apply (the error has no limit).
         """
+        F_d = float(check_finite("F_d", as_array("F_d", F_d)))
         loop = self._numeric(values)
         st = loop.stability()
         if not st["stable"]:

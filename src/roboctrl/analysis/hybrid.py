@@ -56,6 +56,9 @@ class HybridTaskSpec:
 
     def __init__(self, velocity, *, planar: bool = False, desired=None):
         dirs = _PLANAR if planar else DIRECTIONS
+        if isinstance(velocity, str):
+            raise ParameterError(f"velocity: expected a sequence of direction names among "
+                                 f"{dirs}, e.g. ['x', 'y'], got the string {velocity!r}")
         velocity = tuple(velocity)
         bad = [d for d in velocity if d not in dirs]
         if bad or len(set(velocity)) != len(velocity):
@@ -70,6 +73,9 @@ class HybridTaskSpec:
         if unknown:
             raise ParameterError(f"desired: unknown direction(s) {sorted(unknown)}; expected "
                                  f"some of {dirs}")
+        for d, val in desired.items():
+            if isinstance(val, bool) or not isinstance(val, int | float) or not np.isfinite(val):
+                raise ParameterError(f"desired[{d!r}]: expected a finite number, got {val!r}")
         self.desired = desired
 
     @property

@@ -332,9 +332,13 @@ def planar_task(arm, task: str, q, dq=None, *, link: int | None = None):
     :math:`\\sum q_i`, 1 row) or ``"point"`` (the distal end of link ``link``, 2 rows), for a
     :class:`~roboctrl.models.PlanarArm` (or any model with the same methods).
     """
-    q = np.asarray(q, float)
-    dq = np.zeros_like(q) if dq is None else np.asarray(dq, float)
+    q = check_finite("q", as_array("q", q))
+    if q.ndim == 0:
+        raise DimensionError(f"q: expected shape (..., n), got shape {q.shape}")
     n = q.shape[-1]
+    dq = np.zeros_like(q) if dq is None else check_finite("dq", as_array("dq", dq))
+    if dq.shape[-1:] != (n,):
+        raise DimensionError(f"dq: expected shape (..., {n}) like q, got shape {dq.shape}")
     if task == "position":
         J, Jd = arm.jacobian(q), arm.jacobian_dot(q, dq)
     elif task == "orientation":

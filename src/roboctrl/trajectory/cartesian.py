@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_array, as_positive, check_finite
+from .._validate import as_array, as_positive, as_vector, check_finite
 from ..errors import DimensionError, ParameterError
 from .base import Reference, as_time, check_order
 from .joint import Polynomial
@@ -137,7 +137,12 @@ def task_frame_errors(frame: PathFrame, e, de):
     ``e``, ``de`` of shape ``(T, *batch, 2)`` with a frame evaluated at the ``T`` times (or
     shape ``(..., 2)`` with a frame at one time). Component 0 is tangential, 1 normal.
     """
-    e, de = np.asarray(e, float), np.asarray(de, float)
+    e, de = as_vector("e", e, 2), as_vector("de", de, 2)
+    if e.shape != de.shape:
+        raise DimensionError(f"de: expected the shape of e {e.shape}, got shape {de.shape}")
+    if e.shape[: np.ndim(frame.theta)] != np.shape(frame.theta):
+        raise DimensionError(f"e: expected leading axes {np.shape(frame.theta)} (the times of the "
+                             f"frame), got shape {e.shape}")
     extra = e.ndim - 1 - np.ndim(frame.theta)
     pad = (slice(None),) * np.ndim(frame.theta) + (None,) * extra
     Rt = np.swapaxes(frame.R, -1, -2)[pad]
