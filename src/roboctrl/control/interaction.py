@@ -231,8 +231,9 @@ class HybridForceMotion(_TaskLaw):
     :math:`f` the measured normal force, :math:`\\hat k` the estimated contact stiffness.
     On a spring contact (:math:`f = k\\delta`) the force error obeys
     :math:`\\dddot e_f + K_{D,n}\\ddot e_f + (k/\\hat k)(K_F\\dot e_f + K_I e_f) = 0`:
-    stable iff :math:`K_{D,n}K_F > K_I` when :math:`\\hat k = k` (Routh), and the integral
-    removes the steady error for any :math:`\\hat k` in the stable range. The tangential
+    by Routh, stable iff :math:`K_{D,n}K_F > K_I` — for any estimate :math:`\\hat k > 0`
+    (the ratio :math:`k/\\hat k` scales both sides; it changes the speed, not stability) —
+    and the integral removes the steady error. The tangential
     error obeys :math:`\\ddot e_t + K_{D,t}\\dot e_t + K_{P,t}e_t = 0`. The state is
     :math:`z = \\int e_f`.
 
