@@ -145,7 +145,8 @@ def test_help_is_complete(capsys):
     parser = build_parser()
     sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
     assert set(sub.choices) >= {"tour", "simulate", "check", "derive", "analyse-force", "sweep",
-                                "time-scaling", "contact-force", "redundancy"}
+                                "time-scaling", "contact-force", "redundancy", "jerk",
+                                "lyapunov"}
     for name, p in sub.choices.items():
         text = p.format_help()
         assert p.description and len(p.description) > 40, name
@@ -204,3 +205,15 @@ def test_segment_degree_is_an_integer_key(tmp_path, capsys):
     f = tmp_path / "seg.toml"
     f.write_text(SEGMENT.format(5))
     assert main(["simulate", str(f)]) == 0
+
+
+def test_jerk_and_lyapunov_commands(capsys, tmp_path):
+    assert main(["jerk", "1.0", "--v-max", "1.0", "--a-max", "10", "--j-max", "100"]) == 0
+    assert "T = 1.875 s (binding: velocity)" in capsys.readouterr().out  # 1.875 Δ / v_max
+    assert main(["jerk", "2.0", "--j-max", "60", "--markdown"]) == 0
+    assert "**T = 1.25992 s**" in capsys.readouterr().out               # (60 · 2 / 60)^(1/3)
+    png = tmp_path / "v.png"
+    assert main(["lyapunov", "examples/paden_panja.toml", "--plot", str(png)]) == 0
+    assert "non-increasing" in capsys.readouterr().out and png.stat().st_size > 0
+    assert main(["lyapunov", "examples/pid.toml"]) == 2
+    assert "no Lyapunov function is recorded for PID" in capsys.readouterr().err

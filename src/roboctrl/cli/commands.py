@@ -7,7 +7,7 @@ import pathlib
 
 __all__ = [
     "cmd_tour", "cmd_simulate", "cmd_check", "cmd_derive", "cmd_analyse_force", "cmd_sweep",
-    "cmd_time_scaling", "cmd_contact_force", "cmd_redundancy",
+    "cmd_time_scaling", "cmd_contact_force", "cmd_redundancy", "cmd_jerk", "cmd_lyapunov",
 ]
 
 
@@ -167,4 +167,39 @@ def cmd_redundancy(args) -> int:
 
     sol = redundancy_file(args.file)
     print(sol.to_markdown() if args.markdown else sol.to_text())
+    return 0
+
+
+def cmd_jerk(args) -> int:
+    from ..analysis import rest_to_rest_duration
+
+    out = rest_to_rest_duration(args.delta, v_max=args.v_max, a_max=args.a_max,
+                                j_max=args.j_max, degree=args.degree)
+    pk = out["peaks"]
+    if args.markdown:
+        print("### Shortest rest-to-rest motion under bounds\n")
+        print(f"Timing law of degree {out['degree']}: peaks of the normalised law "
+              f"$c_v = {pk['velocity']:.6g}$, $c_a = {pk['acceleration']:.6g}$, "
+              f"$c_j = {pk['jerk']:.6g}$, so $T \\ge c_v\\Delta/v_{{max}}$, "
+              "$T \\ge \\sqrt{c_a\\Delta/a_{max}}$, $T \\ge \\sqrt[3]{c_j\\Delta/j_{max}}$.\n")
+        print("| bound | shortest T [s] |\n|---|---|")
+        for k, v in out["candidates"].items():
+            print(f"| {k} | {v:.6g} |")
+        print(f"\n**T = {out['T']:.6g} s**, set by the {out['binding']} bound.")
+    else:
+        for k, v in out["candidates"].items():
+            print(f"{k:>12} bound → T ≥ {v:.6g} s")
+        print(f"shortest duration T = {out['T']:.6g} s (binding: {out['binding']})")
+    return 0
+
+
+def cmd_lyapunov(args) -> int:
+    from ..analysis import lyapunov_along
+    from ..scenario import load_scenario
+
+    sc = load_scenario(args.file)
+    trace = lyapunov_along(sc.run())
+    print(trace.to_markdown() if args.markdown else trace.to_text())
+    if args.plot:
+        trace.plot().savefig(args.plot, dpi=96)
     return 0

@@ -29,6 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
         cmd_check,
         cmd_contact_force,
         cmd_derive,
+        cmd_jerk,
+        cmd_lyapunov,
         cmd_redundancy,
         cmd_simulate,
         cmd_sweep,
@@ -116,6 +118,26 @@ def build_parser() -> argparse.ArgumentParser:
               "squares), and print the steps of the worked solution.")
     rd.add_argument("file", help="TOML file with [robot] l and [redundancy] q, tasks, level")
     rd.add_argument("--markdown", action="store_true", help="print a worked solution")
+
+    jk = _add(sub, "jerk", cmd_jerk, "shortest rest-to-rest motion under v, a, jerk bounds",
+              "The shortest duration of a rest-to-rest polynomial timing law (degree 3, 5 = "
+              "minimum jerk, 7 or 9) moving DELTA under bounds on the peak velocity, "
+              "acceleration and jerk, from the laws' closed-form peaks.")
+    jk.add_argument("delta", type=float, help="the displacement |q_f − q_0|")
+    jk.add_argument("--v-max", type=float, help="velocity bound")
+    jk.add_argument("--a-max", type=float, help="acceleration bound")
+    jk.add_argument("--j-max", type=float, help="jerk bound")
+    jk.add_argument("--degree", type=int, default=5, choices=(3, 5, 7, 9),
+                    help="degree of the timing law")
+    jk.add_argument("--markdown", action="store_true", help="print a worked solution")
+
+    ly = _add(sub, "lyapunov", cmd_lyapunov, "a law's Lyapunov function along a simulated run",
+              "Simulate a scenario file and evaluate the Lyapunov function of its law "
+              "(PD + g, Paden–Panja, Slotine–Li, feedback linearisation, …) and its derivative "
+              "along the run, to show V̇ ≤ 0 numerically.")
+    ly.add_argument("file", help="scenario TOML file")
+    ly.add_argument("--plot", metavar="PNG", help="write V(t) and dV/dt here")
+    ly.add_argument("--markdown", action="store_true", help="print a worked solution")
     return p
 
 
