@@ -441,6 +441,27 @@ def test_numeric_value_errors():
         derive_robot("2r").numeric(mass=3.0)
 
 
+def test_non_physical_values_are_refused(models):
+    """A negative mass or inertia once gave an indefinite M without a word."""
+    vals = dict(l1=0.8, l2=0.6, m1=1.3, m2=0.9, dc1=0.35, dc2=0.25, I1=0.07, I2=0.04, g0=9.81)
+    model = planar(2)
+    for bad, what in ((dict(m1=-1.0), "m1 = -1"), (dict(I2=-0.5), "I2 = -0.5")):
+        with pytest.raises(ParameterError, match=rf"expected non-negative masses, inertias and "
+                                                 rf"damping, got {what}"):
+            model.numeric(**{**vals, **bad})
+    for bad in ("abc", np.nan, np.inf):
+        with pytest.raises(ParameterError, match=r"m1: expected a finite number, got"):
+            model.numeric(**{**vals, "m1": bad})
+    rpr = models["rpr"][0]
+    assert "Ixy1" in rpr.physical_parameter_names
+    with pytest.raises(ParameterError, match=r"positive semi-definite inertia tensor of link 1"):
+        rpr.with_parameters(Ixy1=10.0)  # |Ixy| above √(Ixx Iyy): an indefinite tensor
+    with pytest.raises(ParameterError, match=r"fv1 = -0.1"):
+        planar(2, friction=True).numeric(**vals, fv1=-0.1, fv2=0.2)
+    np.testing.assert_array_equal(np.linalg.eigvalsh(model.numeric(**vals).inertia(
+        np.random.default_rng(3).uniform(-3, 3, (20, 2)))) > 0, True)
+
+
 def test_symbolic_by_default_and_plain_rows():
     """Rows as tuples/dicts, no link data: every inertial quantity is a symbol."""
     model = derive([("R", 0, sp.pi / 2, sp.Symbol("d1")), {"joint_type": "P", "a": 0,
@@ -449,6 +470,8 @@ def test_symbolic_by_default_and_plain_rows():
     assert {"d1", "g0", "m1", "m2", "cx1", "Ixx2", "Izz1"} <= names
     assert model.joint_types == ("R", "P")
     vals = {nm: 0.1 + 0.01 * k for k, nm in enumerate(sorted(names))}
+    for nm in ("Ixy1", "Ixz1", "Iyz1", "Ixy2", "Ixz2", "Iyz2"):  # a physical (PSD) tensor
+        vals[nm] *= 0.05
     num = model.numeric(**vals)
     q, dq, dqr, ddqr = _states(np.random.default_rng(10), 2)
     Ya = num.regressor(q, dq, dqr, ddqr) @ num.parameters

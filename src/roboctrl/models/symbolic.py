@@ -73,6 +73,7 @@ import hashlib
 import importlib.util
 import math
 import os
+import re
 import sys
 import tempfile
 import types
@@ -1231,14 +1232,45 @@ class SymbolicModel:
         missing = [nm for nm in names if nm not in values]
         if missing:
             raise ParameterError(f"numeric: missing value(s) for parameter(s) {missing}")
-        return GeneratedModel(self._module(), tuple(float(values[nm]) for nm in names))
+        return GeneratedModel(self._module(), tuple(_value(nm, values[nm]) for nm in names))
 
 
 # ---------------------------------------------------------------------------------------
 # the numeric model
 # ---------------------------------------------------------------------------------------
+def _value(name: str, v) -> float:
+    """One physical value: a finite real number, named in the error otherwise."""
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: expected a finite number, got {v!r}") from None
+    if not math.isfinite(x):
+        raise ParameterError(f"{name}: expected a finite number, got {v!r}")
+    return x
+
+
 _KERNEL_NAMES = ("inertia", "coriolis_matrix", "gravity", "friction", "forward_kinematics",
                  "jacobian", "jacobian_dot", "regressor")
+
+
+_NON_NEGATIVE = re.compile(r"^(m|I|Ixx|Iyy|Izz|fv)\d+$")
+
+
+def _check_physical_values(names, vals) -> None:
+    """Masses, principal inertias and damping non-negative; each link's tensor PSD."""
+    bad = [f"{nm} = {v:g}" for nm, v in zip(names, vals) if _NON_NEGATIVE.match(nm) and v < 0]
+    if bad:
+        raise ParameterError(f"values: expected non-negative masses, inertias and damping, "
+                             f"got {', '.join(bad)}")
+    byname = dict(zip(names, vals))
+    links = {nm[3:] for nm in names if re.match(r"^I(xx|yy|zz|xy|xz|yz)\d+$", nm)}
+    for k in sorted(links):
+        T = np.array([[byname.get(f"I{a}{b}{k}" if f"I{a}{b}{k}" in byname else f"I{b}{a}{k}",
+                                  0.0) for b in "xyz"] for a in "xyz"])
+        lam = np.linalg.eigvalsh(T)
+        if lam[0] < -1e-12 * max(1.0, float(np.abs(lam).max())):
+            raise ParameterError(f"values: expected a positive semi-definite inertia tensor of "
+                                 f"link {k}, got {T.tolist()} with eigenvalues {lam.tolist()}")
 
 
 @dataclass(frozen=True)
@@ -1270,6 +1302,7 @@ class GeneratedModel(ModelBase):
         if vals.shape != (len(names),):
             raise DimensionError(f"values: expected {len(names)} physical parameters "
                                  f"{list(names)}, got shape {vals.shape}")
+        _check_physical_values(names, vals)
         object.__setattr__(self, "values", tuple(float(v) for v in vals))
         object.__setattr__(self, "n", len(meta["joint_types"]))
         object.__setattr__(self, "joint_types", tuple(meta["joint_types"]))
@@ -1321,7 +1354,7 @@ class GeneratedModel(ModelBase):
                 f"{list(names)} (zero entries of numeric data are structural: derive with "
                 f"structural_zeros=False to vary them)")
         vals = dict(zip(names, self.values))
-        vals.update({k: float(v) for k, v in changes.items()})
+        vals.update({k: _value(k, v) for k, v in changes.items()})
         return GeneratedModel(self.module, tuple(vals[k] for k in names))
 
     def compiled_kernels(self):
