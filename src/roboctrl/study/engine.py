@@ -54,7 +54,7 @@ _SIM_LOCK = threading.RLock()
 
 
 # -- variables ---------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Variable:
     """One swept or sampled quantity."""
 
@@ -400,7 +400,7 @@ def prepare(robot, law, *, gains=None, perturbations=None, samples=None, metrics
     gains = {} if gains is None else dict(gains)
     perturbations = {} if perturbations is None else dict(perturbations)
     # the law
-    if callable(law) and not hasattr(law, "torque"):
+    if isinstance(law, type) or (callable(law) and not hasattr(law, "torque")):
         factory, law_cls, law_args = law, None, {}
     elif hasattr(law, "torque"):
         factory = None

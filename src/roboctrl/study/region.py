@@ -56,9 +56,10 @@ class KpRegion:
                                   boundary_label=f"λ_min(K_P) = α = {a:.2f}")
 
 
-def kp_convergence_region(robot=None, k1=None, k2=None, *, Kd=8.0, q_d=(0.0, 0.0),
-                          q0=(-np.pi / 2, 0.0), t_final=8.0, dt=2e-3, tol=1e-3, nominal=None,
-                          client=None, chunk_size=256, progress=False) -> KpRegion:
+def kp_convergence_region(robot=None, k1=None, k2=None, *, Kd=8.0, q_d=(np.pi / 4, 0.0),
+                          q0=(-np.pi / 2, 0.0), t_final=10.0, dt=2e-3, tol=1e-3, nominal=None,
+                          client=None, chunk_size=256, progress=False,
+                          extra_metrics=None) -> KpRegion:
     """Sweep :math:`K_P = \\mathrm{diag}(k_1, k_2)` of PD + constant gravity compensation.
 
     Parameters
@@ -70,13 +71,20 @@ def kp_convergence_region(robot=None, k1=None, k2=None, *, Kd=8.0, q_d=(0.0, 0.0
     Kd : float or array
         The damping gain.
     q_d, q0 : array (n,)
-        Set-point and initial configuration (from rest).
+        Set-point and initial configuration (from rest). The defaults (arm hanging down,
+        set-point at 45°) make low gains stick at other equilibria: below
+        :math:`\\lambda_{min}(K_P + \\partial g/\\partial q(q_d)) = 0` the set-point itself is
+        unstable. Close above :math:`\\lambda_{min} = \\alpha` convergence can be slow
+        (rate about :math:`(\\lambda_{min}(K_P) - \\|\\partial g/\\partial q(q_d)\\|)/K_D`);
+        ``t_final`` must leave time for it.
     tol : float
         ``converged`` means :math:`\\|q_d - q(t_f)\\| \\le` ``tol``.
     nominal : model, optional
         The law's model for :math:`g(q_d)` (default: the robot itself).
     client : optional
         A Dask client or scheduler address (see :func:`~roboctrl.study.sweep`).
+    extra_metrics : dict, optional
+        Custom metrics ``{name: function(result) -> (B,)}`` recorded as well.
 
     Returns
     -------
@@ -97,8 +105,11 @@ def kp_convergence_region(robot=None, k1=None, k2=None, *, Kd=8.0, q_d=(0.0, 0.0
 
         alpha = float(gravity_gradient_bound(robot).alpha)
     law = PDGravityCompensation(robot if nominal is None else nominal, Kp=1.0, Kd=Kd, q_d=q_d)
+    from .engine import METRICS
+
+    metrics = None if not extra_metrics else {**{m: None for m in METRICS}, **extra_metrics}
     study = sweep(robot, law, gains={"Kp1": k1, "Kp2": k2}, t_final=t_final, q0=q0, dt=dt,
-                  converge_tol=tol, client=client, chunk_size=chunk_size, progress=progress)
+                  converge_tol=tol, metrics=metrics, client=client, chunk_size=chunk_size, progress=progress)
     df = study.frame
     lam = np.linalg.eigvalsh(np.stack([np.diag([a, b]) for a, b in zip(df["Kp1"], df["Kp2"])]))
     df["lambda_min"] = lam[:, 0]
