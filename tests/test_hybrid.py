@@ -81,6 +81,11 @@ def test_2r_slides_along_the_wall_at_the_desired_normal_force(k_hat):
     if k_hat == WALL.stiffness:
         # with the exact estimate the tangential error dynamics is the imposed linear one
         assert np.abs(e_t).max() < 1e-6
+        # and the recorded reference is the ideal contact point p_0 + t̂ s_d − n̂ f_d/k, where
+        # the wall's spring gives f_d: the end effector ends on it
+        p_d = res.p_d[late]
+        assert np.allclose(p_d[:, 0], 1.2 + f_d / WALL.stiffness)  # inside the wall (n̂ = −x)
+        assert np.abs(res.e[late]).max() < 1e-4
 
 
 def test_force_error_obeys_the_imposed_third_order_dynamics():
