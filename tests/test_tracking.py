@@ -333,3 +333,20 @@ def test_compiled_backend_agrees(robot, ref, Law):
     slow = simulate(robot, law, 0.5, q0, dq0, dt=1e-3)
     np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-10)
     np.testing.assert_allclose(fast.tau, slow.tau, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("make", [
+    lambda ref: FeedbackLinearization(Planar2R(), 25.0, 10.0, ref),
+    lambda ref: PadenPanja(Planar2R(), 25.0, 10.0, ref),
+    lambda ref: PID(25.0, 1.0, 10.0, ref),
+    lambda ref: roboctrl.control.SlotineLi(Planar2R(), 25.0, 10.0, 1.0, ref),
+    lambda ref: PD(25.0, 10.0, ref),
+], ids=["FL", "PP", "PID", "SlotineLi", "PD"])
+def test_joint_laws_refuse_a_task_space_reference(make):
+    """A Cartesian circle (n = 2 like the arm) was once tracked as if it were q_d(t)."""
+    from roboctrl.trajectory import Circle, Constant
+
+    with pytest.raises(ParameterError, match=r"expected a joint-space reference, got the "
+                                             r"task-space Ellipse"):
+        make(Circle([1.0, 0.5], 0.3, omega=1.0))
+    assert make(Constant([0.1, 0.2])).reference.space == "joint"

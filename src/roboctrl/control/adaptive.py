@@ -151,7 +151,7 @@ class SlotineLi(JointLaw):
         a0 = np.array(a0, dtype=float)
         a0.setflags(write=False)
         self.a_hat0 = a0
-        self.reference = as_reference("reference", reference, n)
+        self.reference = as_reference("reference", reference, n, space="joint")
         self.state_size = p
         object.__setattr__(self, "_batch", np.broadcast_shapes(
             self._batch, self.Gamma.shape[:-2], self.Lambda.shape[:-2], a0.shape[:-1]))

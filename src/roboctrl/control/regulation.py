@@ -116,7 +116,7 @@ class PID(JointLaw):
         n = q_d.n if hasattr(q_d, "evaluate") else np.size(q_d)
         self.n = int(n)
         self._gains(self.n, Kp=Kp, Ki=Ki, Kd=Kd)
-        self.reference = as_reference("q_d", q_d, self.n)
+        self.reference = as_reference("q_d", q_d, self.n, space="joint")
         self.q_d = self.reference.evaluate(0.0)[0]
         self.state_size = self.n
         self._freeze()

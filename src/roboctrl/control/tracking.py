@@ -39,7 +39,7 @@ class _TrackingLaw(JointLaw):
         self.model = self._need(model, *self._NEEDS, law=name)
         self.n = int(n)
         self._gains(self.n, Kp=Kp, Kd=Kd)
-        self.reference = as_reference("reference", reference, self.n)
+        self.reference = as_reference("reference", reference, self.n, space="joint")
 
     def _errors(self, t, q, dq):
         q_d, dq_d, ddq_d = self.reference.evaluate(t)

@@ -215,11 +215,21 @@ class Waypoints(Reference):
         return f"Waypoints(times={self.times.tolist()}, points={self.points.tolist()})"
 
 
-def as_reference(name: str, x, n: int) -> Reference:
-    """Accept a reference object, or a constant set-point given as a vector."""
+def as_reference(name: str, x, n: int, *, space: str | None = None) -> Reference:
+    """Accept a reference object, or a constant set-point given as a vector.
+
+    With ``space`` (``"joint"`` or ``"task"``) a reference object of the other space is
+    refused: a joint-space law handed a Cartesian path would track :math:`p_d(t)` as if it
+    were :math:`q_d(t)`.
+    """
     if hasattr(x, "evaluate"):
         if getattr(x, "n", n) != n:
             raise DimensionError(f"{name}: expected a reference of dimension {n}, got {x.n}")
+        got = getattr(x, "space", "joint")
+        if space is not None and got != space:
+            raise ParameterError(
+                f"{name}: expected a {space}-space reference, got the {got}-space {x!r}"
+            )
         return x
     ref = Constant(x)
     if ref.n != n:
@@ -252,7 +262,7 @@ def is_constant(ref) -> bool:
 def as_setpoint(name: str, x, n: int, *, law: str) -> Reference:
     """:func:`as_reference` for set-point laws: a moving reference is refused (a law that
     regulates would silently hold :math:`q_d(0)`)."""
-    ref = as_reference(name, x, n)
+    ref = as_reference(name, x, n, space="joint")
     if not is_constant(ref):
         raise ParameterError(
             f"{name}: expected a constant set-point for {law} (a vector or a Constant), got "
