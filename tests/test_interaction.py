@@ -220,3 +220,15 @@ def test_impedance_law_imposes_the_target_impedance_at_random_states(Md):
         np.testing.assert_allclose(Mdq @ (ddp - ddpd) + Dd @ (dp - dpd) + Kd @ (p - pd), Fc,
                                    atol=1e-8 * max(1.0, np.abs(Fc).max()))
     assert touched >= 3
+
+
+def test_pd_contact_force_cancellation_refuses_a_moving_set_point():
+    from roboctrl.trajectory import Circle, Constant
+
+    with pytest.raises(ParameterError, match="q_d: expected a constant set-point for "
+                                             "PDContactForceCancellation"):
+        PDContactForceCancellation(ROBOT, 10.0, 2.0, Sinusoid([0.0, 0.2], 0.1, 1.0), WALL)
+    with pytest.raises(ParameterError, match="q_d: expected a joint-space reference"):
+        PDContactForceCancellation(ROBOT, 10.0, 2.0, Circle([1.0, 0.0], 0.3, 1.0), WALL)
+    law = PDContactForceCancellation(ROBOT, 10.0, 2.0, Constant([0.0, 0.2]), WALL)
+    assert np.allclose(law.q_d, [0.0, 0.2])

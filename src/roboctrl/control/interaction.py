@@ -12,7 +12,7 @@ import numpy as np
 
 from .._validate import as_positive, as_vector
 from ..errors import DimensionError, ModelError
-from ..trajectory import Reference, as_reference
+from ..trajectory import Reference, as_reference, as_setpoint
 from .base import JointLaw, matvec
 
 __all__ = ["ImpedanceControl", "PDContactForceCancellation", "HybridForceMotion",
@@ -178,7 +178,8 @@ class PDContactForceCancellation(_TaskLaw):
         self.model = self._need(model, "gravity", "jacobian", law="PDContactForceCancellation")
         self.n = model.n
         self._gains(self.n, Kp=Kp, Kd=Kd)
-        self.reference = as_reference("q_d", q_d, self.n)
+        # a regulation law: a moving q_d(t) would silently be held at q_d(0)
+        self.reference = as_setpoint("q_d", q_d, self.n, law="PDContactForceCancellation")
         self.q_d = self.reference.evaluate(0.0)[0]
         self.environment = _sensor(environment, "PDContactForceCancellation")
         self._freeze()
