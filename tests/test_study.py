@@ -330,17 +330,14 @@ def test_dask_in_process_identical_to_local(robot, law):
     pd.testing.assert_frame_equal(by_address.frame, local)
 
 
-def _slow_metric(result):
-    time.sleep(0.4)
-    return np.zeros(result.batch_shape).ravel()
-
-
 def test_killed_worker_still_returns_every_sample(robot, law):
     distributed = pytest.importorskip("distributed")
-    import cloudpickle
 
-    cloudpickle.register_pickle_by_value(sys.modules[__name__])
-    kw = _mc_kw(metrics={"final_error": None, "slow": _slow_metric})
+    def slow(result):  # a local function: shipped to the workers by value
+        time.sleep(0.4)
+        return np.zeros(result.batch_shape).ravel()
+
+    kw = _mc_kw(metrics={"final_error": None, "slow": slow})
     kw["samples"], kw["chunk_size"] = 6, 1  # 12 chunks of ≥ 0.4 s on 2 workers
     local = sweep(robot, law, **kw).frame
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -371,7 +368,8 @@ def test_killed_worker_still_returns_every_sample(robot, law):
             res = sweep(robot, law, client=client, **kw)
             t.join()
             end = time.time()
-    assert "at" in killed and killed["at"] < end  # the kill landed while chunks were running
+    # the kill landed while the victim was running chunks, before the sweep ended
+    assert "at" in killed and killed["tasks"] and killed["at"] < end
     assert len(res.frame) == 12
     pd.testing.assert_frame_equal(res.frame, local)
 

@@ -61,7 +61,7 @@ class normal(Distribution):
     truncated law is sampled exactly, :math:`x = \\mu + \\sigma\\Phi^{-1}(\\Phi(a) +
     u(\\Phi(b) - \\Phi(a)))` with :math:`a, b` the standardised bounds.
 
-    >>> normal(1.0, 0.1).ppf(0.5)
+    >>> float(normal(1.0, 0.1).ppf(0.5))
     1.0
     >>> normal(0.0, variance=-1.0)
     Traceback (most recent call last):
