@@ -203,10 +203,27 @@ def plan(robot, controller, *, disturbance=None, environment=None, method="rk4")
     return Plan(True, "", runner)
 
 
+def _threads() -> int:
+    """Threads for a batch: ``$ROBOCTRL_NUM_THREADS``, else numba's thread count (the cores)."""
+    import os
+
+    env = os.environ.get("ROBOCTRL_NUM_THREADS")
+    if env:
+        return max(1, int(env))
+    from numba import config
+
+    return max(1, int(config.NUMBA_NUM_THREADS))
+
+
+def _own(a):
+    return np.array(a, dtype=float, order="C")
+
+
 def _flat(a, batch, tail):
     """Broadcast ``a`` to ``batch + tail`` and flatten the batch: ``(B, *tail)``, contiguous."""
     a = np.broadcast_to(np.asarray(a, float), batch + tail)
-    return np.ascontiguousarray(a.reshape((-1,) + tail))
+    # always a fresh writable C array: one compiled signature for every call
+    return np.array(a.reshape((-1,) + tail), dtype=float, order="C")
 
 
 def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
@@ -232,18 +249,27 @@ def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
     # the forward dynamics reuse the M, S, g the law computed at the same state
     share = int(lp["lk"] in (K.LAW_FEEDBACK_LIN, K.LAW_PADEN_PANJA) and mk == lp["mkn"]
                 == K.MODEL_GENERATED and np.array_equal(p, lp["pn"]))
-    args = (t, n, mk, np.ascontiguousarray(p), lp["lk"], _flat(g["Kp"], batch, (n, n)),
+    args = (t, n, mk, _own(p), lp["lk"], _flat(g["Kp"], batch, (n, n)),
             _flat(g["Kd"], batch, (n, n)), _flat(g["K3"], batch, (n, n)),
             _flat(g["K4"], batch, np.shape(g["K4"])[-2:]), _flat(lp["v1"], batch, (n,)),
-            _flat(lp["v2"], batch, (n,)), lp["mkn"], np.ascontiguousarray(lp["pn"]), lp["rk"],
-            np.ascontiguousarray(lp["rp"]), _flat(dist, batch, (n,)), share, lp["nr"],
+            _flat(lp["v2"], batch, (n,)), lp["mkn"], _own(lp["pn"]), lp["rk"],
+            _own(lp["rp"]), _flat(dist, batch, (n,)), share, lp["nr"],
             float(state_bound), float("inf") if torque_bound is None else float(torque_bound),
             X, U, status, fail)
     t0 = _time.perf_counter()
-    if B == 1:
-        loop.run_member(0, *args)
+    workers = min(B, _threads())
+    if workers == 1:
+        loop.run_batch(0, B, *args)
     else:
-        loop.run_batch(*args)
+        # disjoint contiguous chunks, one per core; the compiled loop releases the GIL
+        from concurrent.futures import ThreadPoolExecutor
+
+        edges = np.linspace(0, B, workers + 1).round().astype(int)
+        with ThreadPoolExecutor(workers) as pool:
+            jobs = [pool.submit(loop.run_batch, int(a), int(b), *args)
+                    for a, b in zip(edges[:-1], edges[1:])]
+            for job in jobs:
+                job.result()
     wall = _time.perf_counter() - t0
     X = X.reshape((steps + 1,) + batch + (nx,))
     U = U.reshape((steps + 1,) + batch + (n,))

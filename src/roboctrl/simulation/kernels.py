@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 __all__ = ["MODEL_2R", "MODEL_CARTESIAN", "model_code", "model_kernels", "model_parameters",
            "run_member", "run_batch"]
@@ -53,9 +53,9 @@ NONFINITE_STEP = 2  # the RK4 step produced a non-finite state at sample k
 
 # Leaf kernels allocate nothing, so they are compiled without reference counting
 # (``_nrt=False``): a call then costs no atomic increments on its array arguments, which
-# otherwise dominate a 2-joint step. The loops that allocate use ``_alloc``.
+# otherwise dominate a 2-joint step. The loops that allocate use ``_alloc_nogil``.
 _jit = njit(cache=True, error_model="numpy", _nrt=False)
-_alloc = njit(cache=True, error_model="numpy")
+_alloc_nogil = njit(cache=True, error_model="numpy", nogil=True)
 _leaf = njit(cache=True, error_model="numpy", _nrt=False, inline="always")
 
 
@@ -559,7 +559,7 @@ def _bad(x, u, n, sb, tb):
     return False
 
 
-@_alloc
+@_alloc_nogil
 def run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
                nr, sb, tb, X, U, status, fail):
     """Integrate batch member ``b`` with RK4 on the grid ``t``; write ``X[:, b]``, ``U[:, b]``.
@@ -653,11 +653,16 @@ def _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, di
     fail[b] = -1
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def run_batch(t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
+@njit(cache=True, error_model="numpy", nogil=True)
+def run_batch(b0, b1, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
               nr, sb, tb, X, U, status, fail):
-    """:func:`run_member` over every batch member, in parallel across cores."""
-    for b in prange(X.shape[1]):
+    """:func:`run_member` for the members ``b0 … b1-1``, without the GIL.
+
+    Parallelism across cores comes from Python threads running disjoint ranges
+    (:func:`roboctrl.simulation.compiled` splits the batch); this compiles far faster than
+    a ``parallel=True`` loop and the members are independent anyway.
+    """
+    for b in range(b0, b1):
         run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
                    nr, sb, tb, X, U, status, fail)
 
@@ -814,7 +819,7 @@ def loop_module(model):
     src = "\n".join([
         f'"""Compiled closed loop for the generated model {sym_file.name}; do not edit."""',
         "import importlib.util", "import math", "import sys", "", "import numpy as np",
-        "from numba import njit, prange", "",
+        "from numba import njit", "",
         f"from roboctrl.simulation.kernels import {', '.join(sorted(consts))}",
         "", f"_spec = importlib.util.spec_from_file_location({model.module.__name__!r}, "
         f"{str(sym_file)!r})", "_sym = sys.modules.get(_spec.name)", "if _sym is None:",
@@ -822,7 +827,7 @@ def loop_module(model):
         "    sys.modules[_spec.name] = _sym  # numba's cache re-imports it by name",
         "    _spec.loader.exec_module(_sym)", "",
         '_jit = njit(cache=True, error_model="numpy", _nrt=False)',
-        '_alloc = njit(cache=True, error_model="numpy")',
+        '_alloc_nogil = njit(cache=True, error_model="numpy", nogil=True)',
         '_leaf = njit(cache=True, error_model="numpy", _nrt=False, inline="always")',
         _GENERATED_DISPATCH, "", *body])
     key = hashlib.sha1((src + sym_file.read_text()).encode()).hexdigest()[:16]
