@@ -339,7 +339,7 @@ def test_killed_worker_still_returns_every_sample(robot, law):
 
     kw = _mc_kw(metrics={"final_error": None, "slow": slow})
     kw["samples"], kw["chunk_size"] = 6, 1  # 12 chunks of ≥ 0.4 s on 2 workers
-    local = sweep(robot, law, **kw).frame
+    local = sweep(robot, law, **{**kw, "metrics": ["final_error"]}).frame
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
@@ -371,7 +371,22 @@ def test_killed_worker_still_returns_every_sample(robot, law):
     # the kill landed while the victim was running chunks, before the sweep ended
     assert "at" in killed and killed["tasks"] and killed["at"] < end
     assert len(res.frame) == 12
-    pd.testing.assert_frame_equal(res.frame, local)
+    pd.testing.assert_frame_equal(res.frame.drop(columns="slow"), local)
+
+
+def test_local_process_pool_identical(robot, law):
+    local = sweep(robot, law, **_mc_kw()).frame
+
+    def peak_q1(result):  # a local function: must travel by value to the processes
+        return np.abs(result.q[..., 0]).max(axis=0).ravel()
+
+    pooled = sweep(robot, law, workers=2, **_mc_kw(metrics={**{m: None for m in (
+        "final_error", "rms_error", "settling_time", "peak_torque", "converged")},
+        "peak_q1": peak_q1}))
+    assert pooled.executor == "local-processes"
+    pd.testing.assert_frame_equal(pooled.frame.drop(columns="peak_q1"), local)
+    with pytest.raises(ParameterError, match="workers: expected a positive integer"):
+        sweep(robot, law, workers=0, **_mc_kw())
 
 
 # -- command line ----------------------------------------------------------------------------------

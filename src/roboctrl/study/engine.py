@@ -607,7 +607,7 @@ class StudyResult:
     draws : int
         Random draws per grid point.
     executor : str
-        ``"local"`` or ``"dask"``.
+        ``"local"``, ``"local-processes"`` or ``"dask"``.
     wall_time : float
         Seconds for the whole study.
     """
@@ -702,6 +702,36 @@ def _run_local(spec, progress):
     return parts
 
 
+def _chunk_from_bytes(blob: bytes, index: int) -> dict:
+    import pickle
+
+    return run_chunk(pickle.loads(blob), index)
+
+
+def _run_processes(spec, workers, progress):
+    """Chunks on a pool of ``workers`` local processes (spawned; the spec goes by cloudpickle)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    import cloudpickle
+
+    blob = cloudpickle.dumps(spec)
+    bar = _progress_bar(progress, spec.n_samples)
+    parts = {}
+    try:
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+            futs = {ex.submit(_chunk_from_bytes, blob, k): k for k in range(spec.n_chunks)}
+            for fut in as_completed(futs):
+                part = fut.result()
+                parts[futs[fut]] = part
+                if bar is not None:
+                    bar.update(len(part["sample"]))
+    finally:
+        if bar is not None:
+            bar.close()
+    return [parts[k] for k in range(spec.n_chunks)]
+
+
 def _run_dask(spec, client, progress):
     try:
         from distributed import Client, as_completed
@@ -753,7 +783,7 @@ def _frame(spec, parts):
 
 def sweep(robot, law, gains=None, perturbations=None, *, samples=None, metrics=None,
           t_final, q0, dq0=None, dt=1e-3, seed=0, chunk_size=256, client=None,
-          progress=False, state_bound=1e4, backend="auto", settle_rel=0.02, settle_abs=0.0,
+          workers=None, progress=False, state_bound=1e4, backend="auto", settle_rel=0.02, settle_abs=0.0,
           converge_tol=1e-3) -> StudyResult:
     """Run a law over a grid and/or random samples of gains and model parameters.
 
@@ -786,7 +816,12 @@ def sweep(robot, law, gains=None, perturbations=None, *, samples=None, metrics=N
         Samples per chunk (one task on Dask; a batched simulate per robot in it).
     client : dask.distributed.Client or str, optional
         Run the chunks on this Dask client, or on a scheduler at this address; default:
-        locally, in this process (the compiled batch loop uses every core).
+        locally (see ``workers``).
+    workers : int, optional
+        Local execution: ``None`` runs the chunks in this process (a batched chunk's
+        compiled loop already uses every core: best for gain grids); an integer runs them
+        on that many spawned processes (best for Monte-Carlo studies, where each perturbed
+        robot is its own simulation). Results are identical either way.
     progress : bool or dict
         A tqdm progress bar (a dict is passed to tqdm).
     settle_rel, settle_abs : float
@@ -817,8 +852,15 @@ def sweep(robot, law, gains=None, perturbations=None, *, samples=None, metrics=N
                    chunk_size=chunk_size, state_bound=state_bound, backend=backend,
                    settle_rel=settle_rel, settle_abs=settle_abs, converge_tol=converge_tol)
     t0 = _time.perf_counter()
-    if client is None:
+    if client is not None and workers is not None:
+        raise ParameterError("workers: give either a Dask client or local workers, not both")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(
+            workers, int | np.integer) or workers < 1):
+        raise ParameterError(f"workers: expected a positive integer or None, got {workers!r}")
+    if client is None and (workers is None or workers == 1 or spec.n_chunks == 1):
         parts, executor = _run_local(spec, progress), "local"
+    elif client is None:
+        parts, executor = _run_processes(spec, int(workers), progress), "local-processes"
     else:
         parts, executor = _run_dask(spec, client, progress), "dask"
     df = _frame(spec, parts)
