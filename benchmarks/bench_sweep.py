@@ -34,17 +34,18 @@ def workloads(quick: bool):
     }
 
 
-def run(client, quick):
+def run(client, quick, workers=None):
     from roboctrl.control import PDGravityCompensation
     from roboctrl.models import Planar2R
     from roboctrl.study import sweep
 
     robot = Planar2R()
     law = PDGravityCompensation(robot, Kp=100.0, Kd=10.0, q_d=[np.pi / 4, 0.0])
-    common = dict(t_final=5.0, q0=[-np.pi / 2, 0.0], dt=2e-3, client=client)
+    common = dict(t_final=5.0, q0=[-np.pi / 2, 0.0], dt=2e-3, client=client, workers=workers)
     # warm-up: JIT/cache loading in this process or on every worker
-    sweep(robot, law, gains={"Kp": [50.0, 80.0, 120.0]}, chunk_size=1,
-          **{**common, "t_final": 0.1})
+    if workers is None:
+        sweep(robot, law, gains={"Kp": [50.0, 80.0, 120.0]}, chunk_size=1,
+              **{**common, "t_final": 0.1})
     out = {}
     for name, kw in workloads(quick).items():
         t0 = time.perf_counter()
@@ -62,6 +63,9 @@ def main():
     local = run(None, args.quick)
     for name, (n, wall, _) in local.items():
         rows.append(("local (in-process)", name, n, wall))
+    pooled = run(None, args.quick, workers=2)
+    for name, (n, wall, frame) in pooled.items():
+        rows.append(("local, 2 processes (+spawn)", name, n, wall, frame.equals(local[name][2])))
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
