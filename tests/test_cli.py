@@ -217,3 +217,19 @@ def test_jerk_and_lyapunov_commands(capsys, tmp_path):
     assert "non-increasing" in capsys.readouterr().out and png.stat().st_size > 0
     assert main(["lyapunov", "examples/pid.toml"]) == 2
     assert "no Lyapunov function is recorded for PID" in capsys.readouterr().err
+
+
+def test_environment_section_errors(tmp_path, capsys):
+    base = (pathlib.Path(__file__).parent.parent / "examples" / "hybrid_wall.toml").read_text()
+    for old, new, pattern in [
+        ("stiffness = 5000.0", "stiffness = -5.0", r"environment\.stiffness"),
+        ("type = \"surface\"", "type = \"floor\"", r"environment\.type: expected \"surface\""),
+        ("damping = 20.0", "damping = 20.0\nfriction = 0.3", r"environment\.friction: unknown key"),
+    ]:
+        f = tmp_path / "h.toml"
+        f.write_text(base.replace(old, new))
+        assert main(["check", str(f)]) == 2
+        assert re.search(pattern, capsys.readouterr().err)
+    f.write_text(base.split("[environment]")[0] + "[simulation]\nt_final = 1.0\nq0 = [1.0, -1.0]\n")
+    assert main(["check", str(f)]) == 2
+    assert "environment: HybridForceMotion needs a contact environment" in capsys.readouterr().err

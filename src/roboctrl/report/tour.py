@@ -78,6 +78,15 @@ def _home(ctx):
     return q_d, q_d + rng.uniform(-0.3, 0.3, n)
 
 
+def _inertia_scaled(robot, q, omega, kp_min=0.0):
+    """Diagonal gains giving each joint the natural frequency ``omega`` (critically damped)
+    on its own inertia :math:`M_{ii}(q)`: :math:`K_{P,i} = \\max(\\omega^2 M_{ii}, k_{min})`,
+    :math:`K_{D,i} = 2\\sqrt{K_{P,i}M_{ii}}`. Uniform gains would make a light wrist stiff."""
+    m = np.diag(robot.inertia(q))
+    kp = np.maximum(omega**2 * m, kp_min)
+    return kp, 2.0 * np.sqrt(kp * m)
+
+
 # ---------------------------------------------------------------------------------------------
 def section_model(ctx, sec: Section):
     from ..analysis import gravity_gradient_bound
@@ -134,10 +143,10 @@ def section_regulation(ctx, sec: Section):
     robot = ctx.robot
     alpha = float(gravity_gradient_bound(robot))
     q_d, q0 = _home(ctx)
-    k = max(2.0 * alpha, 50.0)
-    Kd = 2.0 * np.sqrt(k) * np.ones(ctx.n)
+    k, Kd = _inertia_scaled(robot, q_d, 8.0, kp_min=1.5 * alpha)
     sec.text(f"Set-point q_d = {np.round(q_d, 3).tolist()}, gravity bound α = {alpha:.4g}; "
-             f"K_P = {k:.4g} I (so λ_min(K_P) > α), K_D = {Kd[0]:.3g} I.")
+             f"K_P = diag({np.round(k, 3).tolist()}) (so λ_min(K_P) > α), "
+             f"K_D = diag({np.round(Kd, 3).tolist()}) (critically damped on M_ii(q_d)).")
     laws = {
         "PD": PD(k, Kd, q_d),
         "PD + g(q)": PDGravityCancellation(robot, k, Kd, q_d),
@@ -171,7 +180,8 @@ def section_learning(ctx, sec: Section):
     alpha = float(gravity_gradient_bound(robot))
     q_d, q0 = _home(ctx)
     Kp, gamma = 1.5 * alpha, 2.0
-    law = IterativeLearning(Kp, 2.0 * np.sqrt(gamma * Kp), gamma, q_d)
+    m = np.diag(robot.inertia(q_d))
+    law = IterativeLearning(Kp, 2.0 * np.sqrt(gamma * Kp * m), gamma, q_d)
     t0 = time.perf_counter()
     out = run_iterative_learning(robot, law, q0, trials=12, settle_time=3.0, tol=1e-8,
                                  alpha=alpha, dt=2e-3)
@@ -215,11 +225,13 @@ def section_tracking(ctx, sec: Section):
     ref = _tracking_reference(ctx)
     wrong = _wrong(robot)
     q0 = ref.evaluate(0.0)[0] + 0.1
+    kp, kd = _inertia_scaled(robot, q0, 10.0)
+    kp2, kd2 = _inertia_scaled(robot, q0, 20.0)
     laws = {
         "FL exact": FeedbackLinearization(robot, 100.0, 20.0, ref),
         "FL wrong model": FeedbackLinearization(wrong, 100.0, 20.0, ref),
-        "Paden–Panja exact": PadenPanja(robot, 100.0, 20.0, ref),
-        "PID tracking": PID(400.0, 200.0, 40.0, ref),
+        "Paden–Panja exact": PadenPanja(robot, kp, kd, ref),
+        "PID tracking": PID(kp2, 5.0 * kp2, kd2, ref),
     }
     t0 = time.perf_counter()
     table = compare_laws(robot, laws, 4.0, q0)
@@ -247,7 +259,9 @@ def section_adaptive(ctx, sec: Section):
     ref = _tracking_reference(ctx)
     wrong = _wrong(robot)
     q0 = ref.evaluate(0.0)[0] + 0.1
-    law = SlotineLi(wrong, 100.0, 20.0, 5.0, ref)
+    kp, kd = _inertia_scaled(robot, q0, 10.0)
+    gamma = 5.0 if ctx.robot_name == "2r" else 0.5  # 10 inertial parameters per body: slower
+    law = SlotineLi(wrong, kp, kd, gamma, ref)
     res = ctx.run("§12", "Slotine–Li (wrong model)", law, 8.0, q0,
                   verdict=_verdict(check_conditions(law, robot)))
     fl = ctx.run("§12", "FL (same wrong model)", FeedbackLinearization(wrong, 100.0, 20.0, ref),

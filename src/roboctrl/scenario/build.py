@@ -63,7 +63,7 @@ class Scenario:
         return simulate(self.robot, self.law, t_final, q0, dq0, **s)
 
 
-SECTIONS = ("robot", "nominal", "law", "reference", "simulation", "output")
+SECTIONS = ("robot", "nominal", "law", "reference", "environment", "simulation", "output")
 _SIM_KEYS = {
     "t_final": "number", "q0": "vector", "dq0": "vector", "dt": "number", "method": "string",
     "rtol": "number", "atol": "number", "backend": "string", "disturbance": "vector",
@@ -327,7 +327,33 @@ def law_registry() -> dict:
     return out
 
 
-def _law(table: dict, nominal, reference):
+_ENV_KEYS = {"type": "string", "point": "vector", "normal": "vector", "stiffness": "number",
+             "damping": "number", "unilateral": "bool"}
+
+
+def _environment(table: dict):
+    """A contact environment: ``type = "surface"`` (a compliant plane or line)."""
+    if not table:
+        return None
+    from ..simulation.environment import CompliantSurface
+
+    for k in table:
+        if k not in _ENV_KEYS:
+            raise ScenarioError(f"environment.{_k(k)}: unknown key; expected some of "
+                                f"{sorted(_ENV_KEYS)}")
+    if table.get("type", "surface") != "surface":
+        raise ScenarioError(f"environment.type: expected \"surface\", got {table['type']!r}")
+    kw = {k: _check(f"environment.{k}", v, _ENV_KEYS[k]) for k, v in table.items() if k != "type"}
+    for req in ("point", "normal", "stiffness"):
+        if req not in kw:
+            raise ScenarioError(f"environment.{req}: missing")
+    try:
+        return CompliantSurface(**kw)
+    except (ValueError, TypeError) as exc:
+        _reraise("environment", exc)
+
+
+def _law(table: dict, nominal, reference, environment=None, robot=None):
     if "type" not in table:
         raise ScenarioError("law.type: missing; expected the name of a law, e.g. "
                             "\"PDGravityCompensation\"")
@@ -353,12 +379,22 @@ def _law(table: dict, nominal, reference):
             kw[k] = _numeric(f"law.{k}", v)
     if "model" in params:
         kw["model"] = nominal
-    if "reference" in params:
-        if reference is None:
-            raise ScenarioError(f"reference: {kind} tracks a reference; add a [reference] section")
-        kw["reference"] = reference
-    elif reference is not None and "q_d" in params and "q_d" not in kw:
-        kw["q_d"] = reference
+    if "environment" in params:
+        if environment is None and params["environment"].default is inspect.Parameter.empty:
+            raise ScenarioError(f"environment: {kind} needs a contact environment; add an "
+                                f"[environment] section")
+        if environment is not None:
+            kw["environment"] = environment
+    target = next((p for p in ("reference", "q_d", "p_d", "s_d") if p in params), None)
+    joint_target = target in ("reference", "q_d")
+    if target == "reference" and reference is None:
+        raise ScenarioError(f"reference: {kind} tracks a reference; add a [reference] section")
+    if reference is not None and target is not None and target not in kw:
+        if joint_target and getattr(reference, "space", "joint") == "joint" and \
+                robot is not None and reference.n != robot.n:
+            raise ScenarioError(f"reference: expected {robot.n} coordinates (one per joint), "
+                                f"got {reference.n}")
+        kw[target] = reference
     missing = [p.name for p in params.values() if p.default is inspect.Parameter.empty
                and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in kw]
     if missing:
@@ -410,17 +446,16 @@ def build_scenario(spec: dict, base_dir=".") -> Scenario:
     robot = _robot(_table(spec, "robot", True), base_dir)
     nominal = _nominal(robot, _table(spec, "nominal", False))
     reference = _reference(_table(spec, "reference", False))
-    if reference is not None and getattr(reference, "space", "joint") == "joint" and \
-            reference.n != robot.n:
-        raise ScenarioError(f"reference: expected {robot.n} coordinates (one per joint), got "
-                            f"{reference.n}")
-    law = _law(_table(spec, "law", True), nominal, reference)
+    environment = _environment(_table(spec, "environment", False))
+    law = _law(_table(spec, "law", True), nominal, reference, environment, robot)
     sim = _simulation(_table(spec, "simulation", True), robot.n)
     output = {}
     for k, v in _table(spec, "output", False).items():
         if k not in _OUTPUT_KEYS:
             raise ScenarioError(f"output.{_k(k)}: unknown key; expected some of {sorted(_OUTPUT_KEYS)}")
         output[k] = base_dir / _check(f"output.{k}", v, "string")
+    if environment is not None:
+        sim["environment"] = environment
     return Scenario(robot, nominal, law, reference, sim, output, spec, base_dir)
 
 
