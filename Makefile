@@ -8,7 +8,7 @@ PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check -c co
 RUN    := $(VENV)/.installed-run
 DEV    := $(VENV)/.installed-dev
 
-.PHONY: tour test test-all lint bench clean
+.PHONY: tour test test-slow test-all lint bench clean
 
 $(RUN): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 1; }
@@ -25,6 +25,9 @@ tour: $(RUN)
 
 test: $(DEV)
 	$(BIN)/python -m pytest -m "not slow" src tests
+
+test-slow: $(DEV)
+	$(BIN)/python -m pytest -m slow src tests
 
 test-all: $(DEV)
 	$(BIN)/python -m pytest src tests

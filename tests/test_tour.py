@@ -64,3 +64,11 @@ def test_report_html_is_self_contained_and_every_image_decodes(tour):
     assert kinds == {"PNG", "GIF"}
     assert "http://" not in page and "https://" not in page  # nothing to fetch
     assert (out / "arm.gif").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_tour_on_the_ur5(tmp_path):
+    assert main(["tour", "--robot", "ur5", "--out", str(tmp_path), "--quiet"]) == 0
+    text = (tmp_path / "report.md").read_text()
+    assert "FAILED" not in text
+    assert "roboctrl tour — ur5" in text
