@@ -15,6 +15,7 @@ __all__ = [
     "as_vector",
     "as_square",
     "as_gain",
+    "as_matrix_gain",
     "as_positive",
     "check_finite",
     "describe",
@@ -67,6 +68,22 @@ def as_square(name: str, x, n: int) -> np.ndarray:
     return a
 
 
+def as_matrix_gain(name: str, x, n: int) -> np.ndarray:
+    """A gain of shape ``(..., n, n)`` from a scalar (:math:`kI`), a vector of ``n``
+    diagonal entries, or a matrix (leading axes: a batch); no symmetry required."""
+    a = check_finite(name, as_array(name, x))
+    if a.ndim == 0:
+        return a * np.eye(n)
+    if a.ndim == 1 and a.shape[0] == n:
+        return np.diag(a)
+    if a.ndim == 1 or a.shape[-2:] != (n, n):
+        raise DimensionError(
+            f"{name}: expected a scalar, a vector of {n} diagonal entries or an {n}×{n} "
+            f"matrix, got shape {a.shape}"
+        )
+    return a
+
+
 def as_gain(name: str, x, n: int, *, definite: str = "positive") -> np.ndarray:
     """A symmetric gain of shape ``(..., n, n)``.
 
@@ -79,21 +96,7 @@ def as_gain(name: str, x, n: int, *, definite: str = "positive") -> np.ndarray:
     array([[2., 0.],
            [0., 2.]])
     """
-    a = check_finite(name, as_array(name, x))
-    if a.ndim == 0:
-        a = a * np.eye(n)
-    elif a.ndim == 1:
-        if a.shape[0] != n:
-            raise DimensionError(
-                f"{name}: expected a scalar, a vector of {n} diagonal entries or an "
-                f"{n}×{n} matrix, got shape {a.shape}"
-            )
-        a = np.diag(a)
-    elif a.shape[-2:] != (n, n):
-        raise DimensionError(
-            f"{name}: expected a scalar, a vector of {n} diagonal entries or an {n}×{n} "
-            f"matrix, got shape {a.shape}"
-        )
+    a = as_matrix_gain(name, x, n)
     if not np.allclose(a, np.swapaxes(a, -1, -2), rtol=1e-10, atol=1e-12):
         raise GainError(f"{name}: expected a symmetric {n}×{n} matrix, got {describe(a)}")
     if definite != "none":

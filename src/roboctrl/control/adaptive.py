@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_array, as_gain, as_vector, check_finite, describe
-from ..errors import DimensionError, GainError, ModelError
+from .._validate import as_array, as_gain, as_matrix_gain, as_vector, check_finite, describe
+from ..errors import GainError, ModelError
 from ..trajectory import as_reference
 from .base import JointLaw, matvec
 
@@ -20,21 +20,7 @@ __all__ = ["SlotineLi"]
 
 def _as_lambda(x, n: int) -> np.ndarray:
     """Λ given by the user: scalar, diagonal or (..., n, n), eigenvalues with Re > 0."""
-    a = check_finite("Lambda", as_array("Lambda", x))
-    if a.ndim == 0:
-        a = a * np.eye(n)
-    elif a.ndim == 1:
-        if a.shape[0] != n:
-            raise DimensionError(
-                f"Lambda: expected a scalar, a vector of {n} diagonal entries or an {n}×{n} "
-                f"matrix, got shape {a.shape}"
-            )
-        a = np.diag(a)
-    elif a.shape[-2:] != (n, n):
-        raise DimensionError(
-            f"Lambda: expected a scalar, a vector of {n} diagonal entries or an {n}×{n} "
-            f"matrix, got shape {a.shape}"
-        )
+    a = as_matrix_gain("Lambda", x, n)
     eig = np.linalg.eigvals(a)
     if np.any(eig.real <= 0):
         raise GainError(
