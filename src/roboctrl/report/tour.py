@@ -216,16 +216,21 @@ def _wrong(robot):
     return robot.with_parameters(scale=1.3)
 
 
+def _tracking_setup(ctx):
+    """Reference, 30 %-wrong nominal model, start and inertia-scaled gains of §10 and §12."""
+    ref = _tracking_reference(ctx)
+    q0 = ref.evaluate(0.0)[0] + 0.1
+    kp, kd = _inertia_scaled(ctx.robot, q0, 10.0)
+    return ref, _wrong(ctx.robot), q0, kp, kd
+
+
 def section_tracking(ctx, sec: Section):
     from ..analysis import check_conditions
     from ..control import PID, FeedbackLinearization, PadenPanja, compare_laws
     from ..plot.tracking import plot_torques, plot_tracking_error
 
     robot = ctx.robot
-    ref = _tracking_reference(ctx)
-    wrong = _wrong(robot)
-    q0 = ref.evaluate(0.0)[0] + 0.1
-    kp, kd = _inertia_scaled(robot, q0, 10.0)
+    ref, wrong, q0, kp, kd = _tracking_setup(ctx)
     kp2, kd2 = _inertia_scaled(robot, q0, 20.0)
     laws = {
         "FL exact": FeedbackLinearization(robot, 100.0, 20.0, ref),
@@ -256,10 +261,7 @@ def section_adaptive(ctx, sec: Section):
     from ..plot.tracking import plot_parameter_estimates
 
     robot = ctx.robot
-    ref = _tracking_reference(ctx)
-    wrong = _wrong(robot)
-    q0 = ref.evaluate(0.0)[0] + 0.1
-    kp, kd = _inertia_scaled(robot, q0, 10.0)
+    ref, wrong, q0, kp, kd = _tracking_setup(ctx)
     gamma = 5.0 if ctx.robot_name == "2r" else 0.5  # 10 inertial parameters per body: slower
     law = SlotineLi(wrong, kp, kd, gamma, ref)
     res = ctx.run("§12", "Slotine–Li (wrong model)", law, 8.0, q0,
