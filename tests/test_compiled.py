@@ -22,7 +22,7 @@ from roboctrl.control import (
 from roboctrl.errors import ModelError, SimulationError
 from roboctrl.models import CartesianRobot, Planar2R
 from roboctrl.simulation import compiled, kernels
-from roboctrl.trajectory import Constant, Cubic, Quintic, Sinusoid, Waypoints
+from roboctrl.trajectory import Constant, Cubic, Polynomial, Quintic, Sinusoid, Waypoints
 
 TOL = 1e-10
 
@@ -33,6 +33,8 @@ REFS = {
     "constant": Constant([0.6, 0.2]),
     "cubic": Cubic([0.3, -0.4], [1.0, 0.5], T=0.6, t0=0.1),
     "quintic": Quintic([0.3, -0.4], [-0.5, 0.9], T=0.5),
+    "septic": Polynomial([0.3, -0.4], [0.9, 0.0], T=0.5, degree=7),
+    "nonic": Polynomial([0.3, -0.4], [0.0, 0.8], T=0.6, t0=0.05, degree=9),
     "sinusoid": Sinusoid([0.3, -0.4], [0.5, 0.3], [1.5, 2.0], [0.0, 0.4]),
     "waypoints2": Waypoints([0.0, 0.7], [[0.3, -0.4], [0.8, 0.1]]),
 }

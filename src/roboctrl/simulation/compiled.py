@@ -85,8 +85,11 @@ def _reference_params(ref, n):
     if type(ref) is Polynomial:
         coeffs = []
         for k in range(3):
-            c = np.zeros(8)
-            ck = ref._s[k].coef
+            c = np.zeros(10)
+            ck = ref._s[k].coef if k < len(ref._s) else np.zeros(1)
+            if len(ck) > 10:
+                raise _Unsupported(f"the Polynomial reference of degree {ref.degree} has no "
+                                   f"compiled kernel (degree ≤ 9 has)")
             c[: len(ck)] = ck
             coeffs.append(c)
         return K.REF_POLYNOMIAL, np.concatenate([[ref.t0, ref.T], *coeffs, ref.q0, ref.qf])

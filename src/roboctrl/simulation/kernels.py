@@ -368,9 +368,9 @@ R_E, R_DE, R_R, R_DR, R_DDR, R_A = 0, 1, 2, 3, 4, 5
 
 @_leaf
 def _horner(c, off, x):
-    """Horner evaluation of the 8 coefficients ``c[off:off+8]`` (lowest first)."""
-    y = c[off + 7]
-    for i in range(6, -1, -1):
+    """Horner evaluation of the 10 coefficients ``c[off:off+10]`` (lowest first)."""
+    y = c[off + 9]
+    for i in range(8, -1, -1):
         y = c[off + i] + y * x
     return y
 
@@ -384,17 +384,17 @@ def ref_eval(kind, rp, n, t, W):
             W[R_DR, i] = 0.0
             W[R_DDR, i] = 0.0
     elif kind == REF_POLYNOMIAL:
-        # rp = (t0, T, s coeffs[8], s' coeffs[8], s'' coeffs[8], q0[n], qf[n])
+        # rp = (t0, T, s coeffs[10], s' coeffs[10], s'' coeffs[10], q0[n], qf[n])
         t0, T = rp[0], rp[1]
         tau = (t - t0) / T
         tau = min(max(tau, 0.0), 1.0)
         inside = 1.0 if (t >= t0 and t <= t0 + T) else 0.0
         s0 = _horner(rp, 2, tau)
-        s1 = _horner(rp, 10, tau) / T * inside
-        s2 = _horner(rp, 18, tau) / T**2 * inside
+        s1 = _horner(rp, 12, tau) / T * inside
+        s2 = _horner(rp, 22, tau) / T**2 * inside
         for i in range(n):
-            d = rp[26 + n + i] - rp[26 + i]
-            W[R_R, i] = rp[26 + i] + s0 * d
+            d = rp[32 + n + i] - rp[32 + i]
+            W[R_R, i] = rp[32 + i] + s0 * d
             W[R_DR, i] = 0.0 + s1 * d
             W[R_DDR, i] = 0.0 + s2 * d
     else:
