@@ -7,12 +7,19 @@ batched over the leading axes and parallel across cores); otherwise ``plan.ok`` 
 and ``plan.reason`` says which part has none, and :func:`roboctrl.simulate` falls back to
 the numpy path, which stays the reference (design principle 8).
 
-Supported: robots :class:`~roboctrl.models.Planar2R` and
-:class:`~roboctrl.models.CartesianRobot` (as the simulated robot and as a law's nominal
-model); laws ``PD``, ``PDGravityCancellation``, ``PDGravityCompensation``, ``PID``,
-``FeedbackLinearization``, ``PadenPanja``, ``SlotineLi``; references ``Constant``,
-``Polynomial`` (``Cubic``, ``Quintic``), ``Sinusoid`` and two-point ``Waypoints``; a
-constant disturbance vector; ``method="rk4"``.
+Supported: robots :class:`~roboctrl.models.Planar2R`,
+:class:`~roboctrl.models.CartesianRobot` and generated symbolic models
+(``SymbolicModel.numeric()``, through their ``compiled_kernels()``; the law's nominal model
+must then be of the same generated structure), as the simulated robot and as a law's
+nominal model; laws ``PD``, ``PDGravityCancellation``, ``PDGravityCompensation``, ``PID``,
+``FeedbackLinearization``, ``PadenPanja``, ``SlotineLi`` (with its estimate â as state);
+references ``Constant``, ``Polynomial`` (``Cubic``, ``Quintic``, degree ≤ 9),
+``Sinusoid`` and two-point ``Waypoints``; a constant disturbance vector;
+``method="rk4"``. Not (yet): Cartesian laws, spline ``Waypoints``, user-written parts,
+callable disturbances, environments, ``method="adaptive"``.
+
+A batch (leading axes of the state and of the gains) is split into contiguous chunks run
+by GIL-free threads, one per core (``$ROBOCTRL_NUM_THREADS`` overrides the count).
 
 >>> from roboctrl.models import Planar2R
 >>> from roboctrl.control import PD
