@@ -296,7 +296,24 @@ def test_xarray_and_distribution_plot(robot, law):
     np.testing.assert_allclose(F, [1 / 3, 2 / 3, 1.0])
     s = res.summary()
     assert s["samples"] == 12 and s["diverged_fraction"] == 0.0
-    assert "matplotlib.pyplot" not in sys.modules
+
+
+def test_study_plots_never_import_pyplot():
+    """In a fresh interpreter (python-control, imported by other tests, loads pyplot)."""
+    import subprocess
+
+    code = ("import sys\n"
+            "from roboctrl.models import Planar2R\n"
+            "from roboctrl.control import PDGravityCompensation\n"
+            "from roboctrl.study import sweep, relative\n"
+            "r = Planar2R()\n"
+            "law = PDGravityCompensation(r, 100.0, 20.0, [0.5, 0.5])\n"
+            "res = sweep(r, law, gains={'Kp1': [60.0, 150.0], 'Kp2': [60.0, 150.0]},\n"
+            "            perturbations={'m2': relative(0.2)}, samples=2, t_final=0.2,\n"
+            "            q0=[0.0, 0.0], dt=0.01, progress=False)\n"
+            "res.heatmap('final_error', 'Kp1', 'Kp2'); res.distribution('final_error')\n"
+            "assert 'matplotlib.pyplot' not in sys.modules\n")
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_heatmap_means_over_draws(robot, law):
