@@ -14,7 +14,8 @@ Schema (every key optional unless marked):
     Kd = 20.0
     q_d = [0.5, 0.5]
     [reference]      # type: constant | cubic | quintic | polynomial | sinusoid | waypoints |
-    type = "sinusoid"  # expression (formulas of t) | segment | circle | ellipse
+    type = "sinusoid"  # expression (formulas of t; space = "task" for a path p_d(t)) |
+                       # segment | circle | ellipse
     [simulation]     # t_final (required), q0 (required), dq0, dt, method, rtol, atol, backend,
     t_final = 5.0    # disturbance (a constant torque vector)
     q0 = [0.0, 0.0]
@@ -252,7 +253,7 @@ def _reference_types():
         "sinusoid": (tr.Sinusoid, {"offset": "vector", "amplitude": "numeric",
                                    "omega": "numeric", "phase": "numeric"}),
         "waypoints": (tr.Waypoints, {"times": "vector", "points": "numeric"}),
-        "expression": (tr.ExpressionReference, {"expressions": "strings"}),
+        "expression": (tr.ExpressionReference, {"expressions": "strings", "space": "string"}),
     }
     for name in ("Segment", "Circle", "Ellipse"):
         cls = getattr(tr, name, None)
@@ -294,6 +295,8 @@ def _reference(table: dict):
                 except ValueError as exc:
                     raise ScenarioError(f"reference.{k}[{i}]: {exc}") from None
             kw[k] = v
+        elif keys[k] == "string":
+            kw[k] = _check(f"reference.{k}", v, "string")
         elif isinstance(v, str):
             raise ScenarioError(f"reference.{_k(k)}: expected numbers, got {_fmt(v)}")
         elif isinstance(v, bool) or not (isinstance(v, list | int | float)):
