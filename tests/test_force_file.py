@@ -51,3 +51,48 @@ def test_undamped_plant_has_no_stable_range_and_says_why():
     assert "never satisfied" in text and "stable range of K_P: EmptySet" in text
     for kp in (0.5, 3.0, 50.0):  # undamped: the poles sit on the imaginary axis
         assert np.abs(loop.poles(K_P=kp).real).max() < 1e-9
+
+
+BASE = "[plant]\ntype = 'mass_spring'\nm = 1\nk_e = 100\nd = 10\n[controller]\ntype = 'PI'\nKp = 1\n"
+
+
+@pytest.mark.parametrize("tail, pattern", [
+    # a symbol named s printed as, but was not, the Laplace variable (m s³ read "s*s**2")
+    ("Ki = 's'\n", r"controller\.Ki: the symbol name 's' is the Laplace variable"),
+    # gain errors named no key ("analysis: symbol: ...")
+    ("Ki = 'K_I'\n[analysis]\ngain = 'K_X'\n",
+     r"analysis\.gain: expected the name of a symbolic parameter of the file \(K_I\), got 'K_X'"),
+    ("Ki = 'K_I'\n[analysis]\ngain = 3\n", r"analysis\.gain: .* got 3"),
+    ("Ki = 2\n[analysis]\ngain = 'K_I'\n", r"analysis\.gain: .*none: every value is a number"),
+])
+def test_file_errors_name_the_key(tail, pattern, tmp_path, capsys):
+    f = tmp_path / "f.toml"
+    f.write_text(BASE + tail)
+    assert main(["analyse-force", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and re.search(pattern, err), err
+
+
+def test_p_control_needs_a_positive_gain(tmp_path, capsys):
+    """K_P = 0 gave the empty pole list [] and the verdict 'asymptotically stable'."""
+    f = tmp_path / "f.toml"
+    f.write_text(BASE.replace("'PI'", "'P'").replace("Kp = 1", "Kp = 0"))
+    assert main(["analyse-force", str(f)]) == 2
+    assert "controller.Kp: expected a positive gain" in capsys.readouterr().err
+
+
+def test_symbolic_file_says_the_step_response_was_not_simulated():
+    _, rep = analyse_force("mass_spring", {"m": 1.0, "k_e": 100.0, "d": 10.0}, "PI",
+                           {"Kp": 1.0, "Ki": "K_I"}, t_final=2.0)
+    assert "step response check: not simulated: the parameters K_I are symbols" in rep.to_text()
+
+
+def test_fvt_of_a_stable_pi_is_zero_and_the_step_response_agrees():
+    """PI removes the steady-state error (corrections §15); W_e(0) computed independently
+    from P(0) = 1: F_e,∞ = F_d/(1 + C(0)P(0)) → 0 as C(0) → ∞."""
+    loop, rep = analyse_force("mass_spring", {"m": 1.0, "k_e": 100.0, "d": 10.0}, "PI",
+                              {"Kp": 4.0, "Ki": 20.0}, F_d=10.0, t_final=8.0)
+    text = rep.to_text()
+    assert "F_e,∞ = W_e(0)·F_d = 0 for F_d = 10" in text
+    y = float(re.search(r"F_e\(8 s\) = ([0-9.e+-]+)", text).group(1))
+    assert abs(y) < 1e-3

@@ -107,6 +107,9 @@ def analyse_force(plant: str, plant_params: dict, controller: str, gains: dict, 
     else:
         rep.add("steady-state error (FVT)", f"W_e(0)·F_d = {loop.steady_state_error_symbolic()}·F_d, "
                 "valid only where the Routh conditions hold")
+        if t_final:
+            rep.add("step response check", "not simulated: the parameters "
+                    f"{', '.join(sorted(map(str, loop.parameters)))} are symbols")
     return loop, rep
 
 
@@ -129,6 +132,9 @@ def analyse_force_file(path) -> ForceReport:
                 raise ScenarioError(f"{section}.{k}: unknown key; expected some of {list(allowed)}")
             if not (_is_number(v) or (isinstance(v, str) and v.isidentifier())):
                 raise ScenarioError(f"{section}.{k}: expected a number or a symbol name, got {v!r}")
+            if v == "s":  # it would print as, but not be, the Laplace variable
+                raise ScenarioError(f"{section}.{k}: the symbol name 's' is the Laplace "
+                                    f"variable; choose another name")
             if _is_number(v) and v < 0:
                 raise ScenarioError(f"{section}.{k}: expected a non-negative value, got {v}")
             out[k] = v
@@ -152,6 +158,9 @@ def analyse_force_file(path) -> ForceReport:
             raise ScenarioError(f"controller.{r}: missing for a {ctype} controller")
     if ctype == "P" and "Ki" in cc:
         raise ScenarioError("controller.Ki: a P controller has no Ki; use type = \"PI\"")
+    if ctype == "P" and cc["Kp"] == 0:
+        raise ScenarioError("controller.Kp: expected a positive gain for a P controller "
+                            "(C = K_P > 0, formulary §15), got 0")
     an = _table(spec, "analysis", False)
     for k in an:
         if k not in ("F_d", "t_final", "gain"):
@@ -163,6 +172,12 @@ def analyse_force_file(path) -> ForceReport:
     if t_final is not None and (not _is_number(t_final) or t_final <= 0):
         raise ScenarioError(f"analysis.t_final: expected a positive number, got {t_final!r}")
     gain = an.get("gain")
+    if gain is not None:
+        names = sorted({v for v in (*pp.values(), *cc.values()) if isinstance(v, str)})
+        if not isinstance(gain, str) or gain not in names:
+            raise ScenarioError(f"analysis.gain: expected the name of a symbolic parameter of "
+                                f"the file ({', '.join(names) or 'none: every value is a number'}"
+                                f"), got {gain!r}")
     try:
         return analyse_force(ptype, pp, ctype, cc, F_d=float(F_d), t_final=t_final, gain=gain)[1]
     except ValueError as exc:
