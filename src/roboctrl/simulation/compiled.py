@@ -12,11 +12,18 @@ Supported: robots :class:`~roboctrl.models.Planar2R`,
 (``SymbolicModel.numeric()``, through their ``compiled_kernels()``; the law's nominal model
 must then be of the same generated structure), as the simulated robot and as a law's
 nominal model; laws ``PD``, ``PDGravityCancellation``, ``PDGravityCompensation``, ``PID``,
-``FeedbackLinearization``, ``PadenPanja``, ``SlotineLi`` (with its estimate â as state);
-references ``Constant``, ``Polynomial`` (``Cubic``, ``Quintic``, degree ≤ 9),
-``Sinusoid`` and two-point ``Waypoints``; a constant disturbance vector;
-``method="rk4"``. Not (yet): Cartesian laws, spline ``Waypoints``, user-written parts,
-callable disturbances, environments, ``method="adaptive"``.
+``IterativeLearning`` (a PD with the gain γK_P and the constant feedforward u_{i-1}),
+``FeedbackLinearization``, ``PadenPanja``, ``SlotineLi`` (with its estimate â as state),
+and, on a closed-form nominal model (Planar2R, CartesianRobot) with a planar task,
+``CartesianFeedbackLinearization`` and ``TaskFrameControl`` (damped inverse, optional
+``JointDamping`` null-space term); references ``Constant``, ``Polynomial`` (``Cubic``,
+``Quintic``, degree ≤ 9), ``Sinusoid``, two-point ``Waypoints``, and the task references
+``Segment``, ``Ellipse`` / ``Circle``; a constant disturbance vector; ``method="rk4"``.
+Not (yet): spline ``Waypoints``, user-written parts, callable disturbances or null-space
+terms, environments, ``method="adaptive"``.
+
+Each combination of robot model, nominal model, law and reference compiles its own small
+loop (:func:`roboctrl.simulation.kernels.loop_module`) on its first use, cached on disk.
 
 A batch (leading axes of the state and of the gains) is split into contiguous chunks run
 by GIL-free threads, one per core (``$ROBOCTRL_NUM_THREADS`` overrides the count).
@@ -68,7 +75,9 @@ def _law_classes():
     for mod, names in (("regulation", ("PD", "PDGravityCancellation", "PDGravityCompensation",
                                        "PID")),
                        ("tracking", ("FeedbackLinearization", "PadenPanja")),
-                       ("adaptive", ("SlotineLi",))):
+                       ("adaptive", ("SlotineLi",)), ("learning", ("IterativeLearning",)),
+                       ("cartesian", ("CartesianFeedbackLinearization",
+                                      "TaskFrameControl"))):
         try:
             m = importlib.import_module(f"roboctrl.control.{mod}")
         except ImportError:
@@ -82,6 +91,7 @@ def _law_classes():
 
 def _reference_params(ref, n):
     """``(code, rp)`` of a built-in joint reference."""
+    from ..trajectory.cartesian import Ellipse, Segment
     from ..trajectory.joint import Constant, Polynomial, Sinusoid, Waypoints
     from . import kernels as K
 
@@ -89,7 +99,12 @@ def _reference_params(ref, n):
         ref = ref._poly
     if type(ref) is Constant:
         return K.REF_CONSTANT, np.array(ref.q_d, float)
-    if type(ref) is Polynomial:
+    if type(ref) is Ellipse:
+        R = np.asarray(ref._R, float)
+        return K.REF_ELLIPSE, np.array([
+            *ref.center, ref.a, ref.b, ref.omega, ref.phase, R[0, 0], R[1, 0],
+            ref.omega_final, -1.0 if ref.ramp_time is None else ref.ramp_time])
+    if type(ref) in (Polynomial, Segment):
         coeffs = []
         for k in range(3):
             c = np.zeros(10)
@@ -142,18 +157,26 @@ def _law_params(law, n, robot):
     v1 = np.zeros(n)
     v2 = np.zeros(n)
     mkn, pn = -1, np.zeros(1)
-    rk, rp = K.REF_CONSTANT, np.zeros(n)
+    rk, rp = -1, np.zeros(1)
+    lp = np.zeros(8)
     nz, nr = 0, 0
-    gains["Kp"], gains["Kd"] = law.Kp, law.Kd
-    if name in ("PD", "PDGravityCancellation", "PDGravityCompensation"):
+    if name in ("CartesianFeedbackLinearization", "TaskFrameControl"):
+        code, rk, rp, mkn, pn, nr = _cartesian_params(law, name, n, robot, gains, lp)
+    else:
+        gains["Kp"], gains["Kd"] = law.Kp, law.Kd
+    if name in ("PD", "PDGravityCancellation", "PDGravityCompensation", "IterativeLearning"):
         code = {"PD": K.LAW_PD, "PDGravityCancellation": K.LAW_PD_GCANCEL,
-                "PDGravityCompensation": K.LAW_PD_GCOMP}[name]
+                "PDGravityCompensation": K.LAW_PD_GCOMP,
+                "IterativeLearning": K.LAW_PD_GCOMP}[name]
         v1 = np.asarray(law.q_d, float)
         if name == "PDGravityCancellation":
             mkn, pn = _nominal(law, name, n, robot)
         if name == "PDGravityCompensation":
             v2 = np.asarray(law.g_d, float)
-    else:
+        if name == "IterativeLearning":
+            # u = γK_P (q_d - q) - K_D dq + u_{i-1}: the PD kernel with a constant term
+            gains["Kp"], v2 = law.Kp_hat, np.asarray(law.u_prev, float)
+    elif name in ("PID", "FeedbackLinearization", "PadenPanja", "SlotineLi"):
         rk, rp = _reference_params(law.reference, n)
         if name == "PID":
             code, nz = K.LAW_PID, n
@@ -172,7 +195,52 @@ def _law_params(law, n, robot):
     if int(law.state_size) != nz:
         raise _Unsupported(f"the law {name} has state_size {law.state_size}, its kernel {nz}")
     return dict(lk=code, gains=gains, v1=v1, v2=v2, mkn=mkn, pn=np.asarray(pn, float), rk=rk,
-                rp=np.asarray(rp, float), nr=nr, name=name)
+                rp=np.asarray(rp, float), lp=lp, nr=nr, name=name)
+
+
+def _cartesian_params(law, name, n, robot, gains, lp):
+    """Kernel inputs of the Cartesian laws; fills ``gains`` and the options ``lp``."""
+    from ..control.cartesian import JointDamping
+    from ..trajectory.cartesian import Ellipse, Segment
+    from . import kernels as K
+
+    mkn, pn = _nominal(law, name, n, robot)
+    if mkn == K.MODEL_GENERATED:
+        raise _Unsupported(f"{name} compiles on the closed-form models (Planar2R, "
+                           f"CartesianRobot), not on a generated model")
+    if law.m != 2:
+        raise _Unsupported(f"{name} compiles for a planar (2-D) task, got dimension {law.m}")
+    ref = law.reference
+    if type(ref) not in (Segment, Ellipse):
+        raise _Unsupported(f"the task reference {type(ref).__name__} has no compiled kernel "
+                           f"(Segment, Ellipse and Circle have)")
+    rk, rp = _reference_params(ref, 2)
+    if name == "TaskFrameControl":
+        code = K.LAW_TASK_FRAME
+        gains["Kp"], gains["Kd"] = law.Kp_t, law.Kd_t
+        lp[3] = float(law.rotating_terms)
+        if type(ref) is Segment:
+            d = ref.qf - ref.q0
+            lp[5], lp[6] = 1.0, float(np.arctan2(d[1], d[0]))
+        elif not (ref.omega * ref.omega_final > 0):
+            # the frame atan2(ẏ_d, ẋ_d) is undefined where the phase speed vanishes: the
+            # numpy path names the time
+            raise _Unsupported("TaskFrameControl: the ellipse's phase speed may vanish (the "
+                               "path frame is undefined there)")
+    else:
+        code = K.LAW_CARTESIAN_FL
+        gains["Kp"], gains["Kd"] = law.Kp, law.Kd
+    lp[0], lp[1] = law.damping_threshold, law.damping
+    lp[2] = 1.0 if law.measure == "manipulability" else 0.0
+    ns = law.null_space
+    if ns is not None:
+        if type(ns) is not JointDamping:
+            raise _Unsupported(f"the null-space term {type(ns).__name__} of {name} has no "
+                               f"compiled kernel (JointDamping has)")
+        K0 = np.asarray(ns.K0, float)
+        gains["K3"] = K0 * np.eye(n) if K0.ndim == 0 else K0
+        lp[4] = 1.0
+    return code, rk, rp, mkn, pn, 0
 
 
 def plan(robot, controller, *, disturbance=None, environment=None, method="rk4") -> Plan:
@@ -203,10 +271,11 @@ def plan(robot, controller, *, disturbance=None, environment=None, method="rk4")
     except _Unsupported as exc:
         return Plan(False, str(exc))
     p = K.model_parameters(robot)
-    loop = K if mk != K.MODEL_GENERATED else None  # generated loops are built on first run
+    sym = robot.module if mk == K.MODEL_GENERATED else None
 
     def runner(x0, t_final, dt, *, state_bound=1e6, torque_bound=None):
-        mod = loop if loop is not None else K.loop_module(robot)
+        # the loop of this combination: generated, compiled or loaded on first use
+        mod = K.loop_module(mk, lp["mkn"], lp["lk"], lp["rk"], sym)
         return _run(mod, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
                     torque_bound)
 
@@ -229,9 +298,13 @@ def _own(a):
     return np.array(a, dtype=float, order="C")
 
 
-def _flat(a, batch, tail):
-    """Broadcast ``a`` to ``batch + tail`` and flatten the batch: ``(B, *tail)``, contiguous."""
-    a = np.broadcast_to(np.asarray(a, float), batch + tail)
+def _flat(a, batch, tail=None):
+    """Broadcast ``a`` to ``batch + tail`` and flatten the batch: ``(B, *tail)``, contiguous.
+
+    ``tail`` defaults to the last two axes of ``a`` (a gain matrix)."""
+    a = np.asarray(a, float)
+    tail = a.shape[-2:] if tail is None else tail
+    a = np.broadcast_to(a, batch + tail)
     # always a fresh writable C array: one compiled signature for every call
     return np.array(a.reshape((-1,) + tail), dtype=float, order="C")
 
@@ -259,24 +332,24 @@ def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
     # the forward dynamics reuse the M, S, g the law computed at the same state
     share = int(lp["lk"] in (K.LAW_FEEDBACK_LIN, K.LAW_PADEN_PANJA) and mk == lp["mkn"]
                 == K.MODEL_GENERATED and np.array_equal(p, lp["pn"]))
-    args = (t, n, mk, _own(p), lp["lk"], _flat(g["Kp"], batch, (n, n)),
-            _flat(g["Kd"], batch, (n, n)), _flat(g["K3"], batch, (n, n)),
-            _flat(g["K4"], batch, np.shape(g["K4"])[-2:]), _flat(lp["v1"], batch, (n,)),
-            _flat(lp["v2"], batch, (n,)), lp["mkn"], _own(lp["pn"]), lp["rk"],
-            _own(lp["rp"]), _flat(dist, batch, (n,)), share, lp["nr"],
+    args = (t, n, mk, _own(p), lp["lk"], _flat(g["Kp"], batch), _flat(g["Kd"], batch),
+            _flat(g["K3"], batch), _flat(g["K4"], batch), _flat(lp["v1"], batch, (n,)),
+            _flat(lp["v2"], batch, (n,)), lp["mkn"], _own(lp["pn"]), _own(lp["rp"]),
+            _own(lp["lp"]), _flat(dist, batch, (n,)), share,
             float(state_bound), float("inf") if torque_bound is None else float(torque_bound),
             X, U, status, fail)
     t0 = _time.perf_counter()
     workers = min(B, _threads())
     if workers == 1:
-        loop.run_batch(0, B, *args)
+        loop.run_batch(0, B, *args, *K.scratch(n, nx, lp["nr"]))
     else:
         # disjoint contiguous chunks, one per core; the compiled loop releases the GIL
         from concurrent.futures import ThreadPoolExecutor
 
         edges = np.linspace(0, B, workers + 1).round().astype(int)
         with ThreadPoolExecutor(workers) as pool:
-            jobs = [pool.submit(loop.run_batch, int(a), int(b), *args)
+            jobs = [pool.submit(loop.run_batch, int(a), int(b), *args,
+                                *K.scratch(n, nx, lp["nr"]))
                     for a, b in zip(edges[:-1], edges[1:])]
             for job in jobs:
                 job.result()

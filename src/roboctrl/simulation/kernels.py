@@ -1,10 +1,13 @@
 """Numba kernels of the compiled closed loop: models, laws, references and RK4, fused.
 
 Every kernel works on plain float64 arrays and writes its result into an ``out`` array,
-so one compiled loop serves every parameter set (design principle 8). The parts are
-selected by small integer codes inside one jitted function, which keeps the number of
-compiled specialisations at two (one member loop, one parallel batch loop), both cached
-on disk (``cache=True``; set ``NUMBA_CACHE_DIR`` where the package directory is read-only).
+so one compiled loop serves every parameter set (design principle 8). This module is the
+source library of the loops: :func:`loop_module` writes, for one combination of robot
+model, nominal model, law and reference, a module with the loop bound to exactly those
+kernels (``law_eval``, ``ref_eval``, ``m_*``) into the cache directory
+(:func:`cache_dir`) and compiles it with ``cache=True``, so a first call compiles only
+the parts that closed loop uses and later processes load it from disk (set
+``NUMBA_CACHE_DIR`` where the cache directory is read-only).
 
 Model kernels follow the contract shared with the generated symbolic models:
 ``inertia(q, p, out)``, ``coriolis_matrix(q, dq, p, out)``, ``gravity(q, p, out)``,
@@ -25,8 +28,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["MODEL_2R", "MODEL_CARTESIAN", "model_code", "model_kernels", "model_parameters",
-           "run_member", "run_batch"]
+__all__ = ["MODEL_2R", "MODEL_CARTESIAN", "MODEL_GENERATED", "model_code", "model_kernels",
+           "model_parameters", "loop_module", "loop_source", "cache_dir"]
 
 MODEL_2R = 0
 MODEL_CARTESIAN = 1
@@ -40,11 +43,14 @@ LAW_PID = 3
 LAW_FEEDBACK_LIN = 4
 LAW_PADEN_PANJA = 5
 LAW_SLOTINE_LI = 6
+LAW_CARTESIAN_FL = 7
+LAW_TASK_FRAME = 8
 
 # reference codes
 REF_CONSTANT = 0
 REF_POLYNOMIAL = 1
 REF_SINUSOID = 2
+REF_ELLIPSE = 3
 
 # status codes of a member
 OK = 0
@@ -57,6 +63,7 @@ NONFINITE_STEP = 2  # the RK4 step produced a non-finite state at sample k
 _jit = njit(cache=True, error_model="numpy", _nrt=False)
 _alloc_nogil = njit(cache=True, error_model="numpy", nogil=True)
 _leaf = njit(cache=True, error_model="numpy", _nrt=False, inline="always")
+_batch = njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
 
 
 # ---------------------------------------------------------------------------- Planar 2R --
@@ -76,7 +83,7 @@ def r2_trig(q, T):
 
 
 @_leaf
-def _r2_inertia(T, p, out):
+def _r2_inertia(kind, q, T, p, out):
     out[0, 0] = p[0] + 2.0 * p[1] * T[2]
     out[0, 1] = p[2] + p[1] * T[2]
     out[1, 0] = out[0, 1]
@@ -84,7 +91,7 @@ def _r2_inertia(T, p, out):
 
 
 @_leaf
-def _r2_coriolis_matrix(T, dq, p, out):
+def _r2_coriolis_matrix(kind, q, T, dq, p, out):
     h = p[1] * T[3]
     out[0, 0] = -h * dq[1]
     out[0, 1] = -h * (dq[0] + dq[1])
@@ -93,13 +100,13 @@ def _r2_coriolis_matrix(T, dq, p, out):
 
 
 @_leaf
-def _r2_gravity(T, p, out):
+def _r2_gravity(kind, q, T, p, out):
     out[0] = p[3] * T[0] + p[4] * T[4]
     out[1] = p[4] * T[4]
 
 
 @_leaf
-def _r2_regressor(T, dq, dqr, ddqr, p, out):
+def _r2_regressor(kind, q, T, dq, dqr, ddqr, p, out):
     c1, c2, s2, c12 = T[0], T[2], T[3], T[4]
     d1, d2, r1, r2, a1, a2 = dq[0], dq[1], dqr[0], dqr[1], ddqr[0], ddqr[1]
     out[0, 0] = a1
@@ -120,7 +127,7 @@ def _r2_regressor(T, dq, dqr, ddqr, p, out):
 
 
 @_leaf
-def _r2_forward_dynamics(T, dq, tau, p, out):
+def _r2_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
     c2 = T[2]
     m11 = p[0] + 2 * p[1] * c2
     m12 = p[2] + p[1] * c2
@@ -161,6 +168,12 @@ def r2_gravity(q, p, out):
 
 @_jit
 def r2_friction(dq, p, out):
+    out[0] = p[5] * dq[0]
+    out[1] = p[6] * dq[1]
+
+
+@_leaf
+def _r2_friction(kind, dq, p, out):
     out[0] = p[5] * dq[0]
     out[1] = p[6] * dq[1]
 
@@ -234,8 +247,10 @@ def r2_forward_dynamics(q, dq, tau, p, out):
 
 
 # ------------------------------------------------------------------------ CartesianRobot --
-@_jit
-def cart_inertia(q, p, out):
+# The bodies have the loop's dispatch signatures (``kind``, ``T`` unused); the contract
+# kernels call them.
+@_leaf
+def _cart_inertia(kind, q, T, p, out):
     n = q.shape[0]
     for i in range(n):
         for j in range(n):
@@ -243,26 +258,67 @@ def cart_inertia(q, p, out):
         out[i, i] = p[i]
 
 
-@_jit
-def cart_coriolis_matrix(q, dq, p, out):
+@_leaf
+def _cart_coriolis_matrix(kind, q, T, dq, p, out):
     n = q.shape[0]
     for i in range(n):
         for j in range(n):
             out[i, j] = 0.0
 
 
-@_jit
-def cart_gravity(q, p, out):
+@_leaf
+def _cart_gravity(kind, q, T, p, out):
     n = q.shape[0]
     for i in range(n):
         out[i] = p[n + i]
 
 
-@_jit
-def cart_friction(dq, p, out):
+@_leaf
+def _cart_friction(kind, dq, p, out):
     n = dq.shape[0]
     for i in range(n):
         out[i] = p[2 * n + i] * dq[i]
+
+
+@_leaf
+def _cart_regressor(kind, q, T, dq, dqr, ddqr, p, out):
+    """Columns multiply (mu_1..mu_n, g, fv_1..fv_n)."""
+    n = q.shape[0]
+    for i in range(n):
+        for j in range(out.shape[1]):
+            out[i, j] = 0.0
+        out[i, i] = ddqr[i]
+        out[i, n + 1 + i] = dqr[i]
+    ax = int(p[3 * n])
+    if ax >= 0:
+        out[ax, n] = 1.0
+
+
+@_leaf
+def _cart_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
+    n = q.shape[0]
+    for i in range(n):
+        out[i] = (tau[i] - p[n + i] - p[2 * n + i] * dq[i]) / p[i]
+
+
+@_jit
+def cart_inertia(q, p, out):
+    _cart_inertia(MODEL_CARTESIAN, q, q, p, out)
+
+
+@_jit
+def cart_coriolis_matrix(q, dq, p, out):
+    _cart_coriolis_matrix(MODEL_CARTESIAN, q, q, dq, p, out)
+
+
+@_jit
+def cart_gravity(q, p, out):
+    _cart_gravity(MODEL_CARTESIAN, q, q, p, out)
+
+
+@_jit
+def cart_friction(dq, p, out):
+    _cart_friction(MODEL_CARTESIAN, dq, p, out)
 
 
 @_jit
@@ -290,80 +346,48 @@ def cart_jacobian_dot(q, dq, p, out):
 @_jit
 def cart_regressor(q, dq, dqr, ddqr, p, out):
     """Columns multiply (mu_1..mu_n, g, fv_1..fv_n)."""
-    n = q.shape[0]
-    for i in range(n):
-        for j in range(out.shape[1]):
-            out[i, j] = 0.0
-        out[i, i] = ddqr[i]
-        out[i, n + 1 + i] = dqr[i]
-    ax = int(p[3 * n])
-    if ax >= 0:
-        out[ax, n] = 1.0
+    _cart_regressor(MODEL_CARTESIAN, q, q, dq, dqr, ddqr, p, out)
 
 
 @_jit
 def cart_forward_dynamics(q, dq, tau, p, out):
-    n = q.shape[0]
-    for i in range(n):
-        out[i] = (tau[i] - p[n + i] - p[2 * n + i] * dq[i]) / p[i]
+    _cart_forward_dynamics(MODEL_CARTESIAN, 0, q, q, dq, tau, p, out, out, out, out, out, out)
 
 
-# --------------------------------------------------------------------- model dispatch --
-# ``T`` carries the per-stage trigonometric functions of the 2R (see :func:`r2_trig`).
-@_leaf
-def m_inertia(kind, q, T, p, out):
-    if kind == MODEL_2R:
-        _r2_inertia(T, p, out)
-    else:
-        cart_inertia(q, p, out)
-
-
-@_leaf
-def m_coriolis_matrix(kind, q, T, dq, p, out):
-    if kind == MODEL_2R:
-        _r2_coriolis_matrix(T, dq, p, out)
-    else:
-        cart_coriolis_matrix(q, dq, p, out)
-
-
-@_leaf
-def m_gravity(kind, q, T, p, out):
-    if kind == MODEL_2R:
-        _r2_gravity(T, p, out)
-    else:
-        cart_gravity(q, p, out)
-
-
-@_leaf
-def m_friction(kind, dq, p, out):
-    if kind == MODEL_2R:
-        r2_friction(dq, p, out)
-    else:
-        cart_friction(dq, p, out)
-
-
-@_leaf
-def m_regressor(kind, q, T, dq, dqr, ddqr, p, out):
-    if kind == MODEL_2R:
-        _r2_regressor(T, dq, dqr, ddqr, p, out)
-    else:
-        cart_regressor(q, dq, dqr, ddqr, p, out)
-
-
-@_leaf
-def m_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
-    """``M``, ``S``, ``va``, ``vb``, ``vc`` are scratch of the generic n-joint solve; with
-    ``share`` the law left there M(q), S(q, dq) and g(q) of the same model and state."""
-    if kind == MODEL_2R:
-        _r2_forward_dynamics(T, dq, tau, p, out)
-    else:
-        cart_forward_dynamics(q, dq, tau, p, out)
+# ----------------------------------------------------------------- model dispatch --
+# The loop calls the model through ``m_*`` functions: the nominal model of the law through
+# ``m_inertia`` … ``m_jacobian_dot``, the simulated robot through ``m_forward_dynamics``.
+# Each specialised loop module binds them to one model kind (see :func:`loop_source`); the
+# ``kind`` argument is kept so that every law and loop kernel has one source.
+_NOMINAL_DISPATCH = {
+    MODEL_2R: """
+m_inertia = _r2_inertia
+m_coriolis_matrix = _r2_coriolis_matrix
+m_gravity = _r2_gravity
+m_friction = _r2_friction
+m_regressor = _r2_regressor
+m_kinematics = _r2_kinematics
+""",
+    MODEL_CARTESIAN: """
+m_inertia = _cart_inertia
+m_coriolis_matrix = _cart_coriolis_matrix
+m_gravity = _cart_gravity
+m_friction = _cart_friction
+m_regressor = _cart_regressor
+m_kinematics = _cart_kinematics
+""",
+}
+_ROBOT_DISPATCH = {MODEL_2R: "m_forward_dynamics = _r2_forward_dynamics\n",
+                   MODEL_CARTESIAN: "m_forward_dynamics = _cart_forward_dynamics\n"}
 
 
 # -------------------------------------------------------------------------- references --
 # Hot-path rule: no array slicing (each view costs reference-count traffic); scratch rows
-# of the work array ``W`` are addressed by index.
-R_E, R_DE, R_R, R_DR, R_DDR, R_A = 0, 1, 2, 3, 4, 5
+# of the work array ``W`` are addressed by index. A reference kernel writes
+# (r, dr, ddr[, dddr]) of its first ``n`` coordinates into rows R_R, R_DR, R_DDR[, R_J].
+R_E, R_DE, R_R, R_DR, R_DDR, R_A, R_T = 0, 1, 2, 3, 4, 5, 6
+R_J, R_P, R_DP, R_ACC, R_B, R_X, R_Y = 7, 8, 9, 10, 11, 12, 13
+W_ROWS = 14
 
 
 @_leaf
@@ -376,42 +400,87 @@ def _horner(c, off, x):
 
 
 @_leaf
-def ref_eval(kind, rp, n, t, W):
-    """:math:`(q_d, \\dot q_d, \\ddot q_d)(t)` of a Constant, Polynomial or Sinusoid → rows of W."""
-    if kind == REF_CONSTANT:
-        for i in range(n):
-            W[R_R, i] = rp[i]
-            W[R_DR, i] = 0.0
-            W[R_DDR, i] = 0.0
-    elif kind == REF_POLYNOMIAL:
-        # rp = (t0, T, s coeffs[10], s' coeffs[10], s'' coeffs[10], q0[n], qf[n])
-        t0, T = rp[0], rp[1]
-        tau = (t - t0) / T
-        tau = min(max(tau, 0.0), 1.0)
-        inside = 1.0 if (t >= t0 and t <= t0 + T) else 0.0
-        s0 = _horner(rp, 2, tau)
-        s1 = _horner(rp, 12, tau) / T * inside
-        s2 = _horner(rp, 22, tau) / T**2 * inside
-        for i in range(n):
-            d = rp[32 + n + i] - rp[32 + i]
-            W[R_R, i] = rp[32 + i] + s0 * d
-            W[R_DR, i] = 0.0 + s1 * d
-            W[R_DDR, i] = 0.0 + s2 * d
+def ref_constant(rp, n, t, W):
+    for i in range(n):
+        W[R_R, i] = rp[i]
+        W[R_DR, i] = 0.0
+        W[R_DDR, i] = 0.0
+
+
+@_leaf
+def ref_polynomial(rp, n, t, W):
+    # rp = (t0, T, s coeffs[10], s' coeffs[10], s'' coeffs[10], q0[n], qf[n])
+    t0, T = rp[0], rp[1]
+    tau = (t - t0) / T
+    tau = min(max(tau, 0.0), 1.0)
+    inside = 1.0 if (t >= t0 and t <= t0 + T) else 0.0
+    s0 = _horner(rp, 2, tau)
+    s1 = _horner(rp, 12, tau) / T * inside
+    s2 = _horner(rp, 22, tau) / T**2 * inside
+    for i in range(n):
+        d = rp[32 + n + i] - rp[32 + i]
+        W[R_R, i] = rp[32 + i] + s0 * d
+        W[R_DR, i] = 0.0 + s1 * d
+        W[R_DDR, i] = 0.0 + s2 * d
+
+
+@_leaf
+def ref_sinusoid(rp, n, t, W):
+    # rp = (offset[n], amplitude[n], omega[n], phase[n])
+    prev, s, c = math.nan, 0.0, 0.0
+    for i in range(n):
+        A, w = rp[n + i], rp[2 * n + i]
+        arg = w * t + rp[3 * n + i]
+        if arg != prev:  # joints with the same frequency and phase share sin, cos
+            s, c = math.sin(arg), math.cos(arg)
+            prev = arg
+        W[R_R, i] = rp[i] + A * s
+        W[R_DR, i] = A * w * c
+        W[R_DDR, i] = A * w**2 * (-s)
+
+
+@_leaf
+def ref_ellipse(rp, n, t, W):
+    """:class:`~roboctrl.trajectory.Ellipse` up to the jerk (rows R_R … R_DDR, R_J).
+
+    ``rp = (cx, cy, a, b, omega, phase, cos tilt, sin tilt, omega_final, ramp_time or -1)``.
+    """
+    w0, Tr = rp[4], rp[9]
+    if Tr < 0.0:
+        f, f1, f2, f3 = rp[5] + w0 * t, w0, 0.0, 0.0
     else:
-        # rp = (offset[n], amplitude[n], omega[n], phase[n])
-        prev, s, c = math.nan, 0.0, 0.0
-        for i in range(n):
-            A, w = rp[n + i], rp[2 * n + i]
-            arg = w * t + rp[3 * n + i]
-            if arg != prev:  # joints with the same frequency and phase share sin, cos
-                s, c = math.sin(arg), math.cos(arg)
-                prev = arg
-            W[R_R, i] = rp[i] + A * s
-            W[R_DR, i] = A * w * c
-            W[R_DDR, i] = A * w**2 * (-s)
+        tau = min(max(t / Tr, 0.0), 1.0)
+        inside = 1.0 if (t > 0.0 and t < Tr) else 0.0
+        dw = rp[8] - w0
+        t2, t3 = tau * tau, tau * tau * tau
+        t4, t5 = t3 * tau, t3 * t2
+        S = 2.5 * t4 - 3.0 * t5 + t3 * t3
+        s = 10 * t3 - 15 * t4 + 6 * t5
+        ds = (30 * t2 - 60 * t3 + 30 * t4) * inside
+        dds = (60 * tau - 180 * t2 + 120 * t3) * inside
+        f = rp[5] + w0 * t + dw * (Tr * S + max(t - Tr, 0.0))
+        f1 = w0 + dw * s
+        f2 = dw * ds / Tr
+        f3 = dw * dds / Tr**2
+    c, s = math.cos(f), math.sin(f)
+    a, b, rc, rs = rp[2], rp[3], rp[6], rp[7]
+    for row, lx, ly in ((R_R, c, s), (R_DR, -s * f1, c * f1),
+                        (R_DDR, -c * f1**2 - s * f2, -s * f1**2 + c * f2),
+                        (R_J, s * f1**3 - 3 * c * f1 * f2 - s * f3,
+                         -c * f1**3 - 3 * s * f1 * f2 + c * f3)):
+        x, y = a * lx, b * ly
+        W[row, 0] = rc * x - rs * y
+        W[row, 1] = rs * x + rc * y
+    W[R_R, 0] += rp[0]
+    W[R_R, 1] += rp[1]
 
 
 # -------------------------------------------------------------------------------- laws --
+# Every law kernel has the signature of ``law_eval``: the command ``u`` and the law's
+# ``dz`` at ``(t, q, dq, z)``; ``W`` (W_ROWS, n) holds scratch rows, ``va``, ``vb``,
+# ``vc`` (n,), ``M``, ``S``, ``J``, ``Jd`` (n, n) and ``Y`` (n, r) are scratch arrays;
+# ``lp`` holds the law's scalar options. A specialised loop module binds ``law_eval`` to
+# the one kernel its law uses.
 @_leaf
 def _mv(A, W, row, n, out):
     """out += A · W[row, :n]"""
@@ -433,89 +502,102 @@ def _mva(A, x, n, out):
 
 
 @_leaf
-def _mvrow(A, x, n, W, row):
-    """W[row] += A · x"""
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += A[i, j] * x[j]
-        W[row, i] += acc
-
-
-@_leaf
-def law_eval(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, u, dz,
-             W, va, vb, vc, M, S, Y):
-    """The command ``u`` and the law's ``dz`` at ``(t, q, dq, z)``.
-
-    ``W`` (6, n) holds scratch rows; ``va``, ``vb``, ``vc`` (n,), ``M``, ``S`` (n, n) and
-    ``Y`` (n, r) are scratch arrays for the model kernels.
-    """
-    n = q.shape[0]
-    for i in range(n):
-        u[i] = 0.0
-    if lk <= LAW_PD_GCOMP:
-        # u = K_P (q_d - q) - K_D dq  [+ g^(q) | + g^(q_d)]
-        for i in range(n):
-            va[i] = V1[i] - q[i]
-            vb[i] = 0.0
-        _mva(K1, va, n, u)
-        _mva(K2, dq, n, vb)
-        for i in range(n):
-            u[i] -= vb[i]
-        if lk == LAW_PD_GCANCEL:
-            m_gravity(mkn, q, T, pn, vc)
-            for i in range(n):
-                u[i] += vc[i]
-        elif lk == LAW_PD_GCOMP:
-            for i in range(n):
-                u[i] += V2[i]
-        return
-    if t != W[6, 0]:  # stages 2 and 3 share their time
-        ref_eval(rk, rp, n, t, W)
-        W[6, 0] = t
+def _tracking_errors(t, q, dq, rp, n, W):
+    """The reference (once per time: stages 2 and 3 share theirs) and e, ė into W."""
+    if t != W[R_T, 0]:
+        ref_eval(rp, n, t, W)
+        W[R_T, 0] = t
     for i in range(n):
         W[R_E, i] = W[R_R, i] - q[i]
         W[R_DE, i] = W[R_DR, i] - dq[i]
-    if lk == LAW_PID:
-        # u = K_P e + K_I z + K_D de, dz = e
-        _mv(K1, W, R_E, n, u)
-        _mva(K3, z, n, u)
-        _mv(K2, W, R_DE, n, u)
+
+
+@_leaf
+def law_pd(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, u, dz,
+           W, va, vb, vc, M, S, J, Jd, Y):
+    """PD family (also iterative learning): u = K_P (q_d - q) - K_D dq [+ g^(q) | + V2]."""
+    n = q.shape[0]
+    for i in range(n):
+        u[i] = 0.0
+        va[i] = V1[i] - q[i]
+        vb[i] = 0.0
+    _mva(K1, va, n, u)
+    _mva(K2, dq, n, vb)
+    for i in range(n):
+        u[i] -= vb[i]
+    if lk == LAW_PD_GCANCEL:
+        m_gravity(mkn, q, T, pn, vc)
         for i in range(n):
-            dz[i] = W[R_E, i]
-        return
-    if lk == LAW_FEEDBACK_LIN:
-        # u = M^(q)[ddq_d + K_P e + K_D de] + S^(q, dq) dq + g^(q) + F^_v dq
+            u[i] += vc[i]
+    elif lk == LAW_PD_GCOMP:
         for i in range(n):
-            va[i] = W[R_DDR, i]
-        _mv(K1, W, R_E, n, va)
-        _mv(K2, W, R_DE, n, va)
-        m_inertia(mkn, q, T, pn, M)
-        _mva(M, va, n, u)
-        m_coriolis_matrix(mkn, q, T, dq, pn, S)
-        _mva(S, dq, n, u)
-        m_gravity(mkn, q, T, pn, vb)
-        m_friction(mkn, dq, pn, vc)
-        for i in range(n):
-            u[i] += vb[i] + vc[i]
-        return
-    if lk == LAW_PADEN_PANJA:
-        # u = M^ ddq_d + S^(q, dq) dq_d + g^ + F^_v dq_d + K_P e + K_D de
-        for i in range(n):
-            va[i] = W[R_DR, i]
-        m_inertia(mkn, q, T, pn, M)
-        _mv(M, W, R_DDR, n, u)
-        m_coriolis_matrix(mkn, q, T, dq, pn, S)
-        _mva(S, va, n, u)
-        m_gravity(mkn, q, T, pn, vb)
-        m_friction(mkn, va, pn, vc)
-        for i in range(n):
-            u[i] += vb[i] + vc[i]
-        _mv(K1, W, R_E, n, u)
-        _mv(K2, W, R_DE, n, u)
-        return
-    # Slotine–Li: dq_r = dq_d + Λ e, ddq_r = ddq_d + Λ de, s = dq_r - dq,
-    # u = Y(q, dq, dq_r, ddq_r) â + K_D s, dâ = Γ Yᵀ s
+            u[i] += V2[i]
+
+
+@_leaf
+def law_pid(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, u, dz,
+            W, va, vb, vc, M, S, J, Jd, Y):
+    """u = K_P e + K_I z + K_D de, dz = e."""
+    n = q.shape[0]
+    _tracking_errors(t, q, dq, rp, n, W)
+    for i in range(n):
+        u[i] = 0.0
+    _mv(K1, W, R_E, n, u)
+    _mva(K3, z, n, u)
+    _mv(K2, W, R_DE, n, u)
+    for i in range(n):
+        dz[i] = W[R_E, i]
+
+
+@_leaf
+def law_feedback_linearization(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp,
+                               u, dz, W, va, vb, vc, M, S, J, Jd, Y):
+    """u = M^(q)[ddq_d + K_P e + K_D de] + S^(q, dq) dq + g^(q) + F^_v dq."""
+    n = q.shape[0]
+    _tracking_errors(t, q, dq, rp, n, W)
+    for i in range(n):
+        u[i] = 0.0
+        va[i] = W[R_DDR, i]
+    _mv(K1, W, R_E, n, va)
+    _mv(K2, W, R_DE, n, va)
+    m_inertia(mkn, q, T, pn, M)
+    _mva(M, va, n, u)
+    m_coriolis_matrix(mkn, q, T, dq, pn, S)
+    _mva(S, dq, n, u)
+    m_gravity(mkn, q, T, pn, vb)
+    m_friction(mkn, dq, pn, vc)
+    for i in range(n):
+        u[i] += vb[i] + vc[i]
+
+
+@_leaf
+def law_paden_panja(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, u, dz,
+                    W, va, vb, vc, M, S, J, Jd, Y):
+    """u = M^ ddq_d + S^(q, dq) dq_d + g^ + F^_v dq_d + K_P e + K_D de."""
+    n = q.shape[0]
+    _tracking_errors(t, q, dq, rp, n, W)
+    for i in range(n):
+        u[i] = 0.0
+        va[i] = W[R_DR, i]
+    m_inertia(mkn, q, T, pn, M)
+    _mv(M, W, R_DDR, n, u)
+    m_coriolis_matrix(mkn, q, T, dq, pn, S)
+    _mva(S, va, n, u)
+    m_gravity(mkn, q, T, pn, vb)
+    m_friction(mkn, va, pn, vc)
+    for i in range(n):
+        u[i] += vb[i] + vc[i]
+    _mv(K1, W, R_E, n, u)
+    _mv(K2, W, R_DE, n, u)
+
+
+@_leaf
+def law_slotine_li(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, u, dz,
+                   W, va, vb, vc, M, S, J, Jd, Y):
+    """dq_r = dq_d + Λ e, ddq_r = ddq_d + Λ de, s = dq_r - dq,
+    u = Y(q, dq, dq_r, ddq_r) â + K_D s, dâ = Γ Yᵀ s."""
+    n = q.shape[0]
+    _tracking_errors(t, q, dq, rp, n, W)
     for i in range(n):
         va[i] = W[R_DR, i]
         vb[i] = W[R_DDR, i]
@@ -541,6 +623,192 @@ def law_eval(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, u, dz,
             dz[j] += K4[j, k] * acc
 
 
+# ---------------------------------------------------------------- Cartesian laws (§13) --
+# lp = (damping threshold ε, λ_max, measure: 0 σ_min | 1 √det JJᵀ, rotating terms,
+#       null space a0 = -K0 dq (K0 in K3) 0 | 1)
+@_leaf
+def _r2_kinematics(kind, q, T, dq, p, W, J, Jd):
+    """p = f(q) → W[R_P], J, J̇ (2 × 2) from the per-stage trigonometric functions."""
+    l1, l2 = p[7], p[8]
+    c1, s1, c12, s12 = T[0], T[1], T[4], T[5]
+    w1, w12 = dq[0], dq[0] + dq[1]
+    W[R_P, 0] = l1 * c1 + l2 * c12
+    W[R_P, 1] = l1 * s1 + l2 * s12
+    J[0, 0] = -(l1 * s1 + l2 * s12)
+    J[0, 1] = -l2 * s12
+    J[1, 0] = l1 * c1 + l2 * c12
+    J[1, 1] = l2 * c12
+    Jd[0, 0] = -(l1 * c1 * w1 + l2 * c12 * w12)
+    Jd[0, 1] = -(l2 * c12 * w12)
+    Jd[1, 0] = -(l1 * s1 * w1 + l2 * s12 * w12)
+    Jd[1, 1] = -(l2 * s12 * w12)
+
+
+@_leaf
+def _cart_kinematics(kind, q, T, dq, p, W, J, Jd):
+    """p = q, J = I, J̇ = 0 of a Cartesian robot (the first two task coordinates used)."""
+    n = q.shape[0]
+    for i in range(2):
+        W[R_P, i] = q[i]
+        for j in range(n):
+            J[i, j] = 1.0 if i == j else 0.0
+            Jd[i, j] = 0.0
+
+
+@_leaf
+def _damped_apply(J, n, lam2, det, F, W, src, dst):
+    """W[dst] = Jᵀ (JJᵀ + λ²I)⁻¹ W[src] (2-vector in, n-vector out).
+
+    Without damping at an exact singularity (det = 0) the Moore–Penrose limit of the rank-1
+    Jacobian, Jᵀ b / ‖J‖²_F (0 for J = 0), as the SVD path does.
+    """
+    b0, b1 = W[src, 0], W[src, 1]
+    if det > 0.0:
+        g00, g01, g11 = 0.0, 0.0, 0.0
+        for j in range(n):
+            g00 += J[0, j] * J[0, j]
+            g01 += J[0, j] * J[1, j]
+            g11 += J[1, j] * J[1, j]
+        y0 = ((g11 + lam2) * b0 - g01 * b1) / det
+        y1 = ((g00 + lam2) * b1 - g01 * b0) / det
+    elif F > 0.0:
+        y0, y1 = b0 / F, b1 / F
+    else:
+        y0, y1 = 0.0, 0.0
+    for j in range(n):
+        W[dst, j] = J[0, j] * y0 + J[1, j] * y1
+
+
+@_leaf
+def _cartesian_torque(lk, t, q, T, dq, K3, mkn, pn, lp, u, W, va, vb, vc, M, S, J, Jd):
+    """a = J^#(p̈_cmd − J̇q̇) + (I − J^#J)a0 with the variable damping, u = M a + c + g + F q̇.
+
+    ``W[R_ACC]`` holds p̈_cmd, ``J``, ``Jd`` and ``W[R_P]`` the kinematics.
+    """
+    n = q.shape[0]
+    for i in range(2):
+        acc = 0.0
+        for j in range(n):
+            acc += Jd[i, j] * dq[j]
+        W[R_B, i] = W[R_ACC, i] - acc
+    # singular values of the 2 × n Jacobian: σ1² + σ2² = ‖J‖²_F, σ1σ2 = √det JJᵀ
+    # (Cauchy–Binet: the sum of the squared 2 × 2 minors, free of cancellation)
+    F, D2 = 0.0, 0.0
+    for j in range(n):
+        F += J[0, j] * J[0, j] + J[1, j] * J[1, j]
+        for k in range(j + 1, n):
+            mnr = J[0, j] * J[1, k] - J[0, k] * J[1, j]
+            D2 += mnr * mnr
+    D = math.sqrt(D2)
+    smax = math.sqrt(0.5 * (F + math.sqrt(max(F * F - 4.0 * D2, 0.0))))
+    mu = D if lp[2] != 0.0 else (D / smax if smax > 0.0 else 0.0)
+    eps = lp[0]
+    lam2 = 0.0
+    if eps > 0.0 and mu < eps:
+        r = min(max(mu / eps, 0.0), 1.0)
+        lam2 = lp[1] ** 2 * (1.0 - r**2)
+    det = D2 + lam2 * F + lam2 * lam2
+    _damped_apply(J, n, lam2, det, F, W, R_B, R_X)
+    for i in range(n):
+        va[i] = W[R_X, i]
+    if lp[4] != 0.0:
+        # null space: a += a0 − J^#(J a0), a0 = −K0 q̇
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += K3[i, j] * dq[j]
+            vb[i] = -acc
+        for i in range(2):
+            acc = 0.0
+            for j in range(n):
+                acc += J[i, j] * vb[j]
+            W[R_B, i] = acc
+        _damped_apply(J, n, lam2, det, F, W, R_B, R_Y)
+        for i in range(n):
+            va[i] += vb[i] - W[R_Y, i]
+    for i in range(n):
+        u[i] = 0.0
+    m_inertia(mkn, q, T, pn, M)
+    _mva(M, va, n, u)
+    m_coriolis_matrix(mkn, q, T, dq, pn, S)
+    _mva(S, dq, n, u)
+    m_gravity(mkn, q, T, pn, vb)
+    m_friction(mkn, dq, pn, vc)
+    for i in range(n):
+        u[i] += vb[i] + vc[i]
+
+
+@_leaf
+def law_cartesian_feedback_linearization(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn,
+                                         rp, lp, u, dz, W, va, vb, vc, M, S, J, Jd, Y):
+    """p̈_cmd = p̈_d + K_D(ṗ_d − ṗ) + K_P(p_d − p), then :func:`_cartesian_torque`."""
+    n = q.shape[0]
+    if t != W[R_T, 0]:
+        ref_eval(rp, 2, t, W)
+        W[R_T, 0] = t
+    m_kinematics(mkn, q, T, dq, pn, W, J, Jd)
+    for i in range(2):
+        acc = 0.0
+        for j in range(n):
+            acc += J[i, j] * dq[j]
+        W[R_DP, i] = acc
+    for i in range(2):
+        W[R_E, i] = W[R_R, i] - W[R_P, i]
+        W[R_DE, i] = W[R_DR, i] - W[R_DP, i]
+    for i in range(2):
+        a1 = K2[i, 0] * W[R_DE, 0] + K2[i, 1] * W[R_DE, 1]
+        a2 = K1[i, 0] * W[R_E, 0] + K1[i, 1] * W[R_E, 1]
+        W[R_ACC, i] = W[R_DDR, i] + a1 + a2
+    _cartesian_torque(lk, t, q, T, dq, K3, mkn, pn, lp, u, W, va, vb, vc, M, S, J, Jd)
+
+
+@_leaf
+def law_task_frame(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, u, dz,
+                   W, va, vb, vc, M, S, J, Jd, Y):
+    """p̈_cmd = p̈_d + R[K_D,t ė_t + K_P,t e_t + 2Ṙᵀė + R̈ᵀe] in the path frame R(θ_t)."""
+    n = q.shape[0]
+    if t != W[R_T, 0]:
+        ref_eval(rp, 2, t, W)
+        W[R_T, 0] = t
+    m_kinematics(mkn, q, T, dq, pn, W, J, Jd)
+    for i in range(2):
+        acc = 0.0
+        for j in range(n):
+            acc += J[i, j] * dq[j]
+        W[R_DP, i] = acc
+    if lp[5] != 0.0:  # a segment: the fixed frame of its direction
+        th = lp[6]
+        dth, ddth = 0.0, 0.0
+    else:  # θ_t = atan2(ẏ_d, ẋ_d) and its derivatives (corrections §13)
+        vx, vy = W[R_DR, 0], W[R_DR, 1]
+        ax, ay = W[R_DDR, 0], W[R_DDR, 1]
+        jx, jy = W[R_J, 0], W[R_J, 1]
+        v2 = vx**2 + vy**2
+        th = math.atan2(vy, vx)
+        dth = (vx * ay - vy * ax) / v2
+        ddth = (vx * jy - vy * jx) / v2 - 2.0 * dth * (vx * ax + vy * ay) / v2
+    c, s = math.cos(th), math.sin(th)
+    # R = [[c, −s], [s, c]], RE = [[−s, −c], [c, −s]], Ṙ = θ̇ RE, R̈ = θ̈ RE − θ̇² R
+    r00, r01, r10, r11 = c, -s, s, c
+    d00, d01, d10, d11 = dth * -s, dth * -c, dth * c, dth * -s
+    w2 = dth**2
+    e00, e01 = ddth * -s - w2 * c, ddth * -c - w2 * -s
+    e10, e11 = ddth * c - w2 * s, ddth * -s - w2 * c
+    ex, ey = W[R_R, 0] - W[R_P, 0], W[R_R, 1] - W[R_P, 1]
+    dex, dey = W[R_DR, 0] - W[R_DP, 0], W[R_DR, 1] - W[R_DP, 1]
+    et0, et1 = r00 * ex + r10 * ey, r01 * ex + r11 * ey
+    det0 = (r00 * dex + r10 * dey) + (d00 * ex + d10 * ey)
+    det1 = (r01 * dex + r11 * dey) + (d01 * ex + d11 * ey)
+    in0 = (K2[0, 0] * det0 + K2[0, 1] * det1) + (K1[0, 0] * et0 + K1[0, 1] * et1)
+    in1 = (K2[1, 0] * det0 + K2[1, 1] * det1) + (K1[1, 0] * et0 + K1[1, 1] * et1)
+    if lp[3] != 0.0:
+        in0 = in0 + 2.0 * (d00 * dex + d10 * dey) + (e00 * ex + e10 * ey)
+        in1 = in1 + 2.0 * (d01 * dex + d11 * dey) + (e01 * ex + e11 * ey)
+    W[R_ACC, 0] = W[R_DDR, 0] + (r00 * in0 + r01 * in1)
+    W[R_ACC, 1] = W[R_DDR, 1] + (r10 * in0 + r11 * in1)
+    _cartesian_torque(lk, t, q, T, dq, K3, mkn, pn, lp, u, W, va, vb, vc, M, S, J, Jd)
+
+
 # ---------------------------------------------------------------------- the fused loop --
 @_leaf
 def _bad(x, u, n, sb, tb):
@@ -559,112 +827,109 @@ def _bad(x, u, n, sb, tb):
     return False
 
 
-@_alloc_nogil
-def run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
-               nr, sb, tb, X, U, status, fail):
-    """Integrate batch member ``b`` with RK4 on the grid ``t``; write ``X[:, b]``, ``U[:, b]``.
-
-    On a bad sample (non-finite, ``|q|, |dq| > sb``, ``|u| > tb``) the member stops and
-    ``status[b]``/``fail[b]`` say what happened at which sample. This allocates the
-    member's scratch arrays; the loop itself (:func:`_member_loop`) runs without
-    reference counting.
-    """
-    nx = X.shape[2]
+def scratch(n, nx, nr):
+    """The work arrays of one thread of :func:`run_batch` (allocated once per thread)."""
     nz = nx - 2 * n
-    _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
-                 sb, tb, X, U, status, fail, X[0, b].copy(), np.empty(nx), np.empty((4, nx)),
-                 np.empty(n), np.empty(n), np.empty(n), np.empty(nz), np.empty(nz),
-                 np.empty(n), np.empty(n), np.full((7, n), np.nan), np.zeros(n), np.zeros(n),
-                 np.zeros(n), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, max(nr, 1))),
-                 np.zeros(8))
+    e = np.empty
+    return (e(nx), e(nx), e((4, nx)), e(n), e(n), e(n), e(nz), e(nz), e(n), e(n),
+            np.full((W_ROWS, n), np.nan), np.zeros(n), np.zeros(n), np.zeros(n),
+            np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)),
+            np.zeros((n, max(nr, 1))), np.zeros(8))
 
 
-@_jit
-def _member_loop(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
-                 sb, tb, X, U, status, fail, x, xs, kk, u, q, dq, z, dz, tau, ddq,
-                 W, va, vb, vc, M, S, Y, T):
-    """The RK4 loop of one member. The four stages run in one loop with the vector field
-    written out in place."""
+@_batch
+def run_batch(b0, b1, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, dist, share,
+              sb, tb, X, U, status, fail, x, xs, kk, u, q, dq, z, dz, tau, ddq,
+              W, va, vb, vc, M, S, J, Jd, Y, T):
+    """Integrate the members ``b0 … b1-1`` with RK4 on the grid ``t``; write ``X``, ``U``.
+
+    On a bad sample (non-finite, ``|q|, |dq| > sb``, ``|u| > tb``) a member stops and
+    ``status[b]``/``fail[b]`` say what happened at which sample. The work arrays
+    (:func:`scratch`) come from the caller, so the loop allocates nothing and runs without
+    reference counting and without the GIL: parallelism across cores comes from Python
+    threads running disjoint ranges (:mod:`roboctrl.simulation.compiled` splits the batch),
+    which compiles far faster than a ``parallel=True`` loop. The four RK4 stages run in
+    one loop with the vector field written out in place.
+    """
     nx = X.shape[2]
     nz = nx - 2 * n
     steps = t.shape[0] - 1
     h = t[steps] / steps
-    Kb1, Kb2, Kb3, Kb4 = K1[b], K2[b], K3[b], K4[b]
-    Vb1, Vb2, db = V1[b], V2[b], dist[b]
     hh = 0.5 * h
     h6 = h / 6.0
-    for k in range(steps + 1):
-        tk = t[k]
-        last = k == steps
-        for st in range(1 if last else 4):
-            # the stage state xs and time ts
-            if st == 0:
-                ts = tk
-                for i in range(nx):
-                    xs[i] = x[i]
-            elif st == 3:
-                ts = tk + h
-                for i in range(nx):
-                    xs[i] = x[i] + h * kk[2, i]
-            else:
-                ts = tk + hh
-                for i in range(nx):
-                    xs[i] = x[i] + hh * kk[st - 1, i]
-            # the closed-loop vector field at (ts, xs)
-            for i in range(n):
-                q[i] = xs[i]
-                dq[i] = xs[n + i]
-            for i in range(nz):
-                z[i] = xs[2 * n + i]
-            if mk == MODEL_2R or mkn == MODEL_2R:
-                r2_trig(q, T)
-            law_eval(lk, ts, q, T, dq, z, Kb1, Kb2, Kb3, Kb4, Vb1, Vb2, mkn, pn, rk, rp, u, dz,
-                     W, va, vb, vc, M, S, Y)
-            if st == 0:
-                for i in range(n):
-                    U[k, b, i] = u[i]
-                if _bad(x, u, n, sb, tb):
-                    status[b] = BAD_SAMPLE
-                    fail[b] = k
-                    return
-                if last:
-                    break
-            for i in range(n):
-                tau[i] = u[i] + db[i]
-            m_forward_dynamics(mk, share, q, T, dq, tau, p, ddq, M, S, va, vb, vc)
-            for i in range(n):
-                kk[st, i] = dq[i]
-                kk[st, n + i] = ddq[i]
-            for i in range(nz):
-                kk[st, 2 * n + i] = dz[i]
-        if last:
-            break
-        finite = True
-        for i in range(nx):
-            x[i] = x[i] + h6 * (kk[0, i] + 2.0 * (kk[1, i] + kk[2, i]) + kk[3, i])
-            X[k + 1, b, i] = x[i]
-            if not math.isfinite(x[i]):
-                finite = False
-        if not finite:
-            status[b] = NONFINITE_STEP
-            fail[b] = k + 1
-            return
-    status[b] = OK
-    fail[b] = -1
-
-
-@njit(cache=True, error_model="numpy", nogil=True)
-def run_batch(b0, b1, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
-              nr, sb, tb, X, U, status, fail):
-    """:func:`run_member` for the members ``b0 … b1-1``, without the GIL.
-
-    Parallelism across cores comes from Python threads running disjoint ranges
-    (:func:`roboctrl.simulation.compiled` splits the batch); this compiles far faster than
-    a ``parallel=True`` loop and the members are independent anyway.
-    """
     for b in range(b0, b1):
-        run_member(b, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rk, rp, dist, share,
-                   nr, sb, tb, X, U, status, fail)
+        Kb1, Kb2, Kb3, Kb4 = K1[b], K2[b], K3[b], K4[b]
+        Vb1, Vb2, db = V1[b], V2[b], dist[b]
+        for i in range(nx):
+            x[i] = X[0, b, i]
+        W[R_T, 0] = math.nan
+        status[b] = OK
+        fail[b] = -1
+        for k in range(steps + 1):
+            tk = t[k]
+            last = k == steps
+            stop = False
+            for st in range(1 if last else 4):
+                # the stage state xs and time ts
+                if st == 0:
+                    ts = tk
+                    for i in range(nx):
+                        xs[i] = x[i]
+                elif st == 3:
+                    ts = tk + h
+                    for i in range(nx):
+                        xs[i] = x[i] + h * kk[2, i]
+                else:
+                    ts = tk + hh
+                    for i in range(nx):
+                        xs[i] = x[i] + hh * kk[st - 1, i]
+                # the closed-loop vector field at (ts, xs)
+                for i in range(n):
+                    q[i] = xs[i]
+                    dq[i] = xs[n + i]
+                for i in range(nz):
+                    z[i] = xs[2 * n + i]
+                if USES_TRIG:
+                    r2_trig(q, T)
+                law_eval(lk, ts, q, T, dq, z, Kb1, Kb2, Kb3, Kb4, Vb1, Vb2, mkn, pn, rp, lp,
+                         u, dz, W, va, vb, vc, M, S, J, Jd, Y)
+                if st == 0:
+                    for i in range(n):
+                        U[k, b, i] = u[i]
+                    if _bad(x, u, n, sb, tb):
+                        status[b] = BAD_SAMPLE
+                        fail[b] = k
+                        stop = True
+                        break
+                    if last:
+                        break
+                for i in range(n):
+                    tau[i] = u[i] + db[i]
+                m_forward_dynamics(mk, share, q, T, dq, tau, p, ddq, M, S, va, vb, vc)
+                for i in range(n):
+                    kk[st, i] = dq[i]
+                    kk[st, n + i] = ddq[i]
+                for i in range(nz):
+                    kk[st, 2 * n + i] = dz[i]
+            if stop or last:
+                break
+            finite = True
+            for i in range(nx):
+                x[i] = x[i] + h6 * (kk[0, i] + 2.0 * (kk[1, i] + kk[2, i]) + kk[3, i])
+                X[k + 1, b, i] = x[i]
+                if not math.isfinite(x[i]):
+                    finite = False
+            if not finite:
+                status[b] = NONFINITE_STEP
+                fail[b] = k + 1
+                break
+
+
+# The names each specialised loop module binds (placeholders here: this module is the
+# source library of the loops; its own loop functions are never compiled).
+law_eval = ref_eval = m_inertia = m_coriolis_matrix = m_gravity = m_friction = None
+m_regressor = m_kinematics = m_forward_dynamics = None
+USES_TRIG = True
 
 
 # ----------------------------------------------------------------- model registration --
@@ -717,13 +982,30 @@ def model_kernels(model):
     return {k: mod[prefix + k].py_func for k in names}, model_parameters(model)
 
 
-# ------------------------------------------------------------- generated-model loops --
-# A generated symbolic model brings its own kernels (plain Python in a generated file).
-# Its loop is this module's loop source with the model dispatch bound to those kernels,
-# written next to the model's file and compiled with cache=True, so each model structure
-# compiles once per machine, and one compiled loop serves every parameter set of it.
-_LOOP_PARTS = ("_horner", "ref_eval", "_mv", "_mva", "law_eval", "_bad", "r2_trig",
-               "_member_loop", "run_member", "run_batch")
+# ------------------------------------------------------------- specialised loop modules --
+# The loop of one closed loop is compiled for its combination of parts only: a module
+# generated from the sources above, with ``law_eval``, ``ref_eval`` and the model dispatch
+# bound to the kernels that loop uses, written into the cache directory and compiled with
+# ``cache=True``. numba compiles lazily, so the unused kernels in the module cost nothing;
+# a first call compiles one law, one reference and one or two models (≈ 1–3 s), and every
+# later process loads it from the disk cache. One compiled loop serves every parameter set
+# and batch of its combination.
+_LIBRARY = ("r2_trig", "_r2_inertia", "_r2_coriolis_matrix", "_r2_gravity", "_r2_regressor",
+            "_r2_forward_dynamics", "_r2_friction", "_cart_inertia", "_cart_coriolis_matrix",
+            "_cart_gravity", "_cart_friction", "_cart_regressor", "_cart_forward_dynamics",
+            "_horner", "ref_constant", "ref_polynomial", "ref_sinusoid", "ref_ellipse", "_mv",
+            "_mva", "_tracking_errors", "law_pd", "law_pid", "law_feedback_linearization",
+            "law_paden_panja", "law_slotine_li", "_r2_kinematics", "_cart_kinematics",
+            "_damped_apply", "_cartesian_torque", "law_cartesian_feedback_linearization",
+            "law_task_frame", "_bad", "run_batch")
+
+LAW_KERNELS = {LAW_PD: "law_pd", LAW_PD_GCANCEL: "law_pd", LAW_PD_GCOMP: "law_pd",
+               LAW_PID: "law_pid", LAW_FEEDBACK_LIN: "law_feedback_linearization",
+               LAW_PADEN_PANJA: "law_paden_panja", LAW_SLOTINE_LI: "law_slotine_li",
+               LAW_CARTESIAN_FL: "law_cartesian_feedback_linearization",
+               LAW_TASK_FRAME: "law_task_frame"}
+REF_KERNELS = {REF_CONSTANT: "ref_constant", REF_POLYNOMIAL: "ref_polynomial",
+               REF_SINUSOID: "ref_sinusoid", REF_ELLIPSE: "ref_ellipse"}
 
 _GENERATED_DISPATCH = r"""
 _s_inertia = _jit(_sym.k_inertia)
@@ -796,55 +1078,108 @@ def m_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
         out[i] = s / M[i, i]
 """
 
+_HEADER = '''\
+import math
+
+import numpy as np
+from numba import njit
+
+from roboctrl.simulation.kernels import {consts}
+
+_jit = njit(cache=True, error_model="numpy", _nrt=False)
+_alloc_nogil = njit(cache=True, error_model="numpy", nogil=True)
+_leaf = njit(cache=True, error_model="numpy", _nrt=False, inline="always")
+_batch = njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+'''
+
+_SYM_IMPORT = '''\
+import importlib.util
+import sys
+
+_spec = importlib.util.spec_from_file_location({name!r}, {path!r})
+_sym = sys.modules.get(_spec.name)
+if _sym is None:
+    _sym = importlib.util.module_from_spec(_spec)
+    sys.modules[_spec.name] = _sym  # numba's cache re-imports it by name
+    _spec.loader.exec_module(_sym)
+'''
+
 _LOOP_MODULES: dict = {}
 
 
-def loop_module(model):
-    """The compiled-loop module of a generated symbolic ``model`` (written once, cached)."""
+def cache_dir():
+    """Where the loop modules are written: ``$ROBOCTRL_CACHE/loops`` (default
+    ``~/.cache/roboctrl/loops``), or a per-user temporary directory when that is not
+    writable."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    base = Path(os.environ.get("ROBOCTRL_CACHE") or Path.home() / ".cache" / "roboctrl")
+    for d in (base / "loops", Path(tempfile.gettempdir()) / f"roboctrl-{os.getuid()}" / "loops"):
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            if os.access(d, os.W_OK):
+                return d
+        except OSError:
+            continue
+    raise OSError("no writable directory for the compiled loops (set ROBOCTRL_CACHE)")
+
+
+def loop_source(mk, mkn, lk, rk, sym=None) -> str:
+    """The source of the loop module of robot kind ``mk``, nominal kind ``mkn`` (-1: the
+    law has none), law code ``lk`` and reference code ``rk`` (-1: none); ``sym`` is the
+    generated module of a generated model."""
+    import inspect
+
+    g = globals()
+    consts = sorted(k for k, v in g.items()
+                    if k.isupper() and isinstance(v, int) and not isinstance(v, bool)
+                    and not k.startswith("_"))
+    parts = [_HEADER.format(consts=", ".join(consts))]
+    if mk == MODEL_GENERATED:
+        parts += [_SYM_IMPORT.format(name=sym.__name__, path=str(sym.__file__)),
+                  _GENERATED_DISPATCH]
+    parts += [inspect.getsource(g[name].py_func) for name in _LIBRARY]
+    if mk != MODEL_GENERATED:
+        parts += [_ROBOT_DISPATCH[mk], _NOMINAL_DISPATCH[mkn if mkn >= 0 else mk]]
+    trig = MODEL_2R in (mk, mkn)
+    parts.append(f"USES_TRIG = {trig}\nlaw_eval = {LAW_KERNELS[lk]}\n"
+                 f"ref_eval = {REF_KERNELS.get(rk, 'None')}\n")
+    return "\n\n".join(parts)
+
+
+def loop_module(mk, mkn, lk, rk, sym=None):
+    """The compiled-loop module of one combination (written once, compiled lazily, cached)."""
     import hashlib
     import importlib.util
-    import inspect
     import os
     import sys
     import tempfile
     from pathlib import Path
 
-    sym_file = Path(model.module.__file__)
-    memo = (str(sym_file), model.module.__name__)
-    if memo in _LOOP_MODULES:
-        return _LOOP_MODULES[memo]
-    body = [inspect.getsource(globals()[name].py_func) for name in _LOOP_PARTS]
-    consts = [k for k, v in globals().items()
-              if k.isupper() and isinstance(v, int) and not k.startswith("_")]
-    src = "\n".join([
-        f'"""Compiled closed loop for the generated model {sym_file.name}; do not edit."""',
-        "import importlib.util", "import math", "import sys", "", "import numpy as np",
-        "from numba import njit", "",
-        f"from roboctrl.simulation.kernels import {', '.join(sorted(consts))}",
-        "", f"_spec = importlib.util.spec_from_file_location({model.module.__name__!r}, "
-        f"{str(sym_file)!r})", "_sym = sys.modules.get(_spec.name)", "if _sym is None:",
-        "    _sym = importlib.util.module_from_spec(_spec)",
-        "    sys.modules[_spec.name] = _sym  # numba's cache re-imports it by name",
-        "    _spec.loader.exec_module(_sym)", "",
-        '_jit = njit(cache=True, error_model="numpy", _nrt=False)',
-        '_alloc_nogil = njit(cache=True, error_model="numpy", nogil=True)',
-        '_leaf = njit(cache=True, error_model="numpy", _nrt=False, inline="always")',
-        _GENERATED_DISPATCH, "", *body])
-    key = hashlib.sha1((src + sym_file.read_text()).encode()).hexdigest()[:16]
-    mod = _LOOP_MODULES.get(key)
+    memo = (mk, mkn, lk, rk, None if sym is None else (sym.__name__, sym.__file__))
+    mod = _LOOP_MODULES.get(memo)
     if mod is not None:
-        _LOOP_MODULES[memo] = mod
         return mod
-    path = sym_file.parent / f"roboctrl_loop_{key}.py"
-    if not path.exists():
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(src)
-        os.replace(tmp, path)
+    src = loop_source(mk, mkn, lk, rk, sym)
+    extra = "" if sym is None else Path(sym.__file__).read_text()
+    key = hashlib.sha1((src + extra).encode()).hexdigest()[:16]
     name = f"roboctrl_loop_{key}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    _LOOP_MODULES[key] = _LOOP_MODULES[memo] = mod
+    mod = sys.modules.get(name)
+    if mod is None:
+        where = cache_dir() if sym is None else Path(sym.__file__).parent
+        path = where / f"{name}.py"
+        if not path.exists():
+            fd, tmp = tempfile.mkstemp(dir=where, suffix=".tmp")
+            with os.fdopen(fd, "w") as fh:
+                fh.write(f'"""Compiled closed loop (robot {mk}, nominal {mkn}, law {lk}, '
+                         f'reference {rk}); generated by roboctrl.simulation.kernels, do not '
+                         f'edit."""\n' + src)
+            os.replace(tmp, path)
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    _LOOP_MODULES[memo] = mod
     return mod
