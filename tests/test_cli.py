@@ -70,6 +70,18 @@ BAD = [
     ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
      "[simulation]\nt_final = 1\nq0 = [0, 0]\n[extra]\nx = 1\n", r"extra: unknown section"),
     ("[robot\nmodel = '2r'\n", r"invalid TOML"),
+    # these named no key (simulate's own argument names) or were silently ignored:
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0]\nstate_bound = -1\n",
+     r"simulation\.state_bound: expected a positive number"),
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0]\ndt = 2\n", r"simulation\.dt: expected at most t_final"),
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
+     "[reference]\ntype = 'constant'\nq_d = [1, 1]\n[simulation]\nt_final = 1\nq0 = [0, 0]\n",
+     r"reference: law\.q_d is given as well"),
+    ("[robot]\nmodel = '2r'\n[nominal]\nm = [1, 2]\nfoo = 1\n[law]\ntype = 'PDGravityCompensation'\n"
+     "Kp = 1\nKd = 1\nq_d = [0, 0]\n[simulation]\nt_final = 1\nq0 = [0, 0]\n",
+     r"nominal\.foo: unknown parameter"),
 ]
 
 

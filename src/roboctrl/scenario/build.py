@@ -233,7 +233,19 @@ def _nominal(robot, table: dict):
                 return robot.with_parameters(m=tuple(np.multiply(robot.m, s)))
             return robot.with_parameters(scale=s)
         kw = {k: _numeric(f"nominal.{k}", v) for k, v in table.items()}
-        return robot.with_parameters(**kw)
+        try:
+            return robot.with_parameters(**kw)
+        except (ValueError, TypeError) as exc:
+            for k, v in kw.items():  # the key at fault, when one alone is refused
+                try:
+                    robot.with_parameters(**{k: v})
+                except (ValueError, TypeError) as one:
+                    msg = str(one).splitlines()[0] if str(one) else type(one).__name__
+                    head, _, rest = msg.partition(":")
+                    if rest and head.strip() in (k, "with_parameters"):
+                        msg = rest.strip()
+                    raise ScenarioError(f"nominal.{_k(k)}: {msg}") from None
+            raise exc
     except ScenarioError:
         raise
     except (ValueError, TypeError) as exc:
@@ -392,6 +404,11 @@ def _law(table: dict, nominal, reference, environment=None, robot=None):
     joint_target = target in ("reference", "q_d")
     if target == "reference" and reference is None:
         raise ScenarioError(f"reference: {kind} tracks a reference; add a [reference] section")
+    if reference is not None and (target is None or target in kw):
+        why = (f"{kind} tracks no reference" if target is None else
+               f"law.{target} is given as well")
+        raise ScenarioError(f"reference: {why}; remove the [reference] section"
+                            + (f" or law.{target}" if target is not None else ""))
     if reference is not None and target is not None and target not in kw:
         if joint_target and getattr(reference, "space", "joint") == "joint" and \
                 robot is not None and reference.n != robot.n:
@@ -422,9 +439,12 @@ def _simulation(table: dict, n: int) -> dict:
         if _SIM_KEYS[k] == "vector" and len(out[k]) != n:
             raise ScenarioError(f"simulation.{_k(k)}: expected {n} values (one per joint), got "
                                 f"{len(out[k])}")
-    for k in ("t_final", "dt", "rtol", "atol"):
+    for k in ("t_final", "dt", "rtol", "atol", "state_bound", "torque_bound"):
         if k in out and out[k] <= 0:
             raise ScenarioError(f"simulation.{_k(k)}: expected a positive number, got {out[k]}")
+    if "dt" in out and out["dt"] > out["t_final"]:
+        raise ScenarioError(f"simulation.dt: expected at most t_final = {out['t_final']:g}, "
+                            f"got {out['dt']:g}")
     if out.get("t_final", 0) > 3600:
         raise ScenarioError(f"simulation.t_final: expected at most 3600 s, got {out['t_final']}")
     if "dt" in out and out["t_final"] / out["dt"] > 5e6:
