@@ -245,3 +245,31 @@ def test_environment_section_errors(tmp_path, capsys):
     f.write_text(base.split("[environment]")[0] + "[simulation]\nt_final = 1.0\nq0 = [1.0, -1.0]\n")
     assert main(["check", str(f)]) == 2
     assert "environment: HybridForceMotion needs a contact environment" in capsys.readouterr().err
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_fuzz_mutated_examples_that_build_also_run_or_fail_cleanly(data):
+    """The run itself (not only the build) of a mutated file must end in a result or in an
+    error the command line reports in one line (roboctrl errors, ValueError): anything else
+    is a traceback for the user."""
+    from roboctrl.errors import RoboctrlError
+
+    path = data.draw(st.sampled_from(SCENARIOS))
+    spec = tomllib.loads(path.read_text())
+    spec.pop("output", None)
+    sec, key = data.draw(st.sampled_from(_mutations(spec)))
+    spec[sec][key] = data.draw(JUNK.filter(lambda v: v is not None))
+    sim = spec.get("simulation")
+    if isinstance(sim, dict):  # keep the runs short
+        sim["t_final"] = 0.05
+        sim.pop("dt", None)
+        sim["backend"] = "numpy"
+    try:
+        sc = build_scenario(spec)
+    except ScenarioError:
+        return
+    try:
+        sc.run()
+    except (RoboctrlError, ValueError) as exc:
+        assert str(exc).strip(), type(exc).__name__
