@@ -1,6 +1,7 @@
 """The command line and scenario files: examples run, malformed files fail cleanly."""
 
 import copy
+import json
 import pathlib
 import re
 import tomllib
@@ -247,13 +248,45 @@ def test_environment_section_errors(tmp_path, capsys):
     assert "environment: HybridForceMotion needs a contact environment" in capsys.readouterr().err
 
 
+def _q(x) -> str:
+    """A TOML basic string (JSON escapes, plus DEL, which TOML wants escaped)."""
+    return json.dumps(x, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "nan" if v != v else ("inf" if v == float("inf") else
+                                     "-inf" if v == float("-inf") else repr(v))
+    if isinstance(v, int | str):
+        return _q(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return "{" + ", ".join(f"{_q(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
+
+
+def _toml(spec: dict) -> str:
+    out = []
+    for sec, table in spec.items():
+        if not isinstance(table, dict):
+            out.append(f"{_q(sec)} = {_toml_value(table)}")
+            continue
+        out.append(f"[{_q(sec)}]")
+        out += [f"{_q(k)} = {_toml_value(v)}" for k, v in table.items()]
+    return "\n".join(out) + "\n"
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
-def test_fuzz_mutated_examples_that_build_also_run_or_fail_cleanly(data):
-    """The run itself (not only the build) of a mutated file must end in a result or in an
-    error the command line reports in one line (roboctrl errors, ValueError): anything else
-    is a traceback for the user."""
-    from roboctrl.errors import RoboctrlError
+def test_fuzz_mutated_examples_run_through_the_command_line_cleanly(data):
+    """The run itself (not only the build) of a mutated file, through ``roboctrl simulate``:
+    exit 0, or 1 (diverged) / 2 (bad input) with one line on stderr — no traceback and no
+    NumPy warning lines (a huge gain overflowed with three RuntimeWarnings before the
+    divergence message)."""
+    import contextlib
+    import io
+    import tempfile
 
     path = data.draw(st.sampled_from(SCENARIOS))
     spec = tomllib.loads(path.read_text())
@@ -265,11 +298,47 @@ def test_fuzz_mutated_examples_that_build_also_run_or_fail_cleanly(data):
         sim["t_final"] = 0.05
         sim.pop("dt", None)
         sim["backend"] = "numpy"
-    try:
-        sc = build_scenario(spec)
-    except ScenarioError:
-        return
-    try:
-        sc.run()
-    except (RoboctrlError, ValueError) as exc:
-        assert str(exc).strip(), type(exc).__name__
+    text = _toml(spec)
+    assert tomllib.loads(text) == spec or any(x != x for x in _leaves(spec))  # (nan != nan)
+    with tempfile.TemporaryDirectory() as d:
+        f = pathlib.Path(d) / "m.toml"
+        f.write_text(text)
+        err, out = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+            status = main(["simulate", str(f)])
+    err = err.getvalue()
+    assert status in (0, 1, 2), status
+    assert "Traceback" not in err and "Warning" not in err, err
+    if status:
+        assert err.count("\n") == 1 and err.startswith("roboctrl simulate: "), err
+
+
+def _leaves(x):
+    if isinstance(x, dict):
+        for v in x.values():
+            yield from _leaves(v)
+    elif isinstance(x, list):
+        for v in x:
+            yield from _leaves(v)
+    else:
+        yield x
+
+
+def test_outputs_that_cannot_be_written_are_one_line_errors(tmp_path, capsys):
+    """A folder as json output was an IsADirectoryError traceback; an unknown image format
+    named no key."""
+    (tmp_path / "d").mkdir()
+    base = ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 10.0\nKd = 5.0\nq_d = [0.1, 0.2]\n"
+            "[simulation]\nt_final = 0.02\nq0 = [0.0, 0.0]\n[output]\n")
+    f = tmp_path / "o.toml"
+    for out, pattern in (("json = 'd'", r"output\.json: cannot write .*Is a directory"),
+                         ("plot = 'a.xyz'", r"output\.plot: cannot write .*'xyz' is not supported")):
+        f.write_text(base + out + "\n")
+        assert main(["simulate", str(f)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and re.search(pattern, err), err
+    f.write_text(base)
+    assert main(["simulate", str(f), "--plot", "/proc/no/such.png"]) == 2
+    assert re.search(r"--plot: cannot write", capsys.readouterr().err)
+    assert main(["tour", "--out", str(f), "--quiet"]) == 2  # a file, not a folder
+    assert "error:" in capsys.readouterr().err

@@ -18,21 +18,32 @@ def cmd_tour(args) -> int:
 
 
 def _write_outputs(result, outputs: dict, extra_plot=None):
+    from ..errors import RoboctrlError
+    from ..scenario import ScenarioError
+
     written = []
+    keys = {k: f"output.{k}" for k in outputs}
     if extra_plot:
         outputs = {**outputs, "plot": pathlib.Path(extra_plot)}
+        keys["plot"] = "--plot"
     for kind, path in outputs.items():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if kind == "plot":
-            result.plot().savefig(path, dpi=96)
-        elif kind == "csv":
-            result.to_dataframe().to_csv(path, index=False)
-        elif kind == "json":
-            path.write_text(json.dumps(result.summary(), indent=2))
-        elif kind == "gif":
-            from ..plot.animation import arm_gif
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            if kind == "plot":
+                result.plot().savefig(path, dpi=96)
+            elif kind == "csv":
+                result.to_dataframe().to_csv(path, index=False)
+            elif kind == "json":
+                path.write_text(json.dumps(result.summary(), indent=2))
+            elif kind == "gif":
+                from ..plot.animation import arm_gif
 
-            path.write_bytes(arm_gif(result))
+                path.write_bytes(arm_gif(result))
+        except RoboctrlError:
+            raise
+        except (OSError, ValueError) as exc:  # a folder, no permission, unknown image format
+            raise ScenarioError(f"{keys[kind]}: cannot write {str(path)!r}: "
+                                f"{str(exc).splitlines()[0]}") from None
         written.append(str(path))
     return written
 

@@ -149,18 +149,23 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    import numpy as np
+
     try:
-        return int(args.func(args) or 0)
+        # floating-point overflow on the way to a divergence is reported once, by the
+        # simulation's own message (time and state), not as NumPy warning lines
+        with np.errstate(all="ignore"):
+            return int(args.func(args) or 0)
     except SimulationError as exc:
         print(f"roboctrl {args.command}: {exc}", file=sys.stderr)
         return 1
-    except (RoboctrlError, ValueError, FileNotFoundError) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"roboctrl {args.command}: error: {msg}", file=sys.stderr)
-        return 2
     except BrokenPipeError:  # pragma: no cover - output piped into `head`
         sys.stderr.close()
         return 0
+    except (RoboctrlError, ValueError, OSError) as exc:  # OSError: a file that cannot be written
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"roboctrl {args.command}: error: {msg}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:  # pragma: no cover
         return 130
 
