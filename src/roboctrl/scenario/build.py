@@ -232,7 +232,7 @@ def _nominal(robot, table: dict):
             if hasattr(robot, "m"):
                 return robot.with_parameters(m=tuple(np.multiply(robot.m, s)))
             return robot.with_parameters(scale=s)
-        kw = {k: _numeric(f"nominal.{k}", v) for k, v in table.items()}
+        kw = {k: _numeric(f"nominal.{_k(k)}", v) for k, v in table.items()}
         try:
             return robot.with_parameters(**kw)
         except (ValueError, TypeError) as exc:
