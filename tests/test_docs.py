@@ -20,3 +20,17 @@ def test_readme_example_runs():
     assert blocks
     for i, code in enumerate(blocks):
         exec(compile(code, f"README.md[block {i}]", "exec"), {})  # noqa: S102 - our own doc
+
+
+def test_formulary_tables_are_well_formed():
+    """Every row of a Markdown table has as many cells as its header (an unescaped | in a
+    formula such as |g + JᵀF| ≤ τ_max split its row into extra columns)."""
+    header = None
+    for number, line in enumerate(DOC.read_text().splitlines(), 1):
+        if not line.startswith("|"):
+            header = None
+            continue
+        cells = len(re.split(r"(?<!\\)\|", line.strip()[1:-1]))
+        if header is None:
+            header = cells
+        assert cells == header, f"docs/formulary.md:{number}: {cells} cells, header {header}"
