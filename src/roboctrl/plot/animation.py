@@ -26,19 +26,37 @@ def arm_gif(result, *, frames: int = 40, size=(3.2, 3.2), dpi: int = 72, duratio
     if not callable(getattr(robot, "link_points", None)):
         raise ModelError(f"arm_gif: expected a planar arm with link_points(q) to draw, got "
                          f"{type(robot).__name__}, which has none")
-    q = result.q if member is None else result.q[(slice(None),) + np.index_exp[member]]
-    if q.ndim != 2:
-        raise ParameterError(f"member: expected the index of one run of the batch "
-                             f"{result.q.shape[1:-1]} (arm_gif draws one arm), got {member!r}")
+    if isinstance(frames, bool) or not isinstance(frames, int | np.integer) or frames < 1:
+        raise ParameterError(f"frames: expected a positive integer, got {frames!r}")
+    if duration_ms is not None and (isinstance(duration_ms, bool) or not isinstance(
+            duration_ms, int | float | np.number) or not duration_ms > 0):
+        raise ParameterError(f"duration_ms: expected a positive number of milliseconds or "
+                             f"None, got {duration_ms!r}")
+    batch = result.q.shape[1:-1]
+
+    def one(x):
+        """The member's series of a (T, *batch, k) array (a shared (T, k) one as is)."""
+        if x is None or member is None or x.ndim == 2:
+            return x
+        return x[(slice(None),) + np.index_exp[member]]
+
+    try:
+        q = one(result.q)
+    except (IndexError, TypeError):
+        q = None
+    if q is None or q.ndim != 2:
+        raise ParameterError(f"member: expected the index of one run of the batch {batch} "
+                             f"(arm_gif draws one arm), got {member!r}")
     idx = np.linspace(0, len(result.t) - 1, frames).round().astype(int)
     pts = robot.link_points(q[idx])
     reach = float(np.abs(robot.link_points(q)).max()) * 1.1 + 1e-9
     tip_path = robot.link_points(q)[:, -1]
     goal = None
-    if result.p_d is not None and result.p_d.ndim == 2:
-        goal = result.p_d[:, :2]
-    elif result.q_d is not None and result.q_d.ndim == 2:
-        goal = robot.link_points(result.q_d)[:, -1]
+    p_d, q_d = one(result.p_d), one(result.q_d)
+    if p_d is not None and p_d.ndim == 2:
+        goal = p_d[:, :2]
+    elif q_d is not None and q_d.ndim == 2:
+        goal = robot.link_points(q_d)[:, -1]
     images = []
     for k, i in enumerate(idx):
         fig = Figure(figsize=size, dpi=dpi)

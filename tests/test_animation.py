@@ -1,0 +1,53 @@
+"""arm_gif: one member of a batch is drawn as its own run would be; arguments are checked."""
+
+import io
+
+import numpy as np
+import pytest
+from PIL import Image, ImageSequence
+
+from roboctrl import simulate
+from roboctrl.control import PD
+from roboctrl.errors import ParameterError
+from roboctrl.models import Planar2R
+from roboctrl.plot.animation import arm_gif
+
+
+def _frames(data: bytes):
+    img = Image.open(io.BytesIO(data))
+    return [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(img)]
+
+
+@pytest.fixture(scope="module")
+def runs():
+    robot = Planar2R()
+    kps = np.array([10.0, 60.0])
+    batch = simulate(robot, PD(kps[:, None, None] * np.eye(2), 5.0, [0.8, 0.4]), 0.4,
+                     [0.0, 0.0], dt=5e-3, backend="numpy")
+    single = simulate(robot, PD(60.0, 5.0, [0.8, 0.4]), 0.4, [0.0, 0.0], dt=5e-3,
+                      backend="numpy")
+    return batch, single
+
+
+def test_member_of_a_batch_draws_that_member(runs):
+    batch, single = runs
+    assert batch.q.shape[1] == 2
+    a, b = _frames(arm_gif(batch, member=1, frames=5)), _frames(arm_gif(single, frames=5))
+    assert len(a) == len(b) == 5
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    other = _frames(arm_gif(batch, member=0, frames=5))
+    assert not np.array_equal(other[-1], a[-1])  # the soft gain lags: another picture
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(member=2), r"member: expected the index of one run of the batch \(2,\)"),
+    (dict(member="x"), r"member: expected the index"),
+    (dict(), r"member: expected the index"),               # a batch needs a member
+    (dict(member=0, frames=0), r"frames: expected a positive integer, got 0"),
+    (dict(member=0, frames=2.5), r"frames: expected a positive integer, got 2.5"),
+    (dict(member=0, duration_ms=-5), r"duration_ms: expected a positive number"),
+])
+def test_bad_arguments_are_named(runs, kw, match):
+    """member=2 was a bare IndexError, frames=0 an IndexError after drawing nothing."""
+    with pytest.raises(ParameterError, match=match):
+        arm_gif(runs[0], **kw)
