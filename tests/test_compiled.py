@@ -1,8 +1,12 @@
 """The compiled fast path: same results as the numpy reference path, same failures.
 
 Every supported (robot, law, reference) combination is run through both backends and
-compared sample by sample to 1e-10; the model kernels are checked against the models'
-own methods; divergence is reported like the numpy path; unsupported parts fall back.
+compared sample by sample to 1e-10 (the Cartesian laws also through the damped region
+near a singularity, with the same warnings); the model kernels are checked against the
+models' own methods; closed-form solutions of the imposed error dynamics check the
+compiled runs by an independent route; divergence is reported like the numpy path;
+unsupported parts fall back. Each (robot, nominal, law, reference) combination compiles
+its own loop, so the cases below share combinations where they can (cold-cache cost).
 """
 
 import numpy as np
@@ -13,16 +17,31 @@ import roboctrl
 from roboctrl.control import (
     PD,
     PID,
+    CartesianFeedbackLinearization,
     FeedbackLinearization,
+    IterativeLearning,
     PadenPanja,
     PDGravityCancellation,
     PDGravityCompensation,
     SlotineLi,
+    TaskFrameControl,
+    run_iterative_learning,
 )
+from roboctrl.control.cartesian import JointDamping
 from roboctrl.errors import ModelError, SimulationError
 from roboctrl.models import CartesianRobot, Planar2R
 from roboctrl.simulation import compiled, kernels
-from roboctrl.trajectory import Constant, Cubic, Polynomial, Quintic, Sinusoid, Waypoints
+from roboctrl.trajectory import (
+    Circle,
+    Constant,
+    Cubic,
+    Ellipse,
+    Polynomial,
+    Quintic,
+    Segment,
+    Sinusoid,
+    Waypoints,
+)
 
 TOL = 1e-10
 
@@ -298,3 +317,124 @@ def test_generated_model_and_builtin_nominal_do_not_mix(planar3):
     law = FeedbackLinearization(planar3, Kp=50.0, Kd=10.0, reference=[0.2, 0.1, 0.0])
     p = compiled.plan(CartesianRobot(m=(1.0, 1.0, 1.0)), law)
     assert not p.ok and "different structures" in p.reason
+
+
+# ------------------------------------------------------------------ iterative learning --
+def test_iterative_learning_trial_agrees_with_numpy():
+    # a batch of learning gains with a batch of learnt feedforwards
+    law = IterativeLearning(Kp=60.0, Kd=[30.0, 8.0], gamma=np.array([2.0, 3.0]), q_d=[0.8, 0.3],
+                            u_prev=[[5.0, 1.0], [4.0, 2.0]], iteration=2)
+    a, b = _both(ROBOT, law, t_final=0.5)
+    assert a.q.shape == (501, 2, 2)
+    _agree(a, b)
+    # u(0) = γ K_P (q_d − q0) + u_{i−1} at rest, by hand
+    want = np.array([[2.0], [3.0]]) * 60.0 * (np.array([0.8, 0.3]) - Q0) + [[5.0, 1.0], [4.0, 2.0]]
+    np.testing.assert_allclose(a.tau[0], want, rtol=1e-14)
+
+
+def test_run_iterative_learning_runs_compiled_and_matches_numpy():
+    law = IterativeLearning(Kp=60.0, Kd=[30.0, 8.0], gamma=2.0, q_d=[0.8, 0.3])
+    kw = dict(trials=3, settle_time=3.0, tol=1e-9, dt=2e-3, keep_results=True)
+    a = run_iterative_learning(ROBOT, law, [0.0, 0.0], **kw)
+    b = run_iterative_learning(ROBOT, law, [0.0, 0.0], backend="numpy", **kw)
+    assert [r.backend for r in a.results] == ["compiled"] * 3
+    assert [r.backend for r in b.results] == ["numpy"] * 3
+    np.testing.assert_allclose(a.errors, b.errors, rtol=0, atol=TOL)
+    np.testing.assert_allclose(a.feedforward, b.feedforward, rtol=0, atol=TOL)
+    # independent route: at a rest point the update is the robot's gravity there,
+    # u_i = γK_P(q_d − q_i) + u_{i−1} = g(q_i); the trials have settled to ‖q̇‖ < 1e-7
+    assert np.all(a.residual_speed < 1e-7)
+    np.testing.assert_allclose(a.feedforward[1:], ROBOT.gravity(a.rest_points), atol=1e-5)
+    assert a.errors[-1] < 0.2 * a.errors[0]  # and it learns
+
+
+# ---------------------------------------------------------------------- Cartesian laws --
+Q0_TASK = np.array([0.3, 0.9])
+ELLIPSE = Ellipse([1.0, 0.5], 0.3, 0.2, 1.0, phase=0.3, tilt=0.4, omega_final=3.0,
+                  ramp_time=0.5)
+CIRCLE = Circle([1.0, 0.5], 0.3, 2.0)
+SEGMENT = Segment([1.0, 0.8], [0.6, 1.2], T=0.5, t0=0.1)
+
+
+def _cartesian_laws():
+    kp = np.array([60.0, 100.0, 150.0])[:, None, None] * np.eye(2)  # a batch of gains
+    return {
+        "cfl-circle-batch": CartesianFeedbackLinearization(NOMINAL, kp, 20.0, CIRCLE),
+        "cfl-segment": CartesianFeedbackLinearization(NOMINAL, [100.0, 50.0], 20.0, SEGMENT),
+        "cfl-ellipse-manipulability": CartesianFeedbackLinearization(
+            NOMINAL, 100.0, 20.0, ELLIPSE, measure="manipulability"),
+        "tfc-ellipse": TaskFrameControl(NOMINAL, [100.0, 400.0], [20.0, 40.0], ELLIPSE),
+        "tfc-segment": TaskFrameControl(NOMINAL, [100.0, 400.0], [20.0, 40.0], SEGMENT),
+        "tfc-circle-no-rotating-terms": TaskFrameControl(NOMINAL, [100.0, 400.0],
+                                                         [20.0, 40.0], CIRCLE,
+                                                         rotating_terms=False),
+    }
+
+
+@pytest.mark.parametrize("name", list(_cartesian_laws()))
+def test_cartesian_laws_agree_with_numpy(name):
+    law = _cartesian_laws()[name]
+    a, b = _both(ROBOT, law, t_final=0.8, q0=Q0_TASK, disturbance=[0.5, -0.3])
+    _agree(a, b)
+    assert np.ptp(a.q[:, ..., 0]) > 1e-2
+
+
+@pytest.mark.parametrize("law", [
+    CartesianFeedbackLinearization(ROBOT, 100.0, 20.0, Circle([1.0, 0.5], 0.95, 2.0),
+                                   damping_threshold=0.2, damping=0.1),
+    TaskFrameControl(ROBOT, [100.0, 100.0], [20.0, 20.0], Circle([1.0, 0.5], 0.95, 2.0),
+                     damping_threshold=0.2, damping=0.1),
+], ids=["cfl", "tfc"])
+def test_cartesian_laws_agree_through_the_damped_region(law):
+    # the circle leaves the reach of the arm (|c| + r > l1 + l2): the damped inverse acts
+    a, b = _both(ROBOT, law, t_final=1.0, q0=Q0_TASK)
+    _agree(a, b)
+    mu = law.singularity_measure(a.q)
+    assert mu.min() < law.damping_threshold and mu[0] > law.damping_threshold
+    assert len(a.warnings) == 1 and "damped least-squares inverse was active" in a.warnings[0]
+    assert a.warnings == b.warnings
+
+
+def test_cartesian_feedback_linearization_error_is_the_analytic_solution():
+    # independent route: with an exact model e = p_d − p solves ë + Kd ė + Kp e = 0
+    kp, kd = 100.0, 15.0
+    law = CartesianFeedbackLinearization(ROBOT, kp, kd, ELLIPSE)
+    res = roboctrl.simulate(ROBOT, law, 1.0, Q0_TASK, backend="compiled")
+    p = ROBOT.forward_kinematics(res.q)
+    dp = np.einsum("tij,tj->ti", ROBOT.jacobian(res.q), res.dq)
+    pd, dpd, _ = ELLIPSE.evaluate(res.t)
+    e, de = pd - p, dpd - dp
+    A = np.array([[0.0, 1.0], [-kp, -kd]])
+    for i in range(2):
+        for k in (100, 400, 1000):
+            np.testing.assert_allclose(e[k, i], (expm(A * res.t[k]) @ [e[0, i], de[0, i]])[0],
+                                       atol=1e-9)
+
+
+def test_cartesian_law_null_space_damping_on_a_redundant_robot():
+    robot = CartesianRobot(m=(2.0, 1.0, 0.5), g0=9.81, gravity_axis=1, fv=(0.5, 0.0, 0.2))
+    law = CartesianFeedbackLinearization(robot, 100.0, 20.0, Circle([0.1, 0.2], 0.3, 2.0),
+                                         null_space=JointDamping(3.0))
+    q0, dq0 = [0.0, 0.1, -0.1], [0.0, 0.0, 1.0]
+    a = roboctrl.simulate(robot, law, 1.0, q0, dq0, backend="compiled")
+    b = roboctrl.simulate(robot, law, 1.0, q0, dq0, backend="numpy")
+    _agree(a, b)
+    # independent route: J = [I 0], so the null-space joint obeys q̈3 = −K0 q̇3 exactly
+    np.testing.assert_allclose(a.dq[:, 2], np.exp(-3.0 * a.t), atol=1e-9)
+
+
+def test_cartesian_parts_without_kernels_fall_back(planar3):
+    cases = [
+        (CartesianFeedbackLinearization(planar3, 100.0, 20.0, CIRCLE), planar3,
+         "closed-form models"),
+        (CartesianFeedbackLinearization(
+            CartesianRobot(m=(1.0, 1.0, 1.0)), 100.0, 20.0, CIRCLE,
+            null_space=lambda t, q, dq: -np.asarray(dq)), CartesianRobot(m=(1.0, 1.0, 1.0)),
+         "null-space term"),
+        (TaskFrameControl(ROBOT, 100.0, 20.0, Ellipse([1.0, 0.5], 0.3, 0.2, 1.0,
+                                                      omega_final=-1.0, ramp_time=1.0)),
+         ROBOT, "phase speed may vanish"),
+    ]
+    for law, robot, match in cases:
+        p = compiled.plan(robot, law)
+        assert not p.ok and match in p.reason

@@ -464,13 +464,16 @@ def ref_ellipse(rp, n, t, W):
         f3 = dw * dds / Tr**2
     c, s = math.cos(f), math.sin(f)
     a, b, rc, rs = rp[2], rp[3], rp[6], rp[7]
-    for row, lx, ly in ((R_R, c, s), (R_DR, -s * f1, c * f1),
-                        (R_DDR, -c * f1**2 - s * f2, -s * f1**2 + c * f2),
-                        (R_J, s * f1**3 - 3 * c * f1 * f2 - s * f3,
-                         -c * f1**3 - 3 * s * f1 * f2 + c * f3)):
-        x, y = a * lx, b * ly
-        W[row, 0] = rc * x - rs * y
-        W[row, 1] = rs * x + rc * y
+    # local (a·x, b·y) of cos φ, sin φ and their derivatives (chain rule), then R(ψ)
+    x, y = a * c, b * s
+    W[R_R, 0], W[R_R, 1] = rc * x - rs * y, rs * x + rc * y
+    x, y = a * (-s * f1), b * (c * f1)
+    W[R_DR, 0], W[R_DR, 1] = rc * x - rs * y, rs * x + rc * y
+    x, y = a * (-c * f1**2 - s * f2), b * (-s * f1**2 + c * f2)
+    W[R_DDR, 0], W[R_DDR, 1] = rc * x - rs * y, rs * x + rc * y
+    x = a * (s * f1**3 - 3 * c * f1 * f2 - s * f3)
+    y = b * (-c * f1**3 - 3 * s * f1 * f2 + c * f3)
+    W[R_J, 0], W[R_J, 1] = rc * x - rs * y, rs * x + rc * y
     W[R_R, 0] += rp[0]
     W[R_R, 1] += rp[1]
 
@@ -655,7 +658,7 @@ def _cart_kinematics(kind, q, T, dq, p, W, J, Jd):
             Jd[i, j] = 0.0
 
 
-@_leaf
+@_jit
 def _damped_apply(J, n, lam2, det, F, W, src, dst):
     """W[dst] = Jᵀ (JJᵀ + λ²I)⁻¹ W[src] (2-vector in, n-vector out).
 
@@ -679,7 +682,7 @@ def _damped_apply(J, n, lam2, det, F, W, src, dst):
         W[dst, j] = J[0, j] * y0 + J[1, j] * y1
 
 
-@_leaf
+@_jit
 def _cartesian_torque(lk, t, q, T, dq, K3, mkn, pn, lp, u, W, va, vb, vc, M, S, J, Jd):
     """a = J^#(p̈_cmd − J̇q̇) + (I − J^#J)a0 with the variable damping, u = M a + c + g + F q̇.
 
