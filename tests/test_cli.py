@@ -344,3 +344,35 @@ def test_outputs_that_cannot_be_written_are_one_line_errors(tmp_path, capsys):
     assert re.search(r"--plot: cannot write", capsys.readouterr().err)
     assert main(["tour", "--out", str(f), "--quiet"]) == 2  # a file, not a folder
     assert "error:" in capsys.readouterr().err
+
+
+def test_the_sweep_examples_run_as_shipped(tmp_path, capsys):
+    """The two [sweep] examples were never run as shipped. Checked against theory: on the
+    grid every K_P with λ_min(K_P) > α converges (the sufficient condition of §8), none
+    with K_P + ∂g/∂q(q_d) indefinite (q_d is then an unstable equilibrium); under
+    the same model error (same draw) the stiffer gain leaves the smaller residual error
+    (K_P e = g(q) − ĝ(q_d) at the equilibrium)."""
+    import pandas as pd
+
+    from roboctrl.models import Planar2R
+
+    root = pathlib.Path(__file__).parent.parent / "examples"
+    assert main(["sweep", str(root / "sweep_pd_gravity_compensation.toml"), "--out",
+                 str(tmp_path / "grid")]) == 0
+    grid = pd.read_csv(tmp_path / "grid" / "samples.csv")
+    alpha = Planar2R().gravity_gradient_bound()
+    assert len(grid) == 144 and not grid["diverged"].any()
+    above = np.minimum(grid["Kp1"], grid["Kp2"]) > alpha
+    assert above.sum() > 50 and grid.loc[above, "converged"].all()
+    H = Planar2R().gravity_jacobian(np.array([np.pi / 4, 0.0]))
+    unstable = [np.linalg.eigvalsh(np.diag([a, b]) + H)[0] < 0 for a, b in zip(grid["Kp1"],
+                                                                          grid["Kp2"])]
+    assert sum(unstable) > 5 and not grid.loc[unstable, "converged"].any()
+    assert main(["sweep", str(root / "sweep_monte_carlo_masses.toml"), "--out",
+                 str(tmp_path / "mc")]) == 0
+    mc = pd.read_csv(tmp_path / "mc" / "samples.csv")
+    assert len(mc) == 200 and not mc["diverged"].any()
+    err = mc.pivot(index="draw", columns="Kp", values="final_error")
+    assert (err[200.0] < err[50.0]).all()
+    assert (tmp_path / "mc" / "distribution.png").stat().st_size > 1000
+    capsys.readouterr()
