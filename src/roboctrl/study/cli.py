@@ -127,7 +127,7 @@ def load_sweep(path):
         raise ScenarioError(f"sweep.boundary: expected \"alpha\", got {plot['boundary']!r}")
     kw.update(t_final=sim.pop("t_final"), q0=sim.pop("q0"), dq0=sim.pop("dq0", None), **sim)
     try:
-        prepare(sc.robot, sc.law, **kw)
+        spec = prepare(sc.robot, sc.law, **kw)
     except (ValueError, TypeError) as exc:
         msg = str(exc).splitlines()[0]
         head = msg.split(":", 1)[0]
@@ -138,6 +138,14 @@ def load_sweep(path):
         raise ScenarioError(f"sweep: {msg}") from None
     if plot["metric"] is not None and not isinstance(plot["metric"], str):
         raise ScenarioError(f"sweep.plot_metric: expected a metric name, got {plot['metric']!r}")
+    if plot["boundary"] == "alpha":
+        # the heat map's axes are the first two scalar grid variables: the line
+        # λ_min(K_P) = α lives in their plane only when they are diagonal entries of K_P
+        axes = [v for v in spec.variables if v.values is not None and v.scalar][:2]
+        if len(axes) < 2 or any(v.base != "Kp" or v.index is None for v in axes):
+            raise ScenarioError(f"sweep.boundary: \"alpha\" draws λ_min(K_P) = α over the "
+                                f"first two grid gains, which must be diagonal entries of Kp "
+                                f"(Kp1, Kp2, …); got {[v.name for v in axes]}")
     return sc, kw, plot
 
 
@@ -176,7 +184,9 @@ def run_sweep_file(path, out="sweep", scheduler=None, progress=True) -> int:
         if plot["boundary"] == "alpha":
             a = _alpha(sc.robot)
             summary["alpha"] = a
-            boundary = lambda X, Y: _lam_min(X, Y) - a  # noqa: E731
+            index = {v.name: v.index for v in res.variables}
+            i, j, Kp = index[x], index[y], sc.law.Kp
+            boundary = lambda X, Y: _lam_min(Kp, i, j, X, Y) - a  # noqa: E731
             label = f"λ_min = α = {a:.3g}"
         fig = res.heatmap(metric, x, y, boundary=boundary, boundary_label=label)
         fig.savefig(out / "heatmap.png", dpi=96)
@@ -207,8 +217,11 @@ def run_sweep_file(path, out="sweep", scheduler=None, progress=True) -> int:
     return 0
 
 
-def _lam_min(X, Y):
-    """λ_min of diag(X, Y)."""
+def _lam_min(Kp, i, j, X, Y):
+    """λ_min of the template ``Kp`` with its diagonal entries ``i, j`` set to ``X, Y``."""
     import numpy as np
 
-    return np.minimum(X, Y)
+    X, Y = np.broadcast_arrays(np.asarray(X, float), np.asarray(Y, float))
+    K = np.broadcast_to(np.asarray(Kp, float), X.shape + np.shape(Kp)).copy()
+    K[..., i, i], K[..., j, j] = X, Y
+    return np.linalg.eigvalsh(K)[..., 0]
