@@ -72,3 +72,22 @@ def test_tour_on_the_ur5(tmp_path):
     text = (tmp_path / "report.md").read_text()
     assert "FAILED" not in text
     assert "roboctrl tour — ur5" in text
+
+
+def test_every_law_section_shows_its_conditions_table(tour):
+    """Issue 11: each section carries the law's equation, the conditions table and plots;
+    only §8 had conditions tables, and the impedance and hybrid rows no verdict."""
+    _, out = tour
+    sections = {}
+    for block in (out / "report.md").read_text().split("\n## ")[1:]:
+        title, _, body = block.partition("\n")
+        sections[title] = body
+    header = "| condition | statement | value | threshold | holds |"
+    for key, laws in (("§8", 4), ("§10", 4), ("§12", 2), ("§13", 2), ("§15", 1), ("§16", 1)):
+        body = next(b for t, b in sections.items() if t.startswith(key))
+        assert body.count(header) >= laws, key
+        assert "$$" in body and "![" in body, key                # an equation and a figure
+    summary = sections["Summary"]
+    for law in ("impedance (wall)", "hybrid force/motion (wall)", "Slotine–Li (wrong model)"):
+        row = next(r for r in summary.splitlines() if f"| {law} |" in r)
+        assert "| satisfied |" in row or "| not guaranteed |" in row, row

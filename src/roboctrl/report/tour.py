@@ -68,6 +68,19 @@ def _verdict(report) -> str:
     return "satisfied" if report.satisfied else "not guaranteed"
 
 
+CONDITION_HEADER = ["condition", "statement", "value", "threshold", "holds"]
+
+
+def _conditions(sec, law, robot, name: str = "") -> str:
+    """Add the table of the law's sufficient conditions to ``sec``; return the verdict."""
+    from ..analysis import check_conditions
+
+    rep = check_conditions(law, robot)
+    sec.table(CONDITION_HEADER, [c._cells() for c in rep.conditions],
+              caption=(f"{name} — " if name else "") + rep._header())
+    return _verdict(rep)
+
+
 def _home(ctx):
     """A reachable regulation target and a start for any robot."""
     n = ctx.n
@@ -161,8 +174,7 @@ def section_regulation(ctx, sec: Section):
         sub = sec
         sub.text(f"{name}:")
         sub.equation(law.EQUATION)
-        sub.table(["condition", "statement", "value", "threshold", "holds"],
-                  [c._cells() for c in rep.conditions], caption=rep._header())
+        sub.table(CONDITION_HEADER, [c._cells() for c in rep.conditions], caption=rep._header())
         if name == "PD":
             eq = pd_equilibrium(robot, law.Kp, q_d, alpha=alpha)
             gap = float(np.abs(res.q[-1] - eq.q).max())
@@ -225,7 +237,6 @@ def _tracking_setup(ctx):
 
 
 def section_tracking(ctx, sec: Section):
-    from ..analysis import check_conditions
     from ..control import PID, FeedbackLinearization, PadenPanja, compare_laws
     from ..plot.tracking import plot_torques, plot_tracking_error
 
@@ -250,13 +261,12 @@ def section_tracking(ctx, sec: Section):
     sec.figure(plot_tracking_error(table.results), caption="tracking-error norms")
     sec.figure(plot_torques(table.results), caption="torques")
     for r in table.rows:
-        law = laws[r["law"]]
-        ctx.rows.append(Row("§10", r["law"], _verdict(check_conditions(law, robot)),
-                            float(r["final_error"]), float(r["peak_torque"]), wall / len(laws)))
+        verdict = _conditions(sec, laws[r["law"]], robot, r["law"])
+        ctx.rows.append(Row("§10", r["law"], verdict, float(r["final_error"]),
+                            float(r["peak_torque"]), wall / len(laws)))
 
 
 def section_adaptive(ctx, sec: Section):
-    from ..analysis import check_conditions
     from ..control import FeedbackLinearization, SlotineLi
     from ..plot.tracking import plot_parameter_estimates
 
@@ -264,11 +274,12 @@ def section_adaptive(ctx, sec: Section):
     ref, wrong, q0, kp, kd = _tracking_setup(ctx)
     gamma = 5.0 if ctx.robot_name == "2r" else 0.5  # 10 inertial parameters per body: slower
     law = SlotineLi(wrong, kp, kd, gamma, ref)
-    res = ctx.run("§12", "Slotine–Li (wrong model)", law, 8.0, q0,
-                  verdict=_verdict(check_conditions(law, robot)))
-    fl = ctx.run("§12", "FL (same wrong model)", FeedbackLinearization(wrong, 100.0, 20.0, ref),
-                 8.0, q0, verdict="not guaranteed")
+    fl_law = FeedbackLinearization(wrong, 100.0, 20.0, ref)
     sec.equation(SlotineLi.EQUATION)
+    res = ctx.run("§12", "Slotine–Li (wrong model)", law, 8.0, q0,
+                  verdict=_conditions(sec, law, robot, "Slotine–Li"))
+    fl = ctx.run("§12", "FL (same wrong model)", fl_law, 8.0, q0,
+                 verdict=_conditions(sec, fl_law, robot, "FL on the wrong model"))
     sec.text(f"From a 30 % wrong initial estimate: final error {float(res.final_error()):.2e} "
              f"with adaptation, {float(fl.final_error()):.2e} with computed torque on the same "
              "wrong model.")
@@ -279,7 +290,6 @@ def section_adaptive(ctx, sec: Section):
 
 
 def section_cartesian(ctx, sec: Section):
-    from ..analysis import check_conditions
     from ..control import CartesianFeedbackLinearization, TaskFrameControl
     from ..plot.animation import arm_gif
     from ..trajectory import Circle, Ellipse
@@ -287,9 +297,9 @@ def section_cartesian(ctx, sec: Section):
     arm = ctx.arm
     circle = Circle([1.0, 0.5], 0.3, omega=2.0)
     law = CartesianFeedbackLinearization(arm, 100.0, 20.0, circle)
-    res = ctx.run("§13", "Cartesian FL (circle)", law, 3.2, [0.3, 1.2], robot=arm, dt=2e-3,
-                  verdict=_verdict(check_conditions(law, arm)))
     sec.equation(CartesianFeedbackLinearization.EQUATION)
+    res = ctx.run("§13", "Cartesian FL (circle)", law, 3.2, [0.3, 1.2], robot=arm, dt=2e-3,
+                  verdict=_conditions(sec, law, arm, "Cartesian FL"))
     try:
         from ..plot.cartesian import plot_path
 
@@ -301,9 +311,9 @@ def section_cartesian(ctx, sec: Section):
     sec.gif(gif, caption="the 2R drawing the circle (Cartesian feedback linearisation)")
     ell = Ellipse([0.9, 0.6], 0.4, 0.2, omega=1.5)
     tf = TaskFrameControl(arm, [100.0, 400.0], [20.0, 40.0], ell)
-    res2 = ctx.run("§13", "task frame (ellipse)", tf, 4.2, [0.2, 1.3], robot=arm, dt=2e-3,
-                   verdict=_verdict(check_conditions(tf, arm)))
     sec.equation(TaskFrameControl.EQUATION)
+    res2 = ctx.run("§13", "task frame (ellipse)", tf, 4.2, [0.2, 1.3], robot=arm, dt=2e-3,
+                   verdict=_conditions(sec, tf, arm, "task-frame control"))
     try:
         from ..plot.cartesian import plot_task_frame_errors
 
@@ -400,11 +410,11 @@ def section_force(ctx, sec: Section):
     p_d = np.array([1.4, 0.3])  # behind the wall: the arm presses on it
     Kd = np.diag([200.0, 400.0])
     law = ImpedanceControl(arm, Md=np.diag([2.0, 2.0]), Dd=60.0, Kd=Kd, p_d=p_d, environment=wall)
+    sec.equation(ImpedanceControl.EQUATION)
     res = ctx.run("§15", "impedance (wall)", law, 3.0, _ik([1.2, 0.4]), robot=arm,
-                  environment=wall, dt=2e-3)
+                  environment=wall, dt=2e-3, verdict=_conditions(sec, law, arm, "impedance"))
     Fc = res.extras["contact_force"][-1]
     defl = arm.forward_kinematics(res.q[-1]) - p_d
-    sec.equation(ImpedanceControl.EQUATION)
     sec.text(f"Impedance control against a wall at x = 1.3 with the rest point behind it: at "
              f"rest p − p_d = {np.round(defl, 5).tolist()} and K_d⁻¹F_c = "
              f"{np.round(np.linalg.solve(Kd, Fc), 5).tolist()}.")
@@ -437,10 +447,11 @@ def section_hybrid(ctx, sec: Section):
     e_t = float(abs(y_d[-1] - arm.forward_kinematics(res.q[-1])[1]))
     e_f = float(abs(25.0 - f[-1]))
     sec.equation(HybridForceMotion.EQUATION)
+    verdict = _conditions(sec, law, arm, "hybrid force/motion")
     sec.text(f"The 2R slides 0.6 m along the wall x = 1.2 pressing with f_d = 25 N: final normal "
              f"force error {e_f:.2e} N, tangential error {e_t:.2e} m.")
     sec.figure(plot_hybrid(res, law), caption="path along the wall and normal force")
-    ctx.rows.append(Row("§16", "hybrid force/motion (wall)", "—", e_t, float(np.abs(res.tau).max()),
+    ctx.rows.append(Row("§16", "hybrid force/motion (wall)", verdict, e_t, float(np.abs(res.tau).max()),
                         wall_t, f"force error {e_f:.1e} N"))
 
 
