@@ -376,3 +376,39 @@ def test_the_sweep_examples_run_as_shipped(tmp_path, capsys):
     assert (err[200.0] < err[50.0]).all()
     assert (tmp_path / "mc" / "distribution.png").stat().st_size > 1000
     capsys.readouterr()
+
+
+DH = "[[dh]]\ntype = 'R'\na = 1.0\n"
+
+
+@pytest.mark.parametrize("text, pattern", [
+    ("link = 3\n" + DH, r"link: expected \[\[link\]\] tables"),                 # was TypeError
+    ("link = [1]\n" + DH, r"link\[0\]: expected a table"),                      # was TypeError
+    ("name = 3\n" + DH, r"name: expected a string, got 3"),
+    (DH + "[[link]]\nmass = 'm1'\ncom = [0.5]\n", r"link\[0\]\.com: expected 3 coordinates"),
+    ("[[dh]]\ntype = 'X'\na = 1.0\n", r"dh\[0\]: unknown joint type 'X'"),
+    ("[[dh]]\na = 1e400\n", r"dh\[0\]\.a: expected a number"),
+    (DH + "[[link]]\nmass = -1.0\ninertia = [1, 1, 1]\n", r"link\[0\]\.mass: expected a positive"),
+    (DH + "[[link]]\nmass = 1.0\ninertia = [1, -1, 1]\n", r"link\[0\]\.inertia: expected principal"),
+    (DH + "[[link]]\nmass = 1.0\ninertia = [[1, 2, 0], [2, 1, 0], [0, 0, 1]]\n",
+     r"link\[0\]\.inertia: expected a positive semidefinite tensor"),
+    (DH + "[[link]]\nmass = 1.0\ndamping = -0.5\ninertia = [1, 1, 1]\n",
+     r"link\[0\]\.damping: expected a non-negative"),
+])
+def test_derive_robot_file_errors_name_the_key(text, pattern, tmp_path, capsys):
+    """Non-physical numbers were derived silently; a non-table [[link]] was a traceback;
+    the derivation's row names (dh_table row 1, links[0]) are the file's keys."""
+    f = tmp_path / "r.toml"
+    f.write_text(text)
+    assert main(["derive", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and re.search(pattern, err), err
+
+
+@pytest.mark.xfail(reason="models/symbolic.py _parse_link: max() over no numeric inertia entry "
+                          "raises 'max() arg is an empty sequence' when a link omits inertia "
+                          "(fix outside this file's owner's scope; reported)", strict=False)
+def test_derive_a_link_without_inertia(tmp_path, capsys):
+    f = tmp_path / "r.toml"
+    f.write_text(DH + "[[link]]\nmass = 1.0\n")
+    assert main(["derive", str(f)]) == 0

@@ -115,13 +115,60 @@ def _robot_file(path):
     links = None
     if "link" in spec:
         links = []
+        if not isinstance(spec["link"], list):
+            raise ScenarioError(f"link: expected [[link]] tables (one per DH row), got "
+                                f"{spec['link']!r}")
         for i, ln in enumerate(spec["link"]):
+            if not isinstance(ln, dict):
+                raise ScenarioError(f"link[{i}]: expected a table (mass, com, inertia, damping), "
+                                    f"got {ln!r}")
             bad = set(ln) - {"mass", "com", "inertia", "damping"}
             if bad:
                 raise ScenarioError(f"link[{i}].{sorted(bad)[0]}: unknown key")
-            links.append({k: val(f"link[{i}].{k}", v) for k, v in ln.items()})
+            link = {k: val(f"link[{i}].{k}", v) for k, v in ln.items()}
+            _physical_link(f"link[{i}]", link)
+            links.append(link)
     gravity = val("gravity", spec["gravity"]) if "gravity" in spec else (0.0, 0.0, -9.81)
+    if not isinstance(spec.get("name", ""), str):
+        raise ScenarioError(f"name: expected a string, got {spec['name']!r}")
     return dh, links, gravity, spec.get("name")
+
+
+def _physical_link(where: str, link: dict):
+    """Numbers of a link must be physical: mass > 0, damping ≥ 0, a positive semidefinite
+    inertia (3 principal moments ≥ 0 or a 3×3 tensor); symbols are left to the user."""
+    import numpy as np
+
+    from ..scenario.build import ScenarioError
+
+    num = lambda x: isinstance(x, int | float)  # noqa: E731
+    if num(link.get("mass")) and not link["mass"] > 0:
+        raise ScenarioError(f"{where}.mass: expected a positive mass, got {link['mass']!r}")
+    if num(link.get("damping")) and not link["damping"] >= 0:
+        raise ScenarioError(f"{where}.damping: expected a non-negative damping, got "
+                            f"{link['damping']!r}")
+    inertia = link.get("inertia")
+    if isinstance(inertia, list) and len(inertia) == 3 and all(num(x) for x in inertia):
+        if min(inertia) < 0:
+            raise ScenarioError(f"{where}.inertia: expected principal moments ≥ 0, got {inertia}")
+    elif isinstance(inertia, list) and len(inertia) == 3 and all(
+            isinstance(r, list) and len(r) == 3 and all(num(x) for x in r) for r in inertia):
+        eig = np.linalg.eigvalsh(0.5 * (np.array(inertia, float) + np.array(inertia, float).T))
+        if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
+            raise ScenarioError(f"{where}.inertia: expected a positive semidefinite tensor, got "
+                                f"{inertia} with eigenvalues {np.round(eig, 6).tolist()}")
+
+
+def _file_key_path(msg: str) -> str:
+    """The derivation's own row names (``dh_table row 1: a``, ``links[0]: com``) as the
+    file's key paths (``dh[0].a``, ``link[0].com``)."""
+    import re
+
+    msg = re.sub(r"^dh_table row (\d+): (\w+):",
+                 lambda m: f"dh[{int(m.group(1)) - 1}].{m.group(2)}:", msg)
+    msg = re.sub(r"^dh_table row (\d+):", lambda m: f"dh[{int(m.group(1)) - 1}]:", msg)
+    msg = re.sub(r"^links\[(\d+)\]: (mass|com|inertia|damping):", r"link[\1].\2:", msg)
+    return re.sub(r"^links\[(\d+)\]:", r"link[\1]:", re.sub(r"^links:", "link:", msg))
 
 
 def cmd_derive(args) -> int:
@@ -135,8 +182,14 @@ def cmd_derive(args) -> int:
     elif name in ("2r", "3r", "ur5"):
         model = symbolic.derive_robot(name)
     elif pathlib.Path(args.robot).suffix == ".toml":
+        from ..scenario import ScenarioError
+
         dh, links, gravity, title = _robot_file(pathlib.Path(args.robot))
-        model = symbolic.derive(dh, links, gravity, name=title)
+        try:
+            model = symbolic.derive(dh, links, gravity, name=title)
+        except ValueError as exc:
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ScenarioError(_file_key_path(msg)) from None
     else:
         raise ValueError(f"robot: expected 2r, 3r, ur5 or a .toml robot file, got {args.robot!r}")
     print(model.to_latex() if args.latex else model.to_markdown())
