@@ -412,3 +412,17 @@ def test_derive_a_link_without_inertia(tmp_path, capsys):
     f = tmp_path / "r.toml"
     f.write_text(DH + "[[link]]\nmass = 1.0\n")
     assert main(["derive", str(f)]) == 0
+
+
+@pytest.mark.parametrize("command, example", [
+    ("time-scaling", "time_scaling.toml"), ("contact-force", "contact_force.toml"),
+    ("redundancy", "redundancy_3r.toml"), ("analyse-force", "force_pi.toml"),
+    ("simulate", "pd_gravity_compensation.toml")])
+def test_help_names_the_sections_of_the_shipped_example(command, example):
+    """contact-force's help described top-level q, tau_max keys; the file has [contact]."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    text = " ".join(sub.choices[command].format_help().split())
+    spec = tomllib.loads((pathlib.Path(__file__).parent.parent / "examples" / example).read_text())
+    for section in spec:
+        assert f"[{section}]" in text, (command, section)

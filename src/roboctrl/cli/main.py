@@ -62,8 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = _add(sub, "simulate", cmd_simulate, "simulate a scenario file",
              "Build the robot, the nominal model, the law and the reference of a TOML scenario "
-             "file, simulate the closed loop and print a summary (final and RMS error, peak "
-             "torque). Outputs named in [output] (plot, csv, json, gif) are written.")
+             "file ([robot], optional [nominal], [law], optional [reference] and [environment], "
+             "[simulation]), simulate the closed loop and print a summary (final and RMS error, "
+             "peak torque). Outputs named in [output] (plot, csv, json, gif) are written. "
+             "Examples of every law: the examples/ folder.")
     s.add_argument("file", help="scenario TOML file")
     s.add_argument("--plot", metavar="PNG", help="also write the time-series figure here")
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -86,8 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="substitute the file's numeric parameters (default: symbols)")
 
     f = _add(sub, "analyse-force", cmd_analyse_force, "analyse a force loop in the Laplace domain",
-             "Build the plant P(s) of a mass–spring–damper contact model and the controller C(s) "
-             "(P or PI) from a TOML file, print W(s), W_e(s), the poles, the stability verdict, "
+             "Build the plant P(s) of a mass–spring–damper contact model ([plant]: mass_spring "
+             "or two_mass) and the controller C(s) ([controller]: P or PI) from a TOML file "
+             "(numbers or symbol names; [analysis]: F_d, t_final, gain), print W(s), W_e(s), "
+             "the poles, the stability verdict, "
              "the steady-state error by the final value theorem (only when the loop is "
              "asymptotically stable) and the gain range for stability.")
     f.add_argument("file", help="force-loop TOML file")
@@ -109,7 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     cf = _add(sub, "contact-force", cmd_contact_force, "maximum contact force under torque bounds",
               "Largest end-effector force (in a direction, or of any direction) the arm can "
               "exert at a configuration with |g(q) + Jᵀ F| ≤ τ_max, solved as a linear program.")
-    cf.add_argument("file", help="TOML file with [robot], q, tau_max and optional direction")
+    cf.add_argument("file", help="TOML file with [robot] and [contact] (q, tau_max, optional "
+                    "direction)")
     cf.add_argument("--markdown", action="store_true", help="print a worked solution")
 
     rd = _add(sub, "redundancy", cmd_redundancy, "task-priority redundancy resolution",
