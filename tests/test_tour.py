@@ -91,3 +91,21 @@ def test_every_law_section_shows_its_conditions_table(tour):
     for law in ("impedance (wall)", "hybrid force/motion (wall)", "Slotine–Li (wrong model)"):
         row = next(r for r in summary.splitlines() if f"| {law} |" in r)
         assert "| satisfied |" in row or "| not guaranteed |" in row, row
+
+
+def test_learning_section_on_an_arm_without_gravity(tmp_path):
+    """`roboctrl tour --robot 3r.urdf` (gravity normal to the plane, α = 0) failed §9 with
+    K_P = 1.5 α = 0; the gain now also has a stiffness floor from the joint inertias."""
+    from roboctrl.models import Planar2R
+    from roboctrl.report.document import Report
+    from roboctrl.report.tour import Context, section_learning
+
+    report = Report("t")
+    ctx = Context(Planar2R(g0=0.0), "flat", report, tmp_path)
+    section_learning(ctx, report.section("§9"))
+    row = ctx.rows[-1]
+    assert row.law == "IterativeLearning" and row.final_error < 1e-6
+    ctx = Context(Planar2R(), "2r", report, tmp_path)   # with gravity: λ_min(K_P) = 1.5 α
+    section_learning(ctx, report.section("§9 again"))
+    text = [b[1] for b in report.sections[-1].blocks if b[0] == "text"][0]
+    assert "ρ = α/(γλ_min(K_P) − α) = 0.5000" in text      # α/(2 · 1.5α − α)

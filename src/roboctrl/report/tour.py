@@ -191,7 +191,10 @@ def section_learning(ctx, sec: Section):
     robot = ctx.robot
     alpha = float(gravity_gradient_bound(robot))
     q_d, q0 = _home(ctx)
-    Kp, gamma = 1.5 * alpha, 2.0
+    gamma = 2.0
+    # λ_min(K_P) = 1.5 α where gravity needs it; an arm without gravity (α = 0) still gets a
+    # stiffness (3 rad/s on each joint's inertia)
+    Kp, _ = _inertia_scaled(robot, q_d, 3.0, kp_min=1.5 * alpha)
     m = np.diag(robot.inertia(q_d))
     law = IterativeLearning(Kp, 2.0 * np.sqrt(gamma * Kp * m), gamma, q_d)
     t0 = time.perf_counter()
@@ -199,7 +202,8 @@ def section_learning(ctx, sec: Section):
                                  alpha=alpha, dt=2e-3)
     wall = time.perf_counter() - t0
     sec.equation(IterativeLearning.EQUATION)
-    sec.text(f"γ = {gamma}, K_P = {Kp:.4g} I: ρ = α/(γλ_min(K_P) − α) = {out.rho:.4f}; "
+    sec.text(f"γ = {gamma}, K_P = diag({np.round(Kp, 4).tolist()}): ρ = α/(γλ_min(K_P) − α) "
+             f"= {out.rho:.4f}; "
              f"iteration bound for tol = {out.tol:g}: {out.iteration_bound:.1f}; trials run: "
              f"{out.trials}; measured contractions ≤ ρ: "
              f"{bool(np.all(out.ratios <= out.rho + 1e-9))}.")
