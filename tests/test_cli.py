@@ -405,13 +405,13 @@ def test_derive_robot_file_errors_name_the_key(text, pattern, tmp_path, capsys):
     assert err.count("\n") == 1 and re.search(pattern, err), err
 
 
-@pytest.mark.xfail(reason="models/symbolic.py _parse_link: max() over no numeric inertia entry "
-                          "raises 'max() arg is an empty sequence' when a link omits inertia "
-                          "(fix outside this file's owner's scope; reported)", strict=False)
 def test_derive_a_link_without_inertia(tmp_path, capsys):
     f = tmp_path / "r.toml"
     f.write_text(DH + "[[link]]\nmass = 1.0\n")
     assert main(["derive", str(f)]) == 0
+    # the missing inertia becomes a symbol: a₁ = I_zz + m((a + c_x)² + c_y²), a = 1
+    out = capsys.readouterr().out
+    assert "a_{1} = Izz_{1} + cx_{1}^{2} m_{1} + 2 cx_{1} m_{1} + cy_{1}^{2} m_{1} + m_{1}" in out
 
 
 @pytest.mark.parametrize("command, example", [

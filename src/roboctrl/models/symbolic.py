@@ -276,7 +276,8 @@ def _parse_link(i: int, link, defaults: dict, structural_zeros: bool, friction) 
         dif = sp.simplify(sp.sympify(inertia[r, c] - inertia[c, r]))
         if dif.free_symbols:
             return True
-        scale = max(abs(float(x)) for x in inertia if not sp.sympify(x).free_symbols) or 1.0
+        scale = max((abs(float(x)) for x in inertia if not sp.sympify(x).free_symbols),
+                    default=0.0) or 1.0
         return abs(float(dif)) > 1e-12 * scale
 
     if any(asym(r, c) for r in range(3) for c in range(r)):
