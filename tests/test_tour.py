@@ -109,3 +109,22 @@ def test_learning_section_on_an_arm_without_gravity(tmp_path):
     section_learning(ctx, report.section("§9 again"))
     text = [b[1] for b in report.sections[-1].blocks if b[0] == "text"][0]
     assert "ρ = α/(γλ_min(K_P) − α) = 0.5000" in text      # α/(2 · 1.5α − α)
+
+
+def test_markdown_tables_are_well_formed(tour):
+    """Each row of every table of report.md has its header's cell count (a | inside a
+    cell or a header, such as |u| or |g + JᵀF|, must be escaped)."""
+    import re
+
+    from roboctrl.report.document import Table
+
+    md = Table(["law", "peak |u|"], [["PD", "|x| = 1"]]).to_markdown().splitlines()
+    _, out = tour
+    header = None
+    for number, line in enumerate((out / "report.md").read_text().splitlines() + md, 1):
+        if not line.startswith("|"):
+            header = None
+            continue
+        cells = len(re.split(r"(?<!\\)\|", line.strip()[1:-1]))
+        header = cells if header is None else header
+        assert cells == header, (number, line)

@@ -41,7 +41,8 @@ class Table:
         return str(x)
 
     def to_markdown(self) -> str:
-        lines = ["| " + " | ".join(self.header) + " |", "|" + "---|" * len(self.header)]
+        lines = ["| " + " | ".join(h.replace("|", "\\|") for h in self.header) + " |",
+                 "|" + "---|" * len(self.header)]
         lines += ["| " + " | ".join(self._cell(c).replace("|", "\\|") for c in r) + " |"
                   for r in self.rows]
         if self.caption:
