@@ -426,3 +426,19 @@ def test_help_names_the_sections_of_the_shipped_example(command, example):
     spec = tomllib.loads((pathlib.Path(__file__).parent.parent / "examples" / example).read_text())
     for section in spec:
         assert f"[{section}]" in text, (command, section)
+
+
+def test_the_urdf_2r_scenario_matches_the_closed_form_2r(tmp_path, capsys):
+    """model = "2r_urdf" was accepted by the schema and then refused by the URDF loader
+    ('robot.model.name: ...'); now it is the shipped URDF of the 2R, and the same scenario
+    on it (Pinocchio) and on the closed-form 2R gives the same motion."""
+    text = (pathlib.Path(__file__).parent.parent / "examples" / "pd_gravity_compensation.toml"
+            ).read_text().split("[output]")[0].replace("t_final = 3.0", "t_final = 0.5")
+    a = build_scenario(tomllib.loads(text)).run()
+    b = build_scenario(tomllib.loads(text.replace('model = "2r"', 'model = "2r_urdf"'))).run()
+    assert type(b.robot).__name__ == "URDFRobot"
+    np.testing.assert_allclose(b.q, a.q, atol=1e-8)
+    f = tmp_path / "u.toml"
+    f.write_text(text.replace('model = "2r"', 'model = "nothere.urdf"'))
+    assert main(["simulate", str(f)]) == 2
+    assert re.search(r"error: robot\.model: \S*nothere\.urdf: no such URDF file", capsys.readouterr().err)

@@ -4,7 +4,7 @@ Schema (every key optional unless marked):
 
 .. code-block:: toml
 
-    [robot]          # model (required): "2r" | "cartesian" | "3r" | "ur5" | a .urdf path
+    [robot]          # model (required): "2r" | "cartesian" | "3r" | "ur5" | "2r_urdf" | a .urdf path
     model = "2r"     # + the model's own parameters (2r: l, m, dc, I, g0, fv)
     [nominal]        # the law's model: overrides of the robot's parameters, or scale = 1.2
     m = [1.3, 0.7]
@@ -201,17 +201,18 @@ def _robot(table: dict, base_dir: pathlib.Path):
     except ImportError as exc:
         raise ScenarioError(f"robot.model: {kind!r} needs the URDF backend ({exc})") from None
     try:
-        if kind in ("3r", "ur5", "2r_urdf"):
-            return URDFRobot.builtin(kind)
+        if kind in ("3r", "ur5", "2r_urdf"):  # 2r_urdf: the shipped URDF of the 2R (Pinocchio)
+            return URDFRobot.builtin("2r" if kind == "2r_urdf" else kind)
         path = (base_dir / kind) if not pathlib.Path(kind).is_absolute() else pathlib.Path(kind)
         if path.suffix != ".urdf":
-            raise ScenarioError(f"robot.model: expected \"2r\", \"cartesian\", \"3r\", \"ur5\" "
-                                f"or a path to a .urdf file, got {kind!r}")
+            raise ScenarioError(f"robot.model: expected \"2r\", \"cartesian\", \"3r\", \"ur5\", "
+                                f"\"2r_urdf\" or a path to a .urdf file, got {kind!r}")
         return URDFRobot.from_file(path)
     except ScenarioError:
         raise
-    except (ValueError, OSError) as exc:
-        _reraise("robot.model", exc)
+    except (ValueError, OSError) as exc:  # the message names the file, not a key under model
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ScenarioError(f"robot.model: {msg}") from None
 
 
 def _nominal(robot, table: dict):
