@@ -149,7 +149,8 @@ def test_fuzz_mutated_examples_never_traceback(data):
     except ScenarioError as exc:
         msg = str(exc)
         assert "\n" not in msg.strip()
-        assert re.match(r'^([A-Za-z_][\w-]*|"[^"]*")(\.([\w-]+|"[^"]*"))*(\[\d+\])?: ', msg) \
+        key = r'([A-Za-z_][\w-]*|"(?:[^"\\]|\\.)*")'  # bare, or quoted with escapes (TOML)
+        assert re.match(rf'^{key}(\.{key})*(\[\d+\])?: ', msg) \
             or msg.startswith("scenario:"), msg
         return
     # a mutation that stays valid must still build objects that run
