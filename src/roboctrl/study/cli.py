@@ -149,21 +149,13 @@ def load_sweep(path):
     return sc, kw, plot
 
 
-def _alpha(robot):
-    b = getattr(robot, "gravity_gradient_bound", None)
-    if callable(b):
-        return float(b())
-    from ..analysis import gravity_gradient_bound
-
-    return float(gravity_gradient_bound(robot).alpha)
-
-
 def run_sweep_file(path, out="sweep", scheduler=None, progress=True) -> int:
     """Run the sweep file ``path``; write its outputs into ``out``; return the exit status 0.
 
     ``scheduler`` is the address of a Dask scheduler (default: run locally).
     """
     from .engine import sweep
+    from .region import _alpha
 
     sc, kw, plot = load_sweep(path)
     res = sweep(sc.robot, sc.law, client=scheduler, progress=progress, **kw)

@@ -56,6 +56,17 @@ class KpRegion:
                                   boundary_label=f"λ_min(K_P) = α = {a:.2f}")
 
 
+def _alpha(robot) -> float:
+    """α = max_q ‖∂g/∂q‖₂: the robot's closed form when it
+    has one (the 2R), else :func:`roboctrl.analysis.gravity_gradient_bound`."""
+    bound = getattr(robot, "gravity_gradient_bound", None)
+    if callable(bound):
+        return float(bound())
+    from ..analysis import gravity_gradient_bound
+
+    return float(gravity_gradient_bound(robot).alpha)
+
+
 def kp_convergence_region(robot=None, k1=None, k2=None, *, Kd=8.0, q_d=(np.pi / 4, 0.0),
                           q0=(-np.pi / 2, 0.0), t_final=10.0, dt=2e-3, tol=1e-3, nominal=None,
                           client=None, chunk_size=256, progress=False,
@@ -97,13 +108,7 @@ def kp_convergence_region(robot=None, k1=None, k2=None, *, Kd=8.0, q_d=(np.pi / 
     robot = Planar2R() if robot is None else robot
     k1 = list(np.linspace(2.0, 80.0, 12)) if k1 is None else list(k1)
     k2 = list(np.linspace(2.0, 80.0, 12)) if k2 is None else list(k2)
-    bound = getattr(robot, "gravity_gradient_bound", None)
-    if callable(bound):
-        alpha = float(bound())
-    else:
-        from ..analysis import gravity_gradient_bound
-
-        alpha = float(gravity_gradient_bound(robot).alpha)
+    alpha = _alpha(robot)
     law = PDGravityCompensation(robot if nominal is None else nominal, Kp=1.0, Kd=Kd, q_d=q_d)
     from .engine import METRICS
 
