@@ -16,8 +16,10 @@ Schema (every key optional unless marked):
     [reference]      # type: constant | cubic | quintic | polynomial | sinusoid | waypoints |
     type = "sinusoid"  # expression (formulas of t; space = "task" for a path p_d(t)) |
                        # segment | circle | ellipse
+    [environment]    # optional: type = "surface" (a compliant plane/line: point, normal,
+    type = "surface" # stiffness, damping, unilateral) for impedance, contact and hybrid laws
     [simulation]     # t_final (required), q0 (required), dq0, dt, method, rtol, atol, backend,
-    t_final = 5.0    # disturbance (a constant torque vector)
+    t_final = 5.0    # disturbance (a constant torque vector), state_bound, torque_bound
     q0 = [0.0, 0.0]
     [output]         # plot, csv, json, gif: file paths (relative to the scenario file)
 """
