@@ -64,13 +64,16 @@ _jit = njit(cache=True, error_model="numpy", _nrt=False)
 _alloc_nogil = njit(cache=True, error_model="numpy", nogil=True)
 _leaf = njit(cache=True, error_model="numpy", _nrt=False, inline="always")
 _batch = njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+# kernels shared by every loop module: compiled once (per machine, cached), called from the
+# loops; numba links their code into each loop, where LLVM inlines it
+_shared = njit(cache=True, error_model="numpy", _nrt=False)
 
 
 # ---------------------------------------------------------------------------- Planar 2R --
 # The loop computes the trigonometric functions of a state once per stage into
 # T = (c1, s1, c2, s2, c12, s12) and shares them between the robot and the law's nominal
 # model; the contract kernels (q-based) compute them and call the same T-based bodies.
-@_leaf
+@_shared
 def r2_trig(q, T):
     s1, c1 = math.sin(q[0]), math.cos(q[0])
     s2, c2 = math.sin(q[1]), math.cos(q[1])
@@ -82,7 +85,7 @@ def r2_trig(q, T):
     T[5] = s1 * c2 + c1 * s2
 
 
-@_leaf
+@_shared
 def _r2_inertia(kind, q, T, p, out):
     out[0, 0] = p[0] + 2.0 * p[1] * T[2]
     out[0, 1] = p[2] + p[1] * T[2]
@@ -90,7 +93,7 @@ def _r2_inertia(kind, q, T, p, out):
     out[1, 1] = p[2]
 
 
-@_leaf
+@_shared
 def _r2_coriolis_matrix(kind, q, T, dq, p, out):
     h = p[1] * T[3]
     out[0, 0] = -h * dq[1]
@@ -99,13 +102,13 @@ def _r2_coriolis_matrix(kind, q, T, dq, p, out):
     out[1, 1] = 0.0
 
 
-@_leaf
+@_shared
 def _r2_gravity(kind, q, T, p, out):
     out[0] = p[3] * T[0] + p[4] * T[4]
     out[1] = p[4] * T[4]
 
 
-@_leaf
+@_shared
 def _r2_regressor(kind, q, T, dq, dqr, ddqr, p, out):
     c1, c2, s2, c12 = T[0], T[2], T[3], T[4]
     d1, d2, r1, r2, a1, a2 = dq[0], dq[1], dqr[0], dqr[1], ddqr[0], ddqr[1]
@@ -126,7 +129,7 @@ def _r2_regressor(kind, q, T, dq, dqr, ddqr, p, out):
         out[1, 6] = r2
 
 
-@_leaf
+@_shared
 def _r2_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
     c2 = T[2]
     m11 = p[0] + 2 * p[1] * c2
@@ -172,7 +175,7 @@ def r2_friction(dq, p, out):
     out[1] = p[6] * dq[1]
 
 
-@_leaf
+@_shared
 def _r2_friction(kind, dq, p, out):
     out[0] = p[5] * dq[0]
     out[1] = p[6] * dq[1]
@@ -249,7 +252,7 @@ def r2_forward_dynamics(q, dq, tau, p, out):
 # ------------------------------------------------------------------------ CartesianRobot --
 # The bodies have the loop's dispatch signatures (``kind``, ``T`` unused); the contract
 # kernels call them.
-@_leaf
+@_shared
 def _cart_inertia(kind, q, T, p, out):
     n = q.shape[0]
     for i in range(n):
@@ -258,7 +261,7 @@ def _cart_inertia(kind, q, T, p, out):
         out[i, i] = p[i]
 
 
-@_leaf
+@_shared
 def _cart_coriolis_matrix(kind, q, T, dq, p, out):
     n = q.shape[0]
     for i in range(n):
@@ -266,21 +269,21 @@ def _cart_coriolis_matrix(kind, q, T, dq, p, out):
             out[i, j] = 0.0
 
 
-@_leaf
+@_shared
 def _cart_gravity(kind, q, T, p, out):
     n = q.shape[0]
     for i in range(n):
         out[i] = p[n + i]
 
 
-@_leaf
+@_shared
 def _cart_friction(kind, dq, p, out):
     n = dq.shape[0]
     for i in range(n):
         out[i] = p[2 * n + i] * dq[i]
 
 
-@_leaf
+@_shared
 def _cart_regressor(kind, q, T, dq, dqr, ddqr, p, out):
     """Columns multiply (mu_1..mu_n, g, fv_1..fv_n)."""
     n = q.shape[0]
@@ -294,7 +297,7 @@ def _cart_regressor(kind, q, T, dq, dqr, ddqr, p, out):
         out[ax, n] = 1.0
 
 
-@_leaf
+@_shared
 def _cart_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
     n = q.shape[0]
     for i in range(n):
@@ -390,7 +393,7 @@ R_J, R_P, R_DP, R_ACC, R_B, R_X, R_Y = 7, 8, 9, 10, 11, 12, 13
 W_ROWS = 14
 
 
-@_leaf
+@_shared
 def _horner(c, off, x):
     """Horner evaluation of the 10 coefficients ``c[off:off+10]`` (lowest first)."""
     y = c[off + 9]
@@ -399,7 +402,7 @@ def _horner(c, off, x):
     return y
 
 
-@_leaf
+@_shared
 def ref_constant(rp, n, t, W):
     for i in range(n):
         W[R_R, i] = rp[i]
@@ -407,7 +410,7 @@ def ref_constant(rp, n, t, W):
         W[R_DDR, i] = 0.0
 
 
-@_leaf
+@_shared
 def ref_polynomial(rp, n, t, W):
     # rp = (t0, T, s coeffs[10], s' coeffs[10], s'' coeffs[10], q0[n], qf[n])
     t0, T = rp[0], rp[1]
@@ -424,7 +427,7 @@ def ref_polynomial(rp, n, t, W):
         W[R_DDR, i] = 0.0 + s2 * d
 
 
-@_leaf
+@_shared
 def ref_sinusoid(rp, n, t, W):
     # rp = (offset[n], amplitude[n], omega[n], phase[n])
     prev, s, c = math.nan, 0.0, 0.0
@@ -439,7 +442,7 @@ def ref_sinusoid(rp, n, t, W):
         W[R_DDR, i] = A * w**2 * (-s)
 
 
-@_leaf
+@_shared
 def ref_ellipse(rp, n, t, W):
     """:class:`~roboctrl.trajectory.Ellipse` up to the jerk (rows R_R … R_DDR, R_J).
 
@@ -484,7 +487,7 @@ def ref_ellipse(rp, n, t, W):
 # ``vc`` (n,), ``M``, ``S``, ``J``, ``Jd`` (n, n) and ``Y`` (n, r) are scratch arrays;
 # ``lp`` holds the law's scalar options. A specialised loop module binds ``law_eval`` to
 # the one kernel its law uses.
-@_leaf
+@_shared
 def _mv(A, W, row, n, out):
     """out += A · W[row, :n]"""
     for i in range(n):
@@ -494,7 +497,7 @@ def _mv(A, W, row, n, out):
         out[i] += acc
 
 
-@_leaf
+@_shared
 def _mva(A, x, n, out):
     """out += A · x"""
     for i in range(n):
@@ -629,7 +632,7 @@ def law_slotine_li(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, 
 # ---------------------------------------------------------------- Cartesian laws (§13) --
 # lp = (damping threshold ε, λ_max, measure: 0 σ_min | 1 √det JJᵀ, rotating terms,
 #       null space a0 = -K0 dq (K0 in K3) 0 | 1)
-@_leaf
+@_shared
 def _r2_kinematics(kind, q, T, dq, p, W, J, Jd):
     """p = f(q) → W[R_P], J, J̇ (2 × 2) from the per-stage trigonometric functions."""
     l1, l2 = p[7], p[8]
@@ -647,7 +650,7 @@ def _r2_kinematics(kind, q, T, dq, p, W, J, Jd):
     Jd[1, 1] = -(l2 * s12 * w12)
 
 
-@_leaf
+@_shared
 def _cart_kinematics(kind, q, T, dq, p, W, J, Jd):
     """p = q, J = I, J̇ = 0 of a Cartesian robot (the first two task coordinates used)."""
     n = q.shape[0]
@@ -658,7 +661,7 @@ def _cart_kinematics(kind, q, T, dq, p, W, J, Jd):
             Jd[i, j] = 0.0
 
 
-@_jit
+@_shared
 def _damped_apply(J, n, lam2, det, F, W, src, dst):
     """W[dst] = Jᵀ (JJᵀ + λ²I)⁻¹ W[src] (2-vector in, n-vector out).
 
@@ -813,7 +816,7 @@ def law_task_frame(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, 
 
 
 # ---------------------------------------------------------------------- the fused loop --
-@_leaf
+@_shared
 def _bad(x, u, n, sb, tb):
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
@@ -993,14 +996,15 @@ def model_kernels(model):
 # a first call compiles one law, one reference and one or two models (≈ 1–3 s), and every
 # later process loads it from the disk cache. One compiled loop serves every parameter set
 # and batch of its combination.
-_LIBRARY = ("r2_trig", "_r2_inertia", "_r2_coriolis_matrix", "_r2_gravity", "_r2_regressor",
-            "_r2_forward_dynamics", "_r2_friction", "_cart_inertia", "_cart_coriolis_matrix",
-            "_cart_gravity", "_cart_friction", "_cart_regressor", "_cart_forward_dynamics",
-            "_horner", "ref_constant", "ref_polynomial", "ref_sinusoid", "ref_ellipse", "_mv",
-            "_mva", "_tracking_errors", "law_pd", "law_pid", "law_feedback_linearization",
-            "law_paden_panja", "law_slotine_li", "_r2_kinematics", "_cart_kinematics",
-            "_damped_apply", "_cartesian_torque", "law_cartesian_feedback_linearization",
-            "law_task_frame", "_bad", "run_batch")
+_SHARED = ("r2_trig", "_r2_inertia", "_r2_coriolis_matrix", "_r2_gravity", "_r2_regressor",
+           "_r2_forward_dynamics", "_r2_friction", "_cart_inertia", "_cart_coriolis_matrix",
+           "_cart_gravity", "_cart_friction", "_cart_regressor", "_cart_forward_dynamics",
+           "_horner", "ref_constant", "ref_polynomial", "ref_sinusoid", "ref_ellipse", "_mv",
+           "_mva", "_r2_kinematics", "_cart_kinematics", "_damped_apply", "_bad")
+# the kernels that call the per-loop bindings, so each loop module compiles its own
+_LIBRARY = ("_tracking_errors", "law_pd", "law_pid", "law_feedback_linearization",
+            "law_paden_panja", "law_slotine_li", "_cartesian_torque",
+            "law_cartesian_feedback_linearization", "law_task_frame", "run_batch")
 
 LAW_KERNELS = {LAW_PD: "law_pd", LAW_PD_GCANCEL: "law_pd", LAW_PD_GCOMP: "law_pd",
                LAW_PID: "law_pid", LAW_FEEDBACK_LIN: "law_feedback_linearization",
@@ -1018,27 +1022,27 @@ _s_friction = _jit(_sym.k_friction)
 _s_regressor = _jit(_sym.k_regressor)
 
 
-@_leaf
+@_jit
 def m_inertia(kind, q, T, p, out):
     _s_inertia(q, p, out)
 
 
-@_leaf
+@_jit
 def m_coriolis_matrix(kind, q, T, dq, p, out):
     _s_coriolis_matrix(q, dq, p, out)
 
 
-@_leaf
+@_jit
 def m_gravity(kind, q, T, p, out):
     _s_gravity(q, p, out)
 
 
-@_leaf
+@_jit
 def m_friction(kind, dq, p, out):
     _s_friction(dq, p, out)
 
 
-@_leaf
+@_jit
 def m_regressor(kind, q, T, dq, dqr, ddqr, p, out):
     _s_regressor(q, dq, dqr, ddqr, p, out)
 
@@ -1088,6 +1092,8 @@ import numpy as np
 from numba import njit
 
 from roboctrl.simulation.kernels import {consts}
+from roboctrl.simulation.kernels import {shared}
+from roboctrl.simulation.kernels import _import_file
 
 _jit = njit(cache=True, error_model="numpy", _nrt=False)
 _alloc_nogil = njit(cache=True, error_model="numpy", nogil=True)
@@ -1106,6 +1112,32 @@ if _sym is None:
     sys.modules[_spec.name] = _sym  # numba's cache re-imports it by name
     _spec.loader.exec_module(_sym)
 '''
+
+# a loop of a generated model binds the dispatch of that model's kernel module (compiled
+# once per model structure, shared by all its loops)
+_SYMK_BIND = '''\
+_sym = _import_file({name!r}, {path!r})
+m_inertia = _sym.m_inertia
+m_coriolis_matrix = _sym.m_coriolis_matrix
+m_gravity = _sym.m_gravity
+m_friction = _sym.m_friction
+m_regressor = _sym.m_regressor
+m_forward_dynamics = _sym.m_forward_dynamics
+'''
+
+
+def _import_file(name, path):
+    """Import the module file ``path`` as ``name`` (once; numba's cache re-imports by name)."""
+    import importlib.util
+    import sys
+
+    mod = sys.modules.get(name)
+    if mod is None:
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return mod
 
 _LOOP_MODULES: dict = {}
 
@@ -1134,15 +1166,19 @@ def loop_source(mk, mkn, lk, rk, sym=None) -> str:
     law has none), law code ``lk`` and reference code ``rk`` (-1: none); ``sym`` is the
     generated module of a generated model."""
     import inspect
+    from pathlib import Path
 
     g = globals()
     consts = sorted(k for k, v in g.items()
                     if k.isupper() and isinstance(v, int) and not isinstance(v, bool)
                     and not k.startswith("_"))
-    parts = [_HEADER.format(consts=", ".join(consts))]
+    parts = [_HEADER.format(consts=", ".join(consts), shared=", ".join(_SHARED))]
     if mk == MODEL_GENERATED:
-        parts += [_SYM_IMPORT.format(name=sym.__name__, path=str(sym.__file__)),
-                  _GENERATED_DISPATCH]
+        symk = _write_module(Path(sym.__file__).parent, "roboctrl_symk", "\n\n".join([
+            _HEADER.format(consts=", ".join(consts), shared=", ".join(_SHARED)),
+            _SYM_IMPORT.format(name=sym.__name__, path=str(sym.__file__)),
+            _GENERATED_DISPATCH]), Path(sym.__file__).read_text())
+        parts.append(_SYMK_BIND.format(name=symk.stem, path=str(symk)))
     parts += [inspect.getsource(g[name].py_func) for name in _LIBRARY]
     if mk != MODEL_GENERATED:
         parts += [_ROBOT_DISPATCH[mk], _NOMINAL_DISPATCH[mkn if mkn >= 0 else mk]]
@@ -1152,37 +1188,31 @@ def loop_source(mk, mkn, lk, rk, sym=None) -> str:
     return "\n\n".join(parts)
 
 
+def _write_module(where, prefix, src, extra=""):
+    """Write ``src`` to ``where/<prefix>_<hash>.py`` once (atomically); return the path."""
+    import hashlib
+    import os
+    import tempfile
+
+    key = hashlib.sha1((src + extra).encode()).hexdigest()[:16]
+    path = where / f"{prefix}_{key}.py"
+    if not path.exists():
+        fd, tmp = tempfile.mkstemp(dir=where, suffix=".tmp")
+        with os.fdopen(fd, "w") as fh:
+            fh.write('"""Generated by roboctrl.simulation.kernels; do not edit."""\n' + src)
+        os.replace(tmp, path)
+    return path
+
+
 def loop_module(mk, mkn, lk, rk, sym=None):
     """The compiled-loop module of one combination (written once, compiled lazily, cached)."""
-    import hashlib
-    import importlib.util
-    import os
-    import sys
-    import tempfile
     from pathlib import Path
 
     memo = (mk, mkn, lk, rk, None if sym is None else (sym.__name__, sym.__file__))
     mod = _LOOP_MODULES.get(memo)
-    if mod is not None:
-        return mod
-    src = loop_source(mk, mkn, lk, rk, sym)
-    extra = "" if sym is None else Path(sym.__file__).read_text()
-    key = hashlib.sha1((src + extra).encode()).hexdigest()[:16]
-    name = f"roboctrl_loop_{key}"
-    mod = sys.modules.get(name)
     if mod is None:
+        src = loop_source(mk, mkn, lk, rk, sym)
         where = cache_dir() if sym is None else Path(sym.__file__).parent
-        path = where / f"{name}.py"
-        if not path.exists():
-            fd, tmp = tempfile.mkstemp(dir=where, suffix=".tmp")
-            with os.fdopen(fd, "w") as fh:
-                fh.write(f'"""Compiled closed loop (robot {mk}, nominal {mkn}, law {lk}, '
-                         f'reference {rk}); generated by roboctrl.simulation.kernels, do not '
-                         f'edit."""\n' + src)
-            os.replace(tmp, path)
-        spec = importlib.util.spec_from_file_location(name, path)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    _LOOP_MODULES[memo] = mod
+        path = _write_module(where, "roboctrl_loop", src)
+        mod = _LOOP_MODULES[memo] = _import_file(path.stem, str(path))
     return mod
