@@ -83,6 +83,12 @@ BAD = [
     ("[robot]\nmodel = '2r'\n[nominal]\nm = [1, 2]\nfoo = 1\n[law]\ntype = 'PDGravityCompensation'\n"
      "Kp = 1\nKd = 1\nq_d = [0, 0]\n[simulation]\nt_final = 1\nq0 = [0, 0]\n",
      r"nominal\.foo: unknown parameter"),
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0]\nrtol = 1e-3\n",
+     r"simulation\.rtol: a tolerance of method = \"adaptive\""),         # was ignored
+    ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
+     "[simulation]\nt_final = 1\nq0 = [0, 0]\nmethod = 'adaptive'\nbackend = 'compiled'\n",
+     r"simulation\.backend: \"compiled\" runs fixed-step RK4"),
     ("[robot]\nmodel = '2r'\n[nominal]\n\":\" = 'x'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\n"
      "q_d = [0, 0]\n[simulation]\nt_final = 1\nq0 = [0, 0]\n", r'nominal\.":": expected a number'),
 ]

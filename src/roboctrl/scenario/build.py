@@ -458,6 +458,14 @@ def _simulation(table: dict, n: int) -> dict:
     if out.get("backend", "auto") not in ("auto", "numpy", "compiled"):
         raise ScenarioError(f"simulation.backend: expected \"auto\", \"numpy\" or \"compiled\", "
                             f"got {out['backend']!r}")
+    if out.get("method", "rk4") == "rk4":
+        for k in ("rtol", "atol"):  # they would be silently ignored
+            if k in out:
+                raise ScenarioError(f"simulation.{k}: a tolerance of method = \"adaptive\"; "
+                                    f"the fixed-step \"rk4\" has none (set dt)")
+    elif out.get("backend") == "compiled":
+        raise ScenarioError("simulation.backend: \"compiled\" runs fixed-step RK4; method = "
+                            "\"adaptive\" needs \"numpy\" or \"auto\"")
     return out
 
 
