@@ -89,6 +89,10 @@ BAD = [
     ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\nq_d = [0, 0]\n"
      "[simulation]\nt_final = 1\nq0 = [0, 0]\nmethod = 'adaptive'\nbackend = 'compiled'\n",
      r"simulation\.backend: \"compiled\" runs fixed-step RK4"),
+    ("[robot]\nmodel = '2r'\ng0 = 0.0\n[law]\ntype = 'ImpedanceControl'\nMd = 2.0\nDd = 60.0\n"
+     "Kd = 200.0\np_d = [1.4, 0.3]\nenvironment = 'x'\n[simulation]\nt_final = 1\n"
+     "q0 = [1.2, -1.7]\n", r"law\.environment: unknown key for ImpedanceControl \(give an "
+     r"\[environment\] section\)"),                    # was law.ImpedanceControl: environment
     ("[robot]\nmodel = '2r'\n[nominal]\n\":\" = 'x'\n[law]\ntype = 'PD'\nKp = 1\nKd = 1\n"
      "q_d = [0, 0]\n[simulation]\nt_final = 1\nq0 = [0, 0]\n", r'nominal\.":": expected a number'),
 ]

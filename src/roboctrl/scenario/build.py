@@ -386,9 +386,14 @@ def _law(table: dict, nominal, reference, environment=None, robot=None):
     for k, v in table.items():
         if k == "type":
             continue
-        if k not in params or k in ("model", "reference"):
-            accepted = sorted(p for p in params if p not in ("model", "reference", "self"))
-            raise ScenarioError(f"law.{_k(k)}: unknown key for {kind}; expected some of {accepted}")
+        if k not in params or k in ("model", "reference", "environment"):
+            accepted = sorted(p for p in params if p not in ("model", "reference", "environment",
+                                                             "self"))
+            where = {"model": " (the law's model is [robot] with [nominal])",
+                     "reference": " (give a [reference] section)",
+                     "environment": " (give an [environment] section)"}.get(k, "")
+            raise ScenarioError(f"law.{_k(k)}: unknown key for {kind}{where}; expected some of "
+                                f"{accepted}")
         if isinstance(v, bool):
             kw[k] = v
         elif isinstance(v, str):
