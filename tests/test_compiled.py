@@ -114,15 +114,28 @@ def test_cartesian_robot_agrees_with_numpy(law_name):
 
 
 def test_batched_gains_and_states_agree_and_match_single_runs():
-    Kp = np.linspace(50.0, 200.0, 4)[:, None, None] * np.eye(2)
+    # members of a batch give the numbers of the same runs made one at a time
+    Kp = np.linspace(50.0, 200.0, 8)[:, None, None] * np.eye(2)
     law = FeedbackLinearization(NOMINAL, Kp=Kp, Kd=20.0, reference=REFS["sinusoid"])
-    q0 = Q0 + np.array([[0.0, 0.0], [0.1, 0.0], [0.0, -0.1], [0.2, 0.2]])
+    q0 = Q0 + np.linspace(-0.2, 0.2, 8)[:, None] * [1.0, -0.5]
     a, b = _both(ROBOT, law, t_final=0.5, q0=q0)
-    assert a.q.shape == (501, 4, 2)
+    assert a.q.shape == (501, 8, 2)
     _agree(a, b)
-    single = FeedbackLinearization(NOMINAL, Kp=Kp[2], Kd=20.0, reference=REFS["sinusoid"])
-    c = roboctrl.simulate(ROBOT, single, 0.5, q0[2], backend="compiled")
-    np.testing.assert_array_equal(a.q[:, 2], c.q)
+    for k in (2, 7):
+        single = FeedbackLinearization(NOMINAL, Kp=Kp[k], Kd=20.0, reference=REFS["sinusoid"])
+        c = roboctrl.simulate(ROBOT, single, 0.5, q0[k], backend="compiled")
+        np.testing.assert_array_equal(a.q[:, k], c.q)
+        np.testing.assert_array_equal(a.tau[:, k], c.tau)
+
+
+def test_task_frame_batch_matches_single_runs():
+    kp = np.linspace(100.0, 300.0, 8)[:, None, None] * np.diag([1.0, 2.0])
+    law = TaskFrameControl(NOMINAL, kp, [20.0, 40.0], ELLIPSE)
+    a = roboctrl.simulate(ROBOT, law, 0.6, Q0_TASK, backend="compiled")
+    single = TaskFrameControl(NOMINAL, kp[5], [20.0, 40.0], ELLIPSE)
+    c = roboctrl.simulate(ROBOT, single, 0.6, Q0_TASK, backend="compiled")
+    assert a.q.shape == (601, 8, 2)
+    np.testing.assert_array_equal(a.q[:, 5], c.q)
 
 
 def test_slotine_li_batch_of_gamma_and_a_hat_agrees():

@@ -323,9 +323,11 @@ def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
     t = np.linspace(0.0, t_final, steps + 1)
     g = lp["gains"]
     B = int(np.prod(batch, dtype=int))
-    X = np.empty((steps + 1, B, nx))
-    U = np.empty((steps + 1, B, n))
-    X[0] = x0.reshape(B, nx)
+    # member-major buffers (each member writes contiguous memory), returned as time-major
+    # views
+    Xm = np.empty((B, steps + 1, nx))
+    Um = np.empty((B, steps + 1, n))
+    Xm[:, 0] = x0.reshape(B, nx)
     status = np.zeros(B, dtype=np.int64)
     fail = np.full(B, -1, dtype=np.int64)
     # the law's nominal model is the robot itself (same generated model, same parameters):
@@ -337,7 +339,7 @@ def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
             _flat(lp["v2"], batch, (n,)), lp["mkn"], _own(lp["pn"]), _own(lp["rp"]),
             _own(lp["lp"]), _flat(dist, batch, (n,)), share,
             float(state_bound), float("inf") if torque_bound is None else float(torque_bound),
-            X, U, status, fail)
+            Xm, Um, status, fail)
     t0 = _time.perf_counter()
     workers = min(B, _threads())
     if workers == 1:
@@ -354,8 +356,8 @@ def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
             for job in jobs:
                 job.result()
     wall = _time.perf_counter() - t0
-    X = X.reshape((steps + 1,) + batch + (nx,))
-    U = U.reshape((steps + 1,) + batch + (n,))
+    X = Xm.transpose(1, 0, 2).reshape((steps + 1,) + batch + (nx,))
+    U = Um.transpose(1, 0, 2).reshape((steps + 1,) + batch + (n,))
     if np.any(status != K.OK):
         # the first bad sample over the batch; a non-finite RK4 step is detected before the
         # check of that sample, as in the numpy path

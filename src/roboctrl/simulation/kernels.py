@@ -849,6 +849,9 @@ def run_batch(b0, b1, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, 
               W, va, vb, vc, M, S, J, Jd, Y, T):
     """Integrate the members ``b0 … b1-1`` with RK4 on the grid ``t``; write ``X``, ``U``.
 
+    ``X`` (B, T, nx) and ``U`` (B, T, n) are member-major, so a member writes contiguous
+    memory (time-major writes would touch a new cache line and page at every step).
+
     On a bad sample (non-finite, ``|q|, |dq| > sb``, ``|u| > tb``) a member stops and
     ``status[b]``/``fail[b]`` say what happened at which sample. The work arrays
     (:func:`scratch`) come from the caller, so the loop allocates nothing and runs without
@@ -867,7 +870,7 @@ def run_batch(b0, b1, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, 
         Kb1, Kb2, Kb3, Kb4 = K1[b], K2[b], K3[b], K4[b]
         Vb1, Vb2, db = V1[b], V2[b], dist[b]
         for i in range(nx):
-            x[i] = X[0, b, i]
+            x[i] = X[b, 0, i]
         W[R_T, 0] = math.nan
         status[b] = OK
         fail[b] = -1
@@ -901,7 +904,7 @@ def run_batch(b0, b1, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, 
                          u, dz, W, va, vb, vc, M, S, J, Jd, Y)
                 if st == 0:
                     for i in range(n):
-                        U[k, b, i] = u[i]
+                        U[b, k, i] = u[i]
                     if _bad(x, u, n, sb, tb):
                         status[b] = BAD_SAMPLE
                         fail[b] = k
@@ -922,7 +925,7 @@ def run_batch(b0, b1, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, 
             finite = True
             for i in range(nx):
                 x[i] = x[i] + h6 * (kk[0, i] + 2.0 * (kk[1, i] + kk[2, i]) + kk[3, i])
-                X[k + 1, b, i] = x[i]
+                X[b, k + 1, i] = x[i]
                 if not math.isfinite(x[i]):
                     finite = False
             if not finite:
