@@ -131,3 +131,13 @@ def test_cli_bad_expression_is_one_line_exit_2(expr, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("roboctrl simulate: error: reference."
                                                    "expressions[0]: "), err
+
+
+def test_scenario_expression_not_finite_over_the_run_fails_before_running(tmp_path, capsys):
+    """1/(t − 0.1) passed the build and failed mid-run without the key path."""
+    f = tmp_path / "e.toml"
+    f.write_text(EXPR_CIRCLE.replace("1.0 + 0.3*cos(2*t)", "1/(t - 0.1)"))
+    assert main(["simulate", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"error: reference\.expressions\[0\]: '1/\(t - 0\.1\)' has a non-finite "
+                     r"or non-real value at t = 0\.1", err), err

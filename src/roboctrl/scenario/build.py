@@ -488,6 +488,14 @@ def build_scenario(spec: dict, base_dir=".") -> Scenario:
     environment = _environment(_table(spec, "environment", False))
     law = _law(_table(spec, "law", True), nominal, reference, environment, robot)
     sim = _simulation(_table(spec, "simulation", True), robot.n)
+    if reference is not None and hasattr(reference, "expressions"):
+        # formulas of t: their values and derivatives must be finite over the run (checked on
+        # a grid now, so that 1/t fails before anything runs; the reference also checks
+        # every time it is evaluated)
+        try:
+            reference.derivatives(np.linspace(0.0, sim["t_final"], 1001), 3)
+        except ValueError as exc:
+            raise ScenarioError(f"reference.{str(exc).splitlines()[0]}") from None
     output = {}
     for k, v in _table(spec, "output", False).items():
         if k not in _OUTPUT_KEYS:
