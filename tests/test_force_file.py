@@ -96,3 +96,22 @@ def test_fvt_of_a_stable_pi_is_zero_and_the_step_response_agrees():
     assert "F_e,∞ = W_e(0)·F_d = 0 for F_d = 10" in text
     y = float(re.search(r"F_e\(8 s\) = ([0-9.e+-]+)", text).group(1))
     assert abs(y) < 1e-3
+
+
+def test_two_mass_file_plant_and_range_against_a_hand_derivation():
+    """examples/force_p_symbolic.toml: P(s) = k_e(ds + k)/[(m1s² + ds + k)(m2s² + ds + k + k_e)
+    − (ds + k)²], expanded by hand for m1 = 1, m2 = 0.5, k = 200, k_e = 100, d = 2; the
+    Routh range of K_I against the poles on either side of its end."""
+    import sympy as sp
+
+    from roboctrl.analysis.force import s
+
+    loop, rep = analyse_force("two_mass", {"m1": 1.0, "m2": 0.5, "k": 200.0, "k_e": 100.0,
+                                           "d": 2.0}, "PI", {"Kp": 0.5, "Ki": "K_I"}, gain="K_I")
+    hand = (400 * s + 40000) / (s**4 + 6 * s**3 + 800 * s**2 + 400 * s + 40000)
+    assert sp.simplify(loop.P - hand) == 0
+    end = float(loop.stable_range("K_I").sup)
+    assert 0.15 < end < 0.25
+    for ki, stable in ((0.5 * end, True), (0.99 * end, True), (1.01 * end, False)):
+        assert bool(np.all(loop.poles(K_I=ki).real < 0)) == stable
+    assert "W_e(0)·F_d = 0·F_d" in rep.to_text()  # PI: no steady-state error where stable
