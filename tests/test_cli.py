@@ -22,10 +22,16 @@ SCENARIOS = [p for p in EXAMPLES
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 def test_every_example_scenario_runs(path, capsys, tmp_path, monkeypatch):
+    # a copy: [output] paths are relative to the file, and the suite must not write into
+    # the source tree (examples/out/)
     monkeypatch.chdir(tmp_path)
-    assert main(["simulate", str(path), "--json"]) == 0
+    copy_ = tmp_path / path.name
+    copy_.write_text(path.read_text())
+    assert main(["simulate", str(copy_), "--json"]) == 0
     out = capsys.readouterr().out
     assert '"final_error"' in out or '"peak_torque"' in out
+    for written in re.findall(r'"(/[^"]+)"', out.split('"written"', 1)[-1].split("]")[0]):
+        assert pathlib.Path(written).is_relative_to(tmp_path), written
 
 
 def test_simulate_writes_outputs_and_summary_matches_library(tmp_path, capsys):
