@@ -212,3 +212,11 @@ def test_plant_parameters_and_force_step_are_validated():
     loop = ForceLoop(mass_spring_plant(1, 100, 10), p_control(4))
     with pytest.raises(DimensionError, match="F_d: expected finite values, got nan"):
         loop.steady_state_error(np.nan)
+
+
+def test_the_laplace_variable_cannot_be_a_parameter_name():
+    from roboctrl.analysis.force import mass_spring_plant
+    from roboctrl.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="reserved for the Laplace variable"):
+        mass_spring_plant(m="s")

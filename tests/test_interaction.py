@@ -232,3 +232,14 @@ def test_pd_contact_force_cancellation_refuses_a_moving_set_point():
         PDContactForceCancellation(ROBOT, 10.0, 2.0, Circle([1.0, 0.0], 0.3, 1.0), WALL)
     law = PDContactForceCancellation(ROBOT, 10.0, 2.0, Constant([0.0, 0.2]), WALL)
     assert np.allclose(law.q_d, [0.0, 0.2])
+
+
+def test_singular_start_is_reported_by_name():
+    from roboctrl.control import HybridForceMotion
+    from roboctrl.errors import InfeasibleError
+    from roboctrl.simulation.environment import CompliantSurface
+
+    wall = CompliantSurface(point=[1.2, 0.0], normal=[-1.0, 0.0], stiffness=5000.0)
+    law = HybridForceMotion(Planar2R(), wall, f_d=10.0, s_d=0.0)
+    with pytest.raises(InfeasibleError, match=r"q: the task Jacobian .* is singular"):
+        law.torque(0.0, np.array([0.0, 0.0]), np.zeros(2), np.zeros(1))

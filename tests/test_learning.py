@@ -192,3 +192,10 @@ def test_batch_of_learning_gains_equals_single_runs():
     np.testing.assert_allclose(res.errors[:, 1], single.errors, rtol=1e-9)
     np.testing.assert_allclose(res.feedforward[:, 1], single.feedforward, rtol=1e-9)
     assert np.all(res.ratios[1:, 1] <= ALPHA / (3.0 * KP - ALPHA))
+
+
+def test_iteration_bound_without_gravity_is_one():
+    from roboctrl.control.learning import _iteration_bound
+
+    assert _iteration_bound(0.5, 0.0, 1e-6) == 1.0  # ρ = 0: the limit of the bound
+    assert _iteration_bound(0.5, 0.5, 0.5 * 0.5**3) == pytest.approx(4.0)  # e1 ρ^(i−1) = tol

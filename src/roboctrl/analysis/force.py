@@ -48,6 +48,9 @@ def _fmt(p) -> str:
 
 def _sym(x):
     if isinstance(x, str):
+        if x == "s":
+            raise ParameterError("parameter name 's': reserved for the Laplace variable; "
+                                 "choose another name")
         return sp.Symbol(x, positive=True)
     return sp.sympify(x)
 

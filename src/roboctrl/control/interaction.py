@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_positive, as_vector
-from ..errors import DimensionError, ModelError
+from .._validate import as_positive, as_vector, describe
+from ..errors import DimensionError, InfeasibleError, ModelError
 from ..trajectory import Reference, as_reference, as_setpoint
 from .base import JointLaw, matvec
 
@@ -41,7 +41,15 @@ def task_reference(name: str, p_d, m: int) -> Reference:
 
 
 def _solve(A, b):
-    return np.linalg.solve(A, b[..., None])[..., 0]
+    """``A⁻¹b`` over batches; a singular ``A`` (the Jacobian at a singular configuration)
+    is reported, not left as a bare LinAlgError."""
+    try:
+        return np.linalg.solve(A, b[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        raise InfeasibleError(
+            f"q: the task Jacobian (or M_d) is singular here ({describe(A)}); interaction laws "
+            f"need a non-singular square Jacobian — start away from the singularity"
+        ) from None
 
 
 def _T(A):

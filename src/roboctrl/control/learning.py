@@ -204,6 +204,9 @@ class ILCResult:
 
 
 def _iteration_bound(e1: float, rho: float, tol: float) -> float:
+    """:math:`1 + \\ln(tol/\\|e_1\\|)/\\ln\\rho`; its limit 1 for :math:`\\rho = 0` (no gravity)."""
+    if rho == 0.0:
+        return 1.0
     if not (0 < rho < 1):
         return math.inf
     if e1 <= tol:
