@@ -3,7 +3,8 @@
 (a) W2: computed torque (feedback linearisation, exact model), q_d = q0 + 0.5 sin t,
     Kp = 100, Kd = 20, 10 s at 1 kHz RK4, one run, through ``roboctrl.simulate``.
 (b) W3: 1000 batched 2-s runs of the same law with Kp = linspace(50, 200, 1000).
-(d) First-call compile time in a fresh process: cold (empty numba cache) and warm.
+(d) First-call compile time in a fresh process: cold (empty numba and roboctrl caches) and
+    warm; also the first call of a second law in the same process.
 
 Peers (Pinocchio, MuJoCo, Drake, Robotics Toolbox) run the same workload when they are
 importable in this interpreter; the ratios are from the same run. Prints JSON lines.
@@ -156,13 +157,20 @@ law = FeedbackLinearization(robot, np.linspace(50, 200, 8)[:, None, None] * np.e
                             Sinusoid([0.3, 0.6], 0.5, 1.0))
 roboctrl.simulate(robot, law, 0.01, [0.3, 0.6], backend="compiled")
 t3 = time.perf_counter()
-print(json.dumps({"import_s": t1 - t0, "first_single_s": t2 - t1, "first_batch_s": t3 - t2}))
+# another closed loop (its own specialisation; the shared leaf kernels are compiled)
+from roboctrl.control import PDGravityCompensation
+roboctrl.simulate(robot, PDGravityCompensation(robot, 50.0, 10.0, [0.5, 0.5]), 0.01,
+                  [0.3, 0.6], backend="compiled")
+t4 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "first_single_s": t2 - t1, "first_batch_s": t3 - t2,
+                  "first_other_law_s": t4 - t3}))
 """
 
 
 def compile_times():
+    # a fresh clone: empty numba cache and empty roboctrl cache (generated loop modules)
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, ROBOCTRL_CACHE=os.path.join(cache, "rc"))
         for label in ("cold", "warm"):
             c0 = time.perf_counter()
             out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,

@@ -60,17 +60,19 @@ def main() -> None:
     for name, num in numerics.items():
         q, dq = rng.uniform(-2, 2, (2, num.n))
         Q, DQ = rng.uniform(-2, 2, (2, 1000, num.n))
+        # (each lambda is timed before the loop moves on; the defaults bind this robot's)
         calls = {
-            "M": (lambda: num.inertia(q), lambda: num.inertia(Q)),
-            "c": (lambda: num.coriolis(q, dq), lambda: num.coriolis(Q, DQ)),
-            "g": (lambda: num.gravity(q), lambda: num.gravity(Q)),
+            "M": (lambda num=num, q=q: num.inertia(q), lambda num=num, Q=Q: num.inertia(Q)),
+            "c": (lambda num=num, q=q, dq=dq: num.coriolis(q, dq),
+                  lambda num=num, Q=Q, DQ=DQ: num.coriolis(Q, DQ)),
+            "g": (lambda num=num, q=q: num.gravity(q), lambda num=num, Q=Q: num.gravity(Q)),
         }
         for label, (single, batch) in calls.items():
             ts, tb = _best(single, 200) * 1e6, _best(batch, 20) * 1e6
             print(f"{name:6} {label:10} {ts:12.1f} {tb:16.1f} {tb / 1000:15.3f}")
         kernels, p = num.compiled_kernels()
         out = np.empty((num.n, num.n))
-        tk = _best(lambda: kernels["inertia"](q, p, out), 200) * 1e6
+        tk = _best(lambda k=kernels, q=q, p=p, out=out: k["inertia"](q, p, out), 200) * 1e6
         print(f"{name:6} {'M kernel':10} {tk:12.1f} {'(plain Python)':>16}")
         if args.numba:
             import numba
@@ -79,7 +81,7 @@ def main() -> None:
             t0 = time.perf_counter()
             jit(q, p, out)
             tc = time.perf_counter() - t0
-            tj = _best(lambda: jit(q, p, out), 2000) * 1e6
+            tj = _best(lambda jit=jit, q=q, p=p, out=out: jit(q, p, out), 2000) * 1e6
             print(f"{name:6} {'M numba':10} {tj:12.2f} {'':>16} (compile {tc:.1f} s)")
 
 

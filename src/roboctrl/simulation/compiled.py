@@ -345,15 +345,23 @@ def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
     if workers == 1:
         loop.run_batch(0, B, *args, *K.scratch(n, nx, lp["nr"]))
     else:
-        # disjoint contiguous chunks, one per core; the compiled loop releases the GIL
+        # disjoint contiguous chunks, a few per core, taken by the threads as they finish
+        # (a core shared with other work then takes fewer); the compiled loop releases
+        # the GIL; each thread has its own work arrays
+        import threading
         from concurrent.futures import ThreadPoolExecutor
 
-        edges = np.linspace(0, B, workers + 1).round().astype(int)
+        chunks = min(B, 4 * workers)
+        edges = np.linspace(0, B, chunks + 1).round().astype(int)
+        local = threading.local()
+
+        def chunk(a, b):
+            if not hasattr(local, "work"):
+                local.work = K.scratch(n, nx, lp["nr"])
+            loop.run_batch(int(a), int(b), *args, *local.work)
+
         with ThreadPoolExecutor(workers) as pool:
-            jobs = [pool.submit(loop.run_batch, int(a), int(b), *args,
-                                *K.scratch(n, nx, lp["nr"]))
-                    for a, b in zip(edges[:-1], edges[1:])]
-            for job in jobs:
+            for job in [pool.submit(chunk, a, b) for a, b in zip(edges[:-1], edges[1:])]:
                 job.result()
     wall = _time.perf_counter() - t0
     X = Xm.transpose(1, 0, 2).reshape((steps + 1,) + batch + (nx,))
