@@ -220,3 +220,12 @@ def test_the_laplace_variable_cannot_be_a_parameter_name():
 
     with pytest.raises(ParameterError, match="reserved for the Laplace variable"):
         mass_spring_plant(m="s")
+
+
+def test_a_cancelled_unstable_plant_pole_is_not_hidden():
+    """P = 1/(s − 1) with C = (s − 1)/(s + 2): P·C = 1/(s + 2) looks stable, the loop is not."""
+    from roboctrl.analysis.force import ForceLoop, s
+
+    loop = ForceLoop(1 / (s - 1), (s - 1) / (s + 2))
+    assert not loop.is_stable()
+    assert np.any(np.isclose(loop.poles(), 1.0))

@@ -206,12 +206,14 @@ class ForceLoop:
 
     def __init__(self, P, C):
         self.P, self.C = sp.sympify(P), sp.sympify(C)
-        L = sp.cancel(sp.together(self.P * self.C))
-        num, den = sp.fraction(L)
-        self.open_loop = L
-        self.W = sp.cancel(num / (num + den))
-        self.We = sp.cancel(den / (num + den))
-        self.characteristic_polynomial = sp.expand(num + den)
+        # the characteristic polynomial n_P n_C + d_P d_C keeps any pole of P that C's zeros
+        # would cancel in P·C: internal stability, not only the input–output map
+        nP, dP = sp.fraction(sp.cancel(sp.together(self.P)))
+        nC, dC = sp.fraction(sp.cancel(sp.together(self.C)))
+        self.open_loop = sp.cancel(sp.together(self.P * self.C))
+        self.characteristic_polynomial = sp.expand(nP * nC + dP * dC)
+        self.W = sp.cancel(nP * nC / self.characteristic_polynomial)
+        self.We = sp.cancel(dP * dC / self.characteristic_polynomial)
 
     # -- parameters --------------------------------------------------------------------
     @property
