@@ -29,7 +29,7 @@ from roboctrl.control import (
 )
 from roboctrl.control.cartesian import JointDamping
 from roboctrl.errors import ModelError, SimulationError
-from roboctrl.models import CartesianRobot, Planar2R
+from roboctrl.models import CartesianRobot, Planar2R, PlanarArm
 from roboctrl.simulation import compiled, kernels
 from roboctrl.trajectory import (
     Circle,
@@ -450,3 +450,58 @@ def test_cartesian_parts_without_kernels_fall_back(planar3):
     for law, robot, match in cases:
         p = compiled.plan(robot, law)
         assert not p.ok and match in p.reason
+
+
+# ---------------------------------------------------------------------------- PlanarArm --
+ARM = PlanarArm(l=(1.0, 0.8, 0.5), m=(2.0, 1.5, 1.0), fv=(0.3, 0.2, 0.1))
+
+
+def test_planar_arm_kernels_match_the_model_methods(rng):
+    ker, p = kernels.model_kernels(ARM)
+    for _ in range(5):
+        q, dq, tau = rng.uniform(-2, 2, (3, 3))
+        checks = {
+            "inertia": ((q,), ARM.inertia(q)),
+            "coriolis_matrix": ((q, dq), ARM.coriolis_matrix(q, dq)),
+            "gravity": ((q,), ARM.gravity(q)),
+            "friction": ((dq,), ARM.friction(dq)),
+            "forward_kinematics": ((q,), ARM.forward_kinematics(q)),
+            "jacobian": ((q,), ARM.jacobian(q)),
+            "jacobian_dot": ((q, dq), ARM.jacobian_dot(q, dq)),
+            "forward_dynamics": ((q, dq, tau), ARM.forward_dynamics(q, dq, tau)),
+        }
+        for name, (args, want) in checks.items():
+            out = np.full(np.shape(want), np.nan)
+            ker[name](*args, p, out)
+            np.testing.assert_allclose(out, want, rtol=1e-13, atol=1e-13, err_msg=name)
+
+
+def test_planar_arm_joint_law_agrees_with_numpy():
+    nominal = ARM.with_parameters(m=(2.2, 1.3, 1.1))
+    q0 = np.array([0.3, 0.6, -0.4])
+    law = FeedbackLinearization(nominal, 100.0, 20.0, Sinusoid(q0, 0.3, 1.5))
+    _agree(*_both(ARM, law, t_final=0.5, q0=q0))
+    p = compiled.plan(ARM, SlotineLi(nominal, 100.0, 20.0, 0.5, Sinusoid(q0, 0.3, 1.5)))
+    assert not p.ok and "no compiled regressor kernel" in p.reason
+
+
+def test_redundant_planar_arm_cartesian_law_with_null_space():
+    kp, kd = 100.0, 20.0
+    ref = Circle([1.2, 0.6], 0.3, 2.0)
+    law = CartesianFeedbackLinearization(ARM, kp, kd, ref, null_space=JointDamping(2.0))
+    q0, dq0 = [0.3, 0.6, -0.4], [0.0, 0.0, 0.5]
+    a = roboctrl.simulate(ARM, law, 0.6, q0, dq0, backend="compiled")
+    b = roboctrl.simulate(ARM, law, 0.6, q0, dq0, backend="numpy")
+    _agree(a, b)
+    assert np.ptp(a.q[:, 2]) > 1e-2 and not a.warnings
+    # independent route: the null-space term does not reach the task (J P = 0), so with
+    # the exact model e = p_d − p solves ë + Kd ė + Kp e = 0
+    p = ARM.forward_kinematics(a.q)
+    dp = np.einsum("tij,tj->ti", ARM.jacobian(a.q), a.dq)
+    pd, dpd, _ = ref.evaluate(a.t)
+    e, de = pd - p, dpd - dp
+    A = np.array([[0.0, 1.0], [-kp, -kd]])
+    for i in range(2):
+        for k in (100, 300, 600):
+            np.testing.assert_allclose(e[k, i], (expm(A * a.t[k]) @ [e[0, i], de[0, i]])[0],
+                                       atol=1e-9)

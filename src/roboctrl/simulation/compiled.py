@@ -7,14 +7,16 @@ batched over the leading axes and parallel across cores); otherwise ``plan.ok`` 
 and ``plan.reason`` says which part has none, and :func:`roboctrl.simulate` falls back to
 the numpy path, which stays the reference (design principle 8).
 
-Supported: robots :class:`~roboctrl.models.Planar2R`,
-:class:`~roboctrl.models.CartesianRobot` and generated symbolic models
+Supported: robots :class:`~roboctrl.models.Planar2R`, :class:`~roboctrl.models.PlanarArm`
+(no Slotine–Li: it has no regressor kernel), :class:`~roboctrl.models.CartesianRobot` and
+generated symbolic models
 (``SymbolicModel.numeric()``, through their ``compiled_kernels()``; the law's nominal model
 must then be of the same generated structure), as the simulated robot and as a law's
 nominal model; laws ``PD``, ``PDGravityCancellation``, ``PDGravityCompensation``, ``PID``,
 ``IterativeLearning`` (a PD with the gain γK_P and the constant feedforward u_{i-1}),
 ``FeedbackLinearization``, ``PadenPanja``, ``SlotineLi`` (with its estimate â as state),
-and, on a closed-form nominal model (Planar2R, CartesianRobot) with a planar task,
+and, on a closed-form nominal model (Planar2R, PlanarArm, CartesianRobot) with a planar
+task,
 ``CartesianFeedbackLinearization`` and ``TaskFrameControl`` (damped inverse, optional
 ``JointDamping`` null-space term); references ``Constant``, ``Polynomial`` (``Cubic``,
 ``Quintic``, degree ≤ 9), ``Sinusoid``, two-point ``Waypoints``, and the task references
@@ -187,6 +189,8 @@ def _law_params(law, n, robot):
         else:  # SlotineLi
             code = K.LAW_SLOTINE_LI
             mkn, pn = _nominal(law, name, n, robot)
+            if mkn == K.MODEL_PLANAR:
+                raise _Unsupported("SlotineLi: the PlanarArm has no compiled regressor kernel")
             gains["K3"] = law.Lambda
             gains["K4"] = law.Gamma
             nr = nz = int(law.state_size)
@@ -206,7 +210,7 @@ def _cartesian_params(law, name, n, robot, gains, lp):
 
     mkn, pn = _nominal(law, name, n, robot)
     if mkn == K.MODEL_GENERATED:
-        raise _Unsupported(f"{name} compiles on the closed-form models (Planar2R, "
+        raise _Unsupported(f"{name} compiles on the closed-form models (Planar2R, PlanarArm, "
                            f"CartesianRobot), not on a generated model")
     if law.m != 2:
         raise _Unsupported(f"{name} compiles for a planar (2-D) task, got dimension {law.m}")

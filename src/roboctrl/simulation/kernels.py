@@ -19,6 +19,7 @@ Parameter vectors
 -----------------
 Planar2R : ``p = (a1, a2, a3, a4, a5, fv1, fv2, l1, l2)`` (formulary "Robot 2R").
 CartesianRobot : ``p = (mu_1..mu_n, g_1..g_n, fv_1..fv_n, gravity_axis or -1)``.
+PlanarArm : ``p = (g0, l_1..l_n, beta_1..beta_n, fv_1..fv_n, A_11..A_nn)`` (no regressor).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ __all__ = ["MODEL_2R", "MODEL_CARTESIAN", "MODEL_GENERATED", "model_code", "mode
 MODEL_2R = 0
 MODEL_CARTESIAN = 1
 MODEL_GENERATED = 2  # a generated symbolic model: its own loop module, see loop_module
+MODEL_PLANAR = 3  # PlanarArm (closed-form planar nR)
 
 # law codes
 LAW_PD = 0
@@ -357,6 +359,145 @@ def cart_forward_dynamics(q, dq, tau, p, out):
     _cart_forward_dynamics(MODEL_CARTESIAN, 0, q, q, dq, tau, p, out, out, out, out, out, out)
 
 
+# ---------------------------------------------------------------------------- PlanarArm --
+# p = (g0, l_1..l_n, β_1..β_n, fv_1..fv_n, A (n × n, row-major)); cos φ_j, sin φ_j of the
+# absolute angles φ = Lq go to T[8 : 8 + 2n] (T[0:6] stays the 2R's). M = LᵀHL and
+# S = LᵀS_φL are double suffix sums of H and S_φ, done in place.
+T_PA = 8
+
+
+@_shared
+def _pa_trig(q, T):
+    n = q.shape[0]
+    phi = 0.0
+    for j in range(n):
+        phi += q[j]
+        T[T_PA + j] = math.cos(phi)
+        T[T_PA + n + j] = math.sin(phi)
+
+
+@_shared
+def _suffix2(out, n):
+    """out[a, b] ← Σ_{j ≥ a, k ≥ b} out[j, k] (the sandwich Lᵀ X L)."""
+    for j in range(n):
+        for k in range(n - 2, -1, -1):
+            out[j, k] += out[j, k + 1]
+    for k in range(n):
+        for j in range(n - 2, -1, -1):
+            out[j, k] += out[j + 1, k]
+
+
+@_shared
+def _pa_inertia(kind, q, T, p, out):
+    n = q.shape[0]
+    _pa_trig(q, T)
+    a0 = 1 + 3 * n
+    for j in range(n):
+        cj, sj = T[T_PA + j], T[T_PA + n + j]
+        for k in range(n):
+            ck, sk = T[T_PA + k], T[T_PA + n + k]
+            out[j, k] = p[a0 + j * n + k] * (cj * ck + sj * sk)
+    _suffix2(out, n)
+
+
+@_shared
+def _pa_coriolis_matrix(kind, q, T, dq, p, out):
+    n = q.shape[0]
+    _pa_trig(q, T)
+    a0 = 1 + 3 * n
+    for j in range(n):
+        cj, sj = T[T_PA + j], T[T_PA + n + j]
+        dphi = 0.0
+        for k in range(n):
+            dphi += dq[k]
+            ck, sk = T[T_PA + k], T[T_PA + n + k]
+            out[j, k] = p[a0 + j * n + k] * (sj * ck - cj * sk) * dphi
+    _suffix2(out, n)
+
+
+@_shared
+def _pa_gravity(kind, q, T, p, out):
+    n = q.shape[0]
+    _pa_trig(q, T)
+    acc = 0.0
+    for j in range(n - 1, -1, -1):
+        acc += p[0] * p[1 + n + j] * T[T_PA + j]
+        out[j] = acc
+
+
+@_shared
+def _pa_friction(kind, dq, p, out):
+    n = dq.shape[0]
+    for i in range(n):
+        out[i] = p[1 + 2 * n + i] * dq[i]
+
+
+@_shared
+def _pa_kinematics(kind, q, T, dq, p, W, J, Jd):
+    """p = Σ l_j(cos φ_j, sin φ_j) → W[R_P], J and J̇ (2 × n, suffix sums over the links)."""
+    n = q.shape[0]
+    _pa_trig(q, T)
+    px, py = 0.0, 0.0
+    dphi = 0.0
+    for j in range(n):
+        dphi += dq[j]
+        lj, cj, sj = p[1 + j], T[T_PA + j], T[T_PA + n + j]
+        px += lj * cj
+        py += lj * sj
+        J[0, j] = -lj * sj
+        J[1, j] = lj * cj
+        Jd[0, j] = -lj * dphi * cj
+        Jd[1, j] = -lj * dphi * sj
+    W[R_P, 0] = px
+    W[R_P, 1] = py
+    for j in range(n - 2, -1, -1):
+        for i in range(2):
+            J[i, j] += J[i, j + 1]
+            Jd[i, j] += Jd[i, j + 1]
+
+
+@_shared
+def _chol_solve(M, out, n):
+    """out ← M⁻¹ out by an in-place Cholesky factorisation of the SPD matrix M."""
+    for j in range(n):
+        d = M[j, j]
+        for k in range(j):
+            d -= M[j, k] * M[j, k]
+        d = math.sqrt(d)
+        M[j, j] = d
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for k in range(j):
+                s -= M[i, k] * M[j, k]
+            M[i, j] = s / d
+    for i in range(n):
+        s = out[i]
+        for k in range(i):
+            s -= M[i, k] * out[k]
+        out[i] = s / M[i, i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, n):
+            s -= M[k, i] * out[k]
+        out[i] = s / M[i, i]
+
+
+@_shared
+def _pa_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
+    """M q̈ = τ − S q̇ − g − F_v q̇ (M, S, g of the robot into the scratch M, S, vb)."""
+    n = q.shape[0]
+    _pa_inertia(kind, q, T, p, M)
+    _pa_coriolis_matrix(kind, q, T, dq, p, S)
+    _pa_gravity(kind, q, T, p, vb)
+    _pa_friction(kind, dq, p, vc)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += S[i, j] * dq[j]
+        out[i] = tau[i] - acc - vb[i] - vc[i]
+    _chol_solve(M, out, n)
+
+
 # ----------------------------------------------------------------- model dispatch --
 # The loop calls the model through ``m_*`` functions: the nominal model of the law through
 # ``m_inertia`` … ``m_jacobian_dot``, the simulated robot through ``m_forward_dynamics``.
@@ -371,6 +512,14 @@ m_friction = _r2_friction
 m_regressor = _r2_regressor
 m_kinematics = _r2_kinematics
 """,
+    MODEL_PLANAR: """
+m_inertia = _pa_inertia
+m_coriolis_matrix = _pa_coriolis_matrix
+m_gravity = _pa_gravity
+m_friction = _pa_friction
+m_regressor = None  # no regressor kernel: plan refuses Slotine-Li on a PlanarArm
+m_kinematics = _pa_kinematics
+""",
     MODEL_CARTESIAN: """
 m_inertia = _cart_inertia
 m_coriolis_matrix = _cart_coriolis_matrix
@@ -381,6 +530,7 @@ m_kinematics = _cart_kinematics
 """,
 }
 _ROBOT_DISPATCH = {MODEL_2R: "m_forward_dynamics = _r2_forward_dynamics\n",
+                   MODEL_PLANAR: "m_forward_dynamics = _pa_forward_dynamics\n",
                    MODEL_CARTESIAN: "m_forward_dynamics = _cart_forward_dynamics\n"}
 
 
@@ -840,7 +990,7 @@ def scratch(n, nx, nr):
     return (e(nx), e(nx), e((4, nx)), e(n), e(n), e(n), e(nz), e(nz), e(n), e(n),
             np.full((W_ROWS, n), np.nan), np.zeros(n), np.zeros(n), np.zeros(n),
             np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)),
-            np.zeros((n, max(nr, 1))), np.zeros(8))
+            np.zeros((n, max(nr, 1))), np.zeros(T_PA + 2 * n))
 
 
 @_batch
@@ -945,10 +1095,13 @@ USES_TRIG = True
 def model_code(model) -> int | None:
     """The integer code of a model with built-in kernels, or ``None``."""
     from ..models.linear import CartesianRobot
+    from ..models.planar import PlanarArm
     from ..models.planar2r import Planar2R
 
     if type(model) is Planar2R:
         return MODEL_2R
+    if type(model) is PlanarArm:
+        return MODEL_PLANAR
     if type(model) is CartesianRobot:
         return MODEL_CARTESIAN
     if type(model).__name__ == "GeneratedModel" and hasattr(model, "compiled_kernels"):
@@ -966,6 +1119,9 @@ def model_parameters(model) -> np.ndarray:
     if code == MODEL_CARTESIAN:
         ax = -1.0 if model.gravity_axis is None else float(model.gravity_axis)
         return np.concatenate([model._mu, model._gvec, np.asarray(model.fv, float), [ax]])
+    if code == MODEL_PLANAR:
+        c = model._cache
+        return np.concatenate([[model.g0], c["lv"], c["beta"], c["fv"], c["A"].ravel()])
     if code == MODEL_GENERATED:
         return np.ascontiguousarray(model.compiled_kernels()[1], dtype=float)
     raise TypeError(f"model: no compiled kernels for {type(model).__name__}")
@@ -982,13 +1138,51 @@ def model_kernels(model):
     array([19.62 ,  4.905])
     """
     code = model_code(model)
-    if code is None:
+    if code is None or code == MODEL_GENERATED:
         raise TypeError(f"model: no compiled kernels for {type(model).__name__}")
+    if code == MODEL_PLANAR:
+        return _planar_kernels(model.n), model_parameters(model)
     prefix = "r2_" if code == MODEL_2R else "cart_"
     names = ("inertia", "coriolis_matrix", "gravity", "friction", "forward_kinematics",
              "jacobian", "jacobian_dot", "regressor", "forward_dynamics")
     mod = globals()
     return {k: mod[prefix + k].py_func for k in names}, model_parameters(model)
+
+
+def _planar_kernels(n):
+    """Plain-Python contract kernels of a PlanarArm (no regressor kernel)."""
+    T = np.zeros(T_PA + 2 * n)
+    W = np.zeros((W_ROWS, max(n, 2)))
+    pa = {k: globals()["_pa_" + k].py_func for k in
+          ("inertia", "coriolis_matrix", "gravity", "friction", "kinematics",
+           "forward_dynamics")}
+
+    def kin(q, dq, p):
+        J, Jd = np.zeros((n, n)), np.zeros((n, n))
+        pa["kinematics"](MODEL_PLANAR, q, T, dq, p, W, J, Jd)
+        return W[R_P, :2].copy(), J[:2], Jd[:2]
+
+    def fk(q, p, out):
+        out[:] = kin(q, np.zeros(n), p)[0]
+
+    def jac(q, p, out):
+        out[:] = kin(q, np.zeros(n), p)[1]
+
+    def jacdot(q, dq, p, out):
+        out[:] = kin(q, dq, p)[2]
+
+    def fd(q, dq, tau, p, out):
+        M, S = np.zeros((n, n)), np.zeros((n, n))
+        pa["forward_dynamics"](MODEL_PLANAR, 0, q, T, dq, tau, p, out, M, S, np.zeros(n),
+                               np.zeros(n), np.zeros(n))
+
+    return {"inertia": lambda q, p, out: pa["inertia"](MODEL_PLANAR, q, T, p, out),
+            "coriolis_matrix": lambda q, dq, p, out: pa["coriolis_matrix"](MODEL_PLANAR, q, T,
+                                                                           dq, p, out),
+            "gravity": lambda q, p, out: pa["gravity"](MODEL_PLANAR, q, T, p, out),
+            "friction": lambda dq, p, out: pa["friction"](MODEL_PLANAR, dq, p, out),
+            "forward_kinematics": fk, "jacobian": jac, "jacobian_dot": jacdot,
+            "forward_dynamics": fd}
 
 
 # ------------------------------------------------------------- specialised loop modules --
@@ -1003,7 +1197,9 @@ _SHARED = ("r2_trig", "_r2_inertia", "_r2_coriolis_matrix", "_r2_gravity", "_r2_
            "_r2_forward_dynamics", "_r2_friction", "_cart_inertia", "_cart_coriolis_matrix",
            "_cart_gravity", "_cart_friction", "_cart_regressor", "_cart_forward_dynamics",
            "_horner", "ref_constant", "ref_polynomial", "ref_sinusoid", "ref_ellipse", "_mv",
-           "_mva", "_r2_kinematics", "_cart_kinematics", "_damped_apply", "_bad")
+           "_mva", "_r2_kinematics", "_cart_kinematics", "_damped_apply", "_bad", "_pa_trig",
+           "_suffix2", "_pa_inertia", "_pa_coriolis_matrix", "_pa_gravity", "_pa_friction",
+           "_pa_kinematics", "_chol_solve", "_pa_forward_dynamics")
 # the kernels that call the per-loop bindings, so each loop module compiles its own
 _LIBRARY = ("_tracking_errors", "law_pd", "law_pid", "law_feedback_linearization",
             "law_paden_panja", "law_slotine_li", "_cartesian_torque",
