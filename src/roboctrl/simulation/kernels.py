@@ -535,8 +535,8 @@ _ROBOT_DISPATCH = {MODEL_2R: "m_forward_dynamics = _r2_forward_dynamics\n",
 
 
 # -------------------------------------------------------------------------- references --
-# Hot-path rule: no array slicing (each view costs reference-count traffic); scratch rows
-# of the work array ``W`` are addressed by index. A reference kernel writes
+# The kernels run without reference counting (``_nrt=False``), so a row view ``W[R_E]``
+# of the work array costs nothing; scratch rows are named by the indices below. A reference kernel writes
 # (r, dr, ddr[, dddr]) of its first ``n`` coordinates into rows R_R, R_DR, R_DDR[, R_J].
 R_E, R_DE, R_R, R_DR, R_DDR, R_A, R_T = 0, 1, 2, 3, 4, 5, 6
 R_J, R_P, R_DP, R_ACC, R_B, R_X, R_Y = 7, 8, 9, 10, 11, 12, 13
@@ -638,16 +638,6 @@ def ref_ellipse(rp, n, t, W):
 # ``lp`` holds the law's scalar options. A specialised loop module binds ``law_eval`` to
 # the one kernel its law uses.
 @_shared
-def _mv(A, W, row, n, out):
-    """out += A · W[row, :n]"""
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += A[i, j] * W[row, j]
-        out[i] += acc
-
-
-@_shared
 def _mva(A, x, n, out):
     """out += A · x"""
     for i in range(n):
@@ -698,9 +688,9 @@ def law_pid(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, u, dz,
     _tracking_errors(t, q, dq, rp, n, W)
     for i in range(n):
         u[i] = 0.0
-    _mv(K1, W, R_E, n, u)
+    _mva(K1, W[R_E], n, u)
     _mva(K3, z, n, u)
-    _mv(K2, W, R_DE, n, u)
+    _mva(K2, W[R_DE], n, u)
     for i in range(n):
         dz[i] = W[R_E, i]
 
@@ -714,8 +704,8 @@ def law_feedback_linearization(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, 
     for i in range(n):
         u[i] = 0.0
         va[i] = W[R_DDR, i]
-    _mv(K1, W, R_E, n, va)
-    _mv(K2, W, R_DE, n, va)
+    _mva(K1, W[R_E], n, va)
+    _mva(K2, W[R_DE], n, va)
     m_inertia(mkn, q, T, pn, M)
     _mva(M, va, n, u)
     m_coriolis_matrix(mkn, q, T, dq, pn, S)
@@ -736,15 +726,15 @@ def law_paden_panja(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp,
         u[i] = 0.0
         va[i] = W[R_DR, i]
     m_inertia(mkn, q, T, pn, M)
-    _mv(M, W, R_DDR, n, u)
+    _mva(M, W[R_DDR], n, u)
     m_coriolis_matrix(mkn, q, T, dq, pn, S)
     _mva(S, va, n, u)
     m_gravity(mkn, q, T, pn, vb)
     m_friction(mkn, va, pn, vc)
     for i in range(n):
         u[i] += vb[i] + vc[i]
-    _mv(K1, W, R_E, n, u)
-    _mv(K2, W, R_DE, n, u)
+    _mva(K1, W[R_E], n, u)
+    _mva(K2, W[R_DE], n, u)
 
 
 @_leaf
@@ -757,8 +747,8 @@ def law_slotine_li(lk, t, q, T, dq, z, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, 
     for i in range(n):
         va[i] = W[R_DR, i]
         vb[i] = W[R_DDR, i]
-    _mv(K3, W, R_E, n, va)
-    _mv(K3, W, R_DE, n, vb)
+    _mva(K3, W[R_E], n, va)
+    _mva(K3, W[R_DE], n, vb)
     for i in range(n):
         vc[i] = va[i] - dq[i]
     m_regressor(mkn, q, T, dq, va, vb, pn, Y)
@@ -1196,7 +1186,7 @@ def _planar_kernels(n):
 _SHARED = ("r2_trig", "_r2_inertia", "_r2_coriolis_matrix", "_r2_gravity", "_r2_regressor",
            "_r2_forward_dynamics", "_r2_friction", "_cart_inertia", "_cart_coriolis_matrix",
            "_cart_gravity", "_cart_friction", "_cart_regressor", "_cart_forward_dynamics",
-           "_horner", "ref_constant", "ref_polynomial", "ref_sinusoid", "ref_ellipse", "_mv",
+           "_horner", "ref_constant", "ref_polynomial", "ref_sinusoid", "ref_ellipse",
            "_mva", "_r2_kinematics", "_cart_kinematics", "_damped_apply", "_bad", "_pa_trig",
            "_suffix2", "_pa_inertia", "_pa_coriolis_matrix", "_pa_gravity", "_pa_friction",
            "_pa_kinematics", "_chol_solve", "_pa_forward_dynamics")
