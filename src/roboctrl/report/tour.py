@@ -296,6 +296,7 @@ def section_adaptive(ctx, sec: Section):
 def section_cartesian(ctx, sec: Section):
     from ..control import CartesianFeedbackLinearization, TaskFrameControl
     from ..plot.animation import arm_gif
+    from ..plot.cartesian import plot_path, plot_task_frame_errors
     from ..trajectory import Circle, Ellipse
 
     arm = ctx.arm
@@ -304,12 +305,7 @@ def section_cartesian(ctx, sec: Section):
     sec.equation(CartesianFeedbackLinearization.EQUATION)
     res = ctx.run("§13", "Cartesian FL (circle)", law, 3.2, [0.3, 1.2], robot=arm, dt=2e-3,
                   verdict=_conditions(sec, law, arm, "Cartesian FL"))
-    try:
-        from ..plot.cartesian import plot_path
-
-        sec.figure(plot_path(res), caption="end-effector path against the circle")
-    except ImportError:
-        sec.figure(res.plot(), caption="Cartesian FL")
+    sec.figure(plot_path(res), caption="end-effector path against the circle")
     gif = arm_gif(res, frames=30)
     (ctx.gif_dir / "arm.gif").write_bytes(gif)
     sec.gif(gif, caption="the 2R drawing the circle (Cartesian feedback linearisation)")
@@ -318,12 +314,7 @@ def section_cartesian(ctx, sec: Section):
     sec.equation(TaskFrameControl.EQUATION)
     res2 = ctx.run("§13", "task frame (ellipse)", tf, 4.2, [0.2, 1.3], robot=arm, dt=2e-3,
                    verdict=_conditions(sec, tf, arm, "task-frame control"))
-    try:
-        from ..plot.cartesian import plot_task_frame_errors
-
-        sec.figure(plot_task_frame_errors(res2), caption="tangential and normal errors")
-    except ImportError:
-        sec.figure(res2.plot(), caption="task-frame control")
+    sec.figure(plot_task_frame_errors(res2), caption="tangential and normal errors")
 
 
 def _ik(p, elbow=-1.0):
