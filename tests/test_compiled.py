@@ -49,7 +49,6 @@ ROBOT = Planar2R(fv=(0.3, 0.2))
 NOMINAL = ROBOT.with_parameters(m=(1.3, 0.7), fv=(0.1, 0.4))  # a wrong nominal model
 Q0 = np.array([0.3, -0.4])
 REFS = {
-    "constant": Constant([0.6, 0.2]),
     "cubic": Cubic([0.3, -0.4], [1.0, 0.5], T=0.6, t0=0.1),
     "quintic": Quintic([0.3, -0.4], [-0.5, 0.9], T=0.5),
     "septic": Polynomial([0.3, -0.4], [0.9, 0.0], T=0.5, degree=7),
@@ -98,14 +97,16 @@ def test_every_law_agrees_with_numpy_2r(law_name):
 
 @pytest.mark.parametrize("ref_name", list(REFS))
 def test_every_reference_agrees_with_numpy(ref_name):
+    # (Constant: see test_reference_kernels_match_the_references; each reference kind
+    # compiles its own loop)
     law = FeedbackLinearization(NOMINAL, Kp=100.0, Kd=20.0, reference=REFS[ref_name])
     _agree(*_both(ROBOT, law, t_final=0.8))
 
 
-@pytest.mark.parametrize("law_name", ["PD", "PDGravityCancellation", "FeedbackLinearization",
-                                      "SlotineLi"])
+@pytest.mark.parametrize("law_name", ["FeedbackLinearization", "SlotineLi"])
 def test_cartesian_robot_agrees_with_numpy(law_name):
-    # (PID exercises only the robot's forward dynamics, as PD does)
+    # M, S, g, F_v and the forward dynamics (FL), the regressor (Slotine–Li); PD and PID
+    # call no kernel these do not
     robot = CartesianRobot(m=(2.0, 1.0, 0.5), g0=9.81, gravity_axis=2, fv=(0.5, 0.0, 0.2))
     nominal = robot.with_parameters(m=(1.5, 1.2, 0.4))
     ref = Sinusoid([0.1, 0.2, 0.3], 0.2, [1.0, 2.0, 3.0])
@@ -195,6 +196,27 @@ def test_model_kernels_match_the_model_methods(robot, rng):
         getattr(kernels, ("r2_" if n == 2 and isinstance(robot, Planar2R) else "cart_")
                 + "inertia")(q, p, out)
         np.testing.assert_allclose(out, robot.inertia(q), rtol=1e-13)
+
+
+@pytest.mark.parametrize("ref", [Constant([0.6, 0.2]), REFS["nonic"], REFS["sinusoid"],
+                                 Ellipse([1.0, 0.5], 0.3, 0.2, 1.0, phase=0.3,
+                                                        tilt=0.4, omega_final=3.0,
+                                                        ramp_time=0.5),
+                                 Segment([1.0, 0.8], [0.6, 1.2], T=0.5, t0=0.1)],
+                         ids=["constant", "nonic", "sinusoid", "ellipse", "segment"])
+def test_reference_kernels_match_the_references(ref):
+    # the compiled kernel against the reference's own evaluation, inside and outside its
+    # time span (up to the jerk for the ellipse, which the task frame needs)
+    code, rp = compiled._reference_params(ref, ref.n)
+    fn = getattr(kernels, kernels.REF_KERNELS[code])
+    W = np.full((kernels.W_ROWS, 2), np.nan)
+    rows = (kernels.R_R, kernels.R_DR, kernels.R_DDR, kernels.R_J)
+    order = 3 if code == kernels.REF_ELLIPSE else 2
+    for t in (-0.3, 0.0, 0.13, 0.37, 0.6, 2.5):
+        fn(rp, ref.n, t, W)
+        want = ref.derivatives(np.asarray(t), order)
+        for k in range(order + 1):
+            np.testing.assert_allclose(W[rows[k], : ref.n], want[k], rtol=1e-13, atol=1e-13)
 
 
 def test_regressor_kernel_times_parameters_is_inverse_dynamics(rng):
@@ -316,8 +338,7 @@ def test_generated_model_every_law_agrees_with_numpy(planar3):
         FeedbackLinearization(robot, Kp=100.0, Kd=20.0, reference=ref),  # exact model
         FeedbackLinearization(nominal, Kp=100.0, Kd=20.0, reference=ref),
         SlotineLi(nominal, Kp=100.0, Kd=20.0, Gamma=0.5, reference=ref),
-        PDGravityCancellation(nominal, Kp=50.0, Kd=10.0, q_d=[0.2, 0.1, 0.0]),
-    ]  # (PadenPanja and PID call the same model kernels; each compiles its own loop)
+    ]  # (the other laws call the same model kernels; each compiles its own loop)
     for law in laws:
         _agree(*_both(robot, law, t_final=0.4, q0=q0))
 
@@ -369,10 +390,11 @@ SEGMENT = Segment([1.0, 0.8], [0.6, 1.2], T=0.5, t0=0.1)
 
 
 def _cartesian_laws():
+    # (a Segment is the Polynomial kernel of the joint references; the task frame of a
+    # segment is its own branch, so TaskFrameControl runs one)
     kp = np.array([60.0, 100.0, 150.0])[:, None, None] * np.eye(2)  # a batch of gains
     return {
         "cfl-circle-batch": CartesianFeedbackLinearization(NOMINAL, kp, 20.0, CIRCLE),
-        "cfl-segment": CartesianFeedbackLinearization(NOMINAL, [100.0, 50.0], 20.0, SEGMENT),
         "cfl-ellipse-manipulability": CartesianFeedbackLinearization(
             NOMINAL, 100.0, 20.0, ELLIPSE, measure="manipulability"),
         "tfc-ellipse": TaskFrameControl(NOMINAL, [100.0, 400.0], [20.0, 40.0], ELLIPSE),
