@@ -9,14 +9,13 @@ the numpy path, which stays the reference (design principle 8).
 
 Supported: robots :class:`~roboctrl.models.Planar2R`, :class:`~roboctrl.models.PlanarArm`
 (no Slotine–Li: it has no regressor kernel), :class:`~roboctrl.models.CartesianRobot` and
-generated symbolic models
-(``SymbolicModel.numeric()``, through their ``compiled_kernels()``; the law's nominal model
-must then be of the same generated structure), as the simulated robot and as a law's
-nominal model; laws ``PD``, ``PDGravityCancellation``, ``PDGravityCompensation``, ``PID``,
-``IterativeLearning`` (a PD with the gain γK_P and the constant feedforward u_{i-1}),
-``FeedbackLinearization``, ``PadenPanja``, ``SlotineLi`` (with its estimate â as state),
-and, on a closed-form nominal model (Planar2R, PlanarArm, CartesianRobot) with a planar
-task,
+generated symbolic models (``SymbolicModel.numeric()``, through their
+``compiled_kernels()``; the law's nominal model must then be of the same generated
+structure), as the simulated robot and as a law's nominal model; laws ``PD``,
+``PDGravityCancellation``, ``PDGravityCompensation``, ``PID``, ``IterativeLearning`` (a PD
+with the gain γK_P and the constant feedforward u_{i-1}), ``FeedbackLinearization``,
+``PadenPanja``, ``SlotineLi`` (with its estimate â as state), and, on a closed-form nominal
+model (Planar2R, PlanarArm, CartesianRobot) with a planar task,
 ``CartesianFeedbackLinearization`` and ``TaskFrameControl`` (damped inverse, optional
 ``JointDamping`` null-space term); references ``Constant``, ``Polynomial`` (``Cubic``,
 ``Quintic``, degree ≤ 9), ``Sinusoid``, two-point ``Waypoints``, and the task references
@@ -27,8 +26,9 @@ terms, environments, ``method="adaptive"``.
 Each combination of robot model, nominal model, law and reference compiles its own small
 loop (:func:`roboctrl.simulation.kernels.loop_module`) on its first use, cached on disk.
 
-A batch (leading axes of the state and of the gains) is split into contiguous chunks run
-by GIL-free threads, one per core (``$ROBOCTRL_NUM_THREADS`` overrides the count).
+A batch (leading axes of the state and of the gains) is split into a few contiguous
+chunks per core, run by GIL-free threads (``$ROBOCTRL_NUM_THREADS`` overrides their
+count).
 
 >>> from roboctrl.models import Planar2R
 >>> from roboctrl.control import PD
