@@ -1343,7 +1343,8 @@ def cache_dir():
     from pathlib import Path
 
     base = Path(os.environ.get("ROBOCTRL_CACHE") or Path.home() / ".cache" / "roboctrl")
-    for d in (base / "loops", Path(tempfile.gettempdir()) / f"roboctrl-{os.getuid()}" / "loops"):
+    user = getattr(os, "getuid", lambda: "user")()
+    for d in (base / "loops", Path(tempfile.gettempdir()) / f"roboctrl-{user}" / "loops"):
         try:
             d.mkdir(parents=True, exist_ok=True)
             if os.access(d, os.W_OK):
