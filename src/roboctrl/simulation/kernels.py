@@ -1254,27 +1254,7 @@ def m_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
         for j in range(n):
             acc += S[i, j] * dq[j]
         out[i] = tau[i] - acc - vb[i] - vc[i]
-    for j in range(n):
-        d = M[j, j]
-        for k in range(j):
-            d -= M[j, k] * M[j, k]
-        d = math.sqrt(d)
-        M[j, j] = d
-        for i in range(j + 1, n):
-            s = M[i, j]
-            for k in range(j):
-                s -= M[i, k] * M[j, k]
-            M[i, j] = s / d
-    for i in range(n):
-        s = out[i]
-        for k in range(i):
-            s -= M[i, k] * out[k]
-        out[i] = s / M[i, i]
-    for i in range(n - 1, -1, -1):
-        s = out[i]
-        for k in range(i + 1, n):
-            s -= M[k, i] * out[k]
-        out[i] = s / M[i, i]
+    _chol_solve(M, out, n)
 """
 
 _HEADER = '''\
