@@ -274,6 +274,110 @@ def test_one_diverging_member_stops_the_batch_at_its_time():
     assert str(ea) == str(eb)
 
 
+# -------------------------------------------------------------------- the 2R lane loop --
+def test_lane_sincos_matches_libm(rng):
+    # the vectorisable sine and cosine of the lane loop against libm, to a few ulp, over
+    # the whole range it serves, near the multiples of π/2 (where the reduction matters)
+    # and at small angles
+    k = np.concatenate([np.arange(-40, 41), rng.integers(-10**6, 10**6, 2000)])
+    x = np.concatenate([
+        rng.uniform(-kernels.LANE_ANGLE_MAX, kernels.LANE_ANGLE_MAX, 20000),
+        rng.uniform(-10.0, 10.0, 20000), k * (np.pi / 2),
+        k * (np.pi / 2) + rng.uniform(-1e-6, 1e-6, k.size), [0.0, -0.0, 1e-300, 1e-9]])
+    x = x[np.abs(x) < kernels.LANE_ANGLE_MAX]
+    f = kernels.lane_sincos.py_func
+    s, c = np.array([f(v) for v in x]).T
+    scale = np.spacing(np.maximum(np.abs(np.sin(x)), 1e-300))
+    assert np.max(np.abs(s - np.sin(x)) / scale) <= 4
+    scale = np.spacing(np.maximum(np.abs(np.cos(x)), 1e-300))
+    assert np.max(np.abs(c - np.cos(x)) / scale) <= 4
+    # and compiled, as the loop runs it
+    from numba import njit
+
+    @njit
+    def both(x):
+        s, c = np.empty_like(x), np.empty_like(x)
+        for i in range(x.size):
+            s[i], c[i] = kernels.lane_sincos(x[i])
+        return s, c
+
+    sj, cj = both(x)
+    np.testing.assert_array_equal(sj, s)
+    np.testing.assert_array_equal(cj, c)
+
+
+@pytest.fixture
+def which_loop(monkeypatch):
+    """The compiled loops the runs of a test went through ("lanes" or "members")."""
+    seen = []
+    lanes, members = compiled._run_lanes, compiled._run
+
+    def spy(name, fn):
+        def run(*a, **k):
+            seen.append(name)
+            return fn(*a, **k)
+        return run
+
+    monkeypatch.setattr(compiled, "_run_lanes", spy("lanes", lanes))
+    monkeypatch.setattr(compiled, "_run", spy("members", members))
+    return seen
+
+
+@pytest.mark.parametrize("B", [1, 5, 33])
+def test_lane_loop_blocks_of_any_size_agree_with_numpy_and_single_runs(B, which_loop):
+    # a block with spare lanes (1, 5), and a full block plus one member (33): every member
+    # as the numpy path has it, and bit-identical to the same run alone (its lane does not
+    # matter); per-member gain matrices, initial states and disturbances
+    s = np.linspace(0.0, 1.0, B)
+    Kp = (60.0 + 80.0 * s)[:, None, None] * np.eye(2) + 5.0 * s[:, None, None]
+    Kd = (10.0 + 5.0 * s)[:, None, None] * np.array([[1.0, 0.2], [0.2, 0.8]])
+    dist = np.stack([0.5 * s, -0.3 * s], axis=-1)
+    law = PDGravityCompensation(NOMINAL, Kp=Kp, Kd=Kd, q_d=[0.6, 0.2])
+    q0 = Q0 + s[:, None] * [0.1, -0.2]
+    a, b = _both(ROBOT, law, t_final=0.4, q0=q0, disturbance=dist)
+    assert which_loop == ["lanes"]
+    _agree(a, b)
+    for k in {0, B // 2, B - 1}:
+        one = PDGravityCompensation(NOMINAL, Kp=Kp[k], Kd=Kd[k], q_d=[0.6, 0.2])
+        c = roboctrl.simulate(ROBOT, one, 0.4, q0[k], backend="compiled", disturbance=dist[k])
+        np.testing.assert_array_equal(a.q[:, k], c.q)
+        np.testing.assert_array_equal(a.tau[:, k], c.tau)
+
+
+def test_lane_loop_serves_the_2r_joint_laws_and_the_member_loop_the_rest(which_loop):
+    ref = REFS["sinusoid"]
+    laws = _laws(ROBOT, NOMINAL, ref)
+    for name in ("PD", "PID", "FeedbackLinearization"):
+        roboctrl.simulate(ROBOT, laws[name], 0.05, Q0, backend="compiled")
+    # Slotine–Li (its adaptive state), a state bound beyond the exact range of the lane
+    # sine, and a law on another robot run member by member
+    roboctrl.simulate(ROBOT, laws["SlotineLi"], 0.05, Q0, backend="compiled")
+    roboctrl.simulate(ROBOT, laws["PD"], 0.05, Q0, backend="compiled", state_bound=1e9)
+    assert which_loop == ["lanes"] * 3 + ["members"] * 2
+
+
+def test_a_member_failing_in_the_second_lane_block_stops_the_batch_like_numpy(which_loop):
+    # 37 members: one block of 32 and one of 5; member 34 winds its integral up and leaves
+    # the torque bound first; then every member but one diverges to huge states (state
+    # bound, lane loop)
+    Ki = np.full(37, 20.0)
+    Ki[34] = 200.0
+    law = PID(Kp=50.0, Ki=Ki[:, None, None] * np.eye(2), Kd=5.0, q_d=[1.0, 1.0])
+    ea = _fail(ROBOT, law, "compiled", torque_bound=80.0)
+    eb = _fail(ROBOT, law, "numpy", torque_bound=80.0)
+    assert str(ea) == str(eb) and ea.time == eb.time > 0
+    assert ea.result.q.shape == eb.result.q.shape and ea.result.q.shape[1] == 37
+    np.testing.assert_allclose(ea.result.q, eb.result.q, rtol=0, atol=TOL)
+    Kp = np.full(37, 1e6)
+    Kp[3] = 50.0
+    law = PD(Kp=Kp[:, None, None] * np.eye(2), Kd=1e3, q_d=[1.0, 1.0])
+    ea = _fail(ROBOT, law, "compiled", t_final=5.0, dt=0.05)
+    with np.errstate(all="ignore"):
+        eb = _fail(ROBOT, law, "numpy", t_final=5.0, dt=0.05)
+    assert "state_bound" in str(ea) and str(ea) == str(eb) and ea.time == eb.time
+    assert which_loop == ["lanes", "lanes"]
+
+
 # ------------------------------------------------------------------------ fallback plans --
 class _MyLaw:
     state_size = 0

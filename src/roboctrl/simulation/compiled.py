@@ -277,11 +277,15 @@ def plan(robot, controller, *, disturbance=None, environment=None, method="rk4")
     p = K.model_parameters(robot)
     sym = robot.module if mk == K.MODEL_GENERATED else None
 
+    lanes = (mk == K.MODEL_2R and lp["mkn"] in (-1, K.MODEL_2R)
+             and lp["lk"] in K.LANE_LAWS)
+
     def runner(x0, t_final, dt, *, state_bound=1e6, torque_bound=None):
         # the loop of this combination: generated, compiled or loaded on first use
         mod = K.loop_module(mk, lp["mkn"], lp["lk"], lp["rk"], sym)
-        return _run(mod, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
-                    torque_bound)
+        run = _run_lanes if lanes and state_bound <= K.LANE_ANGLE_MAX else _run
+        return run(mod, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
+                   torque_bound)
 
     return Plan(True, "", runner)
 
@@ -313,20 +317,23 @@ def _flat(a, batch, tail=None):
     return np.array(a.reshape((-1,) + tail), dtype=float, order="C")
 
 
+def _grid(x0, t_final, dt):
+    """The batch shape, state size, member count and the time grid of a run."""
+    batch = x0.shape[:-1]
+    steps = max(1, int(round(t_final / dt)))
+    t = np.linspace(0.0, t_final, steps + 1)
+    return batch, x0.shape[-1], int(np.prod(batch, dtype=int)), t, t_final / steps, steps
+
+
 def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
          torque_bound):
-    from ..errors import SimulationError
-    from . import core
+    """Any supported closed loop: :func:`~roboctrl.simulation.kernels.run_batch`, one member
+    after the other, member-major buffers."""
     from . import kernels as K
 
     n = robot.n
-    batch = x0.shape[:-1]
-    nx = x0.shape[-1]
-    steps = max(1, int(round(t_final / dt)))
-    h = t_final / steps
-    t = np.linspace(0.0, t_final, steps + 1)
+    batch, nx, B, t, h, steps = _grid(x0, t_final, dt)
     g = lp["gains"]
-    B = int(np.prod(batch, dtype=int))
     # member-major buffers (each member writes contiguous memory), returned as time-major
     # views
     Xm = np.empty((B, steps + 1, nx))
@@ -345,31 +352,85 @@ def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
             float(state_bound), float("inf") if torque_bound is None else float(torque_bound),
             Xm, Um, status, fail)
     t0 = _time.perf_counter()
-    workers = min(B, _threads())
-    if workers == 1:
-        loop.run_batch(0, B, *args, *K.scratch(n, nx, lp["nr"]))
-    else:
-        # disjoint contiguous chunks, a few per core, taken by the threads as they finish
-        # (a core shared with other work then takes fewer); the compiled loop releases
-        # the GIL; each thread has its own work arrays
-        import threading
-        from concurrent.futures import ThreadPoolExecutor
-
-        chunks = min(B, 4 * workers)
-        edges = np.linspace(0, B, chunks + 1).round().astype(int)
-        local = threading.local()
-
-        def chunk(a, b):
-            if not hasattr(local, "work"):
-                local.work = K.scratch(n, nx, lp["nr"])
-            loop.run_batch(int(a), int(b), *args, *local.work)
-
-        with ThreadPoolExecutor(workers) as pool:
-            for job in [pool.submit(chunk, a, b) for a, b in zip(edges[:-1], edges[1:])]:
-                job.result()
+    _in_threads(B, 1, lambda: K.scratch(n, nx, lp["nr"]),
+                lambda b0, b1, work: loop.run_batch(b0, b1, *args, *work))
     wall = _time.perf_counter() - t0
     X = Xm.transpose(1, 0, 2).reshape((steps + 1,) + batch + (nx,))
     U = Um.transpose(1, 0, 2).reshape((steps + 1,) + batch + (n,))
+    _raise_on_failure(robot, controller, t, X, U, status, fail, n, h, state_bound,
+                      torque_bound)
+    return {"t": t, "x": X, "u": U, "dt": h, "wall_time": wall}
+
+
+def _in_threads(B, block, work, call):
+    """Run ``call(b0, b1, work_arrays)`` on contiguous chunks of ``range(B)`` (multiples of
+    ``block``), a few per core, in GIL-free threads that each own one set of work arrays
+    (``work()``); a core shared with other work then takes fewer chunks."""
+    workers = min(-(-B // block), _threads())
+    if workers == 1:
+        call(0, B, work())
+        return
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    chunks = min(-(-B // block), 4 * workers)
+    edges = np.minimum(np.linspace(0, -(-B // block), chunks + 1).round().astype(int) * block, B)
+    local = threading.local()
+
+    def chunk(a, b):
+        if not hasattr(local, "work"):
+            local.work = work()
+        call(int(a), int(b), local.work)
+
+    with ThreadPoolExecutor(workers) as pool:
+        for job in [pool.submit(chunk, a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]:
+            job.result()
+
+
+def _run_lanes(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
+               torque_bound):
+    """The 2R with a joint-space law: :func:`~roboctrl.simulation.kernels.run_lanes`, the
+    members side by side in vector lanes, time-major buffers."""
+    from . import kernels as K
+
+    batch, nx, B, t, h, steps = _grid(x0, t_final, dt)
+    g = lp["gains"]
+    # the per-member gains and vectors as the columns of G (rows K.G_*)
+    G = np.empty((K.NG, B))
+    for row, a, tail in ((K.G_KP, g["Kp"], None), (K.G_KD, g["Kd"], None),
+                         (K.G_K3, g["K3"], None), (K.G_V1, lp["v1"], (2,)),
+                         (K.G_V2, lp["v2"], (2,)), (K.G_DIST, dist, (2,))):
+        cols = _flat(a, batch, tail).reshape(B, -1)
+        G[row: row + cols.shape[1]] = cols.T
+    pn = np.zeros(9)
+    pn[: lp["pn"].size] = lp["pn"] if lp["mkn"] >= 0 else 0.0
+    X = np.empty((steps + 1, B, nx))
+    U = np.empty((steps + 1, B, 2))
+    X[0] = x0.reshape(B, nx)
+    status = np.zeros(B, dtype=np.int64)
+    fail = np.full(B, -1, dtype=np.int64)
+    args = (t, _own(p), pn, _own(lp["rp"]), G, float(state_bound),
+            float("inf") if torque_bound is None else float(torque_bound), X, U, status, fail)
+    t0 = _time.perf_counter()
+    _in_threads(B, K.LANES, K.lane_scratch,
+                lambda b0, b1, work: loop.run_lanes(b0, b1, *args, *work))
+    wall = _time.perf_counter() - t0
+    X = X.reshape((steps + 1,) + batch + (nx,))
+    U = U.reshape((steps + 1,) + batch + (2,))
+    _raise_on_failure(robot, controller, t, X, U, status, fail, 2, h, state_bound,
+                      torque_bound)
+    return {"t": t, "x": X, "u": U, "dt": h, "wall_time": wall}
+
+
+def _raise_on_failure(robot, controller, t, X, U, status, fail, n, h, state_bound,
+                      torque_bound):
+    """Raise :class:`~roboctrl.errors.SimulationError` at the first failed sample of the
+    batch, with the partial result, as the numpy path does."""
+    from ..errors import SimulationError
+    from . import core
+    from . import kernels as K
+
+    steps = t.shape[0] - 1
     if np.any(status != K.OK):
         # the first bad sample over the batch; a non-finite RK4 step is detected before the
         # check of that sample, as in the numpy path
@@ -385,4 +446,3 @@ def _run(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_bound,
             err.result = core.attach_partial(robot, controller, err.result, "rk4", "compiled",
                                              None)
             raise
-    return {"t": t, "x": X, "u": U, "dt": h, "wall_time": wall}

@@ -345,13 +345,12 @@ def _finish(robot, controller, out, method, backend, environment):
         r, dr, _ = ref.evaluate(t)
         r, dr = r[pad], dr[pad]
         if getattr(ref, "space", "joint") == "joint" and ref.n == n:
-            kw.update(q_d=np.broadcast_to(r, q.shape), dq_d=np.broadcast_to(dr, q.shape),
-                      e=r - q, de=dr - dq)
+            kw.update(q_d=np.broadcast_to(r, q.shape), dq_d=np.broadcast_to(dr, q.shape))
         elif getattr(ref, "space", "joint") == "task":
             p = robot.forward_kinematics(q)[..., : ref.n]
             dp = np.matmul(robot.jacobian(q), dq[..., None])[..., : ref.n, 0]
             kw.update(p=p, dp=dp, p_d=np.broadcast_to(r, p.shape),
-                      dp_d=np.broadcast_to(dr, p.shape), e=r - p, de=dr - dp)
+                      dp_d=np.broadcast_to(dr, p.shape))
     if environment is not None and hasattr(environment, "signals") and len(t):
         extras.update(environment.signals(robot, q, dq))
     res = SimulationResult(extras=extras, **kw)

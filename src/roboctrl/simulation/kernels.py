@@ -1076,11 +1076,281 @@ def run_batch(b0, b1, t, n, mk, p, lk, K1, K2, K3, K4, V1, V2, mkn, pn, rp, lp, 
                 break
 
 
+# ------------------------------------------------------------- the 2R lane loop (SIMD) --
+# A batch of 2R closed loops runs best with its members side by side: the stage of every
+# member of a block of LANES is computed in one loop over the members, with the state,
+# stage derivatives and gains in rows indexed by the member (structure of arrays), so
+# LLVM vectorises that loop (4 members per AVX2 instruction). Its body calls no function:
+# the law and the model are inlined scalar code, and the sine and cosine of the joint
+# angles come from :func:`lane_sincos` (vectorisable arithmetic; libm's sin and cos are
+# calls that stop the vectoriser). The reference is the same for every member, so it is
+# evaluated once per stage time, outside the member loop.
+def _pio2_split():
+    """π/2 = P1 + P2 + P3 with P1, P2 of 33 significant bits, so k·P1 and k·P2 are exact
+    for |k| < 2²⁰ (Cody–Waite reduction, exact for |x| < LANE_ANGLE_MAX)."""
+    from fractions import Fraction
+
+    pi = Fraction("3.14159265358979323846264338327950288419716939937510582097494459230781"
+                  "640628620899862803482534211706798214808651")
+
+    def head(x, bits):
+        e = math.frexp(float(x))[1]
+        scale = Fraction(2) ** (bits - e)
+        return Fraction(int(x * scale)) / scale
+
+    rest = pi / 2
+    p1 = head(rest, 33)
+    rest -= p1
+    p2 = head(rest, 33)
+    return float(p1), float(p2), float(rest - p2)
+
+
+PIO2_1, PIO2_2, PIO2_3 = _pio2_split()
+TWO_OVER_PI = 2.0 / math.pi
+LANE_ANGLE_MAX = 1.6e6  # |x| below which the reduction of lane_sincos is exact
+LANES = 32  # members per block of the lane loop
+LANE_LAWS = (LAW_PD, LAW_PD_GCANCEL, LAW_PD_GCOMP, LAW_PID, LAW_FEEDBACK_LIN, LAW_PADEN_PANJA)
+# rows of the per-member parameter array G (NG, B) of the lane loop
+G_KP, G_KD, G_K3, G_V1, G_V2, G_DIST = 0, 4, 8, 12, 14, 16
+NG = 18
+
+
+@_leaf
+def lane_sincos(x):
+    """``(sin x, cos x)`` by arithmetic only, to ≈ 1 ulp for |x| < LANE_ANGLE_MAX.
+
+    x = kπ/2 + r with |r| ≤ π/4 (three-part π/2), then the Taylor series of sin r to r¹⁷ and
+    of cos r to r¹⁸ (remainders below |r|¹⁹/19! < 1e-19), and the quadrant k mod 4.
+    """
+    k = np.floor(x * TWO_OVER_PI + 0.5)
+    r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3
+    z = r * r
+    s = r * (1.0 + z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (
+        1.0 / 362880.0 + z * (-1.0 / 39916800.0 + z * (1.0 / 6227020800.0 + z * (
+            -1.0 / 1307674368000.0 + z * (1.0 / 355687428096000.0)))))))))
+    c = 1.0 + z * (-0.5 + z * (1.0 / 24.0 + z * (-1.0 / 720.0 + z * (1.0 / 40320.0 + z * (
+        -1.0 / 3628800.0 + z * (1.0 / 479001600.0 + z * (-1.0 / 87178291200.0 + z * (
+            1.0 / 20922789888000.0 + z * (-1.0 / 6402373705728000.0)))))))))
+    j = np.int64(k) & 3
+    if j & 1:
+        s, c = c, -s
+    if j & 2:
+        s, c = -s, -c
+    return s, c
+
+
+@_leaf
+def lane_law_2r(lk, GB, j, r1, r2, dr1, dr2, ddr1, ddr2, q1, q2, v1, v2, z1, z2,
+                c1, c2, s2, c12, n1, n2, n3, n4, n5, n6, n7):
+    """``(u1, u2, dz1, dz2)`` of the joint-space law ``lk`` on the 2R, scalar (one member).
+
+    The same laws as :func:`law_pd`, :func:`law_pid`, :func:`law_feedback_linearization`
+    and :func:`law_paden_panja`; lane ``j``'s gains and vectors are rows ``G_*`` of the
+    gain block of ``WK``; ``n1 … n7`` = (a1 … a5, fv1, fv2) of the nominal model; the
+    reference ``(r, ṙ, r̈)`` is shared.
+    """
+    k11, k12, k21, k22 = GB[0 * LANES + j], GB[1 * LANES + j], GB[2 * LANES + j], GB[3 * LANES + j]
+    d11, d12, d21, d22 = GB[4 * LANES + j], GB[5 * LANES + j], GB[6 * LANES + j], GB[7 * LANES + j]
+    dz1, dz2 = 0.0, 0.0
+    if lk == LAW_PD or lk == LAW_PD_GCANCEL or lk == LAW_PD_GCOMP:
+        e1, e2 = GB[(G_V1) * LANES + j] - q1, GB[(G_V1 + 1) * LANES + j] - q2
+        u1 = (k11 * e1 + k12 * e2) - (d11 * v1 + d12 * v2)
+        u2 = (k21 * e1 + k22 * e2) - (d21 * v1 + d22 * v2)
+        if lk == LAW_PD_GCANCEL:
+            u1 += n4 * c1 + n5 * c12
+            u2 += n5 * c12
+        elif lk == LAW_PD_GCOMP:
+            u1 += GB[(G_V2) * LANES + j]
+            u2 += GB[(G_V2 + 1) * LANES + j]
+        return u1, u2, dz1, dz2
+    e1, e2 = r1 - q1, r2 - q2
+    de1, de2 = dr1 - v1, dr2 - v2
+    if lk == LAW_PID:
+        i11, i12, i21, i22 = GB[8 * LANES + j], GB[9 * LANES + j], GB[10 * LANES + j], GB[11 * LANES + j]
+        u1 = (k11 * e1 + k12 * e2) + (i11 * z1 + i12 * z2) + (d11 * de1 + d12 * de2)
+        u2 = (k21 * e1 + k22 * e2) + (i21 * z1 + i22 * z2) + (d21 * de1 + d22 * de2)
+        return u1, u2, e1, e2
+    m11 = n1 + 2.0 * n2 * c2
+    m12 = n3 + n2 * c2
+    m22 = n3
+    h = n2 * s2
+    g1 = n4 * c1 + n5 * c12
+    g2 = n5 * c12
+    if lk == LAW_FEEDBACK_LIN:
+        # u = M^[q̈_d + K_P e + K_D ė] + S^(q, q̇) q̇ + g^ + F^_v q̇
+        a1 = (ddr1 + (k11 * e1 + k12 * e2)) + (d11 * de1 + d12 * de2)
+        a2 = (ddr2 + (k21 * e1 + k22 * e2)) + (d21 * de1 + d22 * de2)
+        u1 = (m11 * a1 + m12 * a2) + (-h * v2 * v1 - h * (v1 + v2) * v2) + g1 + n6 * v1
+        u2 = (m12 * a1 + m22 * a2) + h * v1 * v1 + g2 + n7 * v2
+        return u1, u2, dz1, dz2
+    # Paden–Panja: u = M^ q̈_d + S^(q, q̇) q̇_d + g^ + F^_v q̇_d + K_P e + K_D ė
+    u1 = (m11 * ddr1 + m12 * ddr2) + (-h * v2 * dr1 - h * (v1 + v2) * dr2) + g1 + n6 * dr1
+    u2 = (m12 * ddr1 + m22 * ddr2) + h * v1 * dr1 + g2 + n7 * dr2
+    u1 += (k11 * e1 + k12 * e2) + (d11 * de1 + d12 * de2)
+    u2 += (k21 * e1 + k22 * e2) + (d21 * de1 + d22 * de2)
+    return u1, u2, dz1, dz2
+
+
+@_leaf
+def lane_forward_dynamics_2r(tau1, tau2, v1, v2, c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2):
+    """q̈ = M⁻¹(τ − S q̇ − g − F_v q̇) of the 2R, as :func:`_r2_forward_dynamics`."""
+    m11 = a1 + 2.0 * a2 * c2
+    m12 = a3 + a2 * c2
+    m22 = a3
+    h = a2 * s2
+    r0 = tau1 - (-h * (2.0 * v1 + v2) * v2) - (a4 * c1 + a5 * c12) - f1 * v1
+    r1 = tau2 - h * v1 * v1 - a5 * c12 - f2 * v2
+    det = m11 * m22 - m12 * m12
+    return (m22 * r0 - m12 * r1) / det, (m11 * r1 - m12 * r0) / det
+
+
+@_shared
+def ref_none(rp, n, t, W):
+    for i in range(n):
+        W[R_R, i] = 0.0
+        W[R_DR, i] = 0.0
+        W[R_DDR, i] = 0.0
+
+
+def lane_scratch():
+    """The work arrays of one thread of :func:`run_lanes`, flat with the lane last (entry
+    ``r·LANES + j`` of row ``r``, so the rows are a constant distance apart for LLVM): the
+    state of the lanes of a block (6 rows), per RK4 stage its derivatives and u (4 × 8
+    rows), the gains (NG rows); and the reference rows."""
+    return (np.zeros(6 * LANES), np.zeros((4, 8 * LANES)), np.zeros(NG * LANES),
+            np.full((W_ROWS, 2), np.nan))
+
+
+@_batch
+def run_lanes(b0, b1, t, p, pn, rp, G, sb, tb, X, U, status, fail, XS, KK, GB, W):
+    """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time; write ``X``, ``U``.
+
+    The same closed loop, checks and status codes as :func:`run_batch`, for the 2R with a
+    joint-space law (``LANE_LK``, state size ``LANE_NZ``), with ``X`` (T, B, nx) and ``U``
+    (T, B, 2) time-major (a block writes contiguous rows). A stage of all LANES lanes of a
+    block is one loop of fixed length over the lanes that reads the state, the previous
+    stage and the gains and writes only its own stage row, which LLVM vectorises; a block
+    with fewer members fills its spare lanes with copies of its first member and discards
+    them. Each member's arithmetic is the same in any lane. A member that fails keeps
+    being integrated with its block (its status and sample are those of the first
+    failure; its data after that sample are meaningless); a block whose members have all
+    failed stops.
+    """
+    nx = 4 + LANE_NZ
+    steps = t.shape[0] - 1
+    h = t[steps] / steps
+    hh = 0.5 * h
+    h6 = h / 6.0
+    a1, a2, a3, a4, a5, f1, f2 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+    n1, n2, n3, n4, n5, n6, n7 = pn[0], pn[1], pn[2], pn[3], pn[4], pn[5], pn[6]
+    lk = LANE_LK
+    for blk in range(b0, b1, LANES):
+        L = min(LANES, b1 - blk)
+        # the lanes computed: L rounded up to the vector width (a lone member costs one
+        # vector iteration, not LANES)
+        NL = min(LANES, (L + 3) // 4 * 4)
+        for j in range(LANES):
+            b = blk + (j if j < L else 0)
+            if j < L:
+                status[b] = OK
+                fail[b] = -1
+            for i in range(nx):
+                XS[i * LANES + j] = X[0, b, i]
+            for st in range(4):
+                for i in range(8):
+                    KK[st, i * LANES + j] = 0.0
+            for r in range(NG):
+                GB[r * LANES + j] = G[r, b]
+        alive = L
+        for k in range(steps + 1):
+            tk = t[k]
+            last = k == steps
+            for st in range(1 if last else 4):
+                if st == 0:
+                    ts, c, sp = tk, 0.0, 3
+                elif st == 3:
+                    ts, c, sp = tk + h, h, 2
+                else:
+                    ts, c, sp = tk + hh, hh, st - 1
+                if st != 2:
+                    ref_eval(rp, 2, ts, W)
+                r1, r2, dr1, dr2 = W[R_R, 0], W[R_R, 1], W[R_DR, 0], W[R_DR, 1]
+                ddr1, ddr2 = W[R_DDR, 0], W[R_DDR, 1]
+                KR = KK[sp]
+                KW = KK[st]
+                # the stage of every lane of the block: one vectorised loop
+                for j in range(NL):
+                    q1 = XS[j] + c * KR[j]
+                    q2 = XS[LANES + j] + c * KR[LANES + j]
+                    v1 = XS[2 * LANES + j] + c * KR[2 * LANES + j]
+                    v2 = XS[3 * LANES + j] + c * KR[3 * LANES + j]
+                    z1, z2 = 0.0, 0.0
+                    if LANE_NZ > 0:
+                        z1 = XS[4 * LANES + j] + c * KR[4 * LANES + j]
+                        z2 = XS[5 * LANES + j] + c * KR[5 * LANES + j]
+                    s1, c1 = lane_sincos(q1)
+                    s2, c2 = lane_sincos(q2)
+                    c12 = c1 * c2 - s1 * s2
+                    u1, u2, dz1, dz2 = lane_law_2r(lk, GB, j, r1, r2, dr1, dr2, ddr1, ddr2,
+                                                   q1, q2, v1, v2, z1, z2, c1, c2, s2, c12,
+                                                   n1, n2, n3, n4, n5, n6, n7)
+                    w1, w2 = lane_forward_dynamics_2r(
+                        u1 + GB[G_DIST * LANES + j], u2 + GB[(G_DIST + 1) * LANES + j], v1, v2,
+                        c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2)
+                    KW[j] = v1
+                    KW[LANES + j] = v2
+                    KW[2 * LANES + j] = w1
+                    KW[3 * LANES + j] = w2
+                    if LANE_NZ > 0:
+                        KW[4 * LANES + j] = dz1
+                        KW[5 * LANES + j] = dz2
+                    KW[6 * LANES + j] = u1
+                    KW[7 * LANES + j] = u2
+                if st == 0:
+                    # the sample: u, and its check (q, q̇ within ±sb — false for NaN —, z
+                    # and u finite, |u| ≤ tb), outside the vectorised loop (a branch there
+                    # stops the vectoriser)
+                    for j in range(L):
+                        u1, u2 = KW[6 * LANES + j], KW[7 * LANES + j]
+                        U[k, blk + j, 0] = u1
+                        U[k, blk + j, 1] = u2
+                        good = abs(u1) <= tb and abs(u2) <= tb and abs(u1) < math.inf \
+                            and abs(u2) < math.inf
+                        for i in range(nx):
+                            x = XS[i * LANES + j]
+                            good = good and (abs(x) <= sb if i < 4 else abs(x) < math.inf)
+                        if not good and status[blk + j] == OK:
+                            status[blk + j] = BAD_SAMPLE
+                            fail[blk + j] = k
+                            alive -= 1
+            if last or alive == 0:
+                break
+            K0, K1, K2, K3 = KK[0], KK[1], KK[2], KK[3]
+            for i in range(nx):
+                for j in range(NL):
+                    o = i * LANES + j
+                    XS[o] = XS[o] + h6 * (K0[o] + 2.0 * (K1[o] + K2[o]) + K3[o])
+            for j in range(L):
+                good = True
+                for i in range(nx):
+                    x = XS[i * LANES + j]
+                    X[k + 1, blk + j, i] = x
+                    good = good and abs(x) < math.inf
+                if not good and status[blk + j] == OK:
+                    status[blk + j] = NONFINITE_STEP
+                    fail[blk + j] = k + 1
+                    alive -= 1
+            if alive == 0:
+                break
+
+
 # The names each specialised loop module binds (placeholders here: this module is the
 # source library of the loops; its own loop functions are never compiled).
 law_eval = ref_eval = m_inertia = m_coriolis_matrix = m_gravity = m_friction = None
 m_regressor = m_kinematics = m_forward_dynamics = None
 USES_TRIG = True
+LANE_LK = LAW_FEEDBACK_LIN  # the law of a lane loop
+LANE_NZ = 0  # its state size (2 for the PID)
 NJ = 0  # the number of joints when the loop's robot fixes it (0: from the arrays)
 
 
@@ -1192,11 +1462,12 @@ _SHARED = ("r2_trig", "_r2_inertia", "_r2_coriolis_matrix", "_r2_gravity", "_r2_
            "_horner", "ref_constant", "ref_polynomial", "ref_sinusoid", "ref_ellipse",
            "_mva", "_r2_kinematics", "_cart_kinematics", "_damped_apply", "_bad", "_pa_trig",
            "_suffix2", "_pa_inertia", "_pa_coriolis_matrix", "_pa_gravity", "_pa_friction",
-           "_pa_kinematics", "_chol_solve", "_pa_forward_dynamics")
+           "_pa_kinematics", "_chol_solve", "_pa_forward_dynamics", "ref_none",
+           "lane_sincos", "lane_law_2r", "lane_forward_dynamics_2r")
 # the kernels that call the per-loop bindings, so each loop module compiles its own
 _LIBRARY = ("_tracking_errors", "law_pd", "law_pid", "law_feedback_linearization",
             "law_paden_panja", "law_slotine_li", "_cartesian_torque",
-            "law_cartesian_feedback_linearization", "law_task_frame", "run_batch")
+            "law_cartesian_feedback_linearization", "law_task_frame", "run_batch", "run_lanes")
 
 LAW_KERNELS = {LAW_PD: "law_pd", LAW_PD_GCANCEL: "law_pd", LAW_PD_GCOMP: "law_pd",
                LAW_PID: "law_pid", LAW_FEEDBACK_LIN: "law_feedback_linearization",
@@ -1359,18 +1630,25 @@ def loop_source(mk, mkn, lk, rk, sym=None) -> str:
     # a 2R loop knows its joint count at compile time: LLVM unrolls the 2 × 2 loops (≈ 18 %
     # less time per step)
     parts.append(f"USES_TRIG = {trig}\nNJ = {2 if mk == MODEL_2R else 0}\n"
+                 f"LANE_LK = {lk}\nLANE_NZ = {2 if lk == LAW_PID else 0}\n"
                  f"law_eval = {LAW_KERNELS[lk]}\n"
-                 f"ref_eval = {REF_KERNELS.get(rk, 'None')}\n")
+                 f"ref_eval = {REF_KERNELS.get(rk, 'ref_none')}\n")
     return "\n\n".join(parts)
 
 
 def _write_module(where, prefix, src, extra=""):
-    """Write ``src`` to ``where/<prefix>_<hash>.py`` once (atomically); return the path."""
+    """Write ``src`` to ``where/<prefix>_<hash>.py`` once (atomically); return the path.
+
+    The hash covers this file too: a loop module inlines the shared kernels it imports
+    from here, and numba's cache of a module checks only that module's own file, so a
+    changed shared kernel must give new module names (else stale machine code loads)."""
     import hashlib
     import os
     import tempfile
+    from pathlib import Path
 
-    key = hashlib.sha1((src + extra).encode()).hexdigest()[:16]
+    here = Path(__file__).read_text()
+    key = hashlib.sha1((src + extra + here).encode()).hexdigest()[:16]
     path = where / f"{prefix}_{key}.py"
     if not path.exists():
         fd, tmp = tempfile.mkstemp(dir=where, suffix=".tmp")

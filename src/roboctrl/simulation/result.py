@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -27,7 +28,8 @@ class SimulationResult:
         The commanded torque at each sample.
     q_d, dq_d, e, de : (T, *batch, n) or None
         The joint reference and the errors :math:`e = q_d - q`, :math:`\\dot e` (laws
-        with a joint-space reference).
+        with a joint-space reference; ``e`` and ``de`` are formed on first use, so a
+        large batch whose errors are never read does not pay for them).
     p, dp, p_d, dp_d : (T, *batch, m) or None
         End-effector position and velocity and the Cartesian reference (laws with a
         task-space reference, where ``e = p_d - p``).
@@ -55,10 +57,22 @@ class SimulationResult:
     dp: np.ndarray | None = None
     p_d: np.ndarray | None = None
     dp_d: np.ndarray | None = None
-    e: np.ndarray | None = None
-    de: np.ndarray | None = None
     extras: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
+
+    @cached_property
+    def e(self) -> np.ndarray | None:
+        """:math:`e = q_d - q` (joint reference) or :math:`p_d - p` (task reference)."""
+        if self.q_d is not None:
+            return self.q_d - self.q
+        return None if self.p_d is None else self.p_d - self.p
+
+    @cached_property
+    def de(self) -> np.ndarray | None:
+        """:math:`\\dot e = \\dot q_d - \\dot q` (joint) or :math:`\\dot p_d - \\dot p` (task)."""
+        if self.dq_d is not None:
+            return self.dq_d - self.dq
+        return None if self.dp_d is None else self.dp_d - self.dp
 
     # -- summaries -----------------------------------------------------------------
     @property
@@ -97,7 +111,7 @@ class SimulationResult:
         """One member (or a sub-batch) of a batched run, e.g. ``result.member(3)``."""
         idx = (slice(None),) + (index if isinstance(index, tuple) else (index,))
         kw = {}
-        for name in ("q", "dq", "z", "tau", "q_d", "dq_d", "p", "dp", "p_d", "dp_d", "e", "de"):
+        for name in ("q", "dq", "z", "tau", "q_d", "dq_d", "p", "dp", "p_d", "dp_d"):
             a = getattr(self, name)
             kw[name] = None if a is None else a[idx]
         extras = {
