@@ -28,7 +28,12 @@ loop (:func:`roboctrl.simulation.kernels.loop_module`) on its first use, cached 
 
 A batch (leading axes of the state and of the gains) is split into a few contiguous
 chunks per core, run by GIL-free threads (``$ROBOCTRL_NUM_THREADS`` overrides their
-count).
+count). The planar 2R with a joint-space law (PD, PD + g cancellation or compensation,
+iterative learning, PID, feedback linearisation, Paden–Panja; nominal model a Planar2R)
+runs in the lane loop (:func:`roboctrl.simulation.kernels.run_lanes`): the members of a
+block of 32 side by side in SIMD lanes, with a vectorisable sine and cosine, unless the
+state bound exceeds the range where that sine is exact (``LANE_ANGLE_MAX``); every other
+combination runs member after member (:func:`roboctrl.simulation.kernels.run_batch`).
 
 >>> from roboctrl.models import Planar2R
 >>> from roboctrl.control import PD

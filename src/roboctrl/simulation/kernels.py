@@ -9,6 +9,12 @@ kernels (``law_eval``, ``ref_eval``, ``m_*``) into the cache directory
 the parts that closed loop uses and later processes load it from disk (set
 ``NUMBA_CACHE_DIR`` where the cache directory is read-only).
 
+Two loops: :func:`run_batch` integrates the members of a batch one after the other
+through the array kernels below (every model, law and reference); :func:`run_lanes`
+integrates the planar 2R under a joint-space law with the members of a block side by
+side, so that LLVM vectorises across them (scalar inlined kernels, a vectorisable
+sine and cosine :func:`lane_sincos`).
+
 Model kernels follow the contract shared with the generated symbolic models:
 ``inertia(q, p, out)``, ``coriolis_matrix(q, dq, p, out)``, ``gravity(q, p, out)``,
 ``friction(dq, p, out)``, ``forward_kinematics(q, p, out)``, ``jacobian(q, p, out)``,
@@ -1605,11 +1611,24 @@ def cache_dir():
     raise OSError("no writable directory for the compiled loops (set ROBOCTRL_CACHE)")
 
 
+# this file's text as it was imported (a file changed under a running process must not mix
+# versions into a loop module)
+with open(__file__, encoding="utf-8") as _fh:
+    _SOURCE = _fh.read()
+
+
+def _source_of(fn) -> str:
+    """The source of a function of this module, from its text as imported."""
+    import inspect
+
+    lines = _SOURCE.splitlines(keepends=True)
+    return "".join(inspect.getblock(lines[fn.__code__.co_firstlineno - 1:]))
+
+
 def loop_source(mk, mkn, lk, rk, sym=None) -> str:
     """The source of the loop module of robot kind ``mk``, nominal kind ``mkn`` (-1: the
     law has none), law code ``lk`` and reference code ``rk`` (-1: none); ``sym`` is the
     generated module of a generated model."""
-    import inspect
     from pathlib import Path
 
     g = globals()
@@ -1623,7 +1642,7 @@ def loop_source(mk, mkn, lk, rk, sym=None) -> str:
             _SYM_IMPORT.format(name=sym.__name__, path=str(sym.__file__)),
             _GENERATED_DISPATCH]), Path(sym.__file__).read_text())
         parts.append(_SYMK_BIND.format(name=symk.stem, path=str(symk)))
-    parts += [inspect.getsource(g[name].py_func) for name in _LIBRARY]
+    parts += [_source_of(g[name].py_func) for name in _LIBRARY]
     if mk != MODEL_GENERATED:
         parts += [_ROBOT_DISPATCH[mk], _NOMINAL_DISPATCH[mkn if mkn >= 0 else mk]]
     trig = MODEL_2R in (mk, mkn)
@@ -1645,10 +1664,8 @@ def _write_module(where, prefix, src, extra=""):
     import hashlib
     import os
     import tempfile
-    from pathlib import Path
 
-    here = Path(__file__).read_text()
-    key = hashlib.sha1((src + extra + here).encode()).hexdigest()[:16]
+    key = hashlib.sha1((src + extra + _SOURCE).encode()).hexdigest()[:16]
     path = where / f"{prefix}_{key}.py"
     if not path.exists():
         fd, tmp = tempfile.mkstemp(dir=where, suffix=".tmp")
