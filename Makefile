@@ -8,7 +8,7 @@ PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check -c co
 RUN    := $(VENV)/.installed-run
 DEV    := $(VENV)/.installed-dev
 
-.PHONY: tour test test-slow test-all lint bench clean
+.PHONY: tour test test-slow test-all lint bench bench-peers clean
 
 $(RUN): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 1; }
@@ -36,7 +36,20 @@ lint: $(DEV)
 	$(BIN)/ruff check src tests benchmarks
 
 bench: $(DEV)
-	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(BIN)/python $$f; done
+	@for f in benchmarks/bench_*.py; do echo "== $$f"; OMP_NUM_THREADS=1 $(BIN)/python $$f; done
+
+# the same scripts in their own environment, with MuJoCo, Drake and Robotics Toolbox beside
+# Pinocchio (benchmarks/requirements-peers.txt; not project dependencies)
+BENCH := .venv-bench
+$(BENCH)/.installed: pyproject.toml constraints.txt benchmarks/requirements-peers.txt
+	test -x $(BENCH)/bin/python || $(PYTHON) -m venv $(BENCH)
+	$(BENCH)/bin/python -m pip install --quiet --disable-pip-version-check -c constraints.txt \
+		-e ".[urdf]" -r benchmarks/requirements-peers.txt
+	@touch $@
+
+bench-peers: $(BENCH)/.installed
+	@for f in benchmarks/bench_closed_loop.py benchmarks/bench_ur5.py; do echo "== $$f"; \
+		OMP_NUM_THREADS=1 $(BENCH)/bin/python $$f; done
 
 clean:
-	rm -rf $(VENV) report .pytest_cache
+	rm -rf $(VENV) $(BENCH) report .pytest_cache

@@ -45,7 +45,7 @@ def peer(name):
 
 def not_installed(tool, workload):
     emit(workload=workload, tool=tool, status="not installed in this interpreter "
-         "(pip install it in the benchmark's own environment to compare)")
+         "(`make bench-peers` runs the scripts in an environment that has it)")
 
 
 def sinusoid_reference(q0):
@@ -78,18 +78,10 @@ def pin_model_from_data(pin, data):
     return model
 
 
-def pin_w2(pin, model, q0, T=T_W2, dt=DT, kp=KP, kd=KD):
-    """W2 through Pinocchio: Python RK4, computed torque by rnea, plant by aba."""
-    dc, dp = model.createData(), model.createData()
-    rnea, aba, sin, cos = pin.rnea, pin.aba, math.sin, math.cos
-    ones = np.ones(model.nv)
-
-    def acc(t, q, v):
-        s, c = sin(t), cos(t)
-        a = (-0.5 * s) * ones + kp * (q0 + 0.5 * s - q) + kd * (0.5 * c - v)
-        return aba(model, dp, q, v, rnea(model, dc, q, v, a))
-
-    q, v = np.array(q0, float), np.zeros(model.nv)
+def rk4_python(acc, q0, T, dt=DT):
+    """Fixed-step RK4 written in Python of q̈ = acc(t, q, v) from rest at q0; the final q."""
+    q = np.array(q0, float)
+    v = np.zeros_like(q)
     h2, h6 = 0.5 * dt, dt / 6.0
     for k in range(int(round(T / dt))):
         t = k * dt
@@ -103,6 +95,20 @@ def pin_w2(pin, model, q0, T=T_W2, dt=DT, kp=KP, kd=KD):
         q = q + h6 * (v + 2.0 * (v2 + v3) + v4)
         v = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
     return q
+
+
+def pin_w2(pin, model, q0, T=T_W2, dt=DT, kp=KP, kd=KD):
+    """W2 through Pinocchio: Python RK4, computed torque by rnea, plant by aba."""
+    dc, dp = model.createData(), model.createData()
+    rnea, aba, sin, cos = pin.rnea, pin.aba, math.sin, math.cos
+    ones = np.ones(model.nv)
+
+    def acc(t, q, v):
+        s, c = sin(t), cos(t)
+        a = (-0.5 * s) * ones + kp * (q0 + 0.5 * s - q) + kd * (0.5 * c - v)
+        return aba(model, dp, q, v, rnea(model, dc, q, v, a))
+
+    return rk4_python(acc, q0, T, dt)
 
 
 def track_error(q, q0, T):

@@ -7,7 +7,8 @@
     warm; also the first call of a second law in the same process.
 
 Peers (Pinocchio, MuJoCo, Drake, Robotics Toolbox) run the same workload when they are
-importable in this interpreter; the ratios are from the same run. Prints JSON lines.
+importable in this interpreter (``make bench-peers`` installs them in the benchmarks' own
+environment); the ratios are from the same run. Prints JSON lines.
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_closed_loop.py [--quick] [--only a,b,d]
 """
@@ -42,6 +43,7 @@ from _common import (  # noqa: E402
     sinusoid_reference,
     track_error,
 )
+from _peers import w2_peers  # noqa: E402
 
 import roboctrl  # noqa: E402
 from roboctrl.control import FeedbackLinearization  # noqa: E402
@@ -182,13 +184,11 @@ def compile_times():
                  **d, target_first_single_s=3.0 if label == "cold" else 0.5)
 
 
-def other_peers():
+def w3_other_peers():
     for tool in ("mujoco", "pydrake", "roboticstoolbox"):
-        if peer(tool) is None:
-            not_installed(tool, "W2/W3")
-        else:
-            emit(workload="W2/W3", tool=tool, status="installed; use /work/shared/peers-style "
-                 "scripts of that tool for its own simulator (not reproduced here)")
+        if peer(tool) is not None:
+            emit(workload="W3", case="b", tool=tool, status="no batched closed-loop API: a "
+                 "batch runs member after member, at the robot-steps/s of its W2 line")
 
 
 def main():
@@ -206,13 +206,14 @@ def main():
         ours = w2_roboctrl(robot, T, R)
         w2_numpy(robot, min(T, 1.0))
         w2_pinocchio(T, max(1, R // 2), ours)
+        w2_peers(planar_2r(), robot, Q0_2R, T, ours, "a", repeats=max(1, R // 2))
     if "b" in only:
         B = 100 if a.quick else B_W3
         ours = w3_roboctrl(robot, T_W3, B, R)
         w3_pinocchio(T_W3 if not a.quick else 0.2, B, 1 if a.quick else 3, ours)
+        w3_other_peers()
     if "d" in only:
         compile_times()
-    other_peers()
 
 
 if __name__ == "__main__":

@@ -33,6 +33,7 @@ from _common import (  # noqa: E402
     sinusoid_reference,
     track_error,
 )
+from _peers import w2_peers  # noqa: E402
 
 import roboctrl  # noqa: E402
 from roboctrl.control import FeedbackLinearization  # noqa: E402
@@ -75,9 +76,8 @@ def main():
              method="python RK4 dt=1ms, rnea (law) + aba (plant) per stage", sim_time=T,
              wall_s=wall, cpu_s=cpu, final_err=track_error(qf, Q0_UR5, T),
              same_model_max_dM=dM, ratio_peer_over_roboctrl=wall / ours)
-    for tool in ("mujoco", "pydrake", "roboticstoolbox"):
-        if peer(tool) is None:
-            not_installed(tool, "W2 ur5")
+    w2_peers(ur5(), robot, Q0_UR5, T, ours, "c", repeats=1 if a.quick else 2,
+             own_T=min(T, 2.0))
 
 
 if __name__ == "__main__":
