@@ -407,8 +407,9 @@ def _run_lanes(loop, robot, controller, lp, mk, p, dist, x0, t_final, dt, state_
                          (K.G_V2, lp["v2"], (2,)), (K.G_DIST, dist, (2,))):
         cols = _flat(a, batch, tail).reshape(B, -1)
         G[row: row + cols.shape[1]] = cols.T
-    pn = np.zeros(9)
-    pn[: lp["pn"].size] = lp["pn"] if lp["mkn"] >= 0 else 0.0
+    pn = np.zeros(9)  # the nominal 2R's (a1 … a5, fv1, fv2, l1, l2); zeros for laws without
+    if lp["mkn"] >= 0:
+        pn[: lp["pn"].size] = lp["pn"]
     X = np.empty((steps + 1, B, nx))
     U = np.empty((steps + 1, B, 2))
     X[0] = x0.reshape(B, nx)
