@@ -137,19 +137,24 @@ def _r2_regressor(kind, q, T, dq, dqr, ddqr, p, out):
         out[1, 6] = r2
 
 
+@_leaf
+def r2_accel(tau1, tau2, v1, v2, c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2):
+    """:math:`\\ddot q = M^{-1}(\\tau - S\\dot q - g - F_v\\dot q)` of the 2R, scalar, with
+    the 2×2 inverse in closed form (``a1 … a5, f1, f2`` = a1 … a5, fv1, fv2)."""
+    m11 = a1 + 2.0 * a2 * c2
+    m12 = a3 + a2 * c2
+    m22 = a3
+    h = a2 * s2
+    r0 = tau1 - (-h * (2.0 * v1 + v2) * v2) - (a4 * c1 + a5 * c12) - f1 * v1
+    r1 = tau2 - h * v1 * v1 - a5 * c12 - f2 * v2
+    det = m11 * m22 - m12 * m12
+    return (m22 * r0 - m12 * r1) / det, (m11 * r1 - m12 * r0) / det
+
+
 @_shared
 def _r2_forward_dynamics(kind, share, q, T, dq, tau, p, out, M, S, va, vb, vc):
-    c2 = T[2]
-    m11 = p[0] + 2 * p[1] * c2
-    m12 = p[2] + p[1] * c2
-    m22 = p[2]
-    h = p[1] * T[3]
-    r0 = tau[0] - (-h * (2 * dq[0] + dq[1]) * dq[1]) - (p[3] * T[0] + p[4] * T[4]) \
-        - p[5] * dq[0]
-    r1 = tau[1] - h * dq[0] * dq[0] - p[4] * T[4] - p[6] * dq[1]
-    det = m11 * m22 - m12 * m12
-    out[0] = (m22 * r0 - m12 * r1) / det
-    out[1] = (m11 * r1 - m12 * r0) / det
+    out[0], out[1] = r2_accel(tau[0], tau[1], dq[0], dq[1], T[0], T[2], T[3], T[4],
+                              p[0], p[1], p[2], p[3], p[4], p[5], p[6])
 
 
 @_jit
@@ -217,44 +222,26 @@ def r2_jacobian_dot(q, dq, p, out):
     out[1, 1] = -(p[8] * s12 * w12)
 
 
+@_leaf
+def _r2_tuple(q):
+    """The per-stage trigonometric functions T of :func:`r2_trig`, as a tuple."""
+    s1, c1 = math.sin(q[0]), math.cos(q[0])
+    s2, c2 = math.sin(q[1]), math.cos(q[1])
+    return (c1, s1, c2, s2, c1 * c2 - s1 * s2, s1 * c2 + c1 * s2)
+
+
 @_jit
 def r2_regressor(q, dq, dqr, ddqr, p, out):
     """Columns multiply (a1 … a5[, fv1, fv2]); 7 columns when ``out`` has them."""
-    c1, c12 = math.cos(q[0]), math.cos(q[0] + q[1])
-    c2, s2 = math.cos(q[1]), math.sin(q[1])
-    d1, d2, r1, r2, a1, a2 = dq[0], dq[1], dqr[0], dqr[1], ddqr[0], ddqr[1]
-    out[0, 0] = a1
-    out[0, 1] = c2 * (2 * a1 + a2) - s2 * (d2 * r1 + (d1 + d2) * r2)
-    out[0, 2] = a2
-    out[0, 3] = c1
-    out[0, 4] = c12
-    out[1, 0] = 0.0
-    out[1, 1] = c2 * a1 + s2 * d1 * r1
-    out[1, 2] = a1 + a2
-    out[1, 3] = 0.0
-    out[1, 4] = c12
-    if out.shape[1] == 7:
-        out[0, 5] = r1
-        out[0, 6] = 0.0
-        out[1, 5] = 0.0
-        out[1, 6] = r2
+    _r2_regressor(MODEL_2R, q, _r2_tuple(q), dq, dqr, ddqr, p, out)
 
 
 @_jit
 def r2_forward_dynamics(q, dq, tau, p, out):
     """:math:`\\ddot q = M^{-1}(\\tau - S\\dot q - g - F_v\\dot q)`, 2×2 inverse in closed form."""
-    c2 = math.cos(q[1])
-    m11 = p[0] + 2 * p[1] * c2
-    m12 = p[2] + p[1] * c2
-    m22 = p[2]
-    h = p[1] * math.sin(q[1])
-    c12 = math.cos(q[0] + q[1])
-    r0 = tau[0] - (-h * (2 * dq[0] + dq[1]) * dq[1]) - (p[3] * math.cos(q[0]) + p[4] * c12) \
-        - p[5] * dq[0]
-    r1 = tau[1] - h * dq[0] * dq[0] - p[4] * c12 - p[6] * dq[1]
-    det = m11 * m22 - m12 * m12
-    out[0] = (m22 * r0 - m12 * r1) / det
-    out[1] = (m11 * r1 - m12 * r0) / det
+    c1, s1, c2, s2, c12, _ = _r2_tuple(q)
+    out[0], out[1] = r2_accel(tau[0], tau[1], dq[0], dq[1], c1, c2, s2, c12,
+                              p[0], p[1], p[2], p[3], p[4], p[5], p[6])
 
 
 # ------------------------------------------------------------------------ CartesianRobot --
@@ -1197,19 +1184,6 @@ def lane_law_2r(lk, GB, j, r1, r2, dr1, dr2, ddr1, ddr2, q1, q2, v1, v2, z1, z2,
     return u1, u2, dz1, dz2
 
 
-@_leaf
-def lane_forward_dynamics_2r(tau1, tau2, v1, v2, c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2):
-    """q̈ = M⁻¹(τ − S q̇ − g − F_v q̇) of the 2R, as :func:`_r2_forward_dynamics`."""
-    m11 = a1 + 2.0 * a2 * c2
-    m12 = a3 + a2 * c2
-    m22 = a3
-    h = a2 * s2
-    r0 = tau1 - (-h * (2.0 * v1 + v2) * v2) - (a4 * c1 + a5 * c12) - f1 * v1
-    r1 = tau2 - h * v1 * v1 - a5 * c12 - f2 * v2
-    det = m11 * m22 - m12 * m12
-    return (m22 * r0 - m12 * r1) / det, (m11 * r1 - m12 * r0) / det
-
-
 @_shared
 def ref_none(rp, n, t, W):
     for i in range(n):
@@ -1300,7 +1274,7 @@ def run_lanes(b0, b1, t, p, pn, rp, G, sb, tb, X, U, status, fail, XS, KK, GB, W
                     u1, u2, dz1, dz2 = lane_law_2r(lk, GB, j, r1, r2, dr1, dr2, ddr1, ddr2,
                                                    q1, q2, v1, v2, z1, z2, c1, c2, s2, c12,
                                                    n1, n2, n3, n4, n5, n6, n7)
-                    w1, w2 = lane_forward_dynamics_2r(
+                    w1, w2 = r2_accel(
                         u1 + GB[G_DIST * LANES + j], u2 + GB[(G_DIST + 1) * LANES + j], v1, v2,
                         c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2)
                     KW[j] = v1
@@ -1469,7 +1443,7 @@ _SHARED = ("r2_trig", "_r2_inertia", "_r2_coriolis_matrix", "_r2_gravity", "_r2_
            "_mva", "_r2_kinematics", "_cart_kinematics", "_damped_apply", "_bad", "_pa_trig",
            "_suffix2", "_pa_inertia", "_pa_coriolis_matrix", "_pa_gravity", "_pa_friction",
            "_pa_kinematics", "_chol_solve", "_pa_forward_dynamics", "ref_none",
-           "lane_sincos", "lane_law_2r", "lane_forward_dynamics_2r")
+           "lane_sincos", "lane_law_2r", "r2_accel")
 # the kernels that call the per-loop bindings, so each loop module compiles its own
 _LIBRARY = ("_tracking_errors", "law_pd", "law_pid", "law_feedback_linearization",
             "law_paden_panja", "law_slotine_li", "_cartesian_torque",
