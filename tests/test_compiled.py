@@ -14,6 +14,7 @@ import pytest
 from scipy.linalg import expm
 
 import roboctrl
+from roboctrl.analysis import run_iterative_learning
 from roboctrl.control import (
     PD,
     PID,
@@ -25,7 +26,6 @@ from roboctrl.control import (
     PDGravityCompensation,
     SlotineLi,
     TaskFrameControl,
-    run_iterative_learning,
 )
 from roboctrl.control.cartesian import JointDamping
 from roboctrl.errors import ModelError, SimulationError

@@ -9,8 +9,8 @@ import pytest
 from matplotlib.figure import Figure
 
 from roboctrl import simulate
-from roboctrl.analysis import check_regulation
-from roboctrl.control import ILCResult, IterativeLearning, run_iterative_learning
+from roboctrl.analysis import ILCResult, check_regulation, run_iterative_learning
+from roboctrl.control import IterativeLearning
 from roboctrl.errors import DimensionError, GainError, ParameterError
 from roboctrl.models import Planar2R
 from roboctrl.trajectory import Quintic
@@ -195,7 +195,7 @@ def test_batch_of_learning_gains_equals_single_runs():
 
 
 def test_iteration_bound_without_gravity_is_one():
-    from roboctrl.control.learning import _iteration_bound
+    from roboctrl.analysis.learning import _iteration_bound
 
     assert _iteration_bound(0.5, 0.0, 1e-6) == 1.0  # ρ = 0: the limit of the bound
     assert _iteration_bound(0.5, 0.5, 0.5 * 0.5**3) == pytest.approx(4.0)  # e1 ρ^(i−1) = tol

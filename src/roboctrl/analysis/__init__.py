@@ -12,6 +12,8 @@ _LAZY = {
     "PDEquilibrium": ".regulation",
     "Condition": ".regulation",
     "closed_loop_jacobian": ".regulation",
+    "run_iterative_learning": ".learning",
+    "ILCResult": ".learning",
     # environment interaction (§14–16)
     "Constraint": ".constrained",
     "constrained_dynamics": ".constrained",

@@ -4,7 +4,7 @@
 module                 laws
 =====================  ==========================================================
 ``regulation``         PD, PDGravityCancellation, PDGravityCompensation, PID (§8)
-``learning``           IterativeLearning, run_iterative_learning (§9)
+``learning``           IterativeLearning (§9)
 ``tracking``           FeedbackLinearization, PadenPanja, compare_laws (§10)
 ``adaptive``           SlotineLi (§12)
 ``cartesian``          CartesianFeedbackLinearization, TaskFrameControl (§13)
@@ -18,8 +18,6 @@ from .regulation import PD, PID, PDGravityCancellation, PDGravityCompensation
 
 _LAZY = {
     "IterativeLearning": ".learning",
-    "run_iterative_learning": ".learning",
-    "ILCResult": ".learning",
     "FeedbackLinearization": ".tracking",
     "PadenPanja": ".tracking",
     "compare_laws": ".tracking",
@@ -31,7 +29,17 @@ _LAZY = {
     "PDContactForceCancellation": ".interaction",
     "HybridForceMotion": ".interaction",
 }
-__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
+# moved to the layers that run simulations; the modules' shims warn (DeprecationWarning)
+_MOVED = {
+    "run_iterative_learning": ".learning",
+    "ILCResult": ".learning",
+}
+_lazy, __dir__ = lazy_exports(__name__, _LAZY)
+_old, _ = lazy_exports(__name__, _MOVED)
+
+
+def __getattr__(name):
+    return _old(name) if name in _MOVED else _lazy(name)
 
 __all__ = [
     "Controller",

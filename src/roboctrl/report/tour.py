@@ -185,8 +185,8 @@ def section_regulation(ctx, sec: Section):
 
 
 def section_learning(ctx, sec: Section):
-    from ..analysis import gravity_gradient_bound
-    from ..control import IterativeLearning, run_iterative_learning
+    from ..analysis import gravity_gradient_bound, run_iterative_learning
+    from ..control import IterativeLearning
 
     robot = ctx.robot
     alpha = float(gravity_gradient_bound(robot))

@@ -1,0 +1,65 @@
+"""Names that moved to another module: still importable from the old place, with a warning.
+
+A module whose names moved ends with a PEP 562 ``__getattr__``::
+
+    def _new_home():  # the deprecation shim's lazy import (listed in tests/test_layers.py)
+        from ..analysis import learning
+
+        return learning
+
+    __getattr__ = moved(__name__, ("run_iterative_learning", "ILCResult"), _new_home)
+
+The new home is imported only when an old name is used, so the old module does not depend
+on the layer above it; :class:`DeprecationWarning` names the new place and points at the
+caller's line (not at roboctrl's own frames).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+
+__all__ = ["moved", "warn_moved"]
+
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def _caller_stacklevel() -> int:
+    """The ``stacklevel`` of the first frame outside roboctrl (importlib's frames skipped)."""
+    level, frame = 2, sys._getframe(2)  # stacklevel 2: the caller of warn_moved
+    while frame is not None:
+        name = frame.f_code.co_filename
+        internal = "importlib" in name and "_bootstrap" in name  # skipped by warnings too
+        if not internal:
+            if not os.path.abspath(name).startswith(_PACKAGE_DIR):
+                break
+            level += 1
+        frame = frame.f_back
+    return level
+
+
+def warn_moved(old: str, new: str) -> None:
+    """Warn that ``old`` (a dotted name) is deprecated in favour of ``new``."""
+    warnings.warn(f"{old} has moved to {new}; import it from there (the old name will be "
+                  f"removed)", DeprecationWarning, stacklevel=_caller_stacklevel())
+
+
+def moved(module: str, names, new_home, fallback=None):
+    """A module ``__getattr__`` serving ``names`` from ``new_home()`` with a warning.
+
+    ``fallback`` (another ``__getattr__``, e.g. a package's lazy exports) answers every
+    other name; without one, other names raise :class:`AttributeError`.
+    """
+    names = frozenset(names)
+
+    def __getattr__(name: str):
+        if name in names:
+            home = new_home()
+            warn_moved(f"{module}.{name}", f"{home.__name__}.{name}")
+            return getattr(home, name)
+        if fallback is not None:
+            return fallback(name)
+        raise AttributeError(f"module {module!r} has no attribute {name!r}")
+
+    return __getattr__
