@@ -12,7 +12,7 @@ import numpy as np
 from ..trajectory import as_reference, as_setpoint
 from .base import JointLaw, matvec
 
-__all__ = ["PD", "PDGravityCancellation", "PDGravityCompensation", "PID"]
+__all__ = ["PD", "PDGravityCancellation", "PDGravityCompensation", "PID", "pd_kernel"]
 
 
 class _PDBase(JointLaw):
@@ -52,6 +52,10 @@ class PD(_PDBase):
     def torque(self, t, q, dq, z):
         return self._pd(np.asarray(q, float), np.asarray(dq, float))
 
+    def kernel(self, n):
+        """The compiled form: :func:`pd_kernel` with :math:`u_{ff} = 0`."""
+        return pd_kernel(self, n, np.zeros(self.n))
+
 
 class PDGravityCancellation(_PDBase):
     """PD with gravity cancellation: :math:`u = K_P(q_d - q) - K_D\\dot q + \\hat g(q)` (§8).
@@ -70,6 +74,10 @@ class PDGravityCancellation(_PDBase):
     def torque(self, t, q, dq, z):
         q = np.asarray(q, float)
         return self._pd(q, np.asarray(dq, float)) + self.model.gravity(q)
+
+    def kernel(self, n):
+        """The compiled form: :func:`pd_kernel` with the nominal gravity kernel."""
+        return pd_kernel(self, n, np.zeros(self.n), self.model)
 
 
 class PDGravityCompensation(_PDBase):
@@ -91,6 +99,10 @@ class PDGravityCompensation(_PDBase):
 
     def torque(self, t, q, dq, z):
         return self._pd(np.asarray(q, float), np.asarray(dq, float)) + self.g_d
+
+    def kernel(self, n):
+        """The compiled form: :func:`pd_kernel` with :math:`u_{ff} = \\hat g(q_d)`."""
+        return pd_kernel(self, n, self.g_d)
 
 
 class PID(JointLaw):
@@ -132,3 +144,75 @@ class PID(JointLaw):
     def state_derivative(self, t, q, dq, z):
         e, _ = self._errors(t, q, dq)
         return np.broadcast_to(e, np.broadcast_shapes(e.shape, self.batch_shape + (self.n,)))
+
+
+# ---------------------------------------------------------------------------------------
+# compiled forms (see roboctrl.kernel)
+# ---------------------------------------------------------------------------------------
+def pd_kernel(law, n, u_ff, model=None, Kp=None):
+    """The kernel of the PD family: :math:`u = K_P(q_d - q) - K_D\\dot q + u_{ff}
+    [+ \\hat g(q)]`.
+
+    Parameter row: ``Kp`` (n, n), ``Kd`` (n, n), ``q_d`` (n,), ``u_ff`` (n,) and, with a
+    nominal ``model`` (gravity cancellation), its vector ``model.p``. ``Kp`` overrides the
+    law's proportional gain (iterative learning runs this kernel with :math:`\\gamma K_P`).
+    """
+    from ..kernel import LaneForm, LawKernel, Params, kernel_key, memo
+
+    Kp = law.Kp if Kp is None else Kp
+    params = Params.of(Kp=(Kp, (n, n)), Kd=(law.Kd, (n, n)), q_d=(law.q_d, (n,)),
+                       u_ff=(u_ff, (n,)))
+    mk = None
+    if model is not None:
+        mk = _nominal_kernel(law, model, n)
+        params = params + Params.of(**{"model.p": (mk.p, mk.p.shape)})
+    fn = memo(kernel_key(_pd_factory, n, mk), lambda: _pd_factory(n, mk))
+    lane = None
+    if mk is None or mk.lane:
+        lane = LaneForm("pd" if mk is None else "pd+g", Kp, law.Kd, v1=law.q_d, v2=u_ff,
+                        nominal=None if mk is None else mk.p[:7])
+    return LawKernel(fn=fn, key=kernel_key(_pd_factory, n, mk), params=params,
+                     work=n, nominal=mk, lane=lane)
+
+
+def _nominal_kernel(law, model, n):
+    """The nominal model's kernel, or :class:`~roboctrl.kernel.NoKernel` saying why not."""
+    from ..kernel import NoKernel
+
+    name = type(law).__name__
+    make = getattr(model, "kernel", None)
+    if make is None:
+        raise NoKernel(f"the nominal model {type(model).__name__} of {name} has no compiled "
+                       f"kernels")
+    mk = make()
+    if mk.n != n:
+        raise NoKernel(f"the nominal model of {name} has {mk.n} joints, the robot {n}")
+    return mk
+
+
+def _pd_factory(n, mk):
+    from ..kernel import jit, matvec_add
+
+    mva = matvec_add()
+    KD, QD, UF = n * n, 2 * n * n, 2 * n * n + n
+    PM = 2 * n * n + 2 * n
+    gravity = None if mk is None else mk.gravity
+    NP = 0 if mk is None else mk.p.shape[0]
+
+    def pd(t, q, dq, z, P, u, dz, w):
+        for i in range(n):
+            u[i] = P[UF + i]
+            w[i] = P[QD + i] - q[i]
+        mva(P, 0, w, n, u)
+        for i in range(n):
+            w[i] = -dq[i]
+        mva(P, KD, w, n, u)
+
+    def pd_gravity(t, q, dq, z, P, u, dz, w):
+        pd(t, q, dq, z, P, u, dz, w)
+        gravity(q, P[PM:PM + NP], w)
+        for i in range(n):
+            u[i] += w[i]
+
+    pd = jit(pd, cache=False)
+    return pd if gravity is None else jit(pd_gravity, cache=False)

@@ -25,6 +25,8 @@ the model is
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -303,3 +305,136 @@ class Planar2R(ModelBase):
             ],
             -2,
         )
+
+    # -- compiled form ---------------------------------------------------------------
+    def kernel(self):
+        """The compiled form (:class:`~roboctrl.kernel.ModelKernel`), with the parameter
+        vector ``p = (a1, a2, a3, a4, a5, fv1, fv2, l1, l2)``.
+
+        >>> import numpy as np
+        >>> k = Planar2R().kernel()
+        >>> g = np.empty(2)
+        >>> k.gravity(np.zeros(2), k.p, g)
+        >>> g
+        array([19.62 ,  4.905])
+        """
+        a = self.coefficients
+        p = np.array([a["a1"], a["a2"], a["a3"], a["a4"], a["a5"], *self.fv, *self.l])
+        return dataclasses.replace(_compiled(self.regress_friction), p=p)
+
+
+# ---------------------------------------------------------------------------------------
+# Kernels: the same formulas on one state, scalar, writing into ``out`` (numba-compiled by
+# :func:`_compiled`; see :mod:`roboctrl.kernel`). p = (a1 … a5, fv1, fv2, l1, l2).
+# ---------------------------------------------------------------------------------------
+def k_inertia(q, p, out):
+    c2 = math.cos(q[1])
+    out[0, 0] = p[0] + 2.0 * p[1] * c2
+    out[0, 1] = p[2] + p[1] * c2
+    out[1, 0] = out[0, 1]
+    out[1, 1] = p[2]
+
+
+def k_coriolis_matrix(q, dq, p, out):
+    h = p[1] * math.sin(q[1])
+    out[0, 0] = -h * dq[1]
+    out[0, 1] = -h * (dq[0] + dq[1])
+    out[1, 0] = h * dq[0]
+    out[1, 1] = 0.0
+
+
+def k_gravity(q, p, out):
+    c12 = math.cos(q[0] + q[1])
+    out[0] = p[3] * math.cos(q[0]) + p[4] * c12
+    out[1] = p[4] * c12
+
+
+def k_friction(dq, p, out):
+    out[0] = p[5] * dq[0]
+    out[1] = p[6] * dq[1]
+
+
+def k_regressor(q, dq, dqr, ddqr, p, out):
+    """Columns multiply (a1 … a5[, fv1, fv2]); 7 columns when ``out`` has them."""
+    c1, c12 = math.cos(q[0]), math.cos(q[0] + q[1])
+    c2, s2 = math.cos(q[1]), math.sin(q[1])
+    d1, d2, r1, r2, a1, a2 = dq[0], dq[1], dqr[0], dqr[1], ddqr[0], ddqr[1]
+    out[0, 0] = a1
+    out[0, 1] = c2 * (2 * a1 + a2) - s2 * (d2 * r1 + (d1 + d2) * r2)
+    out[0, 2] = a2
+    out[0, 3] = c1
+    out[0, 4] = c12
+    out[1, 0] = 0.0
+    out[1, 1] = c2 * a1 + s2 * d1 * r1
+    out[1, 2] = a1 + a2
+    out[1, 3] = 0.0
+    out[1, 4] = c12
+    if out.shape[1] == 7:
+        out[0, 5] = r1
+        out[0, 6] = 0.0
+        out[1, 5] = 0.0
+        out[1, 6] = r2
+
+
+def accel(tau1, tau2, v1, v2, c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2):
+    """:math:`\\ddot q = M^{-1}(\\tau - S\\dot q - g - F_v\\dot q)` of the 2R, scalar, with
+    the 2×2 inverse in closed form (``a1 … a5, f1, f2`` = a1 … a5, fv1, fv2; ``c1, c2, s2,
+    c12`` the cosines and sine of the state). The one body of the 2R forward dynamics of
+    every compiled loop, the SIMD lane loop included."""
+    m11 = a1 + 2.0 * a2 * c2
+    m12 = a3 + a2 * c2
+    m22 = a3
+    h = a2 * s2
+    r0 = tau1 - (-h * (2.0 * v1 + v2) * v2) - (a4 * c1 + a5 * c12) - f1 * v1
+    r1 = tau2 - h * v1 * v1 - a5 * c12 - f2 * v2
+    det = m11 * m22 - m12 * m12
+    return (m22 * r0 - m12 * r1) / det, (m11 * r1 - m12 * r0) / det
+
+
+def k_forward_kinematics(q, p, out):
+    q12 = q[0] + q[1]
+    out[0] = p[7] * math.cos(q[0]) + p[8] * math.cos(q12)
+    out[1] = p[7] * math.sin(q[0]) + p[8] * math.sin(q12)
+
+
+def k_jacobian(q, p, out):
+    q12 = q[0] + q[1]
+    s1, c1, s12, c12 = math.sin(q[0]), math.cos(q[0]), math.sin(q12), math.cos(q12)
+    out[0, 0] = -(p[7] * s1 + p[8] * s12)
+    out[0, 1] = -p[8] * s12
+    out[1, 0] = p[7] * c1 + p[8] * c12
+    out[1, 1] = p[8] * c12
+
+
+def k_jacobian_dot(q, dq, p, out):
+    q12 = q[0] + q[1]
+    w1, w12 = dq[0], dq[0] + dq[1]
+    s1, c1, s12, c12 = math.sin(q[0]), math.cos(q[0]), math.sin(q12), math.cos(q12)
+    out[0, 0] = -(p[7] * c1 * w1 + p[8] * c12 * w12)
+    out[0, 1] = -(p[8] * c12 * w12)
+    out[1, 0] = -(p[7] * s1 * w1 + p[8] * s12 * w12)
+    out[1, 1] = -(p[8] * s12 * w12)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(regress_friction: bool):
+    from ..kernel import ModelKernel, jit, kernel_key
+
+    """The jitted kernels (numba is imported here, on first use, not with the model)."""
+    from ..kernel import ModelKernel, jit, kernel_key
+
+    fns = {name: jit(globals()["k_" + name]) for name in (
+        "inertia", "coriolis_matrix", "gravity", "friction", "regressor",
+        "forward_kinematics", "jacobian", "jacobian_dot")}
+    accel_ = jit(accel)
+
+    def forward_dynamics(q, dq, tau, p, out, w, share):
+        """The forward dynamics through :func:`accel` (the closed form ignores ``share``)."""
+        c1, c12 = math.cos(q[0]), math.cos(q[0] + q[1])
+        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        out[0], out[1] = accel_(tau[0], tau[1], dq[0], dq[1], c1, c2, s2, c12,
+                                p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+
+    return ModelKernel(n=2, p=np.zeros(9), key=kernel_key(_compiled, regress_friction),
+                       regressor_columns=7 if regress_friction else 5, task_dim=2, lane=True,
+                       forward_dynamics=jit(forward_dynamics, cache=False), **fns)

@@ -23,6 +23,8 @@ from scipy.integrate import solve_ivp
 
 from .._validate import as_array, as_positive, as_vector, check_finite, describe
 from ..errors import DimensionError, ModelError, ParameterError, SimulationError
+from .compiled import plan as compiled_plan
+from .failure import bad_sample, diverged
 from .result import SimulationResult
 
 __all__ = ["simulate", "closed_loop_dynamics"]
@@ -194,16 +196,21 @@ def simulate(
                 f"disturbance: expected a callable returning shape (..., {n}), got shape {d}"
             )
 
+    reason = "backend='numpy' was asked for"
     if backend in ("auto", "compiled"):
-        from . import compiled
-
-        plan = compiled.plan(robot, controller, disturbance=disturbance,
+        plan = compiled_plan(robot, controller, disturbance=disturbance,
                              environment=environment, method=method)
         if plan.ok:
-            out = plan.run(x0, t_final, dt, **opts)
+            try:
+                out = plan.run(x0, t_final, dt, **opts)
+            except SimulationError as err:
+                err.result = attach_partial(robot, controller, err.result, method, "compiled",
+                                            environment)
+                raise
             return _finish(robot, controller, out, method, "compiled", environment)
         if backend == "compiled":
             raise ModelError(f"backend='compiled': {plan.reason}")
+        reason = plan.reason
 
     f = closed_loop_dynamics(robot, controller, disturbance=disturbance, environment=environment)
     t0 = _time.perf_counter()
@@ -217,20 +224,7 @@ def simulate(
         raise
     out["wall_time"] = _time.perf_counter() - t0
     out["dt"] = out.get("dt", dt)
-    return _finish(robot, controller, out, method, "numpy", environment)
-
-
-def _bad(x, u, n, state_bound, torque_bound):
-    """Why a sample is unacceptable, or ``None``."""
-    if not np.all(np.isfinite(x)):
-        return "the state became non-finite"
-    if not np.all(np.isfinite(u)):
-        return "the torque became non-finite"
-    if np.any(np.abs(x[..., : 2 * n]) > state_bound):
-        return f"|q| or |dq| exceeded state_bound = {state_bound:g}"
-    if torque_bound is not None and np.any(np.abs(u) > torque_bound):
-        return f"|u| exceeded torque_bound = {torque_bound:g}"
-    return None
+    return _finish(robot, controller, out, method, "numpy", environment, reason)
 
 
 def _rk4(f, x0, t_final, dt, n, *, state_bound, torque_bound):
@@ -245,34 +239,22 @@ def _rk4(f, x0, t_final, dt, n, *, state_bound, torque_bound):
         tk = t[k]
         k1, u = f(tk, x)
         U[k] = u
-        why = _bad(x, u, n, state_bound, torque_bound)
+        why = bad_sample(x, u, n, state_bound, torque_bound)
         if why is not None:
-            _diverged(why, t, X, U, k, x, u, n, h)
+            diverged(why, t, X, U, k, x, u, n, h)
         k2, _ = f(tk + 0.5 * h, x + (0.5 * h) * k1)
         k3, _ = f(tk + 0.5 * h, x + (0.5 * h) * k2)
         k4, _ = f(tk + h, x + h * k3)
         x = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
         X[k + 1] = x
         if not np.all(np.isfinite(x)):
-            _diverged("the state became non-finite", t, X, U, k + 1, x, u, n, h)
+            diverged("the state became non-finite", t, X, U, k + 1, x, u, n, h)
     _, u = f(t[-1], x)
     U[-1] = u
-    why = _bad(x, u, n, state_bound, torque_bound)
+    why = bad_sample(x, u, n, state_bound, torque_bound)
     if why is not None:
-        _diverged(why, t, X, U, steps, x, u, n, h)
+        diverged(why, t, X, U, steps, x, u, n, h)
     return {"t": t, "x": X, "u": U, "dt": h}
-
-
-def _diverged(why, t, X, U, k, x, u, n, dt):
-    """Raise SimulationError at sample k, attaching the good samples 0 … k-1."""
-    state = np.asarray(x)
-    msg = (
-        f"simulation diverged at t = {t[k]:.6g} s: {why}; q = {describe(state[..., :n])}, "
-        f"dq = {describe(state[..., n : 2 * n])}, last torque = {describe(u)}"
-    )
-    partial = {"t": t[:k], "x": X[:k], "u": U[:k], "dt": dt} if k > 0 else None
-    raise SimulationError(msg, time=float(t[k]), state=state.copy(), torque=np.array(u),
-                          result=partial)
 
 
 class _NonFinite(Exception):
@@ -307,9 +289,9 @@ def _adaptive(f, x0, t_final, dt, n, *, rtol, atol, state_bound, torque_bound):
     tt = sol.t
     U = np.stack([f(tk, xk)[1] for tk, xk in zip(tt, X)]) if len(tt) else np.empty((0,))
     for k in range(len(tt)):
-        why = _bad(X[k], U[k], n, state_bound, torque_bound)
+        why = bad_sample(X[k], U[k], n, state_bound, torque_bound)
         if why is not None:
-            _diverged(why, tt, X, U, k, X[k], U[k], n, dt)
+            diverged(why, tt, X, U, k, X[k], U[k], n, dt)
     if sol.status == 1 or not sol.success:
         t_end = float(sol.t_events[0][0]) if sol.status == 1 else float(tt[-1] if len(tt) else 0.0)
         why = (f"|q| or |dq| exceeded state_bound = {state_bound:g}" if sol.status == 1
@@ -331,13 +313,13 @@ def attach_partial(robot, controller, partial, method, backend, environment):
     return _finish(robot, controller, partial, method, backend, environment)
 
 
-def _finish(robot, controller, out, method, backend, environment):
+def _finish(robot, controller, out, method, backend, environment, reason=""):
     """Build the SimulationResult: split the state, add the reference and the errors."""
     n = robot.n
     t, X, U = out["t"], out["x"], out["u"]
     q, dq, z = X[..., :n], X[..., n : 2 * n], X[..., 2 * n :]
     kw = dict(t=t, q=q, dq=dq, z=z, tau=U, robot=robot, controller=controller, method=method,
-              backend=backend, dt=out.get("dt"), wall_time=out.get("wall_time", float("nan")))
+              backend=backend, backend_reason=reason, dt=out.get("dt"), wall_time=out.get("wall_time", float("nan")))
     extras = {k: v for k, v in out.items() if k not in ("t", "x", "u", "dt", "wall_time")}
     ref = getattr(controller, "reference", None)
     if ref is not None and len(t):

@@ -7,6 +7,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .._optional import require
 from ..errors import DimensionError, ParameterError
 
 __all__ = ["SimulationResult"]
@@ -49,6 +50,8 @@ class SimulationResult:
     controller: object = None
     method: str = "rk4"
     backend: str = "numpy"
+    #: why the run is not on the compiled path ("" when it is): the part and the reason
+    backend_reason: str = ""
     dt: float | None = None
     wall_time: float = float("nan")
     q_d: np.ndarray | None = None
@@ -120,7 +123,8 @@ class SimulationResult:
         }
         return SimulationResult(
             t=self.t, robot=self.robot, controller=self.controller, method=self.method,
-            backend=self.backend, dt=self.dt, wall_time=self.wall_time, extras=extras,
+            backend=self.backend, backend_reason=self.backend_reason, dt=self.dt,
+            wall_time=self.wall_time, extras=extras,
             warnings=list(self.warnings), **kw,
         )
 
@@ -142,10 +146,7 @@ class SimulationResult:
 
     def to_dataframe(self):
         """A long-format :class:`pandas.DataFrame` (single runs): one row per sample."""
-        try:
-            import pandas as pd
-        except ImportError as exc:  # pragma: no cover - pandas is a test dependency
-            raise ImportError("to_dataframe needs pandas: pip install pandas") from exc
+        pd = require("pandas", "SimulationResult.to_dataframe")
         if self.batch_shape:
             raise DimensionError(
                 f"to_dataframe: expected a single run, got a batch of shape {self.batch_shape}; "

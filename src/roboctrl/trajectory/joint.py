@@ -44,6 +44,14 @@ class Constant(Reference):
     def __repr__(self):
         return f"Constant(q_d={self.q_d.tolist()})"
 
+    def kernel(self):
+        """The compiled form: parameters ``q_d`` (n,), every derivative zero."""
+        from ..kernel import Params, ReferenceKernel
+
+        n = self.n
+        return ReferenceKernel(n=n, fn=_ref_kernel(_constant_factory, n), params=Params.of(
+            q_d=(self.q_d, (n,))), key=_kernel_key(_constant_factory, n), order=3)
+
 
 class Polynomial(Reference):
     """Rest-to-rest motion :math:`q_d = q_0 + (q_f - q_0)\\,s(\\tau)`, :math:`\\tau = (t - t_0)/T`.
@@ -165,6 +173,16 @@ class Sinusoid(Reference):
             f"omega={self.omega.tolist()}, phase={self.phase.tolist()})"
         )
 
+    def kernel(self):
+        """The compiled form: parameters ``offset``, ``amplitude``, ``omega``, ``phase``."""
+        from ..kernel import Params, ReferenceKernel
+
+        n = self.n
+        params = Params.of(offset=(self.offset, (n,)), amplitude=(self.amplitude, (n,)),
+                           omega=(self.omega, (n,)), phase=(self.phase, (n,)))
+        return ReferenceKernel(n=n, fn=_ref_kernel(_sinusoid_factory, n), params=params,
+                               key=_kernel_key(_sinusoid_factory, n), order=3)
+
 
 class Waypoints(Reference):
     """A smooth (C⁴ quintic B-spline) interpolation through waypoints, at rest at both ends.
@@ -269,3 +287,51 @@ def as_setpoint(name: str, x, n: int, *, law: str) -> Reference:
             f"the moving reference {ref!r}; track it with a tracking law or PID"
         )
     return ref
+
+
+# ---------------------------------------------------------------------------------------
+# compiled forms (see roboctrl.kernel): fn(t, P, out) writes r, ṙ, r̈, r⃛ into out
+# ---------------------------------------------------------------------------------------
+def _kernel_key(factory, n):
+    from ..kernel import kernel_key
+
+    return kernel_key(factory, n)
+
+
+def _ref_kernel(factory, n):
+    """The compiled kernel ``factory(n)``, built once per process."""
+    from ..kernel import memo
+
+    return memo(_kernel_key(factory, n), lambda: factory(n))
+
+
+def _constant_factory(n):
+    from ..kernel import jit
+
+    def constant(t, P, out):
+        for i in range(n):
+            out[i] = P[i]
+            out[n + i] = 0.0
+            out[2 * n + i] = 0.0
+            out[3 * n + i] = 0.0
+
+    return jit(constant, cache=False)
+
+
+def _sinusoid_factory(n):
+    """:math:`r_i = o_i + A_i\\sin(\\omega_i t + \\varphi_i)` and its derivatives."""
+    import math
+
+    from ..kernel import jit
+
+    def sinusoid(t, P, out):
+        for i in range(n):
+            A, w = P[n + i], P[2 * n + i]
+            arg = w * t + P[3 * n + i]
+            s, c = math.sin(arg), math.cos(arg)
+            out[i] = P[i] + A * s
+            out[n + i] = A * w * c
+            out[2 * n + i] = -A * w * w * s
+            out[3 * n + i] = -A * w * w * w * c
+
+    return jit(sinusoid, cache=False)

@@ -1,0 +1,311 @@
+"""The kernel protocol: how a model, a law or a reference offers its compiled form.
+
+Every built-in part keeps its readable numpy method (the reference path) and, in the same
+module, a *kernel*: a numba-compiled function on plain float64 arrays that writes into
+preallocated outputs. :func:`roboctrl.simulate` fuses the kernels of the robot and of the
+law (which holds its reference and its nominal model) with RK4 into one compiled loop
+(:mod:`roboctrl.simulation.loop`); a part without a kernel runs on the numpy path, and the
+result says which part and why (``result.backend_reason``).
+
+A part opts in with one method:
+
+``model.kernel() -> ModelKernel``
+    the model's functions with the fixed signatures of :class:`ModelKernel`, and its
+    constant parameter vector ``p``.
+``reference.kernel() -> ReferenceKernel``
+    ``fn(t, P, out)`` writes :math:`(r, \\dot r, \\ddot r)` of its ``n`` coordinates into
+    ``out[0:n], out[n:2n], out[2n:3n]`` (and :math:`\\dddot r` into ``out[3n:4n]`` when
+    its ``order`` is 3).
+``law.kernel(n) -> LawKernel``
+    ``fn(t, q, dq, z, P, u, dz, w)`` writes the command ``u`` (n,) and the derivative of
+    the law's state ``dz`` (state_size,) at ``(t, q, dq, z)``; ``w`` is scratch of
+    ``work`` floats, owned by the caller (the kernel allocates nothing), filled with NaN
+    when a run (a batch member) starts, so a kernel may keep values between its calls
+    there (e.g. the reference at the last stage time: RK4's stages 2 and 3 share it).
+
+``P`` is the part's parameter row: the named arrays of ``params`` (gains, set-points,
+coefficients — each with optional leading batch axes and its declared ``tails`` shape)
+flattened one after the other, in order; :class:`Params` gives the offsets a kernel reads
+them at. A part that cannot compile in its present configuration raises
+:class:`NoKernel` with the reason. Kernels built by a factory (a closure over other
+parts' kernels and integer constants) carry a stable ``key`` from :func:`kernel_key`, from
+which the loop's on-disk cache entry is named; see ``docs/extending.md`` for a law written
+by a user.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import inspect
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["NoKernel", "Params", "ModelKernel", "ReferenceKernel", "LawKernel", "LaneForm",
+           "jit", "kernel_key", "cached_jit", "memo", "matvec_add"]
+
+
+class NoKernel(Exception):
+    """A part has no compiled kernel (in this configuration); the message says why."""
+
+
+# Kernels allocate nothing, so they are compiled without reference counting
+# (``_nrt=False``): a call then costs no atomic increments on its array arguments, which
+# otherwise dominate a 2-joint step.
+_JIT_OPTIONS = dict(error_model="numpy", _nrt=False)
+
+
+def jit(fn: Callable | None = None, *, cache: bool = True):
+    """``numba.njit`` with the options of every kernel (no NRT, numpy error model).
+
+    Module-level kernels are cached on disk (``cache=True``); closures made by a factory
+    pass ``cache=False`` (they are compiled into, and cached with, the loop that calls
+    them)."""
+    from numba import njit
+
+    deco = njit(cache=cache, **_JIT_OPTIONS)
+    return deco if fn is None else deco(fn)
+
+
+_NO_FILE = "@nofile"
+
+
+@functools.lru_cache(maxsize=None)
+def _file_hash(path: str) -> str:
+    try:
+        with open(path, "rb") as fh:
+            return hashlib.sha256(fh.read()).hexdigest()[:16]
+    except OSError:
+        return _NO_FILE[1:]
+
+
+def kernel_key(factory: Callable, *parts: Any) -> str:
+    """A stable identity of a kernel made by ``factory`` from ``parts``.
+
+    It names the factory's module and qualified name with a hash of that module's source
+    file, and the keys (or ``repr``) of the parts: two processes building the same kernel
+    get the same key, and a changed source gives a new one (so a stale cache entry is never
+    loaded)."""
+    mod = sys.modules.get(factory.__module__)
+    path = getattr(mod, "__file__", None) or inspect.getsourcefile(factory) or ""
+    inner = ",".join(p.key if hasattr(p, "key") else repr(p) for p in parts)
+    return f"{factory.__module__}.{factory.__qualname__}@{_file_hash(path)}({inner})"
+
+
+def cached_jit(fn: Callable, key: str, *, nogil: bool = True):
+    """Compile the closure ``fn`` (a loop over other kernels) with an on-disk cache entry
+    named by ``key``.
+
+    numba's own cache keys a closure by the pickled values of its cells, which for compiled
+    functions differ from process to process, so it never hits; this keys it by the stable
+    ``key`` of :func:`kernel_key` instead. An empty key, or one with a part not defined in
+    a module file (typed in a notebook: its source has no stable hash), disables the disk
+    cache for that loop."""
+    from numba import njit
+
+    disp = njit(nogil=nogil, **_JIT_OPTIONS)(fn)
+    if key and _NO_FILE not in key:
+        from ._cache import keyed_function_cache
+
+        cache = keyed_function_cache(fn, key)
+        if cache is not None:
+            disp._cache = cache
+    return disp
+
+
+_MEMO: dict[str, Any] = {}
+
+
+def memo(key: str, build: Callable[[], Any]) -> Any:
+    """``build()`` once per process for ``key`` (a :func:`kernel_key`)."""
+    value = _MEMO.get(key)
+    if value is None:
+        value = _MEMO[key] = build()
+    return value
+
+
+def _matvec_add(A, off, x, n, out):
+    """``out += A x`` with the n×n matrix ``A`` stored row-major at ``A[off:off+n*n]``."""
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += A[off + i * n + j] * x[j]
+        out[i] += acc
+
+
+def matvec_add():
+    """The compiled :func:`_matvec_add` (the one matrix–vector product of the law kernels)."""
+    return memo("roboctrl.kernel.matvec_add", lambda: jit(_matvec_add))
+
+
+@dataclass(frozen=True)
+class Params:
+    """Named parameter arrays of a part, flattened into one row ``P`` per batch member.
+
+    ``arrays`` maps a name to an array whose trailing axes have the shape ``tails[name]``
+    (the leading ones are batch axes); :meth:`offset` is where a name starts in ``P``.
+
+    >>> p = Params.of(Kp=(np.eye(2), (2, 2)), q_d=([0.3, 0.1], (2,)))
+    >>> p.size, p.offset("q_d")
+    (6, 4)
+    >>> p.rows(()).tolist()
+    [[1.0, 0.0, 0.0, 1.0, 0.3, 0.1]]
+    """
+
+    names: tuple[str, ...] = ()
+    arrays: tuple[NDArray[np.float64], ...] = ()
+    tails: tuple[tuple[int, ...], ...] = ()
+
+    @classmethod
+    def of(cls, **items: tuple[ArrayLike, tuple[int, ...]]) -> Params:
+        names, arrays, tails = [], [], []
+        for name, (value, tail) in items.items():
+            a = np.asarray(value, dtype=float)
+            if a.shape[a.ndim - len(tail):] != tuple(tail):
+                raise ValueError(f"{name}: expected trailing shape {tail}, got {a.shape}")
+            names.append(name)
+            arrays.append(a)
+            tails.append(tuple(tail))
+        return cls(tuple(names), tuple(arrays), tuple(tails))
+
+    def __add__(self, other: Params) -> Params:
+        clash = set(self.names) & set(other.names)
+        if clash:
+            raise ValueError(f"parameter names used twice: {sorted(clash)}")
+        return Params(self.names + other.names, self.arrays + other.arrays,
+                      self.tails + other.tails)
+
+    def prefixed(self, prefix: str) -> Params:
+        return Params(tuple(prefix + n for n in self.names), self.arrays, self.tails)
+
+    @property
+    def size(self) -> int:
+        return int(sum(int(np.prod(t, dtype=int)) for t in self.tails))
+
+    def offset(self, name: str) -> int:
+        off = 0
+        for n, t in zip(self.names, self.tails):
+            if n == name:
+                return off
+            off += int(np.prod(t, dtype=int))
+        raise KeyError(name)
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return np.broadcast_shapes(*(a.shape[: a.ndim - len(t)]
+                                     for a, t in zip(self.arrays, self.tails)))
+
+    def rows(self, batch: tuple[int, ...]) -> NDArray[np.float64]:
+        """``P`` for every member of ``batch``: shape ``(prod(batch), size)``, C order."""
+        B = int(np.prod(batch, dtype=int))
+        out = np.empty((B, max(self.size, 1)))
+        off = 0
+        for a, t in zip(self.arrays, self.tails):
+            k = int(np.prod(t, dtype=int))
+            out[:, off: off + k] = np.broadcast_to(a, batch + t).reshape(B, k)
+            off += k
+        return out
+
+
+@dataclass(frozen=True)
+class ModelKernel:
+    """The compiled form of a robot model (see the module notes).
+
+    Signatures (``p`` the constant parameter vector, outputs last)::
+
+        inertia(q, p, M)                 coriolis_matrix(q, dq, p, S)
+        gravity(q, p, g)                 friction(dq, p, f)
+        regressor(q, dq, dqr, ddqr, p, Y)           (None: no regressor kernel)
+        forward_kinematics(q, p, x)      jacobian(q, p, J)      jacobian_dot(q, dq, p, Jd)
+        forward_dynamics(q, dq, tau, p, ddq, w, share)
+
+    ``forward_dynamics`` solves :math:`M\\ddot q = \\tau - S\\dot q - g - F_v\\dot q` with
+    ``work`` floats of scratch ``w``; with ``share`` true a law on the same model at the
+    same state has left :math:`M` in ``w[0:n*n]`` (row-major) and :math:`S\\dot q + g` in
+    ``w[n*n:n*n+n]`` (see :attr:`LawKernel.leaves_dynamics`), which the model may reuse.
+    ``structure`` names what one compiled loop can serve (same structure, any ``p``);
+    ``task_dim`` is the length of ``forward_kinematics``' output.
+    """
+
+    n: int
+    p: NDArray[np.float64]
+    key: str
+    inertia: Any
+    coriolis_matrix: Any
+    gravity: Any
+    friction: Any
+    forward_dynamics: Any
+    forward_kinematics: Any = None
+    jacobian: Any = None
+    jacobian_dot: Any = None
+    regressor: Any = None
+    regressor_columns: int = 0
+    work: int = 0
+    task_dim: int = 0
+    #: True when ``forward_dynamics`` reuses a law's M, S q̇ + g (generated models)
+    reuses_dynamics: bool = False
+    #: True for the closed-form 2R (``p`` starts with a1 … a5, fv1, fv2): the lane loop's
+    #: scalar 2R body applies
+    lane: bool = False
+
+
+@dataclass(frozen=True)
+class ReferenceKernel:
+    """The compiled form of a reference: ``fn(t, P, out)`` (see the module notes) writes
+    the derivatives of orders 0 … ``order`` (2, or 3 with the jerk in
+    ``out[3n:4n]``) of its ``n`` coordinates."""
+
+    n: int
+    fn: Any
+    key: str
+    params: Params = field(default_factory=Params)
+    order: int = 2
+
+
+@dataclass(frozen=True)
+class LawKernel:
+    """The compiled form of a law: ``fn(t, q, dq, z, P, u, dz, w)`` (see the module notes).
+
+    ``params`` are the law's named arrays (with its reference's, prefixed ``reference.``)
+    in the order the kernel reads them; ``state_size`` the length of ``z``; ``work`` the
+    scratch floats it needs. ``nominal`` is the nominal model's kernel, if the law has
+    one; ``leaves_dynamics`` says the kernel leaves :math:`M(q)` and
+    :math:`S(q,\\dot q)\\dot q + g(q)` of that model in ``w`` (see
+    :attr:`ModelKernel.forward_dynamics`). ``lane`` is the law's form in the 2R lane loop
+    (:mod:`roboctrl.simulation.lanes`), or ``None``.
+    """
+
+    fn: Any
+    key: str
+    params: Params
+    state_size: int = 0
+    work: int = 0
+    nominal: ModelKernel | None = None
+    leaves_dynamics: bool = False
+    lane: Any = None
+
+
+@dataclass(frozen=True)
+class LaneForm:
+    """A 2R joint-space law as the lane loop (:mod:`roboctrl.simulation.lanes`) runs it.
+
+    ``kind`` is one of ``"pd"`` (:math:`u = K_P(v_1 - q) - K_D\\dot q + v_2`),
+    ``"pd+g"`` (the same plus :math:`\\hat g(q)` of ``nominal``), ``"pid"``,
+    ``"feedback_linearization"`` and ``"paden_panja"``; ``Kp``, ``Kd``, ``K3`` (the
+    integral gain) are (…, 2, 2) and ``v1``, ``v2`` (…, 2) arrays with the law's batch
+    axes; ``nominal`` the nominal 2R's ``(a1 … a5, fv1, fv2)``; ``reference`` the
+    (unbatched) reference of the tracking laws.
+    """
+
+    kind: str
+    Kp: Any
+    Kd: Any
+    K3: Any = None
+    v1: Any = None
+    v2: Any = None
+    nominal: Any = None
+    reference: ReferenceKernel | None = None

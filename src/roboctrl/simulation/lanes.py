@@ -1,0 +1,360 @@
+"""The 2R lane loop: the members of a batch side by side in SIMD lanes (the one exception).
+
+Why this module restates laws: a batch of planar 2R closed loops runs best with its
+members side by side. The stage of every member of a block of :data:`LANES` is computed
+in one loop over the members, with the state, stage derivatives and gains in rows indexed
+by the member (structure of arrays), so LLVM vectorises that loop (4 members per AVX2
+instruction; measured 45 ns per member-step against 284 ns in the member loop of
+:mod:`roboctrl.simulation.loop`). The vectoriser needs a body without calls and without
+arrays of a law's own layout, so the joint-space laws are written here once more as
+scalar 2R code (:func:`lane_law`), selected by their :class:`~roboctrl.kernel.LaneForm`;
+the 2R dynamics are the model's own scalar body (:func:`roboctrl.models.planar2r.accel`),
+and the sine and cosine come from :func:`lane_sincos` (vectorisable arithmetic; libm's are
+calls that stop the vectoriser). Tests run every lane law against the numpy path and the
+member loop, which keeps the two forms consistent. The reference is the same for every
+member, so it is evaluated once per stage time, outside the member loop.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numpy as np
+
+from ..kernel import LawKernel, ModelKernel, cached_jit, jit, kernel_key, memo
+from ..models.planar2r import accel
+from .loop import BAD_SAMPLE, NONFINITE_STEP, OK, grid, in_threads, rows
+
+__all__ = ["LANES", "LANE_ANGLE_MAX", "lane_sincos", "accepts", "run"]
+
+
+def _pio2_split():
+    """π/2 = P1 + P2 + P3 with P1, P2 of 33 significant bits, so k·P1 and k·P2 are exact
+    for |k| < 2²⁰ (Cody–Waite reduction, exact for |x| < LANE_ANGLE_MAX)."""
+    from fractions import Fraction
+
+    pi = Fraction("3.14159265358979323846264338327950288419716939937510582097494459230781"
+                  "640628620899862803482534211706798214808651")
+
+    def head(x, bits):
+        e = math.frexp(float(x))[1]
+        scale = Fraction(2) ** (bits - e)
+        return Fraction(int(x * scale)) / scale
+
+    rest = pi / 2
+    p1 = head(rest, 33)
+    rest -= p1
+    p2 = head(rest, 33)
+    return float(p1), float(p2), float(rest - p2)
+
+
+PIO2_1, PIO2_2, PIO2_3 = _pio2_split()
+TWO_OVER_PI = 2.0 / math.pi
+LANE_ANGLE_MAX = 1.6e6  # |x| below which the reduction of lane_sincos is exact
+LANES = 32  # members per block of the lane loop
+KINDS = ("pd", "pd+g", "pid", "feedback_linearization", "paden_panja")
+# rows of the per-member parameter array G (NG, B): Kp, Kd, K3 (row-major), v1, v2, dist
+G_KP, G_KD, G_K3, G_V1, G_V2, G_DIST = 0, 4, 8, 12, 14, 16
+NG = 18
+
+
+def _lane_sincos(x):
+    """``(sin x, cos x)`` by arithmetic only, to ≈ 1 ulp for |x| < LANE_ANGLE_MAX.
+
+    x = kπ/2 + r with |r| ≤ π/4 (three-part π/2), then the Taylor series of sin r to r¹⁷ and
+    of cos r to r¹⁸ (remainders below |r|¹⁹/19! < 1e-19), and the quadrant k mod 4.
+    """
+    k = np.floor(x * TWO_OVER_PI + 0.5)
+    r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3
+    z = r * r
+    s = r * (1.0 + z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (
+        1.0 / 362880.0 + z * (-1.0 / 39916800.0 + z * (1.0 / 6227020800.0 + z * (
+            -1.0 / 1307674368000.0 + z * (1.0 / 355687428096000.0)))))))))
+    c = 1.0 + z * (-0.5 + z * (1.0 / 24.0 + z * (-1.0 / 720.0 + z * (1.0 / 40320.0 + z * (
+        -1.0 / 3628800.0 + z * (1.0 / 479001600.0 + z * (-1.0 / 87178291200.0 + z * (
+            1.0 / 20922789888000.0 + z * (-1.0 / 6402373705728000.0)))))))))
+    j = np.int64(k) & 3
+    if j & 1:
+        s, c = c, -s
+    if j & 2:
+        s, c = -s, -c
+    return s, c
+
+
+def _jit_inline(fn):
+    from numba import njit
+
+    return njit(cache=True, error_model="numpy", _nrt=False, inline="always")(fn)
+
+
+def lane_sincos(x):
+    """The compiled :func:`_lane_sincos` (scalar; also callable from Python)."""
+    return _compiled()["sincos"](x)
+
+
+def _compiled():
+    return memo("roboctrl.simulation.lanes", lambda: {
+        "sincos": _jit_inline(_lane_sincos), "accel": _jit_inline(accel)})
+
+
+def accepts(mk: ModelKernel, lk: LawKernel, state_bound: float) -> bool:
+    """Whether the lane loop runs this closed loop: a closed-form 2R plant, a law with a
+    lane form (nominal model, if any, a 2R), an unbatched reference, and a state bound
+    inside the range where :func:`lane_sincos` is exact."""
+    lane = lk.lane
+    if not (mk.lane and lane is not None and lane.kind in KINDS
+            and state_bound <= LANE_ANGLE_MAX):
+        return False
+    if lane.kind in ("pd+g", "feedback_linearization", "paden_panja") and lane.nominal is None:
+        return False
+    ref = lane.reference
+    return lane.kind in ("pd", "pd+g") or (ref is not None and ref.params.batch_shape == ()
+                                           and ref.n == 2)
+
+
+def lane_law(kind):
+    """``(u1, u2, dz1, dz2)`` of the joint-space law ``kind`` on the 2R, scalar (one
+    member), as an inlined compiled function of the lane loop.
+
+    The same laws as the kernels of :func:`roboctrl.control.regulation.pd_kernel`,
+    :class:`~roboctrl.control.PID`, :class:`~roboctrl.control.FeedbackLinearization` and
+    :class:`~roboctrl.control.PadenPanja`; lane ``j``'s gains and vectors are rows ``G_*``
+    of the gain block ``GB``; ``n1 … n7`` = (a1 … a5, fv1, fv2) of the nominal model; the
+    reference ``(r, ṙ, r̈)`` is shared.
+    """
+    PD, PDG, PID, FL = kind == "pd", kind == "pd+g", kind == "pid", \
+        kind == "feedback_linearization"
+
+    def law(GB, j, r1, r2, dr1, dr2, ddr1, ddr2, q1, q2, v1, v2, z1, z2,
+            c1, c2, s2, c12, n1, n2, n3, n4, n5, n6, n7):
+        k11, k12 = GB[0 * LANES + j], GB[1 * LANES + j]
+        k21, k22 = GB[2 * LANES + j], GB[3 * LANES + j]
+        d11, d12 = GB[4 * LANES + j], GB[5 * LANES + j]
+        d21, d22 = GB[6 * LANES + j], GB[7 * LANES + j]
+        dz1, dz2 = 0.0, 0.0
+        if PD or PDG:
+            e1, e2 = GB[G_V1 * LANES + j] - q1, GB[(G_V1 + 1) * LANES + j] - q2
+            u1 = GB[G_V2 * LANES + j] + (k11 * e1 + k12 * e2) - (d11 * v1 + d12 * v2)
+            u2 = GB[(G_V2 + 1) * LANES + j] + (k21 * e1 + k22 * e2) - (d21 * v1 + d22 * v2)
+            if PDG:
+                u1 += n4 * c1 + n5 * c12
+                u2 += n5 * c12
+            return u1, u2, dz1, dz2
+        e1, e2 = r1 - q1, r2 - q2
+        de1, de2 = dr1 - v1, dr2 - v2
+        if PID:
+            i11, i12 = GB[8 * LANES + j], GB[9 * LANES + j]
+            i21, i22 = GB[10 * LANES + j], GB[11 * LANES + j]
+            u1 = (k11 * e1 + k12 * e2) + (i11 * z1 + i12 * z2) + (d11 * de1 + d12 * de2)
+            u2 = (k21 * e1 + k22 * e2) + (i21 * z1 + i22 * z2) + (d21 * de1 + d22 * de2)
+            return u1, u2, e1, e2
+        m11 = n1 + 2.0 * n2 * c2
+        m12 = n3 + n2 * c2
+        m22 = n3
+        h = n2 * s2
+        g1 = n4 * c1 + n5 * c12
+        g2 = n5 * c12
+        if FL:
+            # u = M^[q̈_d + K_P e + K_D ė] + S^(q, q̇) q̇ + g^ + F^_v q̇
+            a1 = (ddr1 + (k11 * e1 + k12 * e2)) + (d11 * de1 + d12 * de2)
+            a2 = (ddr2 + (k21 * e1 + k22 * e2)) + (d21 * de1 + d22 * de2)
+            u1 = (m11 * a1 + m12 * a2) + (-h * v2 * v1 - h * (v1 + v2) * v2) + g1 + n6 * v1
+            u2 = (m12 * a1 + m22 * a2) + h * v1 * v1 + g2 + n7 * v2
+            return u1, u2, dz1, dz2
+        # Paden–Panja: u = M^ q̈_d + S^(q, q̇) q̇_d + g^ + F^_v q̇_d + K_P e + K_D ė
+        u1 = (m11 * ddr1 + m12 * ddr2) + (-h * v2 * dr1 - h * (v1 + v2) * dr2) + g1 + n6 * dr1
+        u2 = (m12 * ddr1 + m22 * ddr2) + h * v1 * dr1 + g2 + n7 * dr2
+        u1 += (k11 * e1 + k12 * e2) + (d11 * de1 + d12 * de2)
+        u2 += (k21 * e1 + k22 * e2) + (d21 * de1 + d22 * de2)
+        return u1, u2, dz1, dz2
+
+    return _jit_inline(law)
+
+
+def _no_reference(t, P, out):
+    for i in range(6):
+        out[i] = 0.0
+
+
+def lane_loop(kind: str, ref):
+    """The compiled lane loop of law ``kind`` with reference kernel ``ref`` (or None)."""
+    key = kernel_key(lane_loop, kind, ref)
+    return memo(key, lambda: _build(kind, ref, key))
+
+
+def _build(kind, ref, key):
+    fns = _compiled()
+    sincos, accel_ = fns["sincos"], fns["accel"]
+    law = lane_law(kind)
+    ref_eval = jit(_no_reference) if ref is None else ref.fn
+    NZ = 2 if kind == "pid" else 0
+    NX = 4 + NZ
+
+    def run(b0, b1, t, p, pn, rp, G, sb, tb, X, U, status, fail, XS, KK, GB, R):
+        """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time.
+
+        The same closed loop, checks and status codes as the member loop, with ``X``
+        (T, B, nx) and ``U`` (T, B, 2) time-major (a block writes contiguous rows). A stage
+        of all lanes of a block is one loop of fixed length over the lanes that reads the
+        state, the previous stage and the gains and writes only its own stage row, which
+        LLVM vectorises; a block with fewer members fills its spare lanes with copies of
+        its first member and discards them. A member that fails keeps being integrated
+        with its block (its status and sample are those of the first failure); a block
+        whose members have all failed stops.
+        """
+        steps = t.shape[0] - 1
+        h = t[steps] / steps
+        hh = 0.5 * h
+        h6 = h / 6.0
+        a1, a2, a3, a4, a5, f1, f2 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+        n1, n2, n3, n4, n5, n6, n7 = pn[0], pn[1], pn[2], pn[3], pn[4], pn[5], pn[6]
+        for blk in range(b0, b1, LANES):
+            L = min(LANES, b1 - blk)
+            # the lanes computed: L rounded up to the vector width (a lone member costs
+            # one vector iteration, not LANES)
+            NL = min(LANES, (L + 3) // 4 * 4)
+            for j in range(LANES):
+                b = blk + (j if j < L else 0)
+                if j < L:
+                    status[b] = OK
+                    fail[b] = -1
+                for i in range(NX):
+                    XS[i * LANES + j] = X[0, b, i]
+                for st in range(4):
+                    for i in range(8):
+                        KK[st, i * LANES + j] = 0.0
+                for r in range(NG):
+                    GB[r * LANES + j] = G[r, b]
+            alive = L
+            for k in range(steps + 1):
+                tk = t[k]
+                last = k == steps
+                for st in range(1 if last else 4):
+                    if st == 0:
+                        ts, c, sp = tk, 0.0, 3
+                    elif st == 3:
+                        ts, c, sp = tk + h, h, 2
+                    else:
+                        ts, c, sp = tk + hh, hh, st - 1
+                    if st != 2:
+                        ref_eval(ts, rp, R)
+                    r1, r2, dr1, dr2, ddr1, ddr2 = R[0], R[1], R[2], R[3], R[4], R[5]
+                    KR = KK[sp]
+                    KW = KK[st]
+                    # the stage of every lane of the block: one vectorised loop
+                    for j in range(NL):
+                        q1 = XS[j] + c * KR[j]
+                        q2 = XS[LANES + j] + c * KR[LANES + j]
+                        v1 = XS[2 * LANES + j] + c * KR[2 * LANES + j]
+                        v2 = XS[3 * LANES + j] + c * KR[3 * LANES + j]
+                        z1, z2 = 0.0, 0.0
+                        if NZ > 0:
+                            z1 = XS[4 * LANES + j] + c * KR[4 * LANES + j]
+                            z2 = XS[5 * LANES + j] + c * KR[5 * LANES + j]
+                        s1, c1 = sincos(q1)
+                        s2, c2 = sincos(q2)
+                        c12 = c1 * c2 - s1 * s2
+                        u1, u2, dz1, dz2 = law(GB, j, r1, r2, dr1, dr2, ddr1, ddr2, q1, q2,
+                                               v1, v2, z1, z2, c1, c2, s2, c12,
+                                               n1, n2, n3, n4, n5, n6, n7)
+                        w1, w2 = accel_(
+                            u1 + GB[G_DIST * LANES + j], u2 + GB[(G_DIST + 1) * LANES + j],
+                            v1, v2, c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2)
+                        KW[j] = v1
+                        KW[LANES + j] = v2
+                        KW[2 * LANES + j] = w1
+                        KW[3 * LANES + j] = w2
+                        if NZ > 0:
+                            KW[4 * LANES + j] = dz1
+                            KW[5 * LANES + j] = dz2
+                        KW[6 * LANES + j] = u1
+                        KW[7 * LANES + j] = u2
+                    if st == 0:
+                        # the sample: u, and its check (q, q̇ within ±sb — false for NaN —,
+                        # z and u finite, |u| ≤ tb), outside the vectorised loop (a branch
+                        # there stops the vectoriser)
+                        for j in range(L):
+                            u1, u2 = KW[6 * LANES + j], KW[7 * LANES + j]
+                            U[k, blk + j, 0] = u1
+                            U[k, blk + j, 1] = u2
+                            good = abs(u1) <= tb and abs(u2) <= tb and abs(u1) < math.inf \
+                                and abs(u2) < math.inf
+                            for i in range(NX):
+                                x = XS[i * LANES + j]
+                                good = good and (abs(x) <= sb if i < 4 else abs(x) < math.inf)
+                            if not good and status[blk + j] == OK:
+                                status[blk + j] = BAD_SAMPLE
+                                fail[blk + j] = k
+                                alive -= 1
+                if last or alive == 0:
+                    break
+                K0, K1, K2, K3 = KK[0], KK[1], KK[2], KK[3]
+                for i in range(NX):
+                    for j in range(NL):
+                        o = i * LANES + j
+                        XS[o] = XS[o] + h6 * (K0[o] + 2.0 * (K1[o] + K2[o]) + K3[o])
+                for j in range(L):
+                    good = True
+                    for i in range(NX):
+                        x = XS[i * LANES + j]
+                        X[k + 1, blk + j, i] = x
+                        good = good and abs(x) < math.inf
+                    if not good and status[blk + j] == OK:
+                        status[blk + j] = NONFINITE_STEP
+                        fail[blk + j] = k + 1
+                        alive -= 1
+                if alive == 0:
+                    break
+
+    return cached_jit(run, key)
+
+
+def scratch():
+    """The work arrays of one thread of the lane loop, flat with the lane last (entry
+    ``r·LANES + j`` of row ``r``, so the rows are a constant distance apart for LLVM): the
+    state of the lanes of a block (6 rows), per RK4 stage its derivatives and u (4 × 8
+    rows), the gains (NG rows); and the reference's (r, ṙ, r̈)."""
+    return (np.zeros(6 * LANES), np.zeros((4, 8 * LANES)), np.zeros(NG * LANES),
+            np.full(6, np.nan))
+
+
+def run(mk: ModelKernel, lk: LawKernel, dist, x0, t_final, dt, sb, tb):
+    """Run the closed loop in the lane loop (see :func:`accepts`); the raw result dict."""
+    lane = lk.lane
+    batch, B, t, h = grid(x0, t_final, dt)
+    nx = x0.shape[-1]
+    gain_batch = np.broadcast_shapes(*(np.shape(a)[: np.ndim(a) - d] for a, d in (
+        (lane.Kp, 2), (lane.Kd, 2), (lane.K3 if lane.K3 is not None else np.zeros((2, 2)), 2),
+        (lane.v1 if lane.v1 is not None else np.zeros(2), 1),
+        (lane.v2 if lane.v2 is not None else np.zeros(2), 1), (dist, 1))))
+    batch = np.broadcast_shapes(batch, gain_batch)
+    B = int(np.prod(batch, dtype=int))
+    x0 = np.broadcast_to(x0, batch + (nx,))
+    # the per-member gains and vectors as the columns of G (rows G_*)
+    G = np.zeros((NG, B))
+    for row, a, tail in ((G_KP, lane.Kp, (2, 2)), (G_KD, lane.Kd, (2, 2)),
+                         (G_K3, lane.K3, (2, 2)), (G_V1, lane.v1, (2,)),
+                         (G_V2, lane.v2, (2,)), (G_DIST, dist, (2,))):
+        if a is not None:
+            cols = rows(a, batch, tail)
+            G[row: row + cols.shape[1]] = cols.T
+    pn = np.zeros(7)  # the nominal 2R's (a1 … a5, fv1, fv2); zeros for laws without
+    if lane.nominal is not None:
+        pn[:] = np.asarray(lane.nominal, float)[:7]
+    ref = lane.reference
+    rp = np.zeros(1) if ref is None else np.ascontiguousarray(ref.params.rows(())[0])
+    X = np.empty((t.shape[0], B, nx))
+    U = np.empty((t.shape[0], B, 2))
+    X[0] = x0.reshape(B, nx)
+    status = np.zeros(B, dtype=np.int64)
+    fail = np.full(B, -1, dtype=np.int64)
+    loop = lane_loop(lane.kind, ref)
+    args = (t, np.ascontiguousarray(mk.p, float), pn, rp, G, sb, tb, X, U, status, fail)
+    t0 = _time.perf_counter()
+    in_threads(B, LANES, scratch, lambda b0, b1, work: loop(b0, b1, *args, *work))
+    wall = _time.perf_counter() - t0
+    steps = t.shape[0] - 1
+    return {"t": t, "x": X.reshape((steps + 1,) + batch + (nx,)),
+            "u": U.reshape((steps + 1,) + batch + (2,)), "dt": h, "wall_time": wall,
+            "status": status, "fail": fail}

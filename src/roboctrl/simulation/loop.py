@@ -1,0 +1,193 @@
+"""The compiled member loop: RK4 over the kernels of a robot and a law, member by member.
+
+:func:`batch_loop` closes a numba loop over the plant's ``forward_dynamics`` and the
+law's kernel (:mod:`roboctrl.kernel`), both passed in as compiled functions; it knows
+nothing of what they compute. The loop of one (plant, law) structure is compiled once and
+cached on disk under the parts' stable keys; one compiled loop serves every parameter set
+and batch of that structure (parameters travel as arrays).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..kernel import LawKernel, ModelKernel, cached_jit, kernel_key
+
+__all__ = ["OK", "BAD_SAMPLE", "NONFINITE_STEP", "batch_loop", "scratch", "grid", "rows",
+           "in_threads", "threads"]
+
+# status codes of a member
+OK = 0
+BAD_SAMPLE = 1  # the check of sample k (state, torque, bounds) failed
+NONFINITE_STEP = 2  # the RK4 step produced a non-finite state at sample k
+
+_LOOPS: dict[str, object] = {}
+
+
+def scratch(plant: ModelKernel, law: LawKernel):
+    """The work arrays of one thread of a member loop (allocated once per thread)."""
+    n, nz = plant.n, law.state_size
+    nx = 2 * n + nz
+    e = np.empty
+    return (e(nx), e(nx), e((4, nx)), e(n), e(n), e(n), e(nz), e(nz), e(n), e(n),
+            np.full(max(law.work, 1), np.nan), np.zeros(max(plant.work, 1)))
+
+
+def batch_loop(plant: ModelKernel, law: LawKernel, share: bool):
+    """The compiled loop ``run(b0, b1, t, p, P, dist, sb, tb, X, U, status, fail, *work)``.
+
+    It integrates the members ``b0 … b1-1`` with RK4 on the grid ``t`` and writes ``X``
+    (B, T, nx) and ``U`` (B, T, n), member-major, so a member writes contiguous memory.
+    ``P`` (B, ·) holds the law's parameter row of each member, ``dist`` (B, n) a constant
+    disturbance added to the torque, ``p`` the plant's parameters. On a bad sample
+    (non-finite, ``|q|, |q̇| > sb``, ``|u| > tb``) a member stops and ``status[b]`` /
+    ``fail[b]`` say what happened at which sample. The work arrays (:func:`scratch`) come
+    from the caller, so the loop allocates nothing and runs without reference counting and
+    without the GIL: parallelism comes from threads running disjoint ranges. With
+    ``share`` the plant reuses the :math:`M` and :math:`S\\dot q + g` the law left in its
+    scratch (same model, same parameters, same state).
+    """
+    key = kernel_key(batch_loop, plant, law, share)
+    loop = _LOOPS.get(key)
+    if loop is not None:
+        return loop
+    law_fn, fd = law.fn, plant.forward_dynamics
+    N, NZ = plant.n, law.state_size
+    NX = 2 * N + NZ
+    SHARE = bool(share)
+
+    def run(b0, b1, t, p, P, dist, sb, tb, X, U, status, fail,
+            x, xs, kk, u, q, dq, z, dz, tau, ddq, wl, wp):
+        steps = t.shape[0] - 1
+        h = t[steps] / steps
+        hh = 0.5 * h
+        h6 = h / 6.0
+        for b in range(b0, b1):
+            Pb, db = P[b], dist[b]
+            for i in range(NX):
+                x[i] = X[b, 0, i]
+            for i in range(wl.shape[0]):
+                wl[i] = math.nan
+            status[b] = OK
+            fail[b] = -1
+            for k in range(steps + 1):
+                tk = t[k]
+                last = k == steps
+                stop = False
+                for st in range(1 if last else 4):
+                    # the stage state xs and time ts
+                    if st == 0:
+                        ts = tk
+                        for i in range(NX):
+                            xs[i] = x[i]
+                    elif st == 3:
+                        ts = tk + h
+                        for i in range(NX):
+                            xs[i] = x[i] + h * kk[2, i]
+                    else:
+                        ts = tk + hh
+                        for i in range(NX):
+                            xs[i] = x[i] + hh * kk[st - 1, i]
+                    for i in range(N):
+                        q[i] = xs[i]
+                        dq[i] = xs[N + i]
+                    for i in range(NZ):
+                        z[i] = xs[2 * N + i]
+                    law_fn(ts, q, dq, z, Pb, u, dz, wl)
+                    if st == 0:
+                        bad = False
+                        for i in range(N):
+                            U[b, k, i] = u[i]
+                            if not math.isfinite(u[i]) or abs(u[i]) > tb:
+                                bad = True
+                        for i in range(NX):
+                            bad = bad or not math.isfinite(x[i])
+                            if i < 2 * N:
+                                bad = bad or abs(x[i]) > sb
+                        if bad:
+                            status[b] = BAD_SAMPLE
+                            fail[b] = k
+                            stop = True
+                            break
+                        if last:
+                            break
+                    for i in range(N):
+                        tau[i] = u[i] + db[i]
+                    if SHARE:
+                        fd(q, dq, tau, p, ddq, wl, True)
+                    else:
+                        fd(q, dq, tau, p, ddq, wp, False)
+                    for i in range(N):
+                        kk[st, i] = dq[i]
+                        kk[st, N + i] = ddq[i]
+                    for i in range(NZ):
+                        kk[st, 2 * N + i] = dz[i]
+                if stop or last:
+                    break
+                finite = True
+                for i in range(NX):
+                    x[i] = x[i] + h6 * (kk[0, i] + 2.0 * (kk[1, i] + kk[2, i]) + kk[3, i])
+                    X[b, k + 1, i] = x[i]
+                    if not math.isfinite(x[i]):
+                        finite = False
+                if not finite:
+                    status[b] = NONFINITE_STEP
+                    fail[b] = k + 1
+                    break
+
+    loop = _LOOPS[key] = cached_jit(run, key)
+    return loop
+
+
+def threads() -> int:
+    """Threads for a batch: ``$ROBOCTRL_NUM_THREADS``, else numba's thread count (the cores)."""
+    import os
+
+    env = os.environ.get("ROBOCTRL_NUM_THREADS")
+    if env:
+        return max(1, int(env))
+    from numba import config
+
+    return max(1, int(config.NUMBA_NUM_THREADS))
+
+
+def grid(x0, t_final, dt):
+    """The batch shape, member count, the time grid and its step of a run."""
+    batch = x0.shape[:-1]
+    steps = max(1, int(round(t_final / dt)))
+    t = np.linspace(0.0, t_final, steps + 1)
+    return batch, int(np.prod(batch, dtype=int)), t, t_final / steps
+
+
+def rows(a, batch, tail):
+    """Broadcast ``a`` to ``batch + tail`` and flatten: ``(B, prod(tail))``, a fresh C array
+    (one compiled signature for every call)."""
+    a = np.broadcast_to(np.asarray(a, float), batch + tail)
+    return np.array(a.reshape((-1, int(np.prod(tail, dtype=int)))), dtype=float, order="C")
+
+
+def in_threads(B, block, work, call):
+    """Run ``call(b0, b1, work_arrays)`` on contiguous chunks of ``range(B)`` (multiples of
+    ``block``), a few per core, in GIL-free threads that each own one set of work arrays
+    (``work()``); a core shared with other work then takes fewer chunks."""
+    workers = min(-(-B // block), threads())
+    if workers == 1:
+        call(0, B, work())
+        return
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    chunks = min(-(-B // block), 4 * workers)
+    edges = np.minimum(np.linspace(0, -(-B // block), chunks + 1).round().astype(int) * block, B)
+    local = threading.local()
+
+    def chunk(a, b):
+        if not hasattr(local, "work"):
+            local.work = work()
+        call(int(a), int(b), local.work)
+
+    with ThreadPoolExecutor(workers) as pool:
+        for job in [pool.submit(chunk, a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]:
+            job.result()
