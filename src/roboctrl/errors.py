@@ -2,10 +2,19 @@
 
 Every error raised on bad input is a :class:`ValueError` subclass whose message names
 the argument, what was expected and what was received, so that a user can fix the call
-without reading the source.
+without reading the source. Every exception of the package is defined here, and each
+derives from :class:`RoboctrlError`.
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from .simulation.result import SimulationResult
 
 __all__ = [
     "RoboctrlError",
@@ -15,6 +24,9 @@ __all__ = [
     "ModelError",
     "SimulationError",
     "InfeasibleError",
+    "FeatureVisibilityError",
+    "ScenarioError",
+    "MissingDependencyError",
 ]
 
 
@@ -57,9 +69,56 @@ class SimulationError(RoboctrlError, RuntimeError):
         The part of the run that completed, up to the last good sample.
     """
 
-    def __init__(self, message, *, time=None, state=None, torque=None, result=None):
+    def __init__(
+        self,
+        message: str,
+        *,
+        time: float | None = None,
+        state: NDArray[np.float64] | None = None,
+        torque: NDArray[np.float64] | None = None,
+        result: SimulationResult | None = None,
+    ) -> None:
         super().__init__(message)
         self.time = time
         self.state = state
         self.torque = torque
         self.result = result
+
+
+class FeatureVisibilityError(SimulationError):
+    """A feature left the image or went behind the camera (depth :math:`Z \\le 0`).
+
+    Raised by the visual-servoing simulations of :mod:`roboctrl.vision`. Besides
+    :class:`SimulationError`'s attributes (``time``, ``state``, ``result`` — the samples
+    up to the last good one), it carries ``feature`` (the index of the offending point)
+    and ``reason`` (``"image"`` or ``"depth"``).
+    """
+
+    def __init__(
+        self, message: str, *, feature: int | None = None, reason: str | None = None, **kw: Any
+    ) -> None:
+        super().__init__(message, **kw)
+        self.feature = feature
+        self.reason = reason
+
+
+class ScenarioError(RoboctrlError, ValueError):
+    """A scenario file is malformed; the message starts with the key path."""
+
+
+class MissingDependencyError(RoboctrlError, ImportError):
+    """An optional dependency of a feature is not installed.
+
+    The message names the feature, the missing package and the extra that installs it
+    (``URDFRobot needs Pinocchio: pip install 'roboctrl[urdf]'``). ``name`` is the module
+    that failed to import (as for :class:`ImportError`), ``extra`` the extra of roboctrl
+    and ``feature`` what needed it.
+    """
+
+    def __init__(
+        self, message: str, *, name: str | None = None, extra: str | None = None,
+        feature: str | None = None,
+    ) -> None:
+        super().__init__(message, name=name)
+        self.extra = extra
+        self.feature = feature

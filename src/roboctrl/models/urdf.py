@@ -56,6 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._optional import require
 from .._validate import as_array, as_positive, as_vector, check_finite, describe
 from ..errors import DimensionError, ModelError, ParameterError
 from .base import ModelBase
@@ -70,13 +71,7 @@ _PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Iz
 
 
 def _pinocchio():
-    try:
-        import pinocchio
-    except ImportError as exc:  # pragma: no cover - pinocchio is a test dependency
-        raise ModelError(
-            "URDFRobot needs Pinocchio (package 'pin'): pip install 'roboctrl[urdf]'"
-        ) from exc
-    return pinocchio
+    return require("pinocchio", "URDFRobot")
 
 
 # -- writing URDF files from published data ---------------------------------------------

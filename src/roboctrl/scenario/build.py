@@ -36,13 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import RoboctrlError
+from ..errors import ScenarioError
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "build_scenario", "parse_toml"]
-
-
-class ScenarioError(RoboctrlError, ValueError):
-    """A scenario file is malformed; the message starts with the key path."""
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ _LAZY = {
     "points_in_camera": ".geometry",
     "IBVS": ".ibvs",
     "VisualServoResult": ".ibvs",
-    "FeatureVisibilityError": ".ibvs",
+    "FeatureVisibilityError": "..errors",
     "simulate_camera": ".ibvs",
     "simulate_eye_in_hand": ".ibvs",
     "camera_jacobian": ".ibvs",

@@ -50,7 +50,13 @@ import numpy as np
 
 from .._validate import as_array, as_positive, as_square, as_vector, check_finite, describe
 from ..control.base import Controller
-from ..errors import DimensionError, ModelError, ParameterError, SimulationError
+from ..errors import (
+    DimensionError,
+    FeatureVisibilityError,
+    ModelError,
+    ParameterError,
+    SimulationError,
+)
 from .camera import PinholeCamera, interaction_matrix
 from .geometry import pose as make_pose
 from .geometry import quat_mul, quat_to_rot, rot_to_quat, skew
@@ -66,20 +72,6 @@ __all__ = [
 
 _INTERACTIONS = ("current", "desired", "mean")
 _DEPTHS = ("true", "constant", "estimated")
-
-
-class FeatureVisibilityError(SimulationError):
-    """A feature left the image or went behind the camera (depth :math:`Z \\le 0`).
-
-    Besides :class:`~roboctrl.errors.SimulationError`'s attributes (``time``, ``state``,
-    ``result`` — the samples up to the last good one), it carries ``feature`` (the
-    index of the offending point) and ``reason`` (``"image"`` or ``"depth"``).
-    """
-
-    def __init__(self, message, *, feature=None, reason=None, **kw):
-        super().__init__(message, **kw)
-        self.feature = feature
-        self.reason = reason
 
 
 def _features(name: str, s) -> np.ndarray:
