@@ -16,16 +16,10 @@ import scipy.linalg as sla
 from scipy.integrate import cumulative_simpson
 
 import roboctrl
-from roboctrl.control import (
-    PD,
-    PID,
-    ComparisonTable,
-    FeedbackLinearization,
-    PadenPanja,
-    compare_laws,
-)
+from roboctrl.control import PD, PID, FeedbackLinearization, PadenPanja
 from roboctrl.errors import DimensionError, GainError, ModelError, ParameterError
 from roboctrl.models import CartesianRobot, Planar2R
+from roboctrl.simulation import ComparisonTable, compare_laws
 from roboctrl.trajectory import Quintic, Sinusoid
 
 # the laws are checked on the plain-numpy path (the reference implementation); the

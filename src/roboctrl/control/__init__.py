@@ -5,7 +5,7 @@ module                 laws
 =====================  ==========================================================
 ``regulation``         PD, PDGravityCancellation, PDGravityCompensation, PID (§8)
 ``learning``           IterativeLearning (§9)
-``tracking``           FeedbackLinearization, PadenPanja, compare_laws (§10)
+``tracking``           FeedbackLinearization, PadenPanja (§10)
 ``adaptive``           SlotineLi (§12)
 ``cartesian``          CartesianFeedbackLinearization, TaskFrameControl (§13)
 ``interaction``        impedance, contact-force cancellation, hybrid (§15–16)
@@ -20,8 +20,6 @@ _LAZY = {
     "IterativeLearning": ".learning",
     "FeedbackLinearization": ".tracking",
     "PadenPanja": ".tracking",
-    "compare_laws": ".tracking",
-    "ComparisonTable": ".tracking",
     "SlotineLi": ".adaptive",
     "CartesianFeedbackLinearization": ".cartesian",
     "TaskFrameControl": ".cartesian",
@@ -33,6 +31,8 @@ _LAZY = {
 _MOVED = {
     "run_iterative_learning": ".learning",
     "ILCResult": ".learning",
+    "compare_laws": ".tracking",
+    "ComparisonTable": ".tracking",
 }
 _lazy, __dir__ = lazy_exports(__name__, _LAZY)
 _old, _ = lazy_exports(__name__, _MOVED)

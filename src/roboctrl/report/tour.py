@@ -241,8 +241,9 @@ def _tracking_setup(ctx):
 
 
 def section_tracking(ctx, sec: Section):
-    from ..control import PID, FeedbackLinearization, PadenPanja, compare_laws
+    from ..control import PID, FeedbackLinearization, PadenPanja
     from ..plot.tracking import plot_torques, plot_tracking_error
+    from ..simulation import compare_laws
 
     robot = ctx.robot
     ref, wrong, q0, kp, kd = _tracking_setup(ctx)
