@@ -45,12 +45,10 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .errors import NoKernel
+
 __all__ = ["NoKernel", "Params", "ModelKernel", "ReferenceKernel", "LawKernel", "LaneForm",
            "jit", "kernel_key", "cached_jit", "memo", "matvec_add"]
-
-
-class NoKernel(Exception):
-    """A part has no compiled kernel (in this configuration); the message says why."""
 
 
 # Kernels allocate nothing, so they are compiled without reference counting
@@ -93,7 +91,9 @@ def kernel_key(factory: Callable, *parts: Any) -> str:
     mod = sys.modules.get(factory.__module__)
     path = getattr(mod, "__file__", None) or inspect.getsourcefile(factory) or ""
     inner = ",".join(p.key if hasattr(p, "key") else repr(p) for p in parts)
-    return f"{factory.__module__}.{factory.__qualname__}@{_file_hash(path)}({inner})"
+    # this module's helpers (matvec_add, …) are compiled into every kernel: its hash too
+    return (f"{factory.__module__}.{factory.__qualname__}@{_file_hash(path)}"
+            f"+{_file_hash(__file__)}({inner})")
 
 
 def cached_jit(fn: Callable, key: str, *, nogil: bool = True):

@@ -177,9 +177,10 @@ def _no_reference(t, P, out):
         out[i] = 0.0
 
 
-def lane_loop(kind: str, ref):
-    """The compiled lane loop of law ``kind`` with reference kernel ``ref`` (or None)."""
-    key = kernel_key(lane_loop, kind, ref)
+def lane_loop(kind: str, ref, plant: ModelKernel):
+    """The compiled lane loop of law ``kind`` with reference kernel ``ref`` (or None) on
+    the 2R ``plant`` (whose key names the source of :func:`accel`)."""
+    key = kernel_key(lane_loop, kind, ref, plant)
     return memo(key, lambda: _build(kind, ref, key))
 
 
@@ -349,7 +350,7 @@ def run(mk: ModelKernel, lk: LawKernel, dist, x0, t_final, dt, sb, tb):
     X[0] = x0.reshape(B, nx)
     status = np.zeros(B, dtype=np.int64)
     fail = np.full(B, -1, dtype=np.int64)
-    loop = lane_loop(lane.kind, ref)
+    loop = lane_loop(lane.kind, ref, mk)
     args = (t, np.ascontiguousarray(mk.p, float), pn, rp, G, sb, tb, X, U, status, fail)
     t0 = _time.perf_counter()
     in_threads(B, LANES, scratch, lambda b0, b1, work: loop(b0, b1, *args, *work))
