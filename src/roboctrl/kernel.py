@@ -38,6 +38,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import inspect
+import math
 import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -48,7 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import NoKernel
 
 __all__ = ["NoKernel", "Params", "ModelKernel", "ReferenceKernel", "LawKernel", "LaneForm",
-           "jit", "kernel_key", "cached_jit", "memo", "matvec_add"]
+           "jit", "kernel_key", "cached_jit", "memo", "matvec_add", "cholesky_solve"]
 
 
 # Kernels allocate nothing, so they are compiled without reference counting
@@ -140,6 +141,38 @@ def _matvec_add(A, off, x, n, out):
 def matvec_add():
     """The compiled :func:`_matvec_add` (the one matrix–vector product of the law kernels)."""
     return memo("roboctrl.kernel.matvec_add", lambda: jit(_matvec_add))
+
+
+def _cholesky_solve(A, off, n, b):
+    """``b ← A⁻¹ b`` for the symmetric positive definite n×n matrix ``A`` stored row-major
+    at ``A[off:off+n*n]``, by an in-place Cholesky factorisation :math:`A = LL^T`
+    (``L`` overwrites the lower triangle), then the two triangular solves."""
+    for j in range(n):
+        d = A[off + j * n + j]
+        for k in range(j):
+            d -= A[off + j * n + k] * A[off + j * n + k]
+        d = math.sqrt(d)
+        A[off + j * n + j] = d
+        for i in range(j + 1, n):
+            s = A[off + i * n + j]
+            for k in range(j):
+                s -= A[off + i * n + k] * A[off + j * n + k]
+            A[off + i * n + j] = s / d
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= A[off + i * n + k] * b[k]
+        b[i] = s / A[off + i * n + i]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= A[off + k * n + i] * b[k]
+        b[i] = s / A[off + i * n + i]
+
+
+def cholesky_solve():
+    """The compiled :func:`_cholesky_solve` (the forward dynamics of the n-joint models)."""
+    return memo("roboctrl.kernel.cholesky_solve", lambda: jit(_cholesky_solve))
 
 
 @dataclass(frozen=True)
