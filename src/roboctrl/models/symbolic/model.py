@@ -88,10 +88,10 @@ from sympy import QQ
 from sympy.polys.rings import ring as _poly_ring
 from sympy.printing.pycode import PythonCodePrinter
 
-from .._validate import check_finite
-from ..errors import DimensionError, ModelError, ParameterError
-from .base import ModelBase
-from .robots import CATALOG, DHRow, Link, RobotData
+from ..._validate import check_finite
+from ...errors import DimensionError, ModelError, ParameterError
+from ..base import ModelBase
+from ..robots import CATALOG, DHRow, Link, RobotData
 
 __all__ = [
     "derive",
