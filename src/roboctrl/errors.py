@@ -27,6 +27,7 @@ __all__ = [
     "FeatureVisibilityError",
     "ScenarioError",
     "MissingDependencyError",
+    "NoKernel",
 ]
 
 
@@ -122,3 +123,12 @@ class MissingDependencyError(RoboctrlError, ImportError):
         super().__init__(message, name=name)
         self.extra = extra
         self.feature = feature
+
+
+class NoKernel(RoboctrlError):
+    """A part has no compiled kernel (in this configuration); the message says why.
+
+    Raised by a part's ``kernel()`` (see :mod:`roboctrl.kernel`) and caught when the
+    compiled loop is planned: the run then takes the NumPy path and keeps the message as
+    ``SimulationResult.backend_reason``.
+    """
