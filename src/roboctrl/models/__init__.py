@@ -2,7 +2,9 @@
 
 - :class:`Planar2R`: the closed-form planar 2R arm of the formulary.
 - :class:`CartesianRobot`: decoupled prismatic axes (a linear plant, for checks and force loops).
-- :mod:`roboctrl.models.symbolic`: any serial arm from a DH table, derived with SymPy.
+- :mod:`roboctrl.models.symbolic`: any serial arm from a DH table, derived with SymPy
+  (its ``planar(n)`` is not re-exported here: ``roboctrl.models.planar`` is the module of
+  :class:`PlanarArm`).
 - :class:`URDFRobot`: a real robot from a URDF file, through Pinocchio (extra ``urdf``).
 """
 
@@ -19,7 +21,6 @@ _LAZY = {
     "SymbolicModel": ".symbolic",
     "derive": ".symbolic",
     "derive_robot": ".symbolic",
-    "planar": ".symbolic",
     "GeneratedModel": ".symbolic",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
