@@ -154,3 +154,24 @@ def test_to_dataframe_without_pandas(monkeypatch):
     monkeypatch.setitem(sys.modules, "pandas", None)
     with pytest.raises(MissingDependencyError, match=r"^SimulationResult.to_dataframe needs pandas: "):
         result.to_dataframe()
+
+
+def test_study_without_its_extra(monkeypatch):
+    from roboctrl.control import PDGravityCompensation
+    from roboctrl.models import Planar2R
+    from roboctrl.study import StudyResult, sweep
+
+    robot = Planar2R()
+    law = PDGravityCompensation(robot, 100.0, 20.0, [0.5, 0.5])
+    kw = dict(gains={"Kp1": [60.0, 150.0]}, t_final=0.02, q0=[0.0, 0.0], dt=0.01, progress=False)
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    with pytest.raises(MissingDependencyError, match=r"^sweep on a Dask cluster needs dask.distributed: "
+                                                     r"pip install 'roboctrl\[study\]'$"):
+        sweep(robot, law, client="tcp://127.0.0.1:1", **kw)
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    with pytest.raises(MissingDependencyError, match=r"^sweep needs pandas: "):
+        sweep(robot, law, **kw)
+    monkeypatch.setitem(sys.modules, "xarray", None)
+    empty = StudyResult(frame=None, variables=(), metrics=(), draws=1, executor="local", wall_time=0.0)
+    with pytest.raises(MissingDependencyError, match=r"^StudyResult.to_xarray needs xarray: "):
+        empty.to_xarray()

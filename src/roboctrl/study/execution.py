@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._optional import require
 from ..errors import SimulationError
 from .spec import StudySpec
 
@@ -172,11 +173,8 @@ def _run_processes(spec, workers, progress):
 
 
 def _run_dask(spec, client, progress):
-    try:
-        from distributed import Client, as_completed
-    except ImportError as exc:  # pragma: no cover - distributed is a study dependency
-        raise ImportError("sweep on a cluster needs dask.distributed: pip install "
-                          "'roboctrl[study]'") from exc
+    distributed = require("distributed", "sweep on a Dask cluster")
+    Client, as_completed = distributed.Client, distributed.as_completed
     own = isinstance(client, str)
     if own:
         client = Client(client)

@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._optional import require
+
 __all__ = ["StudyResult"]
 
 
@@ -57,6 +59,7 @@ class StudyResult:
 
     def to_xarray(self):
         """An :class:`xarray.Dataset` of the metrics over the grid variables (and ``draw``)."""
+        require("xarray", "StudyResult.to_xarray")  # pandas' to_xarray imports it
         dims = list(self.grid_names) + ["draw"]
         df = self.frame.set_index(dims)
         cols = [c for c in self.frame.columns if c not in dims and c not in
@@ -95,7 +98,7 @@ class StudyResult:
 
 
 def _frame(spec, parts):
-    import pandas as pd
+    pd = require("pandas", "sweep")
 
     cols = {c: np.concatenate([p[c] for p in parts]) if parts else np.empty(0)
             for c in spec.columns}
