@@ -226,8 +226,8 @@ def test_errors():
 
 
 def test_named_tasks_and_the_exercise_file(tmp_path, rng):
-    from roboctrl.analysis import redundancy_file, solve_redundancy
-    from roboctrl.scenario.build import ScenarioError
+    from roboctrl.analysis import solve_redundancy
+    from roboctrl.scenario import ScenarioError, redundancy_file
 
     q, dq = np.array([0.3, 0.6, 0.9]), rng.normal(size=3)
     res = solve_redundancy(ARM3, q, {"task": "position", "target": [0.1, 0.0]},

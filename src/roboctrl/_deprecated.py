@@ -20,7 +20,9 @@ import os
 import sys
 import warnings
 
-__all__ = ["moved", "warn_moved"]
+from ._lazy import lazy_exports
+
+__all__ = ["moved", "warn_moved", "lazy_exports_with_moved"]
 
 _PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__)) + os.sep
 
@@ -63,3 +65,18 @@ def moved(module: str, names, new_home, fallback=None):
         raise AttributeError(f"module {module!r} has no attribute {name!r}")
 
     return __getattr__
+
+
+def lazy_exports_with_moved(package: str, table: dict[str, str], moved_table: dict[str, str]):
+    """:func:`~roboctrl._lazy.lazy_exports` of ``table``, plus the names of ``moved_table``.
+
+    A moved name is served by its old module (``moved_table`` maps it there), whose shim
+    warns; it is left out of ``dir()``, so ``from package import *`` does not touch it.
+    """
+    lazy, dir_ = lazy_exports(package, table)
+    old, _ = lazy_exports(package, moved_table)
+
+    def __getattr__(name: str):
+        return old(name) if name in moved_table else lazy(name)
+
+    return __getattr__, dir_

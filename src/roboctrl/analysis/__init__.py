@@ -1,6 +1,6 @@
 """Analyses: stability conditions, bounds, equilibria, Laplace-domain loops, exercise tools."""
 
-from .._lazy import lazy_exports
+from .._deprecated import lazy_exports_with_moved
 
 _LAZY = {
     # regulation (§8–9)
@@ -46,8 +46,9 @@ _LAZY = {
     "task_priority_acceleration": ".redundancy",
     "TaskPriorityResult": ".redundancy",
     "solve_redundancy": ".redundancy",
-    "redundancy_file": ".redundancy",
 }
-__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
+# moved to roboctrl.scenario (files are read there); the module's shim warns
+_MOVED = {"redundancy_file": ".redundancy"}
+__getattr__, __dir__ = lazy_exports_with_moved(__name__, _LAZY, _MOVED)
 
 __all__ = [*_LAZY]

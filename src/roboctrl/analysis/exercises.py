@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq, linprog, minimize_scalar
 
+from .._deprecated import moved
 from .._validate import as_positive, as_vector
 from ..errors import InfeasibleError, ModelError, ParameterError
 from ..models.base import matvec
@@ -24,7 +25,6 @@ from ..models.base import matvec
 __all__ = [
     "TimeScaling", "time_scaling", "ContactForce", "max_contact_force",
     "rest_to_rest_duration", "LyapunovTrace", "lyapunov_along",
-    "time_scaling_file", "contact_force_file",
 ]
 
 
@@ -472,51 +472,10 @@ def lyapunov_along(result, robot=None, *, tolerance: float | None = None) -> Lya
                          tolerance=tol, notes=tuple(notes))
 
 
-# ---------------------------------------------------------------------------------------------
-# command-line files
-# ---------------------------------------------------------------------------------------------
-def _exercise_file(path, keys):
-    import pathlib
+def _new_home():  # the deprecation shim's lazy import (listed in tests/test_layers.py)
+    from ..scenario import exercises
 
-    from ..scenario.build import ScenarioError, _reference, _robot, _table, parse_toml
-
-    path = pathlib.Path(path)
-    spec = parse_toml(path)
-    for k in spec:
-        if k not in keys:
-            raise ScenarioError(f"{k}: unknown section or key; expected some of {sorted(keys)}")
-    robot = _robot(_table(spec, "robot", True), path.parent)
-    return spec, robot, _reference, _table, ScenarioError
+    return exercises
 
 
-def time_scaling_file(path) -> TimeScaling:
-    """``roboctrl time-scaling FILE``: [robot], [reference] (joint) and [limits] tau_max."""
-    spec, robot, _reference, _table, ScenarioError = _exercise_file(
-        path, {"robot", "reference", "limits"})
-    ref = _reference(_table(spec, "reference", True))
-    limits = _table(spec, "limits", True)
-    if set(limits) - {"tau_max", "samples"}:
-        raise ScenarioError(f"limits.{sorted(set(limits) - {'tau_max', 'samples'})[0]}: unknown key")
-    if "tau_max" not in limits:
-        raise ScenarioError("limits.tau_max: missing")
-    try:
-        return time_scaling(robot, ref, limits["tau_max"], samples=int(limits.get("samples", 4001)))
-    except (ValueError, TypeError) as exc:
-        raise ScenarioError(f"limits.{exc}") from None
-
-
-def contact_force_file(path) -> ContactForce:
-    """``roboctrl contact-force FILE``: [robot] and [contact] q, tau_max, optional direction."""
-    spec, robot, _reference, _table, ScenarioError = _exercise_file(path, {"robot", "contact"})
-    c = _table(spec, "contact", True)
-    allowed = {"q", "tau_max", "direction"}
-    if set(c) - allowed:
-        raise ScenarioError(f"contact.{sorted(set(c) - allowed)[0]}: unknown key; expected some "
-                            f"of {sorted(allowed)}")
-    for req in ("q", "tau_max"):
-        if req not in c:
-            raise ScenarioError(f"contact.{req}: missing")
-    try:
-        return max_contact_force(robot, c["q"], c["tau_max"], c.get("direction"))
-    except (ValueError, TypeError) as exc:
-        raise ScenarioError(f"contact.{exc}") from None
+__getattr__ = moved(__name__, ("time_scaling_file", "contact_force_file"), _new_home)

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._deprecated import moved
 from .._validate import as_array, as_positive, check_finite, describe
 from ..control.cartesian import _damped_gains
 from ..errors import DimensionError, ParameterError
@@ -47,7 +48,6 @@ __all__ = [
     "task_priority_acceleration",
     "planar_task",
     "solve_redundancy",
-    "redundancy_file",
 ]
 
 
@@ -388,46 +388,10 @@ def solve_redundancy(arm, q, primary: dict, secondary: dict, *, level: str = "ve
     return task_priority_acceleration(J1, J1dq, x1, J2, J2dq, x2, damping=damping)
 
 
-def redundancy_file(path) -> TaskPriorityResult:
-    """Solve the redundancy exercise of a TOML file (for a ``roboctrl redundancy FILE`` command).
+def _new_home():  # the deprecation shim's lazy import (listed in tests/test_layers.py)
+    from ..scenario import exercises
 
-    ::
+    return exercises
 
-        [robot]            # a planar arm: link lengths (masses are irrelevant here)
-        l = [1.0, 0.8, 0.6]
 
-        [redundancy]
-        level = "velocity" # or "acceleration" (then dq is required)
-        q = [0.3, 0.6, 0.9]
-        damping = 0.0
-        primary = { task = "position", target = [0.1, 0.0] }
-        secondary = { task = "point", link = 2, target = [0.0, 0.2] }
-    """
-    import pathlib
-
-    from ..models.planar import PlanarArm
-    from ..scenario.build import ScenarioError, parse_toml
-
-    spec = parse_toml(pathlib.Path(path))
-    for k in spec:
-        if k not in ("robot", "redundancy"):
-            raise ScenarioError(f"{k}: unknown section; expected 'robot' and 'redundancy'")
-    robot, red = spec.get("robot"), spec.get("redundancy")
-    if not isinstance(robot, dict) or "l" not in robot:
-        raise ScenarioError("robot.l: missing; expected the link lengths of a planar arm")
-    if not isinstance(red, dict):
-        raise ScenarioError("redundancy: missing section")
-    allowed = {"level", "q", "dq", "damping", "primary", "secondary"}
-    if set(red) - allowed:
-        raise ScenarioError(f"redundancy.{sorted(set(red) - allowed)[0]}: unknown key; expected "
-                            f"some of {sorted(allowed)}")
-    for req in ("q", "primary", "secondary"):
-        if req not in red:
-            raise ScenarioError(f"redundancy.{req}: missing")
-    try:
-        arm = PlanarArm(**{k: v for k, v in robot.items() if k != "model"})
-        return solve_redundancy(arm, red["q"], dict(red["primary"]), dict(red["secondary"]),
-                                level=red.get("level", "velocity"), dq=red.get("dq"),
-                                damping=red.get("damping", 0.0))
-    except (ValueError, TypeError) as exc:
-        raise ScenarioError(f"redundancy: {exc}") from None
+__getattr__ = moved(__name__, ("redundancy_file",), _new_home)

@@ -197,7 +197,7 @@ def cmd_derive(args) -> int:
 
 
 def cmd_analyse_force(args) -> int:
-    from ..analysis.force_file import analyse_force_file
+    from ..scenario.force import analyse_force_file
 
     report = analyse_force_file(args.file)
     print(report.to_markdown() if args.markdown else report.to_text())
@@ -211,7 +211,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_time_scaling(args) -> int:
-    from ..analysis.exercises import time_scaling_file
+    from ..scenario.exercises import time_scaling_file
 
     sol = time_scaling_file(args.file)
     print(sol.to_markdown() if args.markdown else sol.to_text())
@@ -219,7 +219,7 @@ def cmd_time_scaling(args) -> int:
 
 
 def cmd_contact_force(args) -> int:
-    from ..analysis.exercises import contact_force_file
+    from ..scenario.exercises import contact_force_file
 
     sol = contact_force_file(args.file)
     print(sol.to_markdown() if args.markdown else sol.to_text())
@@ -227,7 +227,7 @@ def cmd_contact_force(args) -> int:
 
 
 def cmd_redundancy(args) -> int:
-    from ..analysis.redundancy import redundancy_file
+    from ..scenario.exercises import redundancy_file
 
     sol = redundancy_file(args.file)
     print(sol.to_markdown() if args.markdown else sol.to_text())

@@ -12,7 +12,7 @@ module                 laws
 =====================  ==========================================================
 """
 
-from .._lazy import lazy_exports
+from .._deprecated import lazy_exports_with_moved
 from .base import Controller, JointLaw
 from .regulation import PD, PID, PDGravityCancellation, PDGravityCompensation
 
@@ -34,12 +34,7 @@ _MOVED = {
     "compare_laws": ".tracking",
     "ComparisonTable": ".tracking",
 }
-_lazy, __dir__ = lazy_exports(__name__, _LAZY)
-_old, _ = lazy_exports(__name__, _MOVED)
-
-
-def __getattr__(name):
-    return _old(name) if name in _MOVED else _lazy(name)
+__getattr__, __dir__ = lazy_exports_with_moved(__name__, _LAZY, _MOVED)
 
 __all__ = [
     "Controller",
