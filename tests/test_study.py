@@ -466,7 +466,7 @@ m2 = {dist = "relative", fraction = 0.2}
 ])
 def test_cli_bad_specs(tmp_path, no_simulation, capsys, tail, match):
     from roboctrl.cli.main import main
-    from roboctrl.study import load_sweep
+    from roboctrl.scenario import load_sweep
 
     path = _write(tmp_path, BASE + tail)
     with pytest.raises(ScenarioError, match=match):

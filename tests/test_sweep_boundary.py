@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from roboctrl.scenario import ScenarioError
-from roboctrl.study.cli import _lam_min, load_sweep
+from roboctrl.scenario.sweep import load_sweep
+from roboctrl.study.outputs import _lam_min
 
 BASE = """
 [robot]
@@ -53,7 +54,7 @@ def test_alpha_boundary_with_kp_entries_loads_and_runs(tmp_path, capsys):
     f.write_text(BASE + "Kp1 = [30.0, 60.0]\nKp2 = [30.0, 60.0]\n")
     sc, kw, plot = load_sweep(f)
     assert plot["boundary"] == "alpha" and set(kw["gains"]) == {"Kp1", "Kp2"}
-    from roboctrl.study.cli import run_sweep_file
+    from roboctrl.scenario.sweep import run_sweep_file
 
     assert run_sweep_file(f, out=tmp_path / "out", progress=False) == 0
     assert (tmp_path / "out" / "heatmap.png").stat().st_size > 1000

@@ -205,7 +205,7 @@ def cmd_analyse_force(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from ..study.cli import run_sweep_file
+    from ..scenario.sweep import run_sweep_file
 
     return run_sweep_file(args.file, out=args.out, scheduler=args.scheduler)
 

@@ -5,7 +5,7 @@ robot's parameters and returns a :class:`StudyResult` (a pandas table of metrics
 sample, an xarray view of grids, plots). Dask is imported only when a ``client`` is given.
 """
 
-from .._lazy import lazy_exports
+from .._deprecated import lazy_exports_with_moved
 
 _LAZY = {
     "sweep": ".engine",
@@ -23,9 +23,10 @@ _LAZY = {
     "distribution": ".plots",
     "kp_convergence_region": ".region",
     "KpRegion": ".region",
-    "run_sweep_file": ".cli",
-    "load_sweep": ".cli",
+    "write_sweep": ".outputs",
 }
-__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
+# moved to roboctrl.scenario.sweep (files are read there); the module's shim warns
+_MOVED = {"run_sweep_file": ".cli", "load_sweep": ".cli"}
+__getattr__, __dir__ = lazy_exports_with_moved(__name__, _LAZY, _MOVED)
 
 __all__ = [*_LAZY]

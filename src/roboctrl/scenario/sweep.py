@@ -1,0 +1,158 @@
+"""``roboctrl sweep FILE.toml``: a scenario file plus a ``[sweep]`` section.
+
+.. code-block:: toml
+
+    [robot]                 # as in a scenario file (roboctrl.scenario)
+    model = "2r"
+    [law]                   # the template law: swept gains replace its values
+    type = "PDGravityCompensation"
+    Kp = 50.0
+    Kd = 8.0
+    q_d = [0.0, 0.0]
+    [simulation]            # t_final, q0 (required), dq0, dt, backend, state_bound
+    t_final = 8.0
+    q0 = [-1.5708, 0.0]
+
+    [sweep]
+    samples = 20            # random draws per grid point (with distributions)
+    seed = 0
+    chunk_size = 256
+    metrics = ["final_error", "settling_time", "peak_torque"]   # default: all
+    settle_rel = 0.02       # settling threshold relative to ‖e(0)‖ (and settle_abs)
+    converge_tol = 1e-3     # converged: ‖e(t_f)‖ ≤ converge_tol
+    plot_metric = "converged"
+    boundary = "alpha"      # draw λ_min(K_P) = α on the heat map (gains Kp1, Kp2)
+    [sweep.gains]           # name = [grid values] or {dist = ..., ...}
+    Kp1 = [2.0, 10.0, 40.0]
+    Kp2 = [2.0, 10.0, 40.0]
+    [sweep.perturbations]   # parameters of the TRUE robot (the law keeps its model)
+    m2 = {dist = "relative", fraction = 0.2}
+    l1 = {dist = "normal", mean = 1.0, std = 0.02}
+
+:func:`load_sweep` checks every key (errors start with the key path) before anything is
+simulated; :func:`run_sweep_file` then runs the sweep and writes its outputs with
+:func:`roboctrl.study.outputs.write_sweep`.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+from ..errors import ParameterError
+from ..study.distributions import from_spec
+from ..study.engine import prepare
+from ..study.outputs import write_sweep
+from .build import ScenarioError, build_scenario, parse_toml
+
+__all__ = ["run_sweep_file", "load_sweep"]
+
+_SWEEP_KEYS = {"gains", "perturbations", "samples", "seed", "chunk_size", "metrics",
+               "settle_rel", "settle_abs", "converge_tol", "plot_metric", "boundary"}
+_SIM_OK = {"t_final", "q0", "dq0", "dt", "backend", "state_bound", "method"}
+_NUMBER_KEYS = ("settle_rel", "settle_abs", "converge_tol")
+_INT_KEYS = ("samples", "seed", "chunk_size")
+
+
+def _variables(path: str, table) -> dict:
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{path}: expected a table of name = [values] or {{dist = ...}}, got "
+                            f"{table!r}")
+    out = {}
+    for name, spec in table.items():
+        where = f"{path}.{name}"
+        if isinstance(spec, dict):
+            try:
+                out[name] = from_spec(where, spec)
+            except ParameterError as exc:
+                raise ScenarioError(str(exc)) from None
+        elif isinstance(spec, list):
+            if not spec:
+                raise ScenarioError(f"{where}: empty grid; expected at least one value")
+            out[name] = spec
+        else:
+            raise ScenarioError(f"{where}: expected a list of values (a grid) or a table "
+                                f"{{dist = \"normal\" | \"uniform\" | \"lognormal\" | "
+                                f"\"relative\", ...}}, got {spec!r}")
+    return out
+
+
+def load_sweep(path):
+    """Parse and validate a sweep file; returns ``(scenario, keyword arguments of sweep, plot options)``.
+
+    Every problem is a :class:`~roboctrl.scenario.ScenarioError` with its key path, raised
+    before anything is simulated.
+    """
+    path = pathlib.Path(path)
+    spec = parse_toml(path)
+    table = spec.pop("sweep", None)
+    if not isinstance(table, dict):
+        raise ScenarioError("sweep: missing section [sweep]" if table is None else
+                            f"sweep: expected a table [sweep], got {table!r}")
+    for k in table:
+        if k not in _SWEEP_KEYS:
+            raise ScenarioError(f"sweep.{k}: unknown key; expected some of {sorted(_SWEEP_KEYS)}")
+    sc = build_scenario(spec, base_dir=path.parent)
+    sim = dict(sc.simulation)
+    for k in sim:
+        if k not in _SIM_OK:
+            raise ScenarioError(f"simulation.{k}: not supported in a sweep; expected some of "
+                                f"{sorted(_SIM_OK)}")
+    if sim.pop("method", "rk4") != "rk4":
+        raise ScenarioError("simulation.method: a sweep runs fixed-step \"rk4\"")
+    kw = {"gains": _variables("sweep.gains", table.get("gains", {})),
+          "perturbations": _variables("sweep.perturbations", table.get("perturbations", {}))}
+    if not kw["gains"] and not kw["perturbations"]:
+        raise ScenarioError("sweep: nothing to sweep; give [sweep.gains] and/or "
+                            "[sweep.perturbations]")
+    for k in _INT_KEYS:
+        if k in table:
+            v = table[k]
+            if isinstance(v, bool) or not isinstance(v, int) or v < (0 if k == "seed" else 1):
+                raise ScenarioError(f"sweep.{k}: expected a {'non-negative' if k == 'seed' else 'positive'} "
+                                    f"integer, got {v!r}")
+            kw[k] = v
+    for k in _NUMBER_KEYS:
+        if k in table:
+            v = table[k]
+            if isinstance(v, bool) or not isinstance(v, int | float) or v < 0:
+                raise ScenarioError(f"sweep.{k}: expected a non-negative number, got {v!r}")
+            kw[k] = float(v)
+    if "metrics" in table:
+        m = table["metrics"]
+        if not isinstance(m, list) or not m or not all(isinstance(x, str) for x in m):
+            raise ScenarioError(f"sweep.metrics: expected a non-empty list of names, got {m!r}")
+        kw["metrics"] = m
+    plot = {"metric": table.get("plot_metric"), "boundary": table.get("boundary")}
+    if plot["boundary"] not in (None, "alpha"):
+        raise ScenarioError(f"sweep.boundary: expected \"alpha\", got {plot['boundary']!r}")
+    kw.update(t_final=sim.pop("t_final"), q0=sim.pop("q0"), dq0=sim.pop("dq0", None), **sim)
+    try:
+        spec = prepare(sc.robot, sc.law, **kw)
+    except (ValueError, TypeError) as exc:
+        msg = str(exc).splitlines()[0]
+        head = msg.split(":", 1)[0]
+        top = head.split(".", 1)[0]
+        if top in ("gains", "perturbations", "samples", "metrics", "seed", "chunk_size",
+                   *_NUMBER_KEYS):
+            raise ScenarioError(f"sweep.{msg}") from None
+        raise ScenarioError(f"sweep: {msg}") from None
+    if plot["metric"] is not None and not isinstance(plot["metric"], str):
+        raise ScenarioError(f"sweep.plot_metric: expected a metric name, got {plot['metric']!r}")
+    if plot["boundary"] == "alpha":
+        # the heat map's axes are the first two scalar grid variables: the line
+        # λ_min(K_P) = α lives in their plane only when they are diagonal entries of K_P
+        axes = [v for v in spec.variables if v.values is not None and v.scalar][:2]
+        if len(axes) < 2 or any(v.base != "Kp" or v.index is None for v in axes):
+            raise ScenarioError(f"sweep.boundary: \"alpha\" draws λ_min(K_P) = α over the "
+                                f"first two grid gains, which must be diagonal entries of Kp "
+                                f"(Kp1, Kp2, …); got {[v.name for v in axes]}")
+    return sc, kw, plot
+
+
+def run_sweep_file(path, out="sweep", scheduler=None, progress=True) -> int:
+    """Run the sweep file ``path``; write its outputs into ``out``; return the exit status 0.
+
+    ``scheduler`` is the address of a Dask scheduler (default: run locally).
+    """
+    sc, kw, plot = load_sweep(path)
+    return write_sweep(sc.robot, sc.law, kw, plot, out, scheduler=scheduler, progress=progress)
