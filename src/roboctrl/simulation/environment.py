@@ -20,8 +20,9 @@ import numpy as np
 from .._validate import as_array, as_positive, as_vector
 from ..errors import DimensionError, ParameterError
 from ..models.base import matvec
+from ..models.constrained import check_constraint, constrained_dynamics
 
-__all__ = ["CompliantSurface", "simulate_constrained"]
+__all__ = ["CompliantSurface", "simulate_constrained", "check_run_options"]
 
 
 class CompliantSurface:
@@ -123,13 +124,22 @@ class CompliantSurface:
                 f"stiffness={self.stiffness:g}, damping={self.damping:g})")
 
 
+def check_run_options(t_final, dt, method):
+    """Validated ``(t_final, dt)`` and ``method`` of a constrained/reduced simulation."""
+    t_final = float(as_positive("t_final", t_final, shape=()))
+    dt = float(as_positive("dt", dt, shape=()))
+    if method not in ("rk4", "adaptive"):
+        raise ParameterError(f"method: expected 'rk4' or 'adaptive', got {method!r}")
+    return t_final, dt
+
+
 def simulate_constrained(model, constraint, controller, t_final: float, q0, dq0=None, *,
                          dt: float = 1e-3, baumgarte=(10.0, 10.0), method: str = "rk4",
                          rtol: float = 1e-9, atol: float = 1e-11):
     """Simulate the robot on the constraints :math:`h(q) = 0` with drift correction (§14).
 
     The accelerations and multipliers come from
-    :func:`roboctrl.analysis.constrained.constrained_dynamics` with Baumgarte stabilisation:
+    :func:`roboctrl.models.constrained.constrained_dynamics` with Baumgarte stabilisation:
     the constraint is enforced as
 
     .. math:: \\ddot h + 2\\alpha\\dot h + \\beta^2 h = 0,
@@ -146,11 +156,10 @@ def simulate_constrained(model, constraint, controller, t_final: float, q0, dq0=
         With extras ``"lambda"`` (T, ..., m) and ``"constraint_violation"``
         :math:`\\|h(q(t))\\|` (T, ...).
     """
-    from ..analysis.constrained import _check_pair, _run_options, constrained_dynamics
     from . import core
 
-    _check_pair(model, constraint)
-    t_final, dt = _run_options(t_final, dt, method)
+    check_constraint(model, constraint)
+    t_final, dt = check_run_options(t_final, dt, method)
     n = model.n
     ab = as_array("baumgarte", baumgarte)
     if ab.shape != (2,) or not np.all(np.isfinite(ab)) or np.any(ab < 0):
