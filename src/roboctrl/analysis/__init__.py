@@ -4,14 +4,14 @@ from .._deprecated import lazy_exports_with_moved
 
 _LAZY = {
     # regulation (§8–9)
-    "gravity_gradient_bound": ".regulation",
-    "GravityBound": ".regulation",
+    "gravity_gradient_bound": ".gravity",
+    "GravityBound": ".gravity",
     "check_regulation": ".regulation",
     "ConditionReport": ".regulation",
-    "pd_equilibrium": ".regulation",
-    "PDEquilibrium": ".regulation",
+    "pd_equilibrium": ".equilibrium",
+    "PDEquilibrium": ".equilibrium",
     "Condition": ".regulation",
-    "closed_loop_jacobian": ".regulation",
+    "closed_loop_jacobian": ".equilibrium",
     "run_iterative_learning": ".learning",
     "ILCResult": ".learning",
     # environment interaction (§14–16)

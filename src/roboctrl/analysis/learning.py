@@ -23,7 +23,8 @@ from .._validate import as_positive, as_vector
 from ..control.learning import IterativeLearning
 from ..errors import DimensionError, ParameterError
 from ..simulation import simulate
-from .regulation import _alpha_of, check_regulation
+from .gravity import _alpha_of
+from .regulation import check_regulation
 
 __all__ = ["run_iterative_learning", "ILCResult"]
 
