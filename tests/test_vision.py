@@ -462,7 +462,7 @@ def test_plots_and_tour_section():
     from matplotlib.figure import Figure
 
     from roboctrl.plot.vision import plot_camera_path, plot_image_features, plot_servo_signals
-    from roboctrl.vision import tour_section
+    from roboctrl.report.vision import tour_section
 
     res, figs = tour_section(T=2.0, dt=0.05)
     assert set(figs) == {"image", "signals", "path"}

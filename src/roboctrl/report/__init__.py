@@ -10,6 +10,7 @@ _LAZY = {
     "run_tour": ".tour",
     "SECTIONS": ".tour",
     "Row": ".tour",
+    "tour_section": ".vision",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 

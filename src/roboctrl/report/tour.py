@@ -453,7 +453,7 @@ def section_hybrid(ctx, sec: Section):
 
 def section_vision(ctx, sec: Section):
     from ..vision import IBVS
-    from ..vision.tour import tour_section
+    from .vision import tour_section
 
     t0 = time.perf_counter()
     res, figs = tour_section()

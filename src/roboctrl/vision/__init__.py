@@ -5,10 +5,11 @@
 - :mod:`.ibvs`: the law :class:`IBVS` and the simulations :func:`simulate_camera`
   (free-flying camera) and :func:`simulate_eye_in_hand` (camera on an arm).
 - :mod:`.kinematics`: :class:`DHKinematics`, a kinematics-only serial chain.
-- :func:`tour_section`: one representative case with its figures, for the tour.
+
+The tour's case with its figures is :func:`roboctrl.report.vision.tour_section`.
 """
 
-from .._lazy import lazy_exports
+from .._deprecated import lazy_exports_with_moved
 
 _LAZY = {
     "PinholeCamera": ".camera",
@@ -25,8 +26,9 @@ _LAZY = {
     "simulate_eye_in_hand": ".ibvs",
     "camera_jacobian": ".ibvs",
     "DHKinematics": ".kinematics",
-    "tour_section": ".tour",
 }
-__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
+# moved to roboctrl.report.vision (it draws figures); the module's shim warns
+_MOVED = {"tour_section": ".tour"}
+__getattr__, __dir__ = lazy_exports_with_moved(__name__, _LAZY, _MOVED)
 
 __all__ = [*_LAZY]
