@@ -13,6 +13,7 @@ from roboctrl.analysis import ILCResult, check_regulation, run_iterative_learnin
 from roboctrl.control import IterativeLearning
 from roboctrl.errors import DimensionError, GainError, ParameterError
 from roboctrl.models import Planar2R
+from roboctrl.plot import plot_ilc
 from roboctrl.trajectory import Quintic
 
 ROBOT = Planar2R()
@@ -138,7 +139,7 @@ def test_restart_from_the_initial_configuration():
 
 
 def test_plot_log_scale_with_bound(ilc):
-    fig = ilc.plot()
+    fig = plot_ilc(ilc)
     assert isinstance(fig, Figure)
     ax = fig.axes[0]
     assert ax.get_yscale() == "log"
@@ -148,7 +149,7 @@ def test_plot_log_scale_with_bound(ilc):
     np.testing.assert_allclose(measured.get_ydata(), ilc.errors)
     fig2, axes = Figure(), None
     axes = fig2.subplots()
-    assert ilc.plot(ax=axes) is fig2
+    assert plot_ilc(ilc, ax=axes) is fig2
 
 
 def test_bad_arguments():

@@ -8,6 +8,7 @@ from roboctrl import SimulationResult, simulate
 from roboctrl.control import PD, PID
 from roboctrl.errors import DimensionError, GainError, ModelError, ParameterError, SimulationError
 from roboctrl.models import CartesianRobot, Planar2R
+from roboctrl.plot import plot_result
 from roboctrl.trajectory import Constant, Cubic, Polynomial, Quintic, Sinusoid, Waypoints
 
 
@@ -158,7 +159,7 @@ def test_disturbance_and_result_views():
                    backend="numpy")
     res2 = simulate(robot, law, 1.0, [0.1, 0.1], disturbance=[1.0, 0.0], backend="numpy")
     np.testing.assert_allclose(res.q, res2.q)
-    fig = res.plot()
+    fig = plot_result(res)
     assert len(fig.axes) == 3
     df = res.to_dataframe()
     assert {"t", "q1", "q2", "tau1", "e1"} <= set(df.columns) and len(df) == 1001

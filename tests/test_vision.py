@@ -478,7 +478,6 @@ def test_plots_and_tour_section():
     assert len(fig2.axes) == 2 and len(fig2.axes[1].get_lines()) == 6
     fig3 = plot_camera_path(res)
     assert fig3.axes[0].name == "3d"
-    assert isinstance(res.plot_features(), Figure)
 
 
 def test_depths_and_camera_mounts_are_validated():

@@ -11,7 +11,8 @@ A module whose names moved ends with a PEP 562 ``__getattr__``::
 
 The new home is imported only when an old name is used, so the old module does not depend
 on the layer above it; :class:`DeprecationWarning` names the new place and points at the
-caller's line (not at roboctrl's own frames).
+caller's line (not at roboctrl's own frames). A result's drawing method that moved to
+:mod:`roboctrl.plot` imports its plot function in its body and calls :func:`warn_moved`.
 """
 
 from __future__ import annotations
@@ -42,9 +43,9 @@ def _caller_stacklevel() -> int:
 
 
 def warn_moved(old: str, new: str) -> None:
-    """Warn that ``old`` (a dotted name) is deprecated in favour of ``new``."""
-    warnings.warn(f"{old} has moved to {new}; import it from there (the old name will be "
-                  f"removed)", DeprecationWarning, stacklevel=_caller_stacklevel())
+    """Warn that ``old`` (a dotted name, or a call) is deprecated in favour of ``new``."""
+    warnings.warn(f"{old} is deprecated and will be removed; use {new}", DeprecationWarning,
+                  stacklevel=_caller_stacklevel())
 
 
 def moved(module: str, names, new_home, fallback=None):

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq, linprog, minimize_scalar
 
-from .._deprecated import moved
+from .._deprecated import moved, warn_moved
 from .._validate import as_positive, as_vector
 from ..errors import InfeasibleError, ModelError, ParameterError
 from ..models.base import matvec
@@ -383,22 +383,11 @@ class LyapunovTrace:
         return f"$$V = {self.expression}$$\n\n{self.to_text()}"
 
     def plot(self, ax=None):
-        from ..plot.timeseries import new_figure
+        """Deprecated: :func:`roboctrl.plot.plot_lyapunov` draws :math:`V` and :math:`\\dot V`."""
+        from ..plot.lyapunov import plot_lyapunov  # the deprecation shim (tests/test_layers.py)
 
-        if ax is None:
-            fig, axes = new_figure(2, 1, figsize=(6.0, 4.0), sharex=True)
-            ax0, ax1 = axes[:, 0]
-        else:
-            fig, ax0, ax1 = ax.figure, ax, None
-        ax0.plot(self.t, self.V, lw=1.2)
-        ax0.set_ylabel("V")
-        ax0.set_title(self.law, fontsize=9)
-        if ax1 is not None:
-            ax1.plot(self.t, self.dV, lw=1.0)
-            ax1.axhline(0, color="0.5", lw=0.8)
-            ax1.set_ylabel("dV/dt")
-            ax1.set_xlabel("t [s]")
-        return fig
+        warn_moved("LyapunovTrace.plot()", "roboctrl.plot.plot_lyapunov(trace)")
+        return plot_lyapunov(self, ax=ax)
 
 
 def _quad(x, K):

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._deprecated import warn_moved
 from .._validate import as_positive, as_vector
 from ..control.learning import IterativeLearning
 from ..errors import DimensionError, ParameterError
@@ -91,9 +92,10 @@ class ILCResult:
             return self.errors[0] * self.rho**i
 
     def plot(self, ax=None):
-        """‖e_i‖ against the iteration (log scale) with the bound; returns the figure."""
-        from ..plot.learning import plot_ilc
+        """Deprecated: :func:`roboctrl.plot.plot_ilc` draws ‖e_i‖ against the iteration."""
+        from ..plot.learning import plot_ilc  # the deprecation shim (tests/test_layers.py)
 
+        warn_moved("ILCResult.plot()", "roboctrl.plot.plot_ilc(result)")
         return plot_ilc(self, ax=ax)
 
 

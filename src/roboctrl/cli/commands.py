@@ -30,7 +30,9 @@ def _write_outputs(result, outputs: dict, extra_plot=None):
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             if kind == "plot":
-                result.plot().savefig(path, dpi=96)
+                from ..plot import plot_result
+
+                plot_result(result).savefig(path, dpi=96)
             elif kind == "csv":
                 result.to_dataframe().to_csv(path, index=False)
             elif kind == "json":
@@ -54,6 +56,8 @@ def cmd_simulate(args) -> int:
     sc = load_scenario(args.file)
     result = sc.run()
     summary = {"law": type(sc.law).__name__, **result.summary(), "backend": result.backend}
+    if result.backend_reason:  # why not the compiled path: the part, or the option
+        summary["backend_reason"] = result.backend_reason
     written = _write_outputs(result, sc.output, args.plot)
     if args.json:
         print(json.dumps({**summary, "written": written, "warnings": result.warnings}, indent=2))
@@ -265,5 +269,7 @@ def cmd_lyapunov(args) -> int:
     trace = lyapunov_along(sc.run())
     print(trace.to_markdown() if args.markdown else trace.to_text())
     if args.plot:
-        trace.plot().savefig(args.plot, dpi=96)
+        from ..plot import plot_lyapunov
+
+        plot_lyapunov(trace).savefig(args.plot, dpi=96)
     return 0

@@ -16,6 +16,7 @@ _LAZY = {
     "plot_force_step": ".interaction",
     "plot_hybrid": ".interaction",
     "plot_ilc": ".learning",
+    "plot_lyapunov": ".lyapunov",
     "plot_tracking_error": ".tracking",
     "plot_parameter_estimates": ".tracking",
     "plot_torques": ".tracking",

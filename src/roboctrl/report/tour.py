@@ -152,6 +152,7 @@ def section_model(ctx, sec: Section):
 def section_regulation(ctx, sec: Section):
     from ..analysis import check_regulation, gravity_gradient_bound, pd_equilibrium
     from ..control import PD, PID, PDGravityCancellation, PDGravityCompensation
+    from ..plot import plot_result
 
     robot = ctx.robot
     alpha = float(gravity_gradient_bound(robot))
@@ -181,12 +182,13 @@ def section_regulation(ctx, sec: Section):
             sec.text(f"PD settles where K_P(q_d − q) = g(q): predicted q_eq = "
                      f"{np.round(eq.q, 5).tolist()}, simulated {np.round(res.q[-1], 5).tolist()} "
                      f"(difference {gap:.1e}).")
-        sec.figure(res.plot(), caption=f"{name}: joints, errors, torques")
+        sec.figure(plot_result(res), caption=f"{name}: joints, errors, torques")
 
 
 def section_learning(ctx, sec: Section):
     from ..analysis import gravity_gradient_bound, run_iterative_learning
     from ..control import IterativeLearning
+    from ..plot import plot_ilc
 
     robot = ctx.robot
     alpha = float(gravity_gradient_bound(robot))
@@ -210,7 +212,7 @@ def section_learning(ctx, sec: Section):
     sec.table(["trial", "‖e_i‖", "bound ‖e_1‖ρ^(i−1)"],
               [[i + 1, f"{e:.3e}", f"{b:.3e}"] for i, (e, b) in
                enumerate(zip(np.ravel(out.errors), np.ravel(out.bound_curve())))])
-    sec.figure(out.plot(), caption="‖e_i‖ against the iteration with the a-priori bound")
+    sec.figure(plot_ilc(out), caption="‖e_i‖ against the iteration with the a-priori bound")
     ctx.rows.append(Row("§9", "IterativeLearning", _verdict(out.report),
                         float(np.max(out.errors[-1])), float("nan"), wall,
                         f"{out.trials} trials"))
@@ -273,6 +275,7 @@ def section_tracking(ctx, sec: Section):
 
 def section_adaptive(ctx, sec: Section):
     from ..control import FeedbackLinearization, SlotineLi
+    from ..plot import plot_result
     from ..plot.tracking import plot_parameter_estimates
 
     robot = ctx.robot
@@ -291,7 +294,7 @@ def section_adaptive(ctx, sec: Section):
     names = getattr(robot, "parameter_names", None)
     sec.figure(plot_parameter_estimates(res, robot.parameters, names=names),
                caption="â(t) against the true coefficients")
-    sec.figure(res.plot(), caption="Slotine–Li: joints, errors, torques")
+    sec.figure(plot_result(res), caption="Slotine–Li: joints, errors, torques")
 
 
 def section_cartesian(ctx, sec: Section):

@@ -7,6 +7,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .._deprecated import warn_moved
 from .._optional import require
 from ..errors import DimensionError, ParameterError
 
@@ -139,9 +140,11 @@ class SimulationResult:
 
     # -- views ---------------------------------------------------------------------
     def plot(self, fig=None):
-        """Joint positions against the reference, errors and torques; returns the figure."""
-        from ..plot.timeseries import plot_result
+        """Deprecated: :func:`roboctrl.plot.plot_result` draws the joint positions against
+        the reference, the errors and the torques."""
+        from ..plot.timeseries import plot_result  # the deprecation shim (tests/test_layers.py)
 
+        warn_moved("SimulationResult.plot()", "roboctrl.plot.plot_result(result)")
         return plot_result(self, fig=fig)
 
     def to_dataframe(self):

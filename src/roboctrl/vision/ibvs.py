@@ -48,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._deprecated import warn_moved
 from .._validate import as_array, as_positive, as_square, as_vector, check_finite, describe
 from ..control.base import Controller
 from ..errors import (
@@ -281,18 +282,24 @@ class VisualServoResult:
 
     # -- views ---------------------------------------------------------------------
     def plot_features(self, ax=None):
-        from ..plot.vision import plot_image_features
+        """Deprecated: :func:`roboctrl.plot.plot_image_features`."""
+        from ..plot.vision import plot_image_features  # the deprecation shim (tests/test_layers.py)
 
+        warn_moved("VisualServoResult.plot_features()", "roboctrl.plot.plot_image_features(result)")
         return plot_image_features(self, ax=ax)
 
     def plot_errors(self, fig=None):
-        from ..plot.vision import plot_servo_signals
+        """Deprecated: :func:`roboctrl.plot.plot_servo_signals`."""
+        from ..plot.vision import plot_servo_signals  # the deprecation shim (tests/test_layers.py)
 
+        warn_moved("VisualServoResult.plot_errors()", "roboctrl.plot.plot_servo_signals(result)")
         return plot_servo_signals(self, fig=fig)
 
     def plot_path(self, ax=None):
-        from ..plot.vision import plot_camera_path
+        """Deprecated: :func:`roboctrl.plot.plot_camera_path`."""
+        from ..plot.vision import plot_camera_path  # the deprecation shim (tests/test_layers.py)
 
+        warn_moved("VisualServoResult.plot_path()", "roboctrl.plot.plot_camera_path(result)")
         return plot_camera_path(self, ax=ax)
 
 
