@@ -1,0 +1,161 @@
+"""Code generation: the generated module's source from a derivation.
+
+Common-subexpression elimination (``sympy.cse``) over the terms of each function, printed
+twice: vectorised numpy functions ``v_*`` (leading batch axes, returning a new array) for
+the model protocol, and scalar kernels ``k_*`` (``math`` only, numba-compatible, writing a
+preallocated ``out``) for the compiled path. The physical parameters travel in a vector
+``p``; the coefficients :math:`a_k` are computed from it at the top of each function.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import sympy as sp
+from sympy.printing.pycode import PythonCodePrinter
+
+#: version of the generated module's layout (part of the cache key)
+_VERSION = "1"
+
+
+class _Printer(PythonCodePrinter):
+    """Plain Python arithmetic (no module functions are ever needed: polynomials only)."""
+
+    def _print_Rational(self, expr):
+        if abs(expr.p) >= 2**53 or expr.q >= 2**53:  # keep literals within int64 (numba)
+            return repr(float(expr))
+        return f"({expr.p}/{expr.q})" if expr.q != 1 else f"{expr.p}.0"
+
+    def _print_Integer(self, expr):
+        return repr(float(expr)) if abs(expr.p) >= 2**53 else f"{int(expr)}.0"
+
+
+_PR = _Printer({"order": "none"})
+
+
+def _code(expr) -> str:
+    return _PR.doprint(expr)
+
+
+@functools.lru_cache(maxsize=64)
+def _cse(exprs):
+    if not exprs:
+        return [], []
+    return sp.cse(list(exprs), symbols=sp.numbered_symbols("t"), optimizations=None,
+                  order="none")
+
+
+def _emit(name, args, targets, *, coefs, style, out_shape, shape_args):
+    """Source of one function evaluating ``targets`` (list of (index, expr)).
+
+    ``style`` is ``"kernel"`` (scalar ``math``, writes into a preallocated ``out``) or
+    ``"numpy"`` (broadcasting over leading axes, returns a new array).
+    """
+    exprs = [e for _, e in targets]
+    used = set().union(*[e.free_symbols for e in exprs]) if exprs else set()
+    used_a = sorted((s for s in used if s.name.startswith("a_")), key=lambda s: int(s.name[2:]))
+    a_exprs = [coefs[int(s.name[2:]) - 1] for s in used_a]
+    used_p = set().union(used, *[e.free_symbols for e in a_exprs])
+    ix = "[..., {}]" if style == "numpy" else "[{}]"
+    lines = []
+    sig = ", ".join(args + (["out"] if style == "kernel" else []))
+    lines.append(f"def {name}({sig}):")
+    for s in sorted(used_p, key=lambda s: s.name):
+        nm = s.name
+        if nm.startswith(("s_", "c_")):
+            j = int(nm[2:]) - 1
+            fn = ("np." if style == "numpy" else "math.") + ("sin" if nm[0] == "s" else "cos")
+            lines.append(f"    {nm} = {fn}(q{ix.format(j)})")
+        elif nm.startswith("qp_"):
+            lines.append(f"    {nm} = q{ix.format(int(nm[3:]) - 1)}")
+        elif nm.startswith("ddqr_"):
+            lines.append(f"    {nm} = ddqr{ix.format(int(nm[5:]) - 1)}")
+        elif nm.startswith("dqr_"):
+            lines.append(f"    {nm} = dqr{ix.format(int(nm[4:]) - 1)}")
+        elif nm.startswith("dq_"):
+            lines.append(f"    {nm} = dq{ix.format(int(nm[3:]) - 1)}")
+        elif nm.startswith("p") and nm[1:].isdigit():
+            lines.append(f"    {nm} = p{ix.format(int(nm[1:]))}")
+    for s, e in zip(used_a, a_exprs):
+        lines.append(f"    {s.name} = {_code(e)}")
+    repl, red = _cse(tuple(exprs))
+    for s, e in repl:
+        lines.append(f"    {s} = {_code(e)}")
+    if style == "numpy":
+        shp = ", ".join(f"{a}.shape[:-1]" for a in shape_args)
+        lines.append(f"    shape = np.broadcast_shapes({shp})")
+        lines.append(f"    out = np.zeros(shape + {tuple(out_shape)!r})")
+        for (idx, _), e in zip(targets, red):
+            if e != 0:
+                sub = ", ".join(["..."] + [str(i) for i in idx])
+                lines.append(f"    out[{sub}] = {_code(e)}")
+        lines.append("    return out")
+    else:
+        for (idx, _), e in zip(targets, red):
+            sub = ", ".join(str(i) for i in idx) or "0"
+            lines.append(f"    out[{sub}] = {_code(e)}")
+        lines.append("    return out")
+    return "\n".join(lines) + "\n"
+
+
+
+def module_source(d, *, name, key, joint_types, parameters, friction,
+                  coefficient_symbols) -> str:
+    """Python source of the generated module of the derivation ``d`` (a
+    :class:`~.derivation._Derivation`): ``META``, numpy functions ``v_*`` and kernels
+    ``k_*`` of every term, in the physical ``parameters`` (the vector ``p``)."""
+    n, kinds = len(joint_types), tuple(joint_types)
+    pmap = {s: sp.Symbol(f"p{j}") for j, s in enumerate(parameters)}
+    coefs = [sp.sympify(e).xreplace(pmap) for e in d.coef_exprs]
+    r = len(coefs)
+    # friction coefficients sit after the a_k: give them a_ names too
+    fmap = {fv: sp.Symbol(f"a_{len(coefs) - len(friction) + c + 1}")
+            for c, (_, fv) in enumerate(friction)}
+    Y = d.Y.xreplace(pmap)
+    mat = lambda A: [((i, j), A[i, j]) for i in range(A.shape[0]) for j in range(A.shape[1])]
+    vec = lambda v: [((i,), v[i]) for i in range(len(v))]
+    dq = sp.Matrix([sp.Symbol(f"dq_{i + 1}") for i in range(n)])
+    fr = sp.zeros(n, 1)
+    for i, fv in friction:
+        fr[i] = fmap[fv] * dq[i]
+    specs = {
+        # name: (args, targets, out_shape, shape_args)
+        "coefficients": (["p"], [((k,), sp.Symbol(f"a_{k + 1}")) for k in range(r)], (r,),
+                         ["p"]),
+        "inertia": (["q", "p"], mat(d.M), (n, n), ["q", "p"]),
+        "coriolis_matrix": (["q", "dq", "p"], mat(d.S), (n, n), ["q", "dq", "p"]),
+        "coriolis": (["q", "dq", "p"], vec(d.c), (n,), ["q", "dq", "p"]),
+        "gravity": (["q", "p"], vec(d.g), (n,), ["q", "p"]),
+        "gravity_jacobian": (["q", "p"], mat(d.dg), (n, n), ["q", "p"]),
+        "friction": (["dq", "p"], vec(fr), (n,), ["dq", "p"]),
+        "potential_energy": (["q", "p"], [((), d.U.xreplace(pmap))], (), ["q", "p"]),
+        "forward_kinematics": (["q", "p"], vec(d.p.xreplace(pmap)), (d.p.shape[0],),
+                               ["q", "p"]),
+        "jacobian": (["q", "p"], mat(d.J.xreplace(pmap)), d.J.shape, ["q", "p"]),
+        "jacobian_dot": (["q", "dq", "p"], mat(d.Jdot.xreplace(pmap)), d.Jdot.shape,
+                         ["q", "dq", "p"]),
+        "pose": (["q", "p"], mat(d.pose.xreplace(pmap)), (4, 4), ["q", "p"]),
+        "geometric_jacobian": (["q", "p"], mat(d.geo_jac.xreplace(pmap)), (6, n),
+                               ["q", "p"]),
+        "regressor": (["q", "dq", "dqr", "ddqr", "p"], mat(Y), (n, r),
+                      ["q", "dq", "dqr", "ddqr", "p"]),
+    }
+    meta = {
+        "version": _VERSION,
+        "key": key,
+        "name": name,
+        "joint_types": kinds,
+        "parameters": tuple(str(s) for s in parameters),
+        "coefficients": tuple(str(s).replace("_", "") for s in coefficient_symbols),
+        "coefficient_expressions": tuple(str(e) for e in d.coef_exprs),
+        "friction": tuple((i, str(fv)) for i, fv in friction),
+        "task_dim": int(d.p.shape[0]),
+        "planar": bool(d.planar),
+    }
+    src = [f'"""Generated by roboctrl.models.symbolic for {name!r}; do not edit."""',
+           "import math", "", "import numpy as np", "", f"META = {meta!r}", ""]
+    for nm, (args, targets, shape, shape_args) in specs.items():
+        for style, prefix in (("numpy", "v_"), ("kernel", "k_")):
+            src.append(_emit(prefix + nm, args, targets, coefs=coefs, style=style,
+                             out_shape=shape, shape_args=shape_args))
+    return "\n".join(src)

@@ -1,0 +1,303 @@
+"""The numeric model of a derivation: :class:`GeneratedModel` on the generated module,
+and its compiled form (:meth:`GeneratedModel.kernel`).
+
+The generated module (:mod:`.codegen`) holds numpy functions ``v_*`` (leading batch axes)
+and scalar kernels ``k_*`` (``math`` only, writing a preallocated ``out``) of the terms;
+the model calls the kernels for a single state and the numpy functions for batches, and
+its compiled form jits the same kernels (numba is imported then, not with the model).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..._cache import load_generated, source_hash
+from ..._validate import check_finite
+from ...errors import DimensionError, ParameterError
+from ..base import ModelBase
+
+if TYPE_CHECKING:
+    from ...kernel import ModelKernel
+
+__all__ = ["GeneratedModel"]
+
+
+def _restore(name: str, path: str, values: tuple) -> GeneratedModel:
+    """Unpickle a :class:`GeneratedModel` (e.g. in a dask worker): re-import its code."""
+    return GeneratedModel(load_generated(name, path), values)
+
+
+def _value(name: str, v) -> float:
+    """One physical value: a finite real number, named in the error otherwise."""
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: expected a finite number, got {v!r}") from None
+    if not math.isfinite(x):
+        raise ParameterError(f"{name}: expected a finite number, got {v!r}")
+    return x
+
+
+_KERNEL_NAMES = ("inertia", "coriolis_matrix", "gravity", "friction", "forward_kinematics",
+                 "jacobian", "jacobian_dot", "regressor")
+
+
+_NON_NEGATIVE = re.compile(r"^(m|I|Ixx|Iyy|Izz|fv)\d+$")
+
+
+def _check_physical_values(names, vals) -> None:
+    """Masses, principal inertias and damping non-negative; each link's tensor PSD."""
+    bad = [f"{nm} = {v:g}" for nm, v in zip(names, vals) if _NON_NEGATIVE.match(nm) and v < 0]
+    if bad:
+        raise ParameterError(f"values: expected non-negative masses, inertias and damping, "
+                             f"got {', '.join(bad)}")
+    byname = dict(zip(names, vals))
+    links = {nm[3:] for nm in names if re.match(r"^I(xx|yy|zz|xy|xz|yz)\d+$", nm)}
+    for k in sorted(links):
+        T = np.array([[byname.get(f"I{a}{b}{k}" if f"I{a}{b}{k}" in byname else f"I{b}{a}{k}",
+                                  0.0) for b in "xyz"] for a in "xyz"])
+        lam = np.linalg.eigvalsh(T)
+        if lam[0] < -1e-12 * max(1.0, float(np.abs(lam).max())):
+            raise ParameterError(f"values: expected a positive semi-definite inertia tensor of "
+                                 f"link {k}, got {T.tolist()} with eigenvalues {lam.tolist()}")
+
+
+@dataclass(frozen=True)
+class GeneratedModel(ModelBase):
+    """A model of the robot-model protocol running generated code (see :meth:`SymbolicModel.numeric`).
+
+    Parameters
+    ----------
+    module : module
+        The generated module (functions ``v_*`` batched numpy, ``k_*`` scalar kernels).
+    values : tuple of float
+        Values of the physical parameters, in the order of ``physical_parameter_names``.
+
+    Every method accepts leading batch axes. ``parameters`` is the minimal coefficient
+    vector :math:`a` (``parameter_names`` ``a1, a2, …`` then the friction ``fv``).
+    """
+
+    module: object = field(repr=False, compare=False)
+    values: tuple = ()
+    n: int = field(default=0, init=False, repr=False)
+    joint_types: tuple = field(default=(), init=False, repr=False)
+    structure: str = field(default="", init=False, repr=False)
+
+    def __post_init__(self):
+        meta = self.module.META
+        object.__setattr__(self, "structure", meta["key"])
+        names = meta["parameters"]
+        vals = check_finite("values", np.asarray(self.values, dtype=float))
+        if vals.shape != (len(names),):
+            raise DimensionError(f"values: expected {len(names)} physical parameters "
+                                 f"{list(names)}, got shape {vals.shape}")
+        _check_physical_values(names, vals)
+        object.__setattr__(self, "values", tuple(float(v) for v in vals))
+        object.__setattr__(self, "n", len(meta["joint_types"]))
+        object.__setattr__(self, "joint_types", tuple(meta["joint_types"]))
+
+    def __reduce__(self):
+        # by reference to the cached module file (a dask worker re-imports it)
+        return _restore, (self.module.__name__, self.module.__file__, self.values)
+
+    # -- parameters ----------------------------------------------------------------
+    @property
+    def p(self) -> np.ndarray:
+        """The physical parameter vector (float64) passed to the generated functions."""
+        return np.array(self.values, dtype=float)
+
+    @property
+    def physical_parameter_names(self) -> tuple[str, ...]:
+        return tuple(self.module.META["parameters"])
+
+    @property
+    def physical_parameters(self) -> dict[str, float]:
+        return dict(zip(self.physical_parameter_names, self.values))
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(self.module.META["coefficients"])
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """Minimal dynamic coefficients :math:`a`.
+
+        :math:`Y a = M\\ddot q_r + S\\dot q_r + g + F_v \\dot q_r`.
+        """
+        return self.module.v_coefficients(self.p)
+
+    @property
+    def fv(self) -> np.ndarray:
+        return self.module.v_friction(np.ones(self.n), self.p)
+
+    @property
+    def planar(self) -> bool:
+        return bool(self.module.META["planar"])
+
+    def with_parameters(self, **changes) -> GeneratedModel:
+        """A copy with physical parameters changed by name, e.g. ``with_parameters(m2=1.5)``."""
+        names = self.physical_parameter_names
+        unknown = set(changes) - set(names)
+        if unknown:
+            raise ParameterError(
+                f"with_parameters: unknown parameter(s) {sorted(unknown)}; expected some of "
+                f"{list(names)} (zero entries of numeric data are structural: derive with "
+                f"structural_zeros=False to vary them)")
+        vals = dict(zip(names, self.values))
+        vals.update({k: _value(k, v) for k, v in changes.items()})
+        return GeneratedModel(self.module, tuple(vals[k] for k in names))
+
+    def compiled_kernels(self) -> tuple[dict, np.ndarray]:
+        """``(kernels, p)`` for the compiled fast path.
+
+        ``kernels`` maps ``inertia(q, p, out)``, ``coriolis_matrix(q, dq, p, out)``,
+        ``gravity(q, p, out)``, ``friction(dq, p, out)``, ``forward_kinematics(q, p, out)``,
+        ``jacobian(q, p, out)``, ``jacobian_dot(q, dq, p, out)`` and
+        ``regressor(q, dq, dqr, ddqr, p, out)`` to plain Python functions (scalar ``math``,
+        array indexing, numba-jittable) that fill preallocated outputs; ``p`` is the float64
+        vector of physical parameters (it is an argument, so one compiled function serves
+        every parameter set). Extra kernels: ``coriolis``, ``gravity_jacobian``,
+        ``coefficients(p, out)``, ``pose``, ``geometric_jacobian``.
+        """
+        extra = ("coriolis", "gravity_jacobian", "coefficients", "pose", "geometric_jacobian")
+        kernels = {k: getattr(self.module, "k_" + k) for k in _KERNEL_NAMES + extra}
+        return kernels, self.p
+
+    def kernel(self) -> ModelKernel:
+        """The compiled form (:class:`~roboctrl.kernel.ModelKernel`): the generated scalar
+        kernels ``k_*`` of :meth:`compiled_kernels`, jitted on first use (one compilation
+        per generated module, serving every parameter vector ``p = self.p``), and the
+        forward dynamics (formulary §9)
+
+        .. math:: M(q)\\ddot q = \\tau - S(q, \\dot q)\\dot q - g(q) - F_v\\dot q
+
+        solved by an in-place Cholesky factorisation of :math:`M` in its scratch ``w``
+        (:func:`~roboctrl.kernel.cholesky_solve`). With ``share`` a feedback-linearising
+        law on the same model has left :math:`M` in ``w[0:n*n]`` and
+        :math:`S\\dot q + g` in ``w[n*n:n*n+n]``: only the friction and the solve remain.
+
+        >>> import numpy as np
+        >>> from roboctrl.models.symbolic import planar
+        >>> k = planar(1).numeric(l1=1.0, m1=2.0, dc1=0.5, I1=0.1, g0=9.81).kernel()
+        >>> M = np.empty((1, 1))
+        >>> _ = k.inertia(np.zeros(1), k.p, M)
+        >>> M
+        array([[0.6]])
+        """
+        return dataclasses.replace(_compiled(self.module), p=self.p)
+
+    def _eval(self, name, shape, *args):
+        """Generated function ``name``: the scalar kernel for one state, numpy for batches."""
+        if all(a.ndim == 1 for a in args):
+            out = np.empty(shape(self))
+            getattr(self.module, "k_" + name)(*args, self.p, out)
+            return out
+        return getattr(self.module, "v_" + name)(*args, self.p)
+
+    # -- protocol --------------------------------------------------------------------
+    def inertia(self, q):
+        return self._eval("inertia", lambda s: (s.n, s.n), self._q(q))
+
+    def coriolis_matrix(self, q, dq):
+        return self._eval("coriolis_matrix", lambda s: (s.n, s.n), self._q(q), self._q(dq, "dq"))
+
+    def coriolis(self, q, dq):
+        return self._eval("coriolis", lambda s: (s.n,), self._q(q), self._q(dq, "dq"))
+
+    def gravity(self, q):
+        return self._eval("gravity", lambda s: (s.n,), self._q(q))
+
+    def gravity_jacobian(self, q):
+        """Exact :math:`\\partial g/\\partial q`, shape ``(..., n, n)``."""
+        return self.module.v_gravity_jacobian(self._q(q), self.p)
+
+    def friction(self, dq):
+        return self.module.v_friction(self._q(dq, "dq"), self.p)
+
+    def potential_energy(self, q):
+        return self.module.v_potential_energy(self._q(q), self.p)
+
+    def forward_kinematics(self, q):
+        """Origin of the last DH frame: (x, y) for a planar chain, else (x, y, z)."""
+        return self.module.v_forward_kinematics(self._q(q), self.p)
+
+    def jacobian(self, q):
+        return self.module.v_jacobian(self._q(q), self.p)
+
+    def jacobian_dot(self, q, dq):
+        return self.module.v_jacobian_dot(self._q(q), self._q(dq, "dq"), self.p)
+
+    def pose(self, q):
+        """Homogeneous transform of the last DH frame in the base frame, shape ``(..., 4, 4)``."""
+        return self.module.v_pose(self._q(q), self.p)
+
+    def geometric_jacobian(self, q):
+        """:math:`[v; \\omega] = J_g(q)\\dot q` in the base frame, shape ``(..., 6, n)``."""
+        return self.module.v_geometric_jacobian(self._q(q), self.p)
+
+    def regressor(self, q, dq, dq_r, ddq_r):
+        return self.module.v_regressor(self._q(q), self._q(dq, "dq"), self._q(dq_r, "dq_r"),
+                                       self._q(ddq_r, "ddq_r"), self.p)
+
+
+# ---------------------------------------------------------------------------------------
+# compiled form (see roboctrl.kernel)
+# ---------------------------------------------------------------------------------------
+def _compiled(module):
+    """The :class:`~roboctrl.kernel.ModelKernel` of a generated module (``p`` zero), built
+    once per process and keyed by the module's source hash (not by parameter values)."""
+    from ...kernel import kernel_key, memo
+
+    key = kernel_key(_compiled, module.__name__, source_hash(module))
+    return memo(key, lambda: _build(module, key))
+
+
+def _build(module, key):
+    from ...kernel import ModelKernel, jit
+
+    meta = module.META
+    n = len(meta["joint_types"])
+    on_disk = bool(getattr(module, "__file__", ""))  # numba caches functions of a file
+    fns = {name: jit(getattr(module, "k_" + name), cache=on_disk) for name in _KERNEL_NAMES}
+    fd = _forward_dynamics(n, fns["inertia"], fns["coriolis_matrix"], fns["gravity"],
+                           fns["friction"])
+    return ModelKernel(n=n, p=np.zeros(len(meta["parameters"])), key=key, forward_dynamics=fd,
+                       regressor_columns=len(meta["coefficients"]), work=n * n + 2 * n,
+                       task_dim=int(meta["task_dim"]), reuses_dynamics=True, **fns)
+
+
+def _forward_dynamics(n, inertia, coriolis_matrix, gravity, friction):
+    """``forward_dynamics(q, dq, tau, p, out, w, share)`` of the n-joint generated model.
+
+    Scratch ``w``: :math:`M` row-major in ``w[0:n*n]`` (where :math:`S` is formed first),
+    :math:`h = S\\dot q + g` in ``w[n*n:n*n+n]``, :math:`g` in ``w[n*n+n:n*n+2n]``."""
+    from ...kernel import cholesky_solve, jit
+
+    chol = cholesky_solve()
+    NN = n * n
+
+    def forward_dynamics(q, dq, tau, p, out, w, share):
+        if not share:
+            A = w[0:NN].reshape((n, n))
+            coriolis_matrix(q, dq, p, A)
+            for i in range(n):
+                acc = 0.0
+                for j in range(n):
+                    acc += A[i, j] * dq[j]
+                w[NN + i] = acc
+            gravity(q, p, w[NN + n:NN + 2 * n])
+            for i in range(n):
+                w[NN + i] += w[NN + n + i]
+            inertia(q, p, A)
+        friction(dq, p, out)
+        for i in range(n):
+            out[i] = tau[i] - w[NN + i] - out[i]
+        chol(w, 0, n, out)
+
+    return jit(forward_dynamics, cache=False)
