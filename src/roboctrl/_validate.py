@@ -6,7 +6,11 @@ the expected shape or property and what was received.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 from .errors import DimensionError, GainError, ParameterError
 
@@ -22,7 +26,7 @@ __all__ = [
 ]
 
 
-def describe(x) -> str:
+def describe(x: Any) -> str:
     """A short, readable rendering of a received value for error messages."""
     a = np.asarray(x, dtype=object) if not isinstance(x, np.ndarray) else x
     if a.size > 16:
@@ -35,7 +39,7 @@ def describe(x) -> str:
         return repr(x)
 
 
-def as_array(name: str, x, dtype=float) -> np.ndarray:
+def as_array(name: str, x: ArrayLike, dtype: DTypeLike = float) -> NDArray[Any]:
     """Convert to a float array, naming ``name`` if that is impossible."""
     try:
         a = np.asarray(x, dtype=dtype)
@@ -44,14 +48,14 @@ def as_array(name: str, x, dtype=float) -> np.ndarray:
     return a
 
 
-def check_finite(name: str, a: np.ndarray) -> np.ndarray:
+def check_finite(name: str, a: NDArray[Any]) -> NDArray[Any]:
     """Raise if ``a`` holds NaN or infinity."""
     if not np.all(np.isfinite(a)):
         raise DimensionError(f"{name}: expected finite values, got {describe(a)}")
     return a
 
 
-def as_vector(name: str, x, n: int, *, batch: bool = True) -> np.ndarray:
+def as_vector(name: str, x: ArrayLike, n: int, *, batch: bool = True) -> NDArray[np.float64]:
     """A float array of shape ``(..., n)`` (``(n,)`` when ``batch`` is False)."""
     a = check_finite(name, as_array(name, x))
     if a.ndim == 0 or a.shape[-1] != n or (not batch and a.ndim != 1):
@@ -60,7 +64,7 @@ def as_vector(name: str, x, n: int, *, batch: bool = True) -> np.ndarray:
     return a
 
 
-def as_square(name: str, x, n: int) -> np.ndarray:
+def as_square(name: str, x: ArrayLike, n: int) -> NDArray[np.float64]:
     """A float array of shape ``(..., n, n)``."""
     a = check_finite(name, as_array(name, x))
     if a.ndim < 2 or a.shape[-2:] != (n, n):
@@ -68,7 +72,7 @@ def as_square(name: str, x, n: int) -> np.ndarray:
     return a
 
 
-def as_matrix_gain(name: str, x, n: int) -> np.ndarray:
+def as_matrix_gain(name: str, x: ArrayLike, n: int) -> NDArray[np.float64]:
     """A gain of shape ``(..., n, n)`` from a scalar (:math:`kI`), a vector of ``n``
     diagonal entries, or a matrix (leading axes: a batch); no symmetry required."""
     a = check_finite(name, as_array(name, x))
@@ -84,7 +88,9 @@ def as_matrix_gain(name: str, x, n: int) -> np.ndarray:
     return a
 
 
-def as_gain(name: str, x, n: int, *, definite: str = "positive") -> np.ndarray:
+def as_gain(
+    name: str, x: ArrayLike, n: int, *, definite: str = "positive"
+) -> NDArray[np.float64]:
     """A symmetric gain of shape ``(..., n, n)``.
 
     A scalar ``k`` means ``k I``; a vector of length ``n`` means ``diag(k)``; a matrix is
@@ -113,7 +119,9 @@ def as_gain(name: str, x, n: int, *, definite: str = "positive") -> np.ndarray:
     return a
 
 
-def as_positive(name: str, x, shape=None, *, strict: bool = True) -> np.ndarray:
+def as_positive(
+    name: str, x: ArrayLike, shape: Iterable[int] | None = None, *, strict: bool = True
+) -> NDArray[np.float64]:
     """A float array of positive (or non-negative) entries, optionally of a given shape."""
     a = check_finite(name, as_array(name, x))
     if shape is not None and a.shape != tuple(shape):

@@ -23,21 +23,22 @@ parametrisation used by adaptive control (section 12)
 from __future__ import annotations
 
 import abc
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_vector
 
 __all__ = ["RobotModel", "ModelBase", "matvec", "batch_shape"]
 
 
-def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+def matvec(A: ArrayLike, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """Batched matrix–vector product ``A @ x`` over leading axes: ``(..., m, n) × (..., n)``."""
     return np.matmul(A, x[..., None])[..., 0]
 
 
-def batch_shape(x: np.ndarray) -> tuple[int, ...]:
+def batch_shape(x: ArrayLike) -> tuple[int, ...]:
     """Leading (batch) axes of a state array of shape ``(..., n)``."""
     return np.shape(x)[:-1]
 
@@ -60,21 +61,23 @@ class RobotModel(Protocol):
 
     n: int
 
-    def inertia(self, q): ...
-    def coriolis_matrix(self, q, dq): ...
-    def coriolis(self, q, dq): ...
-    def gravity(self, q): ...
-    def gravity_jacobian(self, q): ...
-    def friction(self, dq): ...
-    def inverse_dynamics(self, q, dq, ddq): ...
-    def forward_dynamics(self, q, dq, tau): ...
-    def kinetic_energy(self, q, dq): ...
-    def potential_energy(self, q): ...
-    def forward_kinematics(self, q): ...
-    def jacobian(self, q): ...
-    def jacobian_dot(self, q, dq): ...
-    def regressor(self, q, dq, dq_r, ddq_r): ...
-    def with_parameters(self, **changes): ...
+    def inertia(self, q: ArrayLike) -> NDArray[np.float64]: ...
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]: ...
+    def coriolis(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]: ...
+    def gravity(self, q: ArrayLike) -> NDArray[np.float64]: ...
+    def gravity_jacobian(self, q: ArrayLike) -> NDArray[np.float64]: ...
+    def friction(self, dq: ArrayLike) -> NDArray[np.float64]: ...
+    def inverse_dynamics(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> NDArray[np.float64]: ...
+    def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]: ...
+    def kinetic_energy(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]: ...
+    def potential_energy(self, q: ArrayLike) -> NDArray[np.float64]: ...
+    def forward_kinematics(self, q: ArrayLike) -> NDArray[np.float64]: ...
+    def jacobian(self, q: ArrayLike) -> NDArray[np.float64]: ...
+    def jacobian_dot(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]: ...
+    def regressor(
+        self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike, ddq_r: ArrayLike
+    ) -> NDArray[np.float64]: ...
+    def with_parameters(self, **changes: Any) -> RobotModel: ...
 
 
 class ModelBase(abc.ABC):
@@ -92,58 +95,60 @@ class ModelBase(abc.ABC):
 
     # -- the primitives ------------------------------------------------------------
     @abc.abstractmethod
-    def inertia(self, q) -> np.ndarray:
+    def inertia(self, q: ArrayLike) -> NDArray[np.float64]:
         """Inertia matrix :math:`M(q)`, symmetric positive definite, shape ``(..., n, n)``."""
 
     @abc.abstractmethod
-    def coriolis_matrix(self, q, dq) -> np.ndarray:
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Christoffel factorisation :math:`S(q, \\dot q)`.
 
         :math:`S\\dot q = c` and :math:`\\dot M - 2S` is skew-symmetric.
         """
 
     @abc.abstractmethod
-    def gravity(self, q) -> np.ndarray:
+    def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
         """Gravity torque :math:`g(q) = (\\partial U_g/\\partial q)^T`, shape ``(..., n)``."""
 
     @abc.abstractmethod
-    def potential_energy(self, q) -> np.ndarray:
+    def potential_energy(self, q: ArrayLike) -> NDArray[np.float64]:
         """Gravitational potential energy :math:`U_g(q)`, shape ``(...)``."""
 
     @abc.abstractmethod
-    def forward_kinematics(self, q) -> np.ndarray:
+    def forward_kinematics(self, q: ArrayLike) -> NDArray[np.float64]:
         """End-effector position :math:`p(q)`, shape ``(..., m)``."""
 
     @abc.abstractmethod
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """Analytic Jacobian :math:`J(q) = \\partial p/\\partial q`, shape ``(..., m, n)``."""
 
     @abc.abstractmethod
-    def jacobian_dot(self, q, dq) -> np.ndarray:
+    def jacobian_dot(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Time derivative :math:`\\dot J(q, \\dot q)`, shape ``(..., m, n)``."""
 
     @abc.abstractmethod
-    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
+    def regressor(
+        self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike, ddq_r: ArrayLike
+    ) -> NDArray[np.float64]:
         """Slotine–Li regressor :math:`Y(q, \\dot q, \\dot q_r, \\ddot q_r)`, shape ``(..., n, p)``."""
 
     @abc.abstractmethod
-    def with_parameters(self, **changes) -> ModelBase:
+    def with_parameters(self, **changes: Any) -> ModelBase:
         """A copy with some physical parameters changed (e.g. a wrong nominal model)."""
 
     # -- derived -------------------------------------------------------------------
     def _q(self, q, name: str = "q") -> np.ndarray:
         return as_vector(name, q, self.n)
 
-    def coriolis(self, q, dq) -> np.ndarray:
+    def coriolis(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Coriolis and centrifugal torque :math:`c(q, \\dot q) = S(q, \\dot q)\\dot q`."""
         dq = self._q(dq, "dq")
         return matvec(self.coriolis_matrix(q, dq), dq)
 
-    def friction(self, dq) -> np.ndarray:
+    def friction(self, dq: ArrayLike) -> NDArray[np.float64]:
         """Viscous friction torque :math:`F_v \\dot q` (``fv`` is the diagonal of :math:`F_v`)."""
         return self.fv * self._q(dq, "dq")
 
-    def gravity_jacobian(self, q, *, step: float = 1e-6) -> np.ndarray:
+    def gravity_jacobian(self, q: ArrayLike, *, step: float = 1e-6) -> NDArray[np.float64]:
         """:math:`\\partial g/\\partial q` (the Hessian of :math:`U_g`), shape ``(..., n, n)``.
 
         This default uses central differences; backends override it with the exact form.
@@ -156,31 +161,31 @@ class ModelBase(abc.ABC):
             cols.append((self.gravity(q + dqj) - self.gravity(q - dqj)) / (2 * step))
         return np.stack(cols, axis=-1)
 
-    def bias(self, q, dq) -> np.ndarray:
+    def bias(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """:math:`n(q, \\dot q) = c(q, \\dot q) + g(q) + F_v\\dot q`."""
         return self.coriolis(q, dq) + self.gravity(q) + self.friction(dq)
 
-    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+    def inverse_dynamics(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> NDArray[np.float64]:
         """:math:`\\tau = M(q)\\ddot q + c(q, \\dot q) + g(q) + F_v\\dot q`."""
         ddq = self._q(ddq, "ddq")
         return matvec(self.inertia(q), ddq) + self.bias(q, dq)
 
-    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+    def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         """:math:`\\ddot q = M(q)^{-1}(\\tau - c(q, \\dot q) - g(q) - F_v\\dot q)`."""
         tau = self._q(tau, "tau")
         rhs = tau - self.bias(q, dq)
         return np.linalg.solve(self.inertia(q), rhs[..., None])[..., 0]
 
-    def kinetic_energy(self, q, dq) -> np.ndarray:
+    def kinetic_energy(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """:math:`T = \\tfrac12 \\dot q^T M(q) \\dot q`."""
         dq = self._q(dq, "dq")
         return 0.5 * np.einsum("...i,...i->...", dq, matvec(self.inertia(q), dq))
 
-    def total_energy(self, q, dq) -> np.ndarray:
+    def total_energy(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """:math:`E = T + U_g`."""
         return self.kinetic_energy(q, dq) + self.potential_energy(q)
 
-    def jacobian_dot_dq(self, q, dq) -> np.ndarray:
+    def jacobian_dot_dq(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """:math:`\\dot J(q, \\dot q)\\dot q`, the velocity-product acceleration of the end effector."""
         return matvec(self.jacobian_dot(q, dq), self._q(dq, "dq"))
 

@@ -28,20 +28,26 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_positive, check_finite
 from ..errors import ParameterError
 from .base import ModelBase
 
+if TYPE_CHECKING:
+    from ..kernel import ModelKernel
+
 __all__ = ["Planar2R"]
 
 
 _PHYSICAL = frozenset({"l", "m", "dc", "I", "g0", "fv", "regress_friction"})
+_M = TypeVar("_M", bound=ModelBase)
 
 
-def replace_physical(model, changes: dict):
+def replace_physical(model: _M, changes: dict) -> _M:
     """``dataclasses.replace`` for the closed-form arms, refusing unknown names.
 
     Giving a non-zero ``fv`` turns the friction columns of the regressor on (unless
@@ -104,7 +110,7 @@ class Planar2R(ModelBase):
     n: int = field(default=2, init=False, repr=False)
     joint_types: tuple[str, ...] = field(default=("R", "R"), init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)
         set_("l", _pair("l", self.l, strict=True))
         set_("m", _pair("m", self.m, strict=True))
@@ -142,17 +148,17 @@ class Planar2R(ModelBase):
         return names + ("fv1", "fv2") if self.regress_friction else names
 
     @property
-    def parameters(self) -> np.ndarray:
+    def parameters(self) -> NDArray[np.float64]:
         """The vector :math:`a` with :math:`Y a = M\\ddot q_r + S\\dot q_r + g + F_v\\dot q_r`."""
         a = list(self.coefficients.values())
         return np.array(a + list(self.fv) if self.regress_friction else a)
 
-    def with_parameters(self, **changes) -> Planar2R:
+    def with_parameters(self, **changes: Any) -> Planar2R:
         """A copy with physical parameters changed, e.g. ``robot.with_parameters(m=(1.5, 0.8))``."""
         return replace_physical(self, changes)
 
     # -- dynamics ------------------------------------------------------------------
-    def inertia(self, q) -> np.ndarray:
+    def inertia(self, q: ArrayLike) -> NDArray[np.float64]:
         q = self._q(q)
         a = self.coefficients
         c2 = np.cos(q[..., 1])
@@ -161,7 +167,7 @@ class Planar2R(ModelBase):
         m22 = np.full_like(c2, a["a3"])
         return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
 
-    def coriolis_matrix(self, q, dq) -> np.ndarray:
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         q, dq = self._q(q), self._q(dq, "dq")
         h = self.coefficients["a2"] * np.sin(q[..., 1])
         d1, d2 = dq[..., 0], dq[..., 1]
@@ -170,20 +176,20 @@ class Planar2R(ModelBase):
             [np.stack([-h * d2, -h * (d1 + d2)], -1), np.stack([h * d1, zero], -1)], -2
         )
 
-    def coriolis(self, q, dq) -> np.ndarray:
+    def coriolis(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """:math:`c = (-a_2 \\sin q_2 (2\\dot q_1 + \\dot q_2)\\dot q_2,\\ a_2\\sin q_2\\,\\dot q_1^2)`."""
         q, dq = self._q(q), self._q(dq, "dq")
         h = self.coefficients["a2"] * np.sin(q[..., 1])
         d1, d2 = dq[..., 0], dq[..., 1]
         return np.stack([-h * (2 * d1 + d2) * d2, h * d1**2], -1)
 
-    def gravity(self, q) -> np.ndarray:
+    def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
         q = self._q(q)
         a = self.coefficients
         c1, c12 = np.cos(q[..., 0]), np.cos(q[..., 0] + q[..., 1])
         return np.stack([a["a4"] * c1 + a["a5"] * c12, a["a5"] * c12], -1)
 
-    def gravity_jacobian(self, q) -> np.ndarray:
+    def gravity_jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """The gravity Jacobian (a symmetric Hessian), exact.
 
         .. math::
@@ -214,13 +220,13 @@ class Planar2R(ModelBase):
         a4, a5 = abs(a["a4"]), abs(a["a5"])
         return float(0.5 * (a4 + 2 * a5 + np.hypot(a4, 2 * a5)))
 
-    def potential_energy(self, q) -> np.ndarray:
+    def potential_energy(self, q: ArrayLike) -> NDArray[np.float64]:
         """:math:`U_g = a_4\\sin q_1 + a_5\\sin(q_1+q_2)`."""
         q = self._q(q)
         a = self.coefficients
         return a["a4"] * np.sin(q[..., 0]) + a["a5"] * np.sin(q[..., 0] + q[..., 1])
 
-    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+    def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         """:math:`\\ddot q = M^{-1}(\\tau - n)` with the 2×2 inverse in closed form."""
         q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
         a = self.coefficients
@@ -233,7 +239,9 @@ class Planar2R(ModelBase):
             -1,
         )
 
-    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
+    def regressor(
+        self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike, ddq_r: ArrayLike
+    ) -> NDArray[np.float64]:
         """The 5-column (7 with friction) regressor :math:`Y(q,\\dot q,\\dot q_r,\\ddot q_r)`.
 
         Columns multiply :math:`(a_1, \\dots, a_5[, f_{v1}, f_{v2}])`:
@@ -264,24 +272,24 @@ class Planar2R(ModelBase):
             row2 += [z, b(r2)]
         return np.stack([np.stack(row1, -1), np.stack(row2, -1)], -2)
 
-    def friction(self, dq) -> np.ndarray:
+    def friction(self, dq: ArrayLike) -> NDArray[np.float64]:
         return np.asarray(self.fv) * self._q(dq, "dq")
 
     # -- kinematics ----------------------------------------------------------------
-    def forward_kinematics(self, q) -> np.ndarray:
+    def forward_kinematics(self, q: ArrayLike) -> NDArray[np.float64]:
         """:math:`p(q) = (l_1 c_1 + l_2 c_{12},\\ l_1 s_1 + l_2 s_{12})`."""
         q = self._q(q)
         (l1, l2), q1, q12 = self.l, q[..., 0], q[..., 0] + q[..., 1]
         return np.stack([l1 * np.cos(q1) + l2 * np.cos(q12), l1 * np.sin(q1) + l2 * np.sin(q12)], -1)
 
-    def link_points(self, q) -> np.ndarray:
+    def link_points(self, q: ArrayLike) -> NDArray[np.float64]:
         """Base, elbow and tip positions, shape ``(..., 3, 2)`` (for drawing the arm)."""
         q = self._q(q)
         l1 = self.l[0]
         elbow = np.stack([l1 * np.cos(q[..., 0]), l1 * np.sin(q[..., 0])], -1)
         return np.stack([np.zeros_like(elbow), elbow, self.forward_kinematics(q)], -2)
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         q = self._q(q)
         (l1, l2), q1, q12 = self.l, q[..., 0], q[..., 0] + q[..., 1]
         s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
@@ -293,7 +301,7 @@ class Planar2R(ModelBase):
             -2,
         )
 
-    def jacobian_dot(self, q, dq) -> np.ndarray:
+    def jacobian_dot(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         q, dq = self._q(q), self._q(dq, "dq")
         (l1, l2), q1, q12 = self.l, q[..., 0], q[..., 0] + q[..., 1]
         w1, w12 = dq[..., 0], dq[..., 0] + dq[..., 1]
@@ -307,7 +315,7 @@ class Planar2R(ModelBase):
         )
 
     # -- compiled form ---------------------------------------------------------------
-    def kernel(self):
+    def kernel(self) -> ModelKernel:
         """The compiled form (:class:`~roboctrl.kernel.ModelKernel`), with the parameter
         vector ``p = (a1, a2, a3, a4, a5, fv1, fv2, l1, l2)``.
 
@@ -327,7 +335,7 @@ class Planar2R(ModelBase):
 # Kernels: the same formulas on one state, scalar, writing into ``out`` (numba-compiled by
 # :func:`_compiled`; see :mod:`roboctrl.kernel`). p = (a1 … a5, fv1, fv2, l1, l2).
 # ---------------------------------------------------------------------------------------
-def k_inertia(q, p, out):
+def k_inertia(q: NDArray[np.float64], p: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     c2 = math.cos(q[1])
     out[0, 0] = p[0] + 2.0 * p[1] * c2
     out[0, 1] = p[2] + p[1] * c2
@@ -335,7 +343,9 @@ def k_inertia(q, p, out):
     out[1, 1] = p[2]
 
 
-def k_coriolis_matrix(q, dq, p, out):
+def k_coriolis_matrix(
+    q: NDArray[np.float64], dq: NDArray[np.float64], p: NDArray[np.float64], out: NDArray[np.float64]
+) -> None:
     h = p[1] * math.sin(q[1])
     out[0, 0] = -h * dq[1]
     out[0, 1] = -h * (dq[0] + dq[1])
@@ -343,18 +353,21 @@ def k_coriolis_matrix(q, dq, p, out):
     out[1, 1] = 0.0
 
 
-def k_gravity(q, p, out):
+def k_gravity(q: NDArray[np.float64], p: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     c12 = math.cos(q[0] + q[1])
     out[0] = p[3] * math.cos(q[0]) + p[4] * c12
     out[1] = p[4] * c12
 
 
-def k_friction(dq, p, out):
+def k_friction(dq: NDArray[np.float64], p: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     out[0] = p[5] * dq[0]
     out[1] = p[6] * dq[1]
 
 
-def k_regressor(q, dq, dqr, ddqr, p, out):
+def k_regressor(
+    q: NDArray[np.float64], dq: NDArray[np.float64], dqr: NDArray[np.float64], ddqr: NDArray[np.float64],
+    p: NDArray[np.float64], out: NDArray[np.float64],
+) -> None:
     """Columns multiply (a1 … a5[, fv1, fv2]); 7 columns when ``out`` has them."""
     c1, c12 = math.cos(q[0]), math.cos(q[0] + q[1])
     c2, s2 = math.cos(q[1]), math.sin(q[1])
@@ -376,7 +389,10 @@ def k_regressor(q, dq, dqr, ddqr, p, out):
         out[1, 6] = r2
 
 
-def accel(tau1, tau2, v1, v2, c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2):
+def accel(
+    tau1: float, tau2: float, v1: float, v2: float, c1: float, c2: float, s2: float, c12: float, a1: float,
+    a2: float, a3: float, a4: float, a5: float, f1: float, f2: float,
+) -> tuple[float, float]:
     """:math:`\\ddot q = M^{-1}(\\tau - S\\dot q - g - F_v\\dot q)` of the 2R, scalar, with
     the 2×2 inverse in closed form (``a1 … a5, f1, f2`` = a1 … a5, fv1, fv2; ``c1, c2, s2,
     c12`` the cosines and sine of the state). The one body of the 2R forward dynamics of
@@ -391,13 +407,13 @@ def accel(tau1, tau2, v1, v2, c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2):
     return (m22 * r0 - m12 * r1) / det, (m11 * r1 - m12 * r0) / det
 
 
-def k_forward_kinematics(q, p, out):
+def k_forward_kinematics(q: NDArray[np.float64], p: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     q12 = q[0] + q[1]
     out[0] = p[7] * math.cos(q[0]) + p[8] * math.cos(q12)
     out[1] = p[7] * math.sin(q[0]) + p[8] * math.sin(q12)
 
 
-def k_jacobian(q, p, out):
+def k_jacobian(q: NDArray[np.float64], p: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     q12 = q[0] + q[1]
     s1, c1, s12, c12 = math.sin(q[0]), math.cos(q[0]), math.sin(q12), math.cos(q12)
     out[0, 0] = -(p[7] * s1 + p[8] * s12)
@@ -406,7 +422,9 @@ def k_jacobian(q, p, out):
     out[1, 1] = p[8] * c12
 
 
-def k_jacobian_dot(q, dq, p, out):
+def k_jacobian_dot(
+    q: NDArray[np.float64], dq: NDArray[np.float64], p: NDArray[np.float64], out: NDArray[np.float64]
+) -> None:
     q12 = q[0] + q[1]
     w1, w12 = dq[0], dq[0] + dq[1]
     s1, c1, s12, c12 = math.sin(q[0]), math.cos(q[0]), math.sin(q12), math.cos(q12)

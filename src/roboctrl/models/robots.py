@@ -17,6 +17,7 @@ its inertia tensor ``inertia`` (about the centre of mass) are expressed in that 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,7 +63,10 @@ def _rod(mass: float, length: float, along: str = "x", radius: float = 0.0):
     return tuple(tuple(float(d[i]) if i == j else 0.0 for j in range(3)) for i in range(3))
 
 
-def planar_2r(l=(1.0, 1.0), m=(1.0, 1.0), dc=(0.5, 0.5), I=(1 / 12, 1 / 12), g0=9.81):
+def planar_2r(
+    l: Sequence[float] = (1.0, 1.0), m: Sequence[float] = (1.0, 1.0),
+    dc: Sequence[float] = (0.5, 0.5), I: Sequence[float] = (1 / 12, 1 / 12), g0: float = 9.81,
+) -> RobotData:
     """The planar 2R of the formulary; the same robot as :class:`~roboctrl.models.Planar2R`.
 
     DH frame :math:`i` sits at the distal end of link :math:`i`, so the centre of mass is
@@ -77,14 +81,16 @@ def planar_2r(l=(1.0, 1.0), m=(1.0, 1.0), dc=(0.5, 0.5), I=(1 / 12, 1 / 12), g0=
     return RobotData("planar_2r", dh, links, (0.0, -float(g0), 0.0))
 
 
-def planar_3r(l=(1.0, 1.0, 1.0), m=(1.0, 1.0, 1.0), g0=9.81):
+def planar_3r(
+    l: Sequence[float] = (1.0, 1.0, 1.0), m: Sequence[float] = (1.0, 1.0, 1.0), g0: float = 9.81
+) -> RobotData:
     """A planar 3R of uniform rods (centre of mass at mid-link, :math:`I = m l^2/12`)."""
     dh = tuple(DHRow("R", float(li), 0.0, 0.0) for li in l)
     links = tuple(Link(float(mi), (-li / 2.0, 0.0, 0.0), _rod(mi, li, "x")) for li, mi in zip(l, m))
     return RobotData("planar_3r", dh, links, (0.0, -float(g0), 0.0))
 
 
-def ur5():
+def ur5() -> RobotData:
     """Universal Robots UR5: the published DH parameters, masses and centres of mass.
 
     DH (standard): :math:`d_1 = 0.089159`, :math:`a_2 = -0.425`, :math:`a_3 = -0.39225`,

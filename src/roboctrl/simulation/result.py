@@ -4,12 +4,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .._deprecated import warn_moved
 from .._optional import require
 from ..errors import DimensionError, ParameterError
+
+if TYPE_CHECKING:
+    import pandas
+    from matplotlib.figure import Figure
+
+    from ..control.base import Controller
+    from ..models.base import RobotModel
 
 __all__ = ["SimulationResult"]
 
@@ -42,37 +51,37 @@ class SimulationResult:
         singularity, with the time).
     """
 
-    t: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    z: np.ndarray
-    tau: np.ndarray
-    robot: object = None
-    controller: object = None
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    z: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    robot: RobotModel | None = None
+    controller: Controller | None = None
     method: str = "rk4"
     backend: str = "numpy"
     #: why the run is not on the compiled path ("" when it is): the part and the reason
     backend_reason: str = ""
     dt: float | None = None
     wall_time: float = float("nan")
-    q_d: np.ndarray | None = None
-    dq_d: np.ndarray | None = None
-    p: np.ndarray | None = None
-    dp: np.ndarray | None = None
-    p_d: np.ndarray | None = None
-    dp_d: np.ndarray | None = None
-    extras: dict = field(default_factory=dict)
-    warnings: list = field(default_factory=list)
+    q_d: NDArray[np.float64] | None = None
+    dq_d: NDArray[np.float64] | None = None
+    p: NDArray[np.float64] | None = None
+    dp: NDArray[np.float64] | None = None
+    p_d: NDArray[np.float64] | None = None
+    dp_d: NDArray[np.float64] | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     @cached_property
-    def e(self) -> np.ndarray | None:
+    def e(self) -> NDArray[np.float64] | None:
         """:math:`e = q_d - q` (joint reference) or :math:`p_d - p` (task reference)."""
         if self.q_d is not None:
             return self.q_d - self.q
         return None if self.p_d is None else self.p_d - self.p
 
     @cached_property
-    def de(self) -> np.ndarray | None:
+    def de(self) -> NDArray[np.float64] | None:
         """:math:`\\dot e = \\dot q_d - \\dot q` (joint) or :math:`\\dot p_d - \\dot p` (task)."""
         if self.dq_d is not None:
             return self.dq_d - self.dq
@@ -83,7 +92,7 @@ class SimulationResult:
     def batch_shape(self) -> tuple[int, ...]:
         return self.q.shape[1:-1]
 
-    def _err(self) -> np.ndarray:
+    def _err(self) -> NDArray[np.float64]:
         if self.e is None:
             raise ParameterError(
                 "result: expected a run of a law with a reference (law.reference), got one "
@@ -91,15 +100,15 @@ class SimulationResult:
             )
         return self.e
 
-    def error_norm(self) -> np.ndarray:
+    def error_norm(self) -> NDArray[np.float64]:
         """:math:`\\|e(t)\\|_2`, shape ``(T, *batch)``."""
         return np.linalg.norm(self._err(), axis=-1)
 
-    def final_error(self) -> np.ndarray:
+    def final_error(self) -> NDArray[np.float64]:
         """:math:`\\|e(t_f)\\|_2`, shape ``batch``."""
         return self.error_norm()[-1]
 
-    def rms_error(self) -> np.ndarray:
+    def rms_error(self) -> NDArray[np.float64]:
         """Root-mean-square of :math:`\\|e(t)\\|_2` over the run (trapezoidal), shape ``batch``."""
         en = self.error_norm()
         if self.t.shape[0] < 2:
@@ -107,11 +116,11 @@ class SimulationResult:
         span = self.t[-1] - self.t[0]
         return np.sqrt(np.trapezoid(en**2, self.t, axis=0) / span)
 
-    def peak_torque(self) -> np.ndarray:
+    def peak_torque(self) -> NDArray[np.float64]:
         """:math:`\\max_t |\\tau_i(t)|` per joint, shape ``(*batch, n)``."""
         return np.abs(self.tau).max(axis=0)
 
-    def member(self, index) -> SimulationResult:
+    def member(self, index: int | slice | tuple[int | slice, ...]) -> SimulationResult:
         """One member (or a sub-batch) of a batched run, e.g. ``result.member(3)``."""
         idx = (slice(None),) + (index if isinstance(index, tuple) else (index,))
         kw = {}
@@ -129,7 +138,7 @@ class SimulationResult:
             warnings=list(self.warnings), **kw,
         )
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, float]:
         """Final and RMS error norms, peak torque and wall time (single runs), as plain floats."""
         out = {"wall_time": float(self.wall_time)}
         if self.e is not None:
@@ -139,7 +148,7 @@ class SimulationResult:
         return out
 
     # -- views ---------------------------------------------------------------------
-    def plot(self, fig=None):
+    def plot(self, fig: Figure | None = None) -> Figure:
         """Deprecated: :func:`roboctrl.plot.plot_result` draws the joint positions against
         the reference, the errors and the torques."""
         from ..plot.timeseries import plot_result  # the deprecation shim (tests/test_layers.py)
@@ -147,7 +156,7 @@ class SimulationResult:
         warn_moved("SimulationResult.plot()", "roboctrl.plot.plot_result(result)")
         return plot_result(self, fig=fig)
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> pandas.DataFrame:
         """A long-format :class:`pandas.DataFrame` (single runs): one row per sample."""
         pd = require("pandas", "SimulationResult.to_dataframe")
         if self.batch_shape:

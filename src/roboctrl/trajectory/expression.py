@@ -15,11 +15,17 @@ from __future__ import annotations
 
 import ast
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import ParameterError
 from .base import Reference, check_order
+
+if TYPE_CHECKING:
+    import sympy as sp
 
 __all__ = ["parse_expression", "ExpressionReference", "FUNCTIONS"]
 
@@ -37,7 +43,7 @@ def _log10_abs(x) -> float:
     return math.log10(v) if v > 0 else -math.inf
 
 
-def parse_expression(text: str, variables=("t",)):
+def parse_expression(text: str, variables: Sequence[str] = ("t",)) -> sp.Expr:
     """A SymPy expression from ``text`` built by walking its syntax tree.
 
     >>> parse_expression("0.5*sin(2*pi*t) + t**2")
@@ -132,7 +138,7 @@ class ExpressionReference(Reference):
     array([0.5, 0. ])
     """
 
-    def __init__(self, expressions, space: str = "joint"):
+    def __init__(self, expressions: str | Sequence[str], space: str = "joint") -> None:
         import sympy as sp
 
         if isinstance(expressions, str):
@@ -159,7 +165,7 @@ class ExpressionReference(Reference):
                     for e in self._exprs]
             self._fns.append(sp.lambdify(self._t, ders, "numpy"))
 
-    def derivatives(self, t, order):
+    def derivatives(self, t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
         order = check_order(order)
         self._lambdify(order)
         out = []
@@ -186,5 +192,5 @@ class ExpressionReference(Reference):
         j = np.argwhere(bad)[0]
         return int(j[-1]), float(np.broadcast_to(t, vals.shape[:-1])[tuple(j[:-1])])
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"ExpressionReference({list(self.expressions)})"
