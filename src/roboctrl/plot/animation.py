@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 import io
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import ModelError, ParameterError
 
+if TYPE_CHECKING:
+    from ..simulation.result import SimulationResult
+
 __all__ = ["arm_gif"]
 
 
-def arm_gif(result, *, frames: int = 40, size=(3.2, 3.2), dpi: int = 72, duration_ms=None,
-            member=None) -> bytes:
+def arm_gif(
+    result: SimulationResult, *, frames: int = 40, size: tuple[float, float] = (3.2, 3.2),
+    dpi: int = 72, duration_ms: float | None = None, member: int | tuple[int, ...] | None = None,
+) -> bytes:
     """GIF bytes of the arm drawn at ``frames`` instants of ``result``.
 
     The robot must provide ``link_points(q)`` (shape ``(..., k, 2)``) — planar arms do.

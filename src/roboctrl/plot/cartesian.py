@@ -6,10 +6,19 @@ Each function takes ``ax=None`` (or ``fig=None``) and returns the
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import ParameterError
 from .timeseries import new_figure
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..simulation.result import SimulationResult
 
 __all__ = ["plot_path", "plot_task_frame_errors", "plot_manipulability", "plot_cartesian"]
 
@@ -34,7 +43,7 @@ def _members(a):
     return a.reshape(a.shape[0], -1, a.shape[-1])
 
 
-def plot_path(result, ax=None):
+def plot_path(result: SimulationResult, ax: Axes | None = None) -> Figure:
     """End-effector path :math:`p(t)` against the desired :math:`p_d(t)` in the x–y plane."""
     _need_task(result, "plot_path")
     fig, ax = _ax(ax)
@@ -51,7 +60,7 @@ def plot_path(result, ax=None):
     return fig
 
 
-def task_errors(result):
+def task_errors(result: SimulationResult) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Tangential and normal errors :math:`e_t = R^T e` along the run, shape ``(T, *batch, 2)``."""
     from ..trajectory.cartesian import path_frame, task_frame_errors
 
@@ -63,7 +72,7 @@ def task_errors(result):
     return task_frame_errors(path_frame(ref, result.t), result.e, result.de)
 
 
-def plot_task_frame_errors(result, fig=None):
+def plot_task_frame_errors(result: SimulationResult, fig: Figure | None = None) -> Figure:
     """Tangential and normal errors :math:`e_t = R^T(p_d - p)` against time (two rows)."""
     e_t, _ = task_errors(result)
     fig, axes = new_figure(2, 1, fig=fig, figsize=(6.0, 4.0), sharex=True)
@@ -78,7 +87,7 @@ def plot_task_frame_errors(result, fig=None):
     return fig
 
 
-def plot_manipulability(result, ax=None):
+def plot_manipulability(result: SimulationResult, ax: Axes | None = None) -> Figure:
     """Manipulability :math:`\\sqrt{\\det JJ^T}` of the simulated arm along the run.
 
     When the law damps its inverse (:class:`~roboctrl.control.CartesianFeedbackLinearization`),
@@ -108,7 +117,7 @@ def plot_manipulability(result, ax=None):
     return fig
 
 
-def plot_cartesian(result, fig=None):
+def plot_cartesian(result: SimulationResult, fig: Figure | None = None) -> Figure:
     """Overview: path (left), task-frame errors (when the reference is planar and moving) and
     manipulability (right)."""
     fig, axes = new_figure(3, 2, fig=fig, figsize=(9.5, 6.5))

@@ -6,10 +6,21 @@ Every function takes ``fig=None`` (or ``ax=None``) and returns the
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
 from .timeseries import new_figure
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..analysis.force import ForceLoop
+    from ..control.interaction import HybridForceMotion
+    from ..simulation.result import SimulationResult
 
 __all__ = ["plot_contact", "plot_constraint", "plot_force_step", "plot_hybrid"]
 
@@ -19,7 +30,7 @@ def _flat(a):
     return a.reshape(a.shape[0], -1)
 
 
-def plot_contact(result, fig=None):
+def plot_contact(result: SimulationResult, fig: Figure | None = None) -> Figure:
     """Contact force components and penetration against time (``result.extras``)."""
     ex = result.extras
     if "contact_force" not in ex:
@@ -41,7 +52,7 @@ def plot_contact(result, fig=None):
     return fig
 
 
-def plot_constraint(result, fig=None):
+def plot_constraint(result: SimulationResult, fig: Figure | None = None) -> Figure:
     """:math:`\\|h(q(t))\\|` (log scale) and the multipliers :math:`\\lambda(t)`."""
     ex = result.extras
     fig, axes = new_figure(2, 1, fig=fig, figsize=(6.4, 4.4), sharex=True)
@@ -60,7 +71,9 @@ def plot_constraint(result, fig=None):
     return fig
 
 
-def plot_force_step(loop, t, F_d=1.0, ax=None, **values):
+def plot_force_step(
+    loop: ForceLoop, t: ArrayLike, F_d: float = 1.0, ax: Axes | None = None, **values: float
+) -> Figure:
     """Step responses :math:`F_c(t)` and :math:`F_e(t)` of a
     :class:`~roboctrl.analysis.force.ForceLoop`, with the final-value-theorem level
     when the loop is asymptotically stable."""
@@ -86,7 +99,7 @@ def plot_force_step(loop, t, F_d=1.0, ax=None, **values):
     return fig
 
 
-def plot_hybrid(result, law, fig=None):
+def plot_hybrid(result: SimulationResult, law: HybridForceMotion, fig: Figure | None = None) -> Figure:
     """A hybrid run: the end-effector path against the surface, and the normal force vs
     :math:`f_d`."""
     env = law.environment

@@ -3,15 +3,22 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .timeseries import new_figure
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..analysis.learning import ILCResult
+
 __all__ = ["plot_ilc"]
 
 
-def plot_ilc(result, ax=None):
+def plot_ilc(result: ILCResult, ax: Axes | None = None) -> Figure:
     """:math:`\\|e_i\\|` against the iteration on a log scale, with the a-priori bound.
 
     Draws the measured final errors, the envelope :math:`\\|e_1\\|\\rho^{i-1}` (when

@@ -2,10 +2,22 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import numpy as np
+    from matplotlib.figure import Figure
+    from numpy.typing import NDArray
+
+    from ..simulation.result import SimulationResult
+
 __all__ = ["plot_result", "new_figure"]
 
 
-def new_figure(nrows=1, ncols=1, *, fig=None, figsize=None, **kw):
+def new_figure(
+    nrows: int = 1, ncols: int = 1, *, fig: Figure | None = None,
+    figsize: tuple[float, float] | None = None, **kw: Any,
+) -> tuple[Figure, NDArray[np.object_]]:
     """A figure with a grid of axes, without pyplot's global state (safe headless)."""
     from matplotlib.figure import Figure
 
@@ -20,7 +32,7 @@ def _flat(a):
     return a.reshape(a.shape[0], -1)
 
 
-def plot_result(result, fig=None):
+def plot_result(result: SimulationResult, fig: Figure | None = None) -> Figure:
     """Joint positions (with the reference), errors and torques against time.
 
     Returns the :class:`matplotlib.figure.Figure`; never shows it.

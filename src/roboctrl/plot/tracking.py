@@ -7,10 +7,22 @@ given, and returns the :class:`matplotlib.figure.Figure`; nothing is shown.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
 from .timeseries import new_figure
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..simulation.compare import ComparisonTable
+    from ..simulation.result import SimulationResult
 
 __all__ = ["plot_tracking_error", "plot_parameter_estimates", "plot_torques"]
 
@@ -37,7 +49,10 @@ def _fig_ax(ax, fig, nrows=1, figsize=None):
     return new_figure(nrows, 1, fig=fig, figsize=figsize, sharex=True)
 
 
-def plot_tracking_error(results, ax=None, *, fig=None, log: bool = True):
+def plot_tracking_error(
+    results: SimulationResult | Mapping[str, SimulationResult] | ComparisonTable,
+    ax: Axes | None = None, *, fig: Figure | None = None, log: bool = True,
+) -> Figure:
     """:math:`\\|e(t)\\|_2` of each run against time (log scale by default).
 
     Batched runs draw one line per member.
@@ -60,7 +75,10 @@ def plot_tracking_error(results, ax=None, *, fig=None, log: bool = True):
     return fig
 
 
-def plot_parameter_estimates(result, a_true=None, fig=None, *, names=None):
+def plot_parameter_estimates(
+    result: SimulationResult, a_true: ArrayLike | None = None, fig: Figure | None = None, *,
+    names: Sequence[str] | None = None,
+) -> Figure:
     """The adaptive estimates :math:`\\hat a(t)` (the controller state) against ``a_true``.
 
     One panel per parameter; ``a_true`` (e.g. ``robot.parameters``) is drawn dashed.
@@ -93,7 +111,10 @@ def plot_parameter_estimates(result, a_true=None, fig=None, *, names=None):
     return fig
 
 
-def plot_torques(results, fig=None):
+def plot_torques(
+    results: SimulationResult | Mapping[str, SimulationResult] | ComparisonTable,
+    fig: Figure | None = None,
+) -> Figure:
     """The commanded torques :math:`u_i(t)`, one panel per joint, one line per run."""
     runs = _runs(results)
     n = next(iter(runs.values())).tau.shape[-1]

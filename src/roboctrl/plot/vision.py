@@ -5,14 +5,22 @@ Each function takes ``ax=None`` (or ``fig=None``) and returns the figure; nothin
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .timeseries import new_figure
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..vision.ibvs import VisualServoResult
+
 __all__ = ["plot_image_features", "plot_servo_signals", "plot_camera_path"]
 
 
-def plot_image_features(result, ax=None):
+def plot_image_features(result: VisualServoResult, ax: Axes | None = None) -> Figure:
     """Feature trajectories in the image plane (pixels): start ○, end ·, goal ×.
 
     The image border is drawn; :math:`v` grows downwards as in the image.
@@ -42,7 +50,7 @@ def plot_image_features(result, ax=None):
     return fig
 
 
-def plot_servo_signals(result, fig=None):
+def plot_servo_signals(result: VisualServoResult, fig: Figure | None = None) -> Figure:
     """Feature errors :math:`s - s^*` and the camera twist :math:`[V; \\Omega]` against time."""
     fig, axes = new_figure(2, 1, fig=fig, figsize=(6.4, 4.6), sharex=True)
     ax = axes[:, 0]
@@ -63,7 +71,7 @@ def plot_servo_signals(result, fig=None):
     return fig
 
 
-def plot_camera_path(result, ax=None):
+def plot_camera_path(result: VisualServoResult, ax: Axes | None = None) -> Figure:
     """The camera's optical centre in 3-D, its optical axis at the start and the end, the target."""
     if ax is None:
         fig, axes = new_figure(1, 1, figsize=(4.8, 4.2), subplot_kw={"projection": "3d"})

@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_array, as_positive, as_vector, check_finite, describe
 from ..errors import DimensionError, ParameterError
@@ -28,7 +29,7 @@ from ..errors import DimensionError, ParameterError
 __all__ = ["PinholeCamera", "interaction_matrix", "project"]
 
 
-def project(P, focal) -> np.ndarray:
+def project(P: ArrayLike, focal: float) -> NDArray[np.float64]:
     """Centred image coordinates of points given in the camera frame.
 
     .. math:: (u, v) = \\frac{\\lambda}{Z}(X, Y)
@@ -57,7 +58,7 @@ def project(P, focal) -> np.ndarray:
     return lam * P[..., :2] / Z[..., None]
 
 
-def interaction_matrix(u, v, Z, focal) -> np.ndarray:
+def interaction_matrix(u: ArrayLike, v: ArrayLike, Z: ArrayLike, focal: float) -> NDArray[np.float64]:
     """Interaction matrix of point features (formulary §17 as corrected, corrections §17).
 
     For a static point seen by a camera moving with twist :math:`(V, \\Omega)` (linear
@@ -138,10 +139,10 @@ class PinholeCamera:
     """
 
     focal: float = 800.0
-    image_size: tuple = (640.0, 480.0)
-    principal_point: tuple | None = None
+    image_size: tuple[float, float] = (640.0, 480.0)
+    principal_point: tuple[float, float] | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         f = float(as_positive("focal", self.focal, ()))
         size = as_positive("image_size", self.image_size, (2,))
         pp = size / 2 if self.principal_point is None else as_vector(
@@ -150,25 +151,25 @@ class PinholeCamera:
         object.__setattr__(self, "image_size", tuple(float(x) for x in size))
         object.__setattr__(self, "principal_point", tuple(float(x) for x in pp))
 
-    def project(self, P) -> np.ndarray:
+    def project(self, P: ArrayLike) -> NDArray[np.float64]:
         """Centred coordinates ``(..., k, 2)`` of points ``(..., k, 3)`` in the camera frame."""
         return project(P, self.focal)
 
-    def to_pixels(self, uv) -> np.ndarray:
+    def to_pixels(self, uv: ArrayLike) -> NDArray[np.float64]:
         """Pixel coordinates of centred coordinates ``(..., 2)``."""
         return np.asarray(uv, float) + np.asarray(self.principal_point)
 
-    def from_pixels(self, pix) -> np.ndarray:
+    def from_pixels(self, pix: ArrayLike) -> NDArray[np.float64]:
         """Centred coordinates of pixel coordinates ``(..., 2)``."""
         return np.asarray(pix, float) - np.asarray(self.principal_point)
 
-    def in_image(self, uv) -> np.ndarray:
+    def in_image(self, uv: ArrayLike) -> NDArray[np.bool_]:
         """Whether centred coordinates ``(..., 2)`` fall inside the image (bool, ``(...)``)."""
         p = self.to_pixels(uv)
         w, h = self.image_size
         return (p[..., 0] >= 0) & (p[..., 0] <= w) & (p[..., 1] >= 0) & (p[..., 1] <= h)
 
-    def interaction_matrix(self, s, Z) -> np.ndarray:
+    def interaction_matrix(self, s: ArrayLike, Z: ArrayLike) -> NDArray[np.float64]:
         """:func:`interaction_matrix` of a stacked feature vector ``s`` ``(..., 2k)``."""
         s = np.asarray(s, float)
         return interaction_matrix(s[..., 0::2], s[..., 1::2], Z, self.focal)

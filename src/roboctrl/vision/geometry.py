@@ -9,6 +9,7 @@ frame in the world frame (columns of :math:`R`: the camera axes in world coordin
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_square, as_vector
 from ..errors import ParameterError
@@ -16,7 +17,7 @@ from ..errors import ParameterError
 __all__ = ["pose", "look_at", "rot_x", "rot_y", "rot_z", "points_in_camera", "skew"]
 
 
-def skew(w) -> np.ndarray:
+def skew(w: ArrayLike) -> NDArray[np.float64]:
     """:math:`[w]_\\times`, shape ``(..., 3, 3)``, with :math:`[w]_\\times x = w \\times x`."""
     w = np.asarray(w, float)
     z = np.zeros_like(w[..., 0])
@@ -25,7 +26,7 @@ def skew(w) -> np.ndarray:
                      np.stack([-w[..., 1], w[..., 0], z], -1)], -2)
 
 
-def pose(R, p) -> np.ndarray:
+def pose(R: ArrayLike, p: ArrayLike) -> NDArray[np.float64]:
     """The homogeneous transform ``(..., 4, 4)`` of a rotation and a translation."""
     R = as_square("R", R, 3)
     p = as_vector("p", p, 3)
@@ -50,17 +51,17 @@ def _rot(axis: int, angle) -> np.ndarray:
     return R
 
 
-def rot_x(angle) -> np.ndarray:
+def rot_x(angle: ArrayLike) -> NDArray[np.float64]:
     """Rotation about :math:`x` by ``angle`` [rad], shape ``(..., 3, 3)``."""
     return _rot(0, angle)
 
 
-def rot_y(angle) -> np.ndarray:
+def rot_y(angle: ArrayLike) -> NDArray[np.float64]:
     """Rotation about :math:`y` by ``angle`` [rad], shape ``(..., 3, 3)``."""
     return _rot(1, angle)
 
 
-def rot_z(angle) -> np.ndarray:
+def rot_z(angle: ArrayLike) -> NDArray[np.float64]:
     """Rotation about :math:`z` by ``angle`` [rad], shape ``(..., 3, 3)``.
 
     >>> rot_z(np.pi / 2).round(12) @ [1.0, 0.0, 0.0]
@@ -69,7 +70,9 @@ def rot_z(angle) -> np.ndarray:
     return _rot(2, angle)
 
 
-def look_at(eye, target, up=(0.0, 0.0, 1.0), roll=0.0) -> np.ndarray:
+def look_at(
+    eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0), roll: float = 0.0
+) -> NDArray[np.float64]:
     """Pose of a camera at ``eye`` whose optical axis points at ``target``.
 
     The image :math:`x` axis is horizontal (orthogonal to ``up``), :math:`y` points
@@ -97,7 +100,7 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0), roll=0.0) -> np.ndarray:
     return pose(R, eye)
 
 
-def points_in_camera(T_wc, P_w) -> np.ndarray:
+def points_in_camera(T_wc: ArrayLike, P_w: ArrayLike) -> NDArray[np.float64]:
     """Camera-frame coordinates :math:`R^T(P_w - p)` of world points.
 
     Parameters
@@ -118,7 +121,7 @@ def points_in_camera(T_wc, P_w) -> np.ndarray:
 
 
 # -- unit quaternions (w, x, y, z), used to integrate the camera attitude --------------
-def quat_mul(a, b) -> np.ndarray:
+def quat_mul(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     """Hamilton product of quaternions ``(..., 4)``."""
     aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
     bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
@@ -128,7 +131,7 @@ def quat_mul(a, b) -> np.ndarray:
                      aw * bz + ax * by - ay * bx + az * bw], -1)
 
 
-def quat_to_rot(q) -> np.ndarray:
+def quat_to_rot(q: ArrayLike) -> NDArray[np.float64]:
     """Rotation matrix of a (normalised here) quaternion ``(w, x, y, z)``."""
     q = np.asarray(q, float)
     w, x, y, z = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
@@ -139,7 +142,7 @@ def quat_to_rot(q) -> np.ndarray:
     ], -2)
 
 
-def rot_to_quat(R) -> np.ndarray:
+def rot_to_quat(R: ArrayLike) -> NDArray[np.float64]:
     """A unit quaternion ``(w, x, y, z)`` of a rotation matrix (one matrix, ``(3, 3)``)."""
     R = np.asarray(R, float)
     tr = np.trace(R)

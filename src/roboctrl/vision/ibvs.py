@@ -45,8 +45,10 @@ target, a first-order estimate otherwise).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, NoReturn, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._deprecated import warn_moved
 from .._validate import as_array, as_positive, as_square, as_vector, check_finite, describe
@@ -61,6 +63,16 @@ from ..errors import (
 from .camera import PinholeCamera, interaction_matrix
 from .geometry import pose as make_pose
 from .geometry import quat_mul, quat_to_rot, rot_to_quat, skew
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    class _Arm(Protocol):
+        """What an eye-in-hand camera needs of an arm (e.g. :class:`DHKinematics`)."""
+
+        def pose(self, q: ArrayLike) -> NDArray[np.float64]: ...
+        def geometric_jacobian(self, q: ArrayLike) -> NDArray[np.float64]: ...
 
 __all__ = [
     "IBVS",
@@ -128,8 +140,11 @@ class IBVS(Controller):
 
     EQUATION = r"v_c = -k\,\hat L^{+}(s - s^{*})"
 
-    def __init__(self, camera, s_d, k=1.0, *, interaction="current", depth="true", Z_d=None,
-                 Z_const=None):
+    def __init__(
+        self, camera: PinholeCamera, s_d: ArrayLike, k: ArrayLike = 1.0, *,
+        interaction: str = "current", depth: str = "true", Z_d: ArrayLike | None = None,
+        Z_const: ArrayLike | None = None,
+    ) -> None:
         if not isinstance(camera, PinholeCamera):
             raise ModelError(f"camera: expected a PinholeCamera, got {type(camera).__name__}")
         if interaction not in _INTERACTIONS:
@@ -167,14 +182,14 @@ class IBVS(Controller):
         return Z
 
     @property
-    def batch_shape(self):
+    def batch_shape(self) -> tuple[int, ...]:
         return self.k.shape
 
-    def error(self, s) -> np.ndarray:
+    def error(self, s: ArrayLike) -> NDArray[np.float64]:
         """:math:`e = s - s^*`, shape ``(..., 2k)``."""
         return np.asarray(s, float) - self.s_d
 
-    def depth_estimate(self, s, Z=None) -> np.ndarray:
+    def depth_estimate(self, s: ArrayLike, Z: ArrayLike | None = None) -> NDArray[np.float64]:
         """The depth :math:`\\hat Z` ``(..., k)`` the law uses at features ``s``."""
         s = as_vector("s", s, self.s_d.size)
         if self.depth == "true":
@@ -193,7 +208,7 @@ class IBVS(Controller):
         ratio = _spread(self.s_d) / _spread(s)
         return self.Z_d * ratio[..., None]
 
-    def interaction_estimate(self, s, Z=None) -> np.ndarray:
+    def interaction_estimate(self, s: ArrayLike, Z: ArrayLike | None = None) -> NDArray[np.float64]:
         """:math:`\\hat L` ``(..., 2k, 6)`` at features ``s`` (and measured depths ``Z``)."""
         if self.interaction == "desired":
             return np.broadcast_to(self.L_d, np.shape(s)[:-1] + self.L_d.shape)
@@ -202,7 +217,7 @@ class IBVS(Controller):
         L = interaction_matrix(s[..., 0::2], s[..., 1::2], Zh, self.model.focal)
         return L if self.interaction == "current" else 0.5 * (L + self.L_d)
 
-    def twist(self, s, Z=None) -> np.ndarray:
+    def twist(self, s: ArrayLike, Z: ArrayLike | None = None) -> NDArray[np.float64]:
         """The commanded camera twist :math:`[V; \\Omega]` ``(..., 6)`` (camera frame)."""
         s = as_vector("s", s, self.s_d.size)
         L = self.interaction_estimate(s, Z)
@@ -210,11 +225,11 @@ class IBVS(Controller):
         v = -np.einsum("...ij,...j->...i", np.linalg.pinv(L), e)
         return self.k[..., None] * v
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: float, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> NoReturn:
         raise ModelError("IBVS is a kinematic law: use twist(s, Z) or simulate_camera / "
                          "simulate_eye_in_hand, not torque()")
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"IBVS(k={self.k.tolist()}, interaction={self.interaction!r}, "
                 f"depth={self.depth!r}, points={self.n_points})")
 
@@ -241,24 +256,24 @@ class VisualServoResult:
         Joint positions and velocities (eye-in-hand runs).
     """
 
-    t: np.ndarray
-    s: np.ndarray
-    s_d: np.ndarray
-    depth: np.ndarray
-    twist: np.ndarray
-    pose: np.ndarray
+    t: NDArray[np.float64]
+    s: NDArray[np.float64]
+    s_d: NDArray[np.float64]
+    depth: NDArray[np.float64]
+    twist: NDArray[np.float64]
+    pose: NDArray[np.float64]
     camera: PinholeCamera
-    law: object = None
-    points: np.ndarray | None = None
-    q: np.ndarray | None = None
-    dq: np.ndarray | None = None
+    law: IBVS | None = None
+    points: NDArray[np.float64] | None = None
+    q: NDArray[np.float64] | None = None
+    dq: NDArray[np.float64] | None = None
 
     @property
-    def e(self) -> np.ndarray:
+    def e(self) -> NDArray[np.float64]:
         """Feature error :math:`s - s^*`, ``(T, 2k)``."""
         return self.s - self.s_d
 
-    def error_norm(self) -> np.ndarray:
+    def error_norm(self) -> NDArray[np.float64]:
         """:math:`\\|s - s^*\\|`, ``(T,)``."""
         return np.linalg.norm(self.e, axis=-1)
 
@@ -266,36 +281,36 @@ class VisualServoResult:
         return float(self.error_norm()[-1])
 
     @property
-    def position(self) -> np.ndarray:
+    def position(self) -> NDArray[np.float64]:
         """Camera path (optical centre in the world frame), ``(T, 3)``."""
         return self.pose[:, :3, 3]
 
-    def pixels(self) -> np.ndarray:
+    def pixels(self) -> NDArray[np.float64]:
         """Feature pixel coordinates, ``(T, k, 2)``."""
         return self.camera.to_pixels(self.s.reshape(len(self.t), -1, 2))
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, float]:
         p = self.position
         return {"final_error": self.final_error(),
                 "max_retreat": float(np.max(self.depth.mean(axis=1)) - self.depth[0].mean()),
                 "path_length": float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())}
 
     # -- views ---------------------------------------------------------------------
-    def plot_features(self, ax=None):
+    def plot_features(self, ax: Axes | None = None) -> Figure:
         """Deprecated: :func:`roboctrl.plot.plot_image_features`."""
         from ..plot.vision import plot_image_features  # the deprecation shim (tests/test_layers.py)
 
         warn_moved("VisualServoResult.plot_features()", "roboctrl.plot.plot_image_features(result)")
         return plot_image_features(self, ax=ax)
 
-    def plot_errors(self, fig=None):
+    def plot_errors(self, fig: Figure | None = None) -> Figure:
         """Deprecated: :func:`roboctrl.plot.plot_servo_signals`."""
         from ..plot.vision import plot_servo_signals  # the deprecation shim (tests/test_layers.py)
 
         warn_moved("VisualServoResult.plot_errors()", "roboctrl.plot.plot_servo_signals(result)")
         return plot_servo_signals(self, fig=fig)
 
-    def plot_path(self, ax=None):
+    def plot_path(self, ax: Axes | None = None) -> Figure:
         """Deprecated: :func:`roboctrl.plot.plot_camera_path`."""
         from ..plot.vision import plot_camera_path  # the deprecation shim (tests/test_layers.py)
 
@@ -397,7 +412,10 @@ def _rk4(f, t, x, h):
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def simulate_camera(law, points, pose0, T, dt=0.01, *, camera=None) -> VisualServoResult:
+def simulate_camera(
+    law: IBVS, points: ArrayLike, pose0: ArrayLike, T: float, dt: float = 0.01, *,
+    camera: PinholeCamera | None = None,
+) -> VisualServoResult:
     """Free-flying camera under an IBVS law: :math:`\\dot T_{wc} = T_{wc}[v_c]^\\wedge`.
 
     The camera pose is integrated with fixed-step RK4 on (position, unit quaternion),
@@ -449,7 +467,7 @@ def simulate_camera(law, points, pose0, T, dt=0.01, *, camera=None) -> VisualSer
     return rec.result()
 
 
-def camera_jacobian(arm, q, hand_eye=None) -> np.ndarray:
+def camera_jacobian(arm: _Arm, q: ArrayLike, hand_eye: ArrayLike | None = None) -> NDArray[np.float64]:
     """Camera-frame geometric Jacobian :math:`J_c(q)` ``(..., 6, n)`` of an eye-in-hand camera.
 
     With the flange pose :math:`T_e(q)`, the base-frame Jacobian :math:`J = [J_v; J_\\omega]`
@@ -478,8 +496,10 @@ def camera_jacobian(arm, q, hand_eye=None) -> np.ndarray:
     return np.concatenate([Rc_T @ Jv, Rc_T @ J[..., 3:, :]], axis=-2)
 
 
-def simulate_eye_in_hand(law, arm, q0, points, T, dt=0.01, *, hand_eye=None,
-                         camera=None) -> VisualServoResult:
+def simulate_eye_in_hand(
+    law: IBVS, arm: _Arm, q0: ArrayLike, points: ArrayLike, T: float, dt: float = 0.01, *,
+    hand_eye: ArrayLike | None = None, camera: PinholeCamera | None = None,
+) -> VisualServoResult:
     """Camera on an arm under an IBVS law: :math:`\\dot q = J_c^{+}(q)\\,v_c` (kinematic).
 
     :math:`J_c` is :func:`camera_jacobian`; the camera pose is

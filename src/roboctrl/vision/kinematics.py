@@ -9,11 +9,16 @@ origin, in the base frame). Any model with these two members can carry the camer
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_vector
 from ..errors import ModelError
+
+if TYPE_CHECKING:
+    from ..models.robots import RobotData
 
 __all__ = ["DHKinematics"]
 
@@ -46,9 +51,9 @@ class DHKinematics:
     array([1., 1., 0.])
     """
 
-    data: object
+    data: RobotData
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         dh = getattr(self.data, "dh", None)
         if not dh:
             raise ModelError(f"data: expected a RobotData with a DH table, got {self.data!r}")
@@ -71,11 +76,11 @@ class DHKinematics:
             out.append(T)
         return np.stack(out)
 
-    def pose(self, q) -> np.ndarray:
+    def pose(self, q: ArrayLike) -> NDArray[np.float64]:
         """Pose ``(..., 4, 4)`` of the last DH frame in the base frame."""
         return self._frames(q)[-1]
 
-    def geometric_jacobian(self, q) -> np.ndarray:
+    def geometric_jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """:math:`J(q)` ``(..., 6, n)``: :math:`[v; \\omega] = J\\dot q`, base frame.
 
         Column :math:`i`: :math:`[z_{i-1}\\times(p_n - p_{i-1});\\ z_{i-1}]` (revolute)

@@ -4,13 +4,16 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._deprecated import moved
 
 __all__ = ["square_target"]
 
 
-def square_target(center, side=0.2, normal_frame=None) -> np.ndarray:
+def square_target(
+    center: ArrayLike, side: float = 0.2, normal_frame: ArrayLike | None = None
+) -> NDArray[np.float64]:
     """Four corners ``(4, 3)`` of a square of given side, in the plane of the frame's x–y axes."""
     c = np.asarray(center, float)
     R = np.eye(3) if normal_frame is None else np.asarray(normal_frame, float)
