@@ -16,6 +16,7 @@ mass–spring–damper contact models of force control (formulary §15).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -149,3 +150,84 @@ class CartesianRobot(ModelBase):
             yg[..., self.gravity_axis, 0] = 1.0
         Yf = eye * np.broadcast_to(dq_r, shape)[..., None, :]
         return np.concatenate([Ym, yg, Yf], axis=-1)
+
+    # -- compiled form ---------------------------------------------------------------
+    def kernel(self):
+        """The compiled form (:class:`~roboctrl.kernel.ModelKernel`), with the parameter
+        vector ``p = (μ_1 … μ_n, g_1 … g_n, f_{v1} … f_{vn}, i_g)``: the diagonal of
+        :math:`M`, the (constant) gravity vector, the friction coefficients and the index
+        of the gravity axis (−1: none; the regressor's gravity column).
+
+        >>> import numpy as np
+        >>> k = CartesianRobot(m=(2.0, 1.0), g0=9.81, gravity_axis=1).kernel()
+        >>> ddq = np.empty(2)
+        >>> k.forward_dynamics(np.zeros(2), np.zeros(2), np.array([3.0, 9.81]), k.p, ddq,
+        ...                    np.zeros(1), False)
+        >>> ddq
+        array([1., 0.])
+        """
+        ax = -1.0 if self.gravity_axis is None else float(self.gravity_axis)
+        p = np.concatenate([self._mu, self._gvec, np.asarray(self.fv, float), [ax]])
+        return dataclasses.replace(_compiled(self.n), p=p)
+
+
+@functools.cache
+def _compiled(n: int):
+    """The kernels of an n-axis Cartesian robot (n a compile-time constant), jitted on first
+    use. ``p = (μ, g, f_v, i_g)`` as in :meth:`CartesianRobot.kernel`."""
+    from ..kernel import ModelKernel, jit, kernel_key
+
+    def inertia(q, p, M):
+        for i in range(n):
+            for j in range(n):
+                M[i, j] = 0.0
+            M[i, i] = p[i]
+
+    def coriolis_matrix(q, dq, p, S):
+        for i in range(n):
+            for j in range(n):
+                S[i, j] = 0.0
+
+    def gravity(q, p, g):
+        for i in range(n):
+            g[i] = p[n + i]
+
+    def friction(dq, p, f):
+        for i in range(n):
+            f[i] = p[2 * n + i] * dq[i]
+
+    def regressor(q, dq, dqr, ddqr, p, Y):
+        """Columns multiply (μ_1 … μ_n, g, f_v1 … f_vn)."""
+        for i in range(n):
+            for j in range(2 * n + 1):
+                Y[i, j] = 0.0
+            Y[i, i] = ddqr[i]
+            Y[i, n + 1 + i] = dqr[i]
+        ax = int(p[3 * n])
+        if ax >= 0:
+            Y[ax, n] = 1.0
+
+    def forward_dynamics(q, dq, tau, p, ddq, w, share):
+        """:math:`\\ddot q_i = (\\tau_i - g_i - f_{vi}\\dot q_i)/\\mu_i` (``share`` unused)."""
+        for i in range(n):
+            ddq[i] = (tau[i] - p[n + i] - p[2 * n + i] * dq[i]) / p[i]
+
+    def forward_kinematics(q, p, x):
+        for i in range(n):
+            x[i] = q[i]
+
+    def jacobian(q, p, J):
+        for i in range(n):
+            for j in range(n):
+                J[i, j] = 1.0 if i == j else 0.0
+
+    def jacobian_dot(q, dq, p, Jd):
+        for i in range(n):
+            for j in range(n):
+                Jd[i, j] = 0.0
+
+    fns = {f.__name__: jit(f, cache=False) for f in (
+        inertia, coriolis_matrix, gravity, friction, regressor, forward_dynamics,
+        forward_kinematics, jacobian, jacobian_dot)}
+    return ModelKernel(n=n, p=np.zeros(3 * n + 1), key=kernel_key(_compiled, n),
+                       regressor_columns=2 * n + 1, task_dim=n, **fns)

@@ -25,6 +25,9 @@ viscous friction coefficients). For :math:`n = 2` this is the formulary's 2R
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -297,3 +300,149 @@ class PlanarArm(ModelBase):
     @property
     def task_dim(self) -> int:
         return 2
+
+    # -- compiled form ---------------------------------------------------------------
+    def kernel(self):
+        """The compiled form (:class:`~roboctrl.kernel.ModelKernel`, no regressor kernel),
+        with the parameter vector ``p = (g_0, l_1 … l_n, β_1 … β_n, f_{v1} … f_{vn}, A)``
+        (``A`` the n×n matrix of the module notes, row-major).
+
+        The kernels are the formulas of the methods on one state: :math:`M = L^THL` and
+        :math:`S = L^TS_\\varphi L` as double suffix sums of :math:`H`, :math:`S_\\varphi`
+        (in place), :math:`g` as a suffix sum, and the forward dynamics by an in-place
+        Cholesky solve (:func:`roboctrl.kernel.cholesky_solve`).
+
+        >>> import numpy as np
+        >>> k = PlanarArm(l=(1.0, 1.0)).kernel()
+        >>> g = np.empty(2)
+        >>> k.gravity(np.zeros(2), k.p, g)
+        >>> g
+        array([19.62 ,  4.905])
+        """
+        c = self._cache
+        p = np.concatenate([[self.g0], c["lv"], c["beta"], c["fv"], c["A"].ravel()])
+        return dataclasses.replace(_compiled(self.n), p=p)
+
+
+@functools.cache
+def _compiled(n: int):
+    """The kernels of a planar arm of n joints (n a compile-time constant), jitted on first
+    use; ``p`` as in :meth:`PlanarArm.kernel`. The absolute angles are the running sums
+    :math:`\\varphi_j = \\sum_{i \\le j} q_i` (as ``numpy.cumsum``)."""
+    from ..kernel import ModelKernel, cholesky_solve, jit, kernel_key
+
+    L0, B0, F0, A0 = 1, 1 + n, 1 + 2 * n, 1 + 3 * n  # offsets of l, β, f_v, A in p
+    NN = n * n
+    chol = cholesky_solve()
+
+    def suffix2(X):
+        """X[a, b] ← Σ_{j ≥ a, k ≥ b} X[j, k]: the sandwich LᵀXL, in place."""
+        for j in range(n):
+            for k in range(n - 2, -1, -1):
+                X[j, k] += X[j, k + 1]
+        for k in range(n):
+            for j in range(n - 2, -1, -1):
+                X[j, k] += X[j + 1, k]
+
+    suffix2 = jit(suffix2, cache=False)
+
+    def inertia(q, p, M):
+        """H_jk = A_jk cos(φ_j − φ_k) (symmetric), then M = LᵀHL."""
+        pj = 0.0
+        for j in range(n):
+            pj += q[j]
+            pk = 0.0
+            for k in range(j):
+                pk += q[k]
+                M[j, k] = p[A0 + j * n + k] * math.cos(pj - pk)
+                M[k, j] = M[j, k]
+            M[j, j] = p[A0 + j * n + j]
+        suffix2(M)
+
+    def coriolis_matrix(q, dq, p, S):
+        """(S_φ)_jk = A_jk sin(φ_j − φ_k) φ̇_k, then S = LᵀS_φL."""
+        pj = 0.0
+        for j in range(n):
+            pj += q[j]
+            pk, vk = 0.0, 0.0
+            for k in range(n):
+                pk += q[k]
+                vk += dq[k]
+                S[j, k] = p[A0 + j * n + k] * math.sin(pj - pk) * vk
+        suffix2(S)
+
+    def gravity(q, p, g):
+        """g = Lᵀ g_0(β_j cos φ_j)_j (a suffix sum)."""
+        phi = 0.0
+        for j in range(n):
+            phi += q[j]
+            g[j] = p[0] * p[B0 + j] * math.cos(phi)
+        for j in range(n - 2, -1, -1):
+            g[j] += g[j + 1]
+
+    def friction(dq, p, f):
+        for j in range(n):
+            f[j] = p[F0 + j] * dq[j]
+
+    def forward_kinematics(q, p, x):
+        """p = Σ_j l_j (cos φ_j, sin φ_j)."""
+        phi, px, py = 0.0, 0.0, 0.0
+        for j in range(n):
+            phi += q[j]
+            px += p[L0 + j] * math.cos(phi)
+            py += p[L0 + j] * math.sin(phi)
+        x[0] = px
+        x[1] = py
+
+    def jacobian(q, p, J):
+        """J = [l_j(−sin φ_j, cos φ_j)]_j L (suffix sums over the links)."""
+        phi = 0.0
+        for j in range(n):
+            phi += q[j]
+            J[0, j] = -p[L0 + j] * math.sin(phi)
+            J[1, j] = p[L0 + j] * math.cos(phi)
+        for j in range(n - 2, -1, -1):
+            J[0, j] += J[0, j + 1]
+            J[1, j] += J[1, j + 1]
+
+    def jacobian_dot(q, dq, p, Jd):
+        """J̇ = [−l_j φ̇_j(cos φ_j, sin φ_j)]_j L."""
+        phi, dphi = 0.0, 0.0
+        for j in range(n):
+            phi += q[j]
+            dphi += dq[j]
+            Jd[0, j] = -p[L0 + j] * dphi * math.cos(phi)
+            Jd[1, j] = -p[L0 + j] * dphi * math.sin(phi)
+        for j in range(n - 2, -1, -1):
+            Jd[0, j] += Jd[0, j + 1]
+            Jd[1, j] += Jd[1, j + 1]
+
+    fns = {f.__name__: jit(f, cache=False) for f in (
+        inertia, coriolis_matrix, gravity, friction, forward_kinematics, jacobian,
+        jacobian_dot)}
+    inertia_, coriolis_, gravity_ = fns["inertia"], fns["coriolis_matrix"], fns["gravity"]
+
+    def forward_dynamics(q, dq, tau, p, ddq, w, share):
+        """M q̈ = τ − (S q̇ + g + F_v q̇), M and S in ``w[0:n*n]``, g in ``w[n*n:]``; with
+        ``share`` M and S q̇ + g are the law's, already there."""
+        M = w[0:NN].reshape((n, n))
+        if share:
+            for i in range(n):
+                ddq[i] = tau[i] - (w[NN + i] + p[F0 + i] * dq[i])
+            chol(w, 0, n, ddq)
+            return
+        coriolis_(q, dq, p, M)
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += M[i, j] * dq[j]
+            ddq[i] = acc
+        gravity_(q, p, w[NN:NN + n])
+        for i in range(n):
+            ddq[i] = tau[i] - ((ddq[i] + w[NN + i]) + p[F0 + i] * dq[i])
+        inertia_(q, p, M)
+        chol(w, 0, n, ddq)
+
+    return ModelKernel(n=n, p=np.zeros(1 + 3 * n + NN), key=kernel_key(_compiled, n),
+                       task_dim=2, work=NN + n, reuses_dynamics=True,
+                       forward_dynamics=jit(forward_dynamics, cache=False), **fns)
