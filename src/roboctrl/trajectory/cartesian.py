@@ -16,6 +16,8 @@ Every reference here has ``space = "task"`` and returns, from
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -165,6 +167,12 @@ class CartesianReference(Reference):
         """:func:`path_frame` of this reference."""
         return path_frame(_Plain(self), t, speed_tol=speed_tol)
 
+    def speed_may_vanish(self) -> str:
+        """Why :math:`\\|\\dot p_d\\|` may vanish at some time, or ``""`` when it never does
+        (there the path frame is undefined; the compiled task-frame law needs it defined
+        at every time)."""
+        return f"the speed of {type(self).__name__} is not known to stay away from zero"
+
 
 class _Plain:
     """A view of a reference without its own ``path_frame`` (to reach the generic formula)."""
@@ -220,6 +228,20 @@ class Segment(Polynomial):
     def __repr__(self):
         return (f"Segment(p0={self.q0.tolist()}, pf={self.qf.tolist()}, T={self.T}, "
                 f"t0={self.t0}, degree={self.degree})")
+
+    def kernel(self):
+        """The compiled form: :meth:`Polynomial.kernel` (up to the jerk) and, for a planar
+        segment, the parameter ``frame_angle``: the fixed angle
+        :math:`\\operatorname{atan2}(\\Delta y, \\Delta x)` of its :meth:`path_frame`, which
+        the compiled task-frame law reads."""
+        from ..kernel import Params
+
+        rk = super().kernel()
+        if self.n != 2:
+            return rk
+        d = self.qf - self.q0
+        return dataclasses.replace(rk, params=rk.params + Params.of(
+            frame_angle=(np.arctan2(d[1], d[0]), ())))
 
 
 class Ellipse(CartesianReference):
@@ -312,6 +334,26 @@ class Ellipse(CartesianReference):
             out.append(p + self.center if k == 0 else p)
         return out
 
+    def speed_may_vanish(self) -> str:
+        """``""`` when the phase speed keeps its sign (:math:`\\omega\\,\\omega_{final} > 0`:
+        the quintic blend is monotone, so :math:`\\|\\dot p_d\\| \\ge \\min(a, b)\\,
+        |\\dot\\varphi| > 0`), else the reason."""
+        return "" if self.omega * self.omega_final > 0 else "the ellipse's phase speed may vanish"
+
+    def kernel(self):
+        """The compiled form, up to the jerk (order 3): parameters ``center`` (2,), ``a``,
+        ``b``, ``omega``, ``phase``, ``rotation`` (2, 2) :math:`R(\\psi)`, ``omega_final``
+        and ``ramp_time`` (0: a constant speed)."""
+        from ..kernel import Params, ReferenceKernel
+
+        params = Params.of(center=(self.center, (2,)), a=(self.a, ()), b=(self.b, ()),
+                           omega=(self.omega, ()), phase=(self.phase, ()),
+                           rotation=(rotation(self.tilt), (2, 2)),
+                           omega_final=(self.omega_final, ()),
+                           ramp_time=(0.0 if self.ramp_time is None else self.ramp_time, ()))
+        fn, key = _compiled_ellipse()
+        return ReferenceKernel(n=2, fn=fn, key=key, params=params, order=3)
+
     def __repr__(self):
         ramp = (f", omega_final={self.omega_final}, ramp_time={self.ramp_time}"
                 if self.ramp_time is not None else "")
@@ -334,3 +376,51 @@ def _scalar(name, x) -> float:
     if a.shape != ():
         raise DimensionError(f"{name}: expected a scalar, got shape {a.shape}")
     return float(a)
+
+
+# ---------------------------------------------------------------------------------------
+# compiled forms (see roboctrl.kernel): fn(t, P, out) writes p_d, ṗ_d, p̈_d, p⃛_d into out
+# ---------------------------------------------------------------------------------------
+def k_ellipse(t, P, out):
+    """:meth:`Ellipse.derivatives` of orders 0 … 3 at one time (the parameters of
+    :meth:`Ellipse.kernel`: c 0:2, a 2, b 3, ω 4, φ(0) 5, R 6:10, ω_final 10, ramp 11)."""
+    # math.pow for the powers above 2, as numpy takes them: bit-for-bit the numpy method
+    w0, Tr = P[4], P[11]
+    if Tr > 0.0:
+        tau = min(max(t / Tr, 0.0), 1.0)
+        inside = 1.0 if (t > 0.0 and t < Tr) else 0.0
+        dw = P[10] - w0
+        S = 2.5 * math.pow(tau, 4.0) - 3.0 * math.pow(tau, 5.0) + math.pow(tau, 6.0)
+        s = 10 * math.pow(tau, 3.0) - 15 * math.pow(tau, 4.0) + 6 * math.pow(tau, 5.0)
+        ds = (30 * tau**2 - 60 * math.pow(tau, 3.0) + 30 * math.pow(tau, 4.0)) * inside
+        dds = (60 * tau - 180 * tau**2 + 120 * math.pow(tau, 3.0)) * inside
+        f = P[5] + w0 * t + dw * (Tr * S + max(t - Tr, 0.0))
+        f1, f2, f3 = w0 + dw * s, dw * ds / Tr, dw * dds / Tr**2
+    else:
+        f, f1, f2, f3 = P[5] + w0 * t, w0, 0.0, 0.0
+    c, s = math.cos(f), math.sin(f)
+    a, b = P[2], P[3]
+    for k in range(4):
+        # cos φ, sin φ and their derivatives (chain rule), scaled by the semi-axes, then R
+        if k == 0:
+            x, y = c, s
+        elif k == 1:
+            x, y = -s * f1, c * f1
+        elif k == 2:
+            x, y = -c * f1**2 - s * f2, -s * f1**2 + c * f2
+        else:
+            x = s * math.pow(f1, 3.0) - 3 * c * f1 * f2 - s * f3
+            y = -c * math.pow(f1, 3.0) - 3 * s * f1 * f2 + c * f3
+        x, y = a * x, b * y
+        out[2 * k] = P[6] * x + P[7] * y
+        out[2 * k + 1] = P[8] * x + P[9] * y
+    out[0] += P[0]
+    out[1] += P[1]
+
+
+def _compiled_ellipse():
+    """``(fn, key)`` of :func:`k_ellipse`, jitted on first use."""
+    from ..kernel import jit, kernel_key, memo
+
+    key = kernel_key(_compiled_ellipse)
+    return memo(key, lambda: jit(k_ellipse)), key
