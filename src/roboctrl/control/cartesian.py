@@ -16,7 +16,12 @@ arm (then :math:`a_0` is a user-chosen null-space acceleration, e.g. joint dampi
 singularity measure (smallest singular value :math:`\\sigma_{min}` of :math:`J`, or the
 manipulability :math:`\\sqrt{\\det JJ^T}`) falls below the threshold :math:`\\varepsilon`.
 The damping is continuous in the state (no switching) and is reported after a run by
-:meth:`diagnose` as a warning carrying the times the arm entered and left the damped region.
+:meth:`diagnose` as a warning carrying the times the arm entered and left the damped region
+(computed from the run's states, so the compiled path reports the same warnings).
+
+Both laws compile (``kernel(n)``) on a planar task with a nominal model whose kernel has
+the kinematics, a reference with a kernel and no null-space term or :class:`JointDamping`;
+the damped inverse of the 2 × n Jacobian is then taken in closed form.
 """
 
 from __future__ import annotations
@@ -281,6 +286,11 @@ class CartesianFeedbackLinearization(_CartesianLaw):
         p_d, dp_d, ddp_d = self.reference.evaluate(t)
         return ddp_d + matvec(self.Kd, dp_d - dp) + matvec(self.Kp, p_d - p)
 
+    def kernel(self, n):
+        """The compiled form (:func:`_cartesian_kernel`), with the parameters ``Kp``, ``Kd``
+        (2, 2)."""
+        return _cartesian_kernel(self, n, self.Kp, self.Kd)
+
 
 class TaskFrameControl(_CartesianLaw):
     """Decoupled tangential/normal tracking in the path-aligned frame (corrections §13).
@@ -352,3 +362,244 @@ class TaskFrameControl(_CartesianLaw):
             inner = inner + 2.0 * matvec(dRt, de) + matvec(ddRt, e)
         return ddp_d + matvec(fr.R, inner)
 
+    def kernel(self, n):
+        """The compiled form (:func:`_cartesian_kernel`), with the parameters ``Kp``, ``Kd``
+        (2, 2) (the gains ``Kp_t``, ``Kd_t``) and ``rotating_terms``. The frame is
+        :math:`\\theta_t = \\operatorname{atan2}(\\dot y_d, \\dot x_d)` of the reference's kernel
+        (up to the jerk) when the reference's speed never vanishes
+        (``reference.speed_may_vanish()`` is empty), or the fixed angle ``frame_angle`` of
+        the reference's kernel when the reference has its own path frame (a
+        :class:`~roboctrl.trajectory.Segment`)."""
+        return _cartesian_kernel(self, n, self.Kp_t, self.Kd_t,
+                                 frame="atan2" if self._generic_frame else "fixed")
+
+
+
+# ---------------------------------------------------------------------------------------
+# compiled forms (see roboctrl.kernel)
+# ---------------------------------------------------------------------------------------
+def _cartesian_kernel(law, n, Kp, Kd, frame=None):
+    """The kernel of a Cartesian law on a planar task (``frame`` None: task-space feedback
+    linearisation; ``"atan2"`` or ``"fixed"``: the task frame), or
+    :class:`~roboctrl.kernel.NoKernel` saying why not.
+
+    Parameter row: ``Kp``, ``Kd`` (2, 2), ``damping_threshold``, ``damping``,
+    ``manipulability`` (1.0 for the measure √det JJᵀ, 0.0 for σ_min), ``rotating_terms``,
+    ``K0`` (n, n) with a :class:`JointDamping` null-space term, the reference's parameters
+    (``reference.``) and the nominal model's ``model.p``.
+    """
+    from ..kernel import LawKernel, NoKernel, Params, kernel_key, memo
+    from .regulation import _nominal_kernel
+
+    name = type(law).__name__
+    mk = _nominal_kernel(law, law.model, n)
+    if mk.forward_kinematics is None or mk.jacobian is None or mk.jacobian_dot is None:
+        raise NoKernel(f"{name} compiles on nominal models whose kernel has "
+                       f"forward_kinematics, jacobian and jacobian_dot (the closed-form models "
+                       f"Planar2R, PlanarArm, CartesianRobot and the generated models), not on "
+                       f"the {type(law.model).__name__}")
+    if law.m != 2:
+        raise NoKernel(f"{name} compiles for a planar (2-D) task, got dimension {law.m}")
+    ref = law.reference
+    make = getattr(ref, "kernel", None)
+    if not callable(make):
+        raise NoKernel(f"the task reference {type(ref).__name__} has no compiled kernel "
+                       f"(Segment, Ellipse and Circle have)")
+    rk = make()
+    if frame == "atan2":
+        vanish = getattr(ref, "speed_may_vanish", None)
+        why = vanish() if callable(vanish) else (
+            f"the speed of {type(ref).__name__} is not known to stay away from zero")
+        if why:
+            raise NoKernel(f"{name}: {why} (the path frame is undefined there)")
+        if rk.order < 3:
+            raise NoKernel(f"{name}: the kernel of the task reference {type(ref).__name__} "
+                           f"has no jerk (order {rk.order}), which the path frame needs")
+    elif frame == "fixed" and "frame_angle" not in rk.params.names:
+        raise NoKernel(f"{name}: the path frame of {type(ref).__name__} has no compiled "
+                       f"kernel (a fixed frame is the parameter frame_angle of the "
+                       f"reference's kernel)")
+    ns = law.null_space
+    if ns is not None and type(ns) is not JointDamping:
+        raise NoKernel(f"the null-space term {type(ns).__name__} of {name} has no compiled "
+                       f"kernel (JointDamping has)")
+    params = Params.of(Kp=(Kp, (2, 2)), Kd=(Kd, (2, 2)),
+                       damping_threshold=(law.damping_threshold, ()),
+                       damping=(law.damping, ()),
+                       manipulability=(float(law.measure == "manipulability"), ()),
+                       rotating_terms=(float(getattr(law, "rotating_terms", False)), ()))
+    if ns is not None:
+        K0 = np.asarray(ns.K0, float)
+        params = params + Params.of(K0=(K0 * np.eye(n) if K0.ndim == 0 else K0, (n, n)))
+    RP = params.size
+    FA = RP + rk.params.offset("frame_angle") if frame == "fixed" else -1
+    params = (params + rk.params.prefixed("reference.")
+              + Params.of(**{"model.p": (mk.p, mk.p.shape)}))
+    parts = (n, frame, ns is not None, RP, FA, rk, mk)
+    key = kernel_key(_cartesian_factory, *parts)
+    return LawKernel(fn=memo(key, lambda: _cartesian_factory(*parts)), key=key,
+                     params=params, work=_cartesian_work(n, mk), nominal=mk)
+
+
+def _cartesian_offsets(n, mk):
+    """Where the kernel's terms lie in its scratch ``w``: M̂ (then Ŝ; n·n), J, J̇ (m·n
+    each, m the model's task dimension), p (m), the reference's (p_d, ṗ_d, p̈_d, p⃛_d) (8)
+    and its time, then a, a₀ (or Ŝq̇), J^#Ja₀ (or f̂), ĝ (n each)."""
+    m = mk.task_dim
+    J = n * n
+    JD = J + m * n
+    X = JD + m * n
+    R = X + m
+    T = R + 8
+    A = T + 1
+    return J, JD, X, R, T, A, A + n, A + 2 * n, A + 3 * n
+
+
+def _cartesian_work(n, mk):
+    return _cartesian_offsets(n, mk)[-1] + n
+
+
+def _cartesian_factory(n, frame, null_space, RP, FA, rk, mk):
+    """:math:`a = J^{\\#}(\\ddot p_{cmd} - \\dot J\\dot q) + (I - J^{\\#}J)a_0`,
+    :math:`u = \\hat M a + \\hat S\\dot q + \\hat g + \\hat F_v\\dot q`, with :math:`\\ddot p_{cmd}`
+    of the law (``frame``) and the damped inverse of the 2 × n Jacobian in closed form.
+
+    The singular values of :math:`J` (2 × n) follow from :math:`\\sigma_1^2 + \\sigma_2^2 =
+    \\|J\\|_F^2` and :math:`\\sigma_1\\sigma_2 = \\sqrt{\\det JJ^T}` (Cauchy–Binet: the sum of
+    the squared 2 × 2 minors, free of cancellation), and :math:`J^T(JJ^T + \\lambda^2I)^{-1}`
+    from the 2 × 2 inverse, :math:`\\det(JJ^T + \\lambda^2 I) = \\det JJ^T + \\lambda^2
+    \\|J\\|_F^2 + \\lambda^4`."""
+    import math
+
+    from ..kernel import jit, matvec_add
+
+    mva = matvec_add()
+    m = mk.task_dim
+    NN = n * n
+    WJ, WJD, WX, WR, WT, WA, WB, WY, WG = _cartesian_offsets(n, mk)
+    KD, EPS, LAM, MEAS, ROT, K0 = 4, 8, 9, 10, 11, 12
+    NR = rk.params.size
+    PM, NP = RP + NR, mk.p.shape[0]
+    ref = rk.fn
+    fk, jac, jacd = mk.forward_kinematics, mk.jacobian, mk.jacobian_dot
+    inertia, coriolis, gravity, friction = (mk.inertia, mk.coriolis_matrix, mk.gravity,
+                                            mk.friction)
+    TASK_FRAME, FIXED, NULL = frame is not None, frame == "fixed", bool(null_space)
+
+    def damped_apply(J, lam2, det, F, b0, b1, out):
+        """out = Jᵀ(JJᵀ + λ²I)⁻¹ b; without damping at an exact singularity (det = 0) the
+        Moore–Penrose limit of the rank-1 Jacobian, Jᵀb/‖J‖²_F (0 for J = 0), as the SVD
+        of the numpy path gives."""
+        if det > 0.0:
+            g00, g01, g11 = 0.0, 0.0, 0.0
+            for j in range(n):
+                g00 += J[0, j] * J[0, j]
+                g01 += J[0, j] * J[1, j]
+                g11 += J[1, j] * J[1, j]
+            y0 = ((g11 + lam2) * b0 - g01 * b1) / det
+            y1 = ((g00 + lam2) * b1 - g01 * b0) / det
+        elif F > 0.0:
+            y0, y1 = b0 / F, b1 / F
+        else:
+            y0, y1 = 0.0, 0.0
+        for j in range(n):
+            out[j] = J[0, j] * y0 + J[1, j] * y1
+
+    damped_apply = jit(damped_apply, cache=False)
+
+    def cartesian(t, q, dq, z, P, u, dz, w):
+        if t != w[WT]:  # the reference once per time (RK4's stages 2 and 3 share it)
+            ref(t, P[RP:RP + NR], w[WR:WR + 8])
+            w[WT] = t
+        p = P[PM:PM + NP]
+        J = w[WJ:WJ + m * n].reshape((m, n))
+        Jd = w[WJD:WJD + m * n].reshape((m, n))
+        fk(q, p, w[WX:WX + m])
+        jac(q, p, J)
+        jacd(q, dq, p, Jd)
+        # e = p_d − p, ė = ṗ_d − J q̇ and J̇ q̇ on the two task coordinates
+        dp0, dp1, h0, h1 = 0.0, 0.0, 0.0, 0.0
+        for j in range(n):
+            dp0 += J[0, j] * dq[j]
+            dp1 += J[1, j] * dq[j]
+            h0 += Jd[0, j] * dq[j]
+            h1 += Jd[1, j] * dq[j]
+        ex, ey = w[WR] - w[WX], w[WR + 1] - w[WX + 1]
+        dex, dey = w[WR + 2] - dp0, w[WR + 3] - dp1
+        if TASK_FRAME:
+            # p̈_cmd = p̈_d + R[K_D,t ė_t + K_P,t e_t + 2Ṙᵀė + R̈ᵀe] in the path frame R(θ_t)
+            if FIXED:
+                th, dth, ddth = P[FA], 0.0, 0.0
+            else:  # θ_t = atan2(ẏ_d, ẋ_d) and its derivatives (corrections §13)
+                vx, vy = w[WR + 2], w[WR + 3]
+                ax, ay = w[WR + 4], w[WR + 5]
+                jx, jy = w[WR + 6], w[WR + 7]
+                v2 = vx**2 + vy**2
+                th = math.atan2(vy, vx)
+                dth = (vx * ay - vy * ax) / v2
+                ddth = (vx * jy - vy * jx) / v2 - 2.0 * dth * (vx * ax + vy * ay) / v2
+            c, s = math.cos(th), math.sin(th)
+            # R = [[c, −s], [s, c]], RE = [[−s, −c], [c, −s]], Ṙ = θ̇ RE, R̈ = θ̈ RE − θ̇² R
+            r00, r01, r10, r11 = c, -s, s, c
+            d00, d01, d10, d11 = dth * -s, dth * -c, dth * c, dth * -s
+            w2 = dth**2
+            e00, e01 = ddth * -s - w2 * c, ddth * -c - w2 * -s
+            e10, e11 = ddth * c - w2 * s, ddth * -s - w2 * c
+            et0, et1 = r00 * ex + r10 * ey, r01 * ex + r11 * ey
+            det0 = (r00 * dex + r10 * dey) + (d00 * ex + d10 * ey)
+            det1 = (r01 * dex + r11 * dey) + (d01 * ex + d11 * ey)
+            in0 = (P[KD] * det0 + P[KD + 1] * det1) + (P[0] * et0 + P[1] * et1)
+            in1 = (P[KD + 2] * det0 + P[KD + 3] * det1) + (P[2] * et0 + P[3] * et1)
+            if P[ROT] != 0.0:
+                in0 = in0 + 2.0 * (d00 * dex + d10 * dey) + (e00 * ex + e10 * ey)
+                in1 = in1 + 2.0 * (d01 * dex + d11 * dey) + (e01 * ex + e11 * ey)
+            acc0 = w[WR + 4] + (r00 * in0 + r01 * in1)
+            acc1 = w[WR + 5] + (r10 * in0 + r11 * in1)
+        else:  # p̈_cmd = p̈_d + K_D ė + K_P e
+            acc0 = w[WR + 4] + (P[KD] * dex + P[KD + 1] * dey) + (P[0] * ex + P[1] * ey)
+            acc1 = w[WR + 5] + (P[KD + 2] * dex + P[KD + 3] * dey) + (P[2] * ex + P[3] * ey)
+        # the singularity measure and the variable damping λ²
+        F, D2 = 0.0, 0.0
+        for j in range(n):
+            F += J[0, j] * J[0, j] + J[1, j] * J[1, j]
+            for k in range(j + 1, n):
+                mnr = J[0, j] * J[1, k] - J[0, k] * J[1, j]
+                D2 += mnr * mnr
+        D = math.sqrt(D2)
+        smax = math.sqrt(0.5 * (F + math.sqrt(max(F * F - 4.0 * D2, 0.0))))
+        mu = D if P[MEAS] != 0.0 else (D / smax if smax > 0.0 else 0.0)
+        eps = P[EPS]
+        lam2 = 0.0
+        if eps > 0.0 and mu < eps:
+            r = min(max(mu / eps, 0.0), 1.0)
+            lam2 = P[LAM] ** 2 * (1.0 - r**2)
+        det = D2 + lam2 * F + lam2 * lam2
+        a = w[WA:WA + n]
+        damped_apply(J, lam2, det, F, acc0 - h0, acc1 - h1, a)
+        if NULL:  # a += a₀ − J^#(J a₀), a₀ = −K₀ q̇
+            a0, y = w[WB:WB + n], w[WY:WY + n]
+            for i in range(n):
+                a0[i] = 0.0
+            mva(P, K0, dq, n, a0)
+            b0, b1 = 0.0, 0.0
+            for j in range(n):
+                a0[j] = -a0[j]
+                b0 += J[0, j] * a0[j]
+                b1 += J[1, j] * a0[j]
+            damped_apply(J, lam2, det, F, b0, b1, y)
+            for i in range(n):
+                a[i] += a0[i] - y[i]
+        # u = M̂ a + (Ŝ q̇ + ĝ) + F̂_v q̇
+        for i in range(n):
+            u[i] = 0.0
+            w[WB + i] = 0.0
+        inertia(q, p, w[0:NN].reshape((n, n)))
+        mva(w, 0, a, n, u)
+        coriolis(q, dq, p, w[0:NN].reshape((n, n)))
+        mva(w, 0, dq, n, w[WB:WB + n])
+        gravity(q, p, w[WG:WG + n])
+        friction(dq, p, w[WY:WY + n])
+        for i in range(n):
+            u[i] += (w[WB + i] + w[WG + i]) + w[WY + i]
+
+    return jit(cartesian, cache=False)
