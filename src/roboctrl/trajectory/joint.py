@@ -125,6 +125,23 @@ class Polynomial(Reference):
             f"t0={self.t0}, degree={self.degree})"
         )
 
+    def kernel(self):
+        """The compiled form, one kernel for every degree: parameters ``q0``, ``qf`` (n,),
+        ``t0``, ``T_powers`` :math:`(T, T^2, T^3)` and ``s`` (4, 10), the coefficients of
+        :math:`s, s', s'', s'''` (lowest first, padded with zeros), evaluated by Horner's
+        rule as :meth:`derivatives` does."""
+        from ..kernel import Params, ReferenceKernel
+
+        n = self.n
+        s = np.zeros((4, 10))
+        for k in range(4):
+            c = self._s[k].coef
+            s[k, : len(c)] = c
+        params = Params.of(q0=(self.q0, (n,)), qf=(self.qf, (n,)), t0=(self.t0, ()),
+                           T_powers=([self.T**k for k in (1, 2, 3)], (3,)), s=(s, (4, 10)))
+        return ReferenceKernel(n=n, fn=_ref_kernel(_polynomial_factory, n), params=params,
+                               key=_kernel_key(_polynomial_factory, n), order=3)
+
 
 def Cubic(q0, qf, T, t0=0.0) -> Polynomial:
     """Rest-to-rest cubic: :math:`s(\\tau) = 3\\tau^2 - 2\\tau^3`."""
@@ -232,6 +249,15 @@ class Waypoints(Reference):
     def __repr__(self):
         return f"Waypoints(times={self.times.tolist()}, points={self.points.tolist()})"
 
+    def kernel(self):
+        """The compiled form of two waypoints: the quintic's (:meth:`Polynomial.kernel`)."""
+        if self._poly is None:
+            from ..kernel import NoKernel
+
+            raise NoKernel("the reference Waypoints with more than two points (a spline) has "
+                           "no compiled kernel")
+        return self._poly.kernel()
+
 
 def as_reference(name: str, x, n: int, *, space: str | None = None) -> Reference:
     """Accept a reference object, or a constant set-point given as a vector.
@@ -335,3 +361,27 @@ def _sinusoid_factory(n):
             out[3 * n + i] = -A * w * w * w * c
 
     return jit(sinusoid, cache=False)
+
+
+def _polynomial_factory(n):
+    """:math:`r = q_0 + (q_f - q_0)\\,s(\\tau)` and its derivatives
+    :math:`(q_f - q_0)\\,s^{(k)}(\\tau)/T^k`, zero outside :math:`[t_0, t_0 + T]`."""
+    from ..kernel import jit
+
+    Q0, QF, T0, TP, SC = 0, n, 2 * n, 2 * n + 1, 2 * n + 4
+
+    def polynomial(t, P, out):
+        t0, T = P[T0], P[TP]
+        tau = min(max((t - t0) / T, 0.0), 1.0)
+        inside = 1.0 if (t >= t0 and t <= t0 + T) else 0.0
+        for k in range(4):
+            c = SC + 10 * k
+            s = P[c + 9]
+            for j in range(8, -1, -1):
+                s = P[c + j] + s * tau
+            if k > 0:
+                s = s / P[TP + k - 1] * inside
+            for i in range(n):
+                out[k * n + i] = (P[Q0 + i] if k == 0 else 0.0) + s * (P[QF + i] - P[Q0 + i])
+
+    return jit(polynomial, cache=False)
