@@ -14,6 +14,7 @@ from .._validate import as_array, as_gain, as_matrix_gain, as_vector, check_fini
 from ..errors import GainError, ModelError
 from ..trajectory import as_reference
 from .base import JointLaw, matvec
+from .regulation import _nominal_kernel, _reference_kernel, _tracking_errors, _tracking_work
 
 __all__ = ["SlotineLi"]
 
@@ -173,6 +174,33 @@ class SlotineLi(JointLaw):
         shape = np.broadcast_shapes(dz.shape, np.shape(z)[:-1] + (self.state_size,))
         return np.broadcast_to(dz, shape)
 
+    def kernel(self, n):
+        """The compiled form (:func:`_slotine_li_factory`), with the parameters ``Kd``,
+        ``Lambda`` (n, n), ``Gamma`` (p, p), the reference's and ``model.p``; the state is
+        :math:`\\hat a`. Refused when the nominal model's kernel has no regressor, or one
+        whose columns are not the p estimates."""
+        from ..kernel import LawKernel, NoKernel, Params, kernel_key, memo
+
+        rk = _reference_kernel(self, n)
+        mk = _nominal_kernel(self, self.model, n)
+        p = self.state_size
+        if mk.regressor is None:
+            raise NoKernel(f"SlotineLi: the nominal model {type(self.model).__name__} has no "
+                           f"compiled regressor kernel")
+        if mk.regressor_columns != p:
+            raise NoKernel(f"SlotineLi: the regressor kernel of {type(self.model).__name__} has "
+                           f"{mk.regressor_columns} columns, the adaptive state {p}")
+        if self.Gamma.shape[-2:] != (p, p):
+            raise NoKernel("SlotineLi: Gamma does not match the adaptive state")
+        params = (Params.of(Kd=(self.Kd, (n, n)), Lambda=(self.Lambda, (n, n)),
+                            Gamma=(self.Gamma, (p, p)))
+                  + rk.params.prefixed("reference.")
+                  + Params.of(**{"model.p": (mk.p, mk.p.shape)}))
+        key = kernel_key(_slotine_li_factory, n, p, rk, mk)
+        return LawKernel(fn=memo(key, lambda: _slotine_li_factory(n, p, rk, mk)), key=key,
+                         params=params, state_size=p, work=_tracking_work(n, n * p + 3 * n + p),
+                         nominal=mk)
+
     # -- views ---------------------------------------------------------------------
     def lyapunov(self, result, robot, a_true=None) -> np.ndarray:
         """:math:`V = \\tfrac12 s^T M s + \\tfrac12\\tilde a^T\\Gamma^{-1}\\tilde a` along a run.
@@ -196,3 +224,52 @@ class SlotineLi(JointLaw):
         return (f"SlotineLi(model={type(self.model).__name__}, Kp={self.Kp.tolist()}, "
                 f"Kd={self.Kd.tolist()}, Gamma=<{self.state_size}×{self.state_size}>, "
                 f"reference={self.reference!r})")
+
+
+# ---------------------------------------------------------------------------------------
+# compiled form (see roboctrl.kernel)
+# ---------------------------------------------------------------------------------------
+def _slotine_li_factory(n, p, rk, mk):
+    """:math:`\\dot q_r = \\dot q_d + \\Lambda e`, :math:`\\ddot q_r = \\ddot q_d + \\Lambda\\dot e`,
+    :math:`s = \\dot q_r - \\dot q`, :math:`u = Y\\hat a + K_D s`,
+    :math:`\\dot{\\hat a} = \\Gamma Y^T s` with the nominal model's regressor kernel.
+
+    Scratch ``w``: Y (n·p, row-major), q̇_r, q̈_r, s (n each), Yᵀs (p), then the reference
+    block of :func:`~roboctrl.control.regulation._tracking_errors`."""
+    from ..kernel import jit, matvec_add
+
+    mva = matvec_add()
+    LAM, GAM = n * n, 2 * n * n
+    RP = GAM + p * p
+    PM, NP = RP + rk.params.size, mk.p.shape[0]
+    QR, AR, S, YS = n * p, n * p + n, n * p + 2 * n, n * p + 3 * n
+    W = YS + p
+    DR, DDR, E, DE = W + n, W + 2 * n, W + 4 * n + 1, W + 5 * n + 1
+    errors, regressor = _tracking_errors(n, rk, RP, W), mk.regressor
+
+    def slotine_li(t, q, dq, z, P, u, dz, w):
+        errors(t, q, dq, P, w)
+        qr, ar, s, ys = w[QR:QR + n], w[AR:AR + n], w[S:S + n], w[YS:YS + p]
+        for i in range(n):
+            qr[i] = w[DR + i]
+            ar[i] = w[DDR + i]
+        mva(P, LAM, w[E:E + n], n, qr)
+        mva(P, LAM, w[DE:DE + n], n, ar)
+        for i in range(n):
+            s[i] = qr[i] - dq[i]
+        regressor(q, dq, qr, ar, P[PM:PM + NP], w[0:n * p].reshape((n, p)))
+        for i in range(n):
+            acc = 0.0
+            for j in range(p):
+                acc += w[i * p + j] * z[j]
+            u[i] = acc
+        mva(P, 0, s, n, u)
+        for j in range(p):
+            acc = 0.0
+            for i in range(n):
+                acc += w[i * p + j] * s[i]
+            ys[j] = acc
+            dz[j] = 0.0
+        mva(P, GAM, ys, p, dz)
+
+    return jit(slotine_li, cache=False)

@@ -24,6 +24,7 @@ from .._validate import as_array, as_vector, check_finite, describe
 from ..errors import DimensionError, GainError, ParameterError
 from ..trajectory import as_setpoint
 from .base import JointLaw, matvec
+from .regulation import pd_kernel
 
 __all__ = ["IterativeLearning"]
 
@@ -95,6 +96,11 @@ class IterativeLearning(JointLaw):
     def torque(self, t, q, dq, z):
         q, dq = np.asarray(q, float), np.asarray(dq, float)
         return matvec(self.Kp_hat, self.q_d - q) - matvec(self.Kd, dq) + self.u_prev
+
+    def kernel(self, n):
+        """The compiled form: :func:`~roboctrl.control.regulation.pd_kernel` with the gain
+        :math:`\\gamma K_P` and the constant feedforward :math:`u_{i-1}`."""
+        return pd_kernel(self, n, self.u_prev, Kp=self.Kp_hat)
 
     def update(self, q_i) -> np.ndarray:
         """:math:`u_i = \\gamma K_P(q_d - q_i) + u_{i-1}` from the rest point ``q_i``."""

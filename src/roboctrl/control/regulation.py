@@ -145,6 +145,19 @@ class PID(JointLaw):
         e, _ = self._errors(t, q, dq)
         return np.broadcast_to(e, np.broadcast_shapes(e.shape, self.batch_shape + (self.n,)))
 
+    def kernel(self, n):
+        """The compiled form: :math:`u = K_P e + K_I z + K_D\\dot e`, :math:`\\dot z = e`, with
+        the parameters ``Kp``, ``Ki``, ``Kd`` (n, n) and the reference's."""
+        from ..kernel import LaneForm, LawKernel, Params, kernel_key, memo
+
+        rk = _reference_kernel(self, n)
+        params = Params.of(Kp=(self.Kp, (n, n)), Ki=(self.Ki, (n, n)), Kd=(self.Kd, (n, n))
+                           ) + rk.params.prefixed("reference.")
+        key = kernel_key(_pid_factory, n, rk)
+        return LawKernel(fn=memo(key, lambda: _pid_factory(n, rk)), key=key, params=params,
+                         state_size=n, work=_tracking_work(n),
+                         lane=LaneForm("pid", self.Kp, self.Kd, K3=self.Ki, reference=rk))
+
 
 # ---------------------------------------------------------------------------------------
 # compiled forms (see roboctrl.kernel)
@@ -177,17 +190,27 @@ def pd_kernel(law, n, u_ff, model=None, Kp=None):
 
 def _nominal_kernel(law, model, n):
     """The nominal model's kernel, or :class:`~roboctrl.kernel.NoKernel` saying why not."""
+    return _part_kernel(law, model, "nominal model", n, "joints")
+
+
+def _reference_kernel(law, n):
+    """The kernel of the law's reference, or :class:`~roboctrl.kernel.NoKernel` saying why
+    not."""
+    return _part_kernel(law, law.reference, "reference", n, "coordinates")
+
+
+def _part_kernel(law, part, what, n, unit):
     from ..kernel import NoKernel
 
     name = type(law).__name__
-    make = getattr(model, "kernel", None)
-    if make is None:
-        raise NoKernel(f"the nominal model {type(model).__name__} of {name} has no compiled "
-                       f"kernels")
-    mk = make()
-    if mk.n != n:
-        raise NoKernel(f"the nominal model of {name} has {mk.n} joints, the robot {n}")
-    return mk
+    make = getattr(part, "kernel", None)
+    if not callable(make):
+        raise NoKernel(f"the {what} {type(part).__name__} of {name} has no compiled kernel (a "
+                       f"part opts in with a kernel() method, see docs/extending.md)")
+    k = make()
+    if k.n != n:
+        raise NoKernel(f"the {what} of {name} has {k.n} {unit}, the robot {n} joints")
+    return k
 
 
 def _pd_factory(n, mk):
@@ -216,3 +239,51 @@ def _pd_factory(n, mk):
 
     pd = jit(pd, cache=False)
     return pd if gravity is None else jit(pd_gravity, cache=False)
+
+
+def _tracking_work(n, base=0):
+    """The scratch floats of a tracking law whose :func:`_tracking_errors` block starts at
+    ``base``: the reference's :math:`(r, \\dot r, \\ddot r, \\dddot r)`, its time, e and ė."""
+    return base + 6 * n + 1
+
+
+def _tracking_errors(n, rk, RP, W):
+    """``errors(t, q, dq, P, w)``: the reference ``rk`` (parameters at ``P[RP:]``) at ``t``
+    into ``w[W:W+4n]`` (r, ṙ, r̈, r⃛), and :math:`e = r - q`, :math:`\\dot e = \\dot r - \\dot q`
+    into ``w[W+4n+1:W+6n+1]``. The reference is evaluated once per time (``t`` is kept at
+    ``w[W+4n]``, NaN at the start of a run): RK4's stages 2 and 3 share it."""
+    from ..kernel import jit
+
+    ref, NR = rk.fn, rk.params.size
+    TS, E, DE = W + 4 * n, W + 4 * n + 1, W + 5 * n + 1
+
+    def errors(t, q, dq, P, w):
+        if t != w[TS]:
+            ref(t, P[RP:RP + NR], w[W:W + 4 * n])
+            w[TS] = t
+        for i in range(n):
+            w[E + i] = w[W + i] - q[i]
+            w[DE + i] = w[W + n + i] - dq[i]
+
+    return jit(errors, cache=False)
+
+
+def _pid_factory(n, rk):
+    from ..kernel import jit, matvec_add
+
+    mva = matvec_add()
+    KI, KD, RP = n * n, 2 * n * n, 3 * n * n
+    E, DE = 4 * n + 1, 5 * n + 1
+    errors = _tracking_errors(n, rk, RP, 0)
+
+    def pid(t, q, dq, z, P, u, dz, w):
+        errors(t, q, dq, P, w)
+        for i in range(n):
+            u[i] = 0.0
+        mva(P, 0, w[E:E + n], n, u)
+        mva(P, KI, z, n, u)
+        mva(P, KD, w[DE:DE + n], n, u)
+        for i in range(n):
+            dz[i] = w[E + i]
+
+    return jit(pid, cache=False)

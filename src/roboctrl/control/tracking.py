@@ -21,6 +21,7 @@ from .._validate import as_vector
 from ..errors import ModelError, ParameterError
 from ..trajectory import as_reference
 from .base import JointLaw, matvec
+from .regulation import _nominal_kernel, _reference_kernel, _tracking_errors, _tracking_work
 
 __all__ = ["FeedbackLinearization", "PadenPanja"]
 
@@ -49,6 +50,25 @@ class _TrackingLaw(JointLaw):
     @staticmethod
     def _state(q, dq):
         return np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+
+    def _law_kernel(self, n, factory, kind):
+        """The compiled form made by ``factory(n, reference kernel, nominal kernel)``, with
+        the parameters ``Kp``, ``Kd`` (n, n), the reference's and ``model.p``. It leaves
+        :math:`\\hat M(q)` in ``w[0:n*n]`` and :math:`\\hat S(q, \\dot q)\\dot q + \\hat g(q)` in
+        ``w[n*n:n*n+n]`` (a plant with the same model may reuse them)."""
+        from ..kernel import LaneForm, LawKernel, Params, kernel_key, memo
+
+        rk = _reference_kernel(self, n)
+        mk = _nominal_kernel(self, self.model, n)
+        params = (Params.of(Kp=(self.Kp, (n, n)), Kd=(self.Kd, (n, n)))
+                  + rk.params.prefixed("reference.")
+                  + Params.of(**{"model.p": (mk.p, mk.p.shape)}))
+        key = kernel_key(factory, n, rk, mk)
+        lane = (LaneForm(kind, self.Kp, self.Kd, nominal=mk.p[:7], reference=rk)
+                if mk.lane else None)
+        return LawKernel(fn=memo(key, lambda: factory(n, rk, mk)), key=key, params=params,
+                         work=_tracking_work(n, _base(n, mk)), nominal=mk,
+                         leaves_dynamics=True, lane=lane)
 
     def __repr__(self):
         return (f"{type(self).__name__}(model={type(self.model).__name__}, "
@@ -102,6 +122,10 @@ class FeedbackLinearization(_TrackingLaw):
         a = ddq_d + matvec(self.Kp, e) + matvec(self.Kd, de)
         m = self.model
         return matvec(m.inertia(q), a) + m.coriolis(q, dq) + m.gravity(q) + m.friction(dq)
+
+    def kernel(self, n):
+        """The compiled form (:func:`_feedback_linearization_factory`)."""
+        return self._law_kernel(n, _feedback_linearization_factory, "feedback_linearization")
 
     def imposed_error(self, t, e0, de0) -> tuple[np.ndarray, np.ndarray]:
         """The error an exact model imposes, solving :math:`\\ddot e + K_D\\dot e + K_P e = 0`.
@@ -193,6 +217,10 @@ class PadenPanja(_TrackingLaw):
         return (matvec(m.inertia(q), ddq_d) + matvec(m.coriolis_matrix(q, dq), dq_d)
                 + m.gravity(q) + m.friction(dq_d) + matvec(self.Kp, e) + matvec(self.Kd, de))
 
+    def kernel(self, n):
+        """The compiled form (:func:`_paden_panja_factory`)."""
+        return self._law_kernel(n, _paden_panja_factory, "paden_panja")
+
     def lyapunov(self, result, robot) -> np.ndarray:
         """:math:`V = \\tfrac12\\dot e^T M(q)\\dot e + \\tfrac12 e^T K_P e` along a run.
 
@@ -207,6 +235,111 @@ class PadenPanja(_TrackingLaw):
         de, e = result.de, result.e
         return 0.5 * np.einsum("...i,...i->...", de, matvec(M, de)) + 0.5 * np.einsum(
             "...i,...i->...", e, matvec(self.Kp, e))
+
+
+# ---------------------------------------------------------------------------------------
+# compiled forms (see roboctrl.kernel). Scratch w: M̂ (n·n, row-major), h = Ŝq̇ + ĝ (n), Ŝ
+# (n·n), a, c, f (n each), then the reference block of _tracking_errors, placed past the
+# nominal model's own scratch (a plant reusing M̂, h gets w as its scratch).
+# ---------------------------------------------------------------------------------------
+def _offsets(n):
+    """M, h, S, a, c, f: where the law's terms lie in w."""
+    return 0, n * n, n * n + n, 2 * n * n + n, 2 * n * n + 2 * n, 2 * n * n + 3 * n
+
+
+def _base(n, mk):
+    """Where the reference block starts in w."""
+    return max(2 * n * n + 4 * n, mk.work)
+
+
+def _dynamics(n, mk):
+    """``nominal(q, dq, p, w)``: M̂(q), Ŝ(q, q̇) and ĝ(q) (into h) of the nominal model of
+    parameters ``p`` into ``w``."""
+    from ..kernel import jit
+
+    _, H, S, _, _, _ = _offsets(n)
+    inertia, coriolis_matrix, gravity = mk.inertia, mk.coriolis_matrix, mk.gravity
+
+    def nominal(q, dq, p, w):
+        inertia(q, p, w[0:n * n].reshape((n, n)))
+        coriolis_matrix(q, dq, p, w[S:S + n * n].reshape((n, n)))
+        gravity(q, p, w[H:H + n])
+
+    return jit(nominal, cache=False)
+
+
+def _parts(n, rk, mk):
+    """What both kernels close over: in P the offset of K_D, of ``model.p`` and its size
+    (the reference's parameters lie between, after K_P, K_D), in w the start of the
+    reference block, and the kernels ``errors``, ``nominal``, ``friction``."""
+    RP, W = 2 * n * n, _base(n, mk)
+    return (n * n, RP + rk.params.size, mk.p.shape[0], W, _tracking_errors(n, rk, RP, W),
+            _dynamics(n, mk), mk.friction)
+
+
+def _feedback_linearization_factory(n, rk, mk):
+    """:math:`u = \\hat M(q)[\\ddot q_d + K_P e + K_D\\dot e] + \\hat S(q, \\dot q)\\dot q
+    + \\hat g(q) + \\hat F_v\\dot q`; leaves :math:`\\hat M` and :math:`\\hat S\\dot q + \\hat g`
+    in ``w``."""
+    from ..kernel import jit, matvec_add
+
+    mva = matvec_add()
+    KD, PM, NP, W, errors, nominal, friction = _parts(n, rk, mk)
+    _, H, S, A, C, F = _offsets(n)
+    DDR, E, DE = W + 2 * n, W + 4 * n + 1, W + 5 * n + 1
+
+    def feedback_linearization(t, q, dq, z, P, u, dz, w):
+        errors(t, q, dq, P, w)
+        p = P[PM:PM + NP]
+        a, c = w[A:A + n], w[C:C + n]
+        for i in range(n):
+            a[i] = w[DDR + i]
+            c[i] = 0.0
+            u[i] = 0.0
+        mva(P, 0, w[E:E + n], n, a)
+        mva(P, KD, w[DE:DE + n], n, a)
+        nominal(q, dq, p, w)
+        mva(w, S, dq, n, c)
+        friction(dq, p, w[F:F + n])
+        mva(w, 0, a, n, u)
+        for i in range(n):
+            u[i] = u[i] + c[i] + w[H + i] + w[F + i]
+            w[H + i] = c[i] + w[H + i]
+
+    return jit(feedback_linearization, cache=False)
+
+
+def _paden_panja_factory(n, rk, mk):
+    """:math:`u = \\hat M\\ddot q_d + \\hat S(q, \\dot q)\\dot q_d + \\hat g + \\hat F_v\\dot q_d
+    + K_P e + K_D\\dot e`; leaves :math:`\\hat M` and :math:`\\hat S\\dot q + \\hat g` (S applied
+    to the measured :math:`\\dot q` once more, for the plant) in ``w``."""
+    from ..kernel import jit, matvec_add
+
+    mva = matvec_add()
+    KD, PM, NP, W, errors, nominal, friction = _parts(n, rk, mk)
+    _, H, S, _, C, F = _offsets(n)
+    DR, DDR, E, DE = W + n, W + 2 * n, W + 4 * n + 1, W + 5 * n + 1
+
+    def paden_panja(t, q, dq, z, P, u, dz, w):
+        errors(t, q, dq, P, w)
+        p = P[PM:PM + NP]
+        dr, c = w[DR:DR + n], w[C:C + n]
+        for i in range(n):
+            u[i] = 0.0
+            c[i] = 0.0
+        nominal(q, dq, p, w)
+        mva(w, 0, w[DDR:DDR + n], n, u)
+        mva(w, S, dr, n, u)
+        friction(dr, p, w[F:F + n])
+        for i in range(n):
+            u[i] = u[i] + w[H + i] + w[F + i]
+        mva(P, 0, w[E:E + n], n, u)
+        mva(P, KD, w[DE:DE + n], n, u)
+        mva(w, S, dq, n, c)
+        for i in range(n):
+            w[H + i] = c[i] + w[H + i]
+
+    return jit(paden_panja, cache=False)
 
 
 def _new_home():  # the deprecation shim's lazy import (listed in tests/test_layers.py)
