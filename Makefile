@@ -8,7 +8,7 @@ PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check -c co
 RUN    := $(VENV)/.installed-run
 DEV    := $(VENV)/.installed-dev
 
-.PHONY: tour test test-slow test-all lint bench bench-peers clean
+.PHONY: tour test test-slow test-all lint bench bench-peers bench-ab clean
 
 $(RUN): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 1; }
@@ -50,6 +50,11 @@ $(BENCH)/.installed: pyproject.toml constraints.txt benchmarks/requirements-peer
 bench-peers: $(BENCH)/.installed
 	@for f in benchmarks/bench_closed_loop.py benchmarks/bench_ur5.py; do echo "== $$f"; \
 		OMP_NUM_THREADS=1 $(BENCH)/bin/python $$f; done
+
+# the working tree against a base commit (default 1ca15e0), both sides in one run
+# (benchmarks/README.md); options through AB, e.g. make bench-ab AB="--base HEAD --quick"
+bench-ab: $(DEV)
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/bench_ab.py $(AB)
 
 clean:
 	rm -rf $(VENV) $(BENCH) report .pytest_cache

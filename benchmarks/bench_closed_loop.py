@@ -17,10 +17,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +28,6 @@ from _common import (  # noqa: E402
     B_W3,
     DT,
     KD,
-    KP,
     Q0_2R,
     T_W2,
     T_W3,
@@ -40,19 +37,18 @@ from _common import (  # noqa: E402
     peer,
     pin_model_from_data,
     pin_w2,
-    sinusoid_reference,
     track_error,
 )
 from _peers import w2_peers  # noqa: E402
+from _workloads import run_probe, w2_2r, w3_2r  # noqa: E402
 
 import roboctrl  # noqa: E402
-from roboctrl.control import FeedbackLinearization  # noqa: E402
 from roboctrl.models import Planar2R  # noqa: E402
 from roboctrl.models.robots import planar_2r  # noqa: E402
 
 
-def w2_roboctrl(robot, T, repeats):
-    law = FeedbackLinearization(robot, Kp=KP, Kd=KD, reference=sinusoid_reference(Q0_2R))
+def w2_roboctrl(T, repeats):
+    robot, law, _ = w2_2r()
     roboctrl.simulate(robot, law, 0.01, Q0_2R)  # compile / load the cache
     wall, cpu, res = best_of(lambda: roboctrl.simulate(robot, law, T, Q0_2R, dt=DT), repeats)
     emit(workload="W2", case="a", robot="2r", tool="roboctrl", backend=res.backend,
@@ -62,8 +58,8 @@ def w2_roboctrl(robot, T, repeats):
     return wall
 
 
-def w2_numpy(robot, T):
-    law = FeedbackLinearization(robot, Kp=KP, Kd=KD, reference=sinusoid_reference(Q0_2R))
+def w2_numpy(T):
+    robot, law, _ = w2_2r()
     wall, cpu, res = best_of(lambda: roboctrl.simulate(robot, law, T, Q0_2R, backend="numpy"),
                              1)
     emit(workload="W2", case="a", robot="2r", tool="roboctrl", backend="numpy", sim_time=T,
@@ -87,9 +83,8 @@ def w2_pinocchio(T, repeats, ours):
          same_model_max_dM=float(dM), ratio_peer_over_roboctrl=wall / ours)
 
 
-def w3_roboctrl(robot, T, B, repeats):
-    Kp = np.linspace(50.0, 200.0, B)[:, None, None] * np.eye(2)
-    law = FeedbackLinearization(robot, Kp=Kp, Kd=KD, reference=sinusoid_reference(Q0_2R))
+def w3_roboctrl(T, B, repeats):
+    robot, law, _ = w3_2r(B)
     roboctrl.simulate(robot, law, 0.01, Q0_2R)
     wall, cpu, res = best_of(lambda: roboctrl.simulate(robot, law, T, Q0_2R, dt=DT), repeats)
     steps = B * int(round(T / DT))
@@ -142,46 +137,14 @@ def w3_pinocchio(T, B, repeats, ours, nthreads=2):
          max_final_err=track_error(q, Q0_2R, T), ratio_roboctrl_over_peer=ours / (steps / wall))
 
 
-_PROBE = r"""
-import time, json
-t0 = time.perf_counter()
-import roboctrl
-from roboctrl.control import FeedbackLinearization
-from roboctrl.models import Planar2R
-from roboctrl.trajectory import Sinusoid
-import numpy as np
-t1 = time.perf_counter()
-robot = Planar2R()
-law = FeedbackLinearization(robot, 100.0, 20.0, Sinusoid([0.3, 0.6], 0.5, 1.0))
-roboctrl.simulate(robot, law, 0.01, [0.3, 0.6], backend="compiled")
-t2 = time.perf_counter()
-law = FeedbackLinearization(robot, np.linspace(50, 200, 8)[:, None, None] * np.eye(2), 20.0,
-                            Sinusoid([0.3, 0.6], 0.5, 1.0))
-roboctrl.simulate(robot, law, 0.01, [0.3, 0.6], backend="compiled")
-t3 = time.perf_counter()
-# another closed loop (its own specialisation; the shared leaf kernels are compiled)
-from roboctrl.control import PDGravityCompensation
-roboctrl.simulate(robot, PDGravityCompensation(robot, 50.0, 10.0, [0.5, 0.5]), 0.01,
-                  [0.3, 0.6], backend="compiled")
-t4 = time.perf_counter()
-print(json.dumps({"import_s": t1 - t0, "first_single_s": t2 - t1, "first_batch_s": t3 - t2,
-                  "first_other_law_s": t4 - t3}))
-"""
-
-
 def compile_times():
     # a fresh clone: empty numba cache and empty roboctrl cache (generated loop modules)
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache, ROBOCTRL_CACHE=os.path.join(cache, "rc"))
         for label in ("cold", "warm"):
-            c0 = time.perf_counter()
-            out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
-                                 text=True, check=True).stdout
-            import json
-
-            d = json.loads(out.strip().splitlines()[-1])
-            emit(workload="compile", case="d", cache=label, process_s=time.perf_counter() - c0,
-                 **d, target_first_single_s=3.0 if label == "cold" else 0.5)
+            d, process_s = run_probe(env, sys.executable)
+            emit(workload="compile", case="d", cache=label, process_s=process_s, **d,
+                 target_first_single_s=3.0 if label == "cold" else 0.5)
 
 
 def w3_other_peers():
@@ -198,18 +161,17 @@ def main():
     a = ap.parse_args()
     only = a.only.split(",")
     R = 2 if a.quick else 5
-    robot = Planar2R()
     emit(workload="env", python=sys.version.split()[0], numpy=np.__version__,
          cores=os.cpu_count(), omp=os.environ.get("OMP_NUM_THREADS"))
     if "a" in only:
         T = 1.0 if a.quick else T_W2
-        ours = w2_roboctrl(robot, T, R)
-        w2_numpy(robot, min(T, 1.0))
+        ours = w2_roboctrl(T, R)
+        w2_numpy(min(T, 1.0))
         w2_pinocchio(T, max(1, R // 2), ours)
-        w2_peers(planar_2r(), robot, Q0_2R, T, ours, "a", repeats=max(1, R // 2))
+        w2_peers(planar_2r(), w2_2r()[0], Q0_2R, T, ours, "a", repeats=max(1, R // 2))
     if "b" in only:
         B = 100 if a.quick else B_W3
-        ours = w3_roboctrl(robot, T_W3, B, R)
+        ours = w3_roboctrl(T_W3, B, R)
         w3_pinocchio(T_W3 if not a.quick else 0.2, B, 1 if a.quick else 3, ours)
         w3_other_peers()
     if "d" in only:

@@ -19,34 +19,21 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (  # noqa: E402
-    KD,
-    KP,
     best_of,
     emit,
     not_installed,
     peer,
     pin_model_from_data,
     pin_w2,
-    sinusoid_reference,
 )
+from _workloads import planar_arm, scaling_2r, scaling_loop  # noqa: E402
 
 import roboctrl  # noqa: E402
-from roboctrl.control import FeedbackLinearization  # noqa: E402
-from roboctrl.models import Planar2R  # noqa: E402
-from roboctrl.models.robots import DHRow, Link, RobotData, _rod  # noqa: E402
 from roboctrl.models.symbolic import derive  # noqa: E402
 
 
-def planar_arm(n, total=2.0, mass=1.0):
-    l = total / n
-    dh = tuple(DHRow("R", l, 0.0, 0.0) for _ in range(n))
-    links = tuple(Link(mass, (-l / 2, 0.0, 0.0), _rod(mass, l, "x")) for _ in range(n))
-    return RobotData(f"planar_{n}r_uniform", dh, links, (0.0, -9.81, 0.0))
-
-
-def run(robot, T, repeats, label, n, data=None):
-    q0 = np.linspace(0.3, -0.3, n)
-    law = FeedbackLinearization(robot, Kp=KP, Kd=KD, reference=sinusoid_reference(q0))
+def run(loop, T, repeats, label, n):
+    robot, law, q0 = loop
     c0 = time.perf_counter()
     roboctrl.simulate(robot, law, 0.01, q0, backend="compiled")
     first = time.perf_counter() - c0
@@ -67,15 +54,14 @@ def main():
     pin = peer("pinocchio")
     if pin is None:
         not_installed("pinocchio", "scaling")
-    run(Planar2R(l=(1.0, 1.0), m=(1.0, 1.0), dc=(0.5, 0.5), I=(1 / 12, 1 / 12)), T, R,
-        "Planar2R (closed form)", 2)
+    run(scaling_2r(), T, R, "Planar2R (closed form)", 2)
     for n in range(2, a.max_joints + 1):
         data = planar_arm(n)
         t0 = time.perf_counter()
         robot = derive(data).numeric()
         emit(workload="scaling", tool="roboctrl", joints=n, derive_or_load_s=time.perf_counter()
              - t0)
-        ours = run(robot, T, R, "generated symbolic", n)
+        ours = run(scaling_loop(robot, n), T, R, "generated symbolic", n)
         if pin is not None:
             model = pin_model_from_data(pin, data)
             q0 = np.linspace(0.3, -0.3, n)

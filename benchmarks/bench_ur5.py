@@ -20,8 +20,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (  # noqa: E402
-    KD,
-    KP,
     Q0_UR5,
     T_W2,
     best_of,
@@ -30,15 +28,13 @@ from _common import (  # noqa: E402
     peer,
     pin_model_from_data,
     pin_w2,
-    sinusoid_reference,
     track_error,
 )
 from _peers import w2_peers  # noqa: E402
+from _workloads import w2_ur5  # noqa: E402
 
 import roboctrl  # noqa: E402
-from roboctrl.control import FeedbackLinearization  # noqa: E402
 from roboctrl.models.robots import ur5  # noqa: E402
-from roboctrl.models.symbolic import derive_robot  # noqa: E402
 
 
 def main():
@@ -47,9 +43,8 @@ def main():
     a = ap.parse_args()
     T = 1.0 if a.quick else T_W2
     t0 = time.perf_counter()
-    robot = derive_robot("ur5").numeric()
+    robot, law, _ = w2_ur5()
     t1 = time.perf_counter()
-    law = FeedbackLinearization(robot, Kp=KP, Kd=KD, reference=sinusoid_reference(Q0_UR5))
     roboctrl.simulate(robot, law, 0.01, Q0_UR5, backend="compiled")
     t2 = time.perf_counter()
     emit(workload="setup", robot="ur5", derive_or_load_s=t1 - t0,
