@@ -18,12 +18,17 @@ from __future__ import annotations
 import dataclasses
 import functools
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_positive, check_finite
 from ..errors import ParameterError
 from .base import ModelBase
+
+if TYPE_CHECKING:
+    from ..kernel import ModelKernel
 
 __all__ = ["CartesianRobot"]
 
@@ -58,7 +63,7 @@ class CartesianRobot(ModelBase):
     n: int = field(default=0, init=False, repr=False)
     joint_types: tuple[str, ...] = field(default=(), init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         m = as_positive("m", self.m)
         if m.ndim != 1 or m.size == 0:
             raise ParameterError(f"m: expected a non-empty sequence of masses, got {self.m!r}")
@@ -79,67 +84,69 @@ class CartesianRobot(ModelBase):
         set_("joint_types", ("P",) * n)
 
     @property
-    def _mu(self) -> np.ndarray:
+    def _mu(self) -> NDArray[np.float64]:
         return np.cumsum(np.asarray(self.m)[::-1])[::-1]
 
     @property
-    def _gvec(self) -> np.ndarray:
+    def _gvec(self) -> NDArray[np.float64]:
         g = np.zeros(self.n)
         if self.gravity_axis is not None:
             g[self.gravity_axis] = self.g0 * self._mu[self.gravity_axis]
         return g
 
     @property
-    def parameter_names(self):
+    def parameter_names(self) -> tuple[str, ...]:
         return tuple(f"mu{i + 1}" for i in range(self.n)) + ("g",) + tuple(
             f"fv{i + 1}" for i in range(self.n)
         )
 
     @property
-    def parameters(self) -> np.ndarray:
+    def parameters(self) -> NDArray[np.float64]:
         gi = self._gvec[self.gravity_axis] if self.gravity_axis is not None else 0.0
         return np.concatenate([self._mu, [gi], np.asarray(self.fv)])
 
-    def with_parameters(self, **changes):
+    def with_parameters(self, **changes: Any) -> CartesianRobot:
         unknown = set(changes) - {"m", "g0", "gravity_axis", "fv"}
         if unknown:
             raise ParameterError(f"with_parameters: unknown parameter(s) {sorted(unknown)}")
         return dataclasses.replace(self, **changes)
 
-    def inertia(self, q):
+    def inertia(self, q: ArrayLike) -> NDArray[np.float64]:
         q = self._q(q)
         return np.broadcast_to(np.diag(self._mu), q.shape[:-1] + (self.n, self.n)).copy()
 
-    def coriolis_matrix(self, q, dq):
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         q, dq = self._q(q), self._q(dq, "dq")
         return np.zeros(np.broadcast_shapes(q.shape, dq.shape)[:-1] + (self.n, self.n))
 
-    def gravity(self, q):
+    def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
         return np.broadcast_to(self._gvec, self._q(q).shape).copy()
 
-    def gravity_jacobian(self, q):
+    def gravity_jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         return np.zeros(self._q(q).shape + (self.n,))
 
-    def potential_energy(self, q):
+    def potential_energy(self, q: ArrayLike) -> NDArray[np.float64]:
         q = self._q(q)
         return q @ self._gvec
 
-    def forward_dynamics(self, q, dq, tau):
+    def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
         ddq = (tau - self._gvec - np.asarray(self.fv) * dq) / self._mu
         return np.broadcast_to(ddq, np.broadcast_shapes(q.shape, ddq.shape)).copy()
 
-    def forward_kinematics(self, q):
+    def forward_kinematics(self, q: ArrayLike) -> NDArray[np.float64]:
         return self._q(q).copy()
 
-    def jacobian(self, q):
+    def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         return np.broadcast_to(np.eye(self.n), self._q(q).shape + (self.n,)).copy()
 
-    def jacobian_dot(self, q, dq):
+    def jacobian_dot(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         q, dq = self._q(q), self._q(dq, "dq")
         return np.zeros(np.broadcast_shapes(q.shape, dq.shape) + (self.n,))
 
-    def regressor(self, q, dq, dq_r, ddq_r):
+    def regressor(
+        self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike, ddq_r: ArrayLike
+    ) -> NDArray[np.float64]:
         q, dq = self._q(q), self._q(dq, "dq")
         ddq_r, dq_r = self._q(ddq_r, "ddq_r"), self._q(dq_r, "dq_r")
         shape = np.broadcast_shapes(q.shape, dq.shape, ddq_r.shape, dq_r.shape)
@@ -152,7 +159,7 @@ class CartesianRobot(ModelBase):
         return np.concatenate([Ym, yg, Yf], axis=-1)
 
     # -- compiled form ---------------------------------------------------------------
-    def kernel(self):
+    def kernel(self) -> ModelKernel:
         """The compiled form (:class:`~roboctrl.kernel.ModelKernel`), with the parameter
         vector ``p = (μ_1 … μ_n, g_1 … g_n, f_{v1} … f_{vn}, i_g)``: the diagonal of
         :math:`M`, the (constant) gravity vector, the friction coefficients and the index

@@ -29,13 +29,18 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_array, as_positive, check_finite
 from ..errors import DimensionError, ParameterError
 from .base import ModelBase, matvec
 from .planar2r import replace_physical
+
+if TYPE_CHECKING:
+    from ..kernel import ModelKernel
 
 __all__ = ["PlanarArm"]
 
@@ -85,7 +90,7 @@ class PlanarArm(ModelBase):
     joint_types: tuple[str, ...] = field(default=(), init=False, repr=False)
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)
         lv = check_finite("l", as_array("l", self.l))
         if lv.ndim != 1 or lv.shape[0] < 1:
@@ -118,7 +123,7 @@ class PlanarArm(ModelBase):
 
     # -- parameters ----------------------------------------------------------------
     @property
-    def _L(self) -> np.ndarray:
+    def _L(self) -> NDArray[np.float64]:
         return self._cache["L"]
 
     @property
@@ -140,16 +145,16 @@ class PlanarArm(ModelBase):
         return names + tuple(f"fv{j + 1}" for j in range(self.n)) if self.regress_friction else names
 
     @property
-    def parameters(self) -> np.ndarray:
+    def parameters(self) -> NDArray[np.float64]:
         a = list(self.coefficients.values())
         return np.array(a + list(self.fv) if self.regress_friction else a)
 
-    def with_parameters(self, **changes) -> PlanarArm:
+    def with_parameters(self, **changes: Any) -> PlanarArm:
         """A copy with physical parameters changed, e.g. ``arm.with_parameters(m=(2, 1, 1))``."""
         return replace_physical(self, changes)
 
     # -- the terms, linear in (alpha, beta) -------------------------------------------
-    def _A(self, alpha, beta) -> np.ndarray:
+    def _A(self, alpha, beta) -> NDArray[np.float64]:
         n, l = self.n, np.asarray(self.l)
         j, k = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
         A = l[np.minimum(j, k)] * beta[np.maximum(j, k)]
@@ -171,12 +176,12 @@ class PlanarArm(ModelBase):
         L = self._L
         return L.T @ X @ L
 
-    def inertia(self, q) -> np.ndarray:
+    def inertia(self, q: ArrayLike) -> NDArray[np.float64]:
         """:math:`M = L^T H(\\varphi) L`."""
         q = self._q(q)
         return self._sandwich(self._H(q, self._cache["A"]))
 
-    def coriolis_matrix(self, q, dq) -> np.ndarray:
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Christoffel matrix :math:`S = L^T S_\\varphi L`.
 
         :math:`(S_\\varphi)_{jk} = A_{jk}\\sin(\\varphi_j-\\varphi_k)\\dot\\varphi_k`.
@@ -184,7 +189,7 @@ class PlanarArm(ModelBase):
         q, dq = self._q(q), self._q(dq, "dq")
         return self._sandwich(self._S_phi(q, dq, self._cache["A"]))
 
-    def coriolis(self, q, dq) -> np.ndarray:
+    def coriolis(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """:math:`c = L^T c_\\varphi` with
         :math:`(c_\\varphi)_j = \\sum_k A_{jk}\\sin(\\varphi_j - \\varphi_k)\\dot\\varphi_k^2`."""
         q, dq = self._q(q), self._q(dq, "dq")
@@ -194,11 +199,11 @@ class PlanarArm(ModelBase):
     def _gravity(self, q, beta):
         return matvec(self._L.T, self.g0 * beta * np.cos(self._phi(q)))
 
-    def gravity(self, q) -> np.ndarray:
+    def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
         """:math:`g = L^T g_0(\\beta_j\\cos\\varphi_j)_j`."""
         return self._gravity(self._q(q), self._cache["beta"])
 
-    def gravity_jacobian(self, q) -> np.ndarray:
+    def gravity_jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """Exact :math:`\\partial g/\\partial q = -L^T\\operatorname{diag}(g_0\\beta_j
         \\sin\\varphi_j)\\,L` (symmetric: the Hessian of :math:`U_g`), shape ``(..., n, n)``."""
         q = self._q(q)
@@ -206,15 +211,17 @@ class PlanarArm(ModelBase):
         L = self._L
         return -np.einsum("ji,...j,jk->...ik", L, d, L)
 
-    def potential_energy(self, q) -> np.ndarray:
+    def potential_energy(self, q: ArrayLike) -> NDArray[np.float64]:
         """:math:`U_g = g_0\\sum_j\\beta_j\\sin\\varphi_j`."""
         q = self._q(q)
         return self.g0 * np.sum(self._alpha_beta()[1] * np.sin(self._phi(q)), axis=-1)
 
-    def friction(self, dq) -> np.ndarray:
+    def friction(self, dq: ArrayLike) -> NDArray[np.float64]:
         return self._cache["fv"] * self._q(dq, "dq")
 
-    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
+    def regressor(
+        self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike, ddq_r: ArrayLike
+    ) -> NDArray[np.float64]:
         """:math:`Y` with :math:`Ya = M\\ddot q_r + S\\dot q_r + g\\ (+F_v\\dot q_r)`.
 
         Shape ``(..., n, 2n)`` (``(..., n, 3n)`` with friction columns).
@@ -243,54 +250,54 @@ class PlanarArm(ModelBase):
         return np.stack(cols, -1)
 
     # -- kinematics ----------------------------------------------------------------
-    def forward_kinematics(self, q) -> np.ndarray:
+    def forward_kinematics(self, q: ArrayLike) -> NDArray[np.float64]:
         """:math:`p = \\sum_j l_j(\\cos\\varphi_j, \\sin\\varphi_j)`."""
         phi = self._phi(self._q(q))
         l = np.asarray(self.l)
         return np.stack([np.sum(l * np.cos(phi), -1), np.sum(l * np.sin(phi), -1)], -1)
 
-    def link_points(self, q) -> np.ndarray:
+    def link_points(self, q: ArrayLike) -> NDArray[np.float64]:
         """Base, joint and tip positions, shape ``(..., n + 1, 2)``."""
         phi = self._phi(self._q(q))
         l = np.asarray(self.l)
         pts = np.cumsum(np.stack([l * np.cos(phi), l * np.sin(phi)], -1), axis=-2)
         return np.concatenate([np.zeros(pts.shape[:-2] + (1, 2)), pts], -2)
 
-    def _lengths_to(self, k) -> np.ndarray:
+    def _lengths_to(self, k) -> NDArray[np.float64]:
         if not isinstance(k, int | np.integer) or not 1 <= k <= self.n:
             raise ParameterError(f"k: expected a link index in 1 … {self.n}, got {k!r}")
         lk = np.asarray(self.l).copy()
         lk[k:] = 0.0
         return lk
 
-    def point_position(self, q, k: int) -> np.ndarray:
+    def point_position(self, q: ArrayLike, k: int) -> NDArray[np.float64]:
         """Position of the distal end of link ``k`` (1 … n; ``k = n`` is the tip), shape ``(..., 2)``."""
         phi, l = self._phi(self._q(q)), self._lengths_to(k)
         return np.stack([np.sum(l * np.cos(phi), -1), np.sum(l * np.sin(phi), -1)], -1)
 
-    def point_jacobian(self, q, k: int) -> np.ndarray:
+    def point_jacobian(self, q: ArrayLike, k: int) -> NDArray[np.float64]:
         """Jacobian of :meth:`point_position` (columns beyond ``k`` are zero), shape ``(..., 2, n)``."""
         phi, l = self._phi(self._q(q)), self._lengths_to(k)
         return np.stack([-l * np.sin(phi), l * np.cos(phi)], -2) @ self._L
 
-    def point_jacobian_dot(self, q, dq, k: int) -> np.ndarray:
+    def point_jacobian_dot(self, q: ArrayLike, dq: ArrayLike, k: int) -> NDArray[np.float64]:
         """Time derivative of :meth:`point_jacobian`, shape ``(..., 2, n)``."""
         phi, dphi = self._phi(self._q(q)), self._phi(self._q(dq, "dq"))
         l = self._lengths_to(k)
         return np.stack([-l * dphi * np.cos(phi), -l * dphi * np.sin(phi)], -2) @ self._L
 
-    def orientation(self, q) -> np.ndarray:
+    def orientation(self, q: ArrayLike) -> NDArray[np.float64]:
         """End-effector angle :math:`\\varphi_n = \\sum_i q_i`, shape ``(...)``."""
         return np.sum(self._q(q), axis=-1)
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """:math:`J = [\\,l_j(-\\sin\\varphi_j, \\cos\\varphi_j)\\,]_j\\,L`, shape ``(..., 2, n)``."""
         phi = self._phi(self._q(q))
         l = np.asarray(self.l)
         Jphi = np.stack([-l * np.sin(phi), l * np.cos(phi)], -2)
         return Jphi @ self._L
 
-    def jacobian_dot(self, q, dq) -> np.ndarray:
+    def jacobian_dot(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """:math:`\\dot J = [\\,-l_j\\dot\\varphi_j(\\cos\\varphi_j, \\sin\\varphi_j)\\,]_j\\,L`."""
         phi, dphi = self._phi(self._q(q)), self._phi(self._q(dq, "dq"))
         l = np.asarray(self.l)
@@ -302,7 +309,7 @@ class PlanarArm(ModelBase):
         return 2
 
     # -- compiled form ---------------------------------------------------------------
-    def kernel(self):
+    def kernel(self) -> ModelKernel:
         """The compiled form (:class:`~roboctrl.kernel.ModelKernel`, no regressor kernel),
         with the parameter vector ``p = (g_0, l_1 … l_n, β_1 … β_n, f_{v1} … f_{vn}, A)``
         (``A`` the n×n matrix of the module notes, row-major).

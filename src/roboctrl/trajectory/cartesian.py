@@ -19,13 +19,18 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_array, as_positive, as_vector, check_finite
 from ..errors import DimensionError, ParameterError
 from .base import Reference, as_time, check_order
 from .joint import Polynomial
+
+if TYPE_CHECKING:
+    from ..kernel import ReferenceKernel
 
 __all__ = [
     "CartesianReference",
@@ -42,7 +47,7 @@ __all__ = [
 _E = np.array([[0.0, -1.0], [1.0, 0.0]])  # dR/dθ = R E
 
 
-def rotation(theta) -> np.ndarray:
+def rotation(theta: ArrayLike) -> NDArray[np.float64]:
     """The planar rotation, shape ``theta.shape + (2, 2)``.
 
     .. math:: R(\\theta) = \\begin{pmatrix}\\cos\\theta & -\\sin\\theta\\\\
@@ -83,7 +88,7 @@ def _frame_from_angle(theta, dtheta, ddtheta) -> PathFrame:
     return PathFrame(theta, dtheta, ddtheta, R, dR, ddR)
 
 
-def path_frame(reference, t, *, speed_tol: float = 1e-9) -> PathFrame:
+def path_frame(reference: Reference, t: ArrayLike, *, speed_tol: float = 1e-9) -> PathFrame:
     """The path-aligned frame :math:`R(\\theta_t) = [\\hat t\\ \\hat n]` of a planar reference.
 
     .. math::
@@ -116,7 +121,9 @@ def path_frame(reference, t, *, speed_tol: float = 1e-9) -> PathFrame:
     return frame_from_derivatives(t, v, a, j, speed_tol=speed_tol)
 
 
-def frame_from_derivatives(t, v, a, j, *, speed_tol: float = 1e-9) -> PathFrame:
+def frame_from_derivatives(
+    t: ArrayLike, v: ArrayLike, a: ArrayLike, j: ArrayLike, *, speed_tol: float = 1e-9
+) -> PathFrame:
     """:func:`path_frame` from :math:`\\dot p_d, \\ddot p_d, \\dddot p_d` already evaluated at ``t``."""
     v2 = np.sum(v**2, axis=-1)
     bad = v2 <= speed_tol**2
@@ -133,7 +140,9 @@ def frame_from_derivatives(t, v, a, j, *, speed_tol: float = 1e-9) -> PathFrame:
     return _frame_from_angle(theta, dtheta, ddtheta)
 
 
-def task_frame_errors(frame: PathFrame, e, de):
+def task_frame_errors(
+    frame: PathFrame, e: ArrayLike, de: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Errors in the path frame: :math:`e_t = R^T e`, :math:`\\dot e_t = R^T\\dot e + \\dot R^T e`.
 
     ``e``, ``de`` of shape ``(T, *batch, 2)`` with a frame evaluated at the ``T`` times (or
@@ -163,7 +172,7 @@ class CartesianReference(Reference):
     def _order(self, order: int) -> int:
         return check_order(order, self.max_order)
 
-    def path_frame(self, t, *, speed_tol: float = 1e-9) -> PathFrame:
+    def path_frame(self, t: ArrayLike, *, speed_tol: float = 1e-9) -> PathFrame:
         """:func:`path_frame` of this reference."""
         return path_frame(_Plain(self), t, speed_tol=speed_tol)
 
@@ -198,23 +207,23 @@ class Segment(Polynomial):
 
     space = "task"
 
-    def __init__(self, p0, pf, T, t0=0.0, degree=5):
+    def __init__(self, p0: ArrayLike, pf: ArrayLike, T: float, t0: float = 0.0, degree: int = 5) -> None:
         super().__init__(p0, pf, T, t0=t0, degree=degree)
         if np.allclose(self.qf, self.q0, rtol=0.0, atol=0.0):
             raise ParameterError(f"pf: expected a point different from p0 = {self.q0.tolist()}")
 
     @property
-    def p0(self) -> np.ndarray:
+    def p0(self) -> NDArray[np.float64]:
         return self.q0
 
     @property
-    def pf(self) -> np.ndarray:
+    def pf(self) -> NDArray[np.float64]:
         return self.qf
 
-    def derivatives(self, t, order):
+    def derivatives(self, t: ArrayLike, order: int) -> list[NDArray[np.float64]]:
         return super().derivatives(as_time(t), check_order(order, 3))
 
-    def path_frame(self, t, *, speed_tol: float = 1e-9) -> PathFrame:
+    def path_frame(self, t: ArrayLike, *, speed_tol: float = 1e-9) -> PathFrame:
         if self.n != 2:
             raise DimensionError(
                 f"reference: the path frame needs a planar (2-D) segment, got dimension {self.n}"
@@ -225,11 +234,11 @@ class Segment(Polynomial):
         zero = np.zeros(t.shape)
         return _frame_from_angle(theta, zero, zero)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"Segment(p0={self.q0.tolist()}, pf={self.qf.tolist()}, T={self.T}, "
                 f"t0={self.t0}, degree={self.degree})")
 
-    def kernel(self):
+    def kernel(self) -> ReferenceKernel:
         """The compiled form: :meth:`Polynomial.kernel` (up to the jerk) and, for a planar
         segment, the parameter ``frame_angle``: the fixed angle
         :math:`\\operatorname{atan2}(\\Delta y, \\Delta x)` of its :meth:`path_frame`, which
@@ -275,8 +284,10 @@ class Ellipse(CartesianReference):
     array([1.5, 0. ])
     """
 
-    def __init__(self, center, a, b, omega, phase=0.0, tilt=0.0, *, omega_final=None,
-                 ramp_time=None):
+    def __init__(
+        self, center: ArrayLike, a: float, b: float, omega: float, phase: float = 0.0,
+        tilt: float = 0.0, *, omega_final: float | None = None, ramp_time: float | None = None,
+    ) -> None:
         c = check_finite("center", as_array("center", center))
         if c.shape != (2,):
             raise DimensionError(f"center: expected shape (2,), got shape {c.shape}")
@@ -298,7 +309,7 @@ class Ellipse(CartesianReference):
                           else float(as_positive("ramp_time", ramp_time, shape=())))
         self._R = rotation(self.tilt)
 
-    def phase_derivatives(self, t) -> tuple[np.ndarray, ...]:
+    def phase_derivatives(self, t: ArrayLike) -> tuple[NDArray[np.float64], ...]:
         """:math:`(\\varphi, \\dot\\varphi, \\ddot\\varphi, \\dddot\\varphi)` at times ``t``."""
         t = as_time(t)
         w0, w1, Tr = self.omega, self.omega_final, self.ramp_time
@@ -316,7 +327,7 @@ class Ellipse(CartesianReference):
         phi = self.phase + w0 * t + dw * (Tr * S + after)
         return phi, w0 + dw * s, dw * ds / Tr, dw * dds / Tr**2
 
-    def derivatives(self, t, order):
+    def derivatives(self, t: ArrayLike, order: int) -> list[NDArray[np.float64]]:
         order = self._order(order)
         t = as_time(t)
         f, f1, f2, f3 = self.phase_derivatives(t)
@@ -340,7 +351,7 @@ class Ellipse(CartesianReference):
         |\\dot\\varphi| > 0`), else the reason."""
         return "" if self.omega * self.omega_final > 0 else "the ellipse's phase speed may vanish"
 
-    def kernel(self):
+    def kernel(self) -> ReferenceKernel:
         """The compiled form, up to the jerk (order 3): parameters ``center`` (2,), ``a``,
         ``b``, ``omega``, ``phase``, ``rotation`` (2, 2) :math:`R(\\psi)`, ``omega_final``
         and ``ramp_time`` (0: a constant speed)."""
@@ -354,14 +365,17 @@ class Ellipse(CartesianReference):
         fn, key = _compiled_ellipse()
         return ReferenceKernel(n=2, fn=fn, key=key, params=params, order=3)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         ramp = (f", omega_final={self.omega_final}, ramp_time={self.ramp_time}"
                 if self.ramp_time is not None else "")
         return (f"Ellipse(center={self.center.tolist()}, a={self.a}, b={self.b}, "
                 f"omega={self.omega}, phase={self.phase}, tilt={self.tilt}{ramp})")
 
 
-def Circle(center, radius, omega, phase=0.0, *, omega_final=None, ramp_time=None) -> Ellipse:
+def Circle(
+    center: ArrayLike, radius: float, omega: float, phase: float = 0.0, *, omega_final: float | None = None,
+    ramp_time: float | None = None,
+) -> Ellipse:
     """A circle of the given ``radius``: an :class:`Ellipse` with equal semi-axes.
 
     >>> Circle([0.0, 0.0], 2.0, omega=0.5).evaluate(0.0)[1]
@@ -381,7 +395,7 @@ def _scalar(name, x) -> float:
 # ---------------------------------------------------------------------------------------
 # compiled forms (see roboctrl.kernel): fn(t, P, out) writes p_d, ṗ_d, p̈_d, p⃛_d into out
 # ---------------------------------------------------------------------------------------
-def k_ellipse(t, P, out):
+def k_ellipse(t: float, P: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     """:meth:`Ellipse.derivatives` of orders 0 … 3 at one time (the parameters of
     :meth:`Ellipse.kernel`: c 0:2, a 2, b 3, ω 4, φ(0) 5, R 6:10, ω_final 10, ramp 11)."""
     # math.pow for the powers above 2, as numpy takes them: bit-for-bit the numpy method

@@ -2,18 +2,24 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import make_interp_spline
 
 from .._validate import as_array, as_positive, check_finite
 from ..errors import DimensionError, ParameterError
 from .base import Reference, check_order
 
+if TYPE_CHECKING:
+    from ..kernel import ReferenceKernel
+
 __all__ = ["Constant", "Cubic", "Quintic", "Polynomial", "Sinusoid", "Waypoints", "as_reference",
            "as_setpoint", "is_constant"]
 
 
-def _vec(name, x, n=None) -> np.ndarray:
+def _vec(name, x, n=None) -> NDArray[np.float64]:
     a = check_finite(name, as_array(name, x))
     if a.ndim == 0:
         a = a[None] if n is None else np.full(n, float(a))
@@ -32,19 +38,19 @@ class Constant(Reference):
     array([1., 2.])
     """
 
-    def __init__(self, q_d):
+    def __init__(self, q_d: ArrayLike) -> None:
         self.q_d = _vec("q_d", q_d)
         self.n = self.q_d.shape[0]
 
-    def derivatives(self, t, order):
+    def derivatives(self, t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
         order = check_order(order)
         q = np.broadcast_to(self.q_d, t.shape + (self.n,)).copy()
         return [q] + [np.zeros_like(q) for _ in range(order)]
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"Constant(q_d={self.q_d.tolist()})"
 
-    def kernel(self):
+    def kernel(self) -> ReferenceKernel:
         """The compiled form: parameters ``q_d`` (n,), every derivative zero."""
         from ..kernel import Params, ReferenceKernel
 
@@ -72,7 +78,7 @@ class Polynomial(Reference):
         9: [0, 0, 0, 0, 0, 126, -420, 540, -315, 70],
     }
 
-    def __init__(self, q0, qf, T, t0=0.0, degree=5):
+    def __init__(self, q0: ArrayLike, qf: ArrayLike, T: float, t0: float = 0.0, degree: int = 5) -> None:
         self.q0 = _vec("q0", q0)
         self.qf = _vec("qf", qf, self.q0.shape[0])
         self.T = float(as_positive("T", T, shape=()))
@@ -87,7 +93,7 @@ class Polynomial(Reference):
         c = np.polynomial.Polynomial(self._COEFFS[degree])
         self._s = [c.deriv(k) for k in range(degree + 1)]  # s^(k) = 0 for k > degree
 
-    def derivatives(self, t, order):
+    def derivatives(self, t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
         order = check_order(order)
         tau = np.clip((t - self.t0) / self.T, 0.0, 1.0)
         inside = ((t >= self.t0) & (t <= self.t0 + self.T)).astype(float)
@@ -101,7 +107,7 @@ class Polynomial(Reference):
             out.append((self.q0 if k == 0 else 0.0) + sk[..., None] * dq)
         return out
 
-    def peaks(self) -> dict[str, np.ndarray]:
+    def peaks(self) -> dict[str, NDArray[np.float64]]:
         """Peak |velocity|, |acceleration| and |jerk| per coordinate, in closed form.
 
         For the cubic: :math:`1.5\\,\\Delta/T`, :math:`6\\Delta/T^2`, :math:`12\\Delta/T^3`;
@@ -119,13 +125,13 @@ class Polynomial(Reference):
             res[name] = max(abs(sk(c)) for c in cand) * d / self.T**k
         return res
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (
             f"Polynomial(q0={self.q0.tolist()}, qf={self.qf.tolist()}, T={self.T}, "
             f"t0={self.t0}, degree={self.degree})"
         )
 
-    def kernel(self):
+    def kernel(self) -> ReferenceKernel:
         """The compiled form, one kernel for every degree: parameters ``q0``, ``qf`` (n,),
         ``t0``, ``T_powers`` :math:`(T, T^2, T^3)` and ``s`` (4, 10), the coefficients of
         :math:`s, s', s'', s'''` (lowest first, padded with zeros), evaluated by Horner's
@@ -143,12 +149,12 @@ class Polynomial(Reference):
                                key=_kernel_key(_polynomial_factory, n), order=3)
 
 
-def Cubic(q0, qf, T, t0=0.0) -> Polynomial:
+def Cubic(q0: ArrayLike, qf: ArrayLike, T: float, t0: float = 0.0) -> Polynomial:
     """Rest-to-rest cubic: :math:`s(\\tau) = 3\\tau^2 - 2\\tau^3`."""
     return Polynomial(q0, qf, T, t0, degree=3)
 
 
-def Quintic(q0, qf, T, t0=0.0) -> Polynomial:
+def Quintic(q0: ArrayLike, qf: ArrayLike, T: float, t0: float = 0.0) -> Polynomial:
     """Rest-to-rest quintic (minimum jerk): :math:`s(\\tau) = 10\\tau^3 - 15\\tau^4 + 6\\tau^5`.
 
     >>> r = Quintic([0.0], [1.0], T=2.0)
@@ -166,14 +172,16 @@ class Sinusoid(Reference):
     array([0.5, 0.5])
     """
 
-    def __init__(self, offset, amplitude, omega, phase=0.0):
+    def __init__(
+        self, offset: ArrayLike, amplitude: ArrayLike, omega: ArrayLike, phase: ArrayLike = 0.0
+    ) -> None:
         self.offset = _vec("offset", offset)
         self.n = n = self.offset.shape[0]
         self.amplitude = _vec("amplitude", amplitude, n)
         self.omega = _vec("omega", omega, n)
         self.phase = _vec("phase", phase, n)
 
-    def derivatives(self, t, order):
+    def derivatives(self, t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
         order = check_order(order)
         arg = self.omega * t[..., None] + self.phase
         s, c = np.sin(arg), np.cos(arg)
@@ -184,13 +192,13 @@ class Sinusoid(Reference):
             out.append(A * w**k * seq[k % 4])
         return out
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (
             f"Sinusoid(offset={self.offset.tolist()}, amplitude={self.amplitude.tolist()}, "
             f"omega={self.omega.tolist()}, phase={self.phase.tolist()})"
         )
 
-    def kernel(self):
+    def kernel(self) -> ReferenceKernel:
         """The compiled form: parameters ``offset``, ``amplitude``, ``omega``, ``phase``."""
         from ..kernel import Params, ReferenceKernel
 
@@ -212,7 +220,7 @@ class Waypoints(Reference):
         The joint positions to pass through.
     """
 
-    def __init__(self, times, points):
+    def __init__(self, times: ArrayLike, points: ArrayLike) -> None:
         times = check_finite("times", as_array("times", times))
         pts = check_finite("points", as_array("points", points))
         if times.ndim != 1 or times.shape[0] < 2:
@@ -235,7 +243,7 @@ class Waypoints(Reference):
             self._spl = make_interp_spline(times, pts, k=5, bc_type=bc)
             self._poly = None
 
-    def derivatives(self, t, order):
+    def derivatives(self, t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
         order = check_order(order)
         if self._poly is not None:
             return self._poly.derivatives(t, order)
@@ -246,10 +254,10 @@ class Waypoints(Reference):
             out.append(self._spl(tc, nu=k) * inside)
         return out
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"Waypoints(times={self.times.tolist()}, points={self.points.tolist()})"
 
-    def kernel(self):
+    def kernel(self) -> ReferenceKernel:
         """The compiled form of two waypoints: the quintic's (:meth:`Polynomial.kernel`)."""
         if self._poly is None:
             from ..kernel import NoKernel
@@ -259,7 +267,7 @@ class Waypoints(Reference):
         return self._poly.kernel()
 
 
-def as_reference(name: str, x, n: int, *, space: str | None = None) -> Reference:
+def as_reference(name: str, x: Reference | ArrayLike, n: int, *, space: str | None = None) -> Reference:
     """Accept a reference object, or a constant set-point given as a vector.
 
     With ``space`` (``"joint"`` or ``"task"``) a reference object of the other space is
@@ -285,7 +293,7 @@ def as_reference(name: str, x, n: int, *, space: str | None = None) -> Reference
 _PROBE_TIMES = np.concatenate([np.linspace(0.0, 20.0, 2001), np.geomspace(20.0, 1e4, 400)])
 
 
-def is_constant(ref) -> bool:
+def is_constant(ref: Reference) -> bool:
     """Whether a reference holds one set-point: a :class:`Constant`, or a reference whose
     position never leaves :math:`q_d(0)` and whose velocity is zero at every probe time
     (a dense grid over [0, 20] s and a geometric one up to 10⁴ s, and the span of a
@@ -303,7 +311,7 @@ def is_constant(ref) -> bool:
     return bool(np.all(dq == 0.0) and np.all(q == q0))
 
 
-def as_setpoint(name: str, x, n: int, *, law: str) -> Reference:
+def as_setpoint(name: str, x: Reference | ArrayLike, n: int, *, law: str) -> Reference:
     """:func:`as_reference` for set-point laws: a moving reference is refused (a law that
     regulates would silently hold :math:`q_d(0)`)."""
     ref = as_reference(name, x, n, space="joint")
