@@ -14,6 +14,7 @@ from .timeseries import new_figure
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
+    from mpl_toolkits.mplot3d import Axes3D
 
     from ..vision.ibvs import VisualServoResult
 
@@ -71,7 +72,7 @@ def plot_servo_signals(result: VisualServoResult, fig: Figure | None = None) -> 
     return fig
 
 
-def plot_camera_path(result: VisualServoResult, ax: Axes | None = None) -> Figure:
+def plot_camera_path(result: VisualServoResult, ax: Axes3D | None = None) -> Figure:
     """The camera's optical centre in 3-D, its optical axis at the start and the end, the target."""
     if ax is None:
         fig, axes = new_figure(1, 1, figsize=(4.8, 4.2), subplot_kw={"projection": "3d"})
