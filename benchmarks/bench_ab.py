@@ -20,7 +20,7 @@ up to 0.3 s of them and at most 40):
     closed-form 2R.
 
 A first, untimed pass per side fills its caches (derivations, generated code, compiled
-loops). Each case runs in its own process (a crash loses that case only). Prints JSON
+loops; the two sides at once). Each case runs in its own process (a crash loses that case only). Prints JSON
 lines, then a table with the ratio new/base of the wall times (for (b), base/new of
 robot-steps/s) and of the CPU times (steadier under load; a batch's sums its threads), and
 ``WORSE`` where a ratio exceeds 1.10; the exit status is 1 then, or on an error.
@@ -39,6 +39,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -50,7 +51,8 @@ NUMPY_SCALE = 10  # a case on the numpy path runs once over T / 10, its time sca
 
 
 def emit(**kw):
-    print(json.dumps(kw), flush=True)
+    sys.stdout.write(json.dumps(kw) + "\n")  # one write: the warm-up threads share stdout
+    sys.stdout.flush()
 
 
 # ------------------------------------------------------------------------ child side --
@@ -322,10 +324,14 @@ def main():
         emit(ab="setup", base=base.rev, base_tree=str(base.tree), new=new.rev,
              new_tree=str(new.tree), python=sys.executable, rounds=a.rounds,
              repeats=a.repeats, only=a.only, max_joints=a.max_joints)
-        for side in sides:  # fill each side's caches: derivations, generated code, loops
+        def warm(side):  # fill its caches: derivations, generated code, compiled loops
             w0 = time.perf_counter()
             side.run_cases(a, 0, 1)
-            emit(ab="warmup", side=side.name, seconds=time.perf_counter() - w0)
+            return time.perf_counter() - w0
+
+        with ThreadPoolExecutor(len(sides)) as pool:  # untimed: both sides at once
+            for side, seconds in zip(sides, pool.map(warm, sides)):
+                emit(ab="warmup", side=side.name, seconds=seconds)
         for rnd in range(1, a.rounds + 1):
             for side in sides:
                 side.run_cases(a, rnd, a.repeats)
