@@ -359,10 +359,13 @@ def _sinusoid_factory(n):
     from ..kernel import jit
 
     def sinusoid(t, P, out):
+        prev, s, c = math.nan, 0.0, 0.0
         for i in range(n):
             A, w = P[n + i], P[2 * n + i]
             arg = w * t + P[3 * n + i]
-            s, c = math.sin(arg), math.cos(arg)
+            if arg != prev:  # joints of the same frequency and phase share sin, cos
+                s, c = math.sin(arg), math.cos(arg)
+                prev = arg
             out[i] = P[i] + A * s
             out[n + i] = A * w * c
             out[2 * n + i] = -A * w * w * s
