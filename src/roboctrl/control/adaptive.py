@@ -14,7 +14,13 @@ from .._validate import as_array, as_gain, as_matrix_gain, as_vector, check_fini
 from ..errors import GainError, ModelError
 from ..trajectory import as_reference
 from .base import JointLaw, matvec
-from .regulation import _nominal_kernel, _reference_kernel, _tracking_errors, _tracking_work
+from .regulation import (
+    _matrix_view,
+    _nominal_kernel,
+    _reference_kernel,
+    _tracking_errors,
+    _tracking_work,
+)
 
 __all__ = ["SlotineLi"]
 
@@ -245,7 +251,7 @@ def _slotine_li_factory(n, p, rk, mk):
     QR, AR, S, YS = n * p, n * p + n, n * p + 2 * n, n * p + 3 * n
     W = YS + p
     DR, DDR, E, DE = W + n, W + 2 * n, W + 4 * n + 1, W + 5 * n + 1
-    errors, regressor = _tracking_errors(n, rk, RP, W), mk.regressor
+    errors, regressor, view = _tracking_errors(n, rk, RP, W), mk.regressor, _matrix_view()
 
     def slotine_li(t, q, dq, z, P, u, dz, w):
         errors(t, q, dq, P, w)
@@ -257,7 +263,7 @@ def _slotine_li_factory(n, p, rk, mk):
         mva(P, LAM, w[DE:DE + n], n, ar)
         for i in range(n):
             s[i] = qr[i] - dq[i]
-        regressor(q, dq, qr, ar, P[PM:PM + NP], w[0:n * p].reshape((n, p)))
+        regressor(q, dq, qr, ar, P[PM:PM + NP], view(w, 0, n, p))
         for i in range(n):
             acc = 0.0
             for j in range(p):

@@ -21,7 +21,13 @@ from .._validate import as_vector
 from ..errors import ModelError, ParameterError
 from ..trajectory import as_reference
 from .base import JointLaw, matvec
-from .regulation import _nominal_kernel, _reference_kernel, _tracking_errors, _tracking_work
+from .regulation import (
+    _matrix_view,
+    _nominal_kernel,
+    _reference_kernel,
+    _tracking_errors,
+    _tracking_work,
+)
 
 __all__ = ["FeedbackLinearization", "PadenPanja"]
 
@@ -259,10 +265,11 @@ def _dynamics(n, mk):
 
     _, H, S, _, _, _ = _offsets(n)
     inertia, coriolis_matrix, gravity = mk.inertia, mk.coriolis_matrix, mk.gravity
+    view = _matrix_view()
 
     def nominal(q, dq, p, w):
-        inertia(q, p, w[0:n * n].reshape((n, n)))
-        coriolis_matrix(q, dq, p, w[S:S + n * n].reshape((n, n)))
+        inertia(q, p, view(w, 0, n, n))
+        coriolis_matrix(q, dq, p, view(w, S, n, n))
         gravity(q, p, w[H:H + n])
 
     return jit(nominal, cache=False)
