@@ -67,7 +67,22 @@ def jit(fn: Callable | None = None, *, cache: bool = True):
     from numba import njit
 
     deco = njit(cache=cache, **_JIT_OPTIONS)
+    if not cache and fn is not None:
+        _unique_name(fn)
     return deco if fn is None else deco(fn)
+
+
+def _unique_name(fn):
+    """Give a closure a name no other process gives (its symbol in machine code).
+
+    numba names a function's code by its qualified name and a per-process counter, and
+    the code of the kernels a cached loop calls is stored with the loop as weak symbols:
+    two loops cached by different processes can hold different closures under one name,
+    and loaded into one process the second would call the first's. A random suffix
+    keeps the names apart (the cache entries are named by kernel keys, not by them)."""
+    import uuid
+
+    fn.__qualname__ = f"{fn.__qualname__}_{uuid.uuid4().hex}"
 
 
 _NO_FILE = "@nofile"
@@ -108,6 +123,8 @@ def cached_jit(fn: Callable, key: str, *, nogil: bool = True):
     cache for that loop."""
     from numba import njit
 
+    if key:  # the loop's own symbol: one name per key, the same in every process
+        fn.__qualname__ = f"{fn.__qualname__}_{hashlib.sha256(key.encode()).hexdigest()[:20]}"
     disp = njit(nogil=nogil, **_JIT_OPTIONS)(fn)
     if key and _NO_FILE not in key:
         from ._cache import keyed_function_cache

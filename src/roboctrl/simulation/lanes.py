@@ -173,7 +173,7 @@ def lane_law(kind):
 
 
 def _no_reference(t, P, out):
-    for i in range(6):
+    for i in range(8):
         out[i] = 0.0
 
 
@@ -315,9 +315,10 @@ def scratch():
     """The work arrays of one thread of the lane loop, flat with the lane last (entry
     ``r·LANES + j`` of row ``r``, so the rows are a constant distance apart for LLVM): the
     state of the lanes of a block (6 rows), per RK4 stage its derivatives and u (4 × 8
-    rows), the gains (NG rows); and the reference's (r, ṙ, r̈)."""
+    rows), the gains (NG rows); and the reference's (r, ṙ, r̈, r⃛) (a reference kernel
+    writes up to its order 3)."""
     return (np.zeros(6 * LANES), np.zeros((4, 8 * LANES)), np.zeros(NG * LANES),
-            np.full(6, np.nan))
+            np.full(8, np.nan))
 
 
 def run(mk: ModelKernel, lk: LawKernel, dist, x0, t_final, dt, sb, tb):
