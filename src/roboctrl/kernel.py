@@ -40,8 +40,9 @@ import hashlib
 import inspect
 import math
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -88,7 +89,7 @@ def _unique_name(fn):
 _NO_FILE = "@nofile"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _file_hash(path: str) -> str:
     try:
         with open(path, "rb") as fh:

@@ -434,12 +434,11 @@ def k_jacobian_dot(
     out[1, 1] = -(p[8] * s12 * w12)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _compiled(regress_friction: bool):
     from ..kernel import ModelKernel, jit, kernel_key
 
     """The jitted kernels (numba is imported here, on first use, not with the model)."""
-    from ..kernel import ModelKernel, jit, kernel_key
 
     fns = {name: jit(globals()["k_" + name]) for name in (
         "inertia", "coriolis_matrix", "gravity", "friction", "regressor",

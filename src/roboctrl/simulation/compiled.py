@@ -29,14 +29,15 @@ True
 from __future__ import annotations
 
 import time as _time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from ..kernel import NoKernel
-from .failure import bad_sample, diverged
 from . import lanes
+from .failure import bad_sample, diverged
 from .loop import NONFINITE_STEP, OK, batch_loop, grid, in_threads, rows, scratch
 
 __all__ = ["Plan", "plan"]
