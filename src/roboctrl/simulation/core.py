@@ -319,7 +319,8 @@ def _finish(robot, controller, out, method, backend, environment, reason=""):
     t, X, U = out["t"], out["x"], out["u"]
     q, dq, z = X[..., :n], X[..., n : 2 * n], X[..., 2 * n :]
     kw = dict(t=t, q=q, dq=dq, z=z, tau=U, robot=robot, controller=controller, method=method,
-              backend=backend, backend_reason=reason, dt=out.get("dt"), wall_time=out.get("wall_time", float("nan")))
+              backend=backend, backend_reason=reason, dt=out.get("dt"),
+              wall_time=out.get("wall_time", float("nan")))
     extras = {k: v for k, v in out.items() if k not in ("t", "x", "u", "dt", "wall_time")}
     ref = getattr(controller, "reference", None)
     if ref is not None and len(t):
