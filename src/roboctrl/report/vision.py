@@ -3,12 +3,21 @@ target from a displaced, rotated view, with its figures (formulary §17)."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from ..vision.ibvs import VisualServoResult
 
 __all__ = ["tour_section"]
 
 
-def tour_section(T=6.0, dt=0.02, k=1.0):
+def tour_section(
+    T: float = 6.0, dt: float = 0.02, k: float = 1.0
+) -> tuple[VisualServoResult, dict[str, Figure]]:
     """Eye-in-hand IBVS on the UR5 (DH kinematics), :math:`\\hat L` at the current features.
 
     The desired view is the square target 0.5 m in front of the camera at a reference

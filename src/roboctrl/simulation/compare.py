@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._optional import require
 from .._validate import describe
 from ..errors import ParameterError
 from .core import simulate
@@ -57,10 +58,7 @@ class ComparisonTable:
 
     def to_dataframe(self):
         """The rows as a :class:`pandas.DataFrame` indexed by law."""
-        try:
-            import pandas as pd
-        except ImportError as exc:  # pragma: no cover - pandas is a test dependency
-            raise ImportError("to_dataframe needs pandas: pip install pandas") from exc
+        pd = require("pandas", "ComparisonTable.to_dataframe")
         return pd.DataFrame(self.rows).set_index("law")
 
     def __repr__(self):
