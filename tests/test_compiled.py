@@ -1,13 +1,29 @@
-"""The compiled fast path: same results as the numpy reference path, same failures.
+"""The compiled path: the same results as the numpy reference path, the same failures.
 
-Every supported (robot, law, reference) combination is run through both backends and
-compared sample by sample to 1e-10 (the Cartesian laws also through the damped region
-near a singularity, with the same warnings); the model kernels are checked against the
-models' own methods; closed-form solutions of the imposed error dynamics check the
-compiled runs by an independent route; divergence is reported like the numpy path;
-unsupported parts fall back. Each (robot, nominal, law, reference) combination compiles
-its own loop, so the cases below share combinations where they can (cold-cache cost).
+The agreement tests are generated from one list, :data:`CASES`: every law with a kernel,
+run on every model of :data:`MODELS` with every reference of its kind, through both
+backends of :func:`roboctrl.simulate` and compared sample by sample to 1e-10. Adding a
+law is adding one entry (``docs/extending.md``). A reference's kernel does not depend on
+the model, so the 2R runs every law with every reference and the other models run each
+law with one reference per reference kernel (a constant, a polynomial, a sinusoid; a
+circle and a segment in task space) — each (model, law, reference kind) compiles its own
+loop, and a cold cache pays 1–3 s for each.
+
+The rest checks what the list cannot: the parts' kernels against their own methods,
+closed-form solutions of the imposed error dynamics (an independent route), batches
+against single runs, the 2R lane loop (its sine and cosine, blocks of any size), failures
+reported as the numpy path reports them, the plan's refusals with their reasons, the
+Cartesian laws through the damped region, iterative learning and the backend's reason
+in results and on the command line. Everything goes through public surfaces:
+``simulate``, :func:`roboctrl.simulation.compiled.plan` and the parts' ``kernel()``.
 """
+
+import functools
+import importlib.util
+import pathlib
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
@@ -29,8 +45,8 @@ from roboctrl.control import (
 )
 from roboctrl.control.cartesian import JointDamping
 from roboctrl.errors import ModelError, SimulationError
-from roboctrl.models import CartesianRobot, Planar2R, PlanarArm
-from roboctrl.simulation import compiled, kernels
+from roboctrl.models import CartesianRobot, Planar2R, PlanarArm, derive_robot
+from roboctrl.simulation import compiled, lanes
 from roboctrl.trajectory import (
     Circle,
     Constant,
@@ -44,38 +60,158 @@ from roboctrl.trajectory import (
 )
 
 TOL = 1e-10
+EXAMPLE = pathlib.Path(__file__).parent.parent / "examples" / "custom_law.py"
 
+
+def _example_law():
+    """``SaturatedPD`` of examples/custom_law.py, imported by name (docs/extending.md)."""
+    if "custom_law" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("custom_law", EXAMPLE)
+        module = sys.modules["custom_law"] = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    return sys.modules["custom_law"].SaturatedPD
+
+
+SaturatedPD = _example_law()
+
+# ------------------------------------------------------------------------------ models --
 ROBOT = Planar2R(fv=(0.3, 0.2))
 NOMINAL = ROBOT.with_parameters(m=(1.3, 0.7), fv=(0.1, 0.4))  # a wrong nominal model
 Q0 = np.array([0.3, -0.4])
-REFS = {
-    "cubic": Cubic([0.3, -0.4], [1.0, 0.5], T=0.6, t0=0.1),
-    "quintic": Quintic([0.3, -0.4], [-0.5, 0.9], T=0.5),
-    "septic": Polynomial([0.3, -0.4], [0.9, 0.0], T=0.5, degree=7),
-    "nonic": Polynomial([0.3, -0.4], [0.0, 0.8], T=0.6, t0=0.05, degree=9),
-    "sinusoid": Sinusoid([0.3, -0.4], [0.5, 0.3], [1.5, 2.0], [0.0, 0.4]),
-    "waypoints2": Waypoints([0.0, 0.7], [[0.3, -0.4], [0.8, 0.1]]),
-}
+ARM = PlanarArm(l=(1.0, 0.8, 0.5), m=(2.0, 1.5, 1.0), fv=(0.3, 0.2, 0.1))
+CART = CartesianRobot(m=(2.0, 1.0, 0.5), g0=9.81, gravity_axis=2, fv=(0.5, 0.0, 0.2))
 
 
-def _laws(robot, nominal, ref):
-    q_d = [0.6, 0.2] if robot.n == 2 else np.linspace(0.2, 0.5, robot.n)
+@functools.cache
+def _generated():
+    """The planar 3R derived from its DH table (SymPy, generated code; cached on disk)."""
+    return derive_robot("planar_3r").numeric()
+
+
+@functools.cache
+def model(name):
+    """``(robot, wrong nominal model, q0)`` of a model of the list."""
+    if name == "2r":
+        return ROBOT, NOMINAL, Q0
+    if name == "arm3":
+        return ARM, ARM.with_parameters(m=(2.2, 1.3, 1.1)), np.array([0.3, 0.6, -0.4])
+    if name == "cart3":
+        return CART, CART.with_parameters(m=(1.5, 1.2, 0.4)), np.array([0.0, 0.1, -0.1])
+    robot = _generated()
+    return robot, robot.with_parameters(m2=1.3, m3=0.7, cx3=-0.4), np.array([0.3, 1.2, 0.9])
+
+
+MODELS = ("2r", "arm3", "cart3", "gen3r")
+
+# -------------------------------------------------------------------------- references --
+# joint references around q0, of the robot's dimension; the polynomials start and end
+# inside the run (0.2 s), so their hold before and after is covered too
+_STEP = np.array([0.3, -0.25, 0.2])
+
+
+def _joint_ref(name, q0):
+    n = q0.shape[0]
+    qf = q0 + _STEP[:n]
     return {
-        "PD": PD(Kp=[60.0, 40.0][: robot.n] if robot.n == 2 else 50.0, Kd=12.0, q_d=q_d),
-        "PDGravityCancellation": PDGravityCancellation(nominal, Kp=50.0, Kd=[10.0] * robot.n,
-                                                       q_d=q_d),
-        "PDGravityCompensation": PDGravityCompensation(nominal, Kp=80.0, Kd=15.0, q_d=q_d),
-        "PID": PID(Kp=80.0, Ki=30.0, Kd=15.0, q_d=ref),
-        "FeedbackLinearization": FeedbackLinearization(nominal, Kp=100.0, Kd=20.0, reference=ref),
-        "PadenPanja": PadenPanja(nominal, Kp=100.0, Kd=20.0, reference=ref),
-        "SlotineLi": SlotineLi(nominal, Kp=100.0, Kd=20.0, Gamma=0.8, reference=ref),
-    }
+        "constant": lambda: Constant(qf),
+        "cubic": lambda: Cubic(q0, qf, T=0.15, t0=0.03),
+        "quintic": lambda: Quintic(q0, qf, T=0.15),
+        "septic": lambda: Polynomial(q0, qf, T=0.15, degree=7),
+        "nonic": lambda: Polynomial(q0, qf, T=0.15, t0=0.03, degree=9),
+        "waypoints2": lambda: Waypoints([0.02, 0.17], [q0, qf]),
+        "sinusoid": lambda: Sinusoid(q0, [0.3, 0.2, 0.25][:n], [3.0, 4.0, 5.0][:n],
+                                     [0.0, 0.4, 0.8][:n]),
+    }[name]()
 
 
-def _both(robot, law, t_final=0.5, q0=Q0, **kw):
+def _task_ref(name, robot, q0):
+    # paths that start at the tool (zero initial position error) and stay within reach
+    p0 = robot.forward_kinematics(q0)[:2]
+    return {
+        "circle": lambda: Circle(p0 - [0.2, 0.0], 0.2, 3.0),
+        "ellipse": lambda: Ellipse(p0 - [0.2, 0.1], 0.2, 0.1, 2.0, phase=0.3, tilt=0.4,
+                                   omega_final=4.0, ramp_time=0.2),
+        "segment": lambda: Segment(p0, p0 + [-0.2, 0.2], T=0.15, t0=0.03),
+    }[name]()
+
+
+SETPOINT = ("constant",)
+JOINT = ("constant", "cubic", "quintic", "septic", "nonic", "waypoints2", "sinusoid")
+TASK = ("circle", "ellipse", "segment")
+# the references off the 2R: one per reference kernel
+ONE_PER_KERNEL = ("constant", "quintic", "sinusoid", "circle", "segment")
+
+
+# ---------------------------------------------------------------------------- the list --
+@dataclass(frozen=True)
+class Case:
+    """A law of the agreement tests: ``make(nominal, reference)`` builds it."""
+
+    law: str
+    make: Callable
+    refs: tuple = JOINT
+    models: tuple = MODELS
+    #: model → the reason the compiled path gives for refusing the combination
+    refuses: dict = field(default_factory=dict)
+
+
+def _u_prev(ref):
+    return np.linspace(1.0, 2.0, ref.n)
+
+
+CASES = [
+    Case("PD", lambda nominal, ref: PD(Kp=[60.0, 40.0, 30.0][: ref.n], Kd=12.0, q_d=ref),
+         refs=SETPOINT),
+    Case("PDGravityCancellation", lambda nominal, ref: PDGravityCancellation(
+        nominal, Kp=50.0, Kd=10.0, q_d=ref), refs=SETPOINT),
+    Case("PDGravityCompensation", lambda nominal, ref: PDGravityCompensation(
+        nominal, Kp=80.0, Kd=15.0, q_d=ref), refs=SETPOINT),
+    Case("IterativeLearning", lambda nominal, ref: IterativeLearning(
+        Kp=60.0, Kd=12.0, gamma=2.0, q_d=ref, u_prev=_u_prev(ref), iteration=2), refs=SETPOINT),
+    Case("PID", lambda nominal, ref: PID(Kp=80.0, Ki=30.0, Kd=15.0, q_d=ref)),
+    Case("FeedbackLinearization", lambda nominal, ref: FeedbackLinearization(
+        nominal, Kp=100.0, Kd=20.0, reference=ref)),
+    Case("PadenPanja", lambda nominal, ref: PadenPanja(nominal, Kp=100.0, Kd=20.0,
+                                                       reference=ref)),
+    Case("SlotineLi", lambda nominal, ref: SlotineLi(nominal, Kp=100.0, Kd=20.0, Gamma=0.8,
+                                                     reference=ref),
+         refuses={"arm3": "SlotineLi: the nominal model PlanarArm has no compiled regressor "
+                          "kernel"}),
+    Case("CartesianFeedbackLinearization", lambda nominal, ref: CartesianFeedbackLinearization(
+        nominal, 100.0, 20.0, ref), refs=TASK),
+    Case("CartesianFeedbackLinearization[batch,manipulability]",
+         lambda nominal, ref: CartesianFeedbackLinearization(
+             nominal, np.array([60.0, 100.0, 150.0])[:, None, None] * np.eye(2), 20.0, ref,
+             measure="manipulability"), refs=("ellipse",), models=("2r",)),
+    Case("TaskFrameControl", lambda nominal, ref: TaskFrameControl(
+        nominal, [100.0, 400.0], [20.0, 40.0], ref), refs=TASK),
+    Case("TaskFrameControl[no rotating terms]", lambda nominal, ref: TaskFrameControl(
+        nominal, [100.0, 400.0], [20.0, 40.0], ref, rotating_terms=False),
+         refs=("circle",), models=("2r",)),
+    # a law that is not built in (examples/custom_law.py, docs/extending.md)
+    Case("SaturatedPD", lambda nominal, ref: SaturatedPD(nominal, 80.0, 12.0, 0.3, ref.q_d),
+         refs=SETPOINT),
+]
+
+
+def _combinations():
+    for case in CASES:
+        for m in case.models:
+            for r in case.refs:
+                if m == "2r" or r in ONE_PER_KERNEL:
+                    yield pytest.param(case, m, r, id=f"{case.law}-{m}-{r}")
+
+
+def _build(case, m, r):
+    robot, nominal, q0 = model(m)
+    ref = _task_ref(r, robot, q0) if r in TASK else _joint_ref(r, q0)
+    return robot, case.make(nominal, ref), q0
+
+
+def _both(robot, law, t_final=0.2, q0=Q0, **kw):
     a = roboctrl.simulate(robot, law, t_final, q0, backend="compiled", **kw)
     b = roboctrl.simulate(robot, law, t_final, q0, backend="numpy", **kw)
-    assert a.backend == "compiled" and b.backend == "numpy"
+    assert a.backend == "compiled" and b.backend == "numpy" and a.backend_reason == ""
     return a, b
 
 
@@ -87,64 +223,55 @@ def _agree(a, b):
                                    err_msg=name)
 
 
-@pytest.mark.parametrize("law_name", list(_laws(ROBOT, NOMINAL, REFS["sinusoid"])))
-def test_every_law_agrees_with_numpy_2r(law_name):
-    law = _laws(ROBOT, NOMINAL, REFS["sinusoid"])[law_name]
-    a, b = _both(ROBOT, law, disturbance=[0.5, -0.3])
+@pytest.mark.parametrize("case, model_name, ref_name", list(_combinations()))
+def test_compiled_agrees_with_numpy(case, model_name, ref_name):
+    robot, law, q0 = _build(case, model_name, ref_name)
+    why = case.refuses.get(model_name)
+    if why is not None:
+        p = compiled.plan(robot, law)
+        assert not p.ok and why in p.reason
+        res = roboctrl.simulate(robot, law, 0.01, q0)
+        assert res.backend == "numpy" and res.backend_reason == p.reason
+        return
+    a, b = _both(robot, law, q0=q0, dt=2e-3, disturbance=np.linspace(0.5, -0.3, robot.n))
     _agree(a, b)
-    assert np.ptp(a.q[:, 0]) > 1e-2  # the run moved
+    assert np.ptp(a.q, axis=0).max() > 1e-3  # the run moved
+    assert a.warnings == b.warnings
 
 
-@pytest.mark.parametrize("ref_name", list(REFS))
-def test_every_reference_agrees_with_numpy(ref_name):
-    # (Constant: see test_reference_kernels_match_the_references; each reference kind
-    # compiles its own loop)
-    law = FeedbackLinearization(NOMINAL, Kp=100.0, Kd=20.0, reference=REFS[ref_name])
-    _agree(*_both(ROBOT, law, t_final=0.8))
-
-
-@pytest.mark.parametrize("law_name", ["FeedbackLinearization", "SlotineLi"])
-def test_cartesian_robot_agrees_with_numpy(law_name):
-    # M, S, g, F_v and the forward dynamics (FL), the regressor (Slotine–Li); PD and PID
-    # call no kernel these do not
-    robot = CartesianRobot(m=(2.0, 1.0, 0.5), g0=9.81, gravity_axis=2, fv=(0.5, 0.0, 0.2))
-    nominal = robot.with_parameters(m=(1.5, 1.2, 0.4))
-    ref = Sinusoid([0.1, 0.2, 0.3], 0.2, [1.0, 2.0, 3.0])
-    law = _laws(robot, nominal, ref)[law_name]
-    _agree(*_both(robot, law, q0=[0.0, 0.1, -0.1]))
+# ------------------------------------------------------------------- batches and runs --
+SINE = Sinusoid([0.3, -0.4], [0.5, 0.3], [1.5, 2.0], [0.0, 0.4])
 
 
 def test_batched_gains_and_states_agree_and_match_single_runs():
     # members of a batch give the numbers of the same runs made one at a time
     Kp = np.linspace(50.0, 200.0, 8)[:, None, None] * np.eye(2)
-    law = FeedbackLinearization(NOMINAL, Kp=Kp, Kd=20.0, reference=REFS["sinusoid"])
+    law = FeedbackLinearization(NOMINAL, Kp=Kp, Kd=20.0, reference=SINE)
     q0 = Q0 + np.linspace(-0.2, 0.2, 8)[:, None] * [1.0, -0.5]
     a, b = _both(ROBOT, law, t_final=0.5, q0=q0)
     assert a.q.shape == (501, 8, 2)
     _agree(a, b)
     for k in (2, 7):
-        single = FeedbackLinearization(NOMINAL, Kp=Kp[k], Kd=20.0, reference=REFS["sinusoid"])
+        single = FeedbackLinearization(NOMINAL, Kp=Kp[k], Kd=20.0, reference=SINE)
         c = roboctrl.simulate(ROBOT, single, 0.5, q0[k], backend="compiled")
         np.testing.assert_array_equal(a.q[:, k], c.q)
         np.testing.assert_array_equal(a.tau[:, k], c.tau)
 
 
-def test_task_frame_batch_matches_single_runs():
-    kp = np.linspace(100.0, 300.0, 8)[:, None, None] * np.diag([1.0, 2.0])
-    law = TaskFrameControl(NOMINAL, kp, [20.0, 40.0], ELLIPSE)
-    a = roboctrl.simulate(ROBOT, law, 0.6, Q0_TASK, backend="compiled")
-    single = TaskFrameControl(NOMINAL, kp[5], [20.0, 40.0], ELLIPSE)
-    c = roboctrl.simulate(ROBOT, single, 0.6, Q0_TASK, backend="compiled")
-    assert a.q.shape == (601, 8, 2)
-    np.testing.assert_array_equal(a.q[:, 5], c.q)
-
-
 def test_slotine_li_batch_of_gamma_and_a_hat_agrees():
     law = SlotineLi(NOMINAL, Kp=100.0, Kd=20.0, Gamma=np.array([0.2, 1.0, 3.0])[:, None, None]
-                    * np.eye(7), reference=REFS["sinusoid"])
+                    * np.eye(7), reference=SINE)
     a, b = _both(ROBOT, law, t_final=0.6)
     assert a.z.shape == (601, 3, 7)
     _agree(a, b)
+
+
+def test_a_nominal_model_of_another_structure_than_the_plant():
+    # the law's nominal model is compiled into the law's kernel, the plant's into the loop:
+    # a generated 3R nominal on a Cartesian-robot plant runs compiled and agrees
+    law = FeedbackLinearization(_generated(), Kp=100.0, Kd=20.0,
+                                reference=Sinusoid([0.1, 0.2, 0.3], 0.2, [1.0, 2.0, 3.0]))
+    _agree(*_both(CART, law, q0=[0.0, 0.1, -0.1]))
 
 
 def test_feedback_linearization_error_is_the_analytic_solution():
@@ -163,17 +290,23 @@ def test_feedback_linearization_error_is_the_analytic_solution():
 def test_pd_gravity_compensation_converges_to_the_set_point():
     law = PDGravityCompensation(ROBOT, Kp=100.0, Kd=20.0, q_d=[0.5, 0.5])
     res = roboctrl.simulate(ROBOT, law, 4.0, [0.0, 0.0])
-    assert res.backend == "compiled"  # chosen automatically
+    assert res.backend == "compiled" and res.backend_reason == ""  # chosen automatically
     assert res.final_error() < 1e-4
 
 
-# ------------------------------------------------------------------------ model kernels --
-@pytest.mark.parametrize("robot", [ROBOT, Planar2R(l=(0.7, 0.4), m=(2.0, 1.5), dc=(0.3, 0.2)),
-                                   CartesianRobot(m=(2.0, 1.0), g0=9.81, gravity_axis=1,
-                                                  fv=(0.4, 0.1))])
+# ---------------------------------------------------------------- the parts' kernels --
+KERNEL_MODELS = [ROBOT, Planar2R(l=(0.7, 0.4), m=(2.0, 1.5), dc=(0.3, 0.2)),
+                 CartesianRobot(m=(2.0, 1.0), g0=9.81, gravity_axis=1, fv=(0.4, 0.1)), ARM,
+                 "gen3r"]
+
+
+@pytest.mark.parametrize("robot", KERNEL_MODELS, ids=["2r", "2r-other", "cart2", "arm3",
+                                                      "gen3r"])
 def test_model_kernels_match_the_model_methods(robot, rng):
-    ker, p = kernels.model_kernels(robot)
-    n = robot.n
+    robot = model(robot)[0] if isinstance(robot, str) else robot
+    mk = robot.kernel()
+    n, p = robot.n, mk.p
+    assert mk.n == n
     for _ in range(5):
         q, dq, dqr, ddqr, tau = rng.uniform(-2, 2, (5, n))
         checks = {
@@ -185,47 +318,57 @@ def test_model_kernels_match_the_model_methods(robot, rng):
             "jacobian": ((q,), robot.jacobian(q)),
             "jacobian_dot": ((q, dq), robot.jacobian_dot(q, dq)),
             "regressor": ((q, dq, dqr, ddqr), robot.regressor(q, dq, dqr, ddqr)),
-            "forward_dynamics": ((q, dq, tau), robot.forward_dynamics(q, dq, tau)),
         }
         for name, (args, want) in checks.items():
+            fn = getattr(mk, name)
+            if fn is None:  # (PlanarArm: no regressor kernel)
+                continue
             out = np.full(np.shape(want), np.nan)
-            ker[name](*args, p, out)
+            fn(*args, p, out)
             np.testing.assert_allclose(out, want, rtol=1e-13, atol=1e-13, err_msg=name)
-        # and the jitted versions (what the loop calls) agree with the plain ones
-        out = np.empty((n, n))
-        getattr(kernels, ("r2_" if n == 2 and isinstance(robot, Planar2R) else "cart_")
-                + "inertia")(q, p, out)
-        np.testing.assert_allclose(out, robot.inertia(q), rtol=1e-13)
+        ddq = np.full(n, np.nan)
+        mk.forward_dynamics(q, dq, tau, p, ddq, np.zeros(max(mk.work, 1)), False)
+        np.testing.assert_allclose(ddq, robot.forward_dynamics(q, dq, tau), rtol=1e-12,
+                                   atol=1e-12)
 
 
-@pytest.mark.parametrize("ref", [Constant([0.6, 0.2]), REFS["nonic"], REFS["sinusoid"],
-                                 Ellipse([1.0, 0.5], 0.3, 0.2, 1.0, phase=0.3,
-                                                        tilt=0.4, omega_final=3.0,
-                                                        ramp_time=0.5),
-                                 Segment([1.0, 0.8], [0.6, 1.2], T=0.5, t0=0.1)],
-                         ids=["constant", "nonic", "sinusoid", "ellipse", "segment"])
+@pytest.mark.parametrize("robot", [ROBOT, KERNEL_MODELS[2], "gen3r"], ids=["2r", "cart2",
+                                                                           "gen3r"])
+def test_regressor_kernel_times_parameters_is_inverse_dynamics(robot, rng):
+    robot = model(robot)[0] if isinstance(robot, str) else robot
+    mk, n = robot.kernel(), robot.n
+    q, dq, ddq = rng.uniform(-2, 2, (3, n))
+    Y = np.empty((n, mk.regressor_columns))
+    mk.regressor(q, dq, dq, ddq, mk.p, Y)
+    np.testing.assert_allclose(Y @ robot.parameters, robot.inverse_dynamics(q, dq, ddq),
+                               rtol=1e-12, atol=1e-12)
+
+
+ELLIPSE = Ellipse([1.0, 0.5], 0.3, 0.2, 1.0, phase=0.3, tilt=0.4, omega_final=3.0,
+                  ramp_time=0.5)
+CIRCLE = Circle([1.0, 0.5], 0.3, 2.0)
+SEGMENT = Segment([1.0, 0.8], [0.6, 1.2], T=0.5, t0=0.1)
+
+
+@pytest.mark.parametrize("ref", [
+    Constant([0.6, 0.2]), Cubic([0.3, -0.4], [1.0, 0.5], T=0.6, t0=0.1),
+    Polynomial([0.3, -0.4], [0.0, 0.8], T=0.6, t0=0.05, degree=9), SINE,
+    Waypoints([0.0, 0.7], [[0.3, -0.4], [0.8, 0.1]]), ELLIPSE, CIRCLE, SEGMENT],
+    ids=["constant", "cubic", "nonic", "sinusoid", "waypoints2", "ellipse", "circle",
+         "segment"])
 def test_reference_kernels_match_the_references(ref):
-    # the compiled kernel against the reference's own evaluation, inside and outside its
-    # time span (up to the jerk for the ellipse, which the task frame needs)
-    code, rp = compiled._reference_params(ref, ref.n)
-    fn = getattr(kernels, kernels.REF_KERNELS[code])
-    W = np.full((kernels.W_ROWS, 2), np.nan)
-    rows = (kernels.R_R, kernels.R_DR, kernels.R_DDR, kernels.R_J)
-    order = 3 if code == kernels.REF_ELLIPSE else 2
+    # the kernel against the reference's own derivatives, inside and outside its time
+    # span, up to its order (the jerk, which the task frame needs, for order 3)
+    rk = ref.kernel()
+    n, P = rk.n, rk.params.rows(())[0]
+    assert n == ref.n and rk.order in (2, 3)
+    out = np.full(4 * n, np.nan)
     for t in (-0.3, 0.0, 0.13, 0.37, 0.6, 2.5):
-        fn(rp, ref.n, t, W)
-        want = ref.derivatives(np.asarray(t), order)
-        for k in range(order + 1):
-            np.testing.assert_allclose(W[rows[k], : ref.n], want[k], rtol=1e-13, atol=1e-13)
-
-
-def test_regressor_kernel_times_parameters_is_inverse_dynamics(rng):
-    ker, p = kernels.model_kernels(ROBOT)
-    q, dq, ddq = rng.uniform(-2, 2, (3, 2))
-    Y = np.empty((2, 7))
-    ker["regressor"](q, dq, dq, ddq, p, Y)
-    np.testing.assert_allclose(Y @ ROBOT.parameters, ROBOT.inverse_dynamics(q, dq, ddq),
-                               rtol=1e-12)
+        rk.fn(t, P, out)
+        want = ref.derivatives(np.asarray(t), rk.order)
+        for k in range(rk.order + 1):
+            np.testing.assert_allclose(out[k * n:(k + 1) * n], want[k], rtol=1e-13,
+                                       atol=1e-13, err_msg=f"order {k}")
 
 
 # ----------------------------------------------------------------------------- failures --
@@ -257,7 +400,7 @@ def test_state_bound_and_non_finite_state_are_reported():
     eb = _fail(ROBOT, law, "numpy", t_final=5.0, state_bound=3.0)
     assert "state_bound = 3" in str(ea) and ea.time == eb.time > 0
     np.testing.assert_allclose(ea.state, eb.state, atol=TOL)
-    # a huge step makes RK4 blow up to non-finite numbers
+    # a huge step makes RK4 blow up to non-finite numbers (member loop: an unbounded state)
     law = PD(Kp=1e6, Kd=1e3, q_d=[1.0, 1.0])
     ea = _fail(ROBOT, law, "compiled", t_final=5.0, dt=0.05, state_bound=float("inf"))
     with np.errstate(all="ignore"):
@@ -281,53 +424,41 @@ def test_lane_sincos_matches_libm(rng):
     # and at small angles
     k = np.concatenate([np.arange(-40, 41), rng.integers(-10**6, 10**6, 2000)])
     x = np.concatenate([
-        rng.uniform(-kernels.LANE_ANGLE_MAX, kernels.LANE_ANGLE_MAX, 20000),
+        rng.uniform(-lanes.LANE_ANGLE_MAX, lanes.LANE_ANGLE_MAX, 20000),
         rng.uniform(-10.0, 10.0, 20000), k * (np.pi / 2),
         k * (np.pi / 2) + rng.uniform(-1e-6, 1e-6, k.size), [0.0, -0.0, 1e-300, 1e-9]])
-    x = x[np.abs(x) < kernels.LANE_ANGLE_MAX]
-    f = kernels.lane_sincos.py_func
-    s, c = np.array([f(v) for v in x]).T
+    x = x[np.abs(x) < lanes.LANE_ANGLE_MAX]
+    s, c = np.array([lanes._lane_sincos(v) for v in x]).T  # the plain-Python form
     scale = np.spacing(np.maximum(np.abs(np.sin(x)), 1e-300))
     assert np.max(np.abs(s - np.sin(x)) / scale) <= 4
     scale = np.spacing(np.maximum(np.abs(np.cos(x)), 1e-300))
     assert np.max(np.abs(c - np.cos(x)) / scale) <= 4
     # and compiled, as the loop runs it
-    from numba import njit
-
-    @njit
-    def both(x):
-        s, c = np.empty_like(x), np.empty_like(x)
-        for i in range(x.size):
-            s[i], c[i] = kernels.lane_sincos(x[i])
-        return s, c
-
-    sj, cj = both(x)
+    sj, cj = np.array([lanes.lane_sincos(v) for v in x]).T
     np.testing.assert_array_equal(sj, s)
     np.testing.assert_array_equal(cj, c)
 
 
 @pytest.fixture
-def which_loop(monkeypatch):
-    """The compiled loops the runs of a test went through ("lanes" or "members")."""
+def lane_runs(monkeypatch):
+    """How many runs of a test went through the lane loop (the others: the member loop)."""
     seen = []
-    lanes, members = compiled._run_lanes, compiled._run
+    run = lanes.run
 
-    def spy(name, fn):
-        def run(*a, **k):
-            seen.append(name)
-            return fn(*a, **k)
-        return run
+    def spy(*a, **k):
+        seen.append(1)
+        return run(*a, **k)
 
-    monkeypatch.setattr(compiled, "_run_lanes", spy("lanes", lanes))
-    monkeypatch.setattr(compiled, "_run", spy("members", members))
+    monkeypatch.setattr(lanes, "run", spy)
     return seen
 
 
 @pytest.mark.parametrize("B", [1, 5, 33])
-def test_lane_loop_blocks_of_any_size_agree_with_numpy_and_single_runs(B, which_loop):
+def test_lane_loop_blocks_of_any_size_agree_with_numpy_and_single_runs(B, lane_runs):
     # a block with spare lanes (1, 5), and a full block plus one member (33): every member
-    # as the numpy path has it, and bit-identical to the same run alone (its lane does not
-    # matter); per-member gain matrices, initial states and disturbances
+    # as the numpy path has it, as the member loop has it, and bit-identical to the same
+    # run alone (its lane does not matter); per-member gain matrices, initial states and
+    # disturbances
     s = np.linspace(0.0, 1.0, B)
     Kp = (60.0 + 80.0 * s)[:, None, None] * np.eye(2) + 5.0 * s[:, None, None]
     Kd = (10.0 + 5.0 * s)[:, None, None] * np.array([[1.0, 0.2], [0.2, 0.8]])
@@ -335,28 +466,40 @@ def test_lane_loop_blocks_of_any_size_agree_with_numpy_and_single_runs(B, which_
     law = PDGravityCompensation(NOMINAL, Kp=Kp, Kd=Kd, q_d=[0.6, 0.2])
     q0 = Q0 + s[:, None] * [0.1, -0.2]
     a, b = _both(ROBOT, law, t_final=0.4, q0=q0, disturbance=dist)
-    assert which_loop == ["lanes"]
+    assert len(lane_runs) == 1
     _agree(a, b)
-    for k in {0, B // 2, B - 1}:
+    # the member loop (a state bound beyond the exact range of the lane sine) agrees
+    m = roboctrl.simulate(ROBOT, law, 0.4, q0, backend="compiled", disturbance=dist,
+                          state_bound=1e9)
+    assert len(lane_runs) == 1
+    _agree(a, m)
+    for k in sorted({0, B // 2, B - 1}):
         one = PDGravityCompensation(NOMINAL, Kp=Kp[k], Kd=Kd[k], q_d=[0.6, 0.2])
         c = roboctrl.simulate(ROBOT, one, 0.4, q0[k], backend="compiled", disturbance=dist[k])
         np.testing.assert_array_equal(a.q[:, k], c.q)
         np.testing.assert_array_equal(a.tau[:, k], c.tau)
 
 
-def test_lane_loop_serves_the_2r_joint_laws_and_the_member_loop_the_rest(which_loop):
-    ref = REFS["sinusoid"]
-    laws = _laws(ROBOT, NOMINAL, ref)
-    for name in ("PD", "PID", "FeedbackLinearization"):
+def test_lane_loop_serves_the_2r_joint_laws_and_the_member_loop_the_rest(lane_runs):
+    laws = {c.law: _build(c, "2r", "sinusoid" if "sinusoid" in c.refs else c.refs[0])[1]
+            for c in CASES}
+    for name in ("PD", "PDGravityCancellation", "PID", "FeedbackLinearization", "PadenPanja"):
+        assert lanes.accepts(ROBOT.kernel(), laws[name].kernel(2), 1e6), name
         roboctrl.simulate(ROBOT, laws[name], 0.05, Q0, backend="compiled")
-    # Slotine–Li (its adaptive state), a state bound beyond the exact range of the lane
-    # sine, and a law on another robot run member by member
-    roboctrl.simulate(ROBOT, laws["SlotineLi"], 0.05, Q0, backend="compiled")
+    assert len(lane_runs) == 5
+    # Slotine–Li (its adaptive state), a user's law, the Cartesian laws, a state bound
+    # beyond the exact range of the lane sine, and a law on another robot run member by
+    # member
+    for name in ("SlotineLi", "SaturatedPD", "CartesianFeedbackLinearization"):
+        assert not lanes.accepts(ROBOT.kernel(), laws[name].kernel(2), 1e6), name
+        roboctrl.simulate(ROBOT, laws[name], 0.05, Q0, backend="compiled")
     roboctrl.simulate(ROBOT, laws["PD"], 0.05, Q0, backend="compiled", state_bound=1e9)
-    assert which_loop == ["lanes"] * 3 + ["members"] * 2
+    roboctrl.simulate(ARM, PD(50.0, 10.0, [0.1, 0.2, 0.3]), 0.05, [0.0, 0.0, 0.0],
+                      backend="compiled")
+    assert len(lane_runs) == 5
 
 
-def test_a_member_failing_in_the_second_lane_block_stops_the_batch_like_numpy(which_loop):
+def test_a_member_failing_in_the_second_lane_block_stops_the_batch_like_numpy(lane_runs):
     # 37 members: one block of 32 and one of 5; member 34 winds its integral up and leaves
     # the torque bound first; then every member but one diverges to huge states (state
     # bound, lane loop)
@@ -375,10 +518,10 @@ def test_a_member_failing_in_the_second_lane_block_stops_the_batch_like_numpy(wh
     with np.errstate(all="ignore"):
         eb = _fail(ROBOT, law, "numpy", t_final=5.0, dt=0.05)
     assert "state_bound" in str(ea) and str(ea) == str(eb) and ea.time == eb.time
-    assert which_loop == ["lanes", "lanes"]
+    assert len(lane_runs) == 2
 
 
-# ------------------------------------------------------------------------ fallback plans --
+# ---------------------------------------------------- fallbacks and the backend's reason --
 class _MyLaw:
     state_size = 0
 
@@ -397,63 +540,76 @@ class _Env:
         return np.zeros_like(q)
 
 
-@pytest.mark.parametrize("case, match", [
-    (dict(method="adaptive"), "method='adaptive'"),
+class _MyRobot(Planar2R):
+    kernel = None  # a model of the user's without a compiled form
+
+
+_PD = PD(Kp=50.0, Kd=10.0, q_d=[0.5, 0.5])
+FALLBACKS = [
+    (dict(method="adaptive"), "method='adaptive' runs on the numpy path"),
     (dict(disturbance=lambda t, q, dq: np.zeros(2)), "callable disturbance"),
     (dict(environment=_Env()), "environment"),
-    (dict(law=_MyLaw()), "_MyLaw has no compiled kernel"),
+    (dict(law=_MyLaw()), "the law _MyLaw has no compiled kernel"),
+    (dict(robot=_MyRobot()), "the robot model _MyRobot has no compiled kernel"),
+    (dict(law=PDGravityCancellation(_MyRobot(), 50.0, 10.0, [0.5, 0.5])),
+     "the nominal model _MyRobot of PDGravityCancellation has no compiled kernel"),
     (dict(law=FeedbackLinearization(ROBOT, 50.0, 10.0,
                                     Waypoints([0, 1, 2], [[0, 0], [1, 1], [0, 1]]))),
      "Waypoints with more than two points"),
-])
+    (dict(law=CartesianFeedbackLinearization(CART, 100.0, 20.0, CIRCLE,
+                                             null_space=lambda t, q, dq: -np.asarray(dq)),
+          robot=CART, q0=[0.0, 0.1, -0.1]), "null-space term"),
+    (dict(law=TaskFrameControl(ROBOT, 100.0, 20.0, Ellipse([1.0, 0.5], 0.3, 0.2, 1.0,
+                                                           omega_final=-1.0, ramp_time=1.0))),
+     "phase speed may vanish"),
+]
+
+
+@pytest.mark.parametrize("case, match", FALLBACKS, ids=[m for _, m in FALLBACKS])
 def test_unsupported_parts_are_named_and_fall_back(case, match):
-    law = case.pop("law", PD(Kp=50.0, Kd=10.0, q_d=[0.5, 0.5]))
-    method = case.pop("method", "rk4")
-    p = compiled.plan(ROBOT, law, method=method, **case)
+    case = dict(case)
+    law, robot = case.pop("law", _PD), case.pop("robot", ROBOT)
+    q0, method = case.pop("q0", Q0), case.pop("method", "rk4")
+    p = compiled.plan(robot, law, method=method, **case)
     assert not p.ok and match in p.reason
-    with pytest.raises(ModelError, match="backend='compiled': .*" + match.replace("(", r"\(")):
-        roboctrl.simulate(ROBOT, law, 0.01, Q0, backend="compiled", method=method, **case)
-    res = roboctrl.simulate(ROBOT, law, 0.01, Q0, method=method, **case)
-    assert res.backend == "numpy"
+    with pytest.raises(ModelError) as info:
+        roboctrl.simulate(robot, law, 0.01, q0, backend="compiled", method=method, **case)
+    assert str(info.value) == f"backend='compiled': {p.reason}"
+    res = roboctrl.simulate(robot, law, 0.01, q0, method=method, **case)
+    assert res.backend == "numpy" and res.backend_reason == p.reason
 
 
-def test_unsupported_robot_model_is_named():
-    class Other(Planar2R):
-        pass
-
-    p = compiled.plan(Other(), PD(Kp=50.0, Kd=10.0, q_d=[0.5, 0.5]))
-    assert not p.ok and "robot model Other has no compiled kernels" in p.reason
-
-
-# ------------------------------------------------------------------ generated models --
-@pytest.fixture(scope="module")
-def planar3():
-    from roboctrl.models.symbolic import derive_robot
-
-    return derive_robot("planar_3r").numeric()
+def test_the_result_says_why_it_ran_on_the_numpy_path():
+    assert roboctrl.simulate(ROBOT, _PD, 0.01, Q0).backend_reason == ""
+    res = roboctrl.simulate(ROBOT, _MyLaw(), 0.01, Q0)
+    assert res.backend_reason == ("the law _MyLaw has no compiled kernel (a part opts in with "
+                                  "a kernel() method, see docs/extending.md)")
+    res = roboctrl.simulate(ROBOT, _PD, 0.01, Q0, backend="numpy")
+    assert res.backend == "numpy" and res.backend_reason == "backend='numpy' was asked for"
+    res = roboctrl.simulate(ROBOT, _PD, 0.01, Q0, method="adaptive")
+    assert res.backend_reason == ("method='adaptive' runs on the numpy path (the compiled "
+                                  "loop is fixed-step RK4)")
 
 
-def test_generated_model_every_law_agrees_with_numpy(planar3):
-    robot = planar3
-    nominal = robot.with_parameters(m2=1.3, m3=0.7, cx3=-0.4)
-    q0 = np.array([0.3, -0.4, 0.2])
-    ref = Sinusoid(q0, [0.5, 0.3, 0.2], [1.5, 2.0, 1.0])
-    laws = [
-        FeedbackLinearization(robot, Kp=100.0, Kd=20.0, reference=ref),  # exact model
-        FeedbackLinearization(nominal, Kp=100.0, Kd=20.0, reference=ref),
-        SlotineLi(nominal, Kp=100.0, Kd=20.0, Gamma=0.5, reference=ref),
-    ]  # (the other laws call the same model kernels; each compiles its own loop)
-    for law in laws:
-        _agree(*_both(robot, law, t_final=0.4, q0=q0))
+def test_the_command_line_prints_the_reason_once(tmp_path, capsys):
+    from roboctrl.cli.main import main
 
-
-def test_generated_model_and_builtin_nominal_do_not_mix(planar3):
-    law = PDGravityCancellation(Planar2R(), Kp=50.0, Kd=10.0, q_d=[0.2, 0.1])
-    p = compiled.plan(Planar2R(), law)
-    assert p.ok
-    law = FeedbackLinearization(planar3, Kp=50.0, Kd=10.0, reference=[0.2, 0.1, 0.0])
-    p = compiled.plan(CartesianRobot(m=(1.0, 1.0, 1.0)), law)
-    assert not p.ok and "different structures" in p.reason
+    base = ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 50\nKd = 10\nq_d = [0.5, 0.5]\n"
+            "[simulation]\nt_final = 0.05\nq0 = [0, 0]\n")
+    f = tmp_path / "s.toml"
+    f.write_text(base)
+    assert main(["simulate", str(f)]) == 0
+    out = capsys.readouterr().out
+    assert "backend: compiled" in out and "reason" not in out
+    f.write_text(base + "method = 'adaptive'\n")
+    assert main(["simulate", str(f)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    why = [ln for ln in lines if "method='adaptive' runs on the numpy path" in ln]
+    assert len(why) == 1 and why[0].split(":", 1)[0].strip() == "backend_reason"
+    assert lines.index(why[0]) == 1 + next(i for i, ln in enumerate(lines)
+                                           if ln.strip() == "backend: numpy")
+    assert main(["simulate", str(f), "--json"]) == 0
+    assert '"backend_reason": "method=' in capsys.readouterr().out
 
 
 # ------------------------------------------------------------------ iterative learning --
@@ -487,34 +643,16 @@ def test_run_iterative_learning_runs_compiled_and_matches_numpy():
 
 # ---------------------------------------------------------------------- Cartesian laws --
 Q0_TASK = np.array([0.3, 0.9])
-ELLIPSE = Ellipse([1.0, 0.5], 0.3, 0.2, 1.0, phase=0.3, tilt=0.4, omega_final=3.0,
-                  ramp_time=0.5)
-CIRCLE = Circle([1.0, 0.5], 0.3, 2.0)
-SEGMENT = Segment([1.0, 0.8], [0.6, 1.2], T=0.5, t0=0.1)
 
 
-def _cartesian_laws():
-    # (a Segment is the Polynomial kernel of the joint references; the task frame of a
-    # segment is its own branch, so TaskFrameControl runs one)
-    kp = np.array([60.0, 100.0, 150.0])[:, None, None] * np.eye(2)  # a batch of gains
-    return {
-        "cfl-circle-batch": CartesianFeedbackLinearization(NOMINAL, kp, 20.0, CIRCLE),
-        "cfl-ellipse-manipulability": CartesianFeedbackLinearization(
-            NOMINAL, 100.0, 20.0, ELLIPSE, measure="manipulability"),
-        "tfc-ellipse": TaskFrameControl(NOMINAL, [100.0, 400.0], [20.0, 40.0], ELLIPSE),
-        "tfc-segment": TaskFrameControl(NOMINAL, [100.0, 400.0], [20.0, 40.0], SEGMENT),
-        "tfc-circle-no-rotating-terms": TaskFrameControl(NOMINAL, [100.0, 400.0],
-                                                         [20.0, 40.0], CIRCLE,
-                                                         rotating_terms=False),
-    }
-
-
-@pytest.mark.parametrize("name", list(_cartesian_laws()))
-def test_cartesian_laws_agree_with_numpy(name):
-    law = _cartesian_laws()[name]
-    a, b = _both(ROBOT, law, t_final=0.6, q0=Q0_TASK, disturbance=[0.5, -0.3])
-    _agree(a, b)
-    assert np.ptp(a.q[:, ..., 0]) > 1e-2
+def test_task_frame_batch_matches_single_runs():
+    kp = np.linspace(100.0, 300.0, 8)[:, None, None] * np.diag([1.0, 2.0])
+    law = TaskFrameControl(NOMINAL, kp, [20.0, 40.0], ELLIPSE)
+    a = roboctrl.simulate(ROBOT, law, 0.6, Q0_TASK, backend="compiled")
+    single = TaskFrameControl(NOMINAL, kp[5], [20.0, 40.0], ELLIPSE)
+    c = roboctrl.simulate(ROBOT, single, 0.6, Q0_TASK, backend="compiled")
+    assert a.q.shape == (601, 8, 2)
+    np.testing.assert_array_equal(a.q[:, 5], c.q)
 
 
 @pytest.mark.parametrize("law", [
@@ -533,101 +671,45 @@ def test_cartesian_laws_agree_through_the_damped_region(law):
     assert a.warnings == b.warnings
 
 
-def test_cartesian_feedback_linearization_error_is_the_analytic_solution():
-    # independent route: with an exact model e = p_d − p solves ë + Kd ė + Kp e = 0
-    kp, kd = 100.0, 15.0
-    law = CartesianFeedbackLinearization(ROBOT, kp, kd, ELLIPSE)
-    res = roboctrl.simulate(ROBOT, law, 1.0, Q0_TASK, backend="compiled")
-    p = ROBOT.forward_kinematics(res.q)
-    dp = np.einsum("tij,tj->ti", ROBOT.jacobian(res.q), res.dq)
-    pd, dpd, _ = ELLIPSE.evaluate(res.t)
+def _task_error_is_analytic(robot, res, ref, kp, kd, samples):
+    """e = p_d − p solves ë + Kd ė + Kp e = 0 (the first two task coordinates)."""
+    p = robot.forward_kinematics(res.q)[:, :2]
+    dp = np.einsum("tij,tj->ti", robot.jacobian(res.q), res.dq)[:, :2]
+    pd, dpd, _ = ref.evaluate(res.t)
     e, de = pd - p, dpd - dp
     A = np.array([[0.0, 1.0], [-kp, -kd]])
     for i in range(2):
-        for k in (100, 400, 1000):
+        for k in samples:
             np.testing.assert_allclose(e[k, i], (expm(A * res.t[k]) @ [e[0, i], de[0, i]])[0],
                                        atol=1e-9)
 
 
+def test_cartesian_feedback_linearization_error_is_the_analytic_solution():
+    # independent route: with an exact model the task error obeys the imposed dynamics
+    law = CartesianFeedbackLinearization(ROBOT, 100.0, 15.0, ELLIPSE)
+    res = roboctrl.simulate(ROBOT, law, 1.0, Q0_TASK, backend="compiled")
+    _task_error_is_analytic(ROBOT, res, ELLIPSE, 100.0, 15.0, (100, 400, 1000))
+
+
 def test_cartesian_law_null_space_damping_on_a_redundant_robot():
-    robot = CartesianRobot(m=(2.0, 1.0, 0.5), g0=9.81, gravity_axis=1, fv=(0.5, 0.0, 0.2))
-    law = CartesianFeedbackLinearization(robot, 100.0, 20.0, Circle([0.1, 0.2], 0.3, 2.0),
+    law = CartesianFeedbackLinearization(CART, 100.0, 20.0, Circle([0.1, 0.2], 0.3, 2.0),
                                          null_space=JointDamping(3.0))
     q0, dq0 = [0.0, 0.1, -0.1], [0.0, 0.0, 1.0]
-    a = roboctrl.simulate(robot, law, 1.0, q0, dq0, backend="compiled")
-    b = roboctrl.simulate(robot, law, 1.0, q0, dq0, backend="numpy")
+    a = roboctrl.simulate(CART, law, 1.0, q0, dq0, backend="compiled")
+    b = roboctrl.simulate(CART, law, 1.0, q0, dq0, backend="numpy")
     _agree(a, b)
     # independent route: J = [I 0], so the null-space joint obeys q̈3 = −K0 q̇3 exactly
     np.testing.assert_allclose(a.dq[:, 2], np.exp(-3.0 * a.t), atol=1e-9)
 
 
-def test_cartesian_parts_without_kernels_fall_back(planar3):
-    cases = [
-        (CartesianFeedbackLinearization(planar3, 100.0, 20.0, CIRCLE), planar3,
-         "closed-form models"),
-        (CartesianFeedbackLinearization(
-            CartesianRobot(m=(1.0, 1.0, 1.0)), 100.0, 20.0, CIRCLE,
-            null_space=lambda t, q, dq: -np.asarray(dq)), CartesianRobot(m=(1.0, 1.0, 1.0)),
-         "null-space term"),
-        (TaskFrameControl(ROBOT, 100.0, 20.0, Ellipse([1.0, 0.5], 0.3, 0.2, 1.0,
-                                                      omega_final=-1.0, ramp_time=1.0)),
-         ROBOT, "phase speed may vanish"),
-    ]
-    for law, robot, match in cases:
-        p = compiled.plan(robot, law)
-        assert not p.ok and match in p.reason
-
-
-# ---------------------------------------------------------------------------- PlanarArm --
-ARM = PlanarArm(l=(1.0, 0.8, 0.5), m=(2.0, 1.5, 1.0), fv=(0.3, 0.2, 0.1))
-
-
-def test_planar_arm_kernels_match_the_model_methods(rng):
-    ker, p = kernels.model_kernels(ARM)
-    for _ in range(5):
-        q, dq, tau = rng.uniform(-2, 2, (3, 3))
-        checks = {
-            "inertia": ((q,), ARM.inertia(q)),
-            "coriolis_matrix": ((q, dq), ARM.coriolis_matrix(q, dq)),
-            "gravity": ((q,), ARM.gravity(q)),
-            "friction": ((dq,), ARM.friction(dq)),
-            "forward_kinematics": ((q,), ARM.forward_kinematics(q)),
-            "jacobian": ((q,), ARM.jacobian(q)),
-            "jacobian_dot": ((q, dq), ARM.jacobian_dot(q, dq)),
-            "forward_dynamics": ((q, dq, tau), ARM.forward_dynamics(q, dq, tau)),
-        }
-        for name, (args, want) in checks.items():
-            out = np.full(np.shape(want), np.nan)
-            ker[name](*args, p, out)
-            np.testing.assert_allclose(out, want, rtol=1e-13, atol=1e-13, err_msg=name)
-
-
-def test_planar_arm_joint_law_agrees_with_numpy():
-    nominal = ARM.with_parameters(m=(2.2, 1.3, 1.1))
-    q0 = np.array([0.3, 0.6, -0.4])
-    law = FeedbackLinearization(nominal, 100.0, 20.0, Sinusoid(q0, 0.3, 1.5))
-    _agree(*_both(ARM, law, t_final=0.5, q0=q0))
-    p = compiled.plan(ARM, SlotineLi(nominal, 100.0, 20.0, 0.5, Sinusoid(q0, 0.3, 1.5)))
-    assert not p.ok and "no compiled regressor kernel" in p.reason
-
-
 def test_redundant_planar_arm_cartesian_law_with_null_space():
-    kp, kd = 100.0, 20.0
     ref = Circle([1.2, 0.6], 0.3, 2.0)
-    law = CartesianFeedbackLinearization(ARM, kp, kd, ref, null_space=JointDamping(2.0))
+    law = CartesianFeedbackLinearization(ARM, 100.0, 20.0, ref, null_space=JointDamping(2.0))
     q0, dq0 = [0.3, 0.6, -0.4], [0.0, 0.0, 0.5]
     a = roboctrl.simulate(ARM, law, 0.6, q0, dq0, backend="compiled")
     b = roboctrl.simulate(ARM, law, 0.6, q0, dq0, backend="numpy")
     _agree(a, b)
     assert np.ptp(a.q[:, 2]) > 1e-2 and not a.warnings
     # independent route: the null-space term does not reach the task (J P = 0), so with
-    # the exact model e = p_d − p solves ë + Kd ė + Kp e = 0
-    p = ARM.forward_kinematics(a.q)
-    dp = np.einsum("tij,tj->ti", ARM.jacobian(a.q), a.dq)
-    pd, dpd, _ = ref.evaluate(a.t)
-    e, de = pd - p, dpd - dp
-    A = np.array([[0.0, 1.0], [-kp, -kd]])
-    for i in range(2):
-        for k in (100, 300, 600):
-            np.testing.assert_allclose(e[k, i], (expm(A * a.t[k]) @ [e[0, i], de[0, i]])[0],
-                                       atol=1e-9)
+    # the exact model the task error obeys the imposed dynamics
+    _task_error_is_analytic(ARM, a, ref, 100.0, 20.0, (100, 300, 600))
