@@ -37,6 +37,12 @@ def test_the_page_shows_the_example_file_verbatim():
     assert BLOCKS[0] == EXAMPLE.read_text()
 
 
+def test_the_page_shows_the_entry_of_the_test_list():
+    # (an indented block of the page: its lines as they stand in the list of the file)
+    entry = re.search(r"\n\n(    Case\(.*?)\n\n", DOC.read_text(), flags=re.S).group(1)
+    assert entry.count("\n") == 1 and entry in (ROOT / "tests" / "test_compiled.py").read_text()
+
+
 def test_the_other_blocks_of_the_page_run(capsys):
     namespace = {"__name__": "extending_md"}
     for i, code in enumerate(BLOCKS[1:], 1):
