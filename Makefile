@@ -36,7 +36,8 @@ lint: $(DEV)
 	$(BIN)/ruff check src tests benchmarks
 
 bench: $(DEV)
-	@for f in benchmarks/bench_*.py; do echo "== $$f"; OMP_NUM_THREADS=1 $(BIN)/python $$f; done
+	@for f in benchmarks/bench_*.py; do [ $$f = benchmarks/bench_ab.py ] && continue; \
+		echo "== $$f"; OMP_NUM_THREADS=1 $(BIN)/python $$f; done
 
 # the same scripts in their own environment, with MuJoCo, Drake and Robotics Toolbox beside
 # Pinocchio (benchmarks/requirements-peers.txt; not project dependencies)

@@ -22,6 +22,7 @@ import importlib.util
 import os
 import sys
 import tempfile
+import threading
 import types
 from collections.abc import Callable
 from pathlib import Path
@@ -98,6 +99,11 @@ def _keep(mod: types.ModuleType, source: str) -> types.ModuleType:
     return mod
 
 
+# one thread at a time loads a module: a module is registered in sys.modules before its
+# code runs, and a second thread must not pick it up half-loaded
+_LOAD = threading.RLock()
+
+
 def generated_module(prefix: str, source: str | Callable[[], str], *,
                      key: str | None = None) -> types.ModuleType:
     """Import the generated ``source`` as module ``<prefix>_<key>`` from the cache.
@@ -115,6 +121,11 @@ def generated_module(prefix: str, source: str | Callable[[], str], *,
     mod = _MODULES.get(name)
     if mod is not None:
         return mod
+    with _LOAD:
+        return _MODULES.get(name) or _generate(name, source)
+
+
+def _generate(name, source):
     path = cache_dir() / f"{name}.py"
     text = source if isinstance(source, str) else None
     stored = _intact(path)
@@ -144,6 +155,11 @@ def load_generated(name: str, path: str | os.PathLike | None = None) -> types.Mo
     mod = _MODULES.get(name)
     if mod is not None:
         return mod
+    with _LOAD:
+        return _MODULES.get(name) or _load(name, path)
+
+
+def _load(name, path):
     where = Path(path) if path else cache_dir() / f"{name}.py"
     stored = _intact(where)
     if stored is None:

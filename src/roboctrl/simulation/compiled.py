@@ -60,11 +60,26 @@ class Plan:
         return self.runner(x0, t_final, dt, **opts)
 
 
+# the numpy methods a kernel restates, per kind of part: a subclass that overrides one
+# of them without its own kernel would run the parent's kernel, not its own code
+_RESTATED = {"robot model": ("inertia", "coriolis_matrix", "coriolis", "gravity", "friction",
+                             "forward_dynamics", "inverse_dynamics", "regressor",
+                             "forward_kinematics", "jacobian", "jacobian_dot"),
+             "law": ("torque", "state_derivative", "initial_state")}
+
+
 def _kernel_of(part, what: str, *args):
     make = getattr(part, "kernel", None)
     if not callable(make):
         raise NoKernel(f"the {what} {type(part).__name__} has no compiled kernel (a part "
                        f"opts in with a kernel() method, see docs/extending.md)")
+    cls = type(part)
+    owner = next(c for c in cls.__mro__ if "kernel" in vars(c))
+    for name in _RESTATED[what]:
+        if getattr(cls, name, None) is not getattr(owner, name, None):
+            raise NoKernel(f"the {what} {cls.__name__} overrides {name}() of "
+                           f"{owner.__name__}, whose kernel would not run it (give "
+                           f"{cls.__name__} its own kernel() to run compiled)")
     return make(*args)
 
 
