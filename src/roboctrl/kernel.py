@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import inspect
 import math
 import sys
 from collections.abc import Callable
@@ -105,8 +104,10 @@ def kernel_key(factory: Callable, *parts: Any) -> str:
     file, and the keys (or ``repr``) of the parts: two processes building the same kernel
     get the same key, and a changed source gives a new one (so a stale cache entry is never
     loaded)."""
+    # a module that is not importable by its name (run by runpy, or loaded by spec without
+    # sys.modules) cannot be found again by a later process: no file, so no disk cache
     mod = sys.modules.get(factory.__module__)
-    path = getattr(mod, "__file__", None) or inspect.getsourcefile(factory) or ""
+    path = getattr(mod, "__file__", None) or ""
     inner = ",".join(p.key if hasattr(p, "key") else repr(p) for p in parts)
     # this module's helpers (matvec_add, …) are compiled into every kernel: its hash too
     return (f"{factory.__module__}.{factory.__qualname__}@{_file_hash(path)}"
