@@ -43,11 +43,8 @@ SHIMS = {
     ("roboctrl.analysis.exercises", "roboctrl.plot.lyapunov"),  # LyapunovTrace.plot
     ("roboctrl.vision.ibvs", "roboctrl.plot.vision"),  # VisualServoResult.plot_*
 }
-#: import cycles tolerated for now
-CYCLES = {
-    # removed by the kernel redesign
-    frozenset({"roboctrl.simulation.core", "roboctrl.simulation.compiled"}),
-}
+#: import cycles tolerated (none: core → compiled → loop, lanes, failure)
+CYCLES: set[frozenset[str]] = set()
 
 
 def _modules() -> dict[str, tuple[pathlib.Path, bool]]:

@@ -436,9 +436,8 @@ def k_jacobian_dot(
 
 @functools.cache
 def _compiled(regress_friction: bool):
-    from ..kernel import ModelKernel, jit, kernel_key
-
     """The jitted kernels (numba is imported here, on first use, not with the model)."""
+    from ..kernel import ModelKernel, jit, kernel_key
 
     fns = {name: jit(globals()["k_" + name]) for name in (
         "inertia", "coriolis_matrix", "gravity", "friction", "regressor",
@@ -446,7 +445,17 @@ def _compiled(regress_friction: bool):
     accel_ = jit(accel)
 
     def forward_dynamics(q, dq, tau, p, out, w, share):
-        """The forward dynamics through :func:`accel` (the closed form ignores ``share``)."""
+        """The forward dynamics through :func:`accel`; with ``share``, from the
+        :math:`M` (``w[0:4]``) and :math:`S\\dot q + g` (``w[4:6]``) a law on this model
+        left at this state, by the same closed-form 2×2 inverse (no trigonometry)."""
+        if share:
+            m11, m12, m22 = w[0], w[1], w[3]
+            r0 = tau[0] - w[4] - p[5] * dq[0]
+            r1 = tau[1] - w[5] - p[6] * dq[1]
+            det = m11 * m22 - m12 * m12
+            out[0] = (m22 * r0 - m12 * r1) / det
+            out[1] = (m11 * r1 - m12 * r0) / det
+            return
         c1, c12 = math.cos(q[0]), math.cos(q[0] + q[1])
         c2, s2 = math.cos(q[1]), math.sin(q[1])
         out[0], out[1] = accel_(tau[0], tau[1], dq[0], dq[1], c1, c2, s2, c12,
@@ -454,4 +463,5 @@ def _compiled(regress_friction: bool):
 
     return ModelKernel(n=2, p=np.zeros(9), key=kernel_key(_compiled, regress_friction),
                        regressor_columns=7 if regress_friction else 5, task_dim=2, lane=True,
+                       reuses_dynamics=True,
                        forward_dynamics=jit(forward_dynamics, cache=False), **fns)
