@@ -236,14 +236,14 @@ class Params:
 
     @property
     def size(self) -> int:
-        return int(sum(int(np.prod(t, dtype=int)) for t in self.tails))
+        return int(sum(math.prod(t) for t in self.tails))
 
     def offset(self, name: str) -> int:
         off = 0
         for n, t in zip(self.names, self.tails):
             if n == name:
                 return off
-            off += int(np.prod(t, dtype=int))
+            off += math.prod(t)
         raise KeyError(name)
 
     @property
@@ -253,11 +253,11 @@ class Params:
 
     def rows(self, batch: tuple[int, ...]) -> NDArray[np.float64]:
         """``P`` for every member of ``batch``: shape ``(prod(batch), size)``, C order."""
-        B = int(np.prod(batch, dtype=int))
+        B = math.prod(batch)
         out = np.empty((B, max(self.size, 1)))
         off = 0
         for a, t in zip(self.arrays, self.tails):
-            k = int(np.prod(t, dtype=int))
+            k = math.prod(t)
             out[:, off: off + k] = np.broadcast_to(a, batch + t).reshape(B, k)
             off += k
         return out

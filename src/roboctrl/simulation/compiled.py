@@ -28,7 +28,9 @@ True
 
 from __future__ import annotations
 
+import math
 import time as _time
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -68,7 +70,31 @@ _RESTATED = {"robot model": ("inertia", "coriolis_matrix", "coriolis", "gravity"
              "law": ("torque", "state_derivative", "initial_state")}
 
 
+# the kernels of the immutable parts of this process (a frozen law or a frozen dataclass
+# model: its kernel is built once; value-equal models share theirs); a mutable part (a
+# user's class) builds its kernel at every run, so a changed attribute is seen
+_KERNELS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _immutable(part) -> bool:
+    params = getattr(type(part), "__dataclass_params__", None)
+    return bool(vars(part).get("_frozen", False) if hasattr(part, "__dict__") else False) \
+        or bool(params is not None and params.frozen)
+
+
 def _kernel_of(part, what: str, *args):
+    made = {}
+    if _immutable(part):
+        try:
+            made = _KERNELS.setdefault(part, {})
+        except TypeError:  # not hashable or not weakly referable
+            pass
+    if args not in made:
+        made[args] = _build_kernel(part, what, *args)
+    return made[args]
+
+
+def _build_kernel(part, what: str, *args):
     make = getattr(part, "kernel", None)
     if not callable(make):
         raise NoKernel(f"the {what} {type(part).__name__} has no compiled kernel (a part "
@@ -134,7 +160,7 @@ def _run(mk, lk, share, dist, x0, t_final, dt, sb, tb):
     pb = lk.params.batch_shape
     if np.broadcast_shapes(pb, batch) != batch:
         batch = np.broadcast_shapes(pb, batch)
-        B = int(np.prod(batch, dtype=int))
+        B = math.prod(batch)
     x0 = np.broadcast_to(x0, batch + (nx,))
     Xm = np.empty((B, t.shape[0], nx))
     Um = np.empty((B, t.shape[0], n))

@@ -331,7 +331,7 @@ def run(mk: ModelKernel, lk: LawKernel, dist, x0, t_final, dt, sb, tb):
         (lane.v1 if lane.v1 is not None else np.zeros(2), 1),
         (lane.v2 if lane.v2 is not None else np.zeros(2), 1), (dist, 1))))
     batch = np.broadcast_shapes(batch, gain_batch)
-    B = int(np.prod(batch, dtype=int))
+    B = math.prod(batch)
     x0 = np.broadcast_to(x0, batch + (nx,))
     # the per-member gains and vectors as the columns of G (rows G_*)
     G = np.zeros((NG, B))

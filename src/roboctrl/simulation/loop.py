@@ -158,14 +158,14 @@ def grid(x0, t_final, dt):
     batch = x0.shape[:-1]
     steps = max(1, int(round(t_final / dt)))
     t = np.linspace(0.0, t_final, steps + 1)
-    return batch, int(np.prod(batch, dtype=int)), t, t_final / steps
+    return batch, math.prod(batch), t, t_final / steps
 
 
 def rows(a, batch, tail):
     """Broadcast ``a`` to ``batch + tail`` and flatten: ``(B, prod(tail))``, a fresh C array
     (one compiled signature for every call)."""
     a = np.broadcast_to(np.asarray(a, float), batch + tail)
-    return np.array(a.reshape((-1, int(np.prod(tail, dtype=int)))), dtype=float, order="C")
+    return np.array(a.reshape((-1, math.prod(tail))), dtype=float, order="C")
 
 
 def in_threads(B, block, work, call):
