@@ -187,6 +187,7 @@ def _cartesian_cases():
     }
 
 
+@pytest.mark.slow  # the same agreement runs in test_compiled.py (CASES); this sweep adds both loops
 @pytest.mark.parametrize("name", list(_cartesian_cases()))
 def test_cartesian_laws_agree_with_numpy(name):
     robot, law, q0, dq0 = _cartesian_cases()[name]
@@ -207,6 +208,7 @@ def _damped_cases():
     }
 
 
+@pytest.mark.slow  # the same agreement runs in test_compiled.py (CASES); this sweep adds both loops
 @pytest.mark.parametrize("name", list(_damped_cases()))
 def test_cartesian_laws_agree_through_the_damped_region(name):
     robot, law, q0 = _damped_cases()[name]
@@ -231,6 +233,7 @@ def _joint_cases():
     return cases
 
 
+@pytest.mark.slow  # the same agreement runs in test_compiled.py (CASES); this sweep adds both loops
 @pytest.mark.parametrize("name", list(_joint_cases()))
 def test_joint_laws_agree_with_numpy(name):
     robot, law, q0 = _joint_cases()[name]

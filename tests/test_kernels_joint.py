@@ -153,6 +153,7 @@ def _runs_in_lanes(law):
     return lanes.accepts(ROBOT.kernel(), law.kernel(2), 1e6)
 
 
+@pytest.mark.slow  # the same agreement runs in test_compiled.py (CASES); this sweep adds both loops
 @pytest.mark.parametrize("ref", list(REFS))
 @pytest.mark.parametrize("nominal", list(NOMINALS))
 @pytest.mark.parametrize("law", list(LAWS))
@@ -165,6 +166,7 @@ def test_tracking_law_agrees_with_numpy(law, nominal, ref):
     assert not lanes.accepts(ROBOT.kernel(), the_law.kernel(2), MEMBER_LOOP)
 
 
+@pytest.mark.slow  # the same agreement runs in test_compiled.py (CASES); this sweep adds both loops
 @pytest.mark.parametrize("ref", list(REFS))
 def test_pid_agrees_with_numpy(ref):
     law = PID_LAW(REFS[ref])
@@ -192,6 +194,7 @@ def _batched(name, kp):
     return LAWS[name](NOMINALS["wrong"], REFS["quintic"], kp)
 
 
+@pytest.mark.slow  # the same agreement runs in test_compiled.py (CASES); this sweep adds both loops
 @pytest.mark.parametrize("loop", list(LOOPS))
 @pytest.mark.parametrize("name", [*LAWS, "PID"])
 def test_batched_run_equals_the_single_runs(name, loop):
