@@ -23,8 +23,9 @@ $(DEV): $(RUN)
 tour: $(RUN)
 	$(BIN)/roboctrl tour --out report
 
+# the suite on both cores (pytest-xdist), each file in one worker (its loops compile once)
 test: $(DEV)
-	$(BIN)/python -m pytest -m "not slow" src tests
+	$(BIN)/python -m pytest -m "not slow" -n auto --dist loadfile src tests
 
 test-slow: $(DEV)
 	$(BIN)/python -m pytest -m slow src tests
