@@ -26,6 +26,7 @@ import threading
 import types
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 __all__ = ["cache_dir", "generated_module", "load_generated", "source_hash",
            "keyed_function_cache"]
@@ -175,7 +176,7 @@ def source_hash(module: types.ModuleType) -> str:
     return _HASHES[module.__name__]
 
 
-def keyed_function_cache(py_func, key: str):
+def keyed_function_cache(py_func: Callable, key: str) -> Any:
     """A numba cache for the closure ``py_func`` whose entries are named by ``key``.
 
     Returns ``None`` (no disk cache) where numba has no cache location for the function."""

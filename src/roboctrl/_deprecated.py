@@ -20,6 +20,9 @@ from __future__ import annotations
 import os
 import sys
 import warnings
+from collections.abc import Callable, Iterable
+from types import ModuleType
+from typing import Any
 
 from ._lazy import lazy_exports
 
@@ -48,7 +51,8 @@ def warn_moved(old: str, new: str) -> None:
                   stacklevel=_caller_stacklevel())
 
 
-def moved(module: str, names, new_home, fallback=None):
+def moved(module: str, names: Iterable[str], new_home: Callable[[], ModuleType],
+          fallback: Callable[[str], Any] | None = None) -> Callable[[str], Any]:
     """A module ``__getattr__`` serving ``names`` from ``new_home()`` with a warning.
 
     ``fallback`` (another ``__getattr__``, e.g. a package's lazy exports) answers every
@@ -68,7 +72,8 @@ def moved(module: str, names, new_home, fallback=None):
     return __getattr__
 
 
-def lazy_exports_with_moved(package: str, table: dict[str, str], moved_table: dict[str, str]):
+def lazy_exports_with_moved(package: str, table: dict[str, str], moved_table: dict[str, str]
+                            ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
     """:func:`~roboctrl._lazy.lazy_exports` of ``table``, plus the names of ``moved_table``.
 
     A moved name is served by its old module (``moved_table`` maps it there), whose shim

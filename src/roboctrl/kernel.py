@@ -58,7 +58,7 @@ __all__ = ["NoKernel", "Params", "ModelKernel", "ReferenceKernel", "LawKernel", 
 _JIT_OPTIONS = dict(error_model="numpy", _nrt=False)
 
 
-def jit(fn: Callable | None = None, *, cache: bool = True):
+def jit(fn: Callable | None = None, *, cache: bool = True) -> Any:
     """``numba.njit`` with the options of every kernel (no NRT, numpy error model).
 
     Module-level kernels are cached on disk (``cache=True``); closures made by a factory
@@ -114,7 +114,7 @@ def kernel_key(factory: Callable, *parts: Any) -> str:
             f"+{_file_hash(__file__)}({inner})")
 
 
-def cached_jit(fn: Callable, key: str, *, nogil: bool = True):
+def cached_jit(fn: Callable, key: str, *, nogil: bool = True) -> Any:
     """Compile the closure ``fn`` (a loop over other kernels) with an on-disk cache entry
     named by ``key``.
 
@@ -157,7 +157,7 @@ def _matvec_add(A, off, x, n, out):
         out[i] += acc
 
 
-def matvec_add():
+def matvec_add() -> Any:
     """The compiled :func:`_matvec_add` (the one matrix–vector product of the law kernels)."""
     return memo("roboctrl.kernel.matvec_add", lambda: jit(_matvec_add))
 
@@ -189,7 +189,7 @@ def _cholesky_solve(A, off, n, b):
         b[i] = s / A[off + i * n + i]
 
 
-def cholesky_solve():
+def cholesky_solve() -> Any:
     """The compiled :func:`_cholesky_solve` (the forward dynamics of the n-joint models)."""
     return memo("roboctrl.kernel.cholesky_solve", lambda: jit(_cholesky_solve))
 

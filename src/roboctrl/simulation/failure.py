@@ -7,7 +7,10 @@ that sample with the time, the state, the last torque and the samples before it.
 
 from __future__ import annotations
 
+from typing import Any, NoReturn
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import describe
 from ..errors import SimulationError
@@ -15,7 +18,8 @@ from ..errors import SimulationError
 __all__ = ["bad_sample", "diverged"]
 
 
-def bad_sample(x, u, n, state_bound, torque_bound):
+def bad_sample(x: np.ndarray, u: np.ndarray, n: int, state_bound: float,
+               torque_bound: float | None) -> str | None:
     """Why a sample is unacceptable, or ``None``."""
     if not np.all(np.isfinite(x)):
         return "the state became non-finite"
@@ -28,7 +32,8 @@ def bad_sample(x, u, n, state_bound, torque_bound):
     return None
 
 
-def diverged(why, t, X, U, k, x, u, n, dt):
+def diverged(why: str, t: np.ndarray, X: np.ndarray, U: np.ndarray, k: int, x: ArrayLike,
+             u: ArrayLike, n: int, dt: Any) -> NoReturn:
     """Raise SimulationError at sample k, attaching the good samples 0 … k-1."""
     state = np.asarray(x)
     msg = (

@@ -8,6 +8,10 @@ names, :func:`model_kernels` still works (with a :class:`DeprecationWarning`).
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
+
 from .._deprecated import warn_moved
 
 __all__ = ["model_kernels"]
@@ -16,7 +20,7 @@ _NAMES = ("inertia", "coriolis_matrix", "gravity", "friction", "forward_kinemati
           "jacobian", "jacobian_dot", "regressor")
 
 
-def model_kernels(model):
+def model_kernels(model: Any) -> tuple[dict[str, Any], np.ndarray]:
     """``(kernels, p)``: the plain-Python kernels of a model with a compiled form, and its
     parameter vector; deprecated, use ``model.kernel()`` (a
     :class:`~roboctrl.kernel.ModelKernel`)."""

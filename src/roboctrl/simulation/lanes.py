@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import math
 import time as _time
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..kernel import LawKernel, ModelKernel, cached_jit, jit, kernel_key, memo
 from ..models.planar2r import accel
@@ -88,7 +90,7 @@ def _jit_inline(fn):
     return njit(cache=True, error_model="numpy", _nrt=False, inline="always")(fn)
 
 
-def lane_sincos(x):
+def lane_sincos(x: float) -> tuple[float, float]:
     """The compiled :func:`_lane_sincos` (scalar; also callable from Python)."""
     return _compiled()["sincos"](x)
 
@@ -113,7 +115,7 @@ def accepts(mk: ModelKernel, lk: LawKernel, state_bound: float) -> bool:
                                            and ref.n == 2)
 
 
-def lane_law(kind):
+def lane_law(kind: str) -> Any:
     """``(u1, u2, dz1, dz2)`` of the joint-space law ``kind`` on the 2R, scalar (one
     member), as an inlined compiled function of the lane loop.
 
@@ -177,7 +179,7 @@ def _no_reference(t, P, out):
         out[i] = 0.0
 
 
-def lane_loop(kind: str, ref, plant: ModelKernel):
+def lane_loop(kind: str, ref: Any, plant: ModelKernel) -> Any:
     """The compiled lane loop of law ``kind`` with reference kernel ``ref`` (or None) on
     the 2R ``plant`` (whose key names the source of :func:`accel`)."""
     key = kernel_key(lane_loop, kind, ref, plant)
@@ -311,7 +313,7 @@ def _build(kind, ref, key):
     return cached_jit(run, key)
 
 
-def scratch():
+def scratch() -> tuple[np.ndarray, ...]:
     """The work arrays of one thread of the lane loop, flat with the lane last (entry
     ``r·LANES + j`` of row ``r``, so the rows are a constant distance apart for LLVM): the
     state of the lanes of a block (6 rows), per RK4 stage its derivatives and u (4 × 8
@@ -321,7 +323,8 @@ def scratch():
             np.full(8, np.nan))
 
 
-def run(mk: ModelKernel, lk: LawKernel, dist, x0, t_final, dt, sb, tb):
+def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, t_final: float,
+        dt: float, sb: float, tb: float) -> dict[str, Any]:
     """Run the closed loop in the lane loop (see :func:`accepts`); the raw result dict."""
     lane = lk.lane
     batch, B, t, h = grid(x0, t_final, dt)

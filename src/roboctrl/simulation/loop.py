@@ -10,8 +10,11 @@ and batch of that structure (parameters travel as arrays).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..kernel import LawKernel, ModelKernel, cached_jit, kernel_key
 
@@ -26,7 +29,7 @@ NONFINITE_STEP = 2  # the RK4 step produced a non-finite state at sample k
 _LOOPS: dict[str, object] = {}
 
 
-def scratch(plant: ModelKernel, law: LawKernel):
+def scratch(plant: ModelKernel, law: LawKernel) -> tuple[np.ndarray, ...]:
     """The work arrays of one thread of a member loop (allocated once per thread)."""
     n, nz = plant.n, law.state_size
     nx = 2 * n + nz
@@ -35,7 +38,7 @@ def scratch(plant: ModelKernel, law: LawKernel):
             np.full(max(law.work, 1), np.nan), np.zeros(max(plant.work, 1)))
 
 
-def batch_loop(plant: ModelKernel, law: LawKernel, share: bool):
+def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
     """The compiled loop ``run(b0, b1, t, p, P, dist, sb, tb, X, U, status, fail, *work)``.
 
     It integrates the members ``b0 … b1-1`` with RK4 on the grid ``t`` and writes ``X``
@@ -153,7 +156,8 @@ def threads() -> int:
     return max(1, int(config.NUMBA_NUM_THREADS))
 
 
-def grid(x0, t_final, dt):
+def grid(x0: np.ndarray, t_final: float, dt: float
+         ) -> tuple[tuple[int, ...], int, NDArray[np.float64], float]:
     """The batch shape, member count, the time grid and its step of a run."""
     batch = x0.shape[:-1]
     steps = max(1, int(round(t_final / dt)))
@@ -161,14 +165,15 @@ def grid(x0, t_final, dt):
     return batch, math.prod(batch), t, t_final / steps
 
 
-def rows(a, batch, tail):
+def rows(a: ArrayLike, batch: tuple[int, ...], tail: tuple[int, ...]) -> NDArray[np.float64]:
     """Broadcast ``a`` to ``batch + tail`` and flatten: ``(B, prod(tail))``, a fresh C array
     (one compiled signature for every call)."""
     a = np.broadcast_to(np.asarray(a, float), batch + tail)
     return np.array(a.reshape((-1, math.prod(tail))), dtype=float, order="C")
 
 
-def in_threads(B, block, work, call):
+def in_threads(B: int, block: int, work: Callable[[], tuple[np.ndarray, ...]],
+               call: Callable[[int, int, tuple[np.ndarray, ...]], Any]) -> None:
     """Run ``call(b0, b1, work_arrays)`` on contiguous chunks of ``range(B)`` (multiples of
     ``block``), a few per core, in GIL-free threads that each own one set of work arrays
     (``work()``); a core shared with other work then takes fewer chunks."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 import abc
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_array, check_finite
 from ..errors import DimensionError, ParameterError
@@ -18,7 +19,7 @@ from ..errors import DimensionError, ParameterError
 __all__ = ["Reference", "as_time", "check_order"]
 
 
-def as_time(t) -> np.ndarray:
+def as_time(t: ArrayLike) -> np.ndarray:
     """Scalar or 1-D array of finite times."""
     t = check_finite("t", as_array("t", t))
     if t.ndim > 1:
@@ -26,7 +27,7 @@ def as_time(t) -> np.ndarray:
     return t
 
 
-def check_order(order, max_order=None) -> int:
+def check_order(order: int, max_order: int | None = None) -> int:
     """A derivative order: an integer ≥ 0 (and ≤ ``max_order`` when given)."""
     if (isinstance(order, bool) or not isinstance(order, int | np.integer) or order < 0
             or (max_order is not None and order > max_order)):
@@ -53,12 +54,12 @@ class Reference(abc.ABC):
     def derivatives(self, t: np.ndarray, order: int) -> list[np.ndarray]:
         """The derivatives of orders ``0 … order`` at times ``t`` (each of shape ``t.shape + (n,)``)."""
 
-    def evaluate(self, t):
+    def evaluate(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:math:`(q_d(t), \\dot q_d(t), \\ddot q_d(t))`."""
         d = self.derivatives(as_time(t), 2)
         return d[0], d[1], d[2]
 
-    def jerk(self, t) -> np.ndarray:
+    def jerk(self, t: ArrayLike) -> np.ndarray:
         """:math:`\\dddot q_d(t)`, needed by laws that differentiate the commanded acceleration."""
         return self.derivatives(as_time(t), 3)[3]
 
