@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.special import ndtr, ndtri
 
 from ..errors import ParameterError
@@ -44,11 +45,13 @@ def _finite(name: str, x) -> float:
 class Distribution:
     """A scalar distribution sampled by inverse transform (see the module docstring)."""
 
-    def ppf(self, u, base=None):  # pragma: no cover - abstract
+    def ppf(self, u: ArrayLike,  # pragma: no cover - abstract
+            base: ArrayLike | None = None) -> float | NDArray[np.float64]:
         """The quantile function at ``u`` (array-like in [0, 1])."""
         raise NotImplementedError
 
-    def sample(self, rng: np.random.Generator, size=None, base=None):
+    def sample(self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None,
+               base: ArrayLike | None = None) -> float | NDArray[np.float64]:
         """Draws from ``rng`` (a :class:`numpy.random.Generator`)."""
         return self.ppf(rng.random(size), base)
 
@@ -105,7 +108,7 @@ class normal(Distribution):
         set_("low", low)
         set_("high", high)
 
-    def ppf(self, u, base=None):
+    def ppf(self, u: ArrayLike, base: ArrayLike | None = None) -> float | NDArray[np.float64]:
         u = np.asarray(u, float)
         if self.std == 0:
             return np.full(u.shape, self.mean)[()]
@@ -129,7 +132,7 @@ class uniform(Distribution):
         object.__setattr__(self, "low", low)
         object.__setattr__(self, "high", high)
 
-    def ppf(self, u, base=None):
+    def ppf(self, u: ArrayLike, base: ArrayLike | None = None) -> float | NDArray[np.float64]:
         return (self.low + np.asarray(u, float) * (self.high - self.low))[()]
 
 
@@ -151,7 +154,7 @@ class lognormal(Distribution):
         object.__setattr__(self, "median", med)
         object.__setattr__(self, "sigma", sig)
 
-    def ppf(self, u, base=None):
+    def ppf(self, u: ArrayLike, base: ArrayLike | None = None) -> float | NDArray[np.float64]:
         p = np.clip(np.asarray(u, float), 1e-300, 1.0 - 1e-16)
         return (self.median * np.exp(self.sigma * ndtri(p)))[()]
 
@@ -177,7 +180,7 @@ class relative(Distribution):
                                  f"{self.kind!r}")
         object.__setattr__(self, "fraction", f)
 
-    def ppf(self, u, base=None):
+    def ppf(self, u: ArrayLike, base: ArrayLike | None = None) -> float | NDArray[np.float64]:
         if base is None:
             raise ParameterError("relative: needs the nominal value (base)")
         u = np.asarray(u, float)

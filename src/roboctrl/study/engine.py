@@ -38,8 +38,11 @@ executors) and :mod:`~roboctrl.study.result` (:class:`StudyResult`).
 from __future__ import annotations
 
 import time as _time
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
 from .execution import _run_dask, _run_local, _run_processes, run_chunk
@@ -47,13 +50,21 @@ from .preparation import prepare
 from .result import StudyResult, _frame
 from .spec import METRICS, StudySpec, Variable
 
+if TYPE_CHECKING:
+    from ..control.base import Controller
+    from ..models.base import RobotModel
+
 __all__ = ["sweep", "StudyResult", "METRICS", "run_chunk", "StudySpec", "prepare", "Variable"]
 
 
-def sweep(robot, law, gains=None, perturbations=None, *, samples=None, metrics=None,
-          t_final, q0, dq0=None, dt=1e-3, seed=0, chunk_size=256, client=None,
-          workers=None, progress=False, state_bound=1e4, backend="auto", settle_rel=0.02, settle_abs=0.0,
-          converge_tol=1e-3) -> StudyResult:
+def sweep(robot: RobotModel, law: Controller | Callable[..., Any],
+          gains: Mapping[str, Any] | None = None, perturbations: Mapping[str, Any] | None = None, *,
+          samples: int | None = None, metrics: list[str] | dict[str, Any] | None = None,
+          t_final: float, q0: ArrayLike, dq0: ArrayLike | None = None, dt: float = 1e-3,
+          seed: int = 0, chunk_size: int = 256, client: Any = None,
+          workers: int | None = None, progress: bool | dict[str, Any] = False,
+          state_bound: float = 1e4, backend: str = "auto", settle_rel: float = 0.02,
+          settle_abs: float = 0.0, converge_tol: float = 1e-3) -> StudyResult:
     """Run a law over a grid and/or random samples of gains and model parameters.
 
     Parameters

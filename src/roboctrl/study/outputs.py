@@ -10,16 +10,24 @@ variables) into ``out``, and prints a summary. The sweep file is read by
 from __future__ import annotations
 
 import json
+import os
 import pathlib
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from .engine import sweep
 from .region import _alpha
 
+if TYPE_CHECKING:
+    from ..control.base import Controller
+    from ..models.base import RobotModel
+
 __all__ = ["write_sweep"]
 
 
-def write_sweep(robot, law, sweep_kw: dict, plot: dict, out="sweep", *, scheduler=None,
-                progress=True) -> int:
+def write_sweep(robot: RobotModel, law: Controller | Callable[..., Any], sweep_kw: dict,
+                plot: dict, out: str | os.PathLike[str] = "sweep", *, scheduler: Any = None,
+                progress: bool | dict[str, Any] = True) -> int:
     """Run :func:`~roboctrl.study.sweep` of ``law`` on ``robot``, write its files into ``out``
     and print a summary; return the exit status 0.
 

@@ -7,10 +7,20 @@ Both take ``ax=None`` (draw into a new figure from
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
 from ..plot.timeseries import new_figure
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from .result import StudyResult
 
 __all__ = ["heatmap", "distribution", "ecdf"]
 
@@ -22,8 +32,10 @@ def _column(result, name):
     return result.frame[name]
 
 
-def heatmap(result, metric, x=None, y=None, *, ax=None, reduce="mean", boundary=None,
-            boundary_label=None, log=False, cmap="viridis"):
+def heatmap(result: StudyResult, metric: str, x: str | None = None, y: str | None = None, *,
+            ax: Axes | None = None, reduce: str = "mean",
+            boundary: Callable[[NDArray[np.float64], NDArray[np.float64]], ArrayLike] | None = None,
+            boundary_label: str | None = None, log: bool = False, cmap: str = "viridis") -> Figure:
     """A metric over two grid variables (mean over the random draws), as an image.
 
     Parameters
@@ -101,7 +113,7 @@ def _edges(c):
     return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
 
 
-def ecdf(values):
+def ecdf(values: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Empirical CDF of the finite ``values``: ``(sorted x, F(x) = i/N)``.
 
     >>> ecdf([3.0, 1.0, 2.0])
@@ -111,7 +123,8 @@ def ecdf(values):
     return x, np.arange(1, len(x) + 1) / max(len(x), 1)
 
 
-def distribution(result, metric, *, fig=None, bins=30, log=False, by=None):
+def distribution(result: StudyResult, metric: str, *, fig: Figure | None = None, bins: int = 30,
+                 log: bool = False, by: str | None = None) -> Figure:
     """Histogram and empirical CDF of a metric over the samples, with the diverged fraction.
 
     Diverged samples (and samples where the metric is not finite, such as an unsettled

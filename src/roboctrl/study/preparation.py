@@ -4,7 +4,11 @@ runs."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_gain, as_positive, as_vector
 from ..errors import GainError, ModelError, ParameterError
@@ -21,6 +25,10 @@ from .spec import (
     _values,
 )
 
+if TYPE_CHECKING:
+    from ..control.base import Controller
+    from ..models.base import RobotModel
+
 __all__ = ["prepare"]
 
 
@@ -33,9 +41,13 @@ def _robot_fields(robot):
     return [k for k in ("l", "m", "dc", "I", "g0", "fv", "scale") if hasattr(robot, k)]
 
 
-def prepare(robot, law, *, gains=None, perturbations=None, samples=None, metrics=None,
-            t_final, q0, dq0=None, dt=1e-3, seed=0, chunk_size=256, state_bound=1e4,
-            backend="auto", settle_rel=0.02, settle_abs=0.0, converge_tol=1e-3) -> StudySpec:
+def prepare(robot: RobotModel, law: Controller | Callable[..., Any], *,
+            gains: Mapping[str, Any] | None = None, perturbations: Mapping[str, Any] | None = None,
+            samples: int | None = None, metrics: list[str] | dict[str, Any] | None = None,
+            t_final: float, q0: ArrayLike, dq0: ArrayLike | None = None, dt: float = 1e-3,
+            seed: int = 0, chunk_size: int = 256, state_bound: float = 1e4,
+            backend: str = "auto", settle_rel: float = 0.02, settle_abs: float = 0.0,
+            converge_tol: float = 1e-3) -> StudySpec:
     """Validate a study and return its :class:`StudySpec`; nothing is simulated.
 
     Takes the arguments of :func:`sweep` (without the execution ones). Every problem

@@ -14,9 +14,19 @@ condition does not hold (other equilibria exist there, and some initial states r
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..models.base import RobotModel
 
 __all__ = ["kp_convergence_region", "KpRegion"]
 
@@ -38,7 +48,7 @@ class KpRegion:
     alpha: float
 
     @property
-    def frame(self):
+    def frame(self) -> pd.DataFrame:
         return self.study.frame
 
     def counts(self) -> dict:
@@ -48,7 +58,7 @@ class KpRegion:
         return {"above": int(up.sum()), "above_converged": int((up & conv).sum()),
                 "below": int((~up).sum()), "below_converged": int((~up & conv).sum())}
 
-    def plot(self, ax=None, metric="converged"):
+    def plot(self, ax: Axes | None = None, metric: str = "converged") -> Figure:
         """Heat map of ``metric`` over :math:`(k_1, k_2)` with the line :math:`\\lambda_{min} = \\alpha`."""
         a = self.alpha
         return self.study.heatmap(metric, "Kp1", "Kp2", ax=ax,
@@ -67,10 +77,13 @@ def _alpha(robot) -> float:
     return float(gravity_gradient_bound(robot).alpha)
 
 
-def kp_convergence_region(robot=None, k1=None, k2=None, *, Kd=8.0, q_d=(np.pi / 4, 0.0),
-                          q0=(-np.pi / 2, 0.0), t_final=10.0, dt=2e-3, tol=1e-3, nominal=None,
-                          client=None, chunk_size=256, progress=False,
-                          extra_metrics=None) -> KpRegion:
+def kp_convergence_region(robot: RobotModel | None = None, k1: ArrayLike | None = None,
+                          k2: ArrayLike | None = None, *, Kd: ArrayLike = 8.0,
+                          q_d: ArrayLike = (np.pi / 4, 0.0), q0: ArrayLike = (-np.pi / 2, 0.0),
+                          t_final: float = 10.0, dt: float = 2e-3, tol: float = 1e-3,
+                          nominal: RobotModel | None = None, client: Any = None,
+                          chunk_size: int = 256, progress: bool | dict[str, Any] = False,
+                          extra_metrics: dict[str, Callable[..., Any]] | None = None) -> KpRegion:
     """Sweep :math:`K_P = \\mathrm{diag}(k_1, k_2)` of PD + constant gravity compensation.
 
     Parameters

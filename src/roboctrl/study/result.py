@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._optional import require
+
+if TYPE_CHECKING:
+    import xarray as xr
+    from matplotlib.figure import Figure
 
 __all__ = ["StudyResult"]
 
@@ -57,7 +62,7 @@ class StudyResult:
     def diverged_fraction(self) -> float:
         return float(np.mean(self.frame["diverged"])) if len(self.frame) else 0.0
 
-    def to_xarray(self):
+    def to_xarray(self) -> xr.Dataset:
         """An :class:`xarray.Dataset` of the metrics over the grid variables (and ``draw``)."""
         require("xarray", "StudyResult.to_xarray")  # pandas' to_xarray imports it
         dims = list(self.grid_names) + ["draw"]
@@ -84,13 +89,14 @@ class StudyResult:
                           "p95": float(np.quantile(x, 0.95)), "max": float(x.max())}
         return out
 
-    def heatmap(self, metric, x=None, y=None, **kw):
+    def heatmap(self, metric: str, x: str | None = None, y: str | None = None,
+                **kw: Any) -> Figure:
         """See :func:`roboctrl.study.plots.heatmap`."""
         from .plots import heatmap
 
         return heatmap(self, metric, x=x, y=y, **kw)
 
-    def distribution(self, metric, **kw):
+    def distribution(self, metric: str, **kw: Any) -> Figure:
         """See :func:`roboctrl.study.plots.distribution`."""
         from .plots import distribution
 

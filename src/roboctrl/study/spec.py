@@ -12,12 +12,17 @@ from __future__ import annotations
 import inspect
 import re
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._validate import as_gain
 from ..errors import ModelError, ParameterError
 from .distributions import Distribution
+
+if TYPE_CHECKING:
+    from ..control.base import Controller
+    from ..models.base import RobotModel
 
 __all__ = ["METRICS", "StudySpec", "Variable"]
 
@@ -169,14 +174,14 @@ class StudySpec:
                 out[v.name] = np.asarray(v.dist.ppf(u[:, k], v.nominal), float).reshape(len(s))
         return out, g, r
 
-    def value(self, var: Variable, column, j):
+    def value(self, var: Variable, column: np.ndarray, j: int) -> Any:
         """The value of ``var`` for member ``j`` of a chunk, from its table column."""
         if var.values is not None and not var.scalar:
             return var.values[int(column[j])]
         return float(column[j])
 
     # -- building the robot and the law ---------------------------------------------------
-    def build_robot(self, assignment: dict):
+    def build_robot(self, assignment: dict) -> RobotModel:
         """The true robot with the parameter variables of ``assignment`` applied."""
         if not assignment:
             return self.robot
@@ -191,7 +196,7 @@ class StudySpec:
                 changes[var.base] = tuple(lst)
         return self.robot.with_parameters(**changes)
 
-    def gain_value(self, base: str, members: list[dict]):
+    def gain_value(self, base: str, members: list[dict]) -> list[Any]:
         """The batched value ``(B, …)`` of law argument ``base`` over the members."""
         vals = []
         for assignment in members:
@@ -209,7 +214,7 @@ class StudySpec:
             vals.append(val)
         return vals
 
-    def build_law(self, members: list[dict]):
+    def build_law(self, members: list[dict]) -> Controller | list[Controller]:
         """One law for the members (batched over gains), or a list of per-member laws."""
         bases = sorted({v.base for a in members for v in a})
         if self.factory is not None:
