@@ -29,14 +29,19 @@ from __future__ import annotations
 import inspect
 import json
 import math
+import os
 import pathlib
 import re
 import tomllib
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import ScenarioError
+
+if TYPE_CHECKING:
+    from ..simulation.result import SimulationResult
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "build_scenario", "parse_toml"]
 
@@ -52,7 +57,7 @@ class Scenario:
     spec: dict
     base_dir: pathlib.Path
 
-    def run(self):
+    def run(self) -> SimulationResult:
         """Simulate the scenario; returns the SimulationResult."""
         from .. import simulate
 
@@ -71,7 +76,7 @@ _SIM_KEYS = {
 _OUTPUT_KEYS = {"plot": "string", "csv": "string", "json": "string", "gif": "string"}
 
 
-def parse_toml(path) -> dict:
+def parse_toml(path: str | os.PathLike[str]) -> dict:
     """Read a TOML file; errors name the file."""
     path = pathlib.Path(path)
     if not path.is_file():
@@ -470,7 +475,7 @@ def _simulation(table: dict, n: int) -> dict:
     return out
 
 
-def build_scenario(spec: dict, base_dir=".") -> Scenario:
+def build_scenario(spec: dict, base_dir: str | os.PathLike[str] = ".") -> Scenario:
     """Validate ``spec`` (a parsed TOML table) and build the scenario's objects."""
     base_dir = pathlib.Path(base_dir)
     if not isinstance(spec, dict):
@@ -502,7 +507,7 @@ def build_scenario(spec: dict, base_dir=".") -> Scenario:
     return Scenario(robot, nominal, law, reference, sim, output, spec, base_dir)
 
 
-def load_scenario(path) -> Scenario:
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     """Parse and build a scenario file; every problem is a one-line :class:`ScenarioError`."""
     path = pathlib.Path(path)
     return build_scenario(parse_toml(path), base_dir=path.parent)

@@ -14,6 +14,7 @@ path.
 
 from __future__ import annotations
 
+import os
 import pathlib
 
 from ..analysis.exercises import ContactForce, TimeScaling, max_contact_force, time_scaling
@@ -34,7 +35,7 @@ def _exercise_file(path, keys):
     return spec, _robot(_table(spec, "robot", True), path.parent)
 
 
-def time_scaling_file(path) -> TimeScaling:
+def time_scaling_file(path: str | os.PathLike[str]) -> TimeScaling:
     """``roboctrl time-scaling FILE``: [robot], [reference] (joint) and [limits] tau_max."""
     spec, robot = _exercise_file(path, {"robot", "reference", "limits"})
     ref = _reference(_table(spec, "reference", True))
@@ -49,7 +50,7 @@ def time_scaling_file(path) -> TimeScaling:
         raise ScenarioError(f"limits.{exc}") from None
 
 
-def contact_force_file(path) -> ContactForce:
+def contact_force_file(path: str | os.PathLike[str]) -> ContactForce:
     """``roboctrl contact-force FILE``: [robot] and [contact] q, tau_max, optional direction."""
     spec, robot = _exercise_file(path, {"robot", "contact"})
     c = _table(spec, "contact", True)
@@ -66,7 +67,7 @@ def contact_force_file(path) -> ContactForce:
         raise ScenarioError(f"contact.{exc}") from None
 
 
-def redundancy_file(path) -> TaskPriorityResult:
+def redundancy_file(path: str | os.PathLike[str]) -> TaskPriorityResult:
     """Solve the redundancy exercise of a TOML file (for a ``roboctrl redundancy FILE`` command).
 
     ::

@@ -22,6 +22,7 @@ report gives are those of :func:`roboctrl.analysis.force_file.analyse_force`.
 
 from __future__ import annotations
 
+import os
 import pathlib
 
 from ..analysis.force_file import ForceReport, analyse_force
@@ -34,7 +35,7 @@ _PLANTS = {"mass_spring": ("m", "k_e", "d", "d_e"),
 _CONTROLLERS = {"P": ("Kp",), "PI": ("Kp", "Ki")}
 
 
-def analyse_force_file(path) -> ForceReport:
+def analyse_force_file(path: str | os.PathLike[str]) -> ForceReport:
     """Read, validate (errors with key paths) and analyse a force-loop file."""
     spec = parse_toml(pathlib.Path(path))
     for k in spec:

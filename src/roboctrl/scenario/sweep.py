@@ -36,13 +36,18 @@ simulated; :func:`run_sweep_file` then runs the sweep and writes its outputs wit
 
 from __future__ import annotations
 
+import os
 import pathlib
+from typing import TYPE_CHECKING, Any
 
 from ..errors import ParameterError
 from ..study.distributions import from_spec
 from ..study.engine import prepare
 from ..study.outputs import write_sweep
 from .build import ScenarioError, build_scenario, parse_toml
+
+if TYPE_CHECKING:
+    from .build import Scenario
 
 __all__ = ["run_sweep_file", "load_sweep"]
 
@@ -76,7 +81,7 @@ def _variables(path: str, table) -> dict:
     return out
 
 
-def load_sweep(path):
+def load_sweep(path: str | os.PathLike[str]) -> tuple[Scenario, dict[str, Any], dict[str, Any]]:
     """Parse and validate a sweep file; returns ``(scenario, keyword arguments of sweep, plot options)``.
 
     Every problem is a :class:`~roboctrl.scenario.ScenarioError` with its key path, raised
@@ -149,7 +154,8 @@ def load_sweep(path):
     return sc, kw, plot
 
 
-def run_sweep_file(path, out="sweep", scheduler=None, progress=True) -> int:
+def run_sweep_file(path: str | os.PathLike[str], out: str | os.PathLike[str] = "sweep", scheduler: Any = None,
+                   progress: bool | dict[str, Any] = True) -> int:
     """Run the sweep file ``path``; write its outputs into ``out``; return the exit status 0.
 
     ``scheduler`` is the address of a Dask scheduler (default: run locally).
