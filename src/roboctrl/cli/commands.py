@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import pathlib
 
@@ -11,7 +12,7 @@ __all__ = [
 ]
 
 
-def cmd_tour(args) -> int:
+def cmd_tour(args: argparse.Namespace) -> int:
     from ..report.tour import run_tour
 
     return run_tour(out=args.out, robot=args.robot, progress=not args.quiet)
@@ -50,7 +51,7 @@ def _write_outputs(result, outputs: dict, extra_plot=None):
     return written
 
 
-def cmd_simulate(args) -> int:
+def cmd_simulate(args: argparse.Namespace) -> int:
     from ..scenario import load_scenario
 
     sc = load_scenario(args.file)
@@ -71,7 +72,7 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-def cmd_check(args) -> int:
+def cmd_check(args: argparse.Namespace) -> int:
     from ..analysis import check_conditions
     from ..scenario import load_scenario
 
@@ -175,7 +176,7 @@ def _file_key_path(msg: str) -> str:
     return re.sub(r"^links\[(\d+)\]:", r"link[\1]:", re.sub(r"^links:", "link:", msg))
 
 
-def cmd_derive(args) -> int:
+def cmd_derive(args: argparse.Namespace) -> int:
     import pathlib
 
     from ..models import symbolic
@@ -200,7 +201,7 @@ def cmd_derive(args) -> int:
     return 0
 
 
-def cmd_analyse_force(args) -> int:
+def cmd_analyse_force(args: argparse.Namespace) -> int:
     from ..scenario.force import analyse_force_file
 
     report = analyse_force_file(args.file)
@@ -208,13 +209,13 @@ def cmd_analyse_force(args) -> int:
     return 0
 
 
-def cmd_sweep(args) -> int:
+def cmd_sweep(args: argparse.Namespace) -> int:
     from ..scenario.sweep import run_sweep_file
 
     return run_sweep_file(args.file, out=args.out, scheduler=args.scheduler)
 
 
-def cmd_time_scaling(args) -> int:
+def cmd_time_scaling(args: argparse.Namespace) -> int:
     from ..scenario.exercises import time_scaling_file
 
     sol = time_scaling_file(args.file)
@@ -222,7 +223,7 @@ def cmd_time_scaling(args) -> int:
     return 0
 
 
-def cmd_contact_force(args) -> int:
+def cmd_contact_force(args: argparse.Namespace) -> int:
     from ..scenario.exercises import contact_force_file
 
     sol = contact_force_file(args.file)
@@ -230,7 +231,7 @@ def cmd_contact_force(args) -> int:
     return 0
 
 
-def cmd_redundancy(args) -> int:
+def cmd_redundancy(args: argparse.Namespace) -> int:
     from ..scenario.exercises import redundancy_file
 
     sol = redundancy_file(args.file)
@@ -238,7 +239,7 @@ def cmd_redundancy(args) -> int:
     return 0
 
 
-def cmd_jerk(args) -> int:
+def cmd_jerk(args: argparse.Namespace) -> int:
     from ..analysis import rest_to_rest_duration
 
     out = rest_to_rest_duration(args.delta, v_max=args.v_max, a_max=args.a_max,
@@ -261,7 +262,7 @@ def cmd_jerk(args) -> int:
     return 0
 
 
-def cmd_lyapunov(args) -> int:
+def cmd_lyapunov(args: argparse.Namespace) -> int:
     from ..analysis import lyapunov_along
     from ..scenario import load_scenario
 
