@@ -7,12 +7,21 @@ and tabulates, per law, the RMS, final and maximum of the tracking-error norm
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._optional import require
 from .._validate import describe
 from ..errors import ParameterError
 from .core import simulate
+
+if TYPE_CHECKING:
+    import pandas
+
+    from ..models.base import RobotModel
+    from .result import SimulationResult
 
 __all__ = ["compare_laws", "ComparisonTable"]
 
@@ -31,7 +40,7 @@ class ComparisonTable:
 
     COLUMNS = ("law", "rms_error", "final_error", "max_error", "peak_torque")
 
-    def __init__(self, rows, results):
+    def __init__(self, rows: list[dict[str, Any]], results: dict[str, SimulationResult]):
         self.rows = rows
         self.results = results
 
@@ -56,7 +65,7 @@ class ComparisonTable:
             lines.append("| " + " | ".join(cells) + " |")
         return "\n".join(lines)
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> pandas.DataFrame:
         """The rows as a :class:`pandas.DataFrame` indexed by law."""
         pd = require("pandas", "ComparisonTable.to_dataframe")
         return pd.DataFrame(self.rows).set_index("law")
@@ -65,7 +74,8 @@ class ComparisonTable:
         return self.to_markdown()
 
 
-def compare_laws(robot, laws: dict, t_final: float, q0, dq0=None, **simulate_options):
+def compare_laws(robot: RobotModel, laws: dict, t_final: float, q0: ArrayLike,
+                 dq0: ArrayLike | None = None, **simulate_options: Any) -> ComparisonTable:
     """Run several laws on one robot from one initial state and tabulate how they track.
 
     Parameters

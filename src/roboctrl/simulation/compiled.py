@@ -33,14 +33,19 @@ import time as _time
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..kernel import NoKernel
 from . import lanes
 from .failure import bad_sample, diverged
 from .loop import NONFINITE_STEP, OK, batch_loop, grid, in_threads, rows, scratch
+
+if TYPE_CHECKING:
+    from ..control.base import Controller
+    from ..models.base import RobotModel
 
 __all__ = ["Plan", "plan"]
 
@@ -58,7 +63,7 @@ class Plan:
     reason: str = ""
     runner: Callable | None = None
 
-    def run(self, x0, t_final, dt, **opts) -> dict[str, Any]:
+    def run(self, x0: np.ndarray, t_final: float, dt: float, **opts: Any) -> dict[str, Any]:
         return self.runner(x0, t_final, dt, **opts)
 
 
@@ -109,7 +114,8 @@ def _build_kernel(part, what: str, *args):
     return make(*args)
 
 
-def plan(robot, controller, *, disturbance=None, environment=None, method="rk4") -> Plan:
+def plan(robot: RobotModel, controller: Controller, *,
+         disturbance: ArrayLike | Callable | None = None, environment: Any = None, method: str = "rk4") -> Plan:
     """Decide whether this closed loop can run compiled, and prepare the runner.
 
     Returns ``Plan(False, reason)`` naming the unsupported part (the method, the robot, the

@@ -17,8 +17,11 @@ the robot, the law and the reference all provide kernels, and this numpy path ot
 from __future__ import annotations
 
 import time as _time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
 from .._validate import as_array, as_positive, as_vector, check_finite, describe
@@ -26,6 +29,10 @@ from ..errors import DimensionError, ModelError, ParameterError, SimulationError
 from .compiled import plan as compiled_plan
 from .failure import bad_sample, diverged
 from .result import SimulationResult
+
+if TYPE_CHECKING:
+    from ..control.base import Controller
+    from ..models.base import RobotModel
 
 __all__ = ["simulate", "closed_loop_dynamics"]
 
@@ -42,7 +49,9 @@ def _disturbance_fn(disturbance, n):
     return lambda t, q, dq: d
 
 
-def closed_loop_dynamics(robot, controller, *, disturbance=None, environment=None):
+def closed_loop_dynamics(robot: RobotModel, controller: Controller, *,
+                         disturbance: ArrayLike | Callable | None = None, environment: Any = None
+                         ) -> Callable[[float, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """The vector field :math:`f(t, x)` of the closed loop, returning ``(dx, u)``.
 
     ``x`` has shape ``(..., 2n + state_size)``. Exposed for users who want to integrate
@@ -101,17 +110,17 @@ def _check_controller(controller, n):
 
 
 def simulate(
-    robot,
-    controller,
+    robot: RobotModel,
+    controller: Controller,
     t_final: float,
-    q0,
-    dq0=None,
+    q0: ArrayLike,
+    dq0: ArrayLike | None = None,
     *,
     dt: float = 1e-3,
     method: str = "rk4",
-    disturbance=None,
-    environment=None,
-    z0=None,
+    disturbance: ArrayLike | Callable | None = None,
+    environment: Any = None,
+    z0: ArrayLike | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     state_bound: float = 1e6,
@@ -306,7 +315,8 @@ def _adaptive(f, x0, t_final, dt, n, *, rtol, atol, state_bound, torque_bound):
     return {"t": tt, "x": X, "u": U, "dt": dt, "nfev": sol.nfev}
 
 
-def attach_partial(robot, controller, partial, method, backend, environment):
+def attach_partial(robot: RobotModel, controller: Controller, partial: Any, method: str,
+                   backend: str, environment: Any) -> SimulationResult | None:
     """The part of a failed run that completed, as a SimulationResult (or None)."""
     if not isinstance(partial, dict) or len(partial["t"]) == 0:
         return None

@@ -15,12 +15,21 @@ Sign convention: :math:`F_c` is the force the environment exerts **on the robot*
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_array, as_positive, as_vector
 from ..errors import DimensionError, ParameterError
 from ..models.base import matvec
 from ..models.constrained import check_constraint, constrained_dynamics
+
+if TYPE_CHECKING:
+    from ..control.base import Controller
+    from ..models.base import RobotModel
+    from ..models.constrained import Constraint
+    from .result import SimulationResult
 
 __all__ = ["CompliantSurface", "simulate_constrained", "check_run_options"]
 
@@ -60,7 +69,8 @@ class CompliantSurface:
     array([-500.,    0.])
     """
 
-    def __init__(self, point, normal, stiffness, damping=0.0, *, unilateral: bool = True):
+    def __init__(self, point: ArrayLike, normal: ArrayLike, stiffness: float,
+                 damping: float = 0.0, *, unilateral: bool = True):
         p0 = as_vector("point", point, np.size(point), batch=False)
         nrm = as_vector("normal", normal, p0.shape[0], batch=False)
         length = np.linalg.norm(nrm)
@@ -86,7 +96,8 @@ class CompliantSurface:
         J = robot.jacobian(q)[..., : self.d, :]
         return p[..., : self.d], matvec(J, dq), J
 
-    def penetration(self, robot, q, dq=None) -> np.ndarray:
+    def penetration(self, robot: RobotModel, q: ArrayLike,
+                    dq: ArrayLike | None = None) -> np.ndarray:
         """:math:`\\delta = \\hat n^T(p_0 - p)` (positive inside the surface), shape ``(...)``."""
         dq = np.zeros(robot.n) if dq is None else dq
         p, _, _ = self._task(robot, q, dq)
@@ -100,21 +111,21 @@ class CompliantSurface:
             f = np.where(delta > 0, np.maximum(f, 0.0), 0.0)
         return f
 
-    def normal_force(self, robot, q, dq) -> np.ndarray:
+    def normal_force(self, robot: RobotModel, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """The scalar normal force :math:`f` the surface exerts, shape ``(...)``."""
         p, dp, _ = self._task(robot, q, dq)
         return self._force(p, dp)
 
-    def contact_force(self, robot, q, dq) -> np.ndarray:
+    def contact_force(self, robot: RobotModel, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """:math:`F_c`, the force on the robot's end effector, shape ``(..., d)`` (a force sensor)."""
         return self.normal_force(robot, q, dq)[..., None] * self.normal
 
-    def generalized_force(self, robot, q, dq) -> np.ndarray:
+    def generalized_force(self, robot: RobotModel, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """:math:`J^T(q)F_c`, the joint torque of the contact, shape ``(..., n)``."""
         p, dp, J = self._task(robot, q, dq)
         return matvec(np.swapaxes(J, -1, -2), self._force(p, dp)[..., None] * self.normal)
 
-    def signals(self, robot, q, dq) -> dict:
+    def signals(self, robot: RobotModel, q: ArrayLike, dq: ArrayLike) -> dict:
         """``{"contact_force": (T, ..., d), "penetration": (T, ...)}`` for ``result.extras``."""
         return {"contact_force": self.contact_force(robot, q, dq),
                 "penetration": self.penetration(robot, q, dq)}
@@ -124,7 +135,7 @@ class CompliantSurface:
                 f"stiffness={self.stiffness:g}, damping={self.damping:g})")
 
 
-def check_run_options(t_final, dt, method):
+def check_run_options(t_final: float, dt: float, method: str) -> tuple[float, float]:
     """Validated ``(t_final, dt)`` and ``method`` of a constrained/reduced simulation."""
     t_final = float(as_positive("t_final", t_final, shape=()))
     dt = float(as_positive("dt", dt, shape=()))
@@ -133,9 +144,11 @@ def check_run_options(t_final, dt, method):
     return t_final, dt
 
 
-def simulate_constrained(model, constraint, controller, t_final: float, q0, dq0=None, *,
-                         dt: float = 1e-3, baumgarte=(10.0, 10.0), method: str = "rk4",
-                         rtol: float = 1e-9, atol: float = 1e-11):
+def simulate_constrained(model: RobotModel, constraint: Constraint, controller: Controller,
+                         t_final: float, q0: ArrayLike, dq0: ArrayLike | None = None, *,
+                         dt: float = 1e-3, baumgarte: tuple[float, float] = (10.0, 10.0),
+                         method: str = "rk4",
+                         rtol: float = 1e-9, atol: float = 1e-11) -> SimulationResult:
     """Simulate the robot on the constraints :math:`h(q) = 0` with drift correction (§14).
 
     The accelerations and multipliers come from
