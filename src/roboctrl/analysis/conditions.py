@@ -9,6 +9,8 @@ it, a nominal model equal to the robot.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .regulation import Condition, ConditionReport, check_regulation
@@ -89,7 +91,7 @@ def _kinematic_gap(law_model, robot, seed=0) -> float:
     return float(np.max(np.linalg.norm(p_hat - p, axis=-1)))
 
 
-def check_conditions(law, robot=None) -> ConditionReport:
+def check_conditions(law: Any, robot: Any = None) -> ConditionReport:
     """The sufficient conditions of ``law`` on ``robot`` (default: the law's nominal model)."""
     mro = [c.__name__ for c in type(law).__mro__]
     if any(k in _REGULATION for k in mro):

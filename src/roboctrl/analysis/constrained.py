@@ -22,14 +22,19 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_positive, as_vector, describe
 from ..errors import DimensionError, InfeasibleError, ModelError, SimulationError
 from ..models.base import matvec
 from ..models.constrained import Constraint, check_constraint, constrained_dynamics
 from ..simulation.environment import check_run_options
+
+if TYPE_CHECKING:
+    from ..simulation import SimulationResult
 
 __all__ = [
     "Constraint",
@@ -106,7 +111,8 @@ class ReducedDynamics:
         :class:`~roboctrl.errors.InfeasibleError` names the configuration.
     """
 
-    def __init__(self, model, constraint, D=None, *, D_dot=None, q_ref=None,
+    def __init__(self, model: Any, constraint: Constraint, D: Any = None, *, D_dot: Any = None,
+                 q_ref: ArrayLike | None = None,
                  cond_limit: float = 1e8):
         check_constraint(model, constraint)
         self.model, self.constraint = model, constraint
@@ -142,7 +148,7 @@ class ReducedDynamics:
             self._Ddot = lambda q, dq: np.zeros(np.broadcast_shapes(np.shape(q), np.shape(dq))[:-1]
                                                 + Dm.shape)
 
-    def D(self, q) -> np.ndarray:
+    def D(self, q: ArrayLike) -> np.ndarray:
         q = as_vector("q", q, self.n)
         out = np.asarray(self._D(q), dtype=float)
         want = q.shape[:-1] + (self.k, self.n)
@@ -151,14 +157,14 @@ class ReducedDynamics:
                                  f"{self.n}), got shape {out.shape}")
         return out.reshape(want)
 
-    def D_dot(self, q, dq) -> np.ndarray:
+    def D_dot(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         q, dq = as_vector("q", q, self.n), as_vector("dq", dq, self.n)
         if self._Ddot is not None:
             return np.asarray(self._Ddot(q, dq), dtype=float)
         b = 1e-6
         return (self.D(q + b * dq) - self.D(q - b * dq)) / (2 * b)
 
-    def matrices(self, q):
+    def matrices(self, q: ArrayLike) -> tuple[np.ndarray, ...]:
         """Steps 3–5: ``(A, D, [A; D], E, F)``; raises where :math:`[A; D]` is singular."""
         q = as_vector("q", q, self.n)
         A, D = self.constraint.jacobian(q), self.D(q)
@@ -174,11 +180,11 @@ class ReducedDynamics:
         inv = np.linalg.inv(AD)
         return A, D, AD, inv[..., :, : self.m], inv[..., :, self.m :]
 
-    def pseudo_velocity(self, q, dq) -> np.ndarray:
+    def pseudo_velocity(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """Step 6: :math:`v = D(q)\\dot q`."""
         return matvec(self.D(q), as_vector("dq", dq, self.n))
 
-    def evaluate(self, q, v, tau) -> ReducedStep:
+    def evaluate(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike) -> ReducedStep:
         """All ten steps at :math:`(q, v)` under the torque ``tau``."""
         q = as_vector("q", q, self.n)
         v, u = as_vector("v", v, self.k), as_vector("tau", tau, self.n)
@@ -203,9 +209,10 @@ class ReducedDynamics:
         return f"ReducedDynamics(N={self.n}, m={self.m}, model={type(self.model).__name__})"
 
 
-def simulate_reduced(reduced: ReducedDynamics, controller, t_final: float, q0, v0=None, *,
+def simulate_reduced(reduced: ReducedDynamics, controller: Any, t_final: float, q0: ArrayLike,
+                     v0: ArrayLike | None = None, *,
                      dt: float = 1e-3, method: str = "rk4", rtol: float = 1e-9,
-                     atol: float = 1e-11):
+                     atol: float = 1e-11) -> SimulationResult:
     """Integrate the reduced model: state :math:`(q, v, z)`, :math:`\\dot q = F(q)v`, step 9.
 
     The law sees :math:`(q, \\dot q = Fv)`. Returns a
@@ -275,7 +282,7 @@ def simulate_reduced(reduced: ReducedDynamics, controller, t_final: float, q0, v
 # ---------------------------------------------------------------------------------------
 # symbolic
 # ---------------------------------------------------------------------------------------
-def planar2r_symbolic(robot=None):
+def planar2r_symbolic(robot: Any = None) -> tuple[Any, Any, list[Any], list[Any]]:
     """SymPy :math:`M(q)` and :math:`n(q, \\dot q) = c + g` of the planar 2R (closed form).
 
     With ``robot`` (a :class:`~roboctrl.models.Planar2R`) the coefficients
@@ -339,7 +346,7 @@ class SymbolicReducedDynamics:
     1
     """
 
-    def __init__(self, M, n, h, q, dq, D, *, simplify=True):
+    def __init__(self, M: Any, n: Any, h: Any, q: Any, dq: Any, D: Any, *, simplify: bool = True):
         import sympy as sp
 
         simp = sp.simplify if simplify else (lambda e: e)
@@ -380,7 +387,7 @@ class SymbolicReducedDynamics:
         self.steps = self._steps(sp, dvv, vv, uu)
 
     @classmethod
-    def from_model(cls, model, h, D, **kw) -> SymbolicReducedDynamics:
+    def from_model(cls, model: Any, h: Any, D: Any, **kw: Any) -> SymbolicReducedDynamics:
         """From a symbolic model (e.g. :func:`roboctrl.models.symbolic.derive`): any object
         with SymPy ``M``, ``c``, ``g`` and symbols ``q``, ``dq``; :math:`n = c + g`.
 
@@ -397,7 +404,7 @@ class SymbolicReducedDynamics:
         nvec = sp.Matrix(model.c) + sp.Matrix(model.g)
         return cls(sp.Matrix(model.M), nvec, exprs, q, dq, D, **kw)
 
-    def singular_configurations(self):
+    def singular_configurations(self) -> list[Any]:
         """Solutions of :math:`\\det[A; D] = 0` for the first joint variable it contains (SymPy
         ``solve``, a list of dicts; ``[]`` when :math:`[A; D]` is never singular)."""
         import sympy as sp
@@ -437,7 +444,7 @@ class SymbolicReducedDynamics:
         return "\n\n".join(f"**Step {i}. {t}**\n\n$$\n{x}\n$$" for i, (t, x) in
                            enumerate(self.steps, 1))
 
-    def lambdify(self):
+    def lambdify(self) -> dict[str, Any]:
         """Numeric callables ``{"E": f(q), "F": f(q), "Fdot": f(q, dq), "Mr": f(q)}``."""
         import sympy as sp
 

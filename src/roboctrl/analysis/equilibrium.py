@@ -9,8 +9,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_gain, as_vector, describe
 from ..errors import InfeasibleError, ParameterError
@@ -47,7 +49,8 @@ class PDEquilibrium:
     iterations: int
 
 
-def pd_equilibrium(model, Kp, q_d, *, q0=None, alpha=None, tol: float = 1e-12,
+def pd_equilibrium(model: Any, Kp: ArrayLike, q_d: ArrayLike, *, q0: ArrayLike | None = None,
+                   alpha: Any = None, tol: float = 1e-12,
                    max_iter: int = 100) -> PDEquilibrium:
     """Solve :math:`K_P(q_d - q) = g(q)` for the rest point of PD control (corrections §8).
 
@@ -139,8 +142,9 @@ def pd_equilibrium(model, Kp, q_d, *, q0=None, alpha=None, tol: float = 1e-12,
 # ---------------------------------------------------------------------------------------
 # linearisation
 # ---------------------------------------------------------------------------------------
-def closed_loop_jacobian(robot, controller, q, dq=None, z=None, *, t: float = 0.0,
-                         step: float = 1e-6, disturbance=None) -> np.ndarray:
+def closed_loop_jacobian(robot: Any, controller: Any, q: ArrayLike, dq: ArrayLike | None = None,
+                         z: ArrayLike | None = None, *, t: float = 0.0,
+                         step: float = 1e-6, disturbance: Any = None) -> np.ndarray:
     """:math:`\\partial f/\\partial x` of the closed loop at :math:`x = (q, \\dot q, z)`.
 
     Central differences of :func:`roboctrl.simulation.closed_loop_dynamics`; its

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import brentq, linprog, minimize_scalar
 
 from .._deprecated import moved, warn_moved
@@ -117,7 +119,8 @@ def _first_exit(a, b, g, tau, x_hi):
     return np.minimum(out, x_hi)
 
 
-def time_scaling(model, reference, tau_max, *, duration=None, t0=None, samples: int = 4001,
+def time_scaling(model: Any, reference: Any, tau_max: ArrayLike, *, duration: float | None = None,
+                 t0: float | None = None, samples: int = 4001,
                  tol: float = 1e-12) -> TimeScaling:
     """The smallest uniform time scaling that keeps :math:`|\\tau_i| \\le \\tau_{max,i}`.
 
@@ -248,7 +251,8 @@ class ContactForce:
         ])
 
 
-def max_contact_force(model, q, tau_max, direction=None) -> ContactForce:
+def max_contact_force(model: Any, q: ArrayLike, tau_max: ArrayLike,
+                      direction: ArrayLike | None = None) -> ContactForce:
     """The largest force the end effector can exert at ``q`` under torque bounds.
 
     With a ``direction`` :math:`d` it solves the linear program
@@ -320,7 +324,8 @@ def _max_norm_vertex(A, g, tau_max):
 # ---------------------------------------------------------------------------------------------
 # rest-to-rest polynomials under velocity/acceleration/jerk bounds (exercise "06/06/17 ex.1")
 # ---------------------------------------------------------------------------------------------
-def rest_to_rest_duration(delta, *, v_max=None, a_max=None, j_max=None, degree: int = 5) -> dict:
+def rest_to_rest_duration(delta: float, *, v_max: float | None = None, a_max: float | None = None,
+                          j_max: float | None = None, degree: int = 5) -> dict:
     """The shortest duration of a rest-to-rest polynomial of ``degree`` under bounds.
 
     With the normalised law's peaks :math:`c_v, c_a, c_j` (closed form; see
@@ -382,7 +387,7 @@ class LyapunovTrace:
     def to_markdown(self) -> str:
         return f"$$V = {self.expression}$$\n\n{self.to_text()}"
 
-    def plot(self, ax=None):
+    def plot(self, ax: Any = None) -> Any:
         """Deprecated: :func:`roboctrl.plot.plot_lyapunov` draws :math:`V` and :math:`\\dot V`."""
         from ..plot.lyapunov import plot_lyapunov  # the deprecation shim (tests/test_layers.py)
 
@@ -394,7 +399,8 @@ def _quad(x, K):
     return 0.5 * np.einsum("...i,...i->...", x, matvec(K, x))
 
 
-def lyapunov_along(result, robot=None, *, tolerance: float | None = None) -> LyapunovTrace:
+def lyapunov_along(result: Any, robot: Any = None, *,
+                   tolerance: float | None = None) -> LyapunovTrace:
     """The Lyapunov function of the run's law evaluated along it (true robot's M).
 
     ===========================  =========================================================

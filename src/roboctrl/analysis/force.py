@@ -20,8 +20,11 @@ stable gain range are then symbolic); numbers go through python-control.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import sympy as sp
+from numpy.typing import ArrayLike
 
 from .._validate import as_array, check_finite
 from ..errors import InfeasibleError, ParameterError
@@ -68,7 +71,8 @@ def _physical(strict, loose, values):
     return out
 
 
-def mass_spring_plant(m="m", k_e="k_e", d="d", d_e=0):
+def mass_spring_plant(m: str | float | sp.Expr = "m", k_e: str | float | sp.Expr = "k_e",
+                      d: str | float | sp.Expr = "d", d_e: str | float | sp.Expr = 0) -> sp.Expr:
     """Single mass on a compliant environment: :math:`P(s) = F_c/F` (§15).
 
     The robot (a mass :math:`m` with viscous friction :math:`d`, driven by the force
@@ -90,7 +94,10 @@ def mass_spring_plant(m="m", k_e="k_e", d="d", d_e=0):
     return sp.cancel((d_e * s + k_e) / (m * s**2 + (d + d_e) * s + k_e))
 
 
-def two_mass_plant(m1="m_1", m2="m_2", k="k", k_e="k_e", d="d", d_e=0, d1=0):
+def two_mass_plant(m1: str | float | sp.Expr = "m_1", m2: str | float | sp.Expr = "m_2",
+                   k: str | float | sp.Expr = "k", k_e: str | float | sp.Expr = "k_e",
+                   d: str | float | sp.Expr = "d", d_e: str | float | sp.Expr = 0,
+                   d1: str | float | sp.Expr = 0) -> sp.Expr:
     """Two masses: the robot :math:`m_1` drives, through a spring :math:`k` (damper :math:`d`),
     the tool :math:`m_2` that touches the environment :math:`(k_e, d_e)`.
 
@@ -115,12 +122,12 @@ def two_mass_plant(m1="m_1", m2="m_2", k="k", k_e="k_e", d="d", d_e=0, d1=0):
     return sp.cancel((d_e * s + k_e) * sol[X2] / F)
 
 
-def p_control(Kp="K_P"):
+def p_control(Kp: str | float | sp.Expr = "K_P") -> sp.Expr:
     """:math:`C(s) = K_P`."""
     return _sym(Kp)
 
 
-def pi_control(Kp="K_P", Ki="K_I"):
+def pi_control(Kp: str | float | sp.Expr = "K_P", Ki: str | float | sp.Expr = "K_I") -> sp.Expr:
     """:math:`C(s) = K_P + K_I/s` (PI on the force error)."""
     return _sym(Kp) + _sym(Ki) / s
 
@@ -147,7 +154,7 @@ def _routh(poly):
     return R, replaced
 
 
-def routh_array(poly) -> sp.Matrix:
+def routh_array(poly: Any) -> sp.Matrix:
     """The Routh array of a polynomial in :data:`s` (coefficients may be symbolic).
 
     A first-column entry that vanishes identically is replaced by a small positive
@@ -161,7 +168,7 @@ def routh_array(poly) -> sp.Matrix:
     return _routh(poly)[0]
 
 
-def routh_hurwitz_conditions(poly) -> list:
+def routh_hurwitz_conditions(poly: Any) -> list:
     """Conditions ``expr > 0`` (as expressions) for all roots of ``poly`` in Re < 0.
 
     The first column of the Routh array divided by the leading coefficient: the polynomial
@@ -204,7 +211,7 @@ class ForceLoop:
     2.0
     """
 
-    def __init__(self, P, C):
+    def __init__(self, P: Any, C: Any):
         self.P, self.C = sp.sympify(P), sp.sympify(C)
         # the characteristic polynomial n_P n_C + d_P d_C keeps any pole of P that C's zeros
         # would cancel in P·C: internal stability, not only the input–output map
@@ -229,7 +236,7 @@ class ForceLoop:
                                  f"{sorted(byname)}")
         return {byname[k]: sp.sympify(v) for k, v in values.items()}
 
-    def subs(self, **values) -> ForceLoop:
+    def subs(self, **values: Any) -> ForceLoop:
         """The loop with some parameters given numbers (or expressions)."""
         v = self._values(values)
         return ForceLoop(self.P.subs(v), self.C.subs(v))
@@ -241,13 +248,13 @@ class ForceLoop:
         return loop
 
     # -- stability ---------------------------------------------------------------------
-    def poles(self, **values) -> np.ndarray:
+    def poles(self, **values: Any) -> np.ndarray:
         """Closed-loop poles (roots of the characteristic polynomial :math:`n_L + d_L`)."""
         loop = self._numeric(values)
         coeffs = [float(c) for c in sp.Poly(loop.characteristic_polynomial, s).all_coeffs()]
         return np.roots(coeffs)
 
-    def is_stable(self, **values) -> bool:
+    def is_stable(self, **values: Any) -> bool:
         """Asymptotic stability: every closed-loop pole with :math:`\\mathrm{Re} < 0`.
 
         Decided exactly (Routh–Hurwitz on the characteristic polynomial with its numbers
@@ -261,7 +268,7 @@ class ForceLoop:
         """Routh–Hurwitz conditions (expressions that must be > 0) on the parameters."""
         return routh_hurwitz_conditions(self.characteristic_polynomial)
 
-    def stable_range(self, symbol, **values):
+    def stable_range(self, symbol: Any, **values: Any) -> Any:
         """The set of values of ``symbol`` (a name or Symbol) making the loop stable.
 
         The other parameters take ``values``; the answer is a SymPy set, from the Routh
@@ -289,7 +296,7 @@ class ForceLoop:
             region = region & sp.Interval.open(0, sp.oo)
         return region
 
-    def stability(self, **values) -> dict:
+    def stability(self, **values: Any) -> dict:
         """``{"poles": ..., "stable": bool, "verdict": str}`` for reports."""
         loop = self._numeric(values)
         p = loop.poles()
@@ -305,7 +312,7 @@ class ForceLoop:
         return {"poles": p, "stable": st, "verdict": verdict}
 
     # -- steady state and responses ----------------------------------------------------
-    def steady_state_error(self, F_d=1.0, **values) -> float:
+    def steady_state_error(self, F_d: float = 1.0, **values: Any) -> float:
         """:math:`F_{e,\\infty} = \\lim_{s\\to0} s\\,W_e(s)\\,F_d/s = W_e(0)F_d` for a step :math:`F_d`.
 
         Raises
@@ -324,11 +331,11 @@ class ForceLoop:
             )
         return float(sp.limit(s * loop.We * sp.sympify(F_d) / s, s, 0))
 
-    def steady_state_error_symbolic(self):
+    def steady_state_error_symbolic(self) -> sp.Expr:
         """:math:`W_e(0)` as an expression, valid only where :meth:`routh_conditions` hold."""
         return sp.simplify(sp.limit(self.We, s, 0))
 
-    def to_control(self, which: str = "W", **values):
+    def to_control(self, which: str = "W", **values: Any) -> Any:
         """The transfer function ``"W"``, ``"We"``, ``"P"``, ``"C"`` or ``"L"`` as a
         :class:`control.TransferFunction`."""
         import control
@@ -342,7 +349,8 @@ class ForceLoop:
         dc = [float(c) for c in sp.Poly(den, s).all_coeffs()]
         return control.tf(nc, dc)
 
-    def step_response(self, t, F_d=1.0, which: str = "W", **values):
+    def step_response(self, t: ArrayLike, F_d: float = 1.0, which: str = "W",
+                      **values: Any) -> tuple[np.ndarray, np.ndarray]:
         """``(t, y)``: the response of ``which`` (``"W"`` → :math:`F_c`, ``"We"`` →
         :math:`F_e`) to the step :math:`F_d` (python-control)."""
         import control

@@ -13,11 +13,15 @@ stable), checked against the step response. The TOML file of the command is read
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._deprecated import moved
 from ..errors import InfeasibleError
+
+if TYPE_CHECKING:
+    from .force import ForceLoop
 
 __all__ = ["ForceReport", "analyse_force"]
 
@@ -26,7 +30,7 @@ __all__ = ["ForceReport", "analyse_force"]
 class ForceReport:
     lines: list = field(default_factory=list)  # (label, text, latex)
 
-    def add(self, label, text, latex=None):
+    def add(self, label: str, text: str, latex: str | None = None) -> None:
         self.lines.append((label, text, latex))
 
     def to_text(self) -> str:
@@ -41,7 +45,8 @@ class ForceReport:
 
 
 def analyse_force(plant: str, plant_params: dict, controller: str, gains: dict, *,
-                  F_d: float = 1.0, t_final: float | None = None, gain: str | None = None):
+                  F_d: float = 1.0, t_final: float | None = None, gain: str | None = None
+                  ) -> tuple[ForceLoop, ForceReport]:
     """Analyse the loop; returns ``(ForceLoop, ForceReport)``."""
     import sympy as sp
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
@@ -111,9 +112,9 @@ def _joint_types(model) -> tuple[str, ...]:
 
 
 def gravity_gradient_bound(
-    model,
+    model: Any,
     *,
-    bounds=None,
+    bounds: Any = None,
     samples: int = 2048,
     refine: int = 6,
     seed: int = 0,

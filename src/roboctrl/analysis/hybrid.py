@@ -18,6 +18,8 @@ In the task frame of a frictionless rigid contact each of the six directions
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..errors import ParameterError
@@ -54,7 +56,7 @@ class HybridTaskSpec:
     | x | $f_x = 0$ | $v_x = v_{x,d}$ |
     """
 
-    def __init__(self, velocity, *, planar: bool = False, desired=None):
+    def __init__(self, velocity: Any, *, planar: bool = False, desired: Any = None):
         dirs = _PLANAR if planar else DIRECTIONS
         if isinstance(velocity, str):
             raise ParameterError(f"velocity: expected a sequence of direction names among "

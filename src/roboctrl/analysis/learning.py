@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._deprecated import warn_moved
 from .._validate import as_positive, as_vector
@@ -91,7 +93,7 @@ class ILCResult:
         with np.errstate(over="ignore"):
             return self.errors[0] * self.rho**i
 
-    def plot(self, ax=None):
+    def plot(self, ax: Any = None) -> Any:
         """Deprecated: :func:`roboctrl.plot.plot_ilc` draws ‖e_i‖ against the iteration."""
         from ..plot.learning import plot_ilc  # the deprecation shim (tests/test_layers.py)
 
@@ -111,18 +113,18 @@ def _iteration_bound(e1: float, rho: float, tol: float) -> float:
 
 
 def run_iterative_learning(
-    robot,
+    robot: Any,
     law: IterativeLearning,
-    q0,
+    q0: ArrayLike,
     *,
     trials: int = 20,
     settle_time: float = 5.0,
     tol: float = 1e-6,
-    dq0=None,
+    dq0: ArrayLike | None = None,
     restart: str = "continue",
     keep_results: bool = False,
-    alpha=None,
-    **simulate_kw,
+    alpha: Any = None,
+    **simulate_kw: Any,
 ) -> ILCResult:
     """Run trials of iterative learning until :math:`\\|e_i\\| \\le` ``tol`` (corrections §9).
 

@@ -30,8 +30,10 @@ otherwise. All functions accept leading batch axes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._deprecated import moved
 from .._validate import as_array, as_positive, check_finite, describe
@@ -71,7 +73,8 @@ def _mv(A, x):
     return np.matmul(A, x[..., None])[..., 0]
 
 
-def pseudo_inverse(J, *, weight=None, rcond: float = 1e-12) -> np.ndarray:
+def pseudo_inverse(J: ArrayLike, *, weight: ArrayLike | None = None,
+                   rcond: float = 1e-12) -> np.ndarray:
     """Moore–Penrose pseudo-inverse :math:`J^{\\#}` (weighted: :math:`W^{-1}J^T(JW^{-1}J^T)^{-1}`).
 
     For full row rank this is :math:`J^T(JJ^T)^{-1}`, the minimum-norm (or minimum
@@ -110,7 +113,7 @@ def pseudo_inverse(J, *, weight=None, rcond: float = 1e-12) -> np.ndarray:
     return Linv_T @ np.linalg.pinv(J @ Linv_T, rcond=rcond)
 
 
-def null_space_projector(J, *, J_pinv=None) -> np.ndarray:
+def null_space_projector(J: ArrayLike, *, J_pinv: ArrayLike | None = None) -> np.ndarray:
     """:math:`P = I - J^{\\#}J`: :math:`JP = 0`; :math:`P` symmetric idempotent for the Moore–Penrose inverse.
 
     >>> null_space_projector([[1.0, 1.0]])
@@ -122,7 +125,7 @@ def null_space_projector(J, *, J_pinv=None) -> np.ndarray:
     return np.eye(J.shape[-1]) - Jp @ J
 
 
-def damped_least_squares(J, damping: float, *, threshold: float | None = None) -> np.ndarray:
+def damped_least_squares(J: ArrayLike, damping: float, *, threshold: float | None = None) -> np.ndarray:
     """Damped least-squares inverse :math:`J^T(JJ^T + \\lambda^2 I)^{-1}`.
 
     It minimises :math:`\\|J\\dot q - \\dot x\\|^2 + \\lambda^2\\|\\dot q\\|^2`; its gain is
@@ -143,7 +146,7 @@ def damped_least_squares(J, damping: float, *, threshold: float | None = None) -
     return np.swapaxes(Vt, -1, -2) @ (f[..., :, None] * np.swapaxes(U, -1, -2))
 
 
-def manipulability(J) -> np.ndarray:
+def manipulability(J: ArrayLike) -> np.ndarray:
     """Yoshikawa's manipulability :math:`w = \\sqrt{\\det(JJ^T)}` (the product of the singular values).
 
     >>> float(manipulability([[2.0, 0.0, 0.0], [0.0, 3.0, 0.0]]))
@@ -278,7 +281,8 @@ def _priority(level, J1, t1, J2, t2, extra0, damping, rcond):
     )
 
 
-def task_priority_velocity(J1, dx1, J2, dx2, *, dq0=None, damping: float = 0.0,
+def task_priority_velocity(J1: ArrayLike, dx1: ArrayLike, J2: ArrayLike, dx2: ArrayLike, *,
+                           dq0: ArrayLike | None = None, damping: float = 0.0,
                            rcond: float = 1e-12) -> TaskPriorityResult:
     """Two tasks with priority at velocity level.
 
@@ -300,7 +304,9 @@ def task_priority_velocity(J1, dx1, J2, dx2, *, dq0=None, damping: float = 0.0,
     return _priority("velocity", J1, dx1, J2, dx2, dq0, damping, rcond)
 
 
-def task_priority_acceleration(J1, dJ1_dq, ddx1, J2, dJ2_dq, ddx2, *, ddq0=None,
+def task_priority_acceleration(J1: ArrayLike, dJ1_dq: ArrayLike, ddx1: ArrayLike, J2: ArrayLike,
+                               dJ2_dq: ArrayLike, ddx2: ArrayLike, *,
+                               ddq0: ArrayLike | None = None,
                                damping: float = 0.0, rcond: float = 1e-12) -> TaskPriorityResult:
     """Two tasks with priority at acceleration level.
 
@@ -325,7 +331,8 @@ def task_priority_acceleration(J1, dJ1_dq, ddx1, J2, dJ2_dq, ddx2, *, ddq0=None,
 _TASKS = ("position", "orientation", "point")
 
 
-def planar_task(arm, task: str, q, dq=None, *, link: int | None = None):
+def planar_task(arm: Any, task: str, q: ArrayLike, dq: ArrayLike | None = None, *,
+                link: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Jacobian :math:`J` and :math:`\\dot J\\dot q` of a named task of a planar arm.
 
     ``task`` is ``"position"`` (the tip, 2 rows), ``"orientation"`` (the tip angle
@@ -353,8 +360,8 @@ def planar_task(arm, task: str, q, dq=None, *, link: int | None = None):
     return J, _mv(Jd, dq)
 
 
-def solve_redundancy(arm, q, primary: dict, secondary: dict, *, level: str = "velocity",
-                     dq=None, damping: float = 0.0) -> TaskPriorityResult:
+def solve_redundancy(arm: Any, q: ArrayLike, primary: dict, secondary: dict, *, level: str = "velocity",
+                     dq: ArrayLike | None = None, damping: float = 0.0) -> TaskPriorityResult:
     """Two named tasks with priority on a planar arm (a worked exercise in one call).
 
     ``primary`` and ``secondary`` are dicts ``{"task": ..., "target": ..., "link": ...}``

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -179,7 +180,7 @@ def _pid_linearization(model, Kp, Ki, Kd, q_d):
     ])
 
 
-def check_regulation(controller, model=None, *, alpha=None) -> ConditionReport:
+def check_regulation(controller: Any, model: Any = None, *, alpha: Any = None) -> ConditionReport:
     """The sufficient stability conditions of a regulation or learning law (§8–9).
 
     =========================  ==============================================================
