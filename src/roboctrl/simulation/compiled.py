@@ -115,7 +115,8 @@ def _build_kernel(part, what: str, *args):
 
 
 def plan(robot: RobotModel, controller: Controller, *,
-         disturbance: ArrayLike | Callable | None = None, environment: Any = None, method: str = "rk4") -> Plan:
+         disturbance: ArrayLike | Callable | None = None, environment: Any = None,
+         method: str = "rk4") -> Plan:
     """Decide whether this closed loop can run compiled, and prepare the runner.
 
     Returns ``Plan(False, reason)`` naming the unsupported part (the method, the robot, the
