@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .timeseries import new_figure
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..analysis.exercises import LyapunovTrace
 
 __all__ = ["plot_lyapunov"]
 
 
-def plot_lyapunov(trace, ax=None):
+def plot_lyapunov(trace: LyapunovTrace, ax: Axes | None = None) -> Figure:
     """:math:`V` and its numerical derivative against time; returns the figure.
 
     ``trace`` is a :class:`~roboctrl.analysis.exercises.LyapunovTrace`

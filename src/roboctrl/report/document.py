@@ -11,12 +11,17 @@ import base64
 import html
 import io
 import pathlib
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["Report", "Section", "Table", "figure_png"]
 
 
-def figure_png(fig, dpi: int = 96) -> bytes:
+def figure_png(fig: Figure, dpi: int = 96) -> bytes:
     """PNG bytes of a matplotlib figure (Agg canvas; no pyplot state)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -64,24 +69,25 @@ class Section:
     title: str
     blocks: list = field(default_factory=list)  # ("text"|"equation"|"table"|"figure"|"gif", payload)
 
-    def text(self, s: str):
+    def text(self, s: str) -> Section:
         self.blocks.append(("text", s))
         return self
 
-    def equation(self, latex: str):
+    def equation(self, latex: str) -> Section:
         if latex:
             self.blocks.append(("equation", latex))
         return self
 
-    def table(self, header, rows, caption=""):
+    def table(self, header: Iterable[str], rows: Iterable[Iterable[Any]],
+              caption: str = "") -> Section:
         self.blocks.append(("table", Table(list(header), [list(r) for r in rows], caption)))
         return self
 
-    def figure(self, fig, caption: str = ""):
+    def figure(self, fig: Figure, caption: str = "") -> Section:
         self.blocks.append(("figure", (figure_png(fig), caption)))
         return self
 
-    def gif(self, data: bytes, caption: str = ""):
+    def gif(self, data: bytes, caption: str = "") -> Section:
         self.blocks.append(("gif", (data, caption)))
         return self
 

@@ -9,15 +9,23 @@ others still run.
 
 from __future__ import annotations
 
+import os
 import pathlib
 import sys
 import time
 import traceback
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .document import Report, Section
+
+if TYPE_CHECKING:
+    from ..control.base import Controller
+    from ..models.base import RobotModel
+    from ..simulation.result import SimulationResult
 
 __all__ = ["run_tour", "SECTIONS", "Row"]
 
@@ -36,7 +44,7 @@ class Row:
 class Context:
     """What every section shares: the robot, the report and the summary rows."""
 
-    def __init__(self, robot, robot_name: str, report: Report, gif_dir: pathlib.Path):
+    def __init__(self, robot: RobotModel, robot_name: str, report: Report, gif_dir: pathlib.Path):
         from ..models import Planar2R
 
         self.robot = robot
@@ -50,8 +58,9 @@ class Context:
     def n(self) -> int:
         return self.robot.n
 
-    def run(self, section: str, name: str, law, t_final, q0, *, robot=None, verdict="—",
-            note="", **kw):
+    def run(self, section: str, name: str, law: Controller, t_final: float, q0: ArrayLike, *,
+            robot: RobotModel | None = None, verdict: str = "—", note: str = "",
+            **kw: Any) -> SimulationResult:
         from .. import simulate
 
         robot = robot if robot is not None else self.robot
@@ -101,7 +110,7 @@ def _inertia_scaled(robot, q, omega, kp_min=0.0):
 
 
 # ---------------------------------------------------------------------------------------------
-def section_model(ctx, sec: Section):
+def section_model(ctx: Context, sec: Section) -> None:
     from ..analysis import gravity_gradient_bound
 
     robot = ctx.robot
@@ -149,7 +158,7 @@ def section_model(ctx, sec: Section):
                             float("nan"), time.perf_counter() - t0))
 
 
-def section_regulation(ctx, sec: Section):
+def section_regulation(ctx: Context, sec: Section) -> None:
     from ..analysis import check_regulation, gravity_gradient_bound, pd_equilibrium
     from ..control import PD, PID, PDGravityCancellation, PDGravityCompensation
     from ..plot import plot_result
@@ -185,7 +194,7 @@ def section_regulation(ctx, sec: Section):
         sec.figure(plot_result(res), caption=f"{name}: joints, errors, torques")
 
 
-def section_learning(ctx, sec: Section):
+def section_learning(ctx: Context, sec: Section) -> None:
     from ..analysis import gravity_gradient_bound, run_iterative_learning
     from ..control import IterativeLearning
     from ..plot import plot_ilc
@@ -242,7 +251,7 @@ def _tracking_setup(ctx):
     return ref, _wrong(ctx.robot), q0, kp, kd
 
 
-def section_tracking(ctx, sec: Section):
+def section_tracking(ctx: Context, sec: Section) -> None:
     from ..control import PID, FeedbackLinearization, PadenPanja
     from ..plot.tracking import plot_torques, plot_tracking_error
     from ..simulation import compare_laws
@@ -273,7 +282,7 @@ def section_tracking(ctx, sec: Section):
                             float(r["peak_torque"]), wall / len(laws)))
 
 
-def section_adaptive(ctx, sec: Section):
+def section_adaptive(ctx: Context, sec: Section) -> None:
     from ..control import FeedbackLinearization, SlotineLi
     from ..plot import plot_result
     from ..plot.tracking import plot_parameter_estimates
@@ -297,7 +306,7 @@ def section_adaptive(ctx, sec: Section):
     sec.figure(plot_result(res), caption="Slotine–Li: joints, errors, torques")
 
 
-def section_cartesian(ctx, sec: Section):
+def section_cartesian(ctx: Context, sec: Section) -> None:
     from ..control import CartesianFeedbackLinearization, TaskFrameControl
     from ..plot.animation import arm_gif
     from ..plot.cartesian import plot_path, plot_task_frame_errors
@@ -328,7 +337,7 @@ def _ik(p, elbow=-1.0):
     return np.array([np.arctan2(y, x) - np.arctan2(np.sin(q2), 1.0 + np.cos(q2)), q2])
 
 
-def section_constrained(ctx, sec: Section):
+def section_constrained(ctx: Context, sec: Section) -> None:
     from ..analysis import Constraint, ReducedDynamics, simulate_reduced
     from ..analysis.constrained import SymbolicReducedDynamics
     from ..control import PD
@@ -376,7 +385,7 @@ def section_constrained(ctx, sec: Section):
         sec.text(f"(symbolic reduction unavailable: {exc})")
 
 
-def section_force(ctx, sec: Section):
+def section_force(ctx: Context, sec: Section) -> None:
     from ..analysis import ForceLoop, mass_spring_plant
     from ..analysis.force import p_control, pi_control
     from ..control import ImpedanceControl
@@ -420,7 +429,7 @@ def section_force(ctx, sec: Section):
     sec.figure(plot_contact(res), caption="contact force and penetration")
 
 
-def section_hybrid(ctx, sec: Section):
+def section_hybrid(ctx: Context, sec: Section) -> None:
     from ..analysis import HybridTaskSpec
     from ..control import HybridForceMotion
     from ..plot.interaction import plot_hybrid
@@ -454,7 +463,7 @@ def section_hybrid(ctx, sec: Section):
                         wall_t, f"force error {e_f:.1e} N"))
 
 
-def section_vision(ctx, sec: Section):
+def section_vision(ctx: Context, sec: Section) -> None:
     from ..vision import IBVS
     from .vision import tour_section
 
@@ -510,7 +519,7 @@ def _summary_table(rows) -> str:
     return "\n".join([fmt(head), fmt(["-" * w for w in widths])] + [fmt(c) for c in cells])
 
 
-def run_tour(out="report", robot="2r", progress: bool = True) -> int:
+def run_tour(out: str | os.PathLike[str] = "report", robot: str = "2r", progress: bool = True) -> int:
     """Run every section, print the summary table, write ``report.html`` and ``report.md``.
 
     Returns the exit status: 0 when every section ran, 1 when one failed.
