@@ -19,7 +19,11 @@ model of :mod:`roboctrl.analysis.constrained`, which re-exports both names.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_vector, describe
 from ..errors import DimensionError, InfeasibleError, ModelError
@@ -66,7 +70,8 @@ class Constraint:
     (1, [[1.0, 1.0]])
     """
 
-    def __init__(self, h, n: int, *, jacobian=None, jacobian_dot=None, name: str = "h"):
+    def __init__(self, h: Callable[..., Any], n: int, *, jacobian: Callable[..., Any] | None = None,
+                 jacobian_dot: Callable[..., Any] | None = None, name: str = "h"):
         if not callable(h):
             raise ModelError(f"h: expected a callable q -> h(q), got {h!r}")
         self._h, self.n, self.name = h, int(n), name
@@ -83,7 +88,7 @@ class Constraint:
 
     # -- construction from SymPy -----------------------------------------------------
     @classmethod
-    def from_sympy(cls, exprs, q_symbols, name: str = "h") -> Constraint:
+    def from_sympy(cls, exprs: Any, q_symbols: Any, name: str = "h") -> Constraint:
         """Exact :math:`h`, :math:`A` and :math:`\\dot A` from SymPy expressions in ``q_symbols``.
 
         >>> import sympy as sp
@@ -127,7 +132,7 @@ class Constraint:
         q = as_vector("q", q, self.n)
         return np.asarray(self._h(q), dtype=float).reshape(q.shape[:-1] + (self.m,))
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: ArrayLike) -> np.ndarray:
         """:math:`A(q) = \\partial h/\\partial q`, shape ``(..., m, N)``."""
         q = as_vector("q", q, self.n)
         if self._A is not None:
@@ -140,7 +145,7 @@ class Constraint:
             cols.append((self(q + d) - self(q - d)) / (2 * eps[..., j : j + 1]))
         return np.stack(cols, -1)
 
-    def jacobian_dot(self, q, dq) -> np.ndarray:
+    def jacobian_dot(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """:math:`\\dot A = \\sum_i \\partial A/\\partial q_i\\,\\dot q_i`, shape ``(..., m, N)``."""
         q, dq = as_vector("q", q, self.n), as_vector("dq", dq, self.n)
         if self._Adot is not None:
@@ -162,7 +167,7 @@ class Constraint:
             cols.append((hpp - hpm - hmp + hmm) / (4 * a * b))
         return np.stack(cols, -1) * nrm[..., None]
 
-    def jacobian_dot_dq(self, q, dq) -> np.ndarray:
+    def jacobian_dot_dq(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """:math:`\\dot A(q, \\dot q)\\dot q`, shape ``(..., m)``."""
         return matvec(self.jacobian_dot(q, dq), as_vector("dq", dq, self.n))
 
@@ -170,7 +175,7 @@ class Constraint:
         return f"Constraint(name={self.name!r}, n={self.n}, m={self.m})"
 
 
-def check_constraint(model, constraint):
+def check_constraint(model: Any, constraint: Any) -> None:
     """Refuse ``constraint`` unless it is a :class:`Constraint` on ``model``'s joints."""
     if not isinstance(constraint, Constraint):
         raise ModelError(f"constraint: expected a Constraint, got {type(constraint).__name__}")
@@ -195,7 +200,9 @@ def _multiplier(M, nvec, A, gamma, u, q):
     return lam, AM_pinv
 
 
-def constrained_dynamics(model, constraint, q, dq, tau, *, stabilization=(0.0, 0.0)):
+def constrained_dynamics(model: Any, constraint: Constraint, q: ArrayLike, dq: ArrayLike,
+                         tau: ArrayLike, *, stabilization: tuple[float, float] = (0.0, 0.0)
+                         ) -> tuple[np.ndarray, np.ndarray]:
     """Joint accelerations and multipliers of the constrained robot (corrections §14).
 
     .. math::

@@ -51,9 +51,12 @@ import os
 import tempfile
 import threading
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._optional import require
 from .._validate import as_array, as_positive, as_vector, check_finite, describe
@@ -182,8 +185,8 @@ class URDFRobot(ModelBase):
     EQUATION = r"M(q)\ddot q + S(q,\dot q)\dot q + g(q) + F_v\dot q = \tau"
     _frozen = False
 
-    def __init__(self, model, *, end_effector: str | None = None, gravity=None,
-                 task_dims=None, regress_friction: bool | None = None,
+    def __init__(self, model: Any, *, end_effector: str | None = None, gravity: ArrayLike | None = None,
+                 task_dims: Sequence[int] | None = None, regress_friction: bool | None = None,
                  source: str = "<pinocchio model>"):
         pin = _pinocchio()
         if not isinstance(model, pin.Model):
@@ -278,8 +281,9 @@ class URDFRobot(ModelBase):
 
     # -- constructors ----------------------------------------------------------------
     @classmethod
-    def from_file(cls, path, end_effector: str | None = None, gravity=None, *,
-                  task_dims=None, regress_friction: bool | None = None) -> URDFRobot:
+    def from_file(cls, path: str | os.PathLike[str], end_effector: str | None = None,
+                  gravity: ArrayLike | None = None, *, task_dims: Sequence[int] | None = None,
+                  regress_friction: bool | None = None) -> URDFRobot:
         """Load a URDF file.
 
         Parameters
@@ -306,15 +310,15 @@ class URDFRobot(ModelBase):
                    regress_friction=regress_friction, source=str(path))
 
     @classmethod
-    def from_xml(cls, text: str, end_effector: str | None = None, gravity=None,
-                 **options) -> URDFRobot:
+    def from_xml(cls, text: str, end_effector: str | None = None, gravity: ArrayLike | None = None,
+                 **options: Any) -> URDFRobot:
         """Build from URDF text (see :meth:`from_file`)."""
         model = _model_from_text(str(text), "<urdf text>")
         return cls(model, end_effector=end_effector, gravity=gravity, source="<urdf text>",
                    **options)
 
     @classmethod
-    def builtin(cls, name: str, **options) -> URDFRobot:
+    def builtin(cls, name: str, **options: Any) -> URDFRobot:
         """A shipped robot (``"2r"``, ``"3r"``, ``"ur5"``) with its gravity, or a robot of
         ``example-robot-data`` (e.g. ``"panda"``) when that package is installed.
 
@@ -344,7 +348,7 @@ class URDFRobot(ModelBase):
 
     # -- parameters --------------------------------------------------------------------
     @property
-    def pinocchio_model(self):
+    def pinocchio_model(self) -> Any:
         """A copy of the underlying :class:`pinocchio.Model`."""
         return _pinocchio().Model(self._model)
 
@@ -383,7 +387,7 @@ class URDFRobot(ModelBase):
         """Mass of each moving body [kg] (links joined by fixed joints are merged)."""
         return np.array([self._model.inertias[j].mass for j in range(1, self._model.njoints)])
 
-    def with_parameters(self, **changes) -> URDFRobot:
+    def with_parameters(self, **changes: Any) -> URDFRobot:
         """A perturbed copy.
 
         Keywords (applied in this order): ``parameters`` (an array of the
@@ -491,7 +495,7 @@ class URDFRobot(ModelBase):
         return out.reshape(batch + out_shape)
 
     # -- dynamics ----------------------------------------------------------------------
-    def inertia(self, q) -> np.ndarray:
+    def inertia(self, q: ArrayLike) -> np.ndarray:
         """:math:`M(q)` by the composite-rigid-body algorithm, full and symmetric."""
         pin, m, d, n = _pinocchio(), self._model, self._data, self.n
 
@@ -501,13 +505,13 @@ class URDFRobot(ModelBase):
 
         return self._map(one, (n, n), self._q(q))
 
-    def coriolis_matrix(self, q, dq) -> np.ndarray:
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """Christoffel :math:`S(q, \\dot q)` (``pinocchio.computeCoriolisMatrix``)."""
         pin, m, d, n = _pinocchio(), self._model, self._data, self.n
         return self._map(lambda qk, vk: pin.computeCoriolisMatrix(m, d, qk, vk), (n, n),
                          self._q(q), self._q(dq, "dq"))
 
-    def coriolis(self, q, dq) -> np.ndarray:
+    def coriolis(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """:math:`c(q, \\dot q) = S(q, \\dot q)\\dot q` (recursive Newton–Euler)."""
         pin, m, d, n = _pinocchio(), self._model, self._data, self.n
 
@@ -516,23 +520,23 @@ class URDFRobot(ModelBase):
 
         return self._map(one, (n,), self._q(q), self._q(dq, "dq"))
 
-    def gravity(self, q) -> np.ndarray:
+    def gravity(self, q: ArrayLike) -> np.ndarray:
         """:math:`g(q)`, Pinocchio's generalized gravity."""
         pin, m, d = _pinocchio(), self._model, self._data
         return self._map(lambda qk: pin.computeGeneralizedGravity(m, d, qk), (self.n,),
                          self._q(q))
 
-    def gravity_jacobian(self, q) -> np.ndarray:
+    def gravity_jacobian(self, q: ArrayLike) -> np.ndarray:
         """Exact :math:`\\partial g/\\partial q` (``computeGeneralizedGravityDerivatives``)."""
         pin, m, d, n = _pinocchio(), self._model, self._data, self.n
         return self._map(lambda qk: pin.computeGeneralizedGravityDerivatives(m, d, qk), (n, n),
                          self._q(q))
 
-    def friction(self, dq) -> np.ndarray:
+    def friction(self, dq: ArrayLike) -> np.ndarray:
         """:math:`F_v\\dot q` with :math:`F_v = \\operatorname{diag}` of the URDF damping."""
         return np.asarray(self.fv) * self._q(dq, "dq")
 
-    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+    def inverse_dynamics(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> np.ndarray:
         """:math:`\\tau = M\\ddot q + c + g + F_v\\dot q` (recursive Newton–Euler).
 
         A batch is evaluated in one call of ``pinocchio.rneaInParallel`` (a C++ loop).
@@ -543,7 +547,7 @@ class URDFRobot(ModelBase):
         return self._map(lambda a, b, c: pin.rnea(m, d, a, b, c), (self.n,), q, dq, ddq,
                          batched=par) + self.friction(dq)
 
-    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+    def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> np.ndarray:
         """:math:`\\ddot q = M^{-1}(\\tau - c - g - F_v\\dot q)` (articulated-body algorithm).
 
         A batch is evaluated in one call of ``pinocchio.abaInParallel`` (a C++ loop).
@@ -554,12 +558,12 @@ class URDFRobot(ModelBase):
         return self._map(lambda a, b, c: pin.aba(m, d, a, b, c), (self.n,), q, dq,
                          tau - self.friction(dq), batched=par)
 
-    def potential_energy(self, q) -> np.ndarray:
+    def potential_energy(self, q: ArrayLike) -> np.ndarray:
         """:math:`U_g(q) = -\\sum_i m_i\\, g^T p_{ci}(q)`."""
         pin, m, d = _pinocchio(), self._model, self._data
         return self._map(lambda qk: pin.computePotentialEnergy(m, d, qk), (), self._q(q))
 
-    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
+    def regressor(self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike, ddq_r: ArrayLike) -> np.ndarray:
         """Two-velocity regressor :math:`Y(q, \\dot q, \\dot q_r, \\ddot q_r)`, shape
         ``(..., n, 10 n [+ n] [+ n])``.
 
@@ -597,7 +601,7 @@ class URDFRobot(ModelBase):
         return self._map(one, (n, p), q, dq, dqr, ddqr)
 
     # -- kinematics --------------------------------------------------------------------
-    def pose(self, q) -> np.ndarray:
+    def pose(self, q: ArrayLike) -> np.ndarray:
         """Homogeneous transform :math:`{}^0T_{e}(q)` of the end-effector frame, ``(..., 4, 4)``."""
         pin, m, d, fid = _pinocchio(), self._model, self._data, self._fid
 
@@ -607,11 +611,11 @@ class URDFRobot(ModelBase):
 
         return self._map(one, (4, 4), self._q(q))
 
-    def forward_kinematics(self, q) -> np.ndarray:
+    def forward_kinematics(self, q: ArrayLike) -> np.ndarray:
         """Position of the end-effector frame, world coordinates ``task_dims``."""
         return self.pose(q)[..., list(self.task_dims), 3]
 
-    def geometric_jacobian(self, q) -> np.ndarray:
+    def geometric_jacobian(self, q: ArrayLike) -> np.ndarray:
         """:math:`J_g = [J_v; J_\\omega]`, ``(..., 6, n)``: :math:`(v, \\omega) = J_g\\dot q` of
         the end-effector frame, both in world-aligned axes (``LOCAL_WORLD_ALIGNED``)."""
         pin, m, d, fid = _pinocchio(), self._model, self._data, self._fid
@@ -619,7 +623,7 @@ class URDFRobot(ModelBase):
         return self._map(lambda qk: pin.computeFrameJacobian(m, d, qk, fid, lwa), (6, self.n),
                          self._q(q))
 
-    def geometric_jacobian_dot(self, q, dq) -> np.ndarray:
+    def geometric_jacobian_dot(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """:math:`\\dot J_g(q, \\dot q)`, the time derivative of :meth:`geometric_jacobian`."""
         pin, m, d, fid = _pinocchio(), self._model, self._data, self._fid
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -631,11 +635,11 @@ class URDFRobot(ModelBase):
 
         return self._map(one, (6, self.n), self._q(q), self._q(dq, "dq"))
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: ArrayLike) -> np.ndarray:
         """:math:`J = \\partial p/\\partial q`: rows ``task_dims`` of :math:`J_v`."""
         return self.geometric_jacobian(q)[..., list(self.task_dims), :]
 
-    def jacobian_dot(self, q, dq) -> np.ndarray:
+    def jacobian_dot(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """:math:`\\dot J(q, \\dot q)`: rows ``task_dims`` of :math:`\\dot J_v`."""
         return self.geometric_jacobian_dot(q, dq)[..., list(self.task_dims), :]
 

@@ -10,6 +10,8 @@ preallocated ``out``) for the compiled path. The physical parameters travel in a
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
+from typing import Any
 
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
@@ -99,8 +101,9 @@ def _emit(name, args, targets, *, coefs, style, out_shape, shape_args):
 
 
 
-def module_source(d, *, name, key, joint_types, parameters, friction,
-                  coefficient_symbols) -> str:
+def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
+                  parameters: Sequence[sp.Symbol], friction: Sequence[tuple[int, sp.Symbol]],
+                  coefficient_symbols: Sequence[sp.Symbol]) -> str:
     """Python source of the generated module of the derivation ``d`` (a
     :class:`~.derivation._Derivation`): ``META``, numpy functions ``v_*`` and kernels
     ``k_*`` of every term, in the physical ``parameters`` (the vector ``p``)."""

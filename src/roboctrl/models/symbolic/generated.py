@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..._cache import load_generated, source_hash
 from ..._validate import check_finite
@@ -140,7 +141,7 @@ class GeneratedModel(ModelBase):
     def planar(self) -> bool:
         return bool(self.module.META["planar"])
 
-    def with_parameters(self, **changes) -> GeneratedModel:
+    def with_parameters(self, **changes: float) -> GeneratedModel:
         """A copy with physical parameters changed by name, e.g. ``with_parameters(m2=1.5)``."""
         names = self.physical_parameter_names
         unknown = set(changes) - set(names)
@@ -201,47 +202,48 @@ class GeneratedModel(ModelBase):
         return getattr(self.module, "v_" + name)(*args, self.p)
 
     # -- protocol --------------------------------------------------------------------
-    def inertia(self, q):
+    def inertia(self, q: ArrayLike) -> np.ndarray:
         return self._eval("inertia", lambda s: (s.n, s.n), self._q(q))
 
-    def coriolis_matrix(self, q, dq):
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         return self._eval("coriolis_matrix", lambda s: (s.n, s.n), self._q(q), self._q(dq, "dq"))
 
-    def coriolis(self, q, dq):
+    def coriolis(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         return self._eval("coriolis", lambda s: (s.n,), self._q(q), self._q(dq, "dq"))
 
-    def gravity(self, q):
+    def gravity(self, q: ArrayLike) -> np.ndarray:
         return self._eval("gravity", lambda s: (s.n,), self._q(q))
 
-    def gravity_jacobian(self, q):
+    def gravity_jacobian(self, q: ArrayLike) -> np.ndarray:
         """Exact :math:`\\partial g/\\partial q`, shape ``(..., n, n)``."""
         return self.module.v_gravity_jacobian(self._q(q), self.p)
 
-    def friction(self, dq):
+    def friction(self, dq: ArrayLike) -> np.ndarray:
         return self.module.v_friction(self._q(dq, "dq"), self.p)
 
-    def potential_energy(self, q):
+    def potential_energy(self, q: ArrayLike) -> np.ndarray:
         return self.module.v_potential_energy(self._q(q), self.p)
 
-    def forward_kinematics(self, q):
+    def forward_kinematics(self, q: ArrayLike) -> np.ndarray:
         """Origin of the last DH frame: (x, y) for a planar chain, else (x, y, z)."""
         return self.module.v_forward_kinematics(self._q(q), self.p)
 
-    def jacobian(self, q):
+    def jacobian(self, q: ArrayLike) -> np.ndarray:
         return self.module.v_jacobian(self._q(q), self.p)
 
-    def jacobian_dot(self, q, dq):
+    def jacobian_dot(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         return self.module.v_jacobian_dot(self._q(q), self._q(dq, "dq"), self.p)
 
-    def pose(self, q):
+    def pose(self, q: ArrayLike) -> np.ndarray:
         """Homogeneous transform of the last DH frame in the base frame, shape ``(..., 4, 4)``."""
         return self.module.v_pose(self._q(q), self.p)
 
-    def geometric_jacobian(self, q):
+    def geometric_jacobian(self, q: ArrayLike) -> np.ndarray:
         """:math:`[v; \\omega] = J_g(q)\\dot q` in the base frame, shape ``(..., 6, n)``."""
         return self.module.v_geometric_jacobian(self._q(q), self.p)
 
-    def regressor(self, q, dq, dq_r, ddq_r):
+    def regressor(self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike,
+                  ddq_r: ArrayLike) -> np.ndarray:
         return self.module.v_regressor(self._q(q), self._q(dq, "dq"), self._q(dq_r, "dq_r"),
                                        self._q(ddq_r, "ddq_r"), self.p)
 

@@ -15,6 +15,7 @@ import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
+from typing import Any
 
 import sympy as sp
 
@@ -116,7 +117,7 @@ class SymbolicModel:
     simplify: bool = field(default=True, repr=False)
 
     @classmethod
-    def from_robot_data(cls, data: RobotData, **kw) -> SymbolicModel:
+    def from_robot_data(cls, data: RobotData, **kw: Any) -> SymbolicModel:
         """Derive from published robot data, e.g. ``SymbolicModel.from_robot_data(ur5())``.
 
         Same as :func:`derive` (keywords are passed on).
@@ -262,7 +263,7 @@ class SymbolicModel:
         """All joints revolute about axes parallel to the base z: :attr:`p` is (x, y)."""
         return self._d.planar
 
-    def in_parameters(self, expr):
+    def in_parameters(self, expr: Any) -> sp.Expr:
         """Substitute every coefficient :math:`a_k` by its expression in the physical parameters."""
         return sp.sympify(expr).xreplace(dict(zip(self.coefficient_symbols, self._d.coef_exprs)))
 
@@ -323,7 +324,7 @@ class SymbolicModel:
         structural :attr:`key`: a warm cache neither derives nor generates."""
         return generated_module("roboctrl_sym", self.generate_source, key=self.key)
 
-    def numeric(self, **parameter_values) -> GeneratedModel:
+    def numeric(self, **parameter_values: float) -> GeneratedModel:
         """The numeric model (protocol :class:`~roboctrl.models.RobotModel`) for given values.
 
         Keywords are parameter names (``str`` of the symbols in :attr:`parameters`); the
@@ -358,8 +359,9 @@ def _ordered_symbols(exprs) -> list:
     return out
 
 
-def derive(dh_table, links=None, gravity=_UNSET, *, friction=None, structural_zeros=True,
-           simplify=True, name=None) -> SymbolicModel:
+def derive(dh_table: Any, links: Any = None, gravity: Any = _UNSET, *, friction: bool | None = None,
+           structural_zeros: bool = True, simplify: bool = True,
+           name: str | None = None) -> SymbolicModel:
     """Derive the dynamic model of a serial arm from a standard DH table.
 
     Parameters
@@ -456,7 +458,7 @@ def derive(dh_table, links=None, gravity=_UNSET, *, friction=None, structural_ze
     )
 
 
-def planar(n: int, *, gravity: bool = True, friction: bool = False, **kw) -> SymbolicModel:
+def planar(n: int, *, gravity: bool = True, friction: bool = False, **kw: Any) -> SymbolicModel:
     """A planar nR arm with the course's symbols (formulary, "Robot 2R").
 
     Link :math:`i` has length ``l_i``, mass ``m_i``, centre of mass at ``dc_i`` from joint
@@ -484,7 +486,7 @@ def planar(n: int, *, gravity: bool = True, friction: bool = False, **kw) -> Sym
     return derive(rows, links, g, friction=friction, name=kw.pop("name", f"planar_{n}r"), **kw)
 
 
-def derive_robot(name: str, **kw) -> SymbolicModel:
+def derive_robot(name: str, **kw: Any) -> SymbolicModel:
     """Derive one of the robots of :data:`roboctrl.models.robots.CATALOG` (``"2r"``, ``"3r"``, ``"ur5"``)."""
     key = str(name).lower()
     if key not in CATALOG:
