@@ -8,7 +8,10 @@ The law is written against the model protocol only: any model with
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_array, as_gain, as_matrix_gain, as_vector, check_finite, describe
 from ..errors import GainError, ModelError
@@ -21,6 +24,12 @@ from .regulation import (
     _tracking_errors,
     _tracking_work,
 )
+
+if TYPE_CHECKING:
+    from ..kernel import LawKernel
+    from ..models.base import RobotModel
+    from ..simulation.result import SimulationResult
+    from ..trajectory.base import Reference
 
 __all__ = ["SlotineLi"]
 
@@ -101,7 +110,9 @@ class SlotineLi(JointLaw):
                 r"\dot{\hat a} = \Gamma Y^T s,\quad s = \dot q_r - \dot q,\quad "
                 r"\dot q_r = \dot q_d + \Lambda e")
 
-    def __init__(self, model, Kp, Kd, Gamma, reference, a_hat0=None, *, Lambda=None):
+    def __init__(self, model: RobotModel, Kp: ArrayLike, Kd: ArrayLike, Gamma: ArrayLike,
+                 reference: Reference | ArrayLike, a_hat0: ArrayLike | None = None, *,
+                 Lambda: ArrayLike | None = None):
         n = getattr(model, "n", None)
         if not isinstance(n, int | np.integer) or n < 1:
             raise ModelError(f"SlotineLi: model: expected a robot model with n ≥ 1 joints, "
@@ -155,7 +166,7 @@ class SlotineLi(JointLaw):
         """:math:`\\hat a(0)`, shape ``batch_shape + (p,)``."""
         return np.broadcast_to(self.a_hat0, self.batch_shape + (self.state_size,)).copy()
 
-    def reference_signals(self, t, q, dq):
+    def reference_signals(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike) -> tuple[np.ndarray, ...]:
         """:math:`(e, \\dot e, \\dot q_r, \\ddot q_r, s)` at time ``t`` and state ``(q, dq)``."""
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
         q_d, dq_d, ddq_d = self.reference.evaluate(t)
@@ -169,18 +180,18 @@ class SlotineLi(JointLaw):
         _, _, dq_r, ddq_r, s = self.reference_signals(t, q, dq)
         return self.model.regressor(q, dq, dq_r, ddq_r), s
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         Y, s = self._regressor(t, q, dq)
         return matvec(Y, np.asarray(z, dtype=float)) + matvec(self.Kd, s)
 
-    def state_derivative(self, t, q, dq, z):
+    def state_derivative(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         Y, s = self._regressor(t, q, dq)
         Yts = np.einsum("...ij,...i->...j", Y, s)
         dz = matvec(self.Gamma, Yts)
         shape = np.broadcast_shapes(dz.shape, np.shape(z)[:-1] + (self.state_size,))
         return np.broadcast_to(dz, shape)
 
-    def kernel(self, n):
+    def kernel(self, n: int) -> LawKernel:
         """The compiled form (:func:`_slotine_li_factory`), with the parameters ``Kd``,
         ``Lambda`` (n, n), ``Gamma`` (p, p), the reference's and ``model.p``; the state is
         :math:`\\hat a`. Refused when the nominal model's kernel has no regressor, or one
@@ -208,7 +219,8 @@ class SlotineLi(JointLaw):
                          nominal=mk)
 
     # -- views ---------------------------------------------------------------------
-    def lyapunov(self, result, robot, a_true=None) -> np.ndarray:
+    def lyapunov(self, result: SimulationResult, robot: RobotModel,
+                 a_true: ArrayLike | None = None) -> np.ndarray:
         """:math:`V = \\tfrac12 s^T M s + \\tfrac12\\tilde a^T\\Gamma^{-1}\\tilde a` along a run.
 
         ``robot`` is the true (simulated) robot, whose :math:`M(q)` enters :math:`V`;

@@ -17,6 +17,7 @@ may carry leading batch axes (``Kp`` of shape ``(B, n, n)`` is a batch of B gain
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_gain
 from ..errors import ModelError
@@ -53,10 +54,11 @@ class Controller:
     def initial_state(self) -> np.ndarray:
         return np.zeros(self.batch_shape + (self.state_size,))
 
-    def torque(self, t, q, dq, z) -> np.ndarray:  # pragma: no cover - abstract
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike,
+               z: ArrayLike) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def state_derivative(self, t, q, dq, z) -> np.ndarray:
+    def state_derivative(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         return np.zeros(np.broadcast_shapes(np.shape(q)[:-1], self.batch_shape) + (0,))
 
     # -- conveniences ------------------------------------------------------------------
@@ -91,7 +93,7 @@ class JointLaw(Controller):
         object.__setattr__(self, "_batch", np.broadcast_shapes(*shapes) if shapes else ())
 
     @property
-    def batch_shape(self):
+    def batch_shape(self) -> tuple[int, ...]:
         return self._batch
 
     @staticmethod

@@ -26,13 +26,21 @@ the damped inverse of the 2 × n Jacobian is then taken in closed form.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_array, as_gain, as_positive, check_finite
 from ..errors import DimensionError, ParameterError
 from ..trajectory.base import as_time
 from ..trajectory.cartesian import CartesianReference, frame_from_derivatives, path_frame
 from .base import JointLaw, matvec
+
+if TYPE_CHECKING:
+    from ..kernel import LawKernel
+    from ..models.base import RobotModel
+    from ..trajectory.base import Reference
 
 __all__ = ["CartesianFeedbackLinearization", "TaskFrameControl", "JointDamping"]
 
@@ -46,7 +54,7 @@ class JointDamping:
     array([-2., -0.,  2.])
     """
 
-    def __init__(self, K0, n: int | None = None):
+    def __init__(self, K0: ArrayLike, n: int | None = None):
         K0 = check_finite("K0", as_array("K0", K0))
         self.n = n if n is not None else (K0.shape[-1] if K0.ndim else None)
         if self.n is None:  # a scalar for any number of joints: k0 ≥ 0
@@ -274,19 +282,21 @@ class CartesianFeedbackLinearization(_CartesianLaw):
     EQUATION = (r"u = M(q)J^{\#}\left(\ddot p_d + K_D(\dot p_d - \dot p) + K_P(p_d - p) "
                 r"- \dot J\dot q\right) + c(q,\dot q) + g(q)")
 
-    def __init__(self, model, Kp, Kd, reference, *, null_space=None, damping_threshold=1e-2,
-                 damping=5e-2, measure="singular_value"):
+    def __init__(self, model: RobotModel, Kp: ArrayLike, Kd: ArrayLike,
+                 reference: Reference | ArrayLike, *, null_space: Any = None,
+                 damping_threshold: float = 1e-2, damping: float = 5e-2,
+                 measure: str = "singular_value"):
         self._setup(model, reference, null_space, damping_threshold, damping, measure,
                     "CartesianFeedbackLinearization")
         self._gains(self.m, Kp=Kp, Kd=Kd)
         self._freeze()
 
-    def commanded_acceleration(self, t, p, dp):
+    def commanded_acceleration(self, t: ArrayLike, p: ArrayLike, dp: ArrayLike) -> np.ndarray:
         """:math:`\\ddot p_{cmd} = \\ddot p_d + K_D(\\dot p_d - \\dot p) + K_P(p_d - p)`."""
         p_d, dp_d, ddp_d = self.reference.evaluate(t)
         return ddp_d + matvec(self.Kd, dp_d - dp) + matvec(self.Kp, p_d - p)
 
-    def kernel(self, n):
+    def kernel(self, n: int) -> LawKernel:
         """The compiled form (:func:`_cartesian_kernel`), with the parameters ``Kp``, ``Kd``
         (2, 2)."""
         return _cartesian_kernel(self, n, self.Kp, self.Kd)
@@ -333,8 +343,10 @@ class TaskFrameControl(_CartesianLaw):
                 r"2\dot R^T\dot e + \ddot R^T e\right],\ u = MJ^{\#}(\ddot p_{cmd} - "
                 r"\dot J\dot q) + c + g")
 
-    def __init__(self, model, Kp_t, Kd_t, reference, *, rotating_terms=True, null_space=None,
-                 damping_threshold=1e-2, damping=5e-2, measure="singular_value"):
+    def __init__(self, model: RobotModel, Kp_t: ArrayLike, Kd_t: ArrayLike,
+                 reference: Reference | ArrayLike, *, rotating_terms: bool = True,
+                 null_space: Any = None, damping_threshold: float = 1e-2, damping: float = 5e-2,
+                 measure: str = "singular_value"):
         self._setup(model, reference, null_space, damping_threshold, damping, measure,
                     "TaskFrameControl")
         if self.m != 2:
@@ -348,7 +360,7 @@ class TaskFrameControl(_CartesianLaw):
         self._generic_frame = own is None or own is CartesianReference.path_frame
         self._freeze()
 
-    def commanded_acceleration(self, t, p, dp):
+    def commanded_acceleration(self, t: ArrayLike, p: ArrayLike, dp: ArrayLike) -> np.ndarray:
         t = as_time(t)
         p_d, dp_d, ddp_d, jerk = self.reference.derivatives(t, 3)
         fr = (frame_from_derivatives(t, dp_d, ddp_d, jerk) if self._generic_frame
@@ -362,7 +374,7 @@ class TaskFrameControl(_CartesianLaw):
             inner = inner + 2.0 * matvec(dRt, de) + matvec(ddRt, e)
         return ddp_d + matvec(fr.R, inner)
 
-    def kernel(self, n):
+    def kernel(self, n: int) -> LawKernel:
         """The compiled form (:func:`_cartesian_kernel`), with the parameters ``Kp``, ``Kd``
         (2, 2) (the gains ``Kp_t``, ``Kd_t``) and ``rotating_terms``. The frame is
         :math:`\\theta_t = \\operatorname{atan2}(\\dot y_d, \\dot x_d)` of the reference's kernel

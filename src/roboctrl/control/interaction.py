@@ -8,12 +8,18 @@ need it hold the environment as their force-sensor model and call its
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_positive, as_vector, describe
 from ..errors import DimensionError, InfeasibleError, ModelError
 from ..trajectory import Reference, as_reference, as_setpoint
 from .base import JointLaw, matvec
+
+if TYPE_CHECKING:
+    from ..models.base import RobotModel
 
 __all__ = ["ImpedanceControl", "PDContactForceCancellation", "HybridForceMotion",
            "task_reference"]
@@ -34,7 +40,7 @@ class _TaskReference(Reference):
         return f"task_reference({self.base!r})"
 
 
-def task_reference(name: str, p_d, m: int) -> Reference:
+def task_reference(name: str, p_d: Reference | ArrayLike, m: int) -> Reference:
     """A Cartesian reference of dimension ``m``: a constant vector or any reference object."""
     ref = as_reference(name, p_d, m)
     return ref if getattr(ref, "space", "joint") == "task" else _TaskReference(ref)
@@ -126,7 +132,8 @@ class ImpedanceControl(_TaskLaw):
     EQUATION = (r"\tau = MJ^{-1}\left[\ddot p_d + M_d^{-1}(D_d\dot e + K_d e) - \dot J\dot q"
                 r"\right] + n + J^T(M_pM_d^{-1} - I)F_c")
 
-    def __init__(self, model, Md, Dd, Kd, p_d, environment=None):
+    def __init__(self, model: RobotModel, Md: ArrayLike | str, Dd: ArrayLike, Kd: ArrayLike,
+                 p_d: Reference | ArrayLike, environment: Any = None):
         self._task_model(model, "ImpedanceControl")
         self.robot_inertia = isinstance(Md, str)
         if self.robot_inertia and Md != "robot":
@@ -142,7 +149,7 @@ class ImpedanceControl(_TaskLaw):
         self.reference = task_reference("p_d", p_d, self.m)
         self._freeze()
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         q, dq = np.asarray(q, float), np.asarray(dq, float)
         md = self.model
         p, dp, J, Jdq = self._kin(q, dq)
@@ -182,7 +189,8 @@ class PDContactForceCancellation(_TaskLaw):
 
     EQUATION = r"\tau = g(q) - J^T(q)F_c + K_P(q_d - q) - K_D\dot q"
 
-    def __init__(self, model, Kp, Kd, q_d, environment):
+    def __init__(self, model: RobotModel, Kp: ArrayLike, Kd: ArrayLike, q_d: Reference | ArrayLike,
+                 environment: Any):
         self.model = self._need(model, "gravity", "jacobian", law="PDContactForceCancellation")
         self.n = model.n
         self._gains(self.n, Kp=Kp, Kd=Kd)
@@ -192,7 +200,7 @@ class PDContactForceCancellation(_TaskLaw):
         self.environment = _sensor(environment, "PDContactForceCancellation")
         self._freeze()
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         q, dq = np.asarray(q, float), np.asarray(dq, float)
         md = self.model
         J = md.jacobian(q)
@@ -266,8 +274,10 @@ class HybridForceMotion(_TaskLaw):
                 r"a_n = -K_{D,n}\dot p_n - \hat k^{-1}(K_F e_f + K_I\int e_f)")
     state_size = 1
 
-    def __init__(self, model, environment, f_d, s_d, *, Kp_t=100.0, Kd_t=20.0, Kf=200.0,
-                 Ki=1000.0, Kd_n=30.0, stiffness=None):
+    def __init__(self, model: RobotModel, environment: Any, f_d: Reference | ArrayLike,
+                 s_d: Reference | ArrayLike, *, Kp_t: ArrayLike = 100.0, Kd_t: ArrayLike = 20.0,
+                 Kf: ArrayLike = 200.0, Ki: ArrayLike = 1000.0, Kd_n: ArrayLike = 30.0,
+                 stiffness: float | None = None):
         self._task_model(model, "HybridForceMotion")
         env = _sensor(environment, "HybridForceMotion")
         if getattr(env, "d", None) != 2 or not hasattr(env, "tangent"):
@@ -288,14 +298,14 @@ class HybridForceMotion(_TaskLaw):
         object.__setattr__(self, "_batch", ())
         self._freeze()
 
-    def initial_state(self):
+    def initial_state(self) -> np.ndarray:
         return np.zeros(1)
 
-    def force_error(self, q, dq) -> np.ndarray:
+    def force_error(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """:math:`e_f = f_d - f` with the measured normal force, shape ``(...)``."""
         return self.f_d - self.environment.normal_force(self.model, q, dq)
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         q, dq, z = np.asarray(q, float), np.asarray(dq, float), np.asarray(z, float)
         env, md = self.environment, self.model
         p, dp, J, Jdq = self._kin(q, dq)
@@ -310,5 +320,5 @@ class HybridForceMotion(_TaskLaw):
         return (matvec(md.inertia(q), _solve(J, a - Jdq)) + md.bias(q, dq)
                 - matvec(_T(J), Fc))
 
-    def state_derivative(self, t, q, dq, z):
+    def state_derivative(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         return self.force_error(np.asarray(q, float), np.asarray(dq, float))[..., None]

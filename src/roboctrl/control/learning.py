@@ -17,7 +17,10 @@ and :math:`\\|e_i\\| \\le \\rho\\|e_{i-1}\\|` for :math:`i \\ge 2` with
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._deprecated import moved
 from .._validate import as_array, as_vector, check_finite, describe
@@ -25,6 +28,11 @@ from ..errors import DimensionError, GainError, ParameterError
 from ..trajectory import as_setpoint
 from .base import JointLaw, matvec
 from .regulation import pd_kernel
+
+if TYPE_CHECKING:
+    from ..kernel import LawKernel
+    from ..simulation.result import SimulationResult
+    from ..trajectory.base import Reference
 
 __all__ = ["IterativeLearning"]
 
@@ -58,7 +66,8 @@ class IterativeLearning(JointLaw):
 
     EQUATION = r"u = \gamma K_P(q_d - q) - K_D\dot q + u_{i-1}"
 
-    def __init__(self, Kp, Kd, gamma, q_d, *, u_prev=None, iteration: int = 1):
+    def __init__(self, Kp: ArrayLike, Kd: ArrayLike, gamma: ArrayLike, q_d: Reference | ArrayLike,
+                 *, u_prev: ArrayLike | None = None, iteration: int = 1):
         n = int(q_d.n if hasattr(q_d, "evaluate") else np.size(q_d))
         self.n = n
         self._gains(n, Kp=Kp, Kd=Kd)
@@ -93,21 +102,21 @@ class IterativeLearning(JointLaw):
         """:math:`\\hat K_P = \\gamma K_P`, the proportional gain actually applied."""
         return self.gamma[..., None, None] * self.Kp
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         q, dq = np.asarray(q, float), np.asarray(dq, float)
         return matvec(self.Kp_hat, self.q_d - q) - matvec(self.Kd, dq) + self.u_prev
 
-    def kernel(self, n):
+    def kernel(self, n: int) -> LawKernel:
         """The compiled form: :func:`~roboctrl.control.regulation.pd_kernel` with the gain
         :math:`\\gamma K_P` and the constant feedforward :math:`u_{i-1}`."""
         return pd_kernel(self, n, self.u_prev, Kp=self.Kp_hat)
 
-    def update(self, q_i) -> np.ndarray:
+    def update(self, q_i: ArrayLike) -> np.ndarray:
         """:math:`u_i = \\gamma K_P(q_d - q_i) + u_{i-1}` from the rest point ``q_i``."""
         q_i = as_vector("q_i", q_i, self.n)
         return matvec(self.Kp_hat, self.q_d - q_i) + self.u_prev
 
-    def next_trial(self, result) -> IterativeLearning:
+    def next_trial(self, result: SimulationResult) -> IterativeLearning:
         """A NEW law for trial :math:`i+1`, updated from the final sample of ``result``.
 
         ``result`` is the :class:`~roboctrl.simulation.SimulationResult` of this trial (or
@@ -122,7 +131,7 @@ class IterativeLearning(JointLaw):
                                  u_prev=self.update(np.asarray(q)[-1]),
                                  iteration=self.iteration + 1)
 
-    def diagnose(self, result) -> list[str]:
+    def diagnose(self, result: SimulationResult) -> list[str]:
         """Warn when a trial ends before the robot rests (the update assumes a rest point)."""
         dq = np.asarray(result.dq)
         if not len(dq):

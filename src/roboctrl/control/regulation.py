@@ -7,10 +7,18 @@ stability conditions are checked by :func:`roboctrl.analysis.check_regulation`.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..trajectory import as_reference, as_setpoint
 from .base import JointLaw, matvec
+
+if TYPE_CHECKING:
+    from ..kernel import LawKernel
+    from ..models.base import RobotModel
+    from ..trajectory.base import Reference
 
 __all__ = ["PD", "PDGravityCancellation", "PDGravityCompensation", "PID", "pd_kernel"]
 
@@ -45,14 +53,14 @@ class PD(_PDBase):
 
     EQUATION = r"u = K_P(q_d - q) - K_D\dot q"
 
-    def __init__(self, Kp, Kd, q_d):
+    def __init__(self, Kp: ArrayLike, Kd: ArrayLike, q_d: Reference | ArrayLike):
         super().__init__(Kp, Kd, q_d)
         self._freeze()
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         return self._pd(np.asarray(q, float), np.asarray(dq, float))
 
-    def kernel(self, n):
+    def kernel(self, n: int) -> LawKernel:
         """The compiled form: :func:`pd_kernel` with :math:`u_{ff} = 0`."""
         return pd_kernel(self, n, np.zeros(self.n))
 
@@ -66,16 +74,16 @@ class PDGravityCancellation(_PDBase):
 
     EQUATION = r"u = K_P(q_d - q) - K_D\dot q + \hat g(q)"
 
-    def __init__(self, model, Kp, Kd, q_d):
+    def __init__(self, model: RobotModel, Kp: ArrayLike, Kd: ArrayLike, q_d: Reference | ArrayLike):
         self.model = self._need(model, "gravity", law="PDGravityCancellation")
         super().__init__(Kp, Kd, q_d, n=model.n)
         self._freeze()
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         q = np.asarray(q, float)
         return self._pd(q, np.asarray(dq, float)) + self.model.gravity(q)
 
-    def kernel(self, n):
+    def kernel(self, n: int) -> LawKernel:
         """The compiled form: :func:`pd_kernel` with the nominal gravity kernel."""
         return pd_kernel(self, n, np.zeros(self.n), self.model)
 
@@ -89,7 +97,7 @@ class PDGravityCompensation(_PDBase):
 
     EQUATION = r"u = K_P(q_d - q) - K_D\dot q + \hat g(q_d)"
 
-    def __init__(self, model, Kp, Kd, q_d):
+    def __init__(self, model: RobotModel, Kp: ArrayLike, Kd: ArrayLike, q_d: Reference | ArrayLike):
         self.model = self._need(model, "gravity", law="PDGravityCompensation")
         super().__init__(Kp, Kd, q_d, n=model.n)
         g_d = np.asarray(model.gravity(self.q_d), float)
@@ -97,10 +105,10 @@ class PDGravityCompensation(_PDBase):
         self.g_d = g_d
         self._freeze()
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         return self._pd(np.asarray(q, float), np.asarray(dq, float)) + self.g_d
 
-    def kernel(self, n):
+    def kernel(self, n: int) -> LawKernel:
         """The compiled form: :func:`pd_kernel` with :math:`u_{ff} = \\hat g(q_d)`."""
         return pd_kernel(self, n, self.g_d)
 
@@ -124,7 +132,7 @@ class PID(JointLaw):
 
     EQUATION = r"u = K_P e + K_I\int_0^t e\,d\tau + K_D\dot e"
 
-    def __init__(self, Kp, Ki, Kd, q_d):
+    def __init__(self, Kp: ArrayLike, Ki: ArrayLike, Kd: ArrayLike, q_d: Reference | ArrayLike):
         n = q_d.n if hasattr(q_d, "evaluate") else np.size(q_d)
         self.n = int(n)
         self._gains(self.n, Kp=Kp, Ki=Ki, Kd=Kd)
@@ -137,15 +145,15 @@ class PID(JointLaw):
         r, dr, _ = self.reference.evaluate(t)
         return r - np.asarray(q, float), dr - np.asarray(dq, float)
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         e, de = self._errors(t, q, dq)
         return matvec(self.Kp, e) + matvec(self.Ki, np.asarray(z, float)) + matvec(self.Kd, de)
 
-    def state_derivative(self, t, q, dq, z):
+    def state_derivative(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         e, _ = self._errors(t, q, dq)
         return np.broadcast_to(e, np.broadcast_shapes(e.shape, self.batch_shape + (self.n,)))
 
-    def kernel(self, n):
+    def kernel(self, n: int) -> LawKernel:
         """The compiled form: :math:`u = K_P e + K_I z + K_D\\dot e`, :math:`\\dot z = e`, with
         the parameters ``Kp``, ``Ki``, ``Kd`` (n, n) and the reference's."""
         from ..kernel import LaneForm, LawKernel, Params, kernel_key, memo
@@ -162,7 +170,8 @@ class PID(JointLaw):
 # ---------------------------------------------------------------------------------------
 # compiled forms (see roboctrl.kernel)
 # ---------------------------------------------------------------------------------------
-def pd_kernel(law, n, u_ff, model=None, Kp=None):
+def pd_kernel(law: JointLaw, n: int, u_ff: ArrayLike, model: RobotModel | None = None,
+              Kp: ArrayLike | None = None) -> LawKernel:
     """The kernel of the PD family: :math:`u = K_P(q_d - q) - K_D\\dot q + u_{ff}
     [+ \\hat g(q)]`.
 

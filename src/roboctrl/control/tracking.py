@@ -14,7 +14,10 @@ and final errors and peak torques.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._deprecated import moved
 from .._validate import as_vector
@@ -28,6 +31,12 @@ from .regulation import (
     _tracking_errors,
     _tracking_work,
 )
+
+if TYPE_CHECKING:
+    from ..kernel import LawKernel
+    from ..models.base import RobotModel
+    from ..simulation.result import SimulationResult
+    from ..trajectory.base import Reference
 
 __all__ = ["FeedbackLinearization", "PadenPanja"]
 
@@ -118,22 +127,22 @@ class FeedbackLinearization(_TrackingLaw):
                 r" + \hat c(q,\dot q) + \hat g(q) + \hat F_v\dot q")
     _NEEDS = ("inertia", "coriolis", "gravity", "friction")
 
-    def __init__(self, model, Kp, Kd, reference):
+    def __init__(self, model: RobotModel, Kp: ArrayLike, Kd: ArrayLike, reference: Reference | ArrayLike):
         super().__init__(model, Kp, Kd, reference)
         self._freeze()
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         q, dq = self._state(q, dq)
         e, de, _, ddq_d = self._errors(t, q, dq)
         a = ddq_d + matvec(self.Kp, e) + matvec(self.Kd, de)
         m = self.model
         return matvec(m.inertia(q), a) + m.coriolis(q, dq) + m.gravity(q) + m.friction(dq)
 
-    def kernel(self, n):
+    def kernel(self, n: int) -> LawKernel:
         """The compiled form (:func:`_feedback_linearization_factory`)."""
         return self._law_kernel(n, _feedback_linearization_factory, "feedback_linearization")
 
-    def imposed_error(self, t, e0, de0) -> tuple[np.ndarray, np.ndarray]:
+    def imposed_error(self, t: ArrayLike, e0: ArrayLike, de0: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """The error an exact model imposes, solving :math:`\\ddot e + K_D\\dot e + K_P e = 0`.
 
         .. math::
@@ -212,22 +221,22 @@ class PadenPanja(_TrackingLaw):
                 r" + K_P e + K_D\dot e")
     _NEEDS = ("inertia", "coriolis_matrix", "gravity", "friction")
 
-    def __init__(self, model, Kp, Kd, reference):
+    def __init__(self, model: RobotModel, Kp: ArrayLike, Kd: ArrayLike, reference: Reference | ArrayLike):
         super().__init__(model, Kp, Kd, reference)
         self._freeze()
 
-    def torque(self, t, q, dq, z):
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         q, dq = self._state(q, dq)
         e, de, dq_d, ddq_d = self._errors(t, q, dq)
         m = self.model
         return (matvec(m.inertia(q), ddq_d) + matvec(m.coriolis_matrix(q, dq), dq_d)
                 + m.gravity(q) + m.friction(dq_d) + matvec(self.Kp, e) + matvec(self.Kd, de))
 
-    def kernel(self, n):
+    def kernel(self, n: int) -> LawKernel:
         """The compiled form (:func:`_paden_panja_factory`)."""
         return self._law_kernel(n, _paden_panja_factory, "paden_panja")
 
-    def lyapunov(self, result, robot) -> np.ndarray:
+    def lyapunov(self, result: SimulationResult, robot: RobotModel) -> np.ndarray:
         """:math:`V = \\tfrac12\\dot e^T M(q)\\dot e + \\tfrac12 e^T K_P e` along a run.
 
         Returns shape ``(T, *batch)``.
