@@ -155,8 +155,10 @@ class StudySpec:
                 + self.metrics + tuple(name for name, _ in self.custom))
 
     # -- the values of samples --------------------------------------------------------------
-    def sample_values(self, s: np.ndarray) -> dict:
-        """``{variable name: values}`` of samples ``s`` (grid values or indices, draws)."""
+    def sample_values(self, s: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray,
+                                                    np.ndarray]:
+        """``({variable name: values}, g, r)`` of samples ``s``: the values (grid values or
+        indices, draws), and each sample's grid point ``g`` and draw ``r``."""
         s = np.asarray(s, dtype=np.int64)
         g, r = s // self.draws, s % self.draws
         idx = np.unravel_index(g, self.grid_shape) if self.grid_shape else ()
