@@ -49,7 +49,8 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import NoKernel
 
 __all__ = ["NoKernel", "Params", "ModelKernel", "ReferenceKernel", "LawKernel", "LaneForm",
-           "jit", "kernel_key", "cached_jit", "memo", "matvec_add", "cholesky_solve"]
+           "jit", "kernel_key", "cached_jit", "memo", "matvec_add", "cholesky_solve",
+           "matrix_view"]
 
 
 # Kernels allocate nothing, so they are compiled without reference counting
@@ -192,6 +193,42 @@ def _cholesky_solve(A, off, n, b):
 def cholesky_solve() -> Any:
     """The compiled :func:`_cholesky_solve` (the forward dynamics of the n-joint models)."""
     return memo("roboctrl.kernel.cholesky_solve", lambda: jit(_cholesky_solve))
+
+
+def matrix_view() -> Any:
+    """The compiled ``view(w, off, rows, cols)``: the C-ordered (rows, cols) matrix stored
+    at ``w[off:off+rows*cols]`` of the flat scratch ``w``, as a 2-D view for the model
+    kernels. ``w[a:b].reshape(…)`` gives the same view, but numba implements it with a call
+    into its C helper and error checks, ≈ 90 ns a view: twice the cost of a 2R member step
+    of feedback linearisation, which takes two views per stage."""
+    return memo("roboctrl.kernel.matrix_view", _build_matrix_view)
+
+
+def _build_matrix_view():
+    from numba.core import types
+    from numba.core.imputils import impl_ret_borrowed
+    from numba.extending import intrinsic
+    from numba.np.arrayobj import make_array, populate_array
+
+    @intrinsic
+    def view(typingctx, w, off, rows, cols):
+        ret_t = types.Array(w.dtype, 2, "C")
+        sig = ret_t(w, types.intp, types.intp, types.intp)
+
+        def codegen(context, builder, sig, args):
+            a, o, r, c = args
+            ary = make_array(sig.args[0])(context, builder, a)
+            ret = make_array(ret_t)(context, builder)
+            item = context.get_constant(types.intp, context.get_abi_sizeof(
+                context.get_data_type(sig.args[0].dtype)))
+            populate_array(ret, data=builder.gep(ary.data, [o], inbounds=True), shape=[r, c],
+                           strides=[builder.mul(c, item), item], itemsize=item,
+                           meminfo=ary.meminfo, parent=ary.parent)
+            return impl_ret_borrowed(context, builder, ret_t, ret._getvalue())
+
+        return sig, codegen
+
+    return view
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,6 @@ from ..errors import GainError, ModelError
 from ..trajectory import as_reference
 from .base import JointLaw, matvec
 from .regulation import (
-    _matrix_view,
     _nominal_kernel,
     _reference_kernel,
     _tracking_errors,
@@ -254,7 +253,7 @@ def _slotine_li_factory(n, p, rk, mk):
 
     Scratch ``w``: Y (n·p, row-major), q̇_r, q̈_r, s (n each), Yᵀs (p), then the reference
     block of :func:`~roboctrl.control.regulation._tracking_errors`."""
-    from ..kernel import jit, matvec_add
+    from ..kernel import jit, matrix_view, matvec_add
 
     mva = matvec_add()
     LAM, GAM = n * n, 2 * n * n
@@ -263,7 +262,7 @@ def _slotine_li_factory(n, p, rk, mk):
     QR, AR, S, YS = n * p, n * p + n, n * p + 2 * n, n * p + 3 * n
     W = YS + p
     DR, DDR, E, DE = W + n, W + 2 * n, W + 4 * n + 1, W + 5 * n + 1
-    errors, regressor, view = _tracking_errors(n, rk, RP, W), mk.regressor, _matrix_view()
+    errors, regressor, view = _tracking_errors(n, rk, RP, W), mk.regressor, matrix_view()
 
     def slotine_li(t, q, dq, z, P, u, dz, w):
         errors(t, q, dq, P, w)

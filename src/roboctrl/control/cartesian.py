@@ -483,11 +483,12 @@ def _cartesian_factory(n, frame, null_space, RP, FA, rk, mk):
     \\|J\\|_F^2 + \\lambda^4`."""
     import math
 
-    from ..kernel import jit, matvec_add
+    from ..kernel import jit, matrix_view, matvec_add
+
+    view = matrix_view()
 
     mva = matvec_add()
     m = mk.task_dim
-    NN = n * n
     WJ, WJD, WX, WR, WT, WA, WB, WY, WG = _cartesian_offsets(n, mk)
     KD, EPS, LAM, MEAS, ROT, K0 = 4, 8, 9, 10, 11, 12
     NR = rk.params.size
@@ -524,8 +525,8 @@ def _cartesian_factory(n, frame, null_space, RP, FA, rk, mk):
             ref(t, P[RP:RP + NR], w[WR:WR + 8])
             w[WT] = t
         p = P[PM:PM + NP]
-        J = w[WJ:WJ + m * n].reshape((m, n))
-        Jd = w[WJD:WJD + m * n].reshape((m, n))
+        J = view(w, WJ, m, n)
+        Jd = view(w, WJD, m, n)
         fk(q, p, w[WX:WX + m])
         jac(q, p, J)
         jacd(q, dq, p, Jd)
@@ -605,9 +606,9 @@ def _cartesian_factory(n, frame, null_space, RP, FA, rk, mk):
         for i in range(n):
             u[i] = 0.0
             w[WB + i] = 0.0
-        inertia(q, p, w[0:NN].reshape((n, n)))
+        inertia(q, p, view(w, 0, n, n))
         mva(w, 0, a, n, u)
-        coriolis(q, dq, p, w[0:NN].reshape((n, n)))
+        coriolis(q, dq, p, view(w, 0, n, n))
         mva(w, 0, dq, n, w[WB:WB + n])
         gravity(q, p, w[WG:WG + n])
         friction(dq, p, w[WY:WY + n])

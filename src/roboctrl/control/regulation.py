@@ -277,44 +277,6 @@ def _tracking_errors(n, rk, RP, W):
     return jit(errors, cache=False)
 
 
-def _matrix_view():
-    """The compiled ``view(w, off, rows, cols)``: the C-ordered (rows, cols) matrix stored
-    at ``w[off:off+rows*cols]`` of the flat scratch ``w``, as a 2-D view for the model
-    kernels. ``w[a:b].reshape(…)`` gives the same view, but numba implements it with a call
-    into its C helper and error checks, ≈ 90 ns a view: twice the cost of a 2R member step
-    of feedback linearisation, which takes two views per stage."""
-    from ..kernel import memo
-
-    return memo("roboctrl.control.regulation._matrix_view", _build_matrix_view)
-
-
-def _build_matrix_view():
-    from numba.core import types
-    from numba.core.imputils import impl_ret_borrowed
-    from numba.extending import intrinsic
-    from numba.np.arrayobj import make_array, populate_array
-
-    @intrinsic
-    def view(typingctx, w, off, rows, cols):
-        ret_t = types.Array(w.dtype, 2, "C")
-        sig = ret_t(w, types.intp, types.intp, types.intp)
-
-        def codegen(context, builder, sig, args):
-            a, o, r, c = args
-            ary = make_array(sig.args[0])(context, builder, a)
-            ret = make_array(ret_t)(context, builder)
-            item = context.get_constant(types.intp, context.get_abi_sizeof(
-                context.get_data_type(sig.args[0].dtype)))
-            populate_array(ret, data=builder.gep(ary.data, [o], inbounds=True), shape=[r, c],
-                           strides=[builder.mul(c, item), item], itemsize=item,
-                           meminfo=ary.meminfo, parent=ary.parent)
-            return impl_ret_borrowed(context, builder, ret_t, ret._getvalue())
-
-        return sig, codegen
-
-    return view
-
-
 def _pid_factory(n, rk):
     from ..kernel import jit, matvec_add
 

@@ -25,7 +25,6 @@ from ..errors import ModelError, ParameterError
 from ..trajectory import as_reference
 from .base import JointLaw, matvec
 from .regulation import (
-    _matrix_view,
     _nominal_kernel,
     _reference_kernel,
     _tracking_errors,
@@ -270,11 +269,11 @@ def _base(n, mk):
 def _dynamics(n, mk):
     """``nominal(q, dq, p, w)``: M̂(q), Ŝ(q, q̇) and ĝ(q) (into h) of the nominal model of
     parameters ``p`` into ``w``."""
-    from ..kernel import jit
+    from ..kernel import jit, matrix_view
 
     _, H, S, _, _, _ = _offsets(n)
     inertia, coriolis_matrix, gravity = mk.inertia, mk.coriolis_matrix, mk.gravity
-    view = _matrix_view()
+    view = matrix_view()
 
     def nominal(q, dq, p, w):
         inertia(q, p, view(w, 0, n, n))

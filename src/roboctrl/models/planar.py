@@ -336,11 +336,11 @@ def _compiled(n: int):
     """The kernels of a planar arm of n joints (n a compile-time constant), jitted on first
     use; ``p`` as in :meth:`PlanarArm.kernel`. The absolute angles are the running sums
     :math:`\\varphi_j = \\sum_{i \\le j} q_i` (as ``numpy.cumsum``)."""
-    from ..kernel import ModelKernel, cholesky_solve, jit, kernel_key
+    from ..kernel import ModelKernel, cholesky_solve, jit, kernel_key, matrix_view
 
     L0, B0, F0, A0 = 1, 1 + n, 1 + 2 * n, 1 + 3 * n  # offsets of l, β, f_v, A in p
     NN = n * n
-    chol = cholesky_solve()
+    chol, view = cholesky_solve(), matrix_view()
 
     def suffix2(X):
         """X[a, b] ← Σ_{j ≥ a, k ≥ b} X[j, k]: the sandwich LᵀXL, in place."""
@@ -432,7 +432,7 @@ def _compiled(n: int):
     def forward_dynamics(q, dq, tau, p, ddq, w, share):
         """M q̈ = τ − (S q̇ + g + F_v q̇), M and S in ``w[0:n*n]``, g in ``w[n*n:]``; with
         ``share`` M and S q̇ + g are the law's, already there."""
-        M = w[0:NN].reshape((n, n))
+        M = view(w, 0, n, n)
         if share:
             for i in range(n):
                 ddq[i] = tau[i] - (w[NN + i] + p[F0 + i] * dq[i])

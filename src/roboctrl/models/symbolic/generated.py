@@ -279,14 +279,14 @@ def _forward_dynamics(n, inertia, coriolis_matrix, gravity, friction):
 
     Scratch ``w``: :math:`M` row-major in ``w[0:n*n]`` (where :math:`S` is formed first),
     :math:`h = S\\dot q + g` in ``w[n*n:n*n+n]``, :math:`g` in ``w[n*n+n:n*n+2n]``."""
-    from ...kernel import cholesky_solve, jit
+    from ...kernel import cholesky_solve, jit, matrix_view
 
-    chol = cholesky_solve()
+    chol, view = cholesky_solve(), matrix_view()
     NN = n * n
 
     def forward_dynamics(q, dq, tau, p, out, w, share):
         if not share:
-            A = w[0:NN].reshape((n, n))
+            A = view(w, 0, n, n)
             coriolis_matrix(q, dq, p, A)
             for i in range(n):
                 acc = 0.0
