@@ -32,9 +32,21 @@ def _fresh(code: str) -> str:
 
 
 def test_import_roboctrl_is_light():
-    heavy = ("sympy", "numba", "pinocchio", "scipy.integrate", "matplotlib", "roboctrl.simulation")
+    heavy = ("sympy", "numba", "pinocchio", "scipy.integrate", "scipy.interpolate", "matplotlib",
+             "roboctrl.simulation")
     loaded = _fresh(f"import sys, roboctrl\nprint([m for m in {heavy!r} if m in sys.modules])")
     assert loaded == "[]"
+
+
+def test_cli_help_is_light():
+    """`roboctrl --help` parses its arguments without SciPy's integrate/interpolate, numba
+    or SymPy (each command imports what it needs when it runs)."""
+    heavy = ("sympy", "numba", "pinocchio", "scipy.integrate", "scipy.interpolate", "matplotlib")
+    code = ("import sys, contextlib, io\nfrom roboctrl.cli.main import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+            "    main(['--help'])\n"
+            f"print([m for m in {heavy!r} if m in sys.modules])")
+    assert _fresh(code) == "[]"
 
 
 def test_subpackages_load_on_first_access():
