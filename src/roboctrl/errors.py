@@ -28,6 +28,8 @@ __all__ = [
     "ScenarioError",
     "MissingDependencyError",
     "NoKernel",
+    "CacheError",
+    "CacheWarning",
 ]
 
 
@@ -132,3 +134,14 @@ class NoKernel(RoboctrlError):
     compiled loop is planned: the run then takes the NumPy path and keeps the message as
     ``SimulationResult.backend_reason``.
     """
+
+
+class CacheError(RoboctrlError, RuntimeError):
+    """The on-disk cache directory is not private (owned by another user, or writable by
+    group or others): nothing is loaded from it. The message names the directory, its owner
+    and mode, and the fix."""
+
+
+class CacheWarning(RoboctrlError, UserWarning):
+    """The on-disk cache cannot be used as is (read-only, not creatable, or an entry is
+    damaged): roboctrl goes on, compiling in memory or writing the entry anew."""
