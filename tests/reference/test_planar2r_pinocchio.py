@@ -35,12 +35,13 @@ JOINT = """  <joint name="{name}" type="revolute">
 
 
 def _write_urdf(path):
-    # out-of-plane inertias (ixx, iyy) are arbitrary: they must not change planar dynamics
+    # out-of-plane inertias (ixx, iyy) must not change planar dynamics (chosen physical: the
+    # triangle inequality ixx + iyy ≥ izz holds, as URDFRobot checks on load)
     text = '<?xml version="1.0"?>\n<robot name="two_link">\n  <link name="base"/>\n'
     text += JOINT.format(name="shoulder", parent="base", child="upper", x=0.0, fv=FV[0])
-    text += LINK.format(name="upper", dc=DC[0], m=MASS[0], ixx=0.011, iyy=0.05, izz=IZZ[0])
+    text += LINK.format(name="upper", dc=DC[0], m=MASS[0], ixx=0.011, iyy=0.06, izz=IZZ[0])
     text += JOINT.format(name="elbow", parent="upper", child="fore", x=L[0], fv=FV[1])
-    text += LINK.format(name="fore", dc=DC[1], m=MASS[1], ixx=0.004, iyy=0.02, izz=IZZ[1])
+    text += LINK.format(name="fore", dc=DC[1], m=MASS[1], ixx=0.004, iyy=0.03, izz=IZZ[1])
     text += ('  <joint name="tip_joint" type="fixed"><parent link="fore"/><child link="tip"/>'
              f'<origin xyz="{L[1]} 0 0" rpy="0 0 0"/></joint>\n  <link name="tip"/>\n</robot>\n')
     path.write_text(text)

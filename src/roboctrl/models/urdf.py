@@ -62,6 +62,7 @@ from .._optional import require
 from .._validate import as_array, as_positive, as_vector, check_finite, describe
 from ..errors import DimensionError, ModelError, ParameterError
 from .base import ModelBase
+from .inertial import check_rigid_body
 from .robots import CATALOG
 from .urdf_writer import BUILTIN_ROBOTS, builtin_urdf, urdf_from_robot_data
 
@@ -104,6 +105,7 @@ def _model_from_text(text: str, where: str):
     if root.tag != "robot":
         raise ModelError(f"{where}: malformed URDF, the root element is <{root.tag}>, "
                          f"expected <robot>")
+    _check_inertials(root, where)
     with _captured_stderr() as err:
         try:
             model = pin.buildModelFromXML(text)
@@ -118,6 +120,42 @@ def _model_from_text(text: str, where: str):
             + (f" (parser: {detail})" if detail else "")
         ) from failure
     return model
+
+
+def _number(where: str, element: ET.Element, attr: str, default: float | None = None) -> float:
+    """The number ``attr`` of a URDF element, named in the error when it is not one."""
+    text = element.get(attr)
+    if text is None:
+        if default is not None:
+            return default
+        raise ModelError(f"{where}: <{element.tag}> has no attribute {attr!r}")
+    try:
+        return float(text)
+    except ValueError:
+        shown = text if len(text) <= 40 else text[:40] + "…"
+        raise ModelError(f"{where}: <{element.tag} {attr}={shown!r}> is not a number") from None
+
+
+def _check_inertials(root: ET.Element, where: str) -> None:
+    """Every ``<link><inertial>`` of the URDF is a physical rigid body (mass finite and
+    positive, inertia symmetric, positive semi-definite, triangle inequality on the
+    principal moments; :func:`~roboctrl.models.inertial.check_rigid_body`). A link without
+    ``<inertial>`` is massless (URDF convention) and is not checked."""
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        at = f"{where}: link {link.get('name')!r}"
+        mass = inertial.find("mass")
+        if mass is None:
+            raise ModelError(f"{at}: <inertial> has no <mass value=...> (omit <inertial> for "
+                             f"a massless link)")
+        m = _number(at, mass, "value")
+        tensor = inertial.find("inertia")
+        xx, xy, xz, yy, yz, zz = (0.0 if tensor is None else _number(at, tensor, a, 0.0)
+                                  for a in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
+        I = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+        check_rigid_body(at, m, I, error=ModelError)
 
 
 def _joint_type(shortname: str) -> str | None:
@@ -210,6 +248,9 @@ class URDFRobot(ModelBase):
                 )
             names.append(name)
             types.append(kind)
+        for j, name in enumerate(names, start=1):
+            _check_physical(model.inertias[j].toDynamicParameters(),
+                            f"{source}: body {name!r}", ModelError, massless=True)
         if model.nq != model.nv:  # pragma: no cover - excluded joint by joint above
             raise ModelError(f"{source}: nq={model.nq} differs from nv={model.nv}")
         if gravity is not None:
@@ -269,7 +310,8 @@ class URDFRobot(ModelBase):
         planar = True
         for j, kind in enumerate(self.joint_types):
             idx = self._model.joints[j + 1].idx_v
-            col = pin.getJointJacobian(self._model, data, j + 1, pin.ReferenceFrame.WORLD)[:, idx]
+            J = pin.getJointJacobian(self._model, data, j + 1, pin.ReferenceFrame.WORLD)
+            col = np.reshape(J, (6, self.n))[:, idx]
             v, w = col[:3], col[3:]
             axis = w if kind == "R" else v
             axis = axis / max(np.linalg.norm(axis), 1e-300)
@@ -448,7 +490,7 @@ class URDFRobot(ModelBase):
         if "fv" in changes:
             fv = as_positive("fv", changes["fv"], shape=(n,), strict=False)
         for j in range(n):
-            _check_physical(theta[j], self.joint_names[j])
+            _check_physical(theta[j], f"parameters: body {self.joint_names[j]!r}")
             model.inertias[j + 1] = pin.Inertia.FromDynamicParameters(theta[j])
         model.damping = np.array(fv, dtype=float)
         opts = dict(self._init)
@@ -491,7 +533,7 @@ class URDFRobot(ModelBase):
             return np.asarray(batched(*cols)).T.reshape(batch + out_shape)
         out = np.empty((flat[0].shape[0],) + out_shape)
         for k in range(out.shape[0]):
-            out[k] = fn(*(f[k] for f in flat))
+            out[k] = np.reshape(fn(*(f[k] for f in flat)), out_shape)
         return out.reshape(batch + out_shape)
 
     # -- dynamics ----------------------------------------------------------------------
@@ -587,9 +629,9 @@ class URDFRobot(ModelBase):
 
         def one(qk, vk, vr, ar):
             Y = np.zeros((n, p))
-            Y[:, : 10 * n] = pin.computeJointTorqueRegressor(m, d, qk, zero, ar)
-            Y[:, : 10 * n] += 0.25 * pin.computeJointTorqueRegressor(m, d, qk, vk + vr, zero)
-            Y[:, : 10 * n] -= 0.25 * pin.computeJointTorqueRegressor(m, d, qk, vk - vr, zero)
+            reg = lambda v, a: np.reshape(pin.computeJointTorqueRegressor(m, d, qk, v, a),
+                                          (n, 10 * n))
+            Y[:, : 10 * n] = reg(zero, ar) + 0.25 * (reg(vk + vr, zero) - reg(vk - vr, zero))
             k = 10 * n
             if fric:
                 Y[:, k: k + n] = np.diag(vr)
@@ -644,21 +686,25 @@ class URDFRobot(ModelBase):
         return self.geometric_jacobian_dot(q, dq)[..., list(self.task_dims), :]
 
 
-def _check_physical(theta: np.ndarray, body: str) -> None:
-    """Reject a body with non-positive mass or a rotational inertia not PSD at the CoM."""
+def _check_physical(theta: np.ndarray, where: str, error: type[Exception] = ParameterError,
+                    massless: bool = False) -> None:
+    """Check one body's 10 dynamic parameters :math:`(m, mc, I_o)` (inertia :math:`I_o`
+    about the body origin): the rotational inertia about the centre of mass
+    :math:`I_c = I_o - m(\\lVert c\\rVert^2\\mathbb 1 - cc^T)` must be that of a rigid
+    body (:func:`~roboctrl.models.inertial.check_rigid_body`). With ``massless``, an
+    all-zero body (a link without inertial data) passes."""
+    theta = np.asarray(theta, dtype=float)
+    if massless and np.all(theta == 0.0):
+        return
     m = theta[0]
-    if not m > 0:
-        raise ParameterError(f"parameters: body {body!r} needs a positive mass, got {m!r}")
+    if not (np.isfinite(m) and m > 0):
+        check_rigid_body(where, m, np.zeros((3, 3)), error=error)  # raises, naming the mass
     c = theta[1:4] / m
     Ixx, Ixy, Iyy, Ixz, Iyz, Izz = theta[4:]
     I_o = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
-    I_c = I_o - m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
-    eig = np.linalg.eigvalsh(I_c)
-    if eig.min() < -1e-9 * max(1.0, abs(eig).max()):
-        raise ParameterError(
-            f"parameters: body {body!r} has a rotational inertia about its centre of mass "
-            f"that is not positive semi-definite (eigenvalues {describe(eig)})"
-        )
+    shift = m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
+    check_rigid_body(where, m, I_o - shift, error=error,
+                     scale=float(np.abs(I_o).max(initial=0.0)))
 
 
 def _rebuild(model, init):
