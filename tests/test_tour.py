@@ -128,3 +128,25 @@ def test_markdown_tables_are_well_formed(tour):
         cells = len(re.split(r"(?<!\\)\|", line.strip()[1:-1]))
         header = cells if header is None else header
         assert cells == header, (number, line)
+
+
+def test_sections_in_worker_processes_give_the_same_report(tmp_path):
+    """`jobs=2` runs the sections in two spawned workers; the report is the serial one
+    (same sections in the same order, same rows), wall times aside."""
+    import re
+
+    from roboctrl.errors import ParameterError
+    from roboctrl.report.tour import run_tour
+
+    texts = []
+    for jobs in (1, 2):
+        out = tmp_path / f"jobs{jobs}"
+        assert run_tour(out, only=["Models", "§9"], jobs=jobs, progress=False) == 0
+        md = (out / "report.md").read_text()
+        texts.append(re.sub(r"\d+\.\d+ s|\| [\d.]+ \|$|\d+ workers?", "·", md, flags=re.M))
+    assert texts[0] == texts[1]
+    assert "§9 Iterative learning" in texts[0] and "§8 Regulation" not in texts[0]
+    with pytest.raises(ParameterError, match="only = .* matches no section"):
+        run_tour(tmp_path / "x", only=["§99"], progress=False)
+    with pytest.raises(ParameterError, match="jobs must be a positive integer"):
+        run_tour(tmp_path / "x", jobs=0, progress=False)

@@ -14,12 +14,14 @@ import pathlib
 import sys
 import time
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..errors import ParameterError
 from .document import Report, Section
 
 if TYPE_CHECKING:
@@ -44,7 +46,8 @@ class Row:
 class Context:
     """What every section shares: the robot, the report and the summary rows."""
 
-    def __init__(self, robot: RobotModel, robot_name: str, report: Report, gif_dir: pathlib.Path):
+    def __init__(self, robot: RobotModel, robot_name: str, report: Report | None,
+                 gif_dir: pathlib.Path):
         from ..models import Planar2R
 
         self.robot = robot
@@ -519,42 +522,125 @@ def _summary_table(rows) -> str:
     return "\n".join([fmt(head), fmt(["-" * w for w in widths])] + [fmt(c) for c in cells])
 
 
-def run_tour(out: str | os.PathLike[str] = "report", robot: str = "2r", progress: bool = True) -> int:
+def _default_jobs() -> int:
+    """Worker processes of the tour: one per core the process may use, at most 4."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, 4))
+
+
+_WORKER_ROBOT: dict[str, RobotModel] = {}
+
+
+def _run_section(index: int, robot: str, outdir: pathlib.Path,
+                 verbose: bool) -> tuple[Section, list[Row], str | None]:
+    """Run section ``index`` of :data:`SECTIONS` on a fresh context (in this process or a
+    worker): its report section, its summary rows, and the failure message (or ``None``).
+    A failure is turned into text here, so it crosses a process boundary whatever its type."""
+    title, fn = SECTIONS[index]
+    model = _WORKER_ROBOT.get(robot)
+    if model is None:
+        model = _WORKER_ROBOT.setdefault(robot, _load_robot(robot))
+    ctx = Context(model, robot, None, outdir)
+    sec = Section(title)
+    try:
+        fn(ctx, sec)
+    except Exception as exc:  # a failing section is reported, the others still run
+        message = f"{type(exc).__name__}: {exc}"
+        sec.text(f"This section FAILED: {message}")
+        ctx.rows.append(Row(title.split()[0], title, "FAILED", float("nan"), float("nan"),
+                            0.0, str(exc)))
+        if verbose:
+            traceback.print_exc(file=sys.stderr)
+        return sec, ctx.rows, message
+    return sec, ctx.rows, None
+
+
+def _sections(indices: list[int], robot: str, outdir: pathlib.Path, jobs: int,
+              bar: Any) -> list:
+    """``_run_section`` of the sections ``indices``, in order. With ``jobs > 1`` the sections run in
+    that many worker processes (spawned: the parent holds no compiled state to fork), so
+    the loops they compile on a cold cache are compiled side by side, one per core."""
+    verbose = not bar.disable
+    if jobs <= 1:
+        out = []
+        for i in indices:
+            bar.set_description(SECTIONS[i][0][:28].ljust(28))
+            out.append(_run_section(i, robot, outdir, verbose))
+            bar.update()
+        return out
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    done: dict[int, tuple] = {}
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(_run_section, i, robot, outdir, verbose): i for i in indices}
+        for future in as_completed(futures):
+            i = futures[future]
+            done[i] = future.result()
+            bar.set_description(SECTIONS[i][0][:28].ljust(28))
+            bar.update()
+    return [done[i] for i in indices]
+
+
+def _select(only: Sequence[str] | None) -> list[int]:
+    """Indices of the sections whose title starts with one of ``only`` (all by default)."""
+    if only is None:
+        return list(range(len(SECTIONS)))
+    if isinstance(only, str):
+        only = [only]
+    picked = [i for i, (title, _) in enumerate(SECTIONS)
+              if any(title.startswith(str(prefix)) for prefix in only)]
+    if not picked:
+        names = ", ".join(title.split()[0] for title, _ in SECTIONS)
+        raise ParameterError(f"only = {list(only)!r:.80} matches no section; the sections "
+                             f"start with: {names}")
+    return picked
+
+
+def run_tour(out: str | os.PathLike[str] = "report", robot: str = "2r", progress: bool = True,
+             jobs: int | None = None, only: Sequence[str] | None = None) -> int:
     """Run every section, print the summary table, write ``report.html`` and ``report.md``.
+
+    ``only`` keeps the sections whose title starts with one of its strings (e.g.
+    ``["§8", "§10"]``).
+
+    ``jobs`` worker processes run the sections side by side (default: one per core, at
+    most 4; ``jobs=1`` runs them in this process, one after the other). The report is the
+    same either way: sections keep their order and each section's rows their order.
 
     Returns the exit status: 0 when every section ran, 1 when one failed.
     """
     from tqdm import tqdm
 
+    if jobs is None:
+        jobs = _default_jobs()
+    elif isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ParameterError(f"jobs must be a positive integer, got {jobs!r:.40}")
     outdir = pathlib.Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
-    model = _load_robot(robot)
+    indices = _select(only)
+    _load_robot(robot)  # a bad robot name fails here, before any worker starts
     report = Report(f"roboctrl tour — {robot}")
-    ctx = Context(model, robot, report, outdir)
-    failures = []
     t_start = time.perf_counter()
-    bar = tqdm(SECTIONS, disable=not progress, file=sys.stderr, ncols=80)
-    for title, fn in bar:
-        bar.set_description(title[:28].ljust(28))
-        sec = report.section(title)
-        try:
-            fn(ctx, sec)
-        except Exception as exc:  # a failing section is reported, the others still run
-            failures.append((title, exc))
-            sec.text(f"This section FAILED: {type(exc).__name__}: {exc}")
-            ctx.rows.append(Row(title.split()[0], title, "FAILED", float("nan"), float("nan"),
-                                0.0, str(exc)))
-            if progress:
-                traceback.print_exc(file=sys.stderr)
+    with tqdm(total=len(indices), disable=not progress, file=sys.stderr, ncols=80) as bar:
+        results = _sections(indices, robot, outdir, min(jobs, len(indices)), bar)
     total = time.perf_counter() - t_start
+    rows = [row for _, sec_rows, _ in results for row in sec_rows]
+    report.sections.extend(sec for sec, _, _ in results)
+    failures = [(sec.title, why) for sec, _, why in results if why is not None]
     summary = report.section("Summary")
     summary.table(["section", "law", "conditions", "final error", "peak torque", "wall [s]"],
                   [[r.section, r.law, r.verdict, r.final_error, r.peak_torque, r.wall_time]
-                   for r in ctx.rows], caption=f"total wall time {total:.1f} s")
+                   for r in rows],
+                  caption=f"total wall time {total:.1f} s ({jobs} worker"
+                          f"{'s' if jobs > 1 else ''})")
     report.sections.insert(0, report.sections.pop())  # the summary first
     paths = report.write(outdir)
-    print(_summary_table(ctx.rows))
+    print(_summary_table(rows))
     print(f"\ntotal {total:.1f} s; report: {paths['html']} and {paths['markdown']}")
-    for title, exc in failures:
-        print(f"FAILED section {title!r}: {type(exc).__name__}: {exc}", file=sys.stderr)
+    for title, why in failures:
+        print(f"FAILED section {title!r}: {why}", file=sys.stderr)
     return 1 if failures else 0
