@@ -59,18 +59,28 @@ __all__ = ["NoKernel", "Params", "ModelKernel", "ReferenceKernel", "LawKernel", 
 _JIT_OPTIONS = dict(error_model="numpy", _nrt=False)
 
 
-def jit(fn: Callable | None = None, *, cache: bool = True) -> Any:
-    """``numba.njit`` with the options of every kernel (no NRT, numpy error model).
+def jit(fn: Callable | None = None, *, cache: bool = True, **options: Any) -> Any:
+    """``numba.njit`` with the options of every kernel (no NRT, numpy error model), and
+    ``options`` (e.g. ``inline="always"``).
 
-    Module-level kernels are cached on disk (``cache=True``); closures made by a factory
-    pass ``cache=False`` (they are compiled into, and cached with, the loop that calls
-    them)."""
+    Module-level kernels are cached on disk (``cache=True``), in roboctrl's private and
+    checked cache (:func:`roboctrl._cache.function_cache`: a damaged or read-only entry is
+    a warning and a compilation, never a crash); closures made by a factory pass
+    ``cache=False`` (they are compiled into, and cached with, the loop that calls them)."""
     from numba import njit
 
-    deco = njit(cache=cache, **_JIT_OPTIONS)
-    if not cache and fn is not None:
+    if fn is None:
+        return functools.partial(jit, cache=cache, **options)
+    if not cache:
         _unique_name(fn)
-    return deco if fn is None else deco(fn)
+    disp = njit(**_JIT_OPTIONS, **options)(fn)
+    if cache:
+        from ._cache import function_cache
+
+        disk = function_cache(fn)
+        if disk is not None:
+            disp._cache = disk
+    return disp
 
 
 def _unique_name(fn):
