@@ -72,7 +72,8 @@ class Plan:
 _RESTATED = {"robot model": ("inertia", "coriolis_matrix", "coriolis", "gravity", "friction",
                              "forward_dynamics", "inverse_dynamics", "regressor",
                              "forward_kinematics", "jacobian", "jacobian_dot"),
-             "law": ("torque", "state_derivative", "initial_state")}
+             "law": ("torque", "state_derivative", "initial_state"),
+             "environment": ("generalized_force",)}
 
 
 # the kernels of the immutable parts of this process (a frozen law or a frozen dataclass
@@ -121,12 +122,16 @@ def plan(robot: RobotModel, controller: Controller, *,
 
     Returns ``Plan(False, reason)`` naming the unsupported part (the method, the robot, the
     law, its nominal model or reference, a callable disturbance or an environment).
+
+    An ``environment`` runs compiled when it offers ``environment.kernel(model_kernel)``:
+    the robot's :class:`~roboctrl.kernel.ModelKernel` composed with the contact (its
+    forward dynamics adds :math:`J^T F_c` to the torque, as
+    :meth:`~roboctrl.simulation.environment.CompliantSurface.kernel` does), which the loop
+    integrates as the plant.
     """
     if method != "rk4":
         return Plan(False, f"method={method!r} runs on the numpy path (the compiled loop is "
                            f"fixed-step RK4)")
-    if environment is not None:
-        return Plan(False, "an environment (contact model) has no compiled kernel")
     if disturbance is not None and callable(disturbance):
         return Plan(False, "a callable disturbance has no compiled kernel (a constant vector "
                            "has)")
@@ -136,6 +141,8 @@ def plan(robot: RobotModel, controller: Controller, *,
         return Plan(False, "the disturbance is not a vector of shape (..., n)")
     try:
         mk = _kernel_of(robot, "robot model")
+        if environment is not None:  # the robot's kernel with the contact force
+            mk = _build_kernel(environment, "environment", mk)
         lk = _kernel_of(controller, "law", n)
     except NoKernel as exc:
         return Plan(False, str(exc))
