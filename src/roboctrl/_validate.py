@@ -23,29 +23,61 @@ __all__ = [
     "as_positive",
     "check_finite",
     "describe",
+    "elide",
 ]
+
+
+def elide(text: str, limit: int = 120) -> str:
+    """``text`` cut to about ``limit`` characters, saying how long it was.
+
+    >>> elide("x" * 1000, 40)
+    'xxxxxxxxxxxxxxxxxxxxx… (1000 characters)'
+    """
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    tail = f"… ({len(text)} characters)"
+    return text[:max(8, limit - len(tail))] + tail
 
 
 def describe(x: Any) -> str:
     """A short, readable rendering of a received value for error messages."""
-    a = np.asarray(x, dtype=object) if not isinstance(x, np.ndarray) else x
-    if a.size > 16:
-        return f"an array of shape {a.shape}"
     try:
+        a = np.asarray(x, dtype=object) if not isinstance(x, np.ndarray) else x
+        if a.size > 16:
+            return f"an array of shape {a.shape}"
+        if a.dtype.kind in "USaO" and any(isinstance(v, str | bytes) for v in a.flat):
+            return elide(repr(x))
         text = np.array2string(np.asarray(x, dtype=float), precision=4, separator=", ",
                                max_line_width=10_000)
-        return " ".join(text.split())
-    except (TypeError, ValueError):
-        return repr(x)
+        return elide(" ".join(text.split()))
+    except (TypeError, ValueError, OverflowError):
+        return elide(repr(x))
 
 
 def as_array(name: str, x: ArrayLike, dtype: DTypeLike = float) -> NDArray[Any]:
-    """Convert to a float array, naming ``name`` if that is impossible."""
+    """Convert to a float array, naming ``name`` if that is impossible.
+
+    Text is refused, not read as a number (``"100"`` is a string, not 100).
+
+    >>> as_array("Kp", ["1", "2"])
+    Traceback (most recent call last):
+    ...
+    roboctrl.errors.DimensionError: Kp: expected numbers, got a string in ['1', '2']
+    """
+    if isinstance(x, np.ndarray) and x.dtype.kind in "fiub":
+        return np.asarray(x, dtype=dtype)
     try:
-        a = np.asarray(x, dtype=dtype)
-    except (TypeError, ValueError) as exc:
-        raise DimensionError(f"{name}: expected numbers, got {x!r}") from exc
-    return a
+        a = np.asarray(x)
+        if a.dtype.kind in "USa" or (a.dtype.kind == "O" and any(
+                isinstance(v, str | bytes) for v in a.flat)):
+            what = "a string" if isinstance(x, str | bytes) else "a string in"
+            raise DimensionError(f"{name}: expected numbers, got {what} {describe(x)}")
+        return a.astype(dtype, copy=False)
+    except (TypeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, DimensionError):
+            raise
+        raise DimensionError(f"{name}: expected numbers, got {describe(x)}") from exc
 
 
 def check_finite(name: str, a: NDArray[Any]) -> NDArray[Any]:
