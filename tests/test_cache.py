@@ -7,7 +7,8 @@ import sys
 import pytest
 
 from roboctrl import _cache
-from roboctrl._cache import generated_module, load_generated, source_hash
+from roboctrl._cache import cache_dir, generated_module, load_generated, loops_dir, source_hash
+from roboctrl.errors import CacheWarning
 
 SOURCE = "VALUE = 41 + 1\n"
 
@@ -59,7 +60,8 @@ def test_a_damaged_file_is_written_anew(cache, damage):
     _forget(mod.__name__)
     first = path.read_text().partition("\n")[0]
     path.write_text(first + "\n" + damage if damage else "")  # edited, broken, truncated
-    again = generated_module("rc_damaged", lambda: SOURCE, key="k")
+    with pytest.warns(CacheWarning, match="rc_damaged_k.py is damaged"):
+        again = generated_module("rc_damaged", lambda: SOURCE, key="k")
     assert again.VALUE == 42 and path.read_text().partition("\n")[2] == SOURCE
 
 
@@ -73,7 +75,8 @@ def test_unwritable_cache_keeps_the_module_in_memory(tmp_path, monkeypatch):
     blocker = tmp_path / "file"
     blocker.write_text("")
     monkeypatch.setenv("ROBOCTRL_CACHE", str(blocker / "cache"))
-    mod = generated_module("rc_memory", SOURCE)
+    with pytest.warns(CacheWarning, match="cannot be created"):
+        mod = generated_module("rc_memory", SOURCE)
     assert mod.VALUE == 42 and mod.__file__ == ""
     assert load_generated(mod.__name__, "") is mod
 
@@ -88,3 +91,10 @@ def test_load_generated_by_name(cache):
     (cache / f"{name}.py").unlink()
     with pytest.raises(ImportError, match=rf"{name} is not in the cache"):
         load_generated(name, path)
+
+
+def test_compiled_code_lives_in_numba_cache_dir_or_in_the_cache(cache, monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    assert cache_dir() == cache and loops_dir() == cache / "numba"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache / "elsewhere"))
+    assert loops_dir() == cache / "elsewhere"

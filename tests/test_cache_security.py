@@ -375,6 +375,27 @@ def test_a_read_only_numba_cache_is_one_warning(kernel_module, tmp_path, read_on
     assert len(warned) == 1 and "is read-only" in warned[0], warned
 
 
+def test_a_cache_that_turns_read_only_is_one_warning(kernel_module, tmp_path, read_only):
+    """Written to earlier in the process, then read-only: saving fails, nothing crashes."""
+    import importlib
+
+    assert _call(kernel_module.f)[:2] == (7.0, False)
+    generated_module("rc_before", SOURCE)
+    (tmp_path / "src" / "rc_kmod_late.py").write_text(KERNEL.replace("2.0", "4.0"))
+    late = importlib.import_module("rc_kmod_late")  # its entries beside those of f
+    read_only(tmp_path / "rc")
+    try:
+        value, hit, warned = _call(late.f)
+    finally:
+        _forget("rc_kmod_late")
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        after = generated_module("rc_after", "VALUE = 5\n")
+    assert (value, hit) == (13.0, False) and after.VALUE == 5 and after.__file__ == ""
+    warned += _cache_warnings(record)
+    assert len(warned) == 1 and "cannot be written" in warned[0], warned
+
+
 # --------------------------------------------------------------------------------------
 # end to end: fresh processes on one cache
 # --------------------------------------------------------------------------------------
