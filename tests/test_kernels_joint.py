@@ -106,18 +106,6 @@ def test_every_polynomial_degree_shares_one_kernel():
     assert len(keys) == 1
 
 
-def test_spline_waypoints_have_no_kernel_and_run_on_numpy():
-    ref = Waypoints([0.0, 0.2, 0.4], [[0.3, -0.4], [0.6, 0.0], [0.5, 0.2]])
-    msg = "the reference Waypoints with more than two points (a spline) has no compiled kernel"
-    with pytest.raises(NoKernel) as info:
-        ref.kernel()
-    assert str(info.value) == msg
-    p = compiled.plan(ROBOT, FeedbackLinearization(ROBOT, 100.0, 20.0, ref))
-    assert not p.ok and p.reason == msg
-    res = roboctrl.simulate(ROBOT, PID_LAW(ref), 0.01, Q0)
-    assert res.backend == "numpy" and res.backend_reason == msg
-
-
 def test_a_reference_without_kernel_is_named():
     class Mine:
         n = 2

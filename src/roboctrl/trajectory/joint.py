@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import make_interp_spline
 
 from .._validate import as_array, as_positive, check_finite
 from ..errors import DimensionError, ParameterError
@@ -212,6 +212,12 @@ class Sinusoid(Reference):
 class Waypoints(Reference):
     """A smooth (C⁴ quintic B-spline) interpolation through waypoints, at rest at both ends.
 
+    The spline (``scipy.interpolate.make_interp_spline``, degree 5, :math:`\\dot q = \\ddot
+    q = 0` at both ends) holds :math:`q(t_0)` before the first time and :math:`q(t_{K-1})`
+    after the last; two waypoints are the quintic rest-to-rest law
+    (:class:`Polynomial`). Its compiled form (:meth:`kernel`) evaluates the same piecewise
+    quintic from its Taylor coefficients at the segments' midpoints.
+
     Parameters
     ----------
     times : array, shape (K,)
@@ -239,6 +245,8 @@ class Waypoints(Reference):
             self._poly = Polynomial(pts[0], pts[1], times[1] - times[0], times[0], degree=5)
             self._spl = None
         else:
+            from scipy.interpolate import make_interp_spline  # (0.7 s: not at import)
+
             bc = ([(1, np.zeros(self.n)), (2, np.zeros(self.n))],) * 2
             self._spl = make_interp_spline(times, pts, k=5, bc_type=bc)
             self._poly = None
@@ -258,13 +266,25 @@ class Waypoints(Reference):
         return f"Waypoints(times={self.times.tolist()}, points={self.points.tolist()})"
 
     def kernel(self) -> ReferenceKernel:
-        """The compiled form of two waypoints: the quintic's (:meth:`Polynomial.kernel`)."""
-        if self._poly is None:
-            from ..kernel import NoKernel
+        """The compiled form. Two waypoints: the quintic's (:meth:`Polynomial.kernel`).
+        More: parameters ``times`` (K,) and ``coef`` (K-1, 6, n), the Taylor coefficients
+        :math:`c_{s,j} = q^{(j)}(m_s)/j!` of the spline's quintic piece on segment
+        :math:`s` about its midpoint :math:`m_s = (t_s + t_{s+1})/2`, so that there
 
-            raise NoKernel("the reference Waypoints with more than two points (a spline) has "
-                           "no compiled kernel")
-        return self._poly.kernel()
+        .. math:: q^{(k)}(t) = \\sum_{j=k}^{5} \\frac{j!}{(j-k)!}\\,c_{s,j}\\,(t - m_s)^{j-k}
+
+        (the segment found by bisection of ``times``; before the first time and after the
+        last, the end point at rest as in :meth:`derivatives`)."""
+        if self._poly is not None:
+            return self._poly.kernel()
+        from ..kernel import Params, ReferenceKernel
+
+        n, K = self.n, self.times.shape[0]
+        mids = 0.5 * (self.times[:-1] + self.times[1:])
+        coef = np.stack([self._spl(mids, nu=j) / math.factorial(j) for j in range(6)], 1)
+        params = Params.of(times=(self.times, (K,)), coef=(coef, (K - 1, 6, n)))
+        return ReferenceKernel(n=n, fn=_ref_kernel(_spline_factory, n, K), params=params,
+                               key=_kernel_key(_spline_factory, n, K), order=3)
 
 
 def as_reference(name: str, x: Reference | ArrayLike, n: int, *, space: str | None = None) -> Reference:
@@ -326,17 +346,17 @@ def as_setpoint(name: str, x: Reference | ArrayLike, n: int, *, law: str) -> Ref
 # ---------------------------------------------------------------------------------------
 # compiled forms (see roboctrl.kernel): fn(t, P, out) writes r, ṙ, r̈, r⃛ into out
 # ---------------------------------------------------------------------------------------
-def _kernel_key(factory, n):
+def _kernel_key(factory, *parts):
     from ..kernel import kernel_key
 
-    return kernel_key(factory, n)
+    return kernel_key(factory, *parts)
 
 
-def _ref_kernel(factory, n):
-    """The compiled kernel ``factory(n)``, built once per process."""
+def _ref_kernel(factory, *parts):
+    """The compiled kernel ``factory(*parts)``, built once per process."""
     from ..kernel import memo
 
-    return memo(_kernel_key(factory, n), lambda: factory(n))
+    return memo(_kernel_key(factory, *parts), lambda: factory(*parts))
 
 
 def _constant_factory(n):
@@ -354,8 +374,6 @@ def _constant_factory(n):
 
 def _sinusoid_factory(n):
     """:math:`r_i = o_i + A_i\\sin(\\omega_i t + \\varphi_i)` and its derivatives."""
-    import math
-
     from ..kernel import jit
 
     def sinusoid(t, P, out):
@@ -396,3 +414,34 @@ def _polynomial_factory(n):
                 out[k * n + i] = (P[Q0 + i] if k == 0 else 0.0) + s * (P[QF + i] - P[Q0 + i])
 
     return jit(polynomial, cache=False)
+
+
+def _spline_factory(n, K):
+    """The piecewise quintic of :meth:`Waypoints.kernel` through ``K`` waypoints."""
+    from ..kernel import jit
+
+    C, S, LAST = K, 6 * n, K - 2  # coefficients' offset, floats per segment, last segment
+
+    def spline(t, P, out):
+        tc = min(max(t, P[0]), P[K - 1])
+        inside = 1.0 if (t >= P[0] and t <= P[K - 1]) else 0.0
+        lo, hi = 0, LAST  # the last segment s with times[s] <= tc
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if P[mid] <= tc:
+                lo = mid
+            else:
+                hi = mid - 1
+        tau = tc - 0.5 * (P[lo] + P[lo + 1])
+        base = C + lo * S
+        for k in range(4):
+            for i in range(n):
+                acc = 0.0
+                for j in range(5, k - 1, -1):  # Horner's rule on j!/(j-k)! c_j tau^(j-k)
+                    f = 1.0
+                    for m in range(k):
+                        f *= j - m
+                    acc = acc * tau + f * P[base + j * n + i]
+                out[k * n + i] = acc if k == 0 else acc * inside
+
+    return jit(spline, cache=False)
