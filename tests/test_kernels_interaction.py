@@ -100,7 +100,13 @@ SURFACES = {"wall": (R2, WALL, ik([1.3, 0.2])), "tilted-bilateral": (R2, TILTED,
             "cart-3d": (CART, CART_WALL, np.array([0.5, 0.1, -0.1]))}
 
 
-@pytest.mark.parametrize("name", list(SURFACES))
+# each model's composed kernel compiles once per process (~3 s): the 3-joint ones run with
+# the slow tests (their closed loops run in the default ones)
+_SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize("name", [pytest.param(k, marks=_SLOW) if k in ("arm-wall", "cart-3d")
+                                  else k for k in SURFACES])
 def test_surface_kernels_equal_the_numpy_methods(name, rng):
     robot, surface, q0 = SURFACES[name]
     n, sk = robot.n, surface.force_kernel()
@@ -174,7 +180,8 @@ def _laws():
     }
 
 
-@pytest.mark.parametrize("name", list(_laws()))
+@pytest.mark.parametrize("name", [pytest.param(k, marks=_SLOW) if k in (
+    "pd-contact", "arm-pd-contact", "cart-impedance") else k for k in _laws()])
 def test_law_kernels_equal_torque_and_state_derivative(name, rng):
     robot, law = _laws()[name]
     n = robot.n
