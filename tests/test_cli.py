@@ -36,8 +36,7 @@ def test_every_example_scenario_runs(path, capsys, tmp_path, monkeypatch):
 
 def test_simulate_writes_outputs_and_summary_matches_library(tmp_path, capsys):
     src = (pathlib.Path(__file__).parent.parent / "examples" / "pd_gravity_compensation.toml")
-    text = src.read_text().replace('json = "out/pd_gravity_compensation.json"',
-                                   'json = "s.json"\nplot = "s.png"\ncsv = "s.csv"')
+    text = src.read_text() + '[output]\njson = "s.json"\nplot = "s.png"\ncsv = "s.csv"\n'
     f = tmp_path / "s.toml"
     f.write_text(text)
     assert main(["simulate", str(f)]) == 0

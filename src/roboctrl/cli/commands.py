@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import pathlib
 
 __all__ = [
@@ -18,16 +19,40 @@ def cmd_tour(args: argparse.Namespace) -> int:
     return run_tour(out=args.out, robot=args.robot, progress=not args.quiet)
 
 
-def _write_outputs(result, outputs: dict, extra_plot=None):
+def _short(path) -> str:
+    from .._validate import elide
+
+    return repr(elide(str(path), 160))
+
+
+def _outputs(sc, plot):
+    """The files ``roboctrl simulate`` writes, by key path or option."""
+    out = {f"output.{k}": (k, p) for k, p in sc.output.items()}
+    if plot:
+        out["--plot"] = ("plot", pathlib.Path(plot))
+    return out
+
+
+def _json_safe(x):
+    """``x`` for strict JSON: NaN and infinities become null."""
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _write_outputs(result, outputs: dict, extra: dict | None = None) -> list[str]:
+    """Write ``result`` to ``outputs`` (key path → (kind, path)); the paths written.
+    ``extra`` entries are added to the JSON summary (the divergence of a partial run)."""
     from ..errors import RoboctrlError
     from ..scenario import ScenarioError
+    from ..scenario.build import _first_line
 
     written = []
-    keys = {k: f"output.{k}" for k in outputs}
-    if extra_plot:
-        outputs = {**outputs, "plot": pathlib.Path(extra_plot)}
-        keys["plot"] = "--plot"
-    for kind, path in outputs.items():
+    for where, (kind, path) in outputs.items():
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             if kind == "plot":
@@ -37,7 +62,8 @@ def _write_outputs(result, outputs: dict, extra_plot=None):
             elif kind == "csv":
                 result.to_dataframe().to_csv(path, index=False)
             elif kind == "json":
-                path.write_text(json.dumps(result.summary(), indent=2))
+                summary = _json_safe({**result.summary(), **(extra or {})})
+                path.write_text(json.dumps(summary, indent=2, allow_nan=False))
             elif kind == "gif":
                 from ..plot.animation import arm_gif
 
@@ -45,23 +71,40 @@ def _write_outputs(result, outputs: dict, extra_plot=None):
         except RoboctrlError:
             raise
         except (OSError, ValueError) as exc:  # a folder, no permission, unknown image format
-            raise ScenarioError(f"{keys[kind]}: cannot write {str(path)!r}: "
-                                f"{str(exc).splitlines()[0]}") from None
+            raise ScenarioError(f"{where}: cannot write {_short(path)}: "
+                                f"{_first_line(exc)}") from None
         written.append(str(path))
     return written
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from ..errors import RoboctrlError, SimulationError
     from ..scenario import load_scenario
+    from ..scenario.build import _first_line, refuse_overwrite
 
-    sc = load_scenario(args.file)
-    result = sc.run()
+    sc = load_scenario(args.file, output_dir=args.out)
+    outputs = _outputs(sc, args.plot)
+    refuse_overwrite([(k, p) for k, (_, p) in outputs.items()], args.force,
+                     hint=" (or --out DIR to write elsewhere)")
+    try:
+        result = sc.run()
+    except SimulationError as exc:
+        # a divergence: the outputs of the part of the run that completed, then exit 1
+        if outputs and getattr(exc, "result", None) is not None:
+            try:
+                diverged = {"diverged": _first_line(exc), "t_diverged": exc.time}
+                for w in _write_outputs(exc.result, outputs, diverged):
+                    print(f"       wrote: {w} (the run up to the divergence)")
+            except (RoboctrlError, ValueError) as failed:
+                print(f"     warning: the partial run was not written: {_first_line(failed)}")
+        raise
     summary = {"law": type(sc.law).__name__, **result.summary(), "backend": result.backend}
     if result.backend_reason:  # why not the compiled path: the part, or the option
         summary["backend_reason"] = result.backend_reason
-    written = _write_outputs(result, sc.output, args.plot)
+    written = _write_outputs(result, outputs)
     if args.json:
-        print(json.dumps({**summary, "written": written, "warnings": result.warnings}, indent=2))
+        print(json.dumps(_json_safe({**summary, "written": written, "warnings": result.warnings}),
+                         indent=2))
     else:
         for k, v in summary.items():
             print(f"{k:>12}: {v:.6g}" if isinstance(v, float) else f"{k:>12}: {v}")
@@ -82,31 +125,47 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
+MAX_DH_ROWS = 6   # joints of a robot file (the symbolic derivation grows fast with them)
+MAX_SYMBOL = 40   # characters of a symbol name
+
+
 def _robot_file(path):
     """A DH robot file: ``[[dh]]`` rows (type, a, alpha, d, theta), ``[[link]]`` tables
     (mass, com, inertia, damping; numbers or symbol names) and an optional ``gravity``."""
     import sympy as sp
 
-    from ..scenario.build import ScenarioError, parse_toml
+    from ..scenario.build import ScenarioError, _fmt, _is_number, _k, parse_toml
 
     spec = parse_toml(path)
     for k in spec:
         if k not in ("dh", "link", "gravity", "name"):
-            raise ScenarioError(f"{k}: unknown key; expected dh, link, gravity, name")
+            raise ScenarioError(f"{_k(k)}: unknown key; expected dh, link, gravity, name")
     rows = spec.get("dh")
     if not isinstance(rows, list) or not rows:
         raise ScenarioError("dh: expected one or more [[dh]] tables")
+    if len(rows) > MAX_DH_ROWS:
+        raise ScenarioError(f"dh: expected at most {MAX_DH_ROWS} [[dh]] rows, got {len(rows)}")
 
-    def val(path_, v):
-        if isinstance(v, bool):
-            raise ScenarioError(f"{path_}: expected a number or a symbol name, got {v!r}")
-        if isinstance(v, int | float):
+    def scalar(path_, v):
+        if _is_number(v):
             return v
-        if isinstance(v, str) and v.isidentifier():
+        if isinstance(v, str) and v.isidentifier() and len(v) <= MAX_SYMBOL:
             return sp.Symbol(v)
-        if isinstance(v, list):
-            return [val(f"{path_}[{i}]", x) for i, x in enumerate(v)]
-        raise ScenarioError(f"{path_}: expected a number or a symbol name, got {v!r}")
+        raise ScenarioError(f"{path_}: expected a number or a symbol name (at most {MAX_SYMBOL} "
+                            f"characters), got {_fmt(v)}")
+
+    def flat(path_, v):
+        if not isinstance(v, list) or len(v) > 3:
+            raise ScenarioError(f"{path_}: expected a list of 3 numbers or symbol names, got "
+                                f"{_fmt(v)}")
+        return [scalar(f"{path_}[{i}]", x) for i, x in enumerate(v)]
+
+    def link_value(path_, key, v):
+        if key in ("mass", "damping"):
+            return scalar(path_, v)
+        if key == "inertia" and isinstance(v, list) and v and all(isinstance(r, list) for r in v):
+            return [flat(f"{path_}[{i}]", r) for i, r in enumerate(v)]  # a 3×3 tensor
+        return flat(path_, v)
 
     dh = []
     for i, r in enumerate(rows):
@@ -114,28 +173,31 @@ def _robot_file(path):
             raise ScenarioError(f"dh[{i}]: expected a table")
         bad = set(r) - {"type", "a", "alpha", "d", "theta"}
         if bad:
-            raise ScenarioError(f"dh[{i}].{sorted(bad)[0]}: unknown key")
-        dh.append({"joint_type": r.get("type", "R"),
-                   **{k: val(f"dh[{i}].{k}", r.get(k, 0.0)) for k in ("a", "alpha", "d", "theta")}})
+            raise ScenarioError(f"dh[{i}].{_k(sorted(bad)[0])}: unknown key")
+        kind = r.get("type", "R")
+        if not isinstance(kind, str):
+            raise ScenarioError(f"dh[{i}].type: expected \"R\" or \"P\", got {_fmt(kind)}")
+        dh.append({"joint_type": kind,
+                   **{k: scalar(f"dh[{i}].{k}", r.get(k, 0.0)) for k in ("a", "alpha", "d", "theta")}})
     links = None
     if "link" in spec:
         links = []
-        if not isinstance(spec["link"], list):
+        if not isinstance(spec["link"], list) or len(spec["link"]) > MAX_DH_ROWS:
             raise ScenarioError(f"link: expected [[link]] tables (one per DH row), got "
-                                f"{spec['link']!r}")
+                                f"{_fmt(spec['link'])}")
         for i, ln in enumerate(spec["link"]):
             if not isinstance(ln, dict):
                 raise ScenarioError(f"link[{i}]: expected a table (mass, com, inertia, damping), "
-                                    f"got {ln!r}")
+                                    f"got {_fmt(ln)}")
             bad = set(ln) - {"mass", "com", "inertia", "damping"}
             if bad:
-                raise ScenarioError(f"link[{i}].{sorted(bad)[0]}: unknown key")
-            link = {k: val(f"link[{i}].{k}", v) for k, v in ln.items()}
+                raise ScenarioError(f"link[{i}].{_k(sorted(bad)[0])}: unknown key")
+            link = {k: link_value(f"link[{i}].{k}", k, v) for k, v in ln.items()}
             _physical_link(f"link[{i}]", link)
             links.append(link)
-    gravity = val("gravity", spec["gravity"]) if "gravity" in spec else (0.0, 0.0, -9.81)
+    gravity = flat("gravity", spec["gravity"]) if "gravity" in spec else (0.0, 0.0, -9.81)
     if not isinstance(spec.get("name", ""), str):
-        raise ScenarioError(f"name: expected a string, got {spec['name']!r}")
+        raise ScenarioError(f"name: expected a string, got {_fmt(spec['name'])}")
     return dh, links, gravity, spec.get("name")
 
 
@@ -193,8 +255,9 @@ def cmd_derive(args: argparse.Namespace) -> int:
         try:
             model = symbolic.derive(dh, links, gravity, name=title)
         except ValueError as exc:
-            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise ScenarioError(_file_key_path(msg)) from None
+            from ..scenario.build import _first_line
+
+            raise ScenarioError(_file_key_path(_first_line(exc))) from None
     else:
         raise ValueError(f"robot: expected 2r, 3r, ur5 or a .toml robot file, got {args.robot!r}")
     print(model.to_latex() if args.latex else model.to_markdown())
@@ -212,7 +275,7 @@ def cmd_analyse_force(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from ..scenario.sweep import run_sweep_file
 
-    return run_sweep_file(args.file, out=args.out, scheduler=args.scheduler)
+    return run_sweep_file(args.file, out=args.out, scheduler=args.scheduler, force=args.force)
 
 
 def cmd_time_scaling(args: argparse.Namespace) -> int:
@@ -265,12 +328,21 @@ def cmd_jerk(args: argparse.Namespace) -> int:
 def cmd_lyapunov(args: argparse.Namespace) -> int:
     from ..analysis import lyapunov_along
     from ..scenario import load_scenario
+    from ..scenario.build import refuse_overwrite
 
     sc = load_scenario(args.file)
+    if args.plot:
+        refuse_overwrite([("--plot", args.plot)], args.force)
     trace = lyapunov_along(sc.run())
     print(trace.to_markdown() if args.markdown else trace.to_text())
     if args.plot:
         from ..plot import plot_lyapunov
+        from ..scenario import ScenarioError
+        from ..scenario.build import _first_line
 
-        plot_lyapunov(trace).savefig(args.plot, dpi=96)
+        try:
+            plot_lyapunov(trace).savefig(args.plot, dpi=96)
+        except (OSError, ValueError) as exc:
+            raise ScenarioError(f"--plot: cannot write {_short(args.plot)}: "
+                                f"{_first_line(exc)}") from None
     return 0

@@ -56,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
              "task-frame control, constrained/reduced dynamics, force loops, impedance, hybrid, "
              "visual servoing), print a summary table and write report.html (self-contained) "
              "and report.md into the output folder.")
-    t.add_argument("--out", default="report", help="output folder")
+    t.add_argument("--out", default="report",
+                   help="output folder (the tour's own: its report files are rewritten)")
     t.add_argument("--robot", default="2r",
                    help="robot for the joint-space sections: 2r, ur5 or a path to a URDF file")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -65,11 +66,17 @@ def build_parser() -> argparse.ArgumentParser:
              "Build the robot, the nominal model, the law and the reference of a TOML scenario "
              "file ([robot], optional [nominal], [law], optional [reference] and [environment], "
              "[simulation]), simulate the closed loop and print a summary (final and RMS error, "
-             "peak torque). Outputs named in [output] (plot, csv, json, gif) are written. "
+             "peak torque). Outputs named in [output] (plot, csv, json, gif) are written "
+             "inside the file's folder (or --out DIR); an existing file is kept unless "
+             "--force. After a divergence (exit status 1) the outputs hold the run up to it. "
              "Examples of every law: the examples/ folder.")
     s.add_argument("file", help="scenario TOML file")
     s.add_argument("--plot", metavar="PNG", help="also write the time-series figure here")
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
+    s.add_argument("--out", metavar="DIR",
+                   help="folder the [output] paths are relative to (default: the scenario "
+                   "file's folder); they may not leave it")
+    s.add_argument("--force", action="store_true", help="overwrite existing output files")
 
     c = _add(sub, "check", cmd_check, "check a law's sufficient stability conditions",
              "Evaluate the sufficient conditions of the scenario's law on its robot (gains "
@@ -103,6 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
              "section), print a summary and write the per-sample table (CSV) and plots.")
     w.add_argument("file", help="sweep TOML file")
     w.add_argument("--out", default="sweep", help="output folder")
+    w.add_argument("--force", action="store_true",
+                   help="overwrite the files of a previous sweep in the output folder")
     w.add_argument("--scheduler", help="address of a Dask scheduler (default: run locally)")
 
     ts = _add(sub, "time-scaling", cmd_time_scaling, "torque-limited uniform time scaling",
@@ -143,8 +152,20 @@ def build_parser() -> argparse.ArgumentParser:
               "along the run, to show V̇ ≤ 0 numerically.")
     ly.add_argument("file", help="scenario TOML file")
     ly.add_argument("--plot", metavar="PNG", help="write V(t) and dV/dt here")
+    ly.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
     ly.add_argument("--markdown", action="store_true", help="print a worked solution")
     return p
+
+
+MAX_MESSAGE = 300  # characters of an error line
+
+
+def _line(prefix: str, exc: BaseException) -> str:
+    """One line of at most MAX_MESSAGE characters: the message's first line, cut."""
+    from .._validate import elide
+    from ..scenario.build import _first_line
+
+    return prefix + elide(_first_line(exc), MAX_MESSAGE - len(prefix))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -163,14 +184,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         with np.errstate(all="ignore"):
             return int(args.func(args) or 0)
     except SimulationError as exc:
-        print(f"roboctrl {args.command}: {exc}", file=sys.stderr)
+        print(_line(f"roboctrl {args.command}: ", exc), file=sys.stderr)
         return 1
     except BrokenPipeError:  # pragma: no cover - output piped into `head`
         sys.stderr.close()
         return 0
     except (RoboctrlError, ValueError, OSError) as exc:  # OSError: a file that cannot be written
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"roboctrl {args.command}: error: {msg}", file=sys.stderr)
+        print(_line(f"roboctrl {args.command}: error: ", exc), file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # pragma: no cover
         return 130

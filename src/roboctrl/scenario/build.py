@@ -21,7 +21,8 @@ Schema (every key optional unless marked):
     [simulation]     # t_final (required), q0 (required), dq0, dt, method, rtol, atol, backend,
     t_final = 5.0    # disturbance (a constant torque vector), state_bound, torque_bound
     q0 = [0.0, 0.0]
-    [output]         # plot, csv, json, gif: file paths (relative to the scenario file)
+    [output]         # plot, csv, json, gif: file paths inside the scenario file's folder
+                     # (or the --out folder); never absolute, never climbing out with ..
 """
 
 from __future__ import annotations
@@ -33,11 +34,13 @@ import os
 import pathlib
 import re
 import tomllib
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._validate import elide
 from ..errors import ScenarioError
 
 if TYPE_CHECKING:
@@ -76,28 +79,122 @@ _SIM_KEYS = {
 _OUTPUT_KEYS = {"plot": "string", "csv": "string", "json": "string", "gif": "string"}
 
 
+#: bounds on a file read by the command line, checked before anything is built
+MAX_FILE_BYTES = 2**20       # a scenario is a few hundred bytes; 1 MiB leaves room for data
+MAX_DEPTH = 16               # tables and arrays nested in one another
+_FLOAT_MAX = 1.7976931348623157e308
+
+
 def parse_toml(path: str | os.PathLike[str]) -> dict:
-    """Read a TOML file; errors name the file."""
+    """Read a TOML file; errors name the file or the key path.
+
+    Bounded before anything is built: at most :data:`MAX_FILE_BYTES` bytes, tables and
+    arrays nested at most :data:`MAX_DEPTH` deep, every integer within the float range.
+    """
     path = pathlib.Path(path)
     if not path.is_file():
-        raise ScenarioError(f"{path}: no such file")
+        raise ScenarioError(f"{_fmt_path(path)}: no such file")
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise ScenarioError(f"{_fmt_path(path)}: {size} bytes; expected a file of at most "
+                            f"{MAX_FILE_BYTES // 2**20} MiB")
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML ({exc})") from None
+        text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
-        raise ScenarioError(f"{path}: not a UTF-8 text file") from None
+        raise ScenarioError(f"{_fmt_path(path)}: not a UTF-8 text file") from None
+    try:
+        spec = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{_fmt_path(path)}: invalid TOML ({elide(exc, 160)})") from None
+    except RecursionError:  # the parser recurses once per level (≈ 330 levels)
+        raise ScenarioError(f"{_key_at(text, _too_deep(text))}: nested deeper than "
+                            f"{MAX_DEPTH} levels") from None
+    except ValueError:  # int() refuses an integer of more than 4300 digits
+        m = re.search(r"[0-9][0-9_]{4300,}", text)
+        where = _key_at(text, m.start()) if m else _fmt_path(path)
+        raise ScenarioError(f"{where}: an integer of more than 4300 digits; expected a number "
+                            f"within the float range (|x| ≤ 1.8e308)") from None
+    _check_tree(spec)
+    return spec
+
+
+def _fmt_path(path: pathlib.Path) -> str:
+    return elide(str(path), 160)
+
+
+def _check_tree(spec: dict):
+    """Refuse, with the key path, nesting deeper than MAX_DEPTH and integers beyond floats."""
+    stack = [("", spec, 0)]
+    while stack:
+        where, value, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ScenarioError(f"{where}: nested deeper than {MAX_DEPTH} levels")
+        items = value.items() if isinstance(value, dict) else enumerate(value)
+        for k, v in items:
+            if isinstance(v, dict | list):
+                stack.append((_join(where, k), v, depth + 1))
+            elif isinstance(v, int) and not isinstance(v, bool) and abs(v) > _FLOAT_MAX:
+                digits = len(str(abs(v)))  # (the parser allows at most 4300)
+                raise ScenarioError(f"{_join(where, k)}: an integer of {digits} digits; "
+                                    f"expected a number within the float range (|x| ≤ 1.8e308)")
+
+
+def _join(where: str, key) -> str:
+    """The key path of ``key`` (a table key or a list index) under ``where``."""
+    if isinstance(key, int):
+        return f"{where}[{key}]"
+    return f"{where}.{_k(key)}" if where else _k(key)
+
+
+_TOKENS = re.compile(r'#[^\n]*|"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|'
+                     r"'[^'\n]*'|[\[\]{}]")
+
+
+def _too_deep(text: str) -> int:
+    """The offset in TOML ``text`` where arrays and inline tables nest deeper than MAX_DEPTH."""
+    depth = 0
+    for m in _TOKENS.finditer(text):
+        c = m.group()
+        if c in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                return m.start()
+        elif c in "]}":
+            depth -= 1
+    return 0
+
+
+_HEADER = re.compile(r"^[ \t]*(\[\[?)[ \t]*([A-Za-z_][\w. \t-]*?)[ \t]*\]\]?[ \t]*(?:#.*)?$", re.M)
+_KEY = re.compile(r"^[ \t]*([A-Za-z0-9_-]+(?:[ \t]*\.[ \t]*[A-Za-z0-9_-]+)*)[ \t]*=", re.M)
+
+
+def _key_at(text: str, offset: int) -> str:
+    """The key path (``law.Kp``, ``link[1].mass``) of the value at ``offset`` in TOML
+    ``text``, from the last table header and key before it (bare keys only)."""
+    head = text[:offset]
+    table, start = "", 0
+    for m in _HEADER.finditer(head):
+        name = re.sub(r"[ \t]", "", m.group(2))
+        if m.group(1) == "[[":  # an array of tables: its index is the headers counted so far
+            count = sum(1 for h in _HEADER.finditer(head[:m.start()])
+                        if h.group(1) == "[[" and re.sub(r"[ \t]", "", h.group(2)) == name)
+            name = f"{name}[{count}]"
+        table, start = name, m.end()
+    keys = list(_KEY.finditer(head, start))
+    key = re.sub(r"[ \t]", "", keys[-1].group(1)) if keys else ""
+    return elide(".".join(p for p in (table, key) if p) or "(top level)", 120)
 
 
 def _k(key) -> str:
-    """A key as it appears in a key path: bare when it is an identifier, else quoted."""
+    """A key as it appears in a key path: bare when it is an identifier, else quoted;
+    a long key is cut (``kkkk… (100000 characters)``)."""
     key = str(key)
-    return key if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", key) else json.dumps(key)
+    return elide(key if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", key) else json.dumps(key), 60)
 
 
 def _fmt(x) -> str:
-    s = repr(x)
-    return s if len(s) < 120 else s[:117] + "..."
+    """A received value for a message: its repr, cut to about 100 characters."""
+    return elide(repr(x), 100)
 
 
 def _is_number(x) -> bool:
@@ -157,9 +254,15 @@ def _table(spec: dict, name: str, required: bool) -> dict:
     return t
 
 
+def _first_line(exc: BaseException) -> str:
+    """An exception's message for a one-line error: its first line (or its type's name)."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def _reraise(path: str, exc: Exception):
     """Prefix a library error with the key path of the table it came from."""
-    msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    msg = _first_line(exc)
     head = msg.split(":", 1)[0]
     if head and " " not in head and not head.startswith(path.split(".")[0] + "."):
         msg = f"{path}.{msg}"
@@ -214,8 +317,7 @@ def _robot(table: dict, base_dir: pathlib.Path):
     except ScenarioError:
         raise
     except (ValueError, OSError) as exc:  # the message names the file, not a key under model
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ScenarioError(f"robot.model: {msg}") from None
+        raise ScenarioError(f"robot.model: {_first_line(exc)}") from None
 
 
 def _nominal(robot, table: dict):
@@ -244,7 +346,7 @@ def _nominal(robot, table: dict):
                 try:
                     robot.with_parameters(**{k: v})
                 except (ValueError, TypeError) as one:
-                    msg = str(one).splitlines()[0] if str(one) else type(one).__name__
+                    msg = _first_line(one)
                     head, _, rest = msg.partition(":")
                     if rest and head.strip() in (k, "with_parameters"):
                         msg = rest.strip()
@@ -282,14 +384,51 @@ def _reference_types():
     return types
 
 
-def _reference(table: dict):
+_JOINT_REFERENCES = ("constant", "cubic", "quintic", "polynomial", "sinusoid", "waypoints")
+MAX_TASK_DIM = 6  # formulas of a task-space path: at most a position and an orientation
+
+
+def _reference_lengths(kind: str, table: dict, n: int | None):
+    """Every per-coordinate list of a reference has ``n`` entries (a joint-space target:
+    one per joint), or at most MAX_TASK_DIM (a task-space one, ``n = None``): checked on
+    the file's lists, before the reference is built."""
+    if kind == "expression":
+        v = table.get("expressions")
+        counts = {"expressions": len(v) if isinstance(v, list) else 1}
+        what = "formulas"
+        if table.get("space", "joint") == "task":
+            n = None
+    elif kind in _JOINT_REFERENCES:
+        counts = {}
+        for k, v in table.items():
+            if k not in ("type", "times") and isinstance(v, list):
+                rows = v if k == "points" and v and all(isinstance(r, list) for r in v) else [v]
+                counts[k] = max(len(r) for r in rows) if n is None else next(
+                    (len(r) for r in rows if len(r) != n), n)
+        what = "values"
+    else:
+        return
+    for k, count in counts.items():
+        if n is not None and count != n:
+            raise ScenarioError(f"reference.{_k(k)}: expected {n} {what} (one per joint), got "
+                                f"{count}")
+        if n is None and count > MAX_TASK_DIM:
+            raise ScenarioError(f"reference.{_k(k)}: expected at most {MAX_TASK_DIM} {what} "
+                                f"(task coordinates), got {count}")
+
+
+def _reference(table: dict, n: int | None = None):
+    """The [reference] table's object; its lists are checked to have ``n`` entries (the
+    robot's joints, for a joint-space target) or at most MAX_TASK_DIM (``n = None``)
+    before anything is built."""
     if not table:
         return None
     types = _reference_types()
     kind = _check("reference.type", table.get("type", ""), "string")
     if kind not in types:
-        raise ScenarioError(f"reference.type: expected one of {sorted(types)}, got {kind!r}")
+        raise ScenarioError(f"reference.type: expected one of {sorted(types)}, got {_fmt(kind)}")
     cls, keys = types[kind]
+    _reference_lengths(kind, table, n)
     kw = {}
     for k, v in table.items():
         if k == "type":
@@ -308,8 +447,8 @@ def _reference(table: dict):
             for i, text in enumerate(v):
                 try:
                     parse_expression(text)
-                except ValueError as exc:
-                    raise ScenarioError(f"reference.{k}[{i}]: {exc}") from None
+                except (ValueError, ArithmeticError) as exc:  # OverflowError: pi**1000
+                    raise ScenarioError(f"reference.{k}[{i}]: {_first_line(exc)}") from None
             kw[k] = v
         elif keys[k] == "string":
             kw[k] = _check(f"reference.{k}", v, "string")
@@ -323,8 +462,8 @@ def _reference(table: dict):
     try:
         return cls(**kw)
     except TypeError as exc:
-        raise ScenarioError(f"reference: {exc}") from None
-    except ValueError as exc:
+        raise ScenarioError(f"reference: {_first_line(exc)}") from None
+    except (ValueError, ArithmeticError) as exc:
         _reraise("reference", exc)
 
 
@@ -372,17 +511,54 @@ def _environment(table: dict):
         _reraise("environment", exc)
 
 
-def _law(table: dict, nominal, reference, environment=None, robot=None):
+#: a law's arguments given per joint (the model-free laws take their size from them)
+_JOINT_ARGUMENTS = ("q_d", "u_prev")
+
+
+def _law_value(path: str, v, param: inspect.Parameter, robot):
+    """A law argument from the file: text or true/false only where the law's signature
+    takes them (``Md = "robot"``, ``rotating_terms``); else numbers, and a per-joint
+    argument of the robot's length (checked before any gain is built)."""
+    hint = str(param.annotation)
+    if isinstance(v, bool) or isinstance(v, str):
+        kind = "str" if isinstance(v, str) else "bool"
+        if re.search(rf"\b{kind}\b", hint):
+            return v
+        what = "a string" if kind == "str" else "true/false"
+        raise ScenarioError(f"{path}: expected a number, a list of numbers or a matrix, got "
+                            f"{what} {_fmt(v)}")
+    value = _numeric(path, v)
+    if robot is not None and param.name in _JOINT_ARGUMENTS and isinstance(value, list):
+        rows = value if isinstance(value[0], list) else [value]  # a batch: one row per member
+        if len(rows[0]) != robot.n:
+            raise ScenarioError(f"{path}: expected {robot.n} values (one per joint), got "
+                                f"{len(rows[0])}")
+    return value
+
+
+def _law_class(table: dict) -> type:
+    """The class named by ``law.type``."""
     if "type" not in table:
         raise ScenarioError("law.type: missing; expected the name of a law, e.g. "
                             "\"PDGravityCompensation\"")
     registry = law_registry()
     kind = _check("law.type", table["type"], "string")
     if kind not in registry:
-        raise ScenarioError(f"law.type: unknown law {kind!r}; expected one of {sorted(registry)}")
-    cls = registry[kind]
-    sig = inspect.signature(cls)
-    params = sig.parameters
+        raise ScenarioError(f"law.type: unknown law {_fmt(kind)}; expected one of "
+                            f"{sorted(registry)}")
+    return registry[kind]
+
+
+def _target(cls: type) -> str | None:
+    """The argument of a law that the [reference] section provides."""
+    params = inspect.signature(cls).parameters
+    return next((p for p in ("reference", "q_d", "p_d", "s_d") if p in params), None)
+
+
+def _law(table: dict, nominal, reference, environment=None, robot=None):
+    cls = _law_class(table)
+    kind = cls.__name__
+    params = inspect.signature(cls).parameters
     kw = {}
     for k, v in table.items():
         if k == "type":
@@ -395,12 +571,7 @@ def _law(table: dict, nominal, reference, environment=None, robot=None):
                      "environment": " (give an [environment] section)"}.get(k, "")
             raise ScenarioError(f"law.{_k(k)}: unknown key for {kind}{where}; expected some of "
                                 f"{accepted}")
-        if isinstance(v, bool):
-            kw[k] = v
-        elif isinstance(v, str):
-            kw[k] = v
-        else:
-            kw[k] = _numeric(f"law.{k}", v)
+        kw[k] = _law_value(f"law.{_k(k)}", v, params[k], robot)
     if "model" in params:
         kw["model"] = nominal
     if "environment" in params:
@@ -409,7 +580,7 @@ def _law(table: dict, nominal, reference, environment=None, robot=None):
                                 f"[environment] section")
         if environment is not None:
             kw["environment"] = environment
-    target = next((p for p in ("reference", "q_d", "p_d", "s_d") if p in params), None)
+    target = _target(cls)
     joint_target = target in ("reference", "q_d")
     if target == "reference" and reference is None:
         raise ScenarioError(f"reference: {kind} tracks a reference; add a [reference] section")
@@ -475,8 +646,47 @@ def _simulation(table: dict, n: int) -> dict:
     return out
 
 
-def build_scenario(spec: dict, base_dir: str | os.PathLike[str] = ".") -> Scenario:
-    """Validate ``spec`` (a parsed TOML table) and build the scenario's objects."""
+def _inside(where: str, name: str, root: str | os.PathLike[str]) -> pathlib.Path:
+    """``root / name``, refused unless ``name`` is a relative path that stays inside
+    ``root`` (no absolute path, no ``..``, no symbolic link leading out).
+
+    >>> _inside("output.json", "../x.json", "runs")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    roboctrl.errors.ScenarioError: output.json: expected a relative path inside 'runs' ...
+    """
+    root = pathlib.Path(root)
+    rel = pathlib.PurePath(name)
+    if not name or "\0" in name or rel.is_absolute() or rel.anchor or ".." in rel.parts:
+        raise ScenarioError(f"{where}: expected a relative path inside {_fmt(str(root))} (no "
+                            f"absolute path, no '..'), got {_fmt(name)}")
+    path = root / rel
+    if not path.resolve().is_relative_to(root.resolve()):
+        raise ScenarioError(f"{where}: {_fmt(name)} leads outside {_fmt(str(root))} through a "
+                            f"symbolic link")
+    return path
+
+
+def refuse_overwrite(files: Iterable[tuple[str, str | os.PathLike[str]]], force: bool,
+                     hint: str = "") -> None:
+    """Refuse, before any work, to overwrite an existing file unless ``force``; ``files``
+    are pairs (key path or option, path), e.g. ``("output.json", "out/run.json")``."""
+    if force:
+        return
+    for where, path in files:
+        path = pathlib.Path(path)
+        if path.is_symlink() or (path.exists() and not path.is_dir()):
+            raise ScenarioError(f"{where}: {_fmt(str(path))} exists; pass --force to overwrite "
+                                f"it{hint}")
+
+
+def build_scenario(spec: dict, base_dir: str | os.PathLike[str] = ".", *,
+                   output_dir: str | os.PathLike[str] | None = None) -> Scenario:
+    """Validate ``spec`` (a parsed TOML table) and build the scenario's objects.
+
+    Relative paths of the file (a URDF model) are read from ``base_dir``; the ``[output]``
+    paths are written inside ``output_dir`` (default: ``base_dir``) and may not leave it.
+    """
     base_dir = pathlib.Path(base_dir)
     if not isinstance(spec, dict):
         raise ScenarioError(f"scenario: expected a table, got {_fmt(spec)}")
@@ -485,9 +695,12 @@ def build_scenario(spec: dict, base_dir: str | os.PathLike[str] = ".") -> Scenar
             raise ScenarioError(f"{_k(k)}: unknown section; expected some of {list(SECTIONS)}")
     robot = _robot(_table(spec, "robot", True), base_dir)
     nominal = _nominal(robot, _table(spec, "nominal", False))
-    reference = _reference(_table(spec, "reference", False))
+    law_table = _table(spec, "law", True)
+    # a joint-space target has one coordinate per joint; a task-space one a few
+    joint = _target(_law_class(law_table)) in ("reference", "q_d")
+    reference = _reference(_table(spec, "reference", False), robot.n if joint else None)
     environment = _environment(_table(spec, "environment", False))
-    law = _law(_table(spec, "law", True), nominal, reference, environment, robot)
+    law = _law(law_table, nominal, reference, environment, robot)
     sim = _simulation(_table(spec, "simulation", True), robot.n)
     if reference is not None and hasattr(reference, "expressions"):
         # formulas of t: their values and derivatives must be finite over the run (checked on
@@ -496,18 +709,26 @@ def build_scenario(spec: dict, base_dir: str | os.PathLike[str] = ".") -> Scenar
         try:
             reference.derivatives(np.linspace(0.0, sim["t_final"], 1001), 3)
         except ValueError as exc:
-            raise ScenarioError(f"reference.{str(exc).splitlines()[0]}") from None
+            raise ScenarioError(f"reference.{_first_line(exc)}") from None
+        except ArithmeticError as exc:  # a float overflow inside a formula's evaluation
+            raise ScenarioError(f"reference.expressions: not finite on [0, {sim['t_final']:g}] s "
+                                f"({_first_line(exc)})") from None
     output = {}
+    root = base_dir if output_dir is None else pathlib.Path(output_dir)
     for k, v in _table(spec, "output", False).items():
         if k not in _OUTPUT_KEYS:
             raise ScenarioError(f"output.{_k(k)}: unknown key; expected some of {sorted(_OUTPUT_KEYS)}")
-        output[k] = base_dir / _check(f"output.{k}", v, "string")
+        output[k] = _inside(f"output.{k}", _check(f"output.{k}", v, "string"), root)
     if environment is not None:
         sim["environment"] = environment
     return Scenario(robot, nominal, law, reference, sim, output, spec, base_dir)
 
 
-def load_scenario(path: str | os.PathLike[str]) -> Scenario:
-    """Parse and build a scenario file; every problem is a one-line :class:`ScenarioError`."""
+def load_scenario(path: str | os.PathLike[str], *,
+                  output_dir: str | os.PathLike[str] | None = None) -> Scenario:
+    """Parse and build a scenario file; every problem is a one-line :class:`ScenarioError`.
+
+    ``[output]`` paths are relative to ``output_dir`` (default: the file's folder).
+    """
     path = pathlib.Path(path)
-    return build_scenario(parse_toml(path), base_dir=path.parent)
+    return build_scenario(parse_toml(path), base_dir=path.parent, output_dir=output_dir)

@@ -26,13 +26,15 @@ import os
 import pathlib
 
 from ..analysis.force_file import ForceReport, analyse_force
-from .build import ScenarioError, _is_number, _table, parse_toml
+from .build import ScenarioError, _first_line, _fmt, _is_number, _k, _table, parse_toml
 
 __all__ = ["analyse_force_file"]
 
 _PLANTS = {"mass_spring": ("m", "k_e", "d", "d_e"),
            "two_mass": ("m1", "m2", "k", "k_e", "d", "d_e", "d1")}
 _CONTROLLERS = {"P": ("Kp",), "PI": ("Kp", "Ki")}
+MAX_SYMBOL = 40       # characters of a symbol name
+MAX_T_FINAL = 1e6     # s, of the step response (sampled on a fixed number of points)
 
 
 def analyse_force_file(path: str | os.PathLike[str]) -> ForceReport:
@@ -40,39 +42,38 @@ def analyse_force_file(path: str | os.PathLike[str]) -> ForceReport:
     spec = parse_toml(pathlib.Path(path))
     for k in spec:
         if k not in ("plant", "controller", "analysis"):
-            raise ScenarioError(f"{k}: unknown section; expected plant, controller, analysis")
+            raise ScenarioError(f"{_k(k)}: unknown section; expected plant, controller, analysis")
 
-    def params(section, allowed, required=()):
+    def params(section, allowed, names):
         t = _table(spec, section, True)
         out = {}
         for k, v in t.items():
             if k == "type":
                 continue
             if k not in allowed:
-                raise ScenarioError(f"{section}.{k}: unknown key; expected some of {list(allowed)}")
-            if not (_is_number(v) or (isinstance(v, str) and v.isidentifier())):
-                raise ScenarioError(f"{section}.{k}: expected a number or a symbol name, got {v!r}")
+                raise ScenarioError(f"{section}.{_k(k)}: unknown key; expected some of "
+                                    f"{list(allowed)}")
+            if not (_is_number(v) or (isinstance(v, str) and v.isidentifier()
+                                      and len(v) <= MAX_SYMBOL)):
+                raise ScenarioError(f"{section}.{k}: expected a number or a symbol name (at most "
+                                    f"{MAX_SYMBOL} characters), got {_fmt(v)}")
             if v == "s":  # it would print as, but not be, the Laplace variable
                 raise ScenarioError(f"{section}.{k}: the symbol name 's' is the Laplace "
                                     f"variable; choose another name")
             if _is_number(v) and v < 0:
                 raise ScenarioError(f"{section}.{k}: expected a non-negative value, got {v}")
             out[k] = v
-        for r in required:
-            if r not in out:
-                raise ScenarioError(f"{section}.{r}: missing")
-        return t.get("type"), out
+        kind = t.get("type")
+        if not isinstance(kind, str) or kind not in names:
+            raise ScenarioError(f"{section}.type: expected one of {names}, got {_fmt(kind)}")
+        return kind, out
 
-    ptype, pp = params("plant", sum(_PLANTS.values(), ()))
-    if ptype not in _PLANTS:
-        raise ScenarioError(f"plant.type: expected one of {sorted(_PLANTS)}, got {ptype!r}")
+    ptype, pp = params("plant", sum(_PLANTS.values(), ()), sorted(_PLANTS))
     bad = set(pp) - set(_PLANTS[ptype])
     if bad:
         raise ScenarioError(f"plant.{sorted(bad)[0]}: not a parameter of a {ptype} plant "
                             f"({list(_PLANTS[ptype])})")
-    ctype, cc = params("controller", ("Kp", "Ki"))
-    if ctype not in _CONTROLLERS:
-        raise ScenarioError(f"controller.type: expected \"P\" or \"PI\", got {ctype!r}")
+    ctype, cc = params("controller", ("Kp", "Ki"), sorted(_CONTROLLERS))
     for r in _CONTROLLERS[ctype]:
         if r not in cc:
             raise ScenarioError(f"controller.{r}: missing for a {ctype} controller")
@@ -84,21 +85,22 @@ def analyse_force_file(path: str | os.PathLike[str]) -> ForceReport:
     an = _table(spec, "analysis", False)
     for k in an:
         if k not in ("F_d", "t_final", "gain"):
-            raise ScenarioError(f"analysis.{k}: unknown key; expected F_d, t_final, gain")
+            raise ScenarioError(f"analysis.{_k(k)}: unknown key; expected F_d, t_final, gain")
     F_d = an.get("F_d", 1.0)
     if not _is_number(F_d):
-        raise ScenarioError(f"analysis.F_d: expected a number, got {F_d!r}")
+        raise ScenarioError(f"analysis.F_d: expected a number, got {_fmt(F_d)}")
     t_final = an.get("t_final")
-    if t_final is not None and (not _is_number(t_final) or t_final <= 0):
-        raise ScenarioError(f"analysis.t_final: expected a positive number, got {t_final!r}")
+    if t_final is not None and (not _is_number(t_final) or not 0 < t_final <= MAX_T_FINAL):
+        raise ScenarioError(f"analysis.t_final: expected a positive number of at most "
+                            f"{MAX_T_FINAL:g} s, got {_fmt(t_final)}")
     gain = an.get("gain")
     if gain is not None:
         names = sorted({v for v in (*pp.values(), *cc.values()) if isinstance(v, str)})
         if not isinstance(gain, str) or gain not in names:
             raise ScenarioError(f"analysis.gain: expected the name of a symbolic parameter of "
                                 f"the file ({', '.join(names) or 'none: every value is a number'}"
-                                f"), got {gain!r}")
+                                f"), got {_fmt(gain)}")
     try:
         return analyse_force(ptype, pp, ctype, cc, F_d=float(F_d), t_final=t_final, gain=gain)[1]
-    except ValueError as exc:
-        raise ScenarioError(f"analysis: {exc}") from None
+    except (ValueError, ArithmeticError) as exc:
+        raise ScenarioError(f"analysis: {_first_line(exc)}") from None

@@ -44,7 +44,7 @@ from ..errors import ParameterError
 from ..study.distributions import from_spec
 from ..study.engine import prepare
 from ..study.outputs import write_sweep
-from .build import ScenarioError, build_scenario, parse_toml
+from .build import ScenarioError, _first_line, build_scenario, parse_toml, refuse_overwrite
 
 if TYPE_CHECKING:
     from .build import Scenario
@@ -134,7 +134,7 @@ def load_sweep(path: str | os.PathLike[str]) -> tuple[Scenario, dict[str, Any], 
     try:
         spec = prepare(sc.robot, sc.law, **kw)
     except (ValueError, TypeError) as exc:
-        msg = str(exc).splitlines()[0]
+        msg = _first_line(exc)
         head = msg.split(":", 1)[0]
         top = head.split(".", 1)[0]
         if top in ("gains", "perturbations", "samples", "metrics", "seed", "chunk_size",
@@ -154,11 +154,18 @@ def load_sweep(path: str | os.PathLike[str]) -> tuple[Scenario, dict[str, Any], 
     return sc, kw, plot
 
 
+#: the files a sweep writes into its folder (roboctrl.study.outputs.write_sweep)
+SWEEP_FILES = ("samples.csv", "summary.json", "heatmap.png", "distribution.png")
+
+
 def run_sweep_file(path: str | os.PathLike[str], out: str | os.PathLike[str] = "sweep", scheduler: Any = None,
-                   progress: bool | dict[str, Any] = True) -> int:
+                   progress: bool | dict[str, Any] = True, *, force: bool = True) -> int:
     """Run the sweep file ``path``; write its outputs into ``out``; return the exit status 0.
 
-    ``scheduler`` is the address of a Dask scheduler (default: run locally).
+    ``scheduler`` is the address of a Dask scheduler (default: run locally). With
+    ``force=False`` a file of a previous sweep in ``out`` is refused (checked after the
+    file is validated, before anything runs).
     """
     sc, kw, plot = load_sweep(path)
+    refuse_overwrite([("--out", pathlib.Path(out) / name) for name in SWEEP_FILES], force)
     return write_sweep(sc.robot, sc.law, kw, plot, out, scheduler=scheduler, progress=progress)
