@@ -253,6 +253,20 @@ def test_laws_without_sensing_run_against_a_compiled_environment():
     _agree(R2, PD(80.0, 15.0, ik([1.45, 0.2])), 0.6, ik([1.2, 0.2]), environment=TILTED)
 
 
+@pytest.mark.slow  # one more loop: a generated (symbolic) 3R under a sensing law
+def test_a_generated_model_runs_compiled_against_a_surface():
+    from roboctrl.models import derive_robot
+
+    robot = derive_robot("planar_3r").numeric()
+    q0 = np.array([0.3, 0.6, -0.4])
+    tip = robot.forward_kinematics(q0)
+    wall = CompliantSurface([tip[0] - 0.05, 0.0], [-1.0, 0.0], stiffness=3000.0, damping=20.0)
+    law = PDContactForceCancellation(robot.with_parameters(m2=1.3), 100.0, 20.0, q0 + 0.1,
+                                     wall)
+    a, _ = _agree(robot, law, 0.3, q0, environment=wall)
+    assert a.extras["penetration"].max() > 1e-2
+
+
 def test_a_singular_start_fails_on_the_compiled_path_at_its_first_sample():
     law = HybridForceMotion(R2, WALL, f_d=25.0, s_d=Quintic([-0.3], [0.3], T=1.5))
     with pytest.raises(SimulationError, match="t = 0 s"):
