@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import brentq, linprog, minimize_scalar
 
 from .._deprecated import moved, warn_moved
 from .._validate import as_positive, as_vector
@@ -184,6 +183,8 @@ def time_scaling(model: Any, reference: Any, tau_max: ArrayLike, *, duration: fl
         raise InfeasibleError("reference: the motion exerts no dynamic torque; any k > 0 is feasible")
     j, i = np.unravel_index(np.argmin(x), x.shape)
 
+    from scipy.optimize import brentq, minimize_scalar  # on use: `import roboctrl.analysis` stays light
+
     # refine the binding instant on the continuous trajectory: maximise the ratio near s[j]
     def ratio(sv, xv):
         av, bv, gv = terms(sv)
@@ -285,6 +286,8 @@ def max_contact_force(model: Any, q: ArrayLike, tau_max: ArrayLike,
             raise ParameterError("direction: expected a non-zero vector")
         d = d / nd
         col = A @ d
+        from scipy.optimize import linprog  # on use: `import roboctrl.analysis` stays light
+
         res = linprog(c=[-1.0], A_ub=np.concatenate([col, -col])[:, None],
                       b_ub=np.concatenate([tau_max - g, tau_max + g]), bounds=[(0, None)],
                       method="highs")
