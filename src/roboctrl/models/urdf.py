@@ -53,7 +53,7 @@ import threading
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -65,6 +65,9 @@ from .base import ModelBase
 from .inertial import check_rigid_body
 from .robots import CATALOG
 from .urdf_writer import BUILTIN_ROBOTS, builtin_urdf, urdf_from_robot_data
+
+if TYPE_CHECKING:
+    from ..kernel import ModelKernel
 
 __all__ = ["URDFRobot", "builtin_urdf", "urdf_from_robot_data", "BUILTIN_ROBOTS"]
 
@@ -500,6 +503,22 @@ class URDFRobot(ModelBase):
         if "regress_friction" not in changes and "fv" in changes:
             opts["regress_friction"] = self.regress_friction or bool(np.any(fv))
         return URDFRobot(model, gravity=changes.get("gravity"), **opts)
+
+    # -- the compiled form ---------------------------------------------------------------
+    def kernel(self) -> ModelKernel:
+        """The compiled form (:class:`~roboctrl.kernel.ModelKernel`) of this robot: code
+        generated from its kinematic tree (composite-rigid-body :math:`M`, the Christoffel
+        :math:`S`, :math:`g`, Newton–Euler :math:`S\\dot q + g`, the end-effector point,
+        :math:`J`, :math:`\\dot J`; :mod:`roboctrl.models.urdf_kernel`), cached on disk,
+        checked against Pinocchio at seeded random states before use, and jitted.
+
+        Raises :class:`~roboctrl.kernel.NoKernel` with the reason when the generated code
+        disagrees with Pinocchio or the tree is too large: the robot then runs on the
+        numpy path (Pinocchio), and ``simulate`` reports why (``result.backend_reason``).
+        """
+        from .urdf_kernel import model_kernel
+
+        return model_kernel(self)
 
     # -- evaluation plumbing ----------------------------------------------------------------
     @property

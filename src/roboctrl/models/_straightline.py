@@ -1,0 +1,137 @@
+"""Compile generated straight-line scalar functions to machine code, directly through LLVM.
+
+numba's front end types and lowers a function statement by statement, at about a
+millisecond per arithmetic operation: a generated rigid-body kernel of a few thousand
+operations would take tens of seconds to compile. The generated functions use a small
+subset of Python —
+
+- assignments ``t = <expr>`` and stores ``out[i] = <expr>``, ``out[i, j] = <expr>``;
+- ``+ - *`` on floats, unary ``-``, float constants, items ``a[k]`` of the array arguments;
+- ``math.sin``, ``math.cos``, ``math.floor``, ``abs``;
+- conditional expressions ``x if <a> == <b> else y`` (also ``<``, ``>``), evaluated lazily;
+- a final ``return`` (ignored) —
+
+which :func:`compile_function` translates to LLVM IR itself, inside a numba intrinsic. The
+jitted wrapper compiles in a fraction of a second, is callable from Python and from other
+jitted code, and performs the same IEEE operations in the same order as the Python text (no
+reassociation, no contraction into fused multiply–adds), so its results equal the
+interpreted function's bit for bit.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Callable
+from typing import Any
+
+__all__ = ["compile_function"]
+
+
+def compile_function(source: str, name: str) -> Any:
+    """The jitted form of the function ``name`` defined in ``source`` (module notes).
+
+    Its arguments are arrays (float64, any layout); it returns nothing.
+
+    >>> import numpy as np
+    >>> src = "def k_f(x, out):\\n    t0 = x[0] * x[1]\\n    out[0] = t0 - 1.0\\n"
+    >>> f = compile_function(src, "k_f")
+    >>> out = np.zeros(1)
+    >>> f(np.array([3.0, 2.0]), out)
+    >>> out
+    array([5.])
+    """
+    from ..kernel import jit
+
+    tree = ast.parse(source)
+    fn = next((f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == name),
+              None)
+    if fn is None:
+        raise ValueError(f"name: no function {name!r} in the source")
+    params = tuple(a.arg for a in fn.args.args)
+    args = ", ".join(f"a{i}" for i in range(len(params)))
+    scope: dict[str, Any] = {"body": _intrinsic(params, fn.body), "__name__": __name__}
+    exec(f"def {name}({args}):\n    body({args})\n", scope)
+    return jit(scope[name], cache=False)
+
+
+def _intrinsic(params: tuple[str, ...], body: list[ast.stmt]) -> Callable:
+    from numba.core import types
+    from numba.extending import intrinsic
+
+    def typer(typingctx, *tys):
+        return types.none(*tys), lambda context, builder, sig, args: _lower(
+            params, body, context, builder, sig, args)
+
+    # numba reads the arguments of an intrinsic from its signature: spell them out
+    args = ", ".join(f"a{i}" for i in range(len(params)))
+    scope: dict[str, Any] = {"typer": typer}
+    exec(f"def run(typingctx, {args}):\n    return typer(typingctx, {args})\n", scope)
+    return intrinsic(scope["run"])
+
+
+_FCMP = {ast.Eq: "==", ast.Lt: "<", ast.Gt: ">", ast.LtE: "<=", ast.GtE: ">="}
+_MATH = {"sin": "llvm.sin", "cos": "llvm.cos", "floor": "llvm.floor"}
+
+
+def _lower(params, body, context, builder, sig, args):
+    from llvmlite import ir
+    from numba.core import cgutils, types
+    from numba.np.arrayobj import make_array
+
+    dbl = ir.DoubleType()
+    arrays = {p: (ty, make_array(ty)(context, builder, v))
+              for p, ty, v in zip(params, sig.args, args)}
+    env: dict[str, Any] = {}
+
+    def pointer(node):
+        name = node.value.id
+        idx = node.slice.elts if isinstance(node.slice, ast.Tuple) else [node.slice]
+        ty, ary = arrays[name]
+        inds = [context.get_constant(types.intp, int(i.value)) for i in idx]
+        return cgutils.get_item_pointer(context, builder, ty, ary, inds)
+
+    def intrinsic(name, x):
+        return builder.call(builder.module.declare_intrinsic(name, [dbl]), [x])
+
+    def value(node):
+        if isinstance(node, ast.BinOp):
+            a, b = value(node.left), value(node.right)
+            op = {ast.Add: builder.fadd, ast.Sub: builder.fsub, ast.Mult: builder.fmul}
+            return op[type(node.op)](a, b)
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+            return builder.fneg(value(node.operand))
+        if isinstance(node, ast.Constant):
+            return ir.Constant(dbl, float(node.value))
+        if isinstance(node, ast.Name):
+            return env[node.id]
+        if isinstance(node, ast.Subscript):
+            return builder.load(pointer(node))
+        if isinstance(node, ast.Call):
+            (arg,) = node.args
+            if isinstance(node.func, ast.Name) and node.func.id == "abs":
+                return intrinsic("llvm.fabs", value(arg))
+            return intrinsic(_MATH[node.func.attr], value(arg))
+        if isinstance(node, ast.IfExp):
+            test = node.test
+            cond = builder.fcmp_ordered(_FCMP[type(test.ops[0])], value(test.left),
+                                        value(test.comparators[0]))
+            with builder.if_else(cond) as (then, otherwise):
+                with then:
+                    yes, yes_block = value(node.body), builder.block
+                with otherwise:
+                    no, no_block = value(node.orelse), builder.block
+            phi = builder.phi(dbl)
+            phi.add_incoming(yes, yes_block)
+            phi.add_incoming(no, no_block)
+            return phi
+        raise NotImplementedError(f"generated code: unsupported {ast.dump(node)[:80]}")
+
+    for stmt in body:
+        if isinstance(stmt, ast.Return):
+            break
+        (target,) = stmt.targets
+        if isinstance(target, ast.Name):
+            env[target.id] = value(stmt.value)
+        else:
+            builder.store(value(stmt.value), pointer(target))
+    return context.get_dummy_value()
