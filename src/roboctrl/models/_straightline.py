@@ -21,6 +21,8 @@ interpreted function's bit for bit.
 from __future__ import annotations
 
 import ast
+import functools
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -42,23 +44,28 @@ def compile_function(source: str, name: str) -> Any:
     """
     from ..kernel import jit
 
-    tree = ast.parse(source)
-    fn = next((f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == name),
-              None)
-    if fn is None:
+    head = re.search(rf"^def {re.escape(name)}\(([^)]*)\):", source, re.MULTILINE)
+    if head is None:
         raise ValueError(f"name: no function {name!r} in the source")
-    params = tuple(a.arg for a in fn.args.args)
+    params = tuple(a.strip() for a in head.group(1).split(","))
     args = ", ".join(f"a{i}" for i in range(len(params)))
-    scope: dict[str, Any] = {"body": _intrinsic(params, fn.body), "__name__": __name__}
+    scope: dict[str, Any] = {"body": _intrinsic(source, name, params), "__name__": __name__}
     exec(f"def {name}({args}):\n    body({args})\n", scope)
     return jit(scope[name], cache=False)
 
 
-def _intrinsic(params: tuple[str, ...], body: list[ast.stmt]) -> Callable:
+@functools.lru_cache(maxsize=8)
+def _functions(source: str) -> dict[str, ast.FunctionDef]:
+    """The functions of ``source``, parsed once (when the first of them is compiled)."""
+    return {f.name: f for f in ast.parse(source).body if isinstance(f, ast.FunctionDef)}
+
+
+def _intrinsic(source: str, name: str, params: tuple[str, ...]) -> Callable:
     from numba.core import types
     from numba.extending import intrinsic
 
     def typer(typingctx, *tys):
+        body = _functions(source)[name].body
         return types.none(*tys), lambda context, builder, sig, args: _lower(
             params, body, context, builder, sig, args)
 

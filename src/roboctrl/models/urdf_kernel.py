@@ -153,6 +153,9 @@ def tree_of(robot: URDFRobot) -> Tree:
     m = robot._model
     parents, axes, rots, trans = [], [], [], []
     for j in range(1, m.njoints):
+        if m.joints[j].idx_v != j - 1:  # pragma: no cover - 1-DoF joints in tree order
+            raise NoKernel(f"the URDF robot {robot.source} numbers its velocities out of "
+                           f"joint order: it runs on Pinocchio")
         parents.append(int(m.parents[j]) - 1)
         axes.append(_joint_axis(m.joints[j]))
         X = m.jointPlacements[j]
@@ -160,8 +163,10 @@ def tree_of(robot: URDFRobot) -> Tree:
         trans.append(tuple(_snap(v) for v in np.asarray(X.translation)))
     frame = m.frames[robot._fid]
     p = parameter_vector(robot)
+    parent = getattr(frame, "parentJoint", None)  # Pinocchio ≥ 3; before: frame.parent
+    parent = frame.parent if parent is None else parent
     return Tree(tuple(parents), tuple(robot.joint_types), tuple(axes), tuple(rots),
-                tuple(trans), int(frame.parentJoint) - 1,
+                tuple(trans), int(parent) - 1,
                 tuple(_snap(v) for v in np.asarray(frame.placement.translation)),
                 tuple(robot.task_dims), tuple(bool(v == 0.0) for v in p))
 
