@@ -47,6 +47,7 @@ Pinocchio is imported only here, so ``import roboctrl`` does not need it.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import tempfile
 import threading
@@ -74,8 +75,15 @@ __all__ = ["URDFRobot", "builtin_urdf", "urdf_from_robot_data", "BUILTIN_ROBOTS"
 _PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
 
+_PIN: list[Any] = []
+#: non-empty once a crba of this process has returned a filled lower triangle
+_CRBA_FILLS_LOWER: list[bool] = []
+
+
 def _pinocchio():
-    return require("pinocchio", "URDFRobot")
+    if not _PIN:  # the module once (a lookup per call would cost as much as a crba)
+        _PIN.append(require("pinocchio", "URDFRobot"))
+    return _PIN[0]
 
 
 # -- building a Pinocchio model with clear errors ------------------------------------------
@@ -276,6 +284,9 @@ class URDFRobot(ModelBase):
         set_("end_effector", end_effector)
         set_("_fid", int(fid))
         set_("fv", tuple(float(x) for x in np.asarray(model.damping)))
+        set_("_fv", np.array(self.fv))
+        self._fv.setflags(write=False)
+        set_("_lower", np.tril_indices(self.n, -1))
         set_("armature", tuple(float(x) for x in np.asarray(model.armature)))
         set_("gravity_vector", np.array(model.gravity.linear, dtype=float))
         self.gravity_vector.setflags(write=False)
@@ -537,15 +548,24 @@ class URDFRobot(ModelBase):
             self._local.pool = pool
         return pool
 
+    def _q(self, q, name: str = "q") -> np.ndarray:
+        """``q`` checked as a float array of shape ``(..., n)``; a finite float64 vector of
+        shape ``(n,)`` (a simulation's state) passes at once (NaN and infinities survive
+        the sum of its entries; a sum that overflows takes the full check)."""
+        if (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self.n,)
+                and math.isfinite(sum(q.tolist()))):
+            return q
+        return super()._q(q, name)
+
     def _map(self, fn, out_shape: tuple[int, ...], *args, batched=None):
         """Apply ``fn`` (one sample, 1-D arrays) over the broadcast leading axes of ``args``.
 
         ``batched``, if given, evaluates a whole batch at once (arrays ``(n, B)``, one
         column per sample, looping in C++) and is used when there are several samples.
         """
-        batch = np.broadcast_shapes(*(a.shape[:-1] for a in args))
-        if batch == ():
+        if all(a.ndim == 1 for a in args):
             return np.asarray(fn(*args), dtype=float).reshape(out_shape)
+        batch = np.broadcast_shapes(*(a.shape[:-1] for a in args))
         flat = [np.broadcast_to(a, batch + a.shape[-1:]).reshape(-1, a.shape[-1]) for a in args]
         if batched is not None and flat[0].shape[0] > 1:
             cols = [np.asfortranarray(f.T) for f in flat]
@@ -560,9 +580,16 @@ class URDFRobot(ModelBase):
         """:math:`M(q)` by the composite-rigid-body algorithm, full and symmetric."""
         pin, m, d, n = _pinocchio(), self._model, self._data, self.n
 
+        lower = self._lower
+
         def one(qk):
-            M = np.triu(pin.crba(m, d, qk))
-            return M + np.triu(M, 1).T
+            M = pin.crba(m, d, qk)
+            if not _CRBA_FILLS_LOWER:  # older Pinocchio: the upper triangle only
+                if np.any(M[lower]):
+                    _CRBA_FILLS_LOWER.append(True)
+                else:
+                    M[lower] = M.T[lower]
+            return M
 
         return self._map(one, (n, n), self._q(q))
 
@@ -595,7 +622,7 @@ class URDFRobot(ModelBase):
 
     def friction(self, dq: ArrayLike) -> np.ndarray:
         """:math:`F_v\\dot q` with :math:`F_v = \\operatorname{diag}` of the URDF damping."""
-        return np.asarray(self.fv) * self._q(dq, "dq")
+        return self._fv * self._q(dq, "dq")
 
     def inverse_dynamics(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> np.ndarray:
         """:math:`\\tau = M\\ddot q + c + g + F_v\\dot q` (recursive Newton–Euler).
