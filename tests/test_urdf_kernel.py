@@ -347,3 +347,38 @@ def test_generated_module_is_cached_by_structure(tmp_path, monkeypatch):
     assert [f.name for f in files] == [module.__name__ + ".py"]
     assert uk.module_of(tree) is module
     assert module.META["n"] == 1 and "k_coriolis_matrix" in files[0].read_text()
+
+
+# -- the regressor and an adaptive law -------------------------------------------------------
+@pytest.mark.parametrize("name", NAMES)
+def test_regressor_equals_pinocchio_compiled_and_generated(kernels, rng, name):
+    robot, mk = ROBOTS[name], kernels[name]
+    module = uk.module_of(uk.tree_of(robot))
+    assert mk.regressor_columns == len(robot.parameters)
+    for q, dq, a in _states(robot, rng):
+        b = rng.normal(size=robot.n)
+        ref = robot.regressor(q, dq, a, b)
+        Y, Ypy = np.full(ref.shape, np.nan), np.empty(ref.shape)
+        mk.regressor(q, dq, a, b, mk.p, Y)
+        module.k_regressor(q, dq, a, b, mk.p, Ypy)
+        np.testing.assert_array_equal(Y, Ypy)
+        np.testing.assert_allclose(Y, ref, rtol=0, atol=1e-12 * abs(ref).max())
+        # Y a = M q̈_r + S q̇_r + g (+ F_v q̇_r), the identity the regressor stands for
+        np.testing.assert_allclose(
+            Y @ robot.parameters, robot.inertia(q) @ b + robot.coriolis_matrix(q, dq) @ a
+            + robot.gravity(q) + robot.friction(a), atol=1e-11 * abs(ref).max())
+
+
+def test_slotine_li_on_a_urdf_runs_compiled():
+    from roboctrl.control import SlotineLi
+    from roboctrl.trajectory.joint import Sinusoid
+
+    robot = ROBOTS["rpr"]
+    ref = Sinusoid(offset=[0.2, 0.0, -0.3], amplitude=0.3, omega=[1.0, 1.5, 0.8])
+    law = SlotineLi(robot, Kp=20.0, Kd=5.0, Gamma=0.2, reference=ref,
+                    a_hat0=0.7 * robot.parameters)
+    q0 = ref.evaluate(0.0)[0]
+    fast, slow = _both(robot, law, 0.5, q0)
+    np.testing.assert_allclose(fast.q, slow.q, atol=1e-10)
+    np.testing.assert_allclose(fast.z, slow.z, atol=1e-10)
+    assert np.abs(fast.z[-1] - fast.z[0]).max() > 1e-3  # the estimate moved

@@ -97,7 +97,8 @@ class Tree:
     the placement of joint ``j`` in its parent's frame; ``frame_joint``, ``frame_offset``
     the joint carrying the end-effector frame and the frame's origin in it; ``task_dims``
     the world coordinates of the task vector; ``zeros[k]`` says that ``p[k]`` is zero (the
-    term is left out of the code).
+    term is left out of the code); ``friction_columns``, ``armature_columns`` whether the
+    regressor carries the damping and armature columns (``URDFRobot.parameters``).
     """
 
     parents: tuple[int, ...]
@@ -109,10 +110,16 @@ class Tree:
     frame_offset: tuple[float, ...]
     task_dims: tuple[int, ...]
     zeros: tuple[bool, ...]
+    friction_columns: bool = False
+    armature_columns: bool = False
 
     @property
     def n(self) -> int:
         return len(self.kinds)
+
+    @property
+    def regressor_columns(self) -> int:
+        return self.n * (10 + self.friction_columns + self.armature_columns)
 
     def support(self, j: int) -> list[int]:
         """The joints from the base to ``j`` (``j`` included), in increasing order."""
@@ -168,7 +175,8 @@ def tree_of(robot: URDFRobot) -> Tree:
     return Tree(tuple(parents), tuple(robot.joint_types), tuple(axes), tuple(rots),
                 tuple(trans), int(parent) - 1,
                 tuple(_snap(v) for v in np.asarray(frame.placement.translation)),
-                tuple(robot.task_dims), tuple(bool(v == 0.0) for v in p))
+                tuple(robot.task_dims), tuple(bool(v == 0.0) for v in p),
+                robot.regress_friction, robot._has_armature)
 
 
 # ---------------------------------------------------------------------------------------
@@ -396,8 +404,9 @@ def _add_all(ctx, parts):
 class _Terms:
     """The quantities of the module notes for one state, computed on demand (each once)."""
 
-    def __init__(self, ctx, tree: Tree, q, dq, p):
+    def __init__(self, ctx, tree: Tree, q, dq, p, dqr=None, ddqr=None):
         self.ctx, self.tree, self.q, self.dq, self.p = ctx, tree, q, dq, p
+        self.dqr, self.ddqr = dqr, ddqr
         self._memo: dict[str, Any] = {}
 
     def _get(self, name, make):
@@ -608,6 +617,61 @@ class _Terms:
                 C[j][k] = ctx.let(_dot(F[j], sdot[k]) + _dot(K, self.frames[k][3][3:]))
         return C
 
+    def regressor(self):
+        """:math:`Y(q, \\dot q, \\dot q_r, \\ddot q_r)` with :math:`Y a = M\\ddot q_r +
+        S\\dot q_r + g\\ (+F_v\\dot q_r)\\ (+I_a\\ddot q_r)` for Pinocchio's 10 inertial
+        parameters :math:`\\theta_l` of each body (in its joint frame).
+
+        Body :math:`l` contributes :math:`s_i^T X_l^* W_l` to :math:`\\tau_i`
+        (:math:`i \\preceq l`) with the wrench, in the body frame (motions
+        :math:`x_b = X_l x`), of :math:`C = \\sum_l J_l^T[I_l\\dot J_l + B_l J_l]`:
+
+        .. math::
+
+            W_l = I(\\theta_l)\\alpha + \\tfrac12\\left[V\\times^*(I(\\theta_l)\\rho)
+              - I(\\theta_l)(V\\times\\rho) + \\rho\\times^*(I(\\theta_l)V)\\right],
+
+        :math:`V = J_l\\dot q`, :math:`\\rho = J_l\\dot q_r`,
+        :math:`\\alpha = J_l\\ddot q_r + \\dot J_l\\dot q_r - [g_0; 0]`, linear in
+        :math:`\\theta_l`: column :math:`k` is :math:`W_l` at :math:`\\theta_l = e_k`."""
+        ctx, T = self.ctx, self.tree
+        n = T.n
+        V, sdot = self.twists
+        g0 = [self.par(12 * n + k) for k in range(3)]
+        rho, alpha = [], []
+        for j in range(n):
+            s, pj = self.frames[j][3], T.parents[j]
+            rp = [0.0] * 6 if pj < 0 else rho[pj]
+            ap = [-x for x in g0] + [0.0] * 3 if pj < 0 else alpha[pj]
+            rho.append(_lets(ctx, [a + b * self.dqr[j] for a, b in zip(rp, s)]))
+            alpha.append(_lets(ctx, [a + b * self.ddqr[j] + c * self.dqr[j]
+                                     for a, b, c in zip(ap, s, sdot[j])]))
+        cols = 10 * n
+        Y = [[0.0] * T.regressor_columns for _ in range(n)]
+        for l in range(n):
+            R, o, _, _ = self.frames[l]
+            local = lambda x, R=R, o=o: _lets(ctx, _matvec_t(R, [a + b for a, b in zip(
+                x[:3], _cross(x[3:], o))]) + _matvec_t(R, x[3:]))
+            Vb, rb, ab = local(V[l]), local(rho[l]), local(alpha[l])
+            Vxr = _lets(ctx, _motion_cross(Vb, rb))
+            W = []
+            for k in range(10):
+                I = _unit_inertia(k)
+                Ir, IV = _inertia_times(I, rb), _inertia_times(I, Vb)
+                W.append(_lets(ctx, [a + 0.5 * (b - c + d) for a, b, c, d in zip(
+                    _inertia_times(I, ab), _force_cross(Vb, Ir), _inertia_times(I, Vxr),
+                    _force_cross(rb, IV))]))
+            for i in T.support(l):
+                si = local(self.frames[i][3])
+                for k in range(10):
+                    Y[i][10 * l + k] = ctx.let(_dot(si, W[k]))
+        for j in range(n):
+            if T.friction_columns:
+                Y[j][cols + j] = self.dqr[j]
+            if T.armature_columns:
+                Y[j][cols + n * T.friction_columns + j] = self.ddqr[j]
+        return Y
+
     # the end-effector point ----------------------------------------------------------------
     def point(self):
         T = self.tree
@@ -676,19 +740,35 @@ def _skew_times_sym(w, S):
     return [[cols[c][a] for c in range(3)] for a in range(3)]
 
 
+def _matvec_t(R, x):
+    """:math:`R^T x`."""
+    return [_dot([R[k][i] for k in range(3)], x) for i in range(3)]
+
+
+def _unit_inertia(k):
+    """The spatial inertia ``(m, h, Ibar)`` of the parameter vector :math:`e_k` (Pinocchio's
+    order m, mcx, mcy, mcz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz; ``Ibar`` as xx, xy, xz, yy, yz, zz)."""
+    th = [0.0] * 10
+    th[k] = 1.0
+    xx, xy, yy, xz, yz, zz = th[4:]
+    return th[0], th[1:4], [xx, xy, xz, yy, yz, zz]
+
+
 # ---------------------------------------------------------------------------------------
 # the generated module
 # ---------------------------------------------------------------------------------------
-#: name: (arguments, output shape given (n, task dim), the method of _Terms)
+#: name: (arguments, output shape given the tree, the method of _Terms)
 _FUNCTIONS = {
-    "inertia": (("q", "p"), lambda n, d: (n, n), "inertia"),
-    "coriolis_matrix": (("q", "dq", "p"), lambda n, d: (n, n), "coriolis_matrix"),
-    "gravity": (("q", "p"), lambda n, d: (n,), "gravity"),
-    "bias": (("q", "dq", "p"), lambda n, d: (n,), "bias"),
-    "friction": (("dq", "p"), lambda n, d: (n,), "friction"),
-    "forward_kinematics": (("q", "p"), lambda n, d: (d,), "point"),
-    "jacobian": (("q", "p"), lambda n, d: (d, n), "jacobian"),
-    "jacobian_dot": (("q", "dq", "p"), lambda n, d: (d, n), "jacobian_dot"),
+    "inertia": (("q", "p"), lambda t: (t.n, t.n), "inertia"),
+    "coriolis_matrix": (("q", "dq", "p"), lambda t: (t.n, t.n), "coriolis_matrix"),
+    "gravity": (("q", "p"), lambda t: (t.n,), "gravity"),
+    "bias": (("q", "dq", "p"), lambda t: (t.n,), "bias"),
+    "friction": (("dq", "p"), lambda t: (t.n,), "friction"),
+    "forward_kinematics": (("q", "p"), lambda t: (len(t.task_dims),), "point"),
+    "jacobian": (("q", "p"), lambda t: (len(t.task_dims), t.n), "jacobian"),
+    "jacobian_dot": (("q", "dq", "p"), lambda t: (len(t.task_dims), t.n), "jacobian_dot"),
+    "regressor": (("q", "dq", "dqr", "ddqr", "p"), lambda t: (t.n, t.regressor_columns),
+                  "regressor"),
 }
 
 
@@ -711,8 +791,8 @@ def _source_of(tree: Tree, name: str) -> str:
     n = tree.n
     sym = lambda a, k: _Sym(f"{a}[{k}]", True)
     p = [0.0 if z else sym("p", k) for k, z in enumerate(tree.zeros)]
-    terms = _Terms(code, tree, [sym("q", j) for j in range(n)],
-                   [sym("dq", j) for j in range(n)], p)
+    terms = _Terms(code, tree, *([sym(a, j) for j in range(n)] for a in ("q", "dq")), p,
+                   *([sym(a, j) for j in range(n)] for a in ("dqr", "ddqr")))
     out = _outputs(terms, what)
     lines = [f"def k_{name}({', '.join(args)}, out):"] + code.lines
     if out and isinstance(out[0], list):
@@ -752,13 +832,13 @@ def module_of(tree: Tree) -> Any:
 
 
 def evaluate(tree: Tree, name: str, p: np.ndarray, q: ArrayLike,
-             dq: ArrayLike | None = None) -> np.ndarray:
+             dq: ArrayLike | None = None, dqr: ArrayLike | None = None,
+             ddqr: ArrayLike | None = None) -> np.ndarray:
     """The algorithm of ``k_<name>`` on numbers (no generated code): the reference the
-    generated code is written from, for tests."""
-    n = tree.n
-    dq = np.zeros(n) if dq is None else dq
-    terms = _Terms(_Numbers(), tree, [float(x) for x in q], [float(x) for x in dq],
-                   [float(x) for x in p])
+    generated code is written from, for tests (velocities default to zero)."""
+    vec = lambda x: [0.0] * tree.n if x is None else [float(v) for v in x]
+    terms = _Terms(_Numbers(), tree, vec(q), vec(dq), [float(x) for x in p], vec(dqr),
+                   vec(ddqr))
     return np.array(_outputs(terms, _FUNCTIONS[name][2]), dtype=float)
 
 
@@ -771,9 +851,9 @@ def check(robot: URDFRobot, module: Any, p: np.ndarray, *, states: int = 3,
     Pinocchio methods at ``states`` seeded random states; ``""`` when every term agrees
     within :data:`RTOL` of its magnitude, otherwise what differs."""
     rng = np.random.default_rng(seed)
-    n, d = robot.n, len(robot.task_dims)
+    n, tree = robot.n, tree_of(robot)
     for _ in range(states):
-        q, dq = rng.uniform(-np.pi, np.pi, n), rng.normal(size=n)
+        q, dq, dqr, ddqr = rng.uniform(-np.pi, np.pi, n), *rng.normal(size=(3, n))
         pairs = {
             "inertia": ((q,), robot.inertia(q)),
             "coriolis_matrix": ((q, dq), robot.coriolis_matrix(q, dq)),
@@ -783,9 +863,10 @@ def check(robot: URDFRobot, module: Any, p: np.ndarray, *, states: int = 3,
             "forward_kinematics": ((q,), robot.forward_kinematics(q)),
             "jacobian": ((q,), robot.jacobian(q)),
             "jacobian_dot": ((q, dq), robot.jacobian_dot(q, dq)),
+            "regressor": ((q, dq, dqr, ddqr), robot.regressor(q, dq, dqr, ddqr)),
         }
         for name, (args, ref) in pairs.items():
-            out = np.empty(_FUNCTIONS[name][1](n, d))
+            out = np.empty(_FUNCTIONS[name][1](tree))
             getattr(module, "k_" + name)(*args, p, out)
             err = float(np.abs(out - ref).max(initial=0.0))
             scale = float(np.abs(ref).max(initial=0.0))
@@ -828,7 +909,8 @@ def _build(module, tree, key):
                        coriolis_matrix=fns["coriolis_matrix"], gravity=fns["gravity"],
                        friction=fns["friction"], forward_dynamics=fd,
                        forward_kinematics=fns["forward_kinematics"], jacobian=fns["jacobian"],
-                       jacobian_dot=fns["jacobian_dot"], work=n * n + n,
+                       jacobian_dot=fns["jacobian_dot"], regressor=fns["regressor"],
+                       regressor_columns=tree.regressor_columns, work=n * n + n,
                        task_dim=len(tree.task_dims), reuses_dynamics=True)
 
 
