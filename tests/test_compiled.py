@@ -373,7 +373,7 @@ def test_reference_kernels_match_the_references(ref):
 
 # ----------------------------------------------------------------------------- failures --
 def _fail(robot, law, backend, t_final=3.0, q0=Q0, **kw):
-    with pytest.raises(SimulationError, match="simulation diverged at t = ") as info:
+    with pytest.raises(SimulationError, match="simulation diverged (at t = |in )") as info:
         roboctrl.simulate(robot, law, t_final, q0, backend=backend, **kw)
     return info.value
 
@@ -409,12 +409,15 @@ def test_state_bound_and_non_finite_state_are_reported():
     assert ea.time == eb.time and str(ea) == str(eb)
 
 
-def test_one_diverging_member_stops_the_batch_at_its_time():
+def test_one_diverging_member_is_named_and_the_others_run_to_the_end():
     Kp = np.array([50.0, 400.0, 100.0])[:, None, None] * np.eye(2)
     law = PD(Kp=Kp, Kd=5.0, q_d=[1.0, 0.5])
     ea = _fail(ROBOT, law, "compiled", torque_bound=200.0)
     eb = _fail(ROBOT, law, "numpy", torque_bound=200.0)
-    assert str(ea) == str(eb)
+    assert str(ea) == str(eb) and "[1] at t = 0 s" in str(ea)
+    for e in (ea, eb):
+        np.testing.assert_array_equal(e.result.diverged, [False, True, False])
+        assert e.result.t[-1] == 3.0 and np.all(np.isfinite(e.result.q[:, [0, 2]]))
 
 
 # -------------------------------------------------------------------- the 2R lane loop --

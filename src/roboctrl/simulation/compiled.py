@@ -28,8 +28,6 @@ True
 
 from __future__ import annotations
 
-import math
-import time as _time
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,9 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..kernel import NoKernel
-from . import lanes
-from .failure import bad_sample, diverged
-from .loop import NONFINITE_STEP, OK, batch_loop, grid, in_threads, rows, scratch
+from . import lanes, loop
 
 if TYPE_CHECKING:
     from ..control.base import Controller
@@ -54,9 +50,10 @@ __all__ = ["Plan", "plan"]
 class Plan:
     """The decision of :func:`plan`: ``ok``, the ``reason`` when not, and the ``runner``.
 
-    ``run(x0, t_final, dt, state_bound=, torque_bound=)`` returns the dict
-    ``{"t", "x", "u", "dt", "wall_time"}`` that :func:`roboctrl.simulate` expects, or
-    raises :class:`~roboctrl.errors.SimulationError` with the partial samples attached.
+    ``run(x0, t_final, dt, state_bound=, torque_bound=, record_every=, reduce=)`` returns
+    the raw dict of :func:`roboctrl.simulation.loop.drive` (the stored samples, each
+    member's status and failure), which :func:`roboctrl.simulate` turns into a result or a
+    :class:`~roboctrl.errors.SimulationError`, as for the numpy path.
     """
 
     ok: bool
@@ -154,60 +151,10 @@ def plan(robot: RobotModel, controller: Controller, *,
     share = bool(lk.leaves_dynamics and mk.reuses_dynamics and lk.nominal is not None
                  and lk.nominal.key == mk.key and np.array_equal(lk.nominal.p, mk.p))
 
-    def runner(x0, t_final, dt, *, state_bound=1e6, torque_bound=None):
+    def runner(x0, t_final, dt, *, state_bound=1e6, torque_bound=None, **record):
         tb = float("inf") if torque_bound is None else float(torque_bound)
         if lanes.accepts(mk, lk, state_bound):
-            out = lanes.run(mk, lk, dist, x0, t_final, dt, float(state_bound), tb)
-        else:
-            out = _run(mk, lk, share, dist, x0, t_final, dt, float(state_bound), tb)
-        _raise_on_failure(out, n, state_bound, torque_bound)
-        return {k: out[k] for k in ("t", "x", "u", "dt", "wall_time")}
+            return lanes.run(mk, lk, dist, x0, t_final, dt, float(state_bound), tb, **record)
+        return loop.run(mk, lk, share, dist, x0, t_final, dt, float(state_bound), tb, **record)
 
     return Plan(True, "", runner)
-
-
-def _run(mk, lk, share, dist, x0, t_final, dt, sb, tb):
-    """Any closed loop with kernels: the member loop, member-major buffers."""
-    n = mk.n
-    batch, B, t, h = grid(x0, t_final, dt)
-    nx = x0.shape[-1]
-    pb = lk.params.batch_shape
-    if np.broadcast_shapes(pb, batch) != batch:
-        batch = np.broadcast_shapes(pb, batch)
-        B = math.prod(batch)
-    x0 = np.broadcast_to(x0, batch + (nx,))
-    Xm = np.empty((B, t.shape[0], nx))
-    Um = np.empty((B, t.shape[0], n))
-    Xm[:, 0] = x0.reshape(B, nx)
-    status = np.zeros(B, dtype=np.int64)
-    fail = np.full(B, -1, dtype=np.int64)
-    args = (t, np.ascontiguousarray(mk.p, float), lk.params.rows(batch),
-            rows(dist, batch, (n,)), sb, tb, Xm, Um, status, fail)
-    loop = batch_loop(mk, lk, share)
-    t0 = _time.perf_counter()
-    in_threads(B, 1, lambda: scratch(mk, lk), lambda b0, b1, work: loop(b0, b1, *args, *work))
-    wall = _time.perf_counter() - t0
-    steps = t.shape[0] - 1
-    X = Xm.transpose(1, 0, 2).reshape((steps + 1,) + batch + (nx,))
-    U = Um.transpose(1, 0, 2).reshape((steps + 1,) + batch + (n,))
-    return {"t": t, "x": X, "u": U, "dt": h, "wall_time": wall, "status": status,
-            "fail": fail}
-
-
-def _raise_on_failure(out, n, state_bound, torque_bound):
-    """Raise :class:`~roboctrl.errors.SimulationError` at the first failed sample of the
-    batch, with the samples before it, as the numpy path does."""
-    status, fail, t, X, U, h = (out[k] for k in ("status", "fail", "t", "x", "u", "dt"))
-    if not np.any(status != OK):
-        return
-    steps = t.shape[0] - 1
-    # the first bad sample over the batch; a non-finite RK4 step is detected before the
-    # check of that sample, as in the numpy path
-    sample = np.where(status != OK, fail, steps + 1)
-    s = int(sample.min())
-    at = status[sample == s]
-    if np.any(at == NONFINITE_STEP):
-        diverged("the state became non-finite", t, X, U, s, X[s], U[s - 1], n, h)
-    why = bad_sample(X[s], U[s], n, state_bound, torque_bound)
-    diverged(why, t, X, U, s, X[s], U[s], n, h)
-

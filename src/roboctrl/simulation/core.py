@@ -9,35 +9,51 @@ The state is :math:`x = (q, \\dot q, z)` with :math:`z` the law's memory, and
         \\dot z(t, q, \\dot q, z) \\end{pmatrix},\\qquad u = u(t, q, \\dot q, z).
 
 ``method="rk4"`` is the classical fixed-step fourth-order Runge–Kutta scheme;
-``method="adaptive"`` wraps :func:`scipy.integrate.solve_ivp` with ``rtol``/``atol``.
+``method="adaptive"`` steps :class:`scipy.integrate.RK45` (Dormand–Prince) with
+``rtol``/``atol`` and samples its dense output every ``dt``.
 ``backend="auto"`` runs the fused compiled loop of :mod:`roboctrl.simulation.compiled` when
 the robot, the law and the reference all provide kernels, and this numpy path otherwise.
+
+Both paths check every sample and every step the same way and report a failure the same way
+(:mod:`roboctrl.simulation.failure`): a member of a batch that diverges stops, the others run
+to the end. The stored samples (every ``record_every``-th step) are bounded by a memory
+budget checked before anything is allocated (:func:`check_memory_budget`); a batch may be
+reduced on the fly instead (``summary_only=True``: per member the final state, the largest
+error and the peak torque, no trajectory).
 """
 
 from __future__ import annotations
 
+import math
+import sys
 import time as _time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.integrate import solve_ivp
 
 from .._validate import as_array, as_positive, as_vector, check_finite, describe
-from ..errors import DimensionError, ModelError, ParameterError, SimulationError
+from ..errors import DimensionError, ModelError, ParameterError
 from .compiled import plan as compiled_plan
-from .failure import bad_sample, diverged
-from .result import SimulationResult
+from .failure import BAD_SAMPLE, NONFINITE_STEP, STEP_FAILED, settle, stiffness_hint
+from .loop import CHUNK_BYTES, stored_steps
+from .result import Reduction, SimulationResult, SimulationSummary
 
 if TYPE_CHECKING:
     from ..control.base import Controller
     from ..models.base import RobotModel
 
-__all__ = ["simulate", "closed_loop_dynamics"]
+__all__ = ["simulate", "closed_loop_dynamics", "check_memory_budget", "MEMORY_BUDGET"]
 
 _METHODS = ("rk4", "adaptive")
 _BACKENDS = ("auto", "numpy", "compiled")
+_ON_FAILURE = ("raise", "keep")
+
+#: the default bound [bytes] on what a run stores (:func:`check_memory_budget`)
+MEMORY_BUDGET = 2 * 1024**3
+#: a numpy run predicted to last longer than this [s] shows a progress bar on a terminal
+PROGRESS_AFTER = 3.0
 
 
 def _disturbance_fn(disturbance, n):
@@ -109,6 +125,69 @@ def _check_controller(controller, n):
     return int(size)
 
 
+def _steps(t_final: float, dt: float) -> tuple[int, float]:
+    """The RK4 steps of a run and their length (``t_final`` split evenly)."""
+    steps = max(1, int(round(t_final / dt)))
+    return steps, t_final / steps
+
+
+def _bytes(b: float) -> str:
+    for unit, size in (("GiB", 1024**3), ("MiB", 1024**2), ("KiB", 1024)):
+        if b >= size:
+            return f"{b / size:.3g} {unit}"
+    return f"{b:.0f} B"
+
+
+def check_memory_budget(t_final: float, dt: float, *, values: int, members: int = 1,
+                        record_every: int = 1, summary_only: bool = False,
+                        budget: float | None = None, prefix: str = "",
+                        budget_name: str = "memory_budget") -> int:
+    """The bytes a run stores, checked against ``budget`` before anything is allocated.
+
+    A run of ``t_final / dt`` steps keeps its time grid and, unless it is reduced on the fly
+    (``summary_only``), every ``record_every``-th sample (and the last) of ``values`` floats
+    (state and torque: :math:`3n + n_z`) for each of ``members``:
+
+    .. math:: 8\\,\\left(N + 1 + (\\lceil N/k \\rceil + 1)\\, v\\, B\\right)\\ \\text{bytes},
+        \\qquad N = \\mathrm{round}(t_f / dt).
+
+    Raises :class:`~roboctrl.errors.ParameterError` naming ``t_final``, ``dt`` and the
+    budget (``prefix`` before the names, e.g. ``"simulation."`` for a scenario's keys;
+    ``budget_name`` the name of the knob) when the estimate exceeds ``budget`` (default
+    :data:`MEMORY_BUDGET`, 2 GiB; ``math.inf`` for none).
+
+    >>> check_memory_budget(2.0, 1e-3, values=6, members=10_000, record_every=10)
+    96496008
+    """
+    budget = MEMORY_BUDGET if budget is None else float(_positive_bound(budget_name, budget))
+    ratio = float(t_final) / float(dt)
+    steps = max(1.0, round(ratio)) if math.isfinite(ratio) else math.inf
+    samples = 0.0 if summary_only else math.ceil(steps / record_every) + 1.0 \
+        if math.isfinite(steps) else math.inf
+    need = 8.0 * (steps + 1.0 + samples * values * members)
+    if need > budget:
+        what = (f"{samples:.3g} samples × {values} values × {members} member"
+                f"{'s' * (members != 1)}" if samples else "its time grid")
+        raise ParameterError(
+            f"{prefix}t_final = {t_final:g} s at {prefix}dt = {dt:g} s: {steps:.3g} steps, "
+            f"{what} need {_bytes(need)}, over {budget_name} = {_bytes(budget)}; raise dt, "
+            f"shorten t_final, store fewer samples (record_every=k, summary_only=True) or "
+            f"raise {budget_name}")
+    return int(need)
+
+
+def _count(name, k):
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+        raise ParameterError(f"{name}: expected a positive integer, got {describe(k)}")
+    return int(k)
+
+
+def _choice(name, value, options):
+    if not isinstance(value, str) or value not in options:
+        raise ParameterError(f"{name}: expected one of {options}, got {describe(value)}")
+    return value
+
+
 def simulate(
     robot: RobotModel,
     controller: Controller,
@@ -126,7 +205,12 @@ def simulate(
     state_bound: float = 1e6,
     torque_bound: float | None = None,
     backend: str = "auto",
-) -> SimulationResult:
+    record_every: int = 1,
+    summary_only: bool = False,
+    on_failure: str = "raise",
+    memory_budget: float | None = None,
+    progress: bool | None = None,
+) -> SimulationResult | SimulationSummary:
     """Simulate the closed loop of ``robot`` under ``controller`` from ``(q0, dq0)``.
 
     Parameters
@@ -145,21 +229,45 @@ def simulate(
         Step of ``"rk4"``; sample spacing of the output of ``"adaptive"``.
     method : {"rk4", "adaptive"}
     disturbance : array (n,) or callable ``(t, q, dq) -> (..., n)``
-        A torque added at the joints, unknown to the law.
+        A torque added at the joints, unknown to the law (an array must be finite).
     environment : object, optional
         Contact model with ``generalized_force(robot, q, dq)``; its optional
         ``signals(robot, q, dq)`` (a dict of arrays) is recorded in ``result.extras``.
     z0 : array, optional
         Initial controller state (default ``controller.initial_state()``).
     state_bound, torque_bound : float
-        The run stops with :class:`~roboctrl.errors.SimulationError` when any
-        :math:`|q_i|, |\\dot q_i|` exceeds ``state_bound``, any :math:`|u_i|` exceeds
-        ``torque_bound``, or anything turns non-finite.
+        A member fails when any :math:`|q_i|, |\\dot q_i|` of a sample exceeds
+        ``state_bound``, any :math:`|u_i|` exceeds ``torque_bound``, or anything turns
+        non-finite (a sample, an RK4 stage, a law's output).
     backend : {"auto", "numpy", "compiled"}
+    record_every : int
+        Store every k-th sample (and the last); the integrator still steps at ``dt``.
+    summary_only : bool
+        Store no trajectory: return a :class:`~roboctrl.simulation.result.SimulationSummary`
+        of each member's final sample, largest and final error norm, RMS error and peak
+        torque, reduced on the fly over every step (a 10,000-member batch in a few MB).
+    on_failure : {"raise", "keep"}
+        What a failure does. ``"raise"``: :class:`~roboctrl.errors.SimulationError` (one
+        line naming the failed members and their times, with ``time``, ``state``,
+        ``torque``), whose ``result`` holds what ran — every member of a batch, the others
+        to the end. ``"keep"``: return that result, with the message in
+        ``result.warnings``; ``result.diverged`` / ``result.t_diverged`` mark the failed
+        members, whose samples from the failure on are NaN. A run that failed at its
+        first sample raises in both cases.
+    memory_budget : float, optional
+        The bytes the stored samples may take (default :data:`MEMORY_BUDGET`, 2 GiB),
+        checked before anything is allocated (:func:`check_memory_budget`).
+    progress : bool, optional
+        A progress bar on stderr: ``None`` when stderr is a terminal and the numpy run is
+        predicted (from its first steps) to last more than :data:`PROGRESS_AFTER` seconds,
+        ``True`` always (numpy path), ``False`` never.
 
     Returns
     -------
-    SimulationResult
+    SimulationResult, or SimulationSummary with ``summary_only``
+
+    A failure in the first steps names the fastest eigenvalue of the closed loop linearised
+    at ``x0`` and a ``dt`` inside RK4's stability interval.
 
     Examples
     --------
@@ -173,16 +281,21 @@ def simulate(
     """
     n = robot.n
     size = _check_controller(controller, n)
-    if method not in _METHODS:
-        raise ParameterError(f"method: expected one of {_METHODS}, got {method!r}")
-    if backend not in _BACKENDS:
-        raise ParameterError(f"backend: expected one of {_BACKENDS}, got {backend!r}")
+    method = _choice("method", method, _METHODS)
+    backend = _choice("backend", backend, _BACKENDS)
+    on_failure = _choice("on_failure", on_failure, _ON_FAILURE)
     t_final = float(as_positive("t_final", t_final, shape=()))
     dt = float(as_positive("dt", dt, shape=()))
     state_bound = _positive_bound("state_bound", state_bound)
     torque_bound = _positive_bound("torque_bound", torque_bound, allow_none=True)
+    record_every = _count("record_every", record_every)
+    for name, flag in (("summary_only", summary_only), ("progress", progress)):
+        if not isinstance(flag, bool | np.bool_) and not (name == "progress" and flag is None):
+            raise ParameterError(f"{name}: expected True or False, got {describe(flag)}")
     if method == "adaptive":
         rtol, atol = _positive_bound("rtol", rtol), _positive_bound("atol", atol)
+    if disturbance is not None and not callable(disturbance):  # both paths refuse NaN
+        disturbance = as_vector("disturbance", disturbance, n)
     q0 = as_vector("q0", q0, n)
     dq0 = np.zeros_like(q0) if dq0 is None else as_vector("dq0", dq0, n)
     z0 = np.asarray(controller.initial_state(), dtype=float) if z0 is None else as_array("z0", z0)
@@ -190,8 +303,14 @@ def simulate(
     if z0.shape[-1:] != (size,):
         raise DimensionError(f"z0: expected shape (..., {size}), got shape {z0.shape}")
     batch = np.broadcast_shapes(
-        q0.shape[:-1], dq0.shape[:-1], z0.shape[:-1], tuple(getattr(controller, "batch_shape", ()))
+        q0.shape[:-1], dq0.shape[:-1], z0.shape[:-1], tuple(getattr(controller, "batch_shape", ())),
+        np.shape(disturbance)[:-1] if disturbance is not None and not callable(disturbance)
+        else (),
     )
+    nx = 2 * n + size
+    check_memory_budget(t_final, dt, values=nx + n, members=math.prod(batch),
+                        record_every=record_every, summary_only=bool(summary_only),
+                        budget=memory_budget)
     x0 = np.concatenate(
         [np.broadcast_to(q0, batch + (n,)), np.broadcast_to(dq0, batch + (n,)),
          np.broadcast_to(z0, batch + (size,))],
@@ -204,115 +323,419 @@ def simulate(
             raise DimensionError(
                 f"disturbance: expected a callable returning shape (..., {n}), got shape {d}"
             )
+    steps, h = _steps(t_final, dt)
+    reduce = (Reduction(math.prod(batch), nx, n, steps, h,
+                        _tracking_error(robot, controller, batch, n))
+              if summary_only else None)
+    record = dict(record_every=record_every, reduce=reduce)
 
-    reason = "backend='numpy' was asked for"
+    out, used, reason = None, "numpy", "backend='numpy' was asked for"
     if backend in ("auto", "compiled"):
         plan = compiled_plan(robot, controller, disturbance=disturbance,
                              environment=environment, method=method)
         if plan.ok:
-            try:
-                out = plan.run(x0, t_final, dt, **opts)
-            except SimulationError as err:
-                err.result = attach_partial(robot, controller, err.result, method, "compiled",
-                                            environment)
-                raise
-            return _finish(robot, controller, out, method, "compiled", environment)
-        if backend == "compiled":
+            out, used, reason = plan.run(x0, t_final, dt, **opts, **record), "compiled", ""
+        elif backend == "compiled":
             raise ModelError(f"backend='compiled': {plan.reason}")
-        reason = plan.reason
-
-    f = closed_loop_dynamics(robot, controller, disturbance=disturbance, environment=environment)
-    t0 = _time.perf_counter()
-    try:
-        if method == "rk4":
-            out = _rk4(f, x0, t_final, dt, n, **opts)
         else:
-            out = _adaptive(f, x0, t_final, dt, n, rtol=rtol, atol=atol, **opts)
-    except SimulationError as err:
-        err.result = attach_partial(robot, controller, err.result, method, "numpy", environment)
-        raise
-    out["wall_time"] = _time.perf_counter() - t0
-    out["dt"] = out.get("dt", dt)
-    return _finish(robot, controller, out, method, "numpy", environment, reason)
+            reason = plan.reason
+    if out is None:
+        field = _field(robot, controller, disturbance, environment)
+        t0 = _time.perf_counter()
+        # overflow on the way to a divergence is reported by the SimulationError (time,
+        # state, partial result), not as NumPy warnings
+        with np.errstate(all="ignore"):
+            if method == "rk4":
+                out = _run_rk4(field, x0, t_final, dt, n, state_bound, torque_bound,
+                               progress=progress, **record)
+            else:
+                out = _run_adaptive(field, x0, t_final, dt, n, state_bound, torque_bound,
+                                    rtol=rtol, atol=atol, progress=progress, **record)
+        out["wall_time"] = _time.perf_counter() - t0
+
+    hint = _stiffness(robot, controller, disturbance, environment, x0, h)
+    with np.errstate(all="ignore"):
+        err = settle(out, n, state_bound, torque_bound, hint=hint)
+    kw = dict(robot=robot, controller=controller, method=method, backend=used,
+              backend_reason=reason, dt=out["dt"], wall_time=out["wall_time"])
+    if reduce is not None:
+        res = reduce.summary(out["batch"], n, diverged=out["diverged"],
+                             t_diverged=out["t_diverged"], **kw)
+    else:
+        res = _finish(robot, controller, out, method, used, environment, reason,
+                      record_every=record_every) if len(out["t"]) else None
+    if err is None:
+        return res
+    if on_failure == "keep" and res is not None:
+        res.warnings.append(str(err))
+        return res
+    err.result = res
+    raise err
 
 
-def _rk4(f, x0, t_final, dt, n, *, state_bound, torque_bound):
-    steps = max(1, int(round(t_final / dt)))
-    h = t_final / steps
+def _stiffness(robot, controller, disturbance, environment, x0, h):
+    """``hint(member)``: the dt sentence of :func:`~roboctrl.simulation.failure.stiffness_hint`
+    from the Jacobian of the closed loop at ``x0`` by central differences."""
+    f = closed_loop_dynamics(robot, controller, disturbance=disturbance, environment=environment)
+    nx = x0.shape[-1]
+
+    def hint(b):
+        def jacobian():
+            eps = 1e-6 * np.maximum(1.0, np.abs(x0))
+            cols = []
+            for i in range(nx):
+                dx = np.zeros_like(x0)
+                dx[..., i] = eps[..., i]
+                cols.append((f(0.0, x0 + dx)[0] - f(0.0, x0 - dx)[0]) / (2.0 * eps[..., i:i + 1]))
+            return np.stack(cols, axis=-1).reshape(-1, nx, nx)[b]
+
+        with np.errstate(all="ignore"):
+            return stiffness_hint(jacobian, h)
+
+    return hint
+
+
+def _tracking_error(robot, controller, batch, n):
+    """``error(t, X, members)`` of :class:`~roboctrl.simulation.result.Reduction`: the
+    reference minus q (joint) or the end-effector position (task), as in the result."""
+    ref = getattr(controller, "reference", None)
+    space = getattr(ref, "space", "joint")
+    if ref is None or space not in ("joint", "task") or (space == "joint" and ref.n != n):
+        return None
+    m = ref.n
+
+    def error(t, X, members):
+        r = np.asarray(ref.evaluate(t)[0], float)
+        if r.ndim > 2:  # a batched reference: the rows of these members
+            idx = np.unravel_index(np.arange(members.start, members.stop), batch)
+            r = np.broadcast_to(r, (len(t),) + batch + (m,))[(slice(None),) + idx]
+        else:
+            r = r[:, None, :]
+        q = X[..., :n]
+        y = q if space == "joint" else _rowwise(
+            lambda q: robot.forward_kinematics(q)[..., :m], q)
+        return r - y
+
+    return error
+
+
+def _rowwise(fn, q, *more):
+    """``fn(q, *more)`` where the samples blanked to NaN (a failed member's) are computed at
+    zero and come out NaN (models refuse non-finite input)."""
+    bad = np.isnan(q).any(axis=-1)
+    if not bad.any():
+        return fn(q, *more)
+    out = fn(*(np.where(bad[..., None], 0.0, a) for a in (q, *more)))
+
+    def blank(v):
+        v = np.array(v, dtype=float)
+        v[bad] = np.nan
+        return v
+
+    return {k: blank(v) for k, v in out.items()} if isinstance(out, dict) else blank(out)
+
+
+# -- the numpy path -------------------------------------------------------------------------
+def _masked(dx, bad, dead):
+    """The stage derivative: NaN for members whose stage turned bad (the step fails as it
+    would have), zero for failed members (their state stays put, finite)."""
+    if bad.any() or dead.any():
+        dx = np.where(dead[..., None], 0.0, np.where(bad[..., None], np.nan, dx))
+    return dx
+
+
+def _field(robot, controller, disturbance, environment):
+    """The checked vector field ``f(t, xs, x, dead) -> (dx, u, bad)`` of the numpy path.
+
+    A member whose stage state ``xs`` or law output is non-finite is ``bad``: the parts see
+    its last sample ``x`` and zero torque instead (a model refuses non-finite input), and its
+    derivative is NaN, so its step fails at the next sample, as in the compiled loop."""
+    n = robot.n
+    dist = _disturbance_fn(disturbance, n)
+
+    def f(t, xs, x, dead):
+        bad = ~np.isfinite(xs).all(axis=-1)
+        if bad.any():
+            xs = np.where(bad[..., None], x, xs)
+        q, dq, z = xs[..., :n], xs[..., n : 2 * n], xs[..., 2 * n :]
+        u = np.broadcast_to(np.asarray(controller.torque(t, q, dq, z), dtype=float),
+                            xs.shape[:-1] + (n,))
+        tau = u
+        if dist is not None:
+            tau = tau + dist(t, q, dq)
+        if environment is not None:
+            tau = tau + environment.generalized_force(robot, q, dq)
+        off = ~np.isfinite(tau).all(axis=-1)
+        if off.any():
+            bad = bad | off
+            tau = np.where(off[..., None], 0.0, tau)
+        ddq = robot.forward_dynamics(q, dq, tau)
+        parts = [np.broadcast_to(dq, ddq.shape), ddq]
+        if controller.state_size:
+            dz = np.asarray(controller.state_derivative(t, q, dq, z), dtype=float)
+            parts.append(np.broadcast_to(dz, ddq.shape[:-1] + dz.shape[-1:]))
+        return _masked(np.concatenate(parts, axis=-1), bad, dead), u, bad
+
+    return f
+
+
+def _plain(f):
+    """A plain field ``f(t, x) -> (dx, u)`` in the checked form of :func:`_field`."""
+
+    def g(t, xs, x, dead):
+        bad = ~np.isfinite(xs).all(axis=-1)
+        if bad.any():
+            xs = np.where(bad[..., None], x, xs)
+        dx, u = f(t, xs)
+        u = np.asarray(u, float)
+        bad = bad | ~np.isfinite(u).all(axis=-1)
+        return _masked(dx, bad, dead), u, bad
+
+    return g
+
+
+class _Recorder:
+    """The samples of a numpy run and each member's failure, in the raw form of the
+    compiled loops (:func:`roboctrl.simulation.loop.drive`): every ``record_every``-th
+    sample is stored, or, with ``reduce``, folded in by blocks of about CHUNK_BYTES."""
+
+    def __init__(self, shape, n, steps, record_every, reduce, sb, tb):
+        self.batch, self.n, self.steps, self.sb, self.tb = shape[:-1], n, steps, sb, tb
+        self.B, nx = math.prod(self.batch), shape[-1]
+        self.reduce = reduce
+        self.re = 1 if reduce is not None else record_every
+        self.ks = stored_steps(steps, self.re)
+        rows = len(self.ks) if reduce is None else max(1, min(
+            len(self.ks), CHUNK_BYTES // (8 * (nx + n) * max(self.B, 1))))
+        self.X, self.U = np.empty((rows,) + shape), np.empty((rows,) + self.batch + (n,))
+        self.j = self.j0 = 0
+        self.status = np.zeros(self.batch, dtype=np.int64)
+        self.fail = np.full(self.batch, -1, dtype=np.int64)
+        self.XF, self.UF = np.full(shape, np.nan), np.full(self.batch + (n,), np.nan)
+        self.dead = np.zeros(self.batch, dtype=bool)
+        self.u = np.full(self.batch + (n,), np.nan)  # the torque of the last sample
+        self.message = ""
+
+    def failed(self, mask, code, k, x, u):
+        np.copyto(self.status, code, where=mask)
+        np.copyto(self.fail, k, where=mask)
+        np.copyto(self.XF, x, where=mask[..., None])
+        np.copyto(self.UF, u, where=mask[..., None])
+        self.dead |= mask
+
+    def sample(self, k, x, u, bad):
+        """Check sample k and record it; the members that failed at it, or None."""
+        over = bad | (np.abs(x[..., : 2 * self.n]) > self.sb).any(axis=-1)
+        if self.tb is not None:
+            over = over | (np.abs(u) > self.tb).any(axis=-1)
+        over = over & ~self.dead
+        fails = over if over.any() else None
+        if fails is not None:
+            self.failed(fails, BAD_SAMPLE, k, x, u)
+        self.u = u
+        if k % self.re == 0 or k == self.steps:
+            self.X[self.j], self.U[self.j] = x, u
+            self.j += 1
+            if self.reduce is not None and (self.j == len(self.X) or k == self.steps):
+                self.flush()
+        return fails
+
+    def step(self, k, xn, x):
+        """The state after the step to sample k: a member whose step turned non-finite
+        fails there (with its last finite sample) and keeps ``x``."""
+        nf = ~np.isfinite(xn).all(axis=-1) & ~self.dead
+        if nf.any():
+            self.failed(nf, NONFINITE_STEP, k, x, self.u)
+            xn = np.where(nf[..., None], x, xn)
+        return xn
+
+    def flush(self):
+        m, B = self.j, self.B
+        self.reduce(slice(0, B), self.ks[self.j0:self.j0 + m], self.X[:m].reshape(m, B, -1),
+                    self.U[:m].reshape(m, B, -1), self.fail.reshape(B))
+        self.j0, self.j = self.j0 + m, 0
+
+    def finish(self, t, h):
+        if self.reduce is not None and self.j:
+            self.flush()
+        B = self.B
+        out = dict(t=t[self.ks], steps=self.ks, dt=h, batch=self.batch,
+                   status=self.status.reshape(B), fail=self.fail.reshape(B),
+                   fail_x=self.XF.reshape(B, -1), fail_u=self.UF.reshape(B, -1))
+        if self.reduce is None:
+            out["x"] = self.X.reshape(len(self.X), B, -1)
+            out["u"] = self.U.reshape(len(self.X), B, -1)
+        if self.message:
+            out["solver_message"] = self.message
+        return out
+
+
+class _Progress:
+    """A progress bar on stderr (tqdm) for a run predicted, from the cost of its first steps,
+    to last more than PROGRESS_AFTER seconds (``mode`` None: on a terminal only; True:
+    every run; False: never)."""
+
+    PROBE = 0.5  # s of steps measured before the prediction
+
+    def __init__(self, total, mode):
+        self.total, self.mode, self.bar = total, mode, None
+        self.open = mode is not False
+        self.check, self.t0 = 1, _time.perf_counter()
+
+    def update(self, k):
+        if not self.open:
+            return
+        if self.bar is not None:
+            self.bar.update(k - self.bar.n)
+            return
+        if k < self.check:
+            return
+        self.check = 2 * k
+        spent = _time.perf_counter() - self.t0
+        if self.mode is not True and spent < self.PROBE:
+            return
+        self.open = self.mode is True or (spent / k * self.total > PROGRESS_AFTER
+                                          and sys.stderr.isatty())
+        if self.open:
+            try:
+                from tqdm import tqdm
+            except ImportError:  # pragma: no cover - tqdm is a dependency
+                self.open = False
+                return
+            self.bar = tqdm(total=self.total, initial=k, file=sys.stderr, unit="step",
+                            desc="simulate", leave=False, mininterval=0.25)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _run_rk4(f, x0, t_final, dt, n, sb, tb, *, record_every=1, reduce=None, progress=False):
+    """RK4 on the checked field ``f`` (:func:`_field`); the raw result dict."""
+    steps, h = _steps(t_final, dt)
     t = np.linspace(0.0, t_final, steps + 1)
-    X = np.empty((steps + 1,) + x0.shape)
-    U = np.empty((steps + 1,) + x0.shape[:-1] + (n,))
+    hh, h6 = 0.5 * h, h / 6.0
+    rec = _Recorder(x0.shape, n, steps, record_every, reduce, sb, tb)
+    bar = _Progress(steps, progress)
     x = x0.copy()
-    X[0] = x
-    for k in range(steps):
+    for k in range(steps + 1):
         tk = t[k]
-        k1, u = f(tk, x)
-        U[k] = u
-        why = bad_sample(x, u, n, state_bound, torque_bound)
-        if why is not None:
-            diverged(why, t, X, U, k, x, u, n, h)
-        k2, _ = f(tk + 0.5 * h, x + (0.5 * h) * k1)
-        k3, _ = f(tk + 0.5 * h, x + (0.5 * h) * k2)
-        k4, _ = f(tk + h, x + h * k3)
-        x = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        X[k + 1] = x
-        if not np.all(np.isfinite(x)):
-            diverged("the state became non-finite", t, X, U, k + 1, x, u, n, h)
-    _, u = f(t[-1], x)
-    U[-1] = u
-    why = bad_sample(x, u, n, state_bound, torque_bound)
-    if why is not None:
-        diverged(why, t, X, U, steps, x, u, n, h)
-    return {"t": t, "x": X, "u": U, "dt": h}
+        k1, u, bad = f(tk, x, x, rec.dead)
+        fails = rec.sample(k, x, u, bad)
+        if k == steps or rec.dead.all():
+            break
+        if fails is not None:
+            k1 = np.where(fails[..., None], 0.0, k1)
+        k2 = f(tk + hh, x + hh * k1, x, rec.dead)[0]
+        k3 = f(tk + hh, x + hh * k2, x, rec.dead)[0]
+        k4 = f(tk + h, x + h * k3, x, rec.dead)[0]
+        x = rec.step(k + 1, x + h6 * (k1 + 2.0 * (k2 + k3) + k4), x)
+        bar.update(k + 1)
+    bar.close()
+    return rec.finish(t, h)
 
 
 class _NonFinite(Exception):
     pass
 
 
-def _adaptive(f, x0, t_final, dt, n, *, rtol, atol, state_bound, torque_bound):
-    shape = x0.shape
-    steps = max(1, int(round(t_final / dt)))
-    t_eval = np.linspace(0.0, t_final, steps + 1)
+def _run_adaptive(f, x0, t_final, dt, n, sb, tb, *, rtol, atol, record_every=1, reduce=None,
+                  progress=False):
+    """Dormand–Prince (:class:`scipy.integrate.RK45`) on the checked field ``f``, sampled
+    every ``dt`` from its dense output; the raw result dict. A member whose derivative turns
+    non-finite, or whose sample fails, stops at its last good sample and the solver goes on
+    from there with the others."""
+    from scipy.integrate import RK45  # 0.75 s of import, only for this method
 
-    def fun(t, y):
-        dx, _ = f(t, y.reshape(shape))
-        if not np.all(np.isfinite(dx)):
-            raise _NonFinite(t)
+    steps, h = _steps(t_final, dt)
+    t = np.linspace(0.0, t_final, steps + 1)
+    shape = x0.shape
+    rec = _Recorder(shape, n, steps, record_every, reduce, sb, tb)
+    bar = _Progress(steps, progress)
+    hold = x0.copy()  # each member's last good sample
+    k = 0
+
+    def fun(s, y):
+        dx, _, bad = f(s, y.reshape(shape), hold, rec.dead)
+        bad = bad & ~rec.dead
+        if bad.any():
+            raise _NonFinite(bad)
         return dx.ravel()
 
-    def blowup(t, y):
-        return state_bound - np.max(np.abs(y.reshape(shape)[..., : 2 * n]))
+    def start(s, y):
+        while not rec.dead.all():
+            try:
+                return RK45(fun, s, np.where(rec.dead[..., None], hold, y).ravel(), t_final,
+                            rtol=rtol, atol=atol)
+            except _NonFinite as exc:
+                rec.failed(exc.args[0], NONFINITE_STEP, k, hold, rec.u)
+        return None
 
-    blowup.terminal = True
-    try:
-        sol = solve_ivp(fun, (0.0, t_final), x0.ravel(), t_eval=t_eval, rtol=rtol, atol=atol,
-                        events=blowup)
-    except _NonFinite as exc:
-        t_bad = float(exc.args[0])
-        raise SimulationError(
-            f"simulation diverged at t = {t_bad:.6g} s: the state derivative became non-finite",
-            time=t_bad, state=None, torque=None, result=None,
-        ) from None
-    X = sol.y.T.reshape((-1,) + shape)
-    tt = sol.t
-    U = np.stack([f(tk, xk)[1] for tk, xk in zip(tt, X)]) if len(tt) else np.empty((0,))
-    for k in range(len(tt)):
-        why = bad_sample(X[k], U[k], n, state_bound, torque_bound)
-        if why is not None:
-            diverged(why, tt, X, U, k, X[k], U[k], n, dt)
-    if sol.status == 1 or not sol.success:
-        t_end = float(sol.t_events[0][0]) if sol.status == 1 else float(tt[-1] if len(tt) else 0.0)
-        why = (f"|q| or |dq| exceeded state_bound = {state_bound:g}" if sol.status == 1
-               else f"the integrator failed ({sol.message})")
-        x_end = sol.y_events[0][0].reshape(shape) if sol.status == 1 else X[-1]
-        raise SimulationError(
-            f"simulation diverged at t = {t_end:.6g} s: {why}; q = {describe(x_end[..., :n])}, "
-            f"dq = {describe(x_end[..., n:2 * n])}",
-            time=t_end, state=x_end, torque=U[-1] if len(U) else None,
-            result={"t": tt, "x": X, "u": U, "dt": dt},
-        )
-    return {"t": tt, "x": X, "u": U, "dt": dt, "nfev": sol.nfev}
+    _, u, bad = f(0.0, x0, x0, rec.dead)
+    rec.sample(0, x0, u, bad)
+    k, nfev = 1, 0
+    solver = start(0.0, x0)
+    while solver is not None and k <= steps:
+        again = False
+        try:
+            solver.step()
+        except _NonFinite as exc:
+            rec.failed(exc.args[0], NONFINITE_STEP, k, hold, rec.u)
+            again = True
+        else:
+            if solver.status == "failed":
+                rec.message = "a step size below the spacing of floats"
+                rec.failed(~rec.dead, STEP_FAILED, k, hold, rec.u)
+                break
+            dense = solver.dense_output()
+            while k <= steps and t[k] <= solver.t:
+                xk = np.where(rec.dead[..., None], hold, dense(t[k]).reshape(shape))
+                _, u, bad = f(t[k], xk, hold, rec.dead)
+                again |= rec.sample(k, xk, u, bad) is not None
+                hold = np.where(rec.dead[..., None], hold, xk)
+                k += 1
+            bar.update(k - 1)
+        if again and k <= steps:
+            nfev += solver.nfev
+            solver = start(solver.t, solver.y.reshape(shape))
+    bar.close()
+    out = rec.finish(t, h)
+    out["nfev"] = nfev + (solver.nfev if solver is not None else 0)
+    return out
+
+
+# -- the plain integrators other simulators share -------------------------------------------
+def _plain_result(out, n, state_bound, torque_bound):
+    """The batch-shaped ``{"t", "x", "u", "dt", ...}`` of a raw run; SimulationError (with
+    that dict of the completed samples as ``result``) on a failure."""
+    with np.errstate(all="ignore"):
+        err = settle(out, n, state_bound, torque_bound)
+    batch = out["batch"]
+    res = {"t": out["t"], "dt": out["dt"],
+           "x": out["x"].reshape((len(out["t"]),) + batch + (-1,)),
+           "u": out["u"].reshape((len(out["t"]),) + batch + (n,))}
+    if "nfev" in out:
+        res["nfev"] = out["nfev"]
+    if err is not None:
+        err.result = res if len(res["t"]) else None
+        raise err
+    return res
+
+
+def _rk4(f, x0, t_final, dt, n, *, state_bound, torque_bound):
+    """RK4 on a plain field ``f(t, x) -> (dx, u)``: see :func:`_plain_result`."""
+    with np.errstate(all="ignore"):
+        out = _run_rk4(_plain(f), x0, t_final, dt, n, state_bound, torque_bound)
+    return _plain_result(out, n, state_bound, torque_bound)
+
+
+def _adaptive(f, x0, t_final, dt, n, *, rtol, atol, state_bound, torque_bound):
+    """The adaptive method on a plain field ``f(t, x) -> (dx, u)``: see
+    :func:`_plain_result`."""
+    with np.errstate(all="ignore"):
+        out = _run_adaptive(_plain(f), x0, t_final, dt, n, state_bound, torque_bound,
+                            rtol=rtol, atol=atol)
+    return _plain_result(out, n, state_bound, torque_bound)
 
 
 def attach_partial(robot: RobotModel, controller: Controller, partial: Any, method: str,
@@ -323,15 +746,26 @@ def attach_partial(robot: RobotModel, controller: Controller, partial: Any, meth
     return _finish(robot, controller, partial, method, backend, environment)
 
 
-def _finish(robot, controller, out, method, backend, environment, reason=""):
-    """Build the SimulationResult: split the state, add the reference and the errors."""
+_RAW = ("t", "x", "u", "dt", "wall_time", "steps", "batch", "status", "fail", "fail_x",
+        "fail_u", "diverged", "t_diverged", "solver_message")
+
+
+def _finish(robot, controller, out, method, backend, environment, reason="", *,
+            record_every=1):
+    """Build the SimulationResult: split the state, add the reference and the errors.
+
+    ``out`` is a raw run (flat members, with its ``batch``) or batch-shaped samples."""
     n = robot.n
     t, X, U = out["t"], out["x"], out["u"]
+    if "batch" in out:
+        X = X.reshape((len(t),) + out["batch"] + X.shape[-1:])
+        U = U.reshape((len(t),) + out["batch"] + U.shape[-1:])
     q, dq, z = X[..., :n], X[..., n : 2 * n], X[..., 2 * n :]
     kw = dict(t=t, q=q, dq=dq, z=z, tau=U, robot=robot, controller=controller, method=method,
               backend=backend, backend_reason=reason, dt=out.get("dt"),
-              wall_time=out.get("wall_time", float("nan")))
-    extras = {k: v for k, v in out.items() if k not in ("t", "x", "u", "dt", "wall_time")}
+              wall_time=out.get("wall_time", float("nan")), record_every=record_every,
+              diverged=out.get("diverged"), t_diverged=out.get("t_diverged"))
+    extras = {k: v for k, v in out.items() if k not in _RAW}
     ref = getattr(controller, "reference", None)
     if ref is not None and len(t):
         pad = (slice(None),) + (None,) * (q.ndim - 2)
@@ -340,14 +774,20 @@ def _finish(robot, controller, out, method, backend, environment, reason=""):
         if getattr(ref, "space", "joint") == "joint" and ref.n == n:
             kw.update(q_d=np.broadcast_to(r, q.shape), dq_d=np.broadcast_to(dr, q.shape))
         elif getattr(ref, "space", "joint") == "task":
-            p = robot.forward_kinematics(q)[..., : ref.n]
-            dp = np.matmul(robot.jacobian(q), dq[..., None])[..., : ref.n, 0]
+            p = _rowwise(lambda q: robot.forward_kinematics(q)[..., : ref.n], q)
+            dp = _rowwise(lambda q, dq: np.matmul(robot.jacobian(q), dq[..., None])[..., : ref.n, 0],
+                          q, dq)
             kw.update(p=p, dp=dp, p_d=np.broadcast_to(r, p.shape),
                       dp_d=np.broadcast_to(dr, p.shape))
     if environment is not None and hasattr(environment, "signals") and len(t):
-        extras.update(environment.signals(robot, q, dq))
+        extras.update(_rowwise(lambda q, dq: environment.signals(robot, q, dq), q, dq))
     res = SimulationResult(extras=extras, **kw)
     diagnose = getattr(controller, "diagnose", None)
     if callable(diagnose):
-        res.warnings.extend(diagnose(res))
+        failed = res.diverged is not None and bool(np.any(res.diverged))
+        try:
+            res.warnings.extend(diagnose(res))
+        except (ValueError, FloatingPointError):
+            if not failed:  # a failed member's NaN samples may stop a diagnosis, nothing else
+                raise
     return res

@@ -18,7 +18,7 @@ member, so it is evaluated once per stage time, outside the member loop.
 from __future__ import annotations
 
 import math
-import time as _time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 
 from ..kernel import LawKernel, ModelKernel, cached_jit, jit, kernel_key, memo
 from ..models.planar2r import accel
-from .loop import BAD_SAMPLE, NONFINITE_STEP, OK, grid, in_threads, rows
+from .loop import BAD_SAMPLE, NONFINITE_STEP, OK, drive, grid, rows
 
 __all__ = ["LANES", "LANE_ANGLE_MAX", "lane_sincos", "accepts", "run"]
 
@@ -194,11 +194,13 @@ def _build(kind, ref, key):
     NZ = 2 if kind == "pid" else 0
     NX = 4 + NZ
 
-    def run(b0, b1, t, p, pn, rp, G, sb, tb, X, U, status, fail, XS, KK, GB, R):
+    def run(b0, b1, t, p, pn, rp, G, sb, tb, re, X, U, XF, UF, status, fail, XS, KK, GB, R):
         """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time.
 
-        The same closed loop, checks and status codes as the member loop, with ``X``
-        (T, B, nx) and ``U`` (T, B, 2) time-major (a block writes contiguous rows). A stage
+        The same closed loop, checks, status codes and recorded samples (every ``re``-th
+        and the last, slot ``⌈k / re⌉`` written at every step) as the member loop, with
+        ``X`` (T, B, nx) and ``U`` (T, B, 2) time-major (a block writes contiguous rows)
+        and the gains ``G`` (B, NG) a row per member. A stage
         of all lanes of a block is one loop of fixed length over the lanes that reads the
         state, the previous stage and the gains and writes only its own stage row, which
         LLVM vectorises; a block with fewer members fills its spare lanes with copies of
@@ -228,11 +230,14 @@ def _build(kind, ref, key):
                     for i in range(8):
                         KK[st, i * LANES + j] = 0.0
                 for r in range(NG):
-                    GB[r * LANES + j] = G[r, b]
+                    GB[r * LANES + j] = G[b, r]
             alive = L
+            s = 0  # the slot of this sample
+            cr = 0  # k mod re
             for k in range(steps + 1):
                 tk = t[k]
                 last = k == steps
+                sw = s
                 for st in range(1 if last else 4):
                     if st == 0:
                         ts, c, sp = tk, 0.0, 3
@@ -279,17 +284,24 @@ def _build(kind, ref, key):
                         # there stops the vectoriser)
                         for j in range(L):
                             u1, u2 = KW[6 * LANES + j], KW[7 * LANES + j]
-                            U[k, blk + j, 0] = u1
-                            U[k, blk + j, 1] = u2
+                            U[s, blk + j, 0] = u1
+                            U[s, blk + j, 1] = u2
                             good = abs(u1) <= tb and abs(u2) <= tb and abs(u1) < math.inf \
                                 and abs(u2) < math.inf
                             for i in range(NX):
                                 x = XS[i * LANES + j]
+                                X[s, blk + j, i] = x
                                 good = good and (abs(x) <= sb if i < 4 else abs(x) < math.inf)
                             if not good and status[blk + j] == OK:
                                 status[blk + j] = BAD_SAMPLE
                                 fail[blk + j] = k
                                 alive -= 1
+                                for i in range(NX):
+                                    XF[blk + j, i] = X[s, blk + j, i]
+                                UF[blk + j, 0] = u1
+                                UF[blk + j, 1] = u2
+                        if cr == 0 or last:
+                            s += 1
                 if last or alive == 0:
                     break
                 K0, K1, K2, K3 = KK[0], KK[1], KK[2], KK[3]
@@ -300,15 +312,20 @@ def _build(kind, ref, key):
                 for j in range(L):
                     good = True
                     for i in range(NX):
-                        x = XS[i * LANES + j]
-                        X[k + 1, blk + j, i] = x
-                        good = good and abs(x) < math.inf
+                        good = good and abs(XS[i * LANES + j]) < math.inf
                     if not good and status[blk + j] == OK:
                         status[blk + j] = NONFINITE_STEP
                         fail[blk + j] = k + 1
                         alive -= 1
+                        for i in range(NX):  # the last finite sample
+                            XF[blk + j, i] = X[sw, blk + j, i]
+                        UF[blk + j, 0] = U[sw, blk + j, 0]
+                        UF[blk + j, 1] = U[sw, blk + j, 1]
                 if alive == 0:
                     break
+                cr += 1
+                if cr == re:
+                    cr = 0
 
     return cached_jit(run, key)
 
@@ -324,10 +341,12 @@ def scratch() -> tuple[np.ndarray, ...]:
 
 
 def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, t_final: float,
-        dt: float, sb: float, tb: float) -> dict[str, Any]:
-    """Run the closed loop in the lane loop (see :func:`accepts`); the raw result dict."""
+        dt: float, sb: float, tb: float, *, record_every: int = 1,
+        reduce: Callable | None = None) -> dict[str, Any]:
+    """Run the closed loop in the lane loop (see :func:`accepts`); the raw result dict of
+    :func:`~roboctrl.simulation.loop.drive`, with the run's ``batch`` shape."""
     lane = lk.lane
-    batch, B, t, h = grid(x0, t_final, dt)
+    batch, _, t, _ = grid(x0, t_final, dt)
     nx = x0.shape[-1]
     gain_batch = np.broadcast_shapes(*(np.shape(a)[: np.ndim(a) - d] for a, d in (
         (lane.Kp, 2), (lane.Kd, 2), (lane.K3 if lane.K3 is not None else np.zeros((2, 2)), 2),
@@ -335,31 +354,21 @@ def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, 
         (lane.v2 if lane.v2 is not None else np.zeros(2), 1), (dist, 1))))
     batch = np.broadcast_shapes(batch, gain_batch)
     B = math.prod(batch)
-    x0 = np.broadcast_to(x0, batch + (nx,))
-    # the per-member gains and vectors as the columns of G (rows G_*)
-    G = np.zeros((NG, B))
-    for row, a, tail in ((G_KP, lane.Kp, (2, 2)), (G_KD, lane.Kd, (2, 2)),
+    # the per-member gains and vectors as the rows of G (columns G_*)
+    G = np.zeros((B, NG))
+    for col, a, tail in ((G_KP, lane.Kp, (2, 2)), (G_KD, lane.Kd, (2, 2)),
                          (G_K3, lane.K3, (2, 2)), (G_V1, lane.v1, (2,)),
                          (G_V2, lane.v2, (2,)), (G_DIST, dist, (2,))):
         if a is not None:
             cols = rows(a, batch, tail)
-            G[row: row + cols.shape[1]] = cols.T
+            G[:, col: col + cols.shape[1]] = cols
     pn = np.zeros(7)  # the nominal 2R's (a1 … a5, fv1, fv2); zeros for laws without
     if lane.nominal is not None:
         pn[:] = np.asarray(lane.nominal, float)[:7]
     ref = lane.reference
     rp = np.zeros(1) if ref is None else np.ascontiguousarray(ref.params.rows(())[0])
-    X = np.empty((t.shape[0], B, nx))
-    U = np.empty((t.shape[0], B, 2))
-    X[0] = x0.reshape(B, nx)
-    status = np.zeros(B, dtype=np.int64)
-    fail = np.full(B, -1, dtype=np.int64)
-    loop = lane_loop(lane.kind, ref, mk)
-    args = (t, np.ascontiguousarray(mk.p, float), pn, rp, G, sb, tb, X, U, status, fail)
-    t0 = _time.perf_counter()
-    in_threads(B, LANES, scratch, lambda b0, b1, work: loop(b0, b1, *args, *work))
-    wall = _time.perf_counter() - t0
-    steps = t.shape[0] - 1
-    return {"t": t, "x": X.reshape((steps + 1,) + batch + (nx,)),
-            "u": U.reshape((steps + 1,) + batch + (2,)), "dt": h, "wall_time": wall,
-            "status": status, "fail": fail}
+    out = drive(lane_loop(lane.kind, ref, mk), t, (np.ascontiguousarray(mk.p, float), pn, rp),
+                (G,), rows(x0, batch, (nx,)), 2, sb, tb, block=LANES, work=scratch,
+                member_major=False, record_every=record_every, reduce=reduce)
+    out["batch"] = batch
+    return out

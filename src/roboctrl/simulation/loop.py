@@ -10,6 +10,7 @@ and batch of that structure (parameters travel as arrays).
 from __future__ import annotations
 
 import math
+import time as _time
 from collections.abc import Callable
 from typing import Any
 
@@ -19,12 +20,15 @@ from numpy.typing import ArrayLike, NDArray
 from ..kernel import LawKernel, ModelKernel, cached_jit, kernel_key
 
 __all__ = ["OK", "BAD_SAMPLE", "NONFINITE_STEP", "batch_loop", "scratch", "grid", "rows",
-           "in_threads", "threads"]
+           "in_threads", "threads", "stored_steps", "drive", "run"]
 
 # status codes of a member
 OK = 0
 BAD_SAMPLE = 1  # the check of sample k (state, torque, bounds) failed
 NONFINITE_STEP = 2  # the RK4 step produced a non-finite state at sample k
+
+#: the bytes of trajectory one chunk of members holds while a batch is reduced on the fly
+CHUNK_BYTES = 4 << 20
 
 _LOOPS: dict[str, object] = {}
 
@@ -39,18 +43,24 @@ def scratch(plant: ModelKernel, law: LawKernel) -> tuple[np.ndarray, ...]:
 
 
 def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
-    """The compiled loop ``run(b0, b1, t, p, P, dist, sb, tb, X, U, status, fail, *work)``.
+    """The compiled loop ``run(b0, b1, t, p, P, dist, sb, tb, re, X, U, XF, UF, status, fail,
+    *work)``.
 
-    It integrates the members ``b0 … b1-1`` with RK4 on the grid ``t`` and writes ``X``
-    (B, T, nx) and ``U`` (B, T, n), member-major, so a member writes contiguous memory.
-    ``P`` (B, ·) holds the law's parameter row of each member, ``dist`` (B, n) a constant
-    disturbance added to the torque, ``p`` the plant's parameters. On a bad sample
-    (non-finite, ``|q|, |q̇| > sb``, ``|u| > tb``) a member stops and ``status[b]`` /
-    ``fail[b]`` say what happened at which sample. The work arrays (:func:`scratch`) come
-    from the caller, so the loop allocates nothing and runs without reference counting and
-    without the GIL: parallelism comes from threads running disjoint ranges. With
-    ``share`` the plant reuses the :math:`M` and :math:`S\\dot q + g` the law left in its
-    scratch (same model, same parameters, same state).
+    It integrates the members ``b0 … b1-1`` with RK4 on the grid ``t`` and writes every
+    ``re``-th sample (and the last) to ``X`` (B, T, nx) and ``U`` (B, T, n), member-major, so
+    a member writes contiguous memory. ``P`` (B, ·) holds the law's parameter row of each
+    member, ``dist`` (B, n) a constant disturbance added to the torque, ``p`` the plant's
+    parameters. On a bad sample (non-finite, ``|q|, |q̇| > sb``, ``|u| > tb``) a member stops
+    and ``status[b]`` / ``fail[b]`` say what happened at which step, ``XF[b]`` / ``UF[b]``
+    the state and torque of that sample (of the last finite sample when the RK4 step turned
+    non-finite). The work arrays (:func:`scratch`) come from the caller, so the loop
+    allocates nothing and runs without reference counting and without the GIL: parallelism
+    comes from threads running disjoint ranges. With ``share`` the plant reuses the
+    :math:`M` and :math:`S\\dot q + g` the law left in its scratch (same model, same
+    parameters, same state).
+
+    Sample ``k`` is written to slot ``j = ⌈k / re⌉`` at every step, so a slot holds the last
+    sample written to it, the recorded one: no branch on the record.
     """
     key = kernel_key(batch_loop, plant, law, share)
     loop = _LOOPS.get(key)
@@ -61,7 +71,7 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
     NX = 2 * N + NZ
     SHARE = bool(share)
 
-    def run(b0, b1, t, p, P, dist, sb, tb, X, U, status, fail,
+    def run(b0, b1, t, p, P, dist, sb, tb, re, X, U, XF, UF, status, fail,
             x, xs, kk, u, q, dq, z, dz, tau, ddq, wl, wp):
         steps = t.shape[0] - 1
         h = t[steps] / steps
@@ -75,10 +85,13 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
                 wl[i] = math.nan
             status[b] = OK
             fail[b] = -1
+            j = 0  # the slot of this sample
+            c = 0  # k mod re
             for k in range(steps + 1):
                 tk = t[k]
                 last = k == steps
                 stop = False
+                jw = j
                 for st in range(1 if last else 4):
                     # the stage state xs and time ts
                     if st == 0:
@@ -102,10 +115,11 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
                     if st == 0:
                         bad = False
                         for i in range(N):
-                            U[b, k, i] = u[i]
+                            U[b, j, i] = u[i]
                             if not math.isfinite(u[i]) or abs(u[i]) > tb:
                                 bad = True
                         for i in range(NX):
+                            X[b, j, i] = x[i]
                             bad = bad or not math.isfinite(x[i])
                             if i < 2 * N:
                                 bad = bad or abs(x[i]) > sb
@@ -114,6 +128,8 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
                             fail[b] = k
                             stop = True
                             break
+                        if c == 0 or last:
+                            j += 1
                         if last:
                             break
                     for i in range(N):
@@ -127,18 +143,30 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
                         kk[st, N + i] = ddq[i]
                     for i in range(NZ):
                         kk[st, 2 * N + i] = dz[i]
-                if stop or last:
+                if stop:
+                    for i in range(NX):
+                        XF[b, i] = X[b, jw, i]
+                    for i in range(N):
+                        UF[b, i] = U[b, jw, i]
+                    break
+                if last:
                     break
                 finite = True
                 for i in range(NX):
                     x[i] = x[i] + h6 * (kk[0, i] + 2.0 * (kk[1, i] + kk[2, i]) + kk[3, i])
-                    X[b, k + 1, i] = x[i]
                     if not math.isfinite(x[i]):
                         finite = False
                 if not finite:
                     status[b] = NONFINITE_STEP
                     fail[b] = k + 1
+                    for i in range(NX):
+                        XF[b, i] = X[b, jw, i]
+                    for i in range(N):
+                        UF[b, i] = U[b, jw, i]
                     break
+                c += 1
+                if c == re:
+                    c = 0
 
     loop = _LOOPS[key] = cached_jit(run, key)
     return loop
@@ -163,6 +191,85 @@ def grid(x0: np.ndarray, t_final: float, dt: float
     steps = max(1, int(round(t_final / dt)))
     t = np.linspace(0.0, t_final, steps + 1)
     return batch, math.prod(batch), t, t_final / steps
+
+
+def stored_steps(steps: int, record_every: int) -> NDArray[np.int64]:
+    """The steps whose samples are stored: every ``record_every``-th and the last."""
+    ks = np.arange(0, steps + 1, record_every)
+    return ks if ks[-1] == steps else np.append(ks, steps)
+
+
+def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: np.ndarray,
+          n: int, sb: float, tb: float, *, block: int, work: Callable[[], tuple],
+          member_major: bool, record_every: int = 1, reduce: Callable | None = None
+          ) -> dict[str, Any]:
+    """Run a compiled loop ``loop(b0, b1, t, *consts, *members, sb, tb, re, X, U, XF, UF,
+    status, fail, *work)`` over the members of ``x0`` (B, nx) in threads (chunks of
+    multiples of ``block``); the raw result dict of :func:`roboctrl.simulate`.
+
+    ``members`` are the per-member arrays (member on axis 0); ``X``, ``U`` are member-major
+    (B, T, ·) or time-major (T, B, ·), their first sample the initial state. With
+    ``reduce`` nothing is stored: chunks of members of about :data:`CHUNK_BYTES` run one
+    after the other in each thread into a buffer of every step, and
+    ``reduce(members_slice, steps, X, U, fail)`` (time-major views) folds each chunk in.
+    """
+    B, nx = x0.shape
+    steps = t.shape[0] - 1
+    status = np.zeros(B, dtype=np.int64)
+    fail = np.full(B, -1, dtype=np.int64)
+    XF, UF = np.full((B, nx), np.nan), np.full((B, n), np.nan)
+
+    def buffers(sl, T):
+        m = sl.stop - sl.start
+        X = np.empty(((m, T) if member_major else (T, m)) + (nx,))
+        U = np.empty(X.shape[:2] + (n,))
+        (X[:, 0] if member_major else X[0])[...] = x0[sl]
+        return X, U
+
+    def tmajor(a):
+        return a.transpose(1, 0, 2) if member_major else a
+
+    ks = stored_steps(steps, 1 if reduce is not None else record_every)
+    t0 = _time.perf_counter()
+    if reduce is None:
+        X, U = buffers(slice(0, B), len(ks))
+        in_threads(B, block, work, lambda b0, b1, w: loop(
+            b0, b1, t, *consts, *members, sb, tb, record_every, X, U, XF, UF, status, fail, *w))
+        out = {"x": tmajor(X), "u": tmajor(U)}
+    else:
+        L = max(block, CHUNK_BYTES // (8 * (nx + n) * (steps + 1)) // block * block)
+
+        def call(b0, b1, w):
+            for c0 in range(b0, b1, L):
+                sl = slice(c0, min(b1, c0 + L))
+                X, U = buffers(sl, steps + 1)
+                loop(0, sl.stop - c0, t, *consts, *(a[sl] for a in members), sb, tb, 1, X, U,
+                     XF[sl], UF[sl], status[sl], fail[sl], *w)
+                reduce(sl, ks, tmajor(X), tmajor(U), fail[sl])
+
+        in_threads(B, L, work, call)
+        out = {}
+    out.update(t=t[ks], steps=ks, dt=float(t[-1] / steps), wall_time=_time.perf_counter() - t0,
+               status=status, fail=fail, fail_x=XF, fail_u=UF)
+    return out
+
+
+def run(mk: ModelKernel, lk: LawKernel, share: bool, dist: ArrayLike, x0: np.ndarray,
+        t_final: float, dt: float, sb: float, tb: float, *, record_every: int = 1,
+        reduce: Callable | None = None) -> dict[str, Any]:
+    """Any closed loop with kernels in the member loop (:func:`batch_loop`): the raw
+    result dict of :func:`drive`, with the run's ``batch`` shape."""
+    n = mk.n
+    batch, _, t, _ = grid(x0, t_final, dt)
+    batch = np.broadcast_shapes(lk.params.batch_shape, batch)
+    nx = x0.shape[-1]
+    x0 = rows(x0, batch, (nx,))
+    out = drive(batch_loop(mk, lk, share), t, (np.ascontiguousarray(mk.p, float),),
+                (lk.params.rows(batch), rows(dist, batch, (n,))), x0, n, sb, tb, block=1,
+                work=lambda: scratch(mk, lk), member_major=True, record_every=record_every,
+                reduce=reduce)
+    out["batch"] = batch
+    return out
 
 
 def rows(a: ArrayLike, batch: tuple[int, ...], tail: tuple[int, ...]) -> NDArray[np.float64]:

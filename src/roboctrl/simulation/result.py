@@ -1,4 +1,5 @@
-"""The result of a closed-loop run: time-major arrays and views on them."""
+"""The result of a closed-loop run: time-major arrays and views on them, or (a batch
+reduced on the fly) the per-member summary of the run."""
 
 from __future__ import annotations
 
@@ -20,11 +21,26 @@ if TYPE_CHECKING:
     from ..control.base import Controller
     from ..models.base import RobotModel
 
-__all__ = ["SimulationResult"]
+__all__ = ["SimulationResult", "SimulationSummary", "Reduction"]
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class _Run:
+    """What a result and a summary tell of their run (keyword-only fields)."""
+
+    robot: RobotModel | None = None
+    controller: Controller | None = None
+    method: str = "rk4"
+    backend: str = "numpy"
+    #: why the run is not on the compiled path ("" when it is): the part and the reason
+    backend_reason: str = ""
+    dt: float | None = None
+    wall_time: float = float("nan")
+    warnings: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True, eq=False)
-class SimulationResult:
+class SimulationResult(_Run):
     """A closed-loop trajectory, time-major: arrays of shape ``(T, *batch, k)``.
 
     Attributes
@@ -48,7 +64,14 @@ class SimulationResult:
         Further recorded signals (e.g. ``contact_force``) and notes.
     warnings : list of str
         Events the run reported instead of failing (e.g. a damped inverse near a
-        singularity, with the time).
+        singularity, with the time), and the failure of a run kept with
+        ``on_failure="keep"``.
+    record_every : int
+        Every how many integration steps a sample was stored (``dt`` is the step).
+    diverged, t_diverged : (*batch,)
+        Which members failed (state or torque non-finite or beyond a bound) and when
+        (NaN for members that ran to the end); a failed member's samples from its failure
+        on are NaN.
     """
 
     t: NDArray[np.float64]
@@ -56,14 +79,6 @@ class SimulationResult:
     dq: NDArray[np.float64]
     z: NDArray[np.float64]
     tau: NDArray[np.float64]
-    robot: RobotModel | None = None
-    controller: Controller | None = None
-    method: str = "rk4"
-    backend: str = "numpy"
-    #: why the run is not on the compiled path ("" when it is): the part and the reason
-    backend_reason: str = ""
-    dt: float | None = None
-    wall_time: float = float("nan")
     q_d: NDArray[np.float64] | None = None
     dq_d: NDArray[np.float64] | None = None
     p: NDArray[np.float64] | None = None
@@ -71,7 +86,9 @@ class SimulationResult:
     p_d: NDArray[np.float64] | None = None
     dp_d: NDArray[np.float64] | None = None
     extras: dict[str, Any] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
+    record_every: int = 1
+    diverged: NDArray[np.bool_] | None = None
+    t_diverged: NDArray[np.float64] | None = None
 
     @cached_property
     def e(self) -> NDArray[np.float64] | None:
@@ -131,11 +148,13 @@ class SimulationResult:
             k: (v[idx] if isinstance(v, np.ndarray) and v.ndim >= 2 + len(self.batch_shape) else v)
             for k, v in self.extras.items()
         }
+        flags = {k: None if getattr(self, k) is None else getattr(self, k)[index]
+                 for k in ("diverged", "t_diverged")}
         return SimulationResult(
             t=self.t, robot=self.robot, controller=self.controller, method=self.method,
             backend=self.backend, backend_reason=self.backend_reason, dt=self.dt,
-            wall_time=self.wall_time, extras=extras,
-            warnings=list(self.warnings), **kw,
+            wall_time=self.wall_time, extras=extras, warnings=list(self.warnings),
+            record_every=self.record_every, **flags, **kw,
         )
 
     def summary(self) -> dict[str, float]:
@@ -171,3 +190,135 @@ class SimulationResult:
                 for i in range(a.shape[-1]):
                     cols[f"{name}{i + 1}"] = a[:, i]
         return pd.DataFrame(cols)
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationSummary(_Run):
+    """A run reduced on the fly (``simulate(..., summary_only=True)``): per member, the
+    final sample and the extremes of the run, no trajectory.
+
+    The reductions run over every integration step. With :math:`\\|e(t)\\|_2` the error
+    norm of :meth:`SimulationResult.error_norm`: ``e_final`` :math:`= \\|e(t_f)\\|`,
+    ``e_max`` :math:`= \\max_t \\|e(t)\\|`, ``e_rms`` :math:`= (\\frac1{t_f}\\int_0^{t_f}
+    \\|e\\|^2 dt)^{1/2}` (trapezoidal), ``tau_peak`` :math:`= \\max_t |\\tau_i(t)|`. A failed
+    member (``diverged``) has NaN in all of them.
+
+    Attributes
+    ----------
+    t_final : float
+    q, dq, z, tau : (*batch, ·)
+        The final sample.
+    e_final, e_max, e_rms : (*batch,) or None
+        None for a law without a reference.
+    tau_peak : (*batch, n)
+    diverged, t_diverged : (*batch,)
+    """
+
+    t_final: float
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    z: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    tau_peak: NDArray[np.float64]
+    diverged: NDArray[np.bool_]
+    t_diverged: NDArray[np.float64]
+    e_final: NDArray[np.float64] | None = None
+    e_max: NDArray[np.float64] | None = None
+    e_rms: NDArray[np.float64] | None = None
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return self.q.shape[:-1]
+
+    def _need(self, a: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        if a is None:
+            raise ParameterError(
+                "summary: expected a run of a law with a reference (law.reference), got one "
+                f"without ({type(self.controller).__name__}), so it has no tracking error"
+            )
+        return a
+
+    def final_error(self) -> NDArray[np.float64]:
+        """:math:`\\|e(t_f)\\|_2`, shape ``batch``."""
+        return self._need(self.e_final)
+
+    def max_error(self) -> NDArray[np.float64]:
+        """:math:`\\max_t \\|e(t)\\|_2`, shape ``batch``."""
+        return self._need(self.e_max)
+
+    def rms_error(self) -> NDArray[np.float64]:
+        """Root-mean-square of :math:`\\|e(t)\\|_2` over the run, shape ``batch``."""
+        return self._need(self.e_rms)
+
+    def peak_torque(self) -> NDArray[np.float64]:
+        """:math:`\\max_t |\\tau_i(t)|` per joint, shape ``(*batch, n)``."""
+        return self.tau_peak
+
+    def summary(self) -> dict[str, float]:
+        """The worst member's final and RMS error, peak torque, and the wall time."""
+        out = {"wall_time": float(self.wall_time)}
+        if self.e_final is not None:
+            out["final_error"] = float(np.max(self.e_final))
+            out["rms_error"] = float(np.max(self.e_rms))
+        out["peak_torque"] = float(np.max(self.tau_peak))
+        return out
+
+
+class Reduction:
+    """The per-member reductions of :class:`SimulationSummary`, folded in chunk by chunk.
+
+    ``reduction(members, steps, X, U, fail)`` takes time-major samples ``X`` (T, m, nx),
+    ``U`` (T, m, n) of the members ``members`` (a slice) at the integration steps ``steps``
+    (consecutive chunks of a member arrive in time order) and ``fail``, each member's failed
+    step or -1: samples from the failure on count as NaN. ``error(t, X, members)`` gives
+    the tracking error (T, m, k), or is None. Chunks of disjoint members may be folded in
+    from several threads at once.
+    """
+
+    def __init__(self, B: int, nx: int, n: int, steps: int, dt: float,
+                 error: Any = None) -> None:
+        self.steps, self.dt, self.error = steps, dt, error
+        self.x, self.u = np.full((B, nx), np.nan), np.full((B, n), np.nan)
+        self.peak = np.zeros((B, n))
+        self.e2 = {k: np.zeros(B) for k in ("max", "int", "final")}
+        self.prev = np.full((2, B), np.nan)  # the time and |e|² of a member's last sample
+
+    def __call__(self, members: slice, steps: NDArray[np.int64], X: NDArray[np.float64],
+                 U: NDArray[np.float64], fail: NDArray[np.int64]) -> None:
+        if np.any(fail >= 0):
+            after = steps[:, None] >= np.where(fail >= 0, fail, self.steps + 1)[None, :]
+            X[after], U[after] = np.nan, np.nan
+        peak = self.peak[members]
+        np.maximum(peak, np.abs(U).max(axis=0), out=peak)
+        last = steps[-1] == self.steps
+        if last:
+            self.x[members], self.u[members] = X[-1], U[-1]
+        if self.error is None:
+            return
+        t = steps * self.dt
+        e = self.error(t, X, members)
+        en2 = np.einsum("tmk,tmk->tm", e, e)
+        mx = self.e2["max"][members]
+        np.maximum(mx, en2.max(axis=0), out=mx)
+        area = 0.5 * ((en2[1:] + en2[:-1]) * np.diff(t)[:, None]).sum(axis=0)
+        t0, e0 = self.prev[:, members]
+        join = 0.5 * (e0 + en2[0]) * (t[0] - t0)
+        self.e2["int"][members] += area + np.where(np.isnan(t0), 0.0, join)
+        self.prev[0, members], self.prev[1, members] = t[-1], en2[-1]
+        if last:
+            self.e2["final"][members] = en2[-1]
+
+    def summary(self, batch: tuple[int, ...], n: int, **kw: Any) -> SimulationSummary:
+        """The :class:`SimulationSummary` of the folded run (``kw``: its other fields)."""
+        x = self.x.reshape(batch + self.x.shape[-1:])
+        span = self.steps * self.dt
+        errors = {}
+        if self.error is not None:
+            rms = np.sqrt(self.e2["int"] / span) if self.steps else np.sqrt(self.e2["final"])
+            errors = {k: np.sqrt(self.e2[w]).reshape(batch) for k, w in
+                      (("e_final", "final"), ("e_max", "max"))}
+            errors["e_rms"] = rms.reshape(batch)
+        return SimulationSummary(
+            t_final=span, q=x[..., :n], dq=x[..., n:2 * n], z=x[..., 2 * n:],
+            tau=self.u.reshape(batch + (n,)), tau_peak=self.peak.reshape(batch + (n,)),
+            **errors, **kw)
