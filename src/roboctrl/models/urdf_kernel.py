@@ -4,9 +4,13 @@
 tree (1-DoF revolute and prismatic joints with fixed placements and axes) into straight-line
 scalar code — every loop over joints unrolled, the constants of the tree (placements, axes,
 the end-effector offset) folded in, zero parameters dropped — written once to the
-generated-code cache (:func:`roboctrl._cache.generated_module`) and jitted by numba. The
-algorithms, in world coordinates at the world origin (spatial vectors
-:math:`[v; \\omega]`, linear part first, as in Pinocchio), for joint :math:`j` with parent
+generated-code cache (:func:`roboctrl._cache.generated_module`) and compiled through LLVM
+by :func:`~roboctrl.models._straightline.compile_function` (numba's own front end would
+take ~20 s for a 6-joint Coriolis matrix; this takes ~0.5 s). Each revolute joint's sine
+and cosine come from one range reduction and two polynomials (:func:`sincos`, within an
+ulp of libm; a third of the cost of two libm calls). The algorithms, in world coordinates
+at the world origin (spatial vectors :math:`[v; \\omega]`, linear part first, as in
+Pinocchio), for joint :math:`j` with parent
 :math:`\\lambda(j)`, world axis :math:`a_j` through the point :math:`o_j` and motion
 subspace :math:`s_j = [o_j \\times a_j; a_j]` (revolute) or :math:`[a_j; 0]` (prismatic):
 
@@ -45,14 +49,16 @@ h \\times v + \\bar I\\omega]`).
   with the base accelerating at :math:`-g_0`.
 - The end-effector point :math:`p_e`, its Jacobian (columns :math:`a_k \\times (p_e - o_k)`
   or :math:`a_k` over the support of its joint) and :math:`\\dot J`.
+- The two-velocity regressor of Pinocchio's inertial parameters (:meth:`_Terms.regressor`).
 
 The generated module depends on the structure only: the parameter vector ``p`` (10
 inertial parameters per body in Pinocchio's order, the damping, the armature, the gravity)
 is an argument, so one compiled loop serves every parameter set with the same zero pattern.
-Before the kernel is used, the generated functions (plain Python, run uninterpreted by
-numba) are compared with Pinocchio at seeded random states (:func:`check`); when they
-disagree, or the tree is beyond :data:`MAX_JOINTS`, :class:`~roboctrl.kernel.NoKernel` says
-why and the robot runs on the numpy path (Pinocchio), which stays the reference.
+When the kernel is first built (the first compiled run of the robot), the generated
+functions — run as plain Python, the text the compiled code is translated from — are
+compared with Pinocchio at seeded random states (:func:`check`); when they disagree, or
+the tree is beyond :data:`MAX_JOINTS`, :class:`~roboctrl.kernel.NoKernel` says why and the
+robot runs on the numpy path (Pinocchio), which stays the reference.
 """
 
 from __future__ import annotations
@@ -75,7 +81,8 @@ if TYPE_CHECKING:
     from ..kernel import ModelKernel
     from .urdf import URDFRobot
 
-__all__ = ["MAX_JOINTS", "Tree", "tree_of", "module_of", "check", "model_kernel"]
+__all__ = ["MAX_JOINTS", "RTOL", "Tree", "tree_of", "parameter_vector", "module_source",
+           "module_of", "evaluate", "check", "model_kernel", "sincos"]
 
 #: version of the generated module's layout (part of its name)
 _VERSION = "1"
