@@ -40,11 +40,12 @@ def _metrics(spec: StudySpec, res) -> dict:
 
 def _simulate(spec, robot, law):
     # no lock: the loops have no numba parallel=True region, and each call owns its work
-    # arrays, so the chunks of a threaded Dask worker simulate concurrently
+    # arrays, so the chunks of a threaded Dask worker simulate concurrently; a diverging
+    # member does not stop the others (on_failure="keep": result.diverged marks it)
     from .. import simulate
 
     return simulate(robot, law, spec.t_final, spec.q0, spec.dq0, dt=spec.dt,
-                    state_bound=spec.state_bound, backend=spec.backend)
+                    state_bound=spec.state_bound, backend=spec.backend, on_failure="keep")
 
 
 def _run_members(spec, robot, members, rows, out):
@@ -57,29 +58,50 @@ def _run_members(spec, robot, members, rows, out):
     _run_batch(spec, robot, law, members, rows, out)
 
 
+def _diverged(out, rows, times):
+    for k in out:
+        if k == "diverged":
+            out[k][rows] = True
+        elif k == "converged":
+            out[k][rows] = False
+        else:
+            out[k][rows] = np.nan
+    out["t_diverged"][rows] = times
+
+
+def _split(spec, robot, members, rows, out):
+    half = len(rows) // 2
+    _run_members(spec, robot, members[:half], rows[:half], out)
+    _run_members(spec, robot, members[half:], rows[half:], out)
+
+
 def _run_batch(spec, robot, law, members, rows, out):
+    rows = np.asarray(rows)
     try:
         res = _simulate(spec, robot, law)
-    except SimulationError as err:
+    except SimulationError as err:  # a failure at the first sample: nothing ran
         if len(rows) == 1:
-            for k in out:
-                if k == "diverged":
-                    out[k][rows[0]] = True
-                elif k == "converged":
-                    out[k][rows[0]] = False
-                else:
-                    out[k][rows[0]] = np.nan
-            out["t_diverged"][rows[0]] = np.nan if err.time is None else float(err.time)
-            return
-        half = len(rows) // 2
-        _run_members(spec, robot, members[:half], rows[:half], out)
-        _run_members(spec, robot, members[half:], rows[half:], out)
+            _diverged(out, rows, np.nan if err.time is None else float(err.time))
+        else:
+            _split(spec, robot, members, rows, out)
         return
+    failed = np.zeros(len(rows), bool) if res.diverged is None else \
+        np.broadcast_to(res.diverged, (len(rows),)).copy()
     m = _metrics(spec, res)
+    try:
+        custom = [(name, np.asarray(fn(res), float).reshape(len(rows)))
+                  for name, fn in spec.custom]
+    except Exception:
+        if not failed.any() or len(rows) == 1:
+            raise
+        _split(spec, robot, members, rows, out)  # a custom metric that cannot take NaN rows
+        return
     for k in spec.metrics:
         out[k][rows] = m[k]
-    for name, fn in spec.custom:
-        out[name][rows] = np.asarray(fn(res), float).reshape(len(rows))
+    for name, values in custom:
+        out[name][rows] = values
+    if failed.any():
+        _diverged(out, rows[failed], np.broadcast_to(res.t_diverged, (len(rows),))[failed])
 
 
 def run_chunk(spec: StudySpec, index: int) -> dict:
