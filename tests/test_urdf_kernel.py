@@ -281,6 +281,23 @@ def test_fallback_when_the_tree_is_too_large(monkeypatch):
         res.backend_reason
 
 
+def test_a_robot_is_checked_once(monkeypatch):
+    robot = URDFRobot.from_xml(pendulum_text(), gravity=(0.0, -9.81, 0.0))
+    calls = []
+    check = uk.check
+    monkeypatch.setattr(uk, "check", lambda *a, **k: calls.append(1) or check(*a, **k))
+    for law in (PD(Kp=10.0, Kd=2.0, q_d=[0.1]),
+                FeedbackLinearization(robot, Kp=10.0, Kd=5.0, reference=[0.2])):
+        assert simulate(robot, law, 0.01, [0.0]).backend == "compiled"
+    assert robot.kernel().key == robot.kernel().key and len(calls) == 1
+    # and a refusal is remembered with its reason
+    monkeypatch.setattr(uk, "MAX_JOINTS", 0)
+    other = URDFRobot.from_xml(pendulum_text(), gravity=(0.0, -9.81, 0.0))
+    for _ in range(2):
+        with pytest.raises(uk.NoKernel, match="more than the 0 of a generated kernel"):
+            other.kernel()
+
+
 # -- the pieces ----------------------------------------------------------------------------
 def test_sincos_is_within_an_ulp_of_libm():
     xs = np.concatenate([np.linspace(-40.0, 40.0, 40001),

@@ -67,6 +67,7 @@ import dataclasses
 import functools
 import hashlib
 import math
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -883,9 +884,27 @@ def check(robot: URDFRobot, module: Any, p: np.ndarray, *, states: int = 3,
     return ""
 
 
+#: the kernel, or the reason there is none, of each robot of this process (a robot is
+#: immutable: its check is made once, however many laws take it as their nominal model)
+_MADE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def model_kernel(robot: URDFRobot) -> ModelKernel:
     """The :class:`~roboctrl.kernel.ModelKernel` of a URDF robot (module notes), or
     :class:`~roboctrl.kernel.NoKernel` with the reason it runs on Pinocchio."""
+    made = _MADE.get(robot)
+    if made is None:
+        try:
+            made = _make(robot)
+        except NoKernel as exc:
+            made = exc
+        _MADE[robot] = made
+    if isinstance(made, NoKernel):
+        raise NoKernel(str(made))
+    return made
+
+
+def _make(robot):
     from ..kernel import kernel_key, memo
 
     if robot.n > MAX_JOINTS:
