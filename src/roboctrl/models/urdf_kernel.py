@@ -8,7 +8,7 @@ generated-code cache (:func:`roboctrl._cache.generated_module`) and compiled thr
 by :func:`~roboctrl.models._straightline.compile_function` (numba's own front end would
 take ~20 s for a 6-joint Coriolis matrix; this takes ~0.5 s). Each revolute joint's sine
 and cosine come from one range reduction and two polynomials (:func:`sincos`, within an
-ulp of libm; a third of the cost of two libm calls). The algorithms, in world coordinates
+ulp of libm, half the time of the two libm calls). The algorithms, in world coordinates
 at the world origin (spatial vectors :math:`[v; \\omega]`, linear part first, as in
 Pinocchio), for joint :math:`j` with parent
 :math:`\\lambda(j)`, world axis :math:`a_j` through the point :math:`o_j` and motion
