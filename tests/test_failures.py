@@ -341,3 +341,22 @@ def test_bad_new_keywords_are_named():
                      (dict(summary_only="no"), "summary_only")):
         with pytest.raises(ParameterError, match=f"^{name}: expected"):
             roboctrl.simulate(ROBOT, law, 0.1, Q0, **kw)
+
+
+def test_an_adaptive_step_that_cannot_be_taken_is_a_failure_with_context(monkeypatch):
+    import scipy.integrate
+
+    class Stuck(scipy.integrate.RK45):  # gives up after 0.1 s, as RK45 does when its step
+        def step(self):                 # falls below the spacing of floats
+            if self.t > 0.1:
+                self.status = "failed"
+                return "Required step size is less than spacing between numbers."
+            return super().step()
+
+    monkeypatch.setattr(scipy.integrate, "RK45", Stuck)
+    law = PD(Kp=50.0, Kd=10.0, q_d=[0.3, 0.2])
+    err = _fail("numpy", law, method="adaptive")
+    assert "the integrator failed (Required step size is less than spacing between numbers)" \
+        in str(err)
+    assert 0.1 < err.time < 0.2
+    _context(err, 0.1)

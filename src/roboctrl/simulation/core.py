@@ -678,13 +678,13 @@ def _run_adaptive(f, x0, t_final, dt, n, sb, tb, *, rtol, atol, record_every=1, 
     while solver is not None and k <= steps:
         again = False
         try:
-            solver.step()
+            message = solver.step()
         except _NonFinite as exc:
             rec.failed(exc.args[0], NONFINITE_STEP, k, hold, rec.u)
             again = True
         else:
             if solver.status == "failed":
-                rec.message = "a step size below the spacing of floats"
+                rec.message = str(message).rstrip(".")
                 rec.failed(~rec.dead, STEP_FAILED, k, hold, rec.u)
                 break
             dense = solver.dense_output()
