@@ -436,11 +436,25 @@ def _rowwise(fn, q, *more):
 
 
 # -- the numpy path -------------------------------------------------------------------------
+def _rows_bad(a):
+    """The members whose row of ``a`` holds a non-finite value, or None when none does."""
+    if np.isfinite(a).all():
+        return None
+    return ~np.isfinite(a).all(axis=-1)
+
+
+def _either(a, b):
+    return b if a is None else a if b is None else a | b
+
+
 def _masked(dx, bad, dead):
     """The stage derivative: NaN for members whose stage turned bad (the step fails as it
-    would have), zero for failed members (their state stays put, finite)."""
-    if bad.any() or dead.any():
-        dx = np.where(dead[..., None], 0.0, np.where(bad[..., None], np.nan, dx))
+    would have), zero for failed members (their state stays put, finite); ``None`` masks
+    mean no such member."""
+    if bad is not None:
+        dx = np.where(bad[..., None], np.nan, dx)
+    if dead is not None:
+        dx = np.where(dead[..., None], 0.0, dx)
     return dx
 
 
@@ -449,13 +463,14 @@ def _field(robot, controller, disturbance, environment):
 
     A member whose stage state ``xs`` or law output is non-finite is ``bad``: the parts see
     its last sample ``x`` and zero torque instead (a model refuses non-finite input), and its
-    derivative is NaN, so its step fails at the next sample, as in the compiled loop."""
+    derivative is NaN, so its step fails at the next sample, as in the compiled loop. The
+    masks ``dead`` (the failed members) and ``bad`` are None when empty."""
     n = robot.n
     dist = _disturbance_fn(disturbance, n)
 
     def f(t, xs, x, dead):
-        bad = ~np.isfinite(xs).all(axis=-1)
-        if bad.any():
+        bad = _rows_bad(xs)
+        if bad is not None:
             xs = np.where(bad[..., None], x, xs)
         q, dq, z = xs[..., :n], xs[..., n : 2 * n], xs[..., 2 * n :]
         u = np.broadcast_to(np.asarray(controller.torque(t, q, dq, z), dtype=float),
@@ -465,9 +480,9 @@ def _field(robot, controller, disturbance, environment):
             tau = tau + dist(t, q, dq)
         if environment is not None:
             tau = tau + environment.generalized_force(robot, q, dq)
-        off = ~np.isfinite(tau).all(axis=-1)
-        if off.any():
-            bad = bad | off
+        off = _rows_bad(tau)
+        if off is not None:
+            bad = _either(bad, off)
             tau = np.where(off[..., None], 0.0, tau)
         ddq = robot.forward_dynamics(q, dq, tau)
         parts = [np.broadcast_to(dq, ddq.shape), ddq]
@@ -483,12 +498,12 @@ def _plain(f):
     """A plain field ``f(t, x) -> (dx, u)`` in the checked form of :func:`_field`."""
 
     def g(t, xs, x, dead):
-        bad = ~np.isfinite(xs).all(axis=-1)
-        if bad.any():
+        bad = _rows_bad(xs)
+        if bad is not None:
             xs = np.where(bad[..., None], x, xs)
         dx, u = f(t, xs)
         u = np.asarray(u, float)
-        bad = bad | ~np.isfinite(u).all(axis=-1)
+        bad = _either(bad, _rows_bad(u))
         return _masked(dx, bad, dead), u, bad
 
     return g
@@ -513,6 +528,7 @@ class _Recorder:
         self.fail = np.full(self.batch, -1, dtype=np.int64)
         self.XF, self.UF = np.full(shape, np.nan), np.full(self.batch + (n,), np.nan)
         self.dead = np.zeros(self.batch, dtype=bool)
+        self.mask = None  # dead, once a member failed
         self.u = np.full(self.batch + (n,), np.nan)  # the torque of the last sample
         self.message = ""
 
@@ -522,16 +538,22 @@ class _Recorder:
         np.copyto(self.XF, x, where=mask[..., None])
         np.copyto(self.UF, u, where=mask[..., None])
         self.dead |= mask
+        self.mask = self.dead
 
     def sample(self, k, x, u, bad):
         """Check sample k and record it; the members that failed at it, or None."""
-        over = bad | (np.abs(x[..., : 2 * self.n]) > self.sb).any(axis=-1)
-        if self.tb is not None:
-            over = over | (np.abs(u) > self.tb).any(axis=-1)
-        over = over & ~self.dead
-        fails = over if over.any() else None
-        if fails is not None:
-            self.failed(fails, BAD_SAMPLE, k, x, u)
+        fails = None
+        if bad is not None or not np.abs(x[..., : 2 * self.n]).max() <= self.sb or (
+                self.tb is not None and not np.abs(u).max() <= self.tb):
+            over = (np.abs(x[..., : 2 * self.n]) > self.sb).any(axis=-1)
+            if bad is not None:
+                over = over | bad
+            if self.tb is not None:
+                over = over | (np.abs(u) > self.tb).any(axis=-1)
+            over = over & ~self.dead
+            if over.any():
+                fails = over
+                self.failed(fails, BAD_SAMPLE, k, x, u)
         self.u = u
         if k % self.re == 0 or k == self.steps:
             self.X[self.j], self.U[self.j] = x, u
@@ -543,8 +565,9 @@ class _Recorder:
     def step(self, k, xn, x):
         """The state after the step to sample k: a member whose step turned non-finite
         fails there (with its last finite sample) and keeps ``x``."""
-        nf = ~np.isfinite(xn).all(axis=-1) & ~self.dead
-        if nf.any():
+        nf = _rows_bad(xn)
+        if nf is not None:
+            nf = nf & ~self.dead
             self.failed(nf, NONFINITE_STEP, k, x, self.u)
             xn = np.where(nf[..., None], x, xn)
         return xn
@@ -620,15 +643,15 @@ def _run_rk4(f, x0, t_final, dt, n, sb, tb, *, record_every=1, reduce=None, prog
     x = x0.copy()
     for k in range(steps + 1):
         tk = t[k]
-        k1, u, bad = f(tk, x, x, rec.dead)
+        k1, u, bad = f(tk, x, x, rec.mask)
         fails = rec.sample(k, x, u, bad)
-        if k == steps or rec.dead.all():
+        if k == steps or (rec.mask is not None and rec.dead.all()):
             break
         if fails is not None:
             k1 = np.where(fails[..., None], 0.0, k1)
-        k2 = f(tk + hh, x + hh * k1, x, rec.dead)[0]
-        k3 = f(tk + hh, x + hh * k2, x, rec.dead)[0]
-        k4 = f(tk + h, x + h * k3, x, rec.dead)[0]
+        k2 = f(tk + hh, x + hh * k1, x, rec.mask)[0]
+        k3 = f(tk + hh, x + hh * k2, x, rec.mask)[0]
+        k4 = f(tk + h, x + h * k3, x, rec.mask)[0]
         x = rec.step(k + 1, x + h6 * (k1 + 2.0 * (k2 + k3) + k4), x)
         bar.update(k + 1)
     bar.close()
@@ -656,10 +679,9 @@ def _run_adaptive(f, x0, t_final, dt, n, sb, tb, *, rtol, atol, record_every=1, 
     k = 0
 
     def fun(s, y):
-        dx, _, bad = f(s, y.reshape(shape), hold, rec.dead)
-        bad = bad & ~rec.dead
-        if bad.any():
-            raise _NonFinite(bad)
+        dx, _, bad = f(s, y.reshape(shape), hold, rec.mask)
+        if bad is not None and (bad & ~rec.dead).any():
+            raise _NonFinite(bad & ~rec.dead)
         return dx.ravel()
 
     def start(s, y):
@@ -671,7 +693,7 @@ def _run_adaptive(f, x0, t_final, dt, n, sb, tb, *, rtol, atol, record_every=1, 
                 rec.failed(exc.args[0], NONFINITE_STEP, k, hold, rec.u)
         return None
 
-    _, u, bad = f(0.0, x0, x0, rec.dead)
+    _, u, bad = f(0.0, x0, x0, None)
     rec.sample(0, x0, u, bad)
     k, nfev = 1, 0
     solver = start(0.0, x0)
@@ -690,7 +712,7 @@ def _run_adaptive(f, x0, t_final, dt, n, sb, tb, *, rtol, atol, record_every=1, 
             dense = solver.dense_output()
             while k <= steps and t[k] <= solver.t:
                 xk = np.where(rec.dead[..., None], hold, dense(t[k]).reshape(shape))
-                _, u, bad = f(t[k], xk, hold, rec.dead)
+                _, u, bad = f(t[k], xk, hold, rec.mask)
                 again |= rec.sample(k, xk, u, bad) is not None
                 hold = np.where(rec.dead[..., None], hold, xk)
                 k += 1
