@@ -4,17 +4,25 @@ agreement with the numpy path."""
 
 from __future__ import annotations
 
+import ast
+import json
 import os
 import pickle
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+import sympy as sp
 
 import roboctrl
+from roboctrl._cache import source_hash
 from roboctrl.control import PD, PDGravityCancellation
+from roboctrl.errors import CacheWarning
 from roboctrl.models.symbolic import derive_robot, planar
+from roboctrl.models.symbolic.codegen import _code
+from roboctrl.models.symbolic.generated import _KERNEL_NAMES, _translator
 
 pytest.importorskip("numba")
 # the models come from the user's cache (as in test_compiled): their compiled kernels are
@@ -92,9 +100,111 @@ def test_kernel_key_names_the_structure_not_the_values(models):
     assert k.key == heavier.key and k.forward_dynamics is heavier.forward_dynamics
     assert not np.array_equal(k.p, heavier.p)
     assert k.key != models["ur5"].kernel().key
-    # the compiled kernels wrap the plain functions of compiled_kernels()
+    # it names the generated text and the translator that compiles it
+    assert source_hash(num.module) in k.key and _translator(num.module) in k.key
+    assert _translator(num.module).startswith("llvm@")
     plain, p = num.compiled_kernels()
-    assert k.inertia.py_func is plain["inertia"] and np.array_equal(p, k.p)
+    assert np.array_equal(p, k.p)
+
+
+@pytest.mark.parametrize("name", ["3r", "ur5", "2r_friction"])
+def test_compiled_kernels_equal_the_generated_python_bit_for_bit(models, name):
+    """The kernels are translated from the text of the generated functions (through LLVM,
+    no reassociation, no fused multiply–adds): the same operations in the same order."""
+    num = models[name]
+    k, (plain, p) = num.kernel(), num.compiled_kernels()
+    n, m, r = num.n, num.task_dim, num.parameters.size
+    shapes = {"inertia": (n, n), "coriolis_matrix": (n, n), "gravity": (n,), "friction": (n,),
+              "regressor": (n, r), "forward_kinematics": (m,), "jacobian": (m, n),
+              "jacobian_dot": (m, n)}
+    args = {"inertia": "q", "coriolis_matrix": "q dq", "gravity": "q", "friction": "dq",
+            "regressor": "q dq dqr ddqr", "forward_kinematics": "q", "jacobian": "q",
+            "jacobian_dot": "q dq"}
+    for seed in range(4):
+        state = dict(zip(("q", "dq", "dqr", "ddqr"), _state(n, 20 + seed)))
+        state["q"] = state["q"] * 3.0  # beyond one turn's half too
+        for what, shape in shapes.items():
+            xs = [state[a] for a in args[what].split()]
+            fast, slow = np.full(shape, np.nan), np.full(shape, np.nan)
+            getattr(k, what)(*xs, k.p, fast)
+            plain[what](*xs, p, slow)
+            np.testing.assert_array_equal(fast, slow, err_msg=what)
+
+
+def test_kernel_text_is_straight_line_arithmetic(models):
+    """The compiled kernels use only what the translator reads: assignments, + - *,
+    math.sin/cos, float constants (no division, no powers)."""
+    source = Path(models["ur5"].module.__file__).read_text(encoding="utf-8")
+    functions = {f.name: f for f in ast.parse(source).body if isinstance(f, ast.FunctionDef)}
+    for name in _KERNEL_NAMES:
+        for node in ast.walk(functions["k_" + name]):
+            if isinstance(node, ast.BinOp):
+                assert isinstance(node.op, (ast.Add, ast.Sub, ast.Mult)), (name, ast.dump(node))
+            if isinstance(node, ast.Call):
+                assert ast.unparse(node.func) in ("math.sin", "math.cos"), (name, ast.dump(node))
+    # the numpy functions keep their powers (the printer of the kernels differs)
+    assert any(isinstance(node, ast.Pow) for node in ast.walk(functions["v_inertia"]))
+
+
+def test_kernel_printer_folds_constants_and_expands_powers():
+    x, y = sp.symbols("x y")
+    assert _code(x**3 * y, "kernel") == "y*(x*x*x)" and _code(-x**2, "kernel") == "-(x*x)"
+    assert _code((x + y)**2, "kernel") == "((x + y)*(x + y))"
+    rng = np.random.default_rng(4)
+    for p, q in rng.integers(1, 10**6, (200, 2)):
+        text = _code(sp.Rational(int(p), int(q)) * x, "kernel")
+        value = float(text.split("*")[0].strip("()"))
+        assert value == int(p) / int(q), text  # what Python folds the literal (p/q) to
+    assert _code(-sp.Rational(17, 40) * x, "kernel") == "-0.425*x"
+    assert _code(sp.Rational(17, 40) * x) == "((17/40))*x"  # numpy text unchanged
+    with pytest.raises(ValueError, match="positive integer power"):
+        _code(x**-1, "kernel")
+    with pytest.raises(ValueError, match="positive integer power"):
+        _code(sp.sqrt(x), "kernel")
+
+
+def test_a_second_process_loads_the_kernels_without_translating(tmp_path):
+    """The kernel key is the same in every process, and the compiled kernels are cached
+    on disk under it: a second process neither parses nor translates the text."""
+    code = ("import json, numpy as np\n"
+            "from roboctrl.models import _straightline\n"
+            "from roboctrl.models.symbolic import planar\n"
+            "m = planar(2).numeric(l1=1.0, l2=0.7, m1=2.0, m2=1.0, dc1=0.5, dc2=0.3, "
+            "I1=0.1, I2=0.05, g0=9.81)\n"
+            "k = m.kernel(); M = np.empty((2, 2)); q = np.array([0.3, -1.1])\n"
+            "k.inertia(q, k.p, M)\n"
+            "print(json.dumps([k.key, M.tolist(), m.inertia(q).tolist(),\n"
+            "                  _straightline._functions.cache_info().misses]))")
+    env = {**os.environ, "ROBOCTRL_CACHE": str(tmp_path / "rc"),
+           "NUMBA_CACHE_DIR": str(tmp_path / "nb")}
+    run = lambda: json.loads(subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True,
+        check=True).stdout.strip().splitlines()[-1])
+    first, second = run(), run()
+    assert first[0] == second[0] and first[3] == 1 and second[3] == 0
+    assert first[1] == second[1]
+    np.testing.assert_allclose(first[1], first[2], rtol=1e-14)
+    assert list((tmp_path / "nb").glob("rc-*/roboctrl_sym_*.k_inertia-*.nbi"))
+
+
+def test_a_model_kept_in_memory_is_jitted_by_numba(tmp_path, monkeypatch):
+    blocker = tmp_path / "not_a_directory"
+    blocker.write_text("")
+    monkeypatch.setenv("ROBOCTRL_CACHE", str(blocker / "cache"))
+    with pytest.warns(CacheWarning):  # (a structure no other test derives)
+        num = planar(1, friction=True).numeric(l1=1.0, m1=2.0, dc1=0.5, I1=0.1, g0=9.81,
+                                               fv1=0.2)
+    assert num.module.__file__ == ""
+    k = num.kernel()
+    assert _translator(num.module) == "numba" and k.key.endswith(",'numba')")
+    M, g, f, q = np.empty((1, 1)), np.empty(1), np.empty(1), np.array([0.3])
+    k.inertia(q, k.p, M)
+    k.gravity(q, k.p, g)
+    k.friction(np.array([1.5]), k.p, f)
+    # one link: M = I1 + m1 dc1², g = g0 m1 dc1 cos q1, F_v q̇ = fv1 q̇
+    np.testing.assert_allclose(M, [[0.1 + 2.0 * 0.25]], rtol=1e-15)
+    np.testing.assert_allclose(g, [9.81 * 2.0 * 0.5 * np.cos(0.3)], rtol=1e-15)
+    np.testing.assert_allclose(f, [0.2 * 1.5], rtol=1e-15)
 
 
 def test_importing_and_using_a_model_does_not_import_numba(tmp_path):

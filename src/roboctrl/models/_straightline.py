@@ -15,7 +15,10 @@ which :func:`compile_function` translates to LLVM IR itself, inside a numba intr
 jitted wrapper compiles in a fraction of a second, is callable from Python and from other
 jitted code, and performs the same IEEE operations in the same order as the Python text (no
 reassociation, no contraction into fused multiply–adds), so its results equal the
-interpreted function's bit for bit.
+interpreted function's bit for bit. A function of a generated module (a file) can be
+cached on disk under a key that names its text and this translator: it is then named after
+that module (its machine-code symbol and its cache entry), and another process loads it
+without parsing or translating anything.
 """
 
 from __future__ import annotations
@@ -29,10 +32,16 @@ from typing import Any
 __all__ = ["compile_function"]
 
 
-def compile_function(source: str, name: str) -> Any:
+def compile_function(source: str, name: str, *, module: Any = None, key: str = "") -> Any:
     """The jitted form of the function ``name`` defined in ``source`` (module notes).
 
-    Its arguments are arrays (float64, any layout); it returns nothing.
+    Its arguments are arrays (float64, any layout); it returns nothing. With the
+    generated ``module`` whose file holds ``source``, and a ``key`` naming that text and
+    this translator (a change of either must change it), the compiled function is cached
+    on disk (:func:`roboctrl._cache.keyed_function_cache`, entries named after the module
+    and ``name``): another process loads it instead of translating again. Otherwise it has
+    a name of its own in this process, and is compiled into, and cached with, the loop
+    that calls it.
 
     >>> import numpy as np
     >>> src = "def k_f(x, out):\\n    t0 = x[0] * x[1]\\n    out[0] = t0 - 1.0\\n"
@@ -49,9 +58,27 @@ def compile_function(source: str, name: str) -> Any:
         raise ValueError(f"name: no function {name!r} in the source")
     params = tuple(a.strip() for a in head.group(1).split(","))
     args = ", ".join(f"a{i}" for i in range(len(params)))
-    scope: dict[str, Any] = {"body": _intrinsic(source, name, params), "__name__": __name__}
-    exec(f"def {name}({args}):\n    body({args})\n", scope)
-    return jit(scope[name], cache=False)
+    path = getattr(module, "__file__", "") or ""
+    if module is not None and not key:
+        raise ValueError("key: a function cached with its module needs a key")
+    # a cached function is named after the generated module and placed at its line there
+    # (its symbol and its cache entry); another one gets a unique name when jitted
+    line = source.count("\n", 0, head.start())
+    scope: dict[str, Any] = {"body": _intrinsic(source, name, params),
+                             "__name__": module.__name__ if path else __name__}
+    pad = "\n" * line if path else ""
+    text = f"{pad}def {name}({args}):\n    body({args})\n"
+    exec(compile(text, path or "<generated>", "exec"), scope)
+    fn = scope[name]
+    if not path:
+        return jit(fn, cache=False)
+    from .._cache import keyed_function_cache
+
+    disp = jit(fn, cache=True)  # numba's cache keys by the file: keyed by ``key`` instead
+    disk = keyed_function_cache(fn, key)
+    if disk is not None:
+        disp._cache = disk
+    return disp
 
 
 @functools.lru_cache(maxsize=8)

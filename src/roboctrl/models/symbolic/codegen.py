@@ -2,9 +2,17 @@
 
 Common-subexpression elimination (``sympy.cse``) over the terms of each function, printed
 twice: vectorised numpy functions ``v_*`` (leading batch axes, returning a new array) for
-the model protocol, and scalar kernels ``k_*`` (``math`` only, numba-compatible, writing a
-preallocated ``out``) for the compiled path. The physical parameters travel in a vector
-``p``; the coefficients :math:`a_k` are computed from it at the top of each function.
+the model protocol, and scalar kernels ``k_*`` (``math`` only, writing a preallocated
+``out``) for the compiled path. The physical parameters travel in a vector ``p``; the
+coefficients :math:`a_k` are computed from it at the top of each function.
+
+The kernels are straight-line code in the subset that
+:func:`~roboctrl.models._straightline.compile_function` translates to LLVM (assignments,
+``+ - *``, ``math.sin``/``math.cos``, float constants): a rational constant is printed as
+the float it evaluates to (``0.425``, the value Python's constant folding gives
+``(17/40)``) and an integer power as a parenthesised product (:math:`x^2` as ``(x*x)``,
+what LLVM makes of ``x**2.0``), so the compiled kernels compute what the interpreted ones
+do, in the same order, bit for bit.
 """
 
 from __future__ import annotations
@@ -14,10 +22,11 @@ from collections.abc import Sequence
 from typing import Any
 
 import sympy as sp
+from sympy.printing.precedence import PRECEDENCE
 from sympy.printing.pycode import PythonCodePrinter
 
 #: version of the generated module's layout (part of the cache key)
-_VERSION = "1"
+_VERSION = "2"
 
 
 class _Printer(PythonCodePrinter):
@@ -32,11 +41,32 @@ class _Printer(PythonCodePrinter):
         return repr(float(expr)) if abs(expr.p) >= 2**53 else f"{int(expr)}.0"
 
 
-_PR = _Printer({"order": "none"})
+class _KernelPrinter(_Printer):
+    """The kernels' arithmetic: float constants and products only (module notes)."""
+
+    def _print_Rational(self, expr):
+        if abs(expr.p) >= 2**53 or expr.q >= 2**53:
+            x = float(expr)
+        else:
+            x = expr.p / expr.q  # as Python folds the literal (p/q)
+        return f"({x!r})" if x < 0 else repr(x)
+
+    def _print_Integer(self, expr):
+        return self._print_Rational(expr)
+
+    def _print_Pow(self, expr, rational=False):
+        e = expr.exp
+        if not (e.is_Integer and e > 0):
+            raise ValueError(f"kernel code: expected a positive integer power, got {expr}")
+        base = self.parenthesize(expr.base, PRECEDENCE["Mul"])
+        return "(" + "*".join([base] * int(e)) + ")"
 
 
-def _code(expr) -> str:
-    return _PR.doprint(expr)
+_PR = {"numpy": _Printer({"order": "none"}), "kernel": _KernelPrinter({"order": "none"})}
+
+
+def _code(expr, style: str = "numpy") -> str:
+    return _PR[style].doprint(expr)
 
 
 @functools.lru_cache(maxsize=64)
@@ -79,10 +109,10 @@ def _emit(name, args, targets, *, coefs, style, out_shape, shape_args):
         elif nm.startswith("p") and nm[1:].isdigit():
             lines.append(f"    {nm} = p{ix.format(int(nm[1:]))}")
     for s, e in zip(used_a, a_exprs):
-        lines.append(f"    {s.name} = {_code(e)}")
+        lines.append(f"    {s.name} = {_code(e, style)}")
     repl, red = _cse(tuple(exprs))
     for s, e in repl:
-        lines.append(f"    {s} = {_code(e)}")
+        lines.append(f"    {s} = {_code(e, style)}")
     if style == "numpy":
         shp = ", ".join(f"{a}.shape[:-1]" for a in shape_args)
         lines.append(f"    shape = np.broadcast_shapes({shp})")
@@ -90,12 +120,12 @@ def _emit(name, args, targets, *, coefs, style, out_shape, shape_args):
         for (idx, _), e in zip(targets, red):
             if e != 0:
                 sub = ", ".join(["..."] + [str(i) for i in idx])
-                lines.append(f"    out[{sub}] = {_code(e)}")
+                lines.append(f"    out[{sub}] = {_code(e, style)}")
         lines.append("    return out")
     else:
         for (idx, _), e in zip(targets, red):
             sub = ", ".join(str(i) for i in idx) or "0"
-            lines.append(f"    out[{sub}] = {_code(e)}")
+            lines.append(f"    out[{sub}] = {_code(e, style)}")
         lines.append("    return out")
     return "\n".join(lines) + "\n"
 

@@ -4,15 +4,25 @@ and its compiled form (:meth:`GeneratedModel.kernel`).
 The generated module (:mod:`.codegen`) holds numpy functions ``v_*`` (leading batch axes)
 and scalar kernels ``k_*`` (``math`` only, writing a preallocated ``out``) of the terms;
 the model calls the kernels for a single state and the numpy functions for batches, and
-its compiled form jits the same kernels (numba is imported then, not with the model).
+its compiled form compiles the same kernels (numba is imported then, not with the model):
+their text, straight-line arithmetic, is translated to LLVM IR directly by
+:func:`~roboctrl.models._straightline.compile_function` (a UR5 Coriolis matrix in about
+half a second; numba's front end took seconds per function), with the same operations in
+the same order as the interpreted kernels, so the results are equal bit for bit. Each
+compiled kernel is cached on disk beside its loop, keyed by the module's text and the
+translator's (:func:`_compiled`); a module kept in memory (an unwritable cache) is jitted
+by numba instead.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import math
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -172,8 +182,9 @@ class GeneratedModel(ModelBase):
 
     def kernel(self) -> ModelKernel:
         """The compiled form (:class:`~roboctrl.kernel.ModelKernel`): the generated scalar
-        kernels ``k_*`` of :meth:`compiled_kernels`, jitted on first use (one compilation
-        per generated module, serving every parameter vector ``p = self.p``), and the
+        kernels ``k_*`` of :meth:`compiled_kernels`, compiled from their text on first use
+        (module notes; one compilation per generated module, serving every parameter
+        vector ``p = self.p``), and the
         forward dynamics (formulary §9)
 
         .. math:: M(q)\\ddot q = \\tau - S(q, \\dot q)\\dot q - g(q) - F_v\\dot q
@@ -253,20 +264,46 @@ class GeneratedModel(ModelBase):
 # ---------------------------------------------------------------------------------------
 def _compiled(module):
     """The :class:`~roboctrl.kernel.ModelKernel` of a generated module (``p`` zero), built
-    once per process and keyed by the module's source hash (not by parameter values)."""
+    once per process and keyed by the module's source hash (not by parameter values) and
+    by the translator that compiles it."""
     from ...kernel import kernel_key, memo
 
-    key = kernel_key(_compiled, module.__name__, source_hash(module))
+    key = kernel_key(_compiled, module.__name__, source_hash(module), _translator(module))
     return memo(key, lambda: _build(module, key))
 
 
+def _translator(module) -> str:
+    """How the kernels of ``module`` are compiled: through LLVM directly
+    (:func:`~roboctrl.models._straightline.compile_function`, named by a hash of its
+    module) when the generated text is on disk, else by numba's front end."""
+    if not getattr(module, "__file__", ""):
+        return "numba"
+    from .. import _straightline
+
+    return "llvm@" + _file_digest(_straightline.__file__)
+
+
+@functools.cache
+def _file_digest(path: str) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
 def _build(module, key):
+    """The kernel of a generated module: each ``k_*`` translated from its text to LLVM IR
+    (compiled in a fraction of a second where numba's front end takes seconds per
+    function), or, for a module that lives in memory only, jitted by numba."""
     from ...kernel import ModelKernel, jit
+    from .._straightline import compile_function
 
     meta = module.META
     n = len(meta["joint_types"])
-    on_disk = bool(getattr(module, "__file__", ""))  # numba caches functions of a file
-    fns = {name: jit(getattr(module, "k_" + name), cache=on_disk) for name in _KERNEL_NAMES}
+    path = getattr(module, "__file__", "")
+    if path:
+        source = Path(path).read_text(encoding="utf-8")
+        fns = {name: compile_function(source, "k_" + name, module=module, key=key)
+               for name in _KERNEL_NAMES}
+    else:
+        fns = {name: jit(getattr(module, "k_" + name), cache=False) for name in _KERNEL_NAMES}
     fd = _forward_dynamics(n, fns["inertia"], fns["coriolis_matrix"], fns["gravity"],
                            fns["friction"])
     return ModelKernel(n=n, p=np.zeros(len(meta["parameters"])), key=key, forward_dynamics=fd,

@@ -1,0 +1,67 @@
+"""Straight-line functions compiled through LLVM (models/_straightline.py), cached with
+their generated module: named after it, at the line of their text, entries keyed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from roboctrl._cache import generated_module  # noqa: E402
+from roboctrl.models._straightline import compile_function  # noqa: E402
+
+SOURCE = "\n".join([
+    '"""A generated module."""',
+    "import math",
+    "",
+    "def k_other(x, out):",
+    "    out[0] = x[0]",
+    "",
+    "def k_f(x, p, out):",
+    "    t0 = math.sin(x[0]) * p[0] - 0.425 * x[1]",
+    "    out[0] = t0 * t0 + math.cos(x[1])",
+    "    out[1] = -t0",
+    "    return out",
+    ""])
+
+
+def test_a_function_of_a_generated_module_is_cached_under_its_key(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROBOCTRL_CACHE", str(tmp_path / "rc"))
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "nb"))
+    module = generated_module("rc_straightline", SOURCE, key="t1")
+    source = open(module.__file__, encoding="utf-8").read()
+    with pytest.raises(ValueError, match="key: a function cached with its module needs a key"):
+        compile_function(source, "k_f", module=module)
+    f = compile_function(source, "k_f", module=module, key="t1+translator")
+    # named after the module, at the line of its text there (its symbol, its entry)
+    assert f.py_func.__module__ == module.__name__ and f.py_func.__qualname__ == "k_f"
+    line = source.splitlines().index("def k_f(x, p, out):") + 1
+    assert f.py_func.__code__.co_firstlineno == line
+    x, p = np.array([0.7, -1.2]), np.array([1.3])
+    out, ref = np.empty(2), np.empty(2)
+    f(x, p, out)
+    module.k_f(x, p, ref)
+    np.testing.assert_array_equal(out, ref)
+    t0 = math.sin(0.7) * 1.3 - 0.425 * -1.2
+    np.testing.assert_allclose(out, [t0 * t0 + math.cos(-1.2), -t0], rtol=1e-15)
+    entries = sorted(p.name for p in (tmp_path / "nb").glob("rc-*/*"))
+    assert entries == [f"{module.__name__}.k_f-{line}.py{_abi()}.1.nbc",
+                       f"{module.__name__}.k_f-{line}.py{_abi()}.nbi"], entries
+
+
+def test_a_function_without_a_module_is_not_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "nb"))
+    f = compile_function(SOURCE, "k_f")
+    out = np.empty(2)
+    f(np.array([0.7, -1.2]), np.array([1.3]), out)
+    assert f.py_func.__qualname__.startswith("k_f_")  # a unique name: one per process
+    assert not (tmp_path / "nb").exists() or not list((tmp_path / "nb").rglob("*k_f*"))
+
+
+def _abi():
+    import sys
+
+    return f"{sys.version_info[0]}{sys.version_info[1]}{getattr(sys, 'abiflags', '')}"
