@@ -6,6 +6,7 @@ import json
 import pathlib
 import re
 import time
+import tomllib
 
 import pytest
 
@@ -67,15 +68,35 @@ def test_a_string_for_a_number_is_refused_by_the_api_too():
 
 
 @pytest.mark.parametrize("key, value, pattern", [
-    ("t_final", "1" * 30, r"simulation\.t_final: expected at most 3600 s"),
+    ("t_final", "1" * 30, r"simulation: t_final = 1\.11111e\+29 s at dt = 0\.001 s: .* over "
+     r"memory_budget = 2 GiB"),
     ("t_final", "'100'", r"simulation\.t_final: expected a finite number, got '100'"),
     ("t_final", "nan", r"simulation\.t_final: expected a finite number, got nan"),
-    ("dt", "1e-9", r"simulation\.dt: more than 5e6 steps"),
+    ("dt", "1e-12", r"simulation: t_final = 0\.02 s at dt = 1e-12 s: 2e\+10 steps"),
+    ("memory_budget", "1e3", r"simulation: .* over memory_budget = 1000 B"),
+    ("memory_budget", "-1.0", r"simulation\.memory_budget: expected a positive number"),
+    ("record_every", "0", r"simulation\.record_every: expected a positive number"),
 ])
 def test_simulation_values_are_bounded(key, value, pattern, tmp_path, capsys):
-    text = BASE.replace("t_final = 0.02", "t_final = 0.02\ndt = 0.01") if key == "dt" else BASE
+    text = BASE if key == "t_final" else BASE.replace("t_final = 0.02", f"t_final = 0.02\n{key} = 1")
     text = re.sub(rf"^{key} = .*$", f"{key} = {value}", text, flags=re.M)
     refused(tmp_path, capsys, text, pattern)
+
+
+def test_the_memory_budget_is_the_api_one_and_overridable(tmp_path, capsys):
+    """The CLI's own cap (5e6 steps, t_final ≤ 3600 s) is gone: the check is simulate()'s
+    memory budget, before anything is built, and simulation.memory_budget raises it."""
+    long = BASE.replace("t_final = 0.02", "t_final = 5000.0\ndt = 1e-4")
+    refused(tmp_path, capsys, long, r"simulation: t_final = 5000 s at dt = 0\.0001 s: 5e\+07 "
+            r"steps, .* need 2\.61 GiB, over memory_budget = 2 GiB")
+    from roboctrl import simulate
+    from roboctrl.errors import ParameterError
+    from roboctrl.scenario import build_scenario
+
+    sc = build_scenario(tomllib.loads(long + "memory_budget = 3e9\n"))  # builds: within 3 GB
+    assert sc.simulation["memory_budget"] == 3e9
+    with pytest.raises(ParameterError, match=r"over memory_budget = 2 GiB"):  # the API: same
+        simulate(sc.robot, sc.law, 5000.0, [0.0, 0.0], dt=1e-4)
 
 
 def test_a_file_over_one_mebibyte_is_refused_before_parsing(tmp_path, capsys):

@@ -77,6 +77,25 @@ def _write_outputs(result, outputs: dict, extra: dict | None = None) -> list[str
     return written
 
 
+def _run(sc):
+    """``sc.run()``; a refusal of the simulation's arguments names the [simulation] key
+    (``simulation.disturbance: …``), a divergence stays a SimulationError (exit 1)."""
+    from ..errors import SimulationError
+    from ..scenario import ScenarioError
+    from ..scenario.build import _SIM_KEYS, _first_line
+
+    try:
+        return sc.run()
+    except (SimulationError, ScenarioError):
+        raise
+    except ValueError as exc:
+        msg = _first_line(exc)
+        head, _, rest = msg.partition(":")
+        if rest and head in _SIM_KEYS:
+            raise ScenarioError(f"simulation.{msg}") from None
+        raise ScenarioError(f"simulation: {msg}") from None
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from ..errors import RoboctrlError, SimulationError
     from ..scenario import load_scenario
@@ -87,7 +106,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     refuse_overwrite([(k, p) for k, (_, p) in outputs.items()], args.force,
                      hint=" (or --out DIR to write elsewhere)")
     try:
-        result = sc.run()
+        result = _run(sc)
     except SimulationError as exc:
         # a divergence: the outputs of the part of the run that completed, then exit 1
         if outputs and getattr(exc, "result", None) is not None:
@@ -206,14 +225,14 @@ def _physical_link(where: str, link: dict):
     inertia (3 principal moments ≥ 0 or a 3×3 tensor); symbols are left to the user."""
     import numpy as np
 
-    from ..scenario.build import ScenarioError
+    from ..scenario.build import ScenarioError, _fmt
 
     num = lambda x: isinstance(x, int | float)  # noqa: E731
     if num(link.get("mass")) and not link["mass"] > 0:
-        raise ScenarioError(f"{where}.mass: expected a positive mass, got {link['mass']!r}")
+        raise ScenarioError(f"{where}.mass: expected a positive mass, got {_fmt(link['mass'])}")
     if num(link.get("damping")) and not link["damping"] >= 0:
         raise ScenarioError(f"{where}.damping: expected a non-negative damping, got "
-                            f"{link['damping']!r}")
+                            f"{_fmt(link['damping'])}")
     inertia = link.get("inertia")
     if isinstance(inertia, list) and len(inertia) == 3 and all(num(x) for x in inertia):
         if min(inertia) < 0:
@@ -259,7 +278,9 @@ def cmd_derive(args: argparse.Namespace) -> int:
 
             raise ScenarioError(_file_key_path(_first_line(exc))) from None
     else:
-        raise ValueError(f"robot: expected 2r, 3r, ur5 or a .toml robot file, got {args.robot!r}")
+        from ..scenario.build import _fmt
+
+        raise ValueError(f"robot: expected 2r, 3r, ur5 or a .toml robot file, got {_fmt(args.robot)}")
     print(model.to_latex() if args.latex else model.to_markdown())
     return 0
 
@@ -333,7 +354,7 @@ def cmd_lyapunov(args: argparse.Namespace) -> int:
     sc = load_scenario(args.file)
     if args.plot:
         refuse_overwrite([("--plot", args.plot)], args.force)
-    trace = lyapunov_along(sc.run())
+    trace = lyapunov_along(_run(sc))
     print(trace.to_markdown() if args.markdown else trace.to_text())
     if args.plot:
         from ..plot import plot_lyapunov

@@ -19,7 +19,8 @@ Schema (every key optional unless marked):
     [environment]    # optional: type = "surface" (a compliant plane/line: point, normal,
     type = "surface" # stiffness, damping, unilateral) for impedance, contact and hybrid laws
     [simulation]     # t_final (required), q0 (required), dq0, dt, method, rtol, atol, backend,
-    t_final = 5.0    # disturbance (a constant torque vector), state_bound, torque_bound
+    t_final = 5.0    # disturbance (a constant torque vector), state_bound, torque_bound,
+                     # record_every, memory_budget (bytes of stored samples; default 2 GiB)
     q0 = [0.0, 0.0]
     [output]         # plot, csv, json, gif: file paths inside the scenario file's folder
                      # (or the --out folder); never absolute, never climbing out with ..
@@ -74,7 +75,8 @@ SECTIONS = ("robot", "nominal", "law", "reference", "environment", "simulation",
 _SIM_KEYS = {
     "t_final": "number", "q0": "vector", "dq0": "vector", "dt": "number", "method": "string",
     "rtol": "number", "atol": "number", "backend": "string", "disturbance": "vector",
-    "state_bound": "number", "torque_bound": "number",
+    "state_bound": "number", "torque_bound": "number", "memory_budget": "number",
+    "record_every": "int",
 }
 _OUTPUT_KEYS = {"plot": "string", "csv": "string", "json": "string", "gif": "string"}
 
@@ -291,7 +293,7 @@ def _robot(table: dict, base_dir: pathlib.Path):
         allowed = _ROBOT_PARAMS[kind]
         for k in params:
             if k not in allowed:
-                raise ScenarioError(f"robot.{_k(k)}: unknown key for model {kind!r}; expected one "
+                raise ScenarioError(f"robot.{_k(k)}: unknown key for model {_fmt(kind)}; expected one "
                                     f"of {sorted(allowed)}")
         kw = {k: _check(f"robot.{k}", v, allowed[k]) for k, v in params.items()}
         cls = Planar2R if kind == "2r" else CartesianRobot
@@ -300,19 +302,19 @@ def _robot(table: dict, base_dir: pathlib.Path):
         except (ValueError, TypeError) as exc:
             _reraise("robot", exc)
     if params:
-        raise ScenarioError(f"robot.{_k(next(iter(params)))}: model {kind!r} takes no parameters "
+        raise ScenarioError(f"robot.{_k(next(iter(params)))}: model {_fmt(kind)} takes no parameters "
                             f"in the scenario file")
     try:
         from ..models.urdf import URDFRobot
     except ImportError as exc:
-        raise ScenarioError(f"robot.model: {kind!r} needs the URDF backend ({exc})") from None
+        raise ScenarioError(f"robot.model: {_fmt(kind)} needs the URDF backend ({exc})") from None
     try:
         if kind in ("3r", "ur5", "2r_urdf"):  # 2r_urdf: the shipped URDF of the 2R (Pinocchio)
             return URDFRobot.builtin("2r" if kind == "2r_urdf" else kind)
         path = (base_dir / kind) if not pathlib.Path(kind).is_absolute() else pathlib.Path(kind)
         if path.suffix != ".urdf":
             raise ScenarioError(f"robot.model: expected \"2r\", \"cartesian\", \"3r\", \"ur5\", "
-                                f"\"2r_urdf\" or a path to a .urdf file, got {kind!r}")
+                                f"\"2r_urdf\" or a path to a .urdf file, got {_fmt(kind)}")
         return URDFRobot.from_file(path)
     except ScenarioError:
         raise
@@ -500,7 +502,7 @@ def _environment(table: dict):
             raise ScenarioError(f"environment.{_k(k)}: unknown key; expected some of "
                                 f"{sorted(_ENV_KEYS)}")
     if table.get("type", "surface") != "surface":
-        raise ScenarioError(f"environment.type: expected \"surface\", got {table['type']!r}")
+        raise ScenarioError(f"environment.type: expected \"surface\", got {_fmt(table['type'])}")
     kw = {k: _check(f"environment.{k}", v, _ENV_KEYS[k]) for k, v in table.items() if k != "type"}
     for req in ("point", "normal", "stiffness"):
         if req not in kw:
@@ -607,6 +609,21 @@ def _law(table: dict, nominal, reference, environment=None, robot=None):
         _reraise("law", exc)
 
 
+def _memory(sim: dict, n: int, law) -> None:
+    """The run's stored samples against simulate's memory budget (the same check, before
+    anything is built; ``simulation.memory_budget`` overrides it as it does the API's)."""
+    from ..simulation.core import check_memory_budget, simulate
+
+    dt = sim.get("dt", inspect.signature(simulate).parameters["dt"].default)
+    members = math.prod(getattr(law, "batch_shape", ()) or (1,))
+    try:
+        check_memory_budget(sim["t_final"], dt, values=3 * n + int(getattr(law, "state_size", 0)),
+                            members=members, record_every=sim.get("record_every", 1),
+                            budget=sim.get("memory_budget"))
+    except ValueError as exc:  # (the message names the keys of [simulation])
+        raise ScenarioError(f"simulation: {_first_line(exc)}") from None
+
+
 def _simulation(table: dict, n: int) -> dict:
     for req in ("t_final", "q0"):
         if req not in table:
@@ -619,22 +636,19 @@ def _simulation(table: dict, n: int) -> dict:
         if _SIM_KEYS[k] == "vector" and len(out[k]) != n:
             raise ScenarioError(f"simulation.{_k(k)}: expected {n} values (one per joint), got "
                                 f"{len(out[k])}")
-    for k in ("t_final", "dt", "rtol", "atol", "state_bound", "torque_bound"):
+    for k in ("t_final", "dt", "rtol", "atol", "state_bound", "torque_bound", "memory_budget",
+              "record_every"):
         if k in out and out[k] <= 0:
             raise ScenarioError(f"simulation.{_k(k)}: expected a positive number, got {out[k]}")
     if "dt" in out and out["dt"] > out["t_final"]:
         raise ScenarioError(f"simulation.dt: expected at most t_final = {out['t_final']:g}, "
                             f"got {out['dt']:g}")
-    if out.get("t_final", 0) > 3600:
-        raise ScenarioError(f"simulation.t_final: expected at most 3600 s, got {out['t_final']}")
-    if "dt" in out and out["t_final"] / out["dt"] > 5e6:
-        raise ScenarioError("simulation.dt: more than 5e6 steps; increase dt or shorten t_final")
     if out.get("method", "rk4") not in ("rk4", "adaptive"):
         raise ScenarioError(f"simulation.method: expected \"rk4\" or \"adaptive\", got "
-                            f"{out['method']!r}")
+                            f"{_fmt(out['method'])}")
     if out.get("backend", "auto") not in ("auto", "numpy", "compiled"):
         raise ScenarioError(f"simulation.backend: expected \"auto\", \"numpy\" or \"compiled\", "
-                            f"got {out['backend']!r}")
+                            f"got {_fmt(out['backend'])}")
     if out.get("method", "rk4") == "rk4":
         for k in ("rtol", "atol"):  # they would be silently ignored
             if k in out:
@@ -702,6 +716,7 @@ def build_scenario(spec: dict, base_dir: str | os.PathLike[str] = ".", *,
     environment = _environment(_table(spec, "environment", False))
     law = _law(law_table, nominal, reference, environment, robot)
     sim = _simulation(_table(spec, "simulation", True), robot.n)
+    _memory(sim, robot.n, law)
     if reference is not None and hasattr(reference, "expressions"):
         # formulas of t: their values and derivatives must be finite over the run (checked on
         # a grid now, so that 1/t fails before anything runs; the reference also checks

@@ -43,7 +43,7 @@ def _exercise_file(path, keys):
     spec = parse_toml(path)
     for k in spec:
         if k not in keys:
-            raise ScenarioError(f"{k}: unknown section or key; expected some of {sorted(keys)}")
+            raise ScenarioError(f"{_k(k)}: unknown section or key; expected some of {sorted(keys)}")
     return spec, _robot(_table(spec, "robot", True), path.parent)
 
 

@@ -44,7 +44,16 @@ from ..errors import ParameterError
 from ..study.distributions import from_spec
 from ..study.engine import prepare
 from ..study.outputs import write_sweep
-from .build import ScenarioError, _first_line, build_scenario, parse_toml, refuse_overwrite
+from .build import (
+    ScenarioError,
+    _first_line,
+    _fmt,
+    _is_number,
+    _k,
+    build_scenario,
+    parse_toml,
+    refuse_overwrite,
+)
 
 if TYPE_CHECKING:
     from .build import Scenario
@@ -56,20 +65,21 @@ _SWEEP_KEYS = {"gains", "perturbations", "samples", "seed", "chunk_size", "metri
 _SIM_OK = {"t_final", "q0", "dq0", "dt", "backend", "state_bound", "method"}
 _NUMBER_KEYS = ("settle_rel", "settle_abs", "converge_tol")
 _INT_KEYS = ("samples", "seed", "chunk_size")
+MAX_SAMPLES = 10**6  # runs of one sweep (grid points × random draws)
 
 
 def _variables(path: str, table) -> dict:
     if not isinstance(table, dict):
         raise ScenarioError(f"{path}: expected a table of name = [values] or {{dist = ...}}, got "
-                            f"{table!r}")
+                            f"{_fmt(table)}")
     out = {}
     for name, spec in table.items():
-        where = f"{path}.{name}"
+        where = f"{path}.{_k(name)}"
         if isinstance(spec, dict):
             try:
                 out[name] = from_spec(where, spec)
             except ParameterError as exc:
-                raise ScenarioError(str(exc)) from None
+                raise ScenarioError(_first_line(exc)) from None
         elif isinstance(spec, list):
             if not spec:
                 raise ScenarioError(f"{where}: empty grid; expected at least one value")
@@ -77,7 +87,7 @@ def _variables(path: str, table) -> dict:
         else:
             raise ScenarioError(f"{where}: expected a list of values (a grid) or a table "
                                 f"{{dist = \"normal\" | \"uniform\" | \"lognormal\" | "
-                                f"\"relative\", ...}}, got {spec!r}")
+                                f"\"relative\", ...}}, got {_fmt(spec)}")
     return out
 
 
@@ -92,15 +102,15 @@ def load_sweep(path: str | os.PathLike[str]) -> tuple[Scenario, dict[str, Any], 
     table = spec.pop("sweep", None)
     if not isinstance(table, dict):
         raise ScenarioError("sweep: missing section [sweep]" if table is None else
-                            f"sweep: expected a table [sweep], got {table!r}")
+                            f"sweep: expected a table [sweep], got {_fmt(table)}")
     for k in table:
         if k not in _SWEEP_KEYS:
-            raise ScenarioError(f"sweep.{k}: unknown key; expected some of {sorted(_SWEEP_KEYS)}")
+            raise ScenarioError(f"sweep.{_k(k)}: unknown key; expected some of {sorted(_SWEEP_KEYS)}")
     sc = build_scenario(spec, base_dir=path.parent)
     sim = dict(sc.simulation)
     for k in sim:
         if k not in _SIM_OK:
-            raise ScenarioError(f"simulation.{k}: not supported in a sweep; expected some of "
+            raise ScenarioError(f"simulation.{_k(k)}: not supported in a sweep; expected some of "
                                 f"{sorted(_SIM_OK)}")
     if sim.pop("method", "rk4") != "rk4":
         raise ScenarioError("simulation.method: a sweep runs fixed-step \"rk4\"")
@@ -114,22 +124,22 @@ def load_sweep(path: str | os.PathLike[str]) -> tuple[Scenario, dict[str, Any], 
             v = table[k]
             if isinstance(v, bool) or not isinstance(v, int) or v < (0 if k == "seed" else 1):
                 raise ScenarioError(f"sweep.{k}: expected a {'non-negative' if k == 'seed' else 'positive'} "
-                                    f"integer, got {v!r}")
+                                    f"integer, got {_fmt(v)}")
             kw[k] = v
     for k in _NUMBER_KEYS:
         if k in table:
             v = table[k]
-            if isinstance(v, bool) or not isinstance(v, int | float) or v < 0:
-                raise ScenarioError(f"sweep.{k}: expected a non-negative number, got {v!r}")
+            if not _is_number(v) or v < 0:
+                raise ScenarioError(f"sweep.{k}: expected a non-negative number, got {_fmt(v)}")
             kw[k] = float(v)
     if "metrics" in table:
         m = table["metrics"]
         if not isinstance(m, list) or not m or not all(isinstance(x, str) for x in m):
-            raise ScenarioError(f"sweep.metrics: expected a non-empty list of names, got {m!r}")
+            raise ScenarioError(f"sweep.metrics: expected a non-empty list of names, got {_fmt(m)}")
         kw["metrics"] = m
     plot = {"metric": table.get("plot_metric"), "boundary": table.get("boundary")}
     if plot["boundary"] not in (None, "alpha"):
-        raise ScenarioError(f"sweep.boundary: expected \"alpha\", got {plot['boundary']!r}")
+        raise ScenarioError(f"sweep.boundary: expected \"alpha\", got {_fmt(plot['boundary'])}")
     kw.update(t_final=sim.pop("t_final"), q0=sim.pop("q0"), dq0=sim.pop("dq0", None), **sim)
     try:
         spec = prepare(sc.robot, sc.law, **kw)
@@ -141,8 +151,11 @@ def load_sweep(path: str | os.PathLike[str]) -> tuple[Scenario, dict[str, Any], 
                    *_NUMBER_KEYS):
             raise ScenarioError(f"sweep.{msg}") from None
         raise ScenarioError(f"sweep: {msg}") from None
+    if spec.n_samples > MAX_SAMPLES:
+        raise ScenarioError(f"sweep.samples: {spec.n_samples:.3g} runs (grid points × samples); "
+                            f"expected at most {MAX_SAMPLES:.0e}")
     if plot["metric"] is not None and not isinstance(plot["metric"], str):
-        raise ScenarioError(f"sweep.plot_metric: expected a metric name, got {plot['metric']!r}")
+        raise ScenarioError(f"sweep.plot_metric: expected a metric name, got {_fmt(plot['metric'])}")
     if plot["boundary"] == "alpha":
         # the heat map's axes are the first two scalar grid variables: the line
         # λ_min(K_P) = α lives in their plane only when they are diagonal entries of K_P
