@@ -85,9 +85,8 @@ def _lane_sincos(x):
 
 
 def _jit_inline(fn):
-    from numba import njit
-
-    return njit(cache=True, error_model="numpy", _nrt=False, inline="always")(fn)
+    """``fn`` compiled to be inlined into the lane loop, cached in the checked cache."""
+    return jit(fn, inline="always")
 
 
 def lane_sincos(x: float) -> tuple[float, float]:
