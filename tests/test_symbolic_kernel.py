@@ -243,3 +243,20 @@ def test_pd_laws_on_a_generated_3r_run_compiled(models, law):
     np.testing.assert_allclose(fast.dq, ref.dq, rtol=0, atol=1e-10)
     np.testing.assert_allclose(fast.tau, ref.tau, rtol=0, atol=1e-10)
     assert np.abs(fast.q[-1] - fast.q[0]).max() > 0.05  # it moved
+
+
+def test_a_module_file_replaced_since_its_import_is_not_translated(tmp_path, monkeypatch):
+    """The kernels are compiled from the text the module was imported from: when its file
+    changed since (damaged, or rewritten), numba jits the imported functions instead."""
+    monkeypatch.setenv("ROBOCTRL_CACHE", str(tmp_path))
+    num = planar(2, gravity=False).numeric(l1=1.0, l2=0.7, m1=2.0, m2=1.0, dc1=0.5, dc2=0.3,
+                                           I1=0.1, I2=0.05)  # (a structure of this test only)
+    path = Path(num.module.__file__)
+    text = path.read_text(encoding="utf-8")
+    path.write_text(text.replace("out[0, 0] = ", "out[0, 0] = 1.0 + "), encoding="utf-8")
+    k = num.kernel()
+    q = np.array([0.3, -1.1])
+    M = np.empty((2, 2))
+    k.inertia(q, k.p, M)
+    np.testing.assert_array_equal(M, num.inertia(q))
+    assert k.inertia.py_func.__code__ is num.module.k_inertia.__code__  # numba's route

@@ -288,18 +288,31 @@ def _file_digest(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
+def _text_of(module) -> str | None:
+    """The text of the generated module's file (its hash line, then the source), when it
+    is still the source the module was imported from; ``None`` for a module kept in
+    memory, or a file replaced or damaged since."""
+    path = getattr(module, "__file__", "")
+    try:
+        text = Path(path).read_text(encoding="utf-8") if path else ""
+    except (OSError, UnicodeDecodeError):
+        return None
+    body = text.partition("\n")[2]
+    return text if hashlib.sha256(body.encode()).hexdigest() == source_hash(module) else None
+
+
 def _build(module, key):
     """The kernel of a generated module: each ``k_*`` translated from its text to LLVM IR
     (compiled in a fraction of a second where numba's front end takes seconds per
-    function), or, for a module that lives in memory only, jitted by numba."""
+    function), or jitted by numba when that text is not at hand (a module that lives in
+    memory only, or whose file has changed since it was imported)."""
     from ...kernel import ModelKernel, jit
     from .._straightline import compile_function
 
     meta = module.META
     n = len(meta["joint_types"])
-    path = getattr(module, "__file__", "")
-    if path:
-        source = Path(path).read_text(encoding="utf-8")
+    source = _text_of(module)
+    if source is not None:
         fns = {name: compile_function(source, "k_" + name, module=module, key=key)
                for name in _KERNEL_NAMES}
     else:
