@@ -713,3 +713,19 @@ def test_redundant_planar_arm_cartesian_law_with_null_space():
     # independent route: the null-space term does not reach the task (J P = 0), so with
     # the exact model the task error obeys the imposed dynamics
     _task_error_is_analytic(ARM, a, ref, 100.0, 20.0, (100, 300, 600))
+
+
+@pytest.mark.parametrize("robot", ["2r", "gen3r"])
+def test_deprecated_model_kernels_still_computes_the_inertia(robot, rng):
+    """`simulation.kernels.model_kernels` (deprecated) hands out callables that compute what
+    the model's method does, also for a generated model (whose compiled kernel is machine
+    code without a plain-Python body)."""
+    from roboctrl.simulation.kernels import model_kernels
+
+    robot = model(robot)[0] if robot == "gen3r" else ROBOT
+    with pytest.warns(DeprecationWarning, match=r"model\.kernel\(\)"):
+        fns, p = model_kernels(robot)
+    q = rng.uniform(-2, 2, robot.n)
+    out = np.full((robot.n, robot.n), np.nan)
+    fns["inertia"](q, p, out)
+    np.testing.assert_allclose(out, robot.inertia(q), rtol=1e-13, atol=1e-13)

@@ -21,10 +21,13 @@ _NAMES = ("inertia", "coriolis_matrix", "gravity", "friction", "forward_kinemati
 
 
 def model_kernels(model: Any) -> tuple[dict[str, Any], np.ndarray]:
-    """``(kernels, p)``: the plain-Python kernels of a model with a compiled form, and its
+    """``(kernels, p)``: the kernels of a model with a compiled form, and its
     parameter vector; deprecated, use ``model.kernel()`` (a
     :class:`~roboctrl.kernel.ModelKernel`)."""
     warn_moved("roboctrl.simulation.kernels.model_kernels(model)", "model.kernel()")
     k = model.kernel()
-    fns = {name: getattr(k, name).py_func for name in _NAMES if getattr(k, name) is not None}
+    # the compiled functions themselves: callable from Python with the old signature
+    # ``f(*args, p, out)`` (a generated or URDF kernel's ``py_func`` is only a stub around
+    # machine code, not plain Python)
+    fns = {name: getattr(k, name) for name in _NAMES if getattr(k, name) is not None}
     return fns, k.p
