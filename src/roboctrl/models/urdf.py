@@ -78,6 +78,7 @@ _PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Iz
 _PIN: list[Any] = []
 #: non-empty once a crba of this process has returned a filled lower triangle
 _CRBA_FILLS_LOWER: list[bool] = []
+_F64 = np.dtype(np.float64)
 
 
 def _pinocchio():
@@ -286,6 +287,7 @@ class URDFRobot(ModelBase):
         set_("fv", tuple(float(x) for x in np.asarray(model.damping)))
         set_("_fv", np.array(self.fv))
         self._fv.setflags(write=False)
+        set_("_damped", bool(np.any(self._fv)))
         set_("_lower", np.tril_indices(self.n, -1))
         set_("armature", tuple(float(x) for x in np.asarray(model.armature)))
         set_("gravity_vector", np.array(model.gravity.linear, dtype=float))
@@ -557,11 +559,20 @@ class URDFRobot(ModelBase):
             return q
         return super()._q(q, name)
 
+    def _one(self, a, b, c) -> bool:
+        """Whether ``a, b, c`` are one state that :meth:`_q` passes at once (finite float64
+        vectors of shape ``(n,)``), tested together."""
+        return (type(a) is type(b) is type(c) is np.ndarray
+                and a.dtype is b.dtype is c.dtype is _F64 and a.shape == b.shape == c.shape
+                and a.shape == (self.n,)
+                and math.isfinite(sum(a.tolist()) + sum(b.tolist()) + sum(c.tolist())))
+
     def _map(self, fn, out_shape: tuple[int, ...], *args, batched=None):
         """Apply ``fn`` (one sample, 1-D arrays) over the broadcast leading axes of ``args``.
 
         ``batched``, if given, evaluates a whole batch at once (arrays ``(n, B)``, one
         column per sample, looping in C++) and is used when there are several samples.
+        (The hot methods call Pinocchio directly for one sample, without this wrapper.)
         """
         if all(a.ndim == 1 for a in args):
             return np.asarray(fn(*args), dtype=float).reshape(out_shape)
@@ -591,13 +602,17 @@ class URDFRobot(ModelBase):
                     M[lower] = M.T[lower]
             return M
 
-        return self._map(one, (n, n), self._q(q))
+        q = self._q(q)
+        return one(q) if q.ndim == 1 else self._map(one, (n, n), q)
 
     def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """Christoffel :math:`S(q, \\dot q)` (``pinocchio.computeCoriolisMatrix``)."""
         pin, m, d, n = _pinocchio(), self._model, self._data, self.n
+        q, dq = self._q(q), self._q(dq, "dq")
+        if q.ndim == dq.ndim == 1:
+            return pin.computeCoriolisMatrix(m, d, q, dq)
         return self._map(lambda qk, vk: pin.computeCoriolisMatrix(m, d, qk, vk), (n, n),
-                         self._q(q), self._q(dq, "dq"))
+                         q, dq)
 
     def coriolis(self, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
         """:math:`c(q, \\dot q) = S(q, \\dot q)\\dot q` (recursive Newton–Euler)."""
@@ -606,13 +621,16 @@ class URDFRobot(ModelBase):
         def one(qk, vk):
             return pin.nonLinearEffects(m, d, qk, vk) - pin.computeGeneralizedGravity(m, d, qk)
 
-        return self._map(one, (n,), self._q(q), self._q(dq, "dq"))
+        q, dq = self._q(q), self._q(dq, "dq")
+        return one(q, dq) if q.ndim == dq.ndim == 1 else self._map(one, (n,), q, dq)
 
     def gravity(self, q: ArrayLike) -> np.ndarray:
         """:math:`g(q)`, Pinocchio's generalized gravity."""
         pin, m, d = _pinocchio(), self._model, self._data
-        return self._map(lambda qk: pin.computeGeneralizedGravity(m, d, qk), (self.n,),
-                         self._q(q))
+        q = self._q(q)
+        if q.ndim == 1:
+            return pin.computeGeneralizedGravity(m, d, q)
+        return self._map(lambda qk: pin.computeGeneralizedGravity(m, d, qk), (self.n,), q)
 
     def gravity_jacobian(self, q: ArrayLike) -> np.ndarray:
         """Exact :math:`\\partial g/\\partial q` (``computeGeneralizedGravityDerivatives``)."""
@@ -630,10 +648,16 @@ class URDFRobot(ModelBase):
         A batch is evaluated in one call of ``pinocchio.rneaInParallel`` (a C++ loop).
         """
         pin, m, d = _pinocchio(), self._model, self._data
-        q, dq, ddq = self._q(q), self._q(dq, "dq"), self._q(ddq, "ddq")
-        par = lambda a, b, c: pin.rneaInParallel(1, self._pool, a, b, c)
-        return self._map(lambda a, b, c: pin.rnea(m, d, a, b, c), (self.n,), q, dq, ddq,
-                         batched=par) + self.friction(dq)
+        if not self._one(q, dq, ddq):
+            q, dq, ddq = self._q(q), self._q(dq, "dq"), self._q(ddq, "ddq")
+        if q.ndim == dq.ndim == ddq.ndim == 1:
+            tau = pin.rnea(m, d, q, dq, ddq)
+        else:
+            par = lambda a, b, c: pin.rneaInParallel(1, self._pool, a, b, c)
+            tau = self._map(lambda a, b, c: pin.rnea(m, d, a, b, c), (self.n,), q, dq, ddq,
+                            batched=par)
+        # without damping F_v q̇ = 0 changes no value: it is not added
+        return tau + self.friction(dq) if self._damped else tau
 
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> np.ndarray:
         """:math:`\\ddot q = M^{-1}(\\tau - c - g - F_v\\dot q)` (articulated-body algorithm).
@@ -641,10 +665,15 @@ class URDFRobot(ModelBase):
         A batch is evaluated in one call of ``pinocchio.abaInParallel`` (a C++ loop).
         """
         pin, m, d = _pinocchio(), self._model, self._data
-        q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
+        if not self._one(q, dq, tau):
+            q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
+        if self._damped:  # (without damping F_v q̇ = 0 changes no value)
+            tau = tau - self.friction(dq)
+        if q.ndim == dq.ndim == tau.ndim == 1:
+            return pin.aba(m, d, q, dq, tau)
         par = lambda a, b, c: pin.abaInParallel(1, self._pool, a, b, c)
-        return self._map(lambda a, b, c: pin.aba(m, d, a, b, c), (self.n,), q, dq,
-                         tau - self.friction(dq), batched=par)
+        return self._map(lambda a, b, c: pin.aba(m, d, a, b, c), (self.n,), q, dq, tau,
+                         batched=par)
 
     def potential_energy(self, q: ArrayLike) -> np.ndarray:
         """:math:`U_g(q) = -\\sum_i m_i\\, g^T p_{ci}(q)`."""
