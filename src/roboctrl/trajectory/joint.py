@@ -31,7 +31,35 @@ def _vec(name, x, n=None) -> NDArray[np.float64]:
     return a
 
 
-class Constant(Reference):
+def _frozen(a) -> NDArray[np.float64]:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def _horner(c, x: float) -> float:
+    """:math:`\\sum_k c_k x^k` at a float by Horner's rule, the operations of
+    ``numpy.polynomial.polynomial.polyval``."""
+    acc = c[-1] + x * 0.0
+    for ck in c[-2::-1]:
+        acc = ck + acc * x
+    return acc
+
+
+class _JointReference(Reference):
+    """A built-in joint reference: at one finite scalar time (a simulation's), evaluated
+    without the array checks of :func:`~roboctrl.trajectory.base.as_time`, which it passes
+    by construction."""
+
+    def evaluate(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:math:`(q_d(t), \\dot q_d(t), \\ddot q_d(t))`."""
+        if isinstance(t, float) and math.isfinite(t):
+            d = self.derivatives(np.float64(t), 2)
+            return d[0], d[1], d[2]
+        return super().evaluate(t)
+
+
+class Constant(_JointReference):
     """A set-point :math:`q_d` held forever (regulation, formulary section 8).
 
     >>> Constant([1.0, 2.0]).evaluate(0.5)[0]
@@ -44,7 +72,7 @@ class Constant(Reference):
 
     def derivatives(self, t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
         order = check_order(order)
-        q = np.broadcast_to(self.q_d, t.shape + (self.n,)).copy()
+        q = self.q_d.copy() if t.ndim == 0 else np.broadcast_to(self.q_d, t.shape + (self.n,)).copy()
         return [q] + [np.zeros_like(q) for _ in range(order)]
 
     def __repr__(self) -> str:
@@ -59,7 +87,7 @@ class Constant(Reference):
             q_d=(self.q_d, (n,))), key=_kernel_key(_constant_factory, n), order=3)
 
 
-class Polynomial(Reference):
+class Polynomial(_JointReference):
     """Rest-to-rest motion :math:`q_d = q_0 + (q_f - q_0)\\,s(\\tau)`, :math:`\\tau = (t - t_0)/T`.
 
     ``s`` is the normalised timing law of the given ``degree``: 3 (cubic,
@@ -92,19 +120,29 @@ class Polynomial(Reference):
         self.n = self.q0.shape[0]
         c = np.polynomial.Polynomial(self._COEFFS[degree])
         self._s = [c.deriv(k) for k in range(degree + 1)]  # s^(k) = 0 for k > degree
+        self._coef = [tuple(sk.coef.tolist()) for sk in self._s]
+        self._delta = _frozen(self.qf - self.q0)
 
     def derivatives(self, t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
         order = check_order(order)
-        tau = np.clip((t - self.t0) / self.T, 0.0, 1.0)
-        inside = ((t >= self.t0) & (t <= self.t0 + self.T)).astype(float)
-        dq = self.qf - self.q0
+        one = t.ndim == 0  # one time: s and its derivatives on floats, the same operations
+        if one:
+            t = float(t)
+            tau = min(max((t - self.t0) / self.T, 0.0), 1.0)
+            inside = float(self.t0 <= t <= self.t0 + self.T)
+        else:
+            tau = np.clip((t - self.t0) / self.T, 0.0, 1.0)
+            inside = ((t >= self.t0) & (t <= self.t0 + self.T)).astype(float)
+        dq = self._delta
         out = []
         for k in range(order + 1):
-            sk = (self._s[k](tau) / self.T**k if k < len(self._s)
-                  else np.zeros(np.shape(tau)))
+            if k >= len(self._s):
+                sk = 0.0 if one else np.zeros(np.shape(tau))
+            else:
+                sk = (_horner(self._coef[k], tau) if one else self._s[k](tau)) / self.T**k
             if k > 0:
                 sk = sk * inside
-            out.append((self.q0 if k == 0 else 0.0) + sk[..., None] * dq)
+            out.append((self.q0 if k == 0 else 0.0) + (sk * dq if one else sk[..., None] * dq))
         return out
 
     def peaks(self) -> dict[str, NDArray[np.float64]]:
@@ -164,7 +202,7 @@ def Quintic(q0: ArrayLike, qf: ArrayLike, T: float, t0: float = 0.0) -> Polynomi
     return Polynomial(q0, qf, T, t0, degree=5)
 
 
-class Sinusoid(Reference):
+class Sinusoid(_JointReference):
     """Per joint :math:`q_{d,i} = o_i + A_i \\sin(\\omega_i t + \\varphi_i)`.
 
     >>> r = Sinusoid(offset=[0.0, 1.0], amplitude=0.5, omega=1.0)
@@ -180,16 +218,28 @@ class Sinusoid(Reference):
         self.amplitude = _vec("amplitude", amplitude, n)
         self.omega = _vec("omega", omega, n)
         self.phase = _vec("phase", phase, n)
+        self._scale = [_frozen(self._factor(k)) for k in range(4)]
+        w, phase = self.omega, self.phase
+        common = np.all(w == w[0]) and np.all(phase == phase[0])
+        self._common = (float(w[0]), float(phase[0])) if common else None
+
+    def _factor(self, k: int) -> NDArray[np.float64]:
+        """:math:`A\\omega^k` with the sign of the k-th derivative (sin, cos, -sin, -cos)."""
+        return self.amplitude * self.omega**k * (1.0, 1.0, -1.0, -1.0)[k % 4]
 
     def derivatives(self, t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
         order = check_order(order)
-        arg = self.omega * t[..., None] + self.phase
-        s, c = np.sin(arg), np.cos(arg)
-        A, w = self.amplitude, self.omega
-        seq = [s, c, -s, -c]
-        out = [self.offset + A * s]
+        if t.ndim == 0 and self._common is not None:  # one argument: one sin, one cos
+            w, phase = self._common
+            arg = w * float(t) + phase
+            s, c = math.sin(arg), math.cos(arg)
+        else:
+            arg = self.omega * t[..., None] + self.phase
+            s, c = np.sin(arg), np.cos(arg)
+        out = [self.offset + self.amplitude * s]
         for k in range(1, order + 1):
-            out.append(A * w**k * seq[k % 4])
+            scale = self._scale[k] if k < 4 else self._factor(k)
+            out.append(scale * (c if k % 2 else s))
         return out
 
     def __repr__(self) -> str:
@@ -209,7 +259,7 @@ class Sinusoid(Reference):
                                key=_kernel_key(_sinusoid_factory, n), order=3)
 
 
-class Waypoints(Reference):
+class Waypoints(_JointReference):
     """A smooth (C⁴ quintic B-spline) interpolation through waypoints, at rest at both ends.
 
     The spline (``scipy.interpolate.make_interp_spline``, degree 5, :math:`\\dot q = \\ddot
