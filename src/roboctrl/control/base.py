@@ -85,12 +85,22 @@ class JointLaw(Controller):
 
     def _gains(self, n: int, **gains):
         shapes = []
+        products = dict(getattr(self, "_products", {}))
         for name, value in gains.items():
             definite = "semi" if name in ("Ki",) else "positive"
             g = as_gain(name, value, n, definite=definite)
             object.__setattr__(self, name, g)
             shapes.append(g.shape[:-2])
+            products[name] = _diagonal(g)
         object.__setattr__(self, "_batch", np.broadcast_shapes(*shapes) if shapes else ())
+        object.__setattr__(self, "_products", products)
+
+    def _times(self, name: str, x: np.ndarray) -> np.ndarray:
+        """:math:`K x` for the gain ``name`` (:func:`matvec`); a single diagonal gain set
+        multiplies ``x`` by its diagonal, the same numbers for a finite ``x`` (the
+        off-diagonal products are zeros) without a matrix product."""
+        d = self._products[name]
+        return matvec(getattr(self, name), x) if d is None else d * x
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
@@ -105,3 +115,14 @@ class JointLaw(Controller):
                 f"which this law needs"
             )
         return model
+
+
+def _diagonal(K: np.ndarray) -> np.ndarray | None:
+    """The diagonal of a single gain set ``K`` (n, n) that is diagonal, else None."""
+    if K.ndim != 2:
+        return None
+    d = np.diagonal(K).copy()
+    if np.any(K != np.diag(d)):
+        return None
+    d.setflags(write=False)
+    return d

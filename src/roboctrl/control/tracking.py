@@ -133,9 +133,8 @@ class FeedbackLinearization(_TrackingLaw):
     def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         q, dq = self._state(q, dq)
         e, de, _, ddq_d = self._errors(t, q, dq)
-        a = ddq_d + matvec(self.Kp, e) + matvec(self.Kd, de)
-        m = self.model
-        return matvec(m.inertia(q), a) + m.coriolis(q, dq) + m.gravity(q) + m.friction(dq)
+        a = ddq_d + self._times("Kp", e) + self._times("Kd", de)
+        return _inverse_dynamics(self.model, q, dq, a)
 
     def kernel(self, n: int) -> LawKernel:
         """The compiled form (:func:`_feedback_linearization_factory`)."""
@@ -355,6 +354,16 @@ def _paden_panja_factory(n, rk, mk):
             w[H + i] = c[i] + w[H + i]
 
     return jit(paden_panja, cache=False)
+
+
+def _inverse_dynamics(m, q, dq, a):
+    """:math:`\\hat M(q)a + \\hat c(q, \\dot q) + \\hat g(q) + \\hat F_v\\dot q`, the nominal
+    model's inverse dynamics at the acceleration :math:`a`: one call of the model's
+    ``inverse_dynamics`` (one Newton–Euler pass for a URDF robot) when it has one."""
+    inverse = getattr(m, "inverse_dynamics", None)
+    if inverse is not None:
+        return inverse(q, dq, a)
+    return matvec(m.inertia(q), a) + m.coriolis(q, dq) + m.gravity(q) + m.friction(dq)
 
 
 def _new_home():  # the deprecation shim's lazy import (listed in tests/test_layers.py)
