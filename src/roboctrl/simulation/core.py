@@ -85,11 +85,11 @@ def closed_loop_dynamics(robot: RobotModel, controller: Controller, *,
         if environment is not None:
             tau = tau + environment.generalized_force(robot, q, dq)
         ddq = robot.forward_dynamics(q, dq, tau)
-        parts = [np.broadcast_to(dq, ddq.shape), ddq]
+        parts = [_fit(dq, ddq.shape), ddq]
         if controller.state_size:
             dz = np.asarray(controller.state_derivative(t, q, dq, z), dtype=float)
-            parts.append(np.broadcast_to(dz, ddq.shape[:-1] + dz.shape[-1:]))
-        return np.concatenate(parts, axis=-1), np.broadcast_to(u, ddq.shape)
+            parts.append(_fit(dz, ddq.shape[:-1] + dz.shape[-1:]))
+        return np.concatenate(parts, axis=-1), _fit(u, ddq.shape)
 
     return f
 
@@ -436,11 +436,29 @@ def _rowwise(fn, q, *more):
 
 
 # -- the numpy path -------------------------------------------------------------------------
+#: up to this many values a test sums a Python list (faster than a ufunc there)
+_SMALL = 64
+
+
 def _rows_bad(a):
-    """The members whose row of ``a`` holds a non-finite value, or None when none does."""
-    if np.isfinite(a).all():
+    """The members whose row of ``a`` holds a non-finite value, or None when none does. A
+    small array is summed as a Python list first (NaN and infinities survive a sum; a sum
+    that overflows takes the full test)."""
+    if a.size <= _SMALL and math.isfinite(sum(a.ravel().tolist())) or np.isfinite(a).all():
         return None
     return ~np.isfinite(a).all(axis=-1)
+
+
+def _fit(a, shape):
+    """``a`` broadcast to ``shape`` (``a`` itself when it has that shape)."""
+    return a if a.shape == shape else np.broadcast_to(a, shape)
+
+
+def _abs_max(a):
+    """:math:`\\max_i |a_i|` of a finite array (a small one as a Python list)."""
+    if a.size <= _SMALL:
+        return max(map(abs, a.ravel().tolist()), default=0.0)
+    return np.abs(a).max()
 
 
 def _either(a, b):
@@ -467,14 +485,15 @@ def _field(robot, controller, disturbance, environment):
     masks ``dead`` (the failed members) and ``bad`` are None when empty."""
     n = robot.n
     dist = _disturbance_fn(disturbance, n)
+    torque, forward_dynamics = controller.torque, robot.forward_dynamics
+    derivative = controller.state_derivative if controller.state_size else None
 
     def f(t, xs, x, dead):
         bad = _rows_bad(xs)
         if bad is not None:
             xs = np.where(bad[..., None], x, xs)
         q, dq, z = xs[..., :n], xs[..., n : 2 * n], xs[..., 2 * n :]
-        u = np.broadcast_to(np.asarray(controller.torque(t, q, dq, z), dtype=float),
-                            xs.shape[:-1] + (n,))
+        u = _fit(np.asarray(torque(t, q, dq, z), dtype=float), xs.shape[:-1] + (n,))
         tau = u
         if dist is not None:
             tau = tau + dist(t, q, dq)
@@ -484,12 +503,14 @@ def _field(robot, controller, disturbance, environment):
         if off is not None:
             bad = _either(bad, off)
             tau = np.where(off[..., None], 0.0, tau)
-        ddq = robot.forward_dynamics(q, dq, tau)
-        parts = [np.broadcast_to(dq, ddq.shape), ddq]
-        if controller.state_size:
-            dz = np.asarray(controller.state_derivative(t, q, dq, z), dtype=float)
-            parts.append(np.broadcast_to(dz, ddq.shape[:-1] + dz.shape[-1:]))
-        return _masked(np.concatenate(parts, axis=-1), bad, dead), u, bad
+        ddq = forward_dynamics(q, dq, tau)
+        if derivative is None:
+            dx = np.concatenate((_fit(dq, ddq.shape), ddq), axis=-1)
+        else:
+            dz = np.asarray(derivative(t, q, dq, z), dtype=float)
+            dx = np.concatenate((_fit(dq, ddq.shape), ddq,
+                                 _fit(dz, ddq.shape[:-1] + dz.shape[-1:])), axis=-1)
+        return _masked(dx, bad, dead), u, bad
 
     return f
 
@@ -542,9 +563,9 @@ class _Recorder:
 
     def sample(self, k, x, u, bad):
         """Check sample k and record it; the members that failed at it, or None."""
-        fails = None
-        if bad is not None or not np.abs(x[..., : 2 * self.n]).max() <= self.sb or (
-                self.tb is not None and not np.abs(u).max() <= self.tb):
+        fails = None  # without a bad member, x and u are finite
+        if bad is not None or not _abs_max(x[..., : 2 * self.n]) <= self.sb or (
+                self.tb is not None and not _abs_max(u) <= self.tb):
             over = (np.abs(x[..., : 2 * self.n]) > self.sb).any(axis=-1)
             if bad is not None:
                 over = over | bad
