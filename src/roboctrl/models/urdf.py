@@ -280,6 +280,7 @@ class URDFRobot(ModelBase):
         set_("_model", model)
         set_("_local", threading.local())
         set_("n", int(model.nv))
+        set_("_shape", (self.n,))
         set_("joint_types", tuple(types))
         set_("joint_names", tuple(names))
         set_("end_effector", end_effector)
@@ -563,8 +564,8 @@ class URDFRobot(ModelBase):
         """Whether ``a, b, c`` are one state that :meth:`_q` passes at once (finite float64
         vectors of shape ``(n,)``), tested together."""
         return (type(a) is type(b) is type(c) is np.ndarray
-                and a.dtype is b.dtype is c.dtype is _F64 and a.shape == b.shape == c.shape
-                and a.shape == (self.n,)
+                and a.dtype is b.dtype is c.dtype is _F64
+                and a.shape == b.shape == c.shape == self._shape
                 and math.isfinite(sum(a.tolist()) + sum(b.tolist()) + sum(c.tolist())))
 
     def _map(self, fn, out_shape: tuple[int, ...], *args, batched=None):

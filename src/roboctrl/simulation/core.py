@@ -493,7 +493,7 @@ def _field(robot, controller, disturbance, environment):
         if bad is not None:
             xs = np.where(bad[..., None], x, xs)
         q, dq, z = xs[..., :n], xs[..., n : 2 * n], xs[..., 2 * n :]
-        u = _fit(np.asarray(torque(t, q, dq, z), dtype=float), xs.shape[:-1] + (n,))
+        u = _fit(np.asarray(torque(t, q, dq, z), dtype=float), q.shape)
         tau = u
         if dist is not None:
             tau = tau + dist(t, q, dq)
@@ -510,7 +510,7 @@ def _field(robot, controller, disturbance, environment):
             dz = np.asarray(derivative(t, q, dq, z), dtype=float)
             dx = np.concatenate((_fit(dq, ddq.shape), ddq,
                                  _fit(dz, ddq.shape[:-1] + dz.shape[-1:])), axis=-1)
-        return _masked(dx, bad, dead), u, bad
+        return dx if bad is None and dead is None else _masked(dx, bad, dead), u, bad
 
     return f
 
