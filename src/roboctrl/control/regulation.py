@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..trajectory import as_reference, as_setpoint
-from .base import JointLaw, matvec
+from .base import JointLaw
 
 if TYPE_CHECKING:
     from ..kernel import LawKernel
@@ -33,7 +33,7 @@ class _PDBase(JointLaw):
         self.q_d = self.reference.evaluate(0.0)[0]
 
     def _pd(self, q, dq):
-        return matvec(self.Kp, self.q_d - q) - matvec(self.Kd, dq)
+        return self._times("Kp", self.q_d - q) - self._times("Kd", dq)
 
     def __repr__(self):
         return (f"{type(self).__name__}(Kp={self.Kp.tolist()}, Kd={self.Kd.tolist()}, "
@@ -147,11 +147,13 @@ class PID(JointLaw):
 
     def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         e, de = self._errors(t, q, dq)
-        return matvec(self.Kp, e) + matvec(self.Ki, np.asarray(z, float)) + matvec(self.Kd, de)
+        return (self._times("Kp", e) + self._times("Ki", np.asarray(z, float))
+                + self._times("Kd", de))
 
     def state_derivative(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         e, _ = self._errors(t, q, dq)
-        return np.broadcast_to(e, np.broadcast_shapes(e.shape, self.batch_shape + (self.n,)))
+        shape = np.broadcast_shapes(e.shape, self.batch_shape + (self.n,))
+        return e if e.shape == shape else np.broadcast_to(e, shape)
 
     def kernel(self, n: int) -> LawKernel:
         """The compiled form: :math:`u = K_P e + K_I z + K_D\\dot e`, :math:`\\dot z = e`, with

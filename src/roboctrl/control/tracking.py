@@ -228,7 +228,7 @@ class PadenPanja(_TrackingLaw):
         e, de, dq_d, ddq_d = self._errors(t, q, dq)
         m = self.model
         return (matvec(m.inertia(q), ddq_d) + matvec(m.coriolis_matrix(q, dq), dq_d)
-                + m.gravity(q) + m.friction(dq_d) + matvec(self.Kp, e) + matvec(self.Kd, de))
+                + m.gravity(q) + m.friction(dq_d) + self._times("Kp", e) + self._times("Kd", de))
 
     def kernel(self, n: int) -> LawKernel:
         """The compiled form (:func:`_paden_panja_factory`)."""
