@@ -106,7 +106,8 @@ class FeedbackLinearization(_TrackingLaw):
     ----------
     model : RobotModel
         The law's nominal model (providing ``inertia``, ``coriolis``, ``gravity``,
-        ``friction``).
+        ``friction``; :math:`u` is its ``inverse_dynamics(q, q̇, a)`` at the commanded
+        acceleration :math:`a` when it has one, one call).
     Kp, Kd : float, array (n,) or array (..., n, n)
         Symmetric positive definite gains [1/s², 1/s]; leading axes are a batch.
     reference : Reference or array (n,)
