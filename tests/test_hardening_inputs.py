@@ -119,6 +119,16 @@ def test_ten_thousand_set_points_on_two_joints_fail_fast(law, tmp_path, capsys):
             r"got 10000", within=3.0)
 
 
+def test_a_matrix_of_set_points_fails_fast(tmp_path, capsys):
+    """IterativeLearning took n = np.size(q_d): 1000 rows of 2 built 2000×2000 gains (30 s)
+    and 10 000 rows ran for minutes before the shape was refused."""
+    rows = ", ".join(["[0.7854, 0.5236]"] * 10_000)
+    text = BASE.replace("type = 'PD'", "type = 'IterativeLearning'\ngamma = 2.0").replace(
+        "q_d = [0.1, 0.2]", f"q_d = [{rows}]")
+    refused(tmp_path, capsys, text, r"law\.q_d: expected 2 values \(one per joint\), got a "
+            r"matrix of 10000 rows", within=3.0)
+
+
 @pytest.mark.parametrize("reference, pattern", [
     (f"type = 'constant'\nq_d = [{N}]", r"reference\.q_d: expected 2 values \(one per joint\)"),
     (f"type = 'quintic'\nq0 = [0.0, 0.0]\nqf = [{N}]\nT = 1.0", r"reference\.qf: expected 2"),
@@ -216,7 +226,11 @@ ROBOT_RP = (EXAMPLES / "robot_rp.toml").read_text()
 @pytest.mark.parametrize("old, new, pattern", [
     ('gravity = [0.0, "g0", 0.0]', 'gravity = [[0.0], "g0", 0.0]',
      r"gravity\[0\]: expected a number or a symbol name"),                # was AttributeError
-    ('gravity = [0.0, "g0", 0.0]', "gravity = 9.81", r"gravity: expected a list of 3"),
+    ('gravity = [0.0, "g0", 0.0]', "gravity = 9.81", r"gravity: expected 3 components"),
+    ('inertia = ["I2", "I2", 0.0]', "inertia = [[0.0], []]",                # ZeroDivisionError
+     r"link\[1\]\.inertia: expected 3 principal moments or a 3×3 tensor"),
+    ('inertia = ["I2", "I2", 0.0]', "inertia = [[1, 0, 0], [0, 1], [0, 0, 1]]",
+     r"link\[1\]\.inertia\[1\]: expected 3 entries"),
     ("a = 0.0\nalpha = -1.5707963267948966", "a = [1.0, 2.0]\nalpha = 0.0",
      r"dh\[0\]\.a: expected a number or a symbol name"),
     ('mass = "m1"', "mass = '" + "m" * 5000 + "'", r"link\[0\]\.mass: expected a number or a "
@@ -316,3 +330,47 @@ def test_a_divergence_exits_1_and_writes_the_partial_run(tmp_path, capsys):
     assert summary["t_diverged"] < 5 and summary["diverged"].startswith("simulation diverged")
     rows = (tmp_path / "div.csv").read_text().strip().splitlines()
     assert 1 < len(rows) < 5 / 0.05                                      # the part that ran
+
+
+# -- found by tests/test_fuzz_scenarios.py ------------------------------------------------------
+@pytest.mark.parametrize("T, pattern", [
+    ("2e300", r"reference: not finite on \[0, 0\.02\] s \(a value is out of the float range "
+     r"\(OverflowError"),                                    # an OverflowError at run time
+    ("1e-300", r"reference: its derivative of order 2 is not finite at t = 0 s"),
+])
+def test_a_reference_is_probed_over_the_run(T, pattern, tmp_path, capsys):
+    text = BASE.replace("type = 'PD'", "type = 'PadenPanja'").replace("q_d = [0.1, 0.2]\n", "") \
+        + f"[reference]\ntype = 'quintic'\nq0 = [0.0, 0.0]\nqf = [1.2, -0.8]\nT = {T}\n"
+    refused(tmp_path, capsys, text, pattern)
+
+
+SWEEP = BASE + "[sweep]\nsamples = 2\n[sweep.gains]\nKp = [5.0, 10.0]\n[sweep.perturbations]\n"
+
+
+@pytest.mark.parametrize("line, pattern", [
+    ("m2 = {dist = {a = 1}}", r"sweep\.perturbations\.m2\.dist: expected the name of a "
+     r"distribution"),                                       # TypeError: unhashable type
+    ("m2 = {dist = 'normal', mean = 1.0, std = 0.1, low = 'x'}",
+     r"sweep\.perturbations\.m2: .*could not convert string to float"),      # no key path
+    ("'.I' = {dist = 'relative', fraction = 0.2}", r'sweep\.perturbations\."\.I": expected the '
+     r"name of a gain or a parameter"),                       # the key path was not quoted
+])
+def test_sweep_variables_name_their_key(line, pattern, tmp_path, capsys):
+    refused(tmp_path, capsys, SWEEP + line + "\n", pattern, "--out", str(tmp_path / "o"),
+            command="sweep")
+
+
+def test_huge_link_lengths_and_durations(tmp_path, capsys):
+    text = (EXAMPLES / "redundancy_3r.toml").read_text().replace("l = [1.0, 0.8, 0.6]",
+                                                                 "l = [1.0, 0.8, 6e299]")
+    refused(tmp_path, capsys, text, r"robot: a value is out of the float range \(OverflowError",
+            command="redundancy")                             # PlanarArm: l**2 overflowed
+    assert main(["jerk", "1e308", "--v-max", "1e-308"]) == 2   # printed T = inf, exit 0
+    assert "delta: the shortest duration overflows" in capsys.readouterr().err
+
+
+def test_a_folder_or_a_device_is_not_a_scenario(tmp_path, capsys):
+    assert main(["simulate", str(tmp_path)]) == 2
+    assert "a folder, not a TOML file" in capsys.readouterr().err
+    assert main(["check", "/dev/null"]) == 2
+    assert "/dev/null: not a regular file" in capsys.readouterr().err

@@ -173,17 +173,19 @@ def _robot_file(path):
         raise ScenarioError(f"{path_}: expected a number or a symbol name (at most {MAX_SYMBOL} "
                             f"characters), got {_fmt(v)}")
 
-    def flat(path_, v):
-        if not isinstance(v, list) or len(v) > 3:
-            raise ScenarioError(f"{path_}: expected a list of 3 numbers or symbol names, got "
+    def flat(path_, v, what="coordinates"):
+        if not isinstance(v, list) or len(v) != 3:
+            raise ScenarioError(f"{path_}: expected 3 {what} (numbers or symbol names), got "
                                 f"{_fmt(v)}")
         return [scalar(f"{path_}[{i}]", x) for i, x in enumerate(v)]
 
     def link_value(path_, key, v):
         if key in ("mass", "damping"):
             return scalar(path_, v)
-        if key == "inertia" and isinstance(v, list) and v and all(isinstance(r, list) for r in v):
-            return [flat(f"{path_}[{i}]", r) for i, r in enumerate(v)]  # a 3×3 tensor
+        if key == "inertia":
+            if isinstance(v, list) and len(v) == 3 and all(isinstance(r, list) for r in v):
+                return [flat(f"{path_}[{i}]", r, "entries") for i, r in enumerate(v)]
+            return flat(path_, v, "principal moments or a 3×3 tensor")
         return flat(path_, v)
 
     dh = []
@@ -214,7 +216,8 @@ def _robot_file(path):
             link = {k: link_value(f"link[{i}].{k}", k, v) for k, v in ln.items()}
             _physical_link(f"link[{i}]", link)
             links.append(link)
-    gravity = flat("gravity", spec["gravity"]) if "gravity" in spec else (0.0, 0.0, -9.81)
+    gravity = flat("gravity", spec["gravity"], "components") if "gravity" in spec else (
+        0.0, 0.0, -9.81)
     if not isinstance(spec.get("name", ""), str):
         raise ScenarioError(f"name: expected a string, got {_fmt(spec['name'])}")
     return dh, links, gravity, spec.get("name")
@@ -273,7 +276,7 @@ def cmd_derive(args: argparse.Namespace) -> int:
         dh, links, gravity, title = _robot_file(pathlib.Path(args.robot))
         try:
             model = symbolic.derive(dh, links, gravity, name=title)
-        except ValueError as exc:
+        except (ValueError, ArithmeticError) as exc:
             from ..scenario.build import _first_line
 
             raise ScenarioError(_file_key_path(_first_line(exc))) from None
@@ -328,6 +331,12 @@ def cmd_jerk(args: argparse.Namespace) -> int:
 
     out = rest_to_rest_duration(args.delta, v_max=args.v_max, a_max=args.a_max,
                                 j_max=args.j_max, degree=args.degree)
+    if not math.isfinite(out["T"]):
+        from ..scenario import ScenarioError
+
+        raise ScenarioError(f"delta: the shortest duration overflows (T = {out['T']:g} s for "
+                            f"delta = {args.delta:g}); expected a displacement and bounds whose "
+                            f"ratio a float can hold")
     pk = out["peaks"]
     if args.markdown:
         print("### Shortest rest-to-rest motion under bounds\n")

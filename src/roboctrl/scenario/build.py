@@ -95,7 +95,9 @@ def parse_toml(path: str | os.PathLike[str]) -> dict:
     """
     path = pathlib.Path(path)
     if not path.is_file():
-        raise ScenarioError(f"{_fmt_path(path)}: no such file")
+        why = "a folder, not a TOML file" if path.is_dir() else \
+            "not a regular file" if path.exists() else "no such file"
+        raise ScenarioError(f"{_fmt_path(path)}: {why}")
     size = path.stat().st_size
     if size > MAX_FILE_BYTES:
         raise ScenarioError(f"{_fmt_path(path)}: {size} bytes; expected a file of at most "
@@ -256,10 +258,18 @@ def _table(spec: dict, name: str, required: bool) -> dict:
     return t
 
 
+#: what a library raises on a value it cannot take: a refusal (ValueError), a value of the
+#: wrong type, or one out of the float range on the way (OverflowError of ``1e300**2``)
+BAD_VALUE = (ValueError, TypeError, ArithmeticError)
+
+
 def _first_line(exc: BaseException) -> str:
     """An exception's message for a one-line error: its first line (or its type's name)."""
     text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
+    line = text.splitlines()[0] if text else type(exc).__name__
+    if isinstance(exc, ArithmeticError):
+        return f"a value is out of the float range ({type(exc).__name__}: {line})"
+    return line
 
 
 def _reraise(path: str, exc: Exception):
@@ -299,7 +309,7 @@ def _robot(table: dict, base_dir: pathlib.Path):
         cls = Planar2R if kind == "2r" else CartesianRobot
         try:
             return cls(**kw)
-        except (ValueError, TypeError) as exc:
+        except BAD_VALUE as exc:
             _reraise("robot", exc)
     if params:
         raise ScenarioError(f"robot.{_k(next(iter(params)))}: model {_fmt(kind)} takes no parameters "
@@ -343,11 +353,11 @@ def _nominal(robot, table: dict):
         kw = {k: _numeric(f"nominal.{_k(k)}", v) for k, v in table.items()}
         try:
             return robot.with_parameters(**kw)
-        except (ValueError, TypeError) as exc:
+        except BAD_VALUE as exc:
             for k, v in kw.items():  # the key at fault, when one alone is refused
                 try:
                     robot.with_parameters(**{k: v})
-                except (ValueError, TypeError) as one:
+                except BAD_VALUE as one:
                     msg = _first_line(one)
                     head, _, rest = msg.partition(":")
                     if rest and head.strip() in (k, "with_parameters"):
@@ -356,7 +366,7 @@ def _nominal(robot, table: dict):
             raise exc
     except ScenarioError:
         raise
-    except (ValueError, TypeError) as exc:
+    except BAD_VALUE as exc:
         _reraise("nominal", exc)
 
 
@@ -449,7 +459,7 @@ def _reference(table: dict, n: int | None = None):
             for i, text in enumerate(v):
                 try:
                     parse_expression(text)
-                except (ValueError, ArithmeticError) as exc:  # OverflowError: pi**1000
+                except BAD_VALUE as exc:  # OverflowError: pi**1000
                     raise ScenarioError(f"reference.{k}[{i}]: {_first_line(exc)}") from None
             kw[k] = v
         elif keys[k] == "string":
@@ -465,7 +475,7 @@ def _reference(table: dict, n: int | None = None):
         return cls(**kw)
     except TypeError as exc:
         raise ScenarioError(f"reference: {_first_line(exc)}") from None
-    except (ValueError, ArithmeticError) as exc:
+    except BAD_VALUE as exc:
         _reraise("reference", exc)
 
 
@@ -509,7 +519,7 @@ def _environment(table: dict):
             raise ScenarioError(f"environment.{req}: missing")
     try:
         return CompliantSurface(**kw)
-    except (ValueError, TypeError) as exc:
+    except BAD_VALUE as exc:
         _reraise("environment", exc)
 
 
@@ -530,11 +540,15 @@ def _law_value(path: str, v, param: inspect.Parameter, robot):
         raise ScenarioError(f"{path}: expected a number, a list of numbers or a matrix, got "
                             f"{what} {_fmt(v)}")
     value = _numeric(path, v)
-    if robot is not None and param.name in _JOINT_ARGUMENTS and isinstance(value, list):
-        rows = value if isinstance(value[0], list) else [value]  # a batch: one row per member
-        if len(rows[0]) != robot.n:
+    if robot is not None and param.name in _JOINT_ARGUMENTS and not (
+            robot.n == 1 and not isinstance(value, list)):
+        if not isinstance(value, list) or isinstance(value[0], list):
+            shape = "a number" if not isinstance(value, list) else \
+                f"a matrix of {len(value)} rows"
+            raise ScenarioError(f"{path}: expected {robot.n} values (one per joint), got {shape}")
+        if len(value) != robot.n:
             raise ScenarioError(f"{path}: expected {robot.n} values (one per joint), got "
-                                f"{len(rows[0])}")
+                                f"{len(value)}")
     return value
 
 
@@ -605,7 +619,7 @@ def _law(table: dict, nominal, reference, environment=None, robot=None):
         return cls(**kw)
     except ScenarioError:
         raise
-    except (ValueError, TypeError) as exc:
+    except BAD_VALUE as exc:
         _reraise("law", exc)
 
 
@@ -658,6 +672,30 @@ def _simulation(table: dict, n: int) -> dict:
         raise ScenarioError("simulation.backend: \"compiled\" runs fixed-step RK4; method = "
                             "\"adaptive\" needs \"numpy\" or \"auto\"")
     return out
+
+
+def _probe(reference, t_final: float):
+    """The reference's values and derivatives over the run must be finite: checked on a
+    grid of [0, t_final] now (formulas: 1001 points, so that 1/t fails before anything
+    runs; every reference: 101 points, so that a quintic with T = 1e300 fails too)."""
+    formulas = hasattr(reference, "expressions")
+    t = np.linspace(0.0, t_final, 1001 if formulas else 101)
+    where = "reference.expressions" if formulas else "reference"
+    try:
+        with np.errstate(all="ignore"):
+            values = reference.derivatives(t, 3 if formulas else 2)
+    except ValueError as exc:  # (the formulas' own message names the formula)
+        raise ScenarioError(f"reference.{_first_line(exc)}" if formulas else
+                            f"reference: {_first_line(exc)}") from None
+    except BAD_VALUE as exc:  # a float overflow inside the evaluation
+        raise ScenarioError(f"{where}: not finite on [0, {t_final:g}] s ({_first_line(exc)})"
+                            ) from None
+    for k, v in enumerate(values):
+        bad = ~np.isfinite(np.asarray(v, dtype=float))
+        if bad.any():
+            at = float(np.broadcast_to(t[:, None] if np.ndim(v) > 1 else t, bad.shape)[bad][0])
+            raise ScenarioError(f"{where}: its derivative of order {k} is not finite at "
+                                f"t = {at:g} s; expected finite values over the run")
 
 
 def _inside(where: str, name: str, root: str | os.PathLike[str]) -> pathlib.Path:
@@ -717,17 +755,8 @@ def build_scenario(spec: dict, base_dir: str | os.PathLike[str] = ".", *,
     law = _law(law_table, nominal, reference, environment, robot)
     sim = _simulation(_table(spec, "simulation", True), robot.n)
     _memory(sim, robot.n, law)
-    if reference is not None and hasattr(reference, "expressions"):
-        # formulas of t: their values and derivatives must be finite over the run (checked on
-        # a grid now, so that 1/t fails before anything runs; the reference also checks
-        # every time it is evaluated)
-        try:
-            reference.derivatives(np.linspace(0.0, sim["t_final"], 1001), 3)
-        except ValueError as exc:
-            raise ScenarioError(f"reference.{_first_line(exc)}") from None
-        except ArithmeticError as exc:  # a float overflow inside a formula's evaluation
-            raise ScenarioError(f"reference.expressions: not finite on [0, {sim['t_final']:g}] s "
-                                f"({_first_line(exc)})") from None
+    if reference is not None:
+        _probe(reference, sim["t_final"])
     output = {}
     root = base_dir if output_dir is None else pathlib.Path(output_dir)
     for k, v in _table(spec, "output", False).items():

@@ -21,6 +21,7 @@ from ..analysis.exercises import ContactForce, TimeScaling, max_contact_force, t
 from ..analysis.redundancy import TaskPriorityResult, solve_redundancy
 from ..models.planar import PlanarArm
 from .build import (
+    BAD_VALUE,
     MAX_TASK_DIM,
     ScenarioError,
     _check,
@@ -80,7 +81,7 @@ def time_scaling_file(path: str | os.PathLike[str]) -> TimeScaling:
                             f"{_fmt(samples)}")
     try:
         return time_scaling(robot, ref, tau_max, samples=samples)
-    except (ValueError, TypeError) as exc:
+    except BAD_VALUE as exc:
         raise ScenarioError(f"limits.{_first_line(exc)}") from None
 
 
@@ -101,7 +102,7 @@ def contact_force_file(path: str | os.PathLike[str]) -> ContactForce:
                                 f"components, got {len(direction)}")
     try:
         return max_contact_force(robot, q, tau_max, direction)
-    except (ValueError, TypeError) as exc:
+    except BAD_VALUE as exc:
         raise ScenarioError(f"contact.{_first_line(exc)}") from None
 
 
@@ -142,11 +143,11 @@ def redundancy_file(path: str | os.PathLike[str]) -> TaskPriorityResult:
     tasks = [_task(f"redundancy.{k}", red[k]) for k in ("primary", "secondary")]
     try:
         arm = PlanarArm(**{k: v for k, v in robot.items() if k != "model"})
-    except (ValueError, TypeError) as exc:
+    except BAD_VALUE as exc:
         _reraise("robot", exc)
     try:
         return solve_redundancy(arm, q, *tasks, level=level, dq=dq, damping=damping)
-    except (ValueError, TypeError) as exc:
+    except BAD_VALUE as exc:
         _reraise("redundancy", exc)
 
 

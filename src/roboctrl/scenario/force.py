@@ -26,7 +26,7 @@ import os
 import pathlib
 
 from ..analysis.force_file import ForceReport, analyse_force
-from .build import ScenarioError, _first_line, _fmt, _is_number, _k, _table, parse_toml
+from .build import BAD_VALUE, ScenarioError, _first_line, _fmt, _is_number, _k, _table, parse_toml
 
 __all__ = ["analyse_force_file"]
 
@@ -102,5 +102,5 @@ def analyse_force_file(path: str | os.PathLike[str]) -> ForceReport:
                                 f"), got {_fmt(gain)}")
     try:
         return analyse_force(ptype, pp, ctype, cc, F_d=float(F_d), t_final=t_final, gain=gain)[1]
-    except (ValueError, ArithmeticError) as exc:
+    except BAD_VALUE as exc:
         raise ScenarioError(f"analysis: {_first_line(exc)}") from None

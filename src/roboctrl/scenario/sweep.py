@@ -45,6 +45,7 @@ from ..study.distributions import from_spec
 from ..study.engine import prepare
 from ..study.outputs import write_sweep
 from .build import (
+    BAD_VALUE,
     ScenarioError,
     _first_line,
     _fmt,
@@ -75,11 +76,20 @@ def _variables(path: str, table) -> dict:
     out = {}
     for name, spec in table.items():
         where = f"{path}.{_k(name)}"
+        if not name.isidentifier():
+            raise ScenarioError(f"{where}: expected the name of a gain or a parameter (Kp, Kp1, "
+                                f"m2, …)")
         if isinstance(spec, dict):
+            if not isinstance(spec.get("dist"), str):
+                raise ScenarioError(f"{where}.dist: expected the name of a distribution "
+                                    f"(\"normal\", \"uniform\", \"lognormal\", \"relative\"), got "
+                                    f"{_fmt(spec.get('dist'))}")
             try:
                 out[name] = from_spec(where, spec)
-            except ParameterError as exc:
+            except ParameterError as exc:  # (its message starts with the key path)
                 raise ScenarioError(_first_line(exc)) from None
+            except BAD_VALUE as exc:
+                raise ScenarioError(f"{where}: {_first_line(exc)}") from None
         elif isinstance(spec, list):
             if not spec:
                 raise ScenarioError(f"{where}: empty grid; expected at least one value")
@@ -143,7 +153,7 @@ def load_sweep(path: str | os.PathLike[str]) -> tuple[Scenario, dict[str, Any], 
     kw.update(t_final=sim.pop("t_final"), q0=sim.pop("q0"), dq0=sim.pop("dq0", None), **sim)
     try:
         spec = prepare(sc.robot, sc.law, **kw)
-    except (ValueError, TypeError) as exc:
+    except BAD_VALUE as exc:
         msg = _first_line(exc)
         head = msg.split(":", 1)[0]
         top = head.split(".", 1)[0]
