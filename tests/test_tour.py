@@ -143,7 +143,7 @@ def test_sections_in_worker_processes_give_the_same_report(tmp_path):
         out = tmp_path / f"jobs{jobs}"
         assert run_tour(out, only=["Models", "§9"], jobs=jobs, progress=False) == 0
         md = (out / "report.md").read_text()
-        texts.append(re.sub(r"\d+\.\d+ s|\| [\d.]+ \|$|\d+ workers?", "·", md, flags=re.M))
+        texts.append(re.sub(r"\d+\.\d+ s|\| [\d.e+-]+ \|$|\d+ workers?", "·", md, flags=re.M))
     assert texts[0] == texts[1]
     assert "§9 Iterative learning" in texts[0] and "§8 Regulation" not in texts[0]
     with pytest.raises(ParameterError, match="only = .* matches no section"):

@@ -49,6 +49,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import sys
 import tempfile
 import threading
 import xml.etree.ElementTree as ET
@@ -75,16 +76,16 @@ __all__ = ["URDFRobot", "builtin_urdf", "urdf_from_robot_data", "BUILTIN_ROBOTS"
 _PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
 
-_PIN: list[Any] = []
 #: non-empty once a crba of this process has returned a filled lower triangle
 _CRBA_FILLS_LOWER: list[bool] = []
 _F64 = np.dtype(np.float64)
 
 
 def _pinocchio():
-    if not _PIN:  # the module once (a lookup per call would cost as much as a crba)
-        _PIN.append(require("pinocchio", "URDFRobot"))
-    return _PIN[0]
+    """The Pinocchio module: a dictionary lookup once it is imported (``require`` per call
+    would cost as much as a crba); a missing Pinocchio is a MissingDependencyError."""
+    pin = sys.modules.get("pinocchio")
+    return pin if pin is not None else require("pinocchio", "URDFRobot")
 
 
 # -- building a Pinocchio model with clear errors ------------------------------------------
