@@ -9,7 +9,8 @@ Each case runs ``roboctrl COMMAND FILE`` in-process through :func:`roboctrl.cli.
   traceback on stderr;
 - a failure is one line on stderr, at most 300 characters; exit 2 names a key path (or the
   file, or the option) before its first colon;
-- each case within CASE_SECONDS of wall time and CASE_MEMORY bytes of peak resident memory.
+- each case within CASE_SECONDS of wall time and CASE_MEMORY bytes of peak resident memory
+  above what the process held before it (the peak is reset before each case).
 
 The runs are kept short by setting ``simulation.t_final`` to 0.05 s on the NumPy backend
 (unless the case mutates those keys: then only values that validation must refuse are
@@ -159,6 +160,11 @@ def scaled(v, factor: float):
     return {k: scaled(x, factor) for k, x in v.items()}
 
 
+OUTPUT_PATHS = ["run.json", "out/run.csv", "../run.json", "/tmp/run.json", "a/../../b.json",
+                "", ".", "out/", "run.xyz", "x" * 300 + ".json", "nul\0.json", "~/run.json",
+                "C:\\run.json", "out/./run.png"]
+
+
 def nested(depth: int, inline: bool) -> Raw:
     return Raw(("{a = " * depth + "1" + "}" * depth) if inline else
                ("[" * depth + "1" + "]" * depth))
@@ -188,7 +194,7 @@ def mutated(draw, files):
     where = draw(st.sampled_from(list(paths(spec))))
     parent, key = _get(spec, where[:-1]), where[-1]
     action = draw(st.sampled_from(["delete", "junk", "junk", "junk", "reshape", "nest",
-                                   "formula", "add", "scale", "scale"]))
+                                   "formula", "add", "scale", "scale", "output"]))
     if where[:2] in LENGTH_KEYS and action != "delete":
         parent[key] = draw(refused_length)
     elif action == "delete":
@@ -211,6 +217,9 @@ def mutated(draw, files):
             spec["reference"] = {"type": "expression", "expressions": [text, text]}
         else:
             parent[key] = text
+    elif action == "output":  # files of the run: inside the folder, or refused
+        kind = draw(st.sampled_from(["json", "csv", "plot", "gif", "html"]))
+        spec["output"] = {kind: draw(st.sampled_from(OUTPUT_PATHS) | junk)}
     else:
         target = parent if isinstance(parent, dict) else spec
         target[draw(st.text(min_size=1, max_size=8))] = draw(junk)
@@ -243,6 +252,25 @@ KEY = r'(?:[A-Za-z_][\w-]*|"(?:[^"\\]|\\.)*"|\S+… \(\d+ characters\))'
 KEY_PATH = re.compile(rf"^(?:{KEY}(?:\.{KEY}|\[\d+\])*|--[a-z-]+|\(top level\)): ")
 
 
+def _status(key: str) -> int:
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) * 1024 for line in f if line.startswith(key))
+
+
+def peak_memory(reset: bool = False) -> int:
+    """The process's peak resident memory [bytes]; ``reset``: start a new peak from the
+    current size (Linux: /proc/self/clear_refs), returned. Elsewhere the peak since start
+    (getrusage), which a case can only raise."""
+    try:
+        if reset:
+            with open("/proc/self/clear_refs", "w") as f:
+                f.write("5")
+            return _status("VmRSS:")
+        return _status("VmHWM:")
+    except (OSError, StopIteration):
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 class CaseTimeout(BaseException):
     """A case ran past its time bound (a BaseException: the command line catches none)."""
 
@@ -258,7 +286,7 @@ def check_case(command: str, text: str, tmp: pathlib.Path, *argv: str) -> tuple[
     if command == "sweep":
         argv = ("--out", str(tmp / "sweep"), "--force", *argv)
     out, err = io.StringIO(), io.StringIO()
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    rss = peak_memory(reset=True)
     start = time.perf_counter()
     previous = signal.signal(signal.SIGALRM, _alarm)  # a runaway case fails, not hangs
     signal.setitimer(signal.ITIMER_REAL, CASE_SECONDS)
@@ -274,7 +302,7 @@ def check_case(command: str, text: str, tmp: pathlib.Path, *argv: str) -> tuple[
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
     seconds = time.perf_counter() - start
-    grown = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - rss
+    grown = peak_memory() - rss
     err = err.getvalue()
     assert status in (0, 1, 2), (status, err)
     assert "Traceback" not in err, err
@@ -319,16 +347,18 @@ def tmp(tmp_path_factory):
     return tmp_path_factory.mktemp("fuzz")
 
 
-@settings(max_examples=examples(150), **FUZZ)
-@given(case=mutated(SCENARIOS), check=st.sampled_from([False, False, False, True]))
-def test_mutated_scenarios(case, check, tmp):
-    """``roboctrl simulate`` (and ``check``) on mutated example scenarios."""
+@settings(max_examples=examples(300), **FUZZ)
+@given(case=mutated(SCENARIOS),
+       command=st.sampled_from(["simulate"] * 6 + ["check", "check", "lyapunov"]))
+def test_mutated_scenarios(case, command, tmp):
+    """``roboctrl simulate`` (and ``check``, ``lyapunov``) on mutated example scenarios; the
+    outputs of a run are written with ``--force`` (a second case would find them)."""
     _, _, spec, where = case
     shorten(spec, where)
-    check_case("check" if check else "simulate", to_toml(spec), tmp)
+    check_case(command, to_toml(spec), tmp, *(("--force",) if command == "simulate" else ()))
 
 
-@settings(max_examples=examples(50), **FUZZ)
+@settings(max_examples=examples(100), **FUZZ)
 @given(case=mutated(TOOLS))
 def test_mutated_tool_files(case, tmp):
     """analyse-force, time-scaling, contact-force, redundancy and derive on mutated examples."""
@@ -336,7 +366,7 @@ def test_mutated_tool_files(case, tmp):
     check_case(command, to_toml(spec), tmp)
 
 
-@settings(max_examples=examples(6), **FUZZ)
+@settings(max_examples=examples(10), **FUZZ)
 @given(case=mutated(SWEEPS))
 def test_mutated_sweeps(case, tmp):
     _, _, spec, where = case
@@ -356,7 +386,7 @@ RAW = st.sampled_from([
 FREE_TEXT = ("name", "plot_metric")  # keys whose value may be any text
 
 
-@settings(max_examples=examples(30), **FUZZ)
+@settings(max_examples=examples(50), **FUZZ)
 @given(src=st.sampled_from([p for p in FILES if FILES[p] != "sweep"]), raw=RAW, data=st.data())
 def test_raw_values_in_examples(src, raw, data, tmp):
     """A value that no mutation of the parsed table can make, written into the file's text

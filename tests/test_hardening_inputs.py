@@ -374,3 +374,21 @@ def test_a_folder_or_a_device_is_not_a_scenario(tmp_path, capsys):
     assert "a folder, not a TOML file" in capsys.readouterr().err
     assert main(["check", "/dev/null"]) == 2
     assert "/dev/null: not a regular file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("robot, pattern", [
+    ("l = [1e300, 1.0]", r"robot: its dynamics at q = 0 fail: a value is out of the float range"),
+    ("m = [1e300, 1e300]", r"robot: its dynamics are not finite at q = 0"),  # diverged at 1 ms
+])
+def test_a_robot_of_unphysical_size_is_refused_at_build(robot, pattern, tmp_path, capsys):
+    """Planar2R(l1 = 1e300) built, then its coefficients (l1**2) raised OverflowError in
+    the first step of a PD run: a traceback."""
+    refused(tmp_path, capsys, BASE.replace("model = '2r'", f"model = '2r'\n{robot}"), pattern)
+    refused(tmp_path, capsys, BASE + "[nominal]\nscale = 1e300\n", r"nominal: its dynamics")
+
+
+def test_a_sweep_whose_draws_overflow_is_bad_input(tmp_path, capsys):
+    """A drawn link length of 1e300 raised OverflowError out of sweep(): a traceback."""
+    line = "l1 = {dist = 'normal', mean = 1e300, std = 2e298, low = 9e299, high = 1.1e300}\n"
+    refused(tmp_path, capsys, SWEEP + line, r"sweep: a run failed on its values: a value is out "
+            r"of the float range", "--out", str(tmp_path / "o"), command="sweep", within=30.0)

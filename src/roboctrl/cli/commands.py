@@ -297,9 +297,13 @@ def cmd_analyse_force(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    import sys
+
     from ..scenario.sweep import run_sweep_file
 
-    return run_sweep_file(args.file, out=args.out, scheduler=args.scheduler, force=args.force)
+    # the progress bar on a terminal only: a log or a pipe gets the result lines alone
+    return run_sweep_file(args.file, out=args.out, scheduler=args.scheduler, force=args.force,
+                          progress=sys.stderr.isatty())
 
 
 def cmd_time_scaling(args: argparse.Namespace) -> int:

@@ -292,6 +292,27 @@ _ROBOT_PARAMS = {
 
 
 def _robot(table: dict, base_dir: pathlib.Path):
+    """The [robot] table's model, its dynamics checked finite at q = 0."""
+    return _finite_model("robot", _make_robot(table, base_dir))
+
+
+def _finite_model(where: str, model):
+    """``model`` if its inertia, gravity and forward dynamics are finite at rest at
+    q = 0: parameters out of the float range (l = 1e300) are refused now, not as an
+    OverflowError or a divergence at the first step of a run."""
+    q = np.zeros(model.n)
+    try:
+        with np.errstate(all="ignore"):
+            values = (model.inertia(q), model.gravity(q), model.forward_dynamics(q, q, q))
+    except BAD_VALUE as exc:
+        raise ScenarioError(f"{where}: its dynamics at q = 0 fail: {_first_line(exc)}") from None
+    if not all(np.all(np.isfinite(v)) for v in values):
+        raise ScenarioError(f"{where}: its dynamics are not finite at q = 0 (M, g or q̈ = "
+                            f"M⁻¹(−g)); expected parameters of physical size")
+    return model
+
+
+def _make_robot(table: dict, base_dir: pathlib.Path):
     from ..models import CartesianRobot, Planar2R
 
     if "model" not in table:
@@ -747,6 +768,8 @@ def build_scenario(spec: dict, base_dir: str | os.PathLike[str] = ".", *,
             raise ScenarioError(f"{_k(k)}: unknown section; expected some of {list(SECTIONS)}")
     robot = _robot(_table(spec, "robot", True), base_dir)
     nominal = _nominal(robot, _table(spec, "nominal", False))
+    if nominal is not robot:
+        _finite_model("nominal", nominal)
     law_table = _table(spec, "law", True)
     # a joint-space target has one coordinate per joint; a task-space one a few
     joint = _target(_law_class(law_table)) in ("reference", "q_d")

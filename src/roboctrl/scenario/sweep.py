@@ -191,4 +191,9 @@ def run_sweep_file(path: str | os.PathLike[str], out: str | os.PathLike[str] = "
     """
     sc, kw, plot = load_sweep(path)
     refuse_overwrite([("--out", pathlib.Path(out) / name) for name in SWEEP_FILES], force)
-    return write_sweep(sc.robot, sc.law, kw, plot, out, scheduler=scheduler, progress=progress)
+    try:
+        return write_sweep(sc.robot, sc.law, kw, plot, out, scheduler=scheduler,
+                           progress=progress)
+    except ArithmeticError as exc:  # a drawn robot or gain beyond what a float holds
+        raise ScenarioError(f"sweep: a run failed on its values: {_first_line(exc)}; expected "
+                            f"[sweep.gains] and [sweep.perturbations] of physical size") from None
