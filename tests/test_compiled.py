@@ -7,7 +7,9 @@ law is adding one entry (``docs/extending.md``). A reference's kernel does not d
 the model, so the 2R runs every law with every reference and the other models run each
 law with one reference per reference kernel (a constant, a polynomial, a sinusoid; a
 circle and a segment in task space) — each (model, law, reference kind) compiles its own
-loop, and a cold cache pays 1–3 s for each.
+loop, and a cold cache pays 2–9 s for each, so the default run keeps a covering subset
+(every law on two models, every reference once) and the whole cross runs with the slow
+tests (``make test-slow``, in CI).
 
 The rest checks what the list cannot: the parts' kernels against their own methods,
 closed-form solutions of the imposed error dynamics (an independent route), batches
@@ -195,11 +197,24 @@ CASES = [
 
 
 def _combinations():
-    for case in CASES:
+    """Every (law, model, reference) of the list; the default run keeps a covering subset
+    (each law on the 2R and on one other model with its first reference, and each
+    reference once on the 2R), the rest runs with the slow tests (each combination
+    compiles its own loop: on a cold cache 2–9 s)."""
+    seen_refs = set()
+    for index, case in enumerate(CASES):
+        others = [m for m in case.models if m != "2r"]
+        second = others[index % len(others)] if others else None
         for m in case.models:
             for r in case.refs:
-                if m == "2r" or r in ONE_PER_KERNEL:
-                    yield pytest.param(case, m, r, id=f"{case.law}-{m}-{r}")
+                if not (m == "2r" or r in ONE_PER_KERNEL):
+                    continue
+                first_of_ref = m == "2r" and r not in seen_refs
+                if m == "2r":
+                    seen_refs.add(r)
+                default = (r == case.refs[0] and m in ("2r", second)) or first_of_ref
+                marks = () if default else (pytest.mark.slow,)
+                yield pytest.param(case, m, r, id=f"{case.law}-{m}-{r}", marks=marks)
 
 
 def _build(case, m, r):
