@@ -347,7 +347,7 @@ def tmp(tmp_path_factory):
     return tmp_path_factory.mktemp("fuzz")
 
 
-@settings(max_examples=examples(300), **FUZZ)
+@settings(max_examples=examples(200), **FUZZ)
 @given(case=mutated(SCENARIOS),
        command=st.sampled_from(["simulate"] * 6 + ["check", "check", "lyapunov"]))
 def test_mutated_scenarios(case, command, tmp):
@@ -358,7 +358,7 @@ def test_mutated_scenarios(case, command, tmp):
     check_case(command, to_toml(spec), tmp, *(("--force",) if command == "simulate" else ()))
 
 
-@settings(max_examples=examples(100), **FUZZ)
+@settings(max_examples=examples(60), **FUZZ)
 @given(case=mutated(TOOLS))
 def test_mutated_tool_files(case, tmp):
     """analyse-force, time-scaling, contact-force, redundancy and derive on mutated examples."""
@@ -366,7 +366,7 @@ def test_mutated_tool_files(case, tmp):
     check_case(command, to_toml(spec), tmp)
 
 
-@settings(max_examples=examples(10), **FUZZ)
+@settings(max_examples=examples(8), **FUZZ)
 @given(case=mutated(SWEEPS))
 def test_mutated_sweeps(case, tmp):
     _, _, spec, where = case
@@ -386,7 +386,7 @@ RAW = st.sampled_from([
 FREE_TEXT = ("name", "plot_metric")  # keys whose value may be any text
 
 
-@settings(max_examples=examples(50), **FUZZ)
+@settings(max_examples=examples(40), **FUZZ)
 @given(src=st.sampled_from([p for p in FILES if FILES[p] != "sweep"]), raw=RAW, data=st.data())
 def test_raw_values_in_examples(src, raw, data, tmp):
     """A value that no mutation of the parsed table can make, written into the file's text

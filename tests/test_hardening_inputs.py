@@ -392,3 +392,20 @@ def test_a_sweep_whose_draws_overflow_is_bad_input(tmp_path, capsys):
     line = "l1 = {dist = 'normal', mean = 1e300, std = 2e298, low = 9e299, high = 1.1e300}\n"
     refused(tmp_path, capsys, SWEEP + line, r"sweep: a run failed on its values: a value is out "
             r"of the float range", "--out", str(tmp_path / "o"), command="sweep", within=30.0)
+
+
+def test_a_list_where_a_law_takes_a_number_is_not_a_batch_of_laws(tmp_path, capsys):
+    """gamma = [1, 1, …] (200 000 entries) made a batch of 200 000 laws: ~1 GB, then
+    outputs that need a single run."""
+    text = (EXAMPLES / "iterative_learning_trial.toml").read_text().replace(
+        "gamma = 2.0", "gamma = [" + ", ".join(["2.0"] * 200_000) + "]")
+    refused(tmp_path, capsys, text, r"law\.gamma: a scenario runs one closed loop, got a batch "
+            r"of 200000 laws")
+
+
+def test_time_scaling_probes_its_reference(tmp_path, capsys):
+    """A quintic of T = 1e300 overflowed inside the analysis: 'limits.a value is …'."""
+    text = TIME_SCALING.replace("qf = [1.5708, -1.0]", "qf = [1.5708e300, -1e300]").replace(
+        "T = 1.0", "T = 1e300")
+    refused(tmp_path, capsys, text, r"error: reference: not finite on \[0, 1e\+300\] s",
+            command="time-scaling")

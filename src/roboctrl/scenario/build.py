@@ -637,11 +637,19 @@ def _law(table: dict, nominal, reference, environment=None, robot=None):
     if missing:
         raise ScenarioError(f"law.{missing[0]}: missing; {kind} needs {missing}")
     try:
-        return cls(**kw)
+        law = cls(**kw)
     except ScenarioError:
         raise
     except BAD_VALUE as exc:
         _reraise("law", exc)
+    batch = tuple(getattr(law, "batch_shape", ()))
+    if batch:  # (a list where the law takes a number: gamma = [2, 2, …] is a batch of laws)
+        key = next((k for k, v in kw.items() if isinstance(v, list) and k not in (
+            "q_d", "u_prev") and np.ndim(v) == 1 and len(v) == batch[-1]), None)
+        raise ScenarioError(f"law{'.' + key if key else ''}: a scenario runs one closed loop, "
+                            f"got a batch of {math.prod(batch)} laws; give a number (many "
+                            f"gains: roboctrl sweep)")
+    return law
 
 
 def _memory(sim: dict, n: int, law) -> None:

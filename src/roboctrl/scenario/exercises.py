@@ -28,6 +28,7 @@ from .build import (
     _first_line,
     _fmt,
     _k,
+    _probe,
     _reference,
     _reraise,
     _robot,
@@ -58,6 +59,19 @@ def _known(section: str, table: dict, allowed: set):
                             f"expected some of {sorted(allowed)}")
 
 
+def _section_error(section: str, exc: Exception, *others: str):
+    """An analysis's refusal as a key path: ``tau_max: …`` → ``limits.tau_max: …``, a
+    message about another section (``reference: …``) kept, a float overflow of the
+    evaluation as ``section: a value is out of the float range (…)``."""
+    msg = _first_line(exc)
+    head = msg.split(":", 1)[0]
+    if head in others:
+        raise ScenarioError(msg) from None
+    if head.isidentifier() and not isinstance(exc, ArithmeticError):
+        raise ScenarioError(f"{section}.{msg}") from None
+    raise ScenarioError(f"{section}: {msg}") from None
+
+
 def _joint_vector(where: str, value, n: int) -> list[float]:
     v = _check(where, value, "vector")
     if len(v) != n:
@@ -69,6 +83,8 @@ def time_scaling_file(path: str | os.PathLike[str]) -> TimeScaling:
     """``roboctrl time-scaling FILE``: [robot], [reference] (joint) and [limits] tau_max."""
     spec, robot = _exercise_file(path, {"robot", "reference", "limits"})
     ref = _reference(_table(spec, "reference", True), robot.n)
+    end = getattr(ref, "T", None) or (ref.times[-1] if hasattr(ref, "times") else 1.0)
+    _probe(ref, float(getattr(ref, "t0", 0.0)) + float(end))  # finite over the motion
     limits = _table(spec, "limits", True)
     _known("limits", limits, {"tau_max", "samples"})
     if "tau_max" not in limits:
@@ -82,7 +98,7 @@ def time_scaling_file(path: str | os.PathLike[str]) -> TimeScaling:
     try:
         return time_scaling(robot, ref, tau_max, samples=samples)
     except BAD_VALUE as exc:
-        raise ScenarioError(f"limits.{_first_line(exc)}") from None
+        _section_error("limits", exc, "reference")
 
 
 def contact_force_file(path: str | os.PathLike[str]) -> ContactForce:
@@ -103,7 +119,7 @@ def contact_force_file(path: str | os.PathLike[str]) -> ContactForce:
     try:
         return max_contact_force(robot, q, tau_max, direction)
     except BAD_VALUE as exc:
-        raise ScenarioError(f"contact.{_first_line(exc)}") from None
+        _section_error("contact", exc)
 
 
 def redundancy_file(path: str | os.PathLike[str]) -> TaskPriorityResult:

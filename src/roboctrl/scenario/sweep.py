@@ -80,6 +80,9 @@ def _variables(path: str, table) -> dict:
             raise ScenarioError(f"{where}: expected the name of a gain or a parameter (Kp, Kp1, "
                                 f"m2, …)")
         if isinstance(spec, dict):
+            odd = next((k for k in spec if not k.isidentifier()), None)
+            if odd is not None:  # (a name from_spec would print unquoted)
+                raise ScenarioError(f"{where}.{_k(odd)}: unknown key of a distribution")
             if not isinstance(spec.get("dist"), str):
                 raise ScenarioError(f"{where}.dist: expected the name of a distribution "
                                     f"(\"normal\", \"uniform\", \"lognormal\", \"relative\"), got "
