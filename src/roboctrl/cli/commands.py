@@ -103,8 +103,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     sc = load_scenario(args.file, output_dir=args.out)
     outputs = _outputs(sc, args.plot)
-    refuse_overwrite([(k, p) for k, (_, p) in outputs.items()], args.force,
+    refuse_overwrite([(k, p) for k, (_, p) in outputs.items() if k != "--plot"], args.force,
                      hint=" (or --out DIR to write elsewhere)")
+    refuse_overwrite([("--plot", p) for k, (_, p) in outputs.items() if k == "--plot"],
+                     args.force)
     try:
         result = _run(sc)
     except SimulationError as exc:

@@ -176,13 +176,12 @@ def _key_at(text: str, offset: int) -> str:
     """The key path (``law.Kp``, ``link[1].mass``) of the value at ``offset`` in TOML
     ``text``, from the last table header and key before it (bare keys only)."""
     head = text[:offset]
-    table, start = "", 0
+    table, start, rows = "", 0, {}
     for m in _HEADER.finditer(head):
         name = re.sub(r"[ \t]", "", m.group(2))
         if m.group(1) == "[[":  # an array of tables: its index is the headers counted so far
-            count = sum(1 for h in _HEADER.finditer(head[:m.start()])
-                        if h.group(1) == "[[" and re.sub(r"[ \t]", "", h.group(2)) == name)
-            name = f"{name}[{count}]"
+            rows[name] = rows.get(name, -1) + 1
+            name = f"{name}[{rows[name]}]"
         table, start = name, m.end()
     keys = list(_KEY.finditer(head, start))
     key = re.sub(r"[ \t]", "", keys[-1].group(1)) if keys else ""
