@@ -150,3 +150,15 @@ def test_sections_in_worker_processes_give_the_same_report(tmp_path):
         run_tour(tmp_path / "x", only=["§99"], progress=False)
     with pytest.raises(ParameterError, match="jobs must be a positive integer"):
         run_tour(tmp_path / "x", jobs=0, progress=False)
+
+
+def test_tour_command_line_only_and_jobs(tmp_path, capsys):
+    """`roboctrl tour --only PREFIX --jobs N`: a prefix that matches nothing and a zero
+    jobs count are bad input (exit 2, one line naming the option)."""
+    assert main(["tour", "--out", str(tmp_path), "--quiet", "--only", "§99"]) == 2
+    assert "only = ['§99'] matches no section" in capsys.readouterr().err
+    assert main(["tour", "--out", str(tmp_path), "--quiet", "--jobs", "0"]) == 2
+    assert "jobs must be a positive integer" in capsys.readouterr().err
+    assert main(["tour", "--out", str(tmp_path), "--quiet", "--only", "Models",
+                 "--jobs", "1"]) == 0
+    assert "Models: the planar 2R" in (tmp_path / "report.md").read_text()

@@ -16,7 +16,8 @@ __all__ = [
 def cmd_tour(args: argparse.Namespace) -> int:
     from ..report.tour import run_tour
 
-    return run_tour(out=args.out, robot=args.robot, progress=not args.quiet)
+    return run_tour(out=args.out, robot=args.robot, progress=not args.quiet, jobs=args.jobs,
+                    only=args.only)
 
 
 def _short(path) -> str:

@@ -61,6 +61,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--robot", default="2r",
                    help="robot for the joint-space sections: 2r, ur5 or a path to a URDF file")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--jobs", type=int, default=None,
+                   help="worker processes running the sections side by side (default: one "
+                        "per core, at most 4; 1 runs them in this process)")
+    t.add_argument("--only", action="append", default=None, metavar="PREFIX",
+                   help="run only the sections whose title starts with PREFIX (e.g. §8; "
+                        "repeatable)")
 
     s = _add(sub, "simulate", cmd_simulate, "simulate a scenario file",
              "Build the robot, the nominal model, the law and the reference of a TOML scenario "
