@@ -244,3 +244,14 @@ def test_user_laws_keep_their_contract():
     res = roboctrl.simulate(robot, law, 0.02, [0.1, 0.2], backend="numpy")
     np.testing.assert_allclose(res.tau[0], 2.0 * plain.torque(0.0, [0.1, 0.2], [0.0, 0.0],
                                                               None), rtol=1e-14)
+
+
+@pytest.mark.parametrize("T", [2e300, 1e-300])
+def test_a_polynomial_duration_whose_powers_overflow_is_refused(T):
+    """Quintic(T=2e300).evaluate raised OverflowError (T**k), T=1e-300 ZeroDivisionError."""
+    from roboctrl.errors import ParameterError
+    from roboctrl.trajectory import Quintic
+
+    with pytest.raises(ParameterError, match=r"^T: expected a duration between 1e-30 and 1e\+30 s"):
+        Quintic([0.0, 0.0], [1.2, -0.8], T=T)
+    assert np.isfinite(Quintic([0.0, 0.0], [1.2, -0.8], T=1e29).evaluate(1.0)[2]).all()

@@ -12,6 +12,10 @@ from .._validate import as_array, as_positive, check_finite
 from ..errors import DimensionError, ParameterError
 from .base import Reference, check_order
 
+#: durations of a rest-to-rest polynomial whose powers T**k (derivatives up to order 9)
+#: are finite and non-zero
+T_RANGE = (1e-30, 1e30)
+
 if TYPE_CHECKING:
     from ..kernel import ReferenceKernel
 
@@ -110,6 +114,9 @@ class Polynomial(_JointReference):
         self.q0 = _vec("q0", q0)
         self.qf = _vec("qf", qf, self.q0.shape[0])
         self.T = float(as_positive("T", T, shape=()))
+        if not T_RANGE[0] <= self.T <= T_RANGE[1]:  # T**k of the derivatives stays finite
+            raise ParameterError(f"T: expected a duration between {T_RANGE[0]:g} and "
+                                 f"{T_RANGE[1]:g} s, got {self.T:.3g}")
         t0 = check_finite("t0", as_array("t0", t0))
         if t0.shape != ():
             raise DimensionError(f"t0: expected a scalar start time, got shape {t0.shape}")
