@@ -364,10 +364,11 @@ def test_killed_worker_still_returns_every_sample(robot, law):
             pids = client.run(os.getpid)
             victim = sorted(pids)[0]
             killed = {}
+            stop = threading.Event()
 
-            def kill():
-                deadline = time.time() + 20
-                while time.time() < deadline:
+            def kill():  # until the sweep ends (a cold, loaded machine may need > 20 s)
+                deadline = time.time() + 300
+                while not stop.is_set() and time.time() < deadline:
                     done = client.run_on_scheduler(
                         lambda dask_scheduler: sum(ts.state == "memory" or ts.state ==
                                                    "released" for ts in
@@ -383,8 +384,9 @@ def test_killed_worker_still_returns_every_sample(robot, law):
             t = threading.Thread(target=kill)
             t.start()
             res = sweep(robot, law, client=client, **kw)
-            t.join()
             end = time.time()
+            stop.set()
+            t.join()
     # the kill landed while the victim was running chunks, before the sweep ended
     assert "at" in killed and killed["tasks"] and killed["at"] < end
     assert len(res.frame) == 12
