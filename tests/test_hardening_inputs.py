@@ -333,14 +333,15 @@ def test_a_divergence_exits_1_and_writes_the_partial_run(tmp_path, capsys):
 
 
 # -- found by tests/test_fuzz_scenarios.py ------------------------------------------------------
-@pytest.mark.parametrize("T, pattern", [
-    ("2e300", r"reference: not finite on \[0, 0\.02\] s \(a value is out of the float range "
-     r"\(OverflowError"),                                    # an OverflowError at run time
-    ("1e-300", r"reference: its derivative of order 2 is not finite at t = 0 s"),
+@pytest.mark.parametrize("T, qf, pattern", [
+    # T**k overflowed (OverflowError at run time) or vanished (ZeroDivisionError): the
+    # polynomial refuses the duration, named by its key
+    ("2e300", "1.2", r"reference\.T: expected a duration between 1e-30 and 1e\+30 s, got 2e\+300"),
+    ("1e-300", "1.2", r"reference\.T: expected a duration between 1e-30 and 1e\+30 s, got 1e-300"),
 ])
-def test_a_reference_is_probed_over_the_run(T, pattern, tmp_path, capsys):
+def test_a_reference_is_probed_over_the_run(T, qf, pattern, tmp_path, capsys):
     text = BASE.replace("type = 'PD'", "type = 'PadenPanja'").replace("q_d = [0.1, 0.2]\n", "") \
-        + f"[reference]\ntype = 'quintic'\nq0 = [0.0, 0.0]\nqf = [1.2, -0.8]\nT = {T}\n"
+        + f"[reference]\ntype = 'quintic'\nq0 = [0.0, 0.0]\nqf = [{qf}, -0.8]\nT = {T}\n"
     refused(tmp_path, capsys, text, pattern)
 
 
@@ -407,5 +408,8 @@ def test_time_scaling_probes_its_reference(tmp_path, capsys):
     """A quintic of T = 1e300 overflowed inside the analysis: 'limits.a value is …'."""
     text = TIME_SCALING.replace("qf = [1.5708, -1.0]", "qf = [1.5708e300, -1e300]").replace(
         "T = 1.0", "T = 1e300")
-    refused(tmp_path, capsys, text, r"error: reference: not finite on \[0, 1e\+300\] s",
-            command="time-scaling")
+    refused(tmp_path, capsys, text, r"error: reference\.T: expected a duration between 1e-30 "
+            r"and 1e\+30 s, got 1e\+300", command="time-scaling")
+    text = TIME_SCALING.replace("qf = [1.5708, -1.0]", "qf = [1.5708e300, -1e300]").replace(
+        "T = 1.0", "T = 1e-10")  # a duration it accepts, accelerations beyond the float range
+    refused(tmp_path, capsys, text, r"error: reference: ", command="time-scaling")
