@@ -359,5 +359,91 @@ class ForceLoop:
         res = control.step_response(self.to_control(which, **values), T=t)
         return res.time, float(F_d) * np.asarray(res.outputs).reshape(-1)
 
+    # -- frequency domain and root locus (figures: roboctrl.analysis.frequency) ----------
+    def locus_system(self, gain: str | None = None, **values: Any) -> dict:
+        """The root locus of the loop over one gain :math:`k`.
+
+        The characteristic polynomial, linear in :math:`k`, is split as
+        :math:`a(s) + k\\,b(s)`: the closed-loop poles solve :math:`1 + kG(s) = 0` with
+        :math:`G = b/a`. ``gain=None`` scales the controller, :math:`C \\to kC` (then
+        :math:`G = L = PC` and the design is :math:`k = 1`); a parameter name is that
+        parameter, the others given by ``values`` (its own value there, if any, is the
+        design). Returns ``{"G": control.TransferFunction, "name", "design",
+        "routh": (lo, hi)}`` — the stable range of :math:`k` from the Routh conditions
+        (:meth:`stable_range`), the interval holding the design when there is one.
+        """
+        import control
+
+        if gain is None:
+            k = sp.Symbol("k", positive=True)
+            loop, design, name = ForceLoop(self._numeric(values).P, k * self.C.subs(
+                self._values(values))), 1.0, "k"
+        else:
+            name = str(gain)
+            design = values.pop(name, None)
+            design = None if design is None else float(design)
+            loop = self.subs(**values) if values else self
+            k = {str(x): x for x in loop.parameters}.get(name)
+            if k is None:
+                raise ParameterError(f"gain: {name!r} is not a parameter of the loop "
+                                     f"({sorted(map(str, self.parameters))})")
+            if loop.parameters - {k}:
+                raise ParameterError(f"values: give numbers for "
+                                     f"{sorted(map(str, loop.parameters - {k}))}")
+        poly = sp.Poly(loop.characteristic_polynomial, k)
+        if poly.degree() != 1:
+            raise ParameterError(f"gain: the characteristic polynomial is of degree "
+                                 f"{poly.degree()} in {name}; a root locus needs degree 1")
+        b, a = (sp.Poly(c, s).all_coeffs() for c in poly.all_coeffs())
+        G = control.tf([float(c) for c in b], [float(c) for c in a])
+        region = loop.stable_range(name)
+        parts = list(region.args) if isinstance(region, sp.Union) else [region]
+        parts = [r for r in parts if isinstance(r, sp.Interval)]
+        hit = [r for r in parts if design is not None and r.contains(design) is sp.true]
+        r = (hit or parts or [sp.Interval.open(0, 0)])[0]
+        routh = (float(r.start), float(r.end))
+        return {"G": G, "name": name, "design": design, "routh": routh}
+
+    def margins(self, **values: Any) -> dict:
+        """Gain and phase margins of :math:`L = PC` and their crossover frequencies
+        (:func:`roboctrl.analysis.frequency.margins_of`, python-control
+        ``stability_margins``); the gain margin is the Routh limit of :math:`k` in
+        :math:`C \\to kC` (:meth:`locus_system`)."""
+        from .frequency import margins_of
+
+        return margins_of(self.to_control("L", **values))
+
+    def locus_crossings(self, gain: str | None = None, **values: Any) -> list:
+        """The gains where the root locus over ``gain`` (:meth:`locus_system`) crosses the
+        imaginary axis, from python-control's poles refined by bisection."""
+        from .frequency import locus_crossings
+
+        ls = self.locus_system(gain, **values)
+        ends = [x for x in ls["routh"] if np.isfinite(x) and x > 0]
+        return locus_crossings(ls["G"], 10.0 * max([*ends, ls["design"] or 1.0, 1.0]))
+
+    def bode(self, ax: Any = None, **values: Any) -> Any:
+        """Bode plot of :math:`L(j\\omega)` with the margins (a matplotlib Figure; ``ax`` a
+        pair of axes, magnitude and phase)."""
+        from .frequency import draw_bode
+
+        return draw_bode(self.to_control("L", **values), ax)
+
+    def nyquist(self, ax: Any = None, **values: Any) -> Any:
+        """Nyquist plot of :math:`L(j\\omega)` (a matplotlib Figure)."""
+        from .frequency import draw_nyquist
+
+        return draw_nyquist(self.to_control("L", **values), ax)
+
+    def root_locus(self, ax: Any = None, gain: str | None = None, **values: Any) -> Any:
+        """Root locus over ``gain`` (:meth:`locus_system`) with the Routh range and the
+        design marked (a matplotlib Figure)."""
+        from .frequency import draw_root_locus
+
+        ls = self.locus_system(gain, **values)
+        return draw_root_locus(ls["G"], design=ls["design"], routh=ls["routh"],
+                               crossings=self.locus_crossings(gain, **values), name=ls["name"],
+                               ax=ax)
+
     def __repr__(self):
         return f"ForceLoop(P={self.P}, C={self.C})"
