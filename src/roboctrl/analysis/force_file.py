@@ -29,6 +29,8 @@ __all__ = ["ForceReport", "analyse_force"]
 @dataclass
 class ForceReport:
     lines: list = field(default_factory=list)  # (label, text, latex)
+    loop: ForceLoop | None = None  # the loop analysed
+    gain: str | None = None  # the gain whose stable range is reported
 
     def add(self, label: str, text: str, latex: str | None = None) -> None:
         self.lines.append((label, text, latex))
@@ -60,7 +62,7 @@ def analyse_force(plant: str, plant_params: dict, controller: str, gains: dict, 
     C = force.p_control(**{"Kp": gains["Kp"]}) if controller == "P" else force.pi_control(
         Kp=gains["Kp"], Ki=gains["Ki"])
     loop = force.ForceLoop(P, C)
-    rep = ForceReport()
+    rep = ForceReport(loop=loop, gain=gain)
     rep.add("P(s)", str(loop.P), sp.latex(loop.P))
     rep.add("C(s)", str(loop.C), sp.latex(loop.C))
     rep.add("W(s) = PC/(1+PC)", str(loop.W), sp.latex(loop.W))

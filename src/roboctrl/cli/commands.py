@@ -287,7 +287,10 @@ def cmd_derive(args: argparse.Namespace) -> int:
         from ..scenario.build import _fmt
 
         raise ValueError(f"robot: expected 2r, 3r, ur5 or a .toml robot file, got {_fmt(args.robot)}")
-    print(model.to_latex() if args.latex else model.to_markdown())
+    if args.latex and args.markdown:
+        raise ValueError("--latex, --markdown: expected at most one of them")
+    print(model.to_latex() if args.latex else model.to_markdown() if args.markdown
+          else model.to_pretty())
     return 0
 
 
@@ -296,6 +299,21 @@ def cmd_analyse_force(args: argparse.Namespace) -> int:
 
     report = analyse_force_file(args.file)
     print(report.to_markdown() if args.markdown else report.to_text())
+    if getattr(args, "plot", None):
+        from ..errors import ParameterError
+        from ..plot.frequency import write_force_figures
+        from ..scenario import ScenarioError
+        from ..scenario.build import _first_line
+
+        try:
+            written = write_force_figures(report.loop, args.plot, gain=report.gain)
+        except ParameterError as exc:
+            raise ScenarioError(f"--plot: {_first_line(exc)}") from None
+        except OSError as exc:
+            raise ScenarioError(f"--plot: cannot write {_short(args.plot)}: "
+                                f"{_first_line(exc)}") from None
+        for w in written:
+            print(f"       wrote: {w}")
     return 0
 
 

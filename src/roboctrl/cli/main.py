@@ -24,6 +24,16 @@ def _add(sub, name, func, help_, description, epilog=""):
     return p
 
 
+def _version() -> str:
+    """The installed distribution's version (its metadata), "unknown" when not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("roboctrl")
+    except PackageNotFoundError:  # pragma: no cover - a source tree on sys.path
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .commands import (
         cmd_analyse_force,
@@ -48,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
         "  roboctrl derive 2r --latex\n  roboctrl analyse-force examples/force_pi.toml",
         formatter_class=_Formatter,
     )
+    p.add_argument("--version", action="version", version=f"roboctrl {_version()}",
+                   help="print the installed version and exit")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     t = _add(sub, "tour", cmd_tour, "run every law on a robot and write a report",
@@ -95,9 +107,13 @@ def build_parser() -> argparse.ArgumentParser:
              "Derive M(q), the Christoffel symbols, S(q, q̇), g(q), the energies, p(q), J(q) and "
              "the regressor with its minimal dynamic coefficients from a DH table. ROBOT is a "
              "built-in name (2r, 3r, ur5) or a TOML robot file with [[dh]] rows and [[link]] "
-             "tables.")
+             "tables. Printed as a Unicode drawing (SymPy's pretty printer) unless --latex or "
+             "--markdown.")
     d.add_argument("robot", help="2r, 3r, ur5 or a robot TOML file")
-    d.add_argument("--latex", action="store_true", help="print LaTeX (default: Markdown)")
+    d.add_argument("--latex", action="store_true",
+                   help="print LaTeX (align* blocks) instead of the Unicode drawing")
+    d.add_argument("--markdown", action="store_true",
+                   help="print Markdown with $$…$$ blocks instead of the Unicode drawing")
     d.add_argument("--numeric", action="store_true",
                    help="substitute the file's numeric parameters (default: symbols)")
 
@@ -110,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
              "asymptotically stable) and the gain range for stability.")
     f.add_argument("file", help="force-loop TOML file")
     f.add_argument("--markdown", action="store_true", help="print a worked solution in Markdown")
+    f.add_argument("--plot", metavar="DIR", help="write the Bode, Nyquist and root-locus "
+                   "figures (PNG) into this folder (the root locus over analysis.gain when named)")
 
     w = _add(sub, "sweep", cmd_sweep, "run a gain sweep / Monte-Carlo study",
              "Run a scenario over a grid of gains and/or random model perturbations ([sweep] "
