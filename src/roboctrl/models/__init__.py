@@ -6,6 +6,8 @@
   (its ``planar(n)`` is not re-exported here: ``roboctrl.models.planar`` is the module of
   :class:`PlanarArm`).
 - :class:`URDFRobot`: a real robot from a URDF file, through Pinocchio (extra ``urdf``).
+- :func:`with_friction` / :class:`Friction`: any model with Coulomb, Stribeck and viscous
+  friction added (:class:`FrictionModel`, compiled kernel included).
 """
 
 from .._lazy import lazy_exports
@@ -22,6 +24,9 @@ _LAZY = {
     "derive": ".symbolic",
     "derive_robot": ".symbolic",
     "GeneratedModel": ".symbolic",
+    "Friction": ".friction",
+    "FrictionModel": ".friction",
+    "with_friction": ".friction",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 
