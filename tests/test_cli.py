@@ -192,7 +192,7 @@ def test_help_is_complete(capsys):
 
 
 def test_derive_command(capsys):
-    assert main(["derive", "2r"]) == 0
+    assert main(["derive", "2r", "--markdown"]) == 0
     out = capsys.readouterr().out
     assert "a_{2} = dc_{2} l_{1} m_{2}" in out
     assert main(["derive", "examples/robot_rp.toml", "--latex"]) == 0
@@ -424,7 +424,7 @@ def test_derive_robot_file_errors_name_the_key(text, pattern, tmp_path, capsys):
 def test_derive_a_link_without_inertia(tmp_path, capsys):
     f = tmp_path / "r.toml"
     f.write_text(DH + "[[link]]\nmass = 1.0\n")
-    assert main(["derive", str(f)]) == 0
+    assert main(["derive", str(f), "--markdown"]) == 0
     # the missing inertia becomes a symbol: a₁ = I_zz + m((a + c_x)² + c_y²), a = 1
     out = capsys.readouterr().out
     assert "a_{1} = Izz_{1} + cx_{1}^{2} m_{1} + 2 cx_{1} m_{1} + cy_{1}^{2} m_{1} + m_{1}" in out

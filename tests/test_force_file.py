@@ -28,7 +28,7 @@ def test_unstable_pi_is_refused():
 def test_symbolic_range_agrees_with_poles():
     loop, rep = analyse_force("mass_spring", {"m": 1.0, "k_e": 100.0, "d": 10.0}, "PI",
                               {"Kp": 4.0, "Ki": "K_I"}, gain="K_I")
-    assert "(0, 50)" in rep.to_text()
+    assert "stable range of K_I: 0 < K_I < 50\n" in rep.to_text()
     for ki, stable in ((1.0, True), (49.0, True), (51.0, False), (200.0, False)):
         assert bool(np.all(loop.poles(K_I=ki).real < 0)) == stable
 
@@ -48,7 +48,7 @@ def test_undamped_plant_has_no_stable_range_and_says_why():
     loop, rep = analyse_force("mass_spring", {"m": 1.0, "k_e": 100.0, "d": 0.0}, "P",
                               {"Kp": "K_P"}, gain="K_P")
     text = rep.to_text()
-    assert "never satisfied" in text and "stable range of K_P: EmptySet" in text
+    assert "never satisfied" in text and "stable range of K_P: no real value of K_P" in text
     for kp in (0.5, 3.0, 50.0):  # undamped: the poles sit on the imaginary axis
         assert np.abs(loop.poles(K_P=kp).real).max() < 1e-9
 

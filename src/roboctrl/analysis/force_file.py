@@ -52,6 +52,7 @@ def analyse_force(plant: str, plant_params: dict, controller: str, gains: dict, 
     """Analyse the loop; returns ``(ForceLoop, ForceReport)``."""
     import sympy as sp
 
+    from .._display import set_as_inequality, with_decimal
     from . import force
 
     exact = lambda v: sp.nsimplify(v, rational=True) if isinstance(v, int | float) else v
@@ -75,13 +76,13 @@ def analyse_force(plant: str, plant_params: dict, controller: str, gains: dict, 
                 "array vanishes identically (a closed-loop pole with Re ≥ 0 for every value "
                 "of the parameters)")
     elif conds:
-        rep.add("Routh conditions (> 0)", "; ".join(str(c) for c in conds),
+        rep.add("Routh conditions (> 0)", "; ".join(with_decimal(c) for c in conds),
                 r",\ ".join(sp.latex(c) + " > 0" for c in conds))
     else:
         rep.add("Routh conditions (> 0)", "none left to impose: every coefficient is a number")
     if gain is not None:
         rng = loop.stable_range(gain)
-        rep.add(f"stable range of {gain}", str(rng), sp.latex(rng))
+        rep.add(f"stable range of {gain}", set_as_inequality(rng, gain), sp.latex(rng))
     if not loop.parameters:
         st = loop.stability()
         rep.add("poles", np.array2string(st["poles"], precision=5))

@@ -311,6 +311,40 @@ class SymbolicModel:
                 out += ["$$", f"{lhs} = {sp.latex(rhs)}", "$$", ""]
         return "\n".join(out)
 
+    def to_pretty(self, unicode: bool = True) -> str:
+        """Every term drawn by SymPy's pretty printer (Unicode by default), for a terminal."""
+        from ..._display import plain_lhs, pretty_equation
+
+        out = [f"{self.name}: symbolic model"]
+        for title, items in self._terms():
+            out += ["", title, "-" * len(title)]
+            out += [pretty_equation(plain_lhs(lhs), rhs, unicode=unicode) for lhs, rhs in items]
+            out += [] if items else ["(none)"]
+        return "\n".join(out) + "\n"
+
+    #: the terms a notebook shows (the full model: :meth:`to_latex`, :meth:`to_pretty`)
+    _DISPLAYED = ("Dynamic coefficients", "Inertia matrix M(q)", "Gravity vector g(q)")
+
+    def _repr_latex_(self) -> str:
+        """Coefficients, :math:`M(q)` and :math:`g(q)` in one ``aligned`` block (notebooks)."""
+        rows = [f"{lhs} &= {sp.latex(rhs)}" for title, items in self._terms()
+                if title in self._DISPLAYED for lhs, rhs in items]
+        return "$$\\begin{aligned}" + " \\\\ ".join(rows) + "\\end{aligned}$$"
+
+    def _repr_html_(self) -> str:
+        """Coefficients, :math:`M(q)` and :math:`g(q)` as MathML (typeset with no script)."""
+        import html
+
+        from ..._display import mathml, plain_lhs
+
+        out = [f"<p><b>{html.escape(self.name)}</b>: symbolic model, {self.n} joints "
+               f"({''.join(self.joint_types)})</p>"]
+        for title, items in self._terms():
+            if title in self._DISPLAYED:
+                out.append(f"<p>{html.escape(title)}</p>")
+                out += [mathml(rhs, plain_lhs(lhs)) for lhs, rhs in items]
+        return "".join(out)
+
     # -- code ----------------------------------------------------------------------
     def generate_source(self) -> str:
         """Python source of the generated module (numpy functions ``v_*``, kernels ``k_*``)."""
