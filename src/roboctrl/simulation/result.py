@@ -11,11 +11,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._deprecated import warn_moved
-from .._optional import require
-from ..errors import DimensionError, ParameterError
+from ..errors import ParameterError
 
 if TYPE_CHECKING:
     import pandas
+    import xarray
     from matplotlib.figure import Figure
 
     from ..control.base import Controller
@@ -167,29 +167,37 @@ class SimulationResult(_Run):
         return out
 
     # -- views ---------------------------------------------------------------------
-    def plot(self, fig: Figure | None = None) -> Figure:
+    def plot(self, fig: Figure | None = None, ax: Any = None) -> Figure:
         """Deprecated: :func:`roboctrl.plot.plot_result` draws the joint positions against
         the reference, the errors and the torques."""
         from ..plot.timeseries import plot_result  # the deprecation shim (tests/test_layers.py)
 
         warn_moved("SimulationResult.plot()", "roboctrl.plot.plot_result(result)")
-        return plot_result(self, fig=fig)
+        return plot_result(self, fig=fig, ax=ax)
 
     def to_dataframe(self) -> pandas.DataFrame:
-        """A long-format :class:`pandas.DataFrame` (single runs): one row per sample."""
-        pd = require("pandas", "SimulationResult.to_dataframe")
-        if self.batch_shape:
-            raise DimensionError(
-                f"to_dataframe: expected a single run, got a batch of shape {self.batch_shape}; "
-                f"select a member first, e.g. result.member(0)"
-            )
-        cols = {"t": self.t}
-        for name in ("q", "dq", "tau", "q_d", "e", "p", "p_d", "z"):
-            a = getattr(self, name)
-            if a is not None:
-                for i in range(a.shape[-1]):
-                    cols[f"{name}{i + 1}"] = a[:, i]
-        return pd.DataFrame(cols)
+        """A long-format :class:`pandas.DataFrame`: one row per sample (and member of a
+        batch, its index in the column ``member``); see :mod:`roboctrl.simulation.tables`."""
+        from .tables import result_dataframe
+
+        return result_dataframe(self)
+
+    def to_xarray(self) -> xarray.Dataset:
+        """An :class:`xarray.Dataset` on ``time``, the batch (``member``) and the component
+        (``joint``, ``task``, ``state``), with units; see :mod:`roboctrl.simulation.tables`."""
+        from .tables import result_xarray
+
+        return result_xarray(self)
+
+    def __repr__(self) -> str:
+        from .tables import result_repr
+
+        return result_repr(self)
+
+    def _repr_html_(self) -> str:
+        from .tables import result_html
+
+        return result_html(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -262,6 +270,16 @@ class SimulationSummary(_Run):
             out["rms_error"] = float(np.max(self.e_rms))
         out["peak_torque"] = float(np.max(self.tau_peak))
         return out
+
+    def __repr__(self) -> str:
+        from .tables import result_repr
+
+        return result_repr(self)
+
+    def _repr_html_(self) -> str:
+        from .tables import result_html
+
+        return result_html(self)
 
 
 class Reduction:
