@@ -72,6 +72,16 @@ class SimulationResult(_Run):
         Which members failed (state or torque non-finite or beyond a bound) and when
         (NaN for members that ran to the end); a failed member's samples from its failure
         on are NaN.
+    q_measured, dq_measured : (T, *batch, n) or None
+        What the law saw with a ``sensor`` (the last sample's measurement, held): the
+        measured :math:`\\hat q` and the velocity estimate; ``q``, ``dq`` stay the true
+        state. ``tau`` is then the applied torque, ``tau_commanded`` the (delayed) command
+        of a sampled controller before the actuator (None for a continuous law).
+    saturated_time : (*batch, n) or None
+        Per member and joint, the time [s] the applied torque differed from the command
+        (an ``actuator``'s limits active; zeros without one).
+    limit_torque : (T, *batch, n) or None
+        The torque of the ``joint_limits`` stops at each sample (None without them).
     """
 
     t: NDArray[np.float64]
@@ -89,6 +99,11 @@ class SimulationResult(_Run):
     record_every: int = 1
     diverged: NDArray[np.bool_] | None = None
     t_diverged: NDArray[np.float64] | None = None
+    q_measured: NDArray[np.float64] | None = None
+    dq_measured: NDArray[np.float64] | None = None
+    tau_commanded: NDArray[np.float64] | None = None
+    saturated_time: NDArray[np.float64] | None = None
+    limit_torque: NDArray[np.float64] | None = None
 
     @cached_property
     def e(self) -> NDArray[np.float64] | None:
@@ -141,7 +156,8 @@ class SimulationResult(_Run):
         """One member (or a sub-batch) of a batched run, e.g. ``result.member(3)``."""
         idx = (slice(None),) + (index if isinstance(index, tuple) else (index,))
         kw = {}
-        for name in ("q", "dq", "z", "tau", "q_d", "dq_d", "p", "dp", "p_d", "dp_d"):
+        for name in ("q", "dq", "z", "tau", "q_d", "dq_d", "p", "dp", "p_d", "dp_d",
+                     "q_measured", "dq_measured", "tau_commanded", "limit_torque"):
             a = getattr(self, name)
             kw[name] = None if a is None else a[idx]
         extras = {
@@ -149,7 +165,7 @@ class SimulationResult(_Run):
             for k, v in self.extras.items()
         }
         flags = {k: None if getattr(self, k) is None else getattr(self, k)[index]
-                 for k in ("diverged", "t_diverged")}
+                 for k in ("diverged", "t_diverged", "saturated_time")}
         return SimulationResult(
             t=self.t, robot=self.robot, controller=self.controller, method=self.method,
             backend=self.backend, backend_reason=self.backend_reason, dt=self.dt,
@@ -220,6 +236,8 @@ class SimulationSummary(_Run):
         None for a law without a reference.
     tau_peak : (*batch, n)
     diverged, t_diverged : (*batch,)
+    saturated_time : (*batch, n) or None
+        The time [s] each joint's applied torque differed from the command.
     """
 
     t_final: float
@@ -233,6 +251,7 @@ class SimulationSummary(_Run):
     e_final: NDArray[np.float64] | None = None
     e_max: NDArray[np.float64] | None = None
     e_rms: NDArray[np.float64] | None = None
+    saturated_time: NDArray[np.float64] | None = None
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
