@@ -28,7 +28,9 @@ _SUBPACKAGES = (
     "cli",
     "errors",
 )
-_LAZY = {"simulate": ".simulation", "SimulationResult": ".simulation"}
+_LAZY = {"simulate": ".simulation", "SimulationResult": ".simulation",
+         "Actuator": ".simulation", "Sensor": ".simulation", "JointLimits": ".simulation"}
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY, _SUBPACKAGES)
 
-__all__ = ["simulate", "SimulationResult", "__version__", *_SUBPACKAGES]
+__all__ = ["simulate", "SimulationResult", "Actuator", "Sensor", "JointLimits", "__version__",
+           *_SUBPACKAGES]
