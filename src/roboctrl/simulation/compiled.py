@@ -114,7 +114,7 @@ def _build_kernel(part, what: str, *args):
 
 def plan(robot: RobotModel, controller: Controller, *,
          disturbance: ArrayLike | Callable | None = None, environment: Any = None,
-         method: str = "rk4") -> Plan:
+         method: str = "rk4", hardware: Any = None) -> Plan:
     """Decide whether this closed loop can run compiled, and prepare the runner.
 
     Returns ``Plan(False, reason)`` naming the unsupported part (the method, the robot, the
@@ -132,6 +132,9 @@ def plan(robot: RobotModel, controller: Controller, *,
     if disturbance is not None and callable(disturbance):
         return Plan(False, "a callable disturbance has no compiled kernel (a constant vector "
                            "has)")
+    if hardware is not None:
+        return Plan(False, "the hardware parts (control_period, actuator, sensor, "
+                           "joint_limits) run on the numpy path")
     n = robot.n
     dist = np.zeros(n) if disturbance is None else np.asarray(disturbance, float)
     if dist.shape[-1:] != (n,):

@@ -37,6 +37,7 @@ from .._validate import as_array, as_positive, as_vector, check_finite, describe
 from ..errors import DimensionError, ModelError, ParameterError
 from .compiled import plan as compiled_plan
 from .failure import BAD_SAMPLE, NONFINITE_STEP, STEP_FAILED, settle, stiffness_hint
+from .hardware import Actuator, Hardware, JointLimits, Sensor, hardware
 from .loop import CHUNK_BYTES, stored_steps
 from .result import Reduction, SimulationResult, SimulationSummary
 
@@ -210,6 +211,11 @@ def simulate(
     on_failure: str = "raise",
     memory_budget: float | None = None,
     progress: bool | None = None,
+    control_period: float | None = None,
+    control_delay: int = 0,
+    actuator: Actuator | None = None,
+    sensor: Sensor | None = None,
+    joint_limits: JointLimits | None = None,
 ) -> SimulationResult | SimulationSummary:
     """Simulate the closed loop of ``robot`` under ``controller`` from ``(q0, dq0)``.
 
@@ -261,6 +267,23 @@ def simulate(
         A progress bar on stderr: ``None`` when stderr is a terminal and the numpy run is
         predicted (from its first steps) to last more than :data:`PROGRESS_AFTER` seconds,
         ``True`` always (numpy path), ``False`` never.
+    control_period : float, optional
+        :math:`T_c` [s], a positive integer multiple of ``dt``: a digital controller
+        evaluating the law at :math:`t_k = kT_c` on the measured state, its torque held
+        (zero-order hold) and its state advanced by :math:`z_{k+1} = z_k + T_c\\dot z_k`
+        (:mod:`roboctrl.simulation.hardware`). ``None``: the law is continuous (evaluated
+        at every RK4 stage), unless an ``actuator`` or a ``sensor`` is given, which
+        samples it at every step (:math:`T_c = dt`).
+    control_delay : int
+        Samples of computation delay: :math:`u_k` is applied during
+        :math:`[t_{k+d}, t_{k+d+1})` (zero torque before the first command arrives).
+    actuator : Actuator, optional
+        Torque saturation (clipping) and a rate limit; ``result.saturated_time``.
+    sensor : Sensor, optional
+        Encoder quantisation, seeded noise and the velocity estimate the law sees;
+        ``result.q_measured``, ``result.dq_measured``.
+    joint_limits : JointLimits, optional
+        Stiff unilateral stops in the plant; ``result.limit_torque``.
 
     Returns
     -------
@@ -307,10 +330,24 @@ def simulate(
         np.shape(disturbance)[:-1] if disturbance is not None and not callable(disturbance)
         else (),
     )
+    hw = hardware(n, dt, control_period=control_period, control_delay=control_delay,
+                  actuator=actuator, sensor=sensor, joint_limits=joint_limits)
+    if hw is not None and hw.sampled:
+        batch = np.broadcast_shapes(batch, hw.batch_shape())
     nx = 2 * n + size
-    check_memory_budget(t_final, dt, values=nx + n, members=math.prod(batch),
-                        record_every=record_every, summary_only=bool(summary_only),
-                        budget=memory_budget)
+    sampled = hw is not None and hw.sampled
+    need = check_memory_budget(t_final, dt, values=nx + n + 3 * n * sampled,
+                               members=math.prod(batch), record_every=record_every,
+                               summary_only=bool(summary_only), budget=memory_budget)
+    if sampled and hw.noisy:  # the noise stream of the run, drawn before it starts
+        noise = 8.0 * math.prod(batch) * hw.samples(_steps(t_final, dt)[0]) * n
+        budget = MEMORY_BUDGET if memory_budget is None else float(memory_budget)
+        if need + noise > budget:
+            raise ParameterError(
+                f"sensor.noise_std: the noise of {math.prod(batch)} members over "
+                f"{hw.samples(_steps(t_final, dt)[0])} samples needs {_bytes(noise)}, with the "
+                f"stored samples over memory_budget = {_bytes(budget)}; use fewer members, a "
+                f"longer control_period or raise memory_budget")
     x0 = np.concatenate(
         [np.broadcast_to(q0, batch + (n,)), np.broadcast_to(dq0, batch + (n,)),
          np.broadcast_to(z0, batch + (size,))],
@@ -332,7 +369,7 @@ def simulate(
     out, used, reason = None, "numpy", "backend='numpy' was asked for"
     if backend in ("auto", "compiled"):
         plan = compiled_plan(robot, controller, disturbance=disturbance,
-                             environment=environment, method=method)
+                             environment=environment, method=method, hardware=hw)
         if plan.ok:
             out, used, reason = plan.run(x0, t_final, dt, **opts, **record), "compiled", ""
         elif backend == "compiled":
@@ -340,12 +377,17 @@ def simulate(
         else:
             reason = plan.reason
     if out is None:
-        field = _field(robot, controller, disturbance, environment)
+        limits = None if hw is None else hw.joint_limits
+        field = _field(robot, controller, disturbance, environment, limits)
         t0 = _time.perf_counter()
         # overflow on the way to a divergence is reported by the SimulationError (time,
         # state, partial result), not as NumPy warnings
         with np.errstate(all="ignore"):
-            if method == "rk4":
+            if sampled:
+                out = _run_sampled(robot, controller, hw, disturbance, environment, x0,
+                                   t_final, dt, state_bound, torque_bound, method=method,
+                                   rtol=rtol, atol=atol, progress=progress, **record)
+            elif method == "rk4":
                 out = _run_rk4(field, x0, t_final, dt, n, state_bound, torque_bound,
                                progress=progress, **record)
             else:
@@ -360,10 +402,11 @@ def simulate(
               backend_reason=reason, dt=out["dt"], wall_time=out["wall_time"])
     if reduce is not None:
         res = reduce.summary(out["batch"], n, diverged=out["diverged"],
-                             t_diverged=out["t_diverged"], **kw)
+                             t_diverged=out["t_diverged"],
+                             saturated_time=_saturated_time(out, n), **kw)
     else:
         res = _finish(robot, controller, out, method, used, environment, reason,
-                      record_every=record_every) if len(out["t"]) else None
+                      record_every=record_every, hw=hw) if len(out["t"]) else None
     if err is None:
         return res
     if on_failure == "keep" and res is not None:
@@ -476,7 +519,7 @@ def _masked(dx, bad, dead):
     return dx
 
 
-def _field(robot, controller, disturbance, environment):
+def _field(robot, controller, disturbance, environment, limits=None):
     """The checked vector field ``f(t, xs, x, dead) -> (dx, u, bad)`` of the numpy path.
 
     A member whose stage state ``xs`` or law output is non-finite is ``bad``: the parts see
@@ -484,7 +527,7 @@ def _field(robot, controller, disturbance, environment):
     derivative is NaN, so its step fails at the next sample, as in the compiled loop. The
     masks ``dead`` (the failed members) and ``bad`` are None when empty."""
     n = robot.n
-    dist = _disturbance_fn(disturbance, n)
+    external = _external(robot, disturbance, environment, limits)
     torque, forward_dynamics = controller.torque, robot.forward_dynamics
     derivative = controller.state_derivative if controller.state_size else None
 
@@ -494,11 +537,7 @@ def _field(robot, controller, disturbance, environment):
             xs = np.where(bad[..., None], x, xs)
         q, dq, z = xs[..., :n], xs[..., n : 2 * n], xs[..., 2 * n :]
         u = _fit(np.asarray(torque(t, q, dq, z), dtype=float), q.shape)
-        tau = u
-        if dist is not None:
-            tau = tau + dist(t, q, dq)
-        if environment is not None:
-            tau = tau + environment.generalized_force(robot, q, dq)
+        tau = external(u, t, q, dq)
         off = _rows_bad(tau)
         if off is not None:
             bad = _either(bad, off)
@@ -513,6 +552,25 @@ def _field(robot, controller, disturbance, environment):
         return dx if bad is None and dead is None else _masked(dx, bad, dead), u, bad
 
     return f
+
+
+def _external(robot, disturbance, environment, limits):
+    """``add(u, t, q, dq)``: the torque at the joints, the law's ``u`` plus the disturbance,
+    the environment's force and the stops of ``limits`` (those that are given)."""
+    n = robot.n
+    dist = _disturbance_fn(disturbance, n)
+
+    def add(u, t, q, dq):
+        tau = u
+        if dist is not None:
+            tau = tau + dist(t, q, dq)
+        if environment is not None:
+            tau = tau + environment.generalized_force(robot, q, dq)
+        if limits is not None:
+            tau = tau + limits.torque(q, dq, n)
+        return tau
+
+    return add
 
 
 def _plain(f):
@@ -535,7 +593,7 @@ class _Recorder:
     compiled loops (:func:`roboctrl.simulation.loop.drive`): every ``record_every``-th
     sample is stored, or, with ``reduce``, folded in by blocks of about CHUNK_BYTES."""
 
-    def __init__(self, shape, n, steps, record_every, reduce, sb, tb):
+    def __init__(self, shape, n, steps, record_every, reduce, sb, tb, extra=0):
         self.batch, self.n, self.steps, self.sb, self.tb = shape[:-1], n, steps, sb, tb
         self.B, nx = math.prod(self.batch), shape[-1]
         self.reduce = reduce
@@ -544,6 +602,9 @@ class _Recorder:
         rows = len(self.ks) if reduce is None else max(1, min(
             len(self.ks), CHUNK_BYTES // (8 * (nx + n) * max(self.B, 1))))
         self.X, self.U = np.empty((rows,) + shape), np.empty((rows,) + self.batch + (n,))
+        # further signals of every stored sample (the sampled loop's measurements and
+        # command), not kept when the run is reduced
+        self.E = np.empty((rows if extra and reduce is None else 0,) + self.batch + (extra,))
         self.j = self.j0 = 0
         self.status = np.zeros(self.batch, dtype=np.int64)
         self.fail = np.full(self.batch, -1, dtype=np.int64)
@@ -561,8 +622,9 @@ class _Recorder:
         self.dead |= mask
         self.mask = self.dead
 
-    def sample(self, k, x, u, bad):
-        """Check sample k and record it; the members that failed at it, or None."""
+    def sample(self, k, x, u, bad, extra=None):
+        """Check sample k and record it (with ``extra``, its further signals); the members
+        that failed at it, or None."""
         fails = None  # without a bad member, x and u are finite
         if bad is not None or not _abs_max(x[..., : 2 * self.n]) <= self.sb or (
                 self.tb is not None and not _abs_max(u) <= self.tb):
@@ -578,6 +640,8 @@ class _Recorder:
         self.u = u
         if k % self.re == 0 or k == self.steps:
             self.X[self.j], self.U[self.j] = x, u
+            if len(self.E):
+                self.E[self.j] = extra
             self.j += 1
             if self.reduce is not None and (self.j == len(self.X) or k == self.steps):
                 self.flush()
@@ -609,6 +673,8 @@ class _Recorder:
         if self.reduce is None:
             out["x"] = self.X.reshape(len(self.X), B, -1)
             out["u"] = self.U.reshape(len(self.X), B, -1)
+            if len(self.E):
+                out["e"] = self.E.reshape(len(self.E), B, -1)
         if self.message:
             out["solver_message"] = self.message
         return out
@@ -677,6 +743,118 @@ def _run_rk4(f, x0, t_final, dt, n, sb, tb, *, record_every=1, reduce=None, prog
         bar.update(k + 1)
     bar.close()
     return rec.finish(t, h)
+
+
+def _run_sampled(robot, controller, hw: Hardware, disturbance, environment, x0, t_final, dt,
+                 sb, tb, *, method="rk4", rtol=None, atol=None, record_every=1, reduce=None,
+                 progress=False):
+    """The sampled-data loop (:mod:`roboctrl.simulation.hardware`) on the numpy path: at
+    every ``hw.m``-th step the sensor measures, the law runs on the measurement, its state
+    advances by forward Euler and the actuator turns the (delayed) command into the applied
+    torque; between samples RK4 integrates the plant under that held torque. The raw
+    result dict, with ``e`` (T, B, 3n) = measured q, measured q̇ and the command of each
+    stored sample, and ``saturated_time`` (B, n)."""
+    if method != "rk4":
+        raise ParameterError(f"method: the sampled controller (control_period, actuator, "
+                             f"sensor) integrates with 'rk4', got {method!r}")
+    n, shape = robot.n, x0.shape
+    batch, B = shape[:-1], math.prod(shape[:-1])
+    steps, h = _steps(t_final, dt)
+    t = np.linspace(0.0, t_final, steps + 1)
+    hh, h6 = 0.5 * h, h / 6.0
+    period, m, d = hw.m * h, hw.m, hw.delay
+    noise = hw.noise(B, steps).transpose(1, 0, 2).reshape((-1,) + batch + (n,)) \
+        if hw.noisy else None
+    rho = hw.resolution if hw.resolution is not None and np.any(hw.resolution) else None
+    a, b = hw.filter_coefficients(period)
+    lim = hw.torque_limit if hw.actuator is not None else None
+    step = None if lim is None or not np.any(np.isfinite(hw.rate_limit)) \
+        else hw.rate_limit * period
+    external = _external(robot, disturbance, environment, hw.joint_limits)
+    torque, forward_dynamics = controller.torque, robot.forward_dynamics
+    derivative = controller.state_derivative if controller.state_size else None
+    zeros_z = np.zeros(batch + (shape[-1] - 2 * n,))
+    held = np.zeros(batch + (n,))
+
+    def plant(ts, xs, x, dead):
+        bad = _rows_bad(xs)
+        if bad is not None:
+            xs = np.where(bad[..., None], x, xs)
+        q, dq = xs[..., :n], xs[..., n:2 * n]
+        ddq = forward_dynamics(q, dq, external(held, ts, q, dq))
+        dx = np.concatenate((_fit(dq, ddq.shape), ddq, zeros_z), axis=-1)
+        return dx if bad is None and dead is None else _masked(dx, bad, dead)
+
+    rec = _Recorder(shape, n, steps, record_every, reduce, sb, tb, extra=3 * n)
+    bar = _Progress(steps, progress)
+    sat_time = np.zeros(batch + (n,))
+    sat = np.zeros(batch + (n,), dtype=bool)
+    queue = [np.zeros(batch + (n,)) for _ in range(d)]
+    prev_q = velocity = dz = None
+    applied = np.zeros(batch + (n,))
+    x = x0.copy()
+    for k in range(steps + 1):
+        tk = t[k]
+        if k % m == 0:
+            s = k // m
+            if derivative is not None and s > 0:
+                x = x.copy()
+                x[..., 2 * n:] += period * dz
+            q, dq, z = x[..., :n], x[..., n:2 * n], x[..., 2 * n:]
+            qm = q if noise is None else q + noise[s]
+            if rho is not None:
+                qm = np.where(rho > 0, rho * np.floor(qm / np.where(rho > 0, rho, 1.0) + 0.5),
+                              qm)
+            if hw.velocity == "exact":
+                dqm = dq
+            else:
+                prev_q = qm if prev_q is None else prev_q
+                velocity = b * (qm - prev_q) if velocity is None \
+                    else a * velocity + b * (qm - prev_q)
+                prev_q, dqm = qm, velocity
+            ok = rec.dead if rec.mask is not None else None
+            qs, dqs = (qm, dqm) if ok is None else (np.where(ok[..., None], 0.0, qm),
+                                                     np.where(ok[..., None], 0.0, dqm))
+            u = _fit(np.asarray(torque(tk, qs, dqs, z), dtype=float), batch + (n,))
+            if derivative is not None:
+                dz = _fit(np.asarray(derivative(tk, qs, dqs, z), dtype=float), z.shape)
+            if d:
+                queue.append(u)
+                u = queue.pop(0)
+            command = u
+            if lim is not None:
+                u = np.minimum(np.maximum(u, -lim), lim)
+                if step is not None:
+                    u = np.minimum(np.maximum(u, applied - step), applied + step)
+                sat = u != command
+            applied = _fit(u, batch + (n,))
+            held = np.where(np.isfinite(applied), applied, 0.0)
+            extra = np.concatenate(np.broadcast_arrays(qm, dqm, command), axis=-1)
+        fails = rec.sample(k, x, applied, _either(_rows_bad(x), _rows_bad(applied)), extra)
+        if k == steps or (rec.mask is not None and rec.dead.all()):
+            break
+        live = sat if rec.mask is None else sat & ~rec.dead[..., None]
+        sat_time += h * live
+        dead = rec.mask
+        if fails is not None:
+            dead = rec.dead
+        k1 = plant(tk, x, x, dead)
+        k2 = plant(tk + hh, x + hh * k1, x, dead)
+        k3 = plant(tk + hh, x + hh * k2, x, dead)
+        k4 = plant(tk + h, x + h * k3, x, dead)
+        x = rec.step(k + 1, x + h6 * (k1 + 2.0 * (k2 + k3) + k4), x)
+        bar.update(k + 1)
+    bar.close()
+    out = rec.finish(t, h)
+    out["saturated_time"] = sat_time.reshape(B, n)
+    return out
+
+
+def _saturated_time(out, n):
+    """Each member's time with the applied torque off the command, shape (*batch, n)."""
+    s = out.get("saturated_time")
+    return np.zeros(out["batch"] + (n,)) if s is None else np.asarray(s).reshape(
+        out["batch"] + (n,))
 
 
 class _NonFinite(Exception):
@@ -789,12 +967,12 @@ def attach_partial(robot: RobotModel, controller: Controller, partial: Any, meth
     return _finish(robot, controller, partial, method, backend, environment)
 
 
-_RAW = ("t", "x", "u", "dt", "wall_time", "steps", "batch", "status", "fail", "fail_x",
-        "fail_u", "diverged", "t_diverged", "solver_message")
+_RAW = ("t", "x", "u", "e", "dt", "wall_time", "steps", "batch", "status", "fail", "fail_x",
+        "fail_u", "diverged", "t_diverged", "solver_message", "saturated_time")
 
 
 def _finish(robot, controller, out, method, backend, environment, reason="", *,
-            record_every=1):
+            record_every=1, hw=None):
     """Build the SimulationResult: split the state, add the reference and the errors.
 
     ``out`` is a raw run (flat members, with its ``batch``) or batch-shaped samples."""
@@ -808,6 +986,15 @@ def _finish(robot, controller, out, method, backend, environment, reason="", *,
               backend=backend, backend_reason=reason, dt=out.get("dt"),
               wall_time=out.get("wall_time", float("nan")), record_every=record_every,
               diverged=out.get("diverged"), t_diverged=out.get("t_diverged"))
+    if "batch" in out:
+        kw["saturated_time"] = _saturated_time(out, n)
+    if "e" in out:
+        E = out["e"].reshape(X.shape[:-1] + (3 * n,))
+        if hw.sensor is not None:
+            kw.update(q_measured=E[..., :n], dq_measured=E[..., n:2 * n])
+        kw["tau_commanded"] = E[..., 2 * n:]
+    if hw is not None and hw.joint_limits is not None and len(t):
+        kw["limit_torque"] = _rowwise(lambda q, dq: hw.joint_limits.torque(q, dq, n), q, dq)
     extras = {k: v for k, v in out.items() if k not in _RAW}
     ref = getattr(controller, "reference", None)
     if ref is not None and len(t):

@@ -76,8 +76,9 @@ def _blank(out: dict[str, Any], failed: np.ndarray, fail: np.ndarray) -> None:
     members = np.flatnonzero(failed)
     for f in np.unique(first):
         idx = members[first == f]
-        for key in ("x", "u"):
-            out[key][f:, idx] = np.nan
+        for key in ("x", "u", "e"):
+            if key in out:
+                out[key][f:, idx] = np.nan
 
 
 def settle(out: dict[str, Any], n: int, state_bound: float, torque_bound: float | None, *,
@@ -104,8 +105,9 @@ def settle(out: dict[str, Any], n: int, state_bound: float, torque_bound: float 
         _blank(out, failed, fail)
         good = np.searchsorted(out["steps"], fail)  # stored samples before each failure
         keep = len(out["t"]) if not failed.all() else int(good.max())
-        for key in ("t", "steps", "x", "u"):
-            out[key] = out[key][:keep]
+        for key in ("t", "steps", "x", "u", "e"):
+            if key in out:
+                out[key] = out[key][:keep]
     members = np.flatnonzero(failed)
     order = members[np.argsort(fail[members], kind="stable")]
     first = int(order[0])
