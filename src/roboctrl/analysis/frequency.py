@@ -82,7 +82,9 @@ def locus_crossings(G: Any, k_max: float, *, samples: int = 400, tol: float = 1e
     if not (np.isfinite(k_max) and k_max > 0):
         raise ParameterError(f"k_max: expected a positive finite gain, got {k_max!r}")
     ks = np.geomspace(k_max * 1e-6, k_max, samples)
-    r = np.array([_max_real(G, k) for k in ks])
+    import control
+
+    r = control.root_locus_map(G, ks).loci.real.max(axis=1)
     out = []
     for i in np.flatnonzero(np.sign(r[:-1]) != np.sign(r[1:])):
         lo, hi, rlo = ks[i], ks[i + 1], r[i]
@@ -103,6 +105,7 @@ def draw_bode(L: Any, ax: Any = None, *, omega: Any = None, title: str = "") -> 
     import control
 
     fig, axes = _axes(ax, (2, 1), (6.4, 4.8))
+    L = control.tf(L, name="L")
     control.bode_plot(L, omega, ax=axes, display_margins=True,
                       title=title or "Bode plot of the loop gain L = PC")
     axes[0, 0].set_ylabel("|L(jω)|")
@@ -127,7 +130,7 @@ def draw_nyquist(L: Any, ax: Axes | None = None, *, title: str = "") -> Figure:
 
 def draw_root_locus(G: Any, *, design: float | None, routh: tuple[float, float],
                     crossings: list, name: str, ax: Axes | None = None,
-                    k_max: float | None = None, samples: int = 600,
+                    k_max: float | None = None, samples: int = 300,
                     title: str = "") -> Figure:
     """The root locus of :math:`1 + kG(s) = 0` for :math:`k \\in (0, k_{max}]`: branches
     stable (Re < 0) in blue, unstable in red; open-loop poles ×, zeros ○; the poles at the

@@ -43,22 +43,26 @@ def plot_root_locus(loop: ForceLoop, ax: Axes | None = None, gain: str | None = 
     return loop.root_locus(ax, gain=gain)
 
 
-def plot_force_frequency(loop: ForceLoop, fig: Figure | None = None) -> Figure:
-    """One figure: Bode (magnitude, phase), Nyquist and root locus over :math:`kC` of a
-    loop whose parameters are all numbers."""
-    if loop.parameters:
-        raise ParameterError(f"loop: give numbers for {sorted(map(str, loop.parameters))} to "
+def plot_force_frequency(loop: ForceLoop, fig: Figure | None = None, gain: str | None = None,
+                         **values: float) -> Figure:
+    """One figure: Bode (magnitude, phase), Nyquist and root locus of the loop with
+    ``values`` substituted; the root locus over ``gain`` (default :math:`C \\to kC`), its
+    design value taken from ``values``."""
+    free = loop.subs(**values).parameters if values else loop.parameters
+    if free:
+        raise ParameterError(f"loop: give numbers for {sorted(map(str, free))} to "
                              "draw its frequency response")
     fig, axes = new_figure(2, 3, fig=fig, figsize=(13.0, 5.6))
     gs = axes[0, 1].get_gridspec()
     for a in (*axes[:, 1], *axes[:, 2]):
         a.remove()
-    L = loop.to_control("L")
-    ls = loop.locus_system()
+    L = loop.to_control("L", **values)
+    ls = loop.locus_system(gain, **values)
     draw_bode(L, axes[:, 0])
     draw_nyquist(L, fig.add_subplot(gs[:, 1]))
     draw_root_locus(ls["G"], design=ls["design"], routh=ls["routh"],
-                    crossings=loop.locus_crossings(), name=ls["name"], ax=fig.add_subplot(gs[:, 2]))
+                    crossings=loop.locus_crossings(gain, **values), name=ls["name"],
+                    ax=fig.add_subplot(gs[:, 2]))
     return fig
 
 
