@@ -339,6 +339,7 @@ def section_force(ctx: Context, sec: Section) -> None:
     sec.table(["controller", "asymptotically stable", "F_e,∞ (FVT)"], rows)
     sec.figure(plot_force_step(ForceLoop(P, pi_control(4, 20)), np.linspace(0, 3, 600), F_d=10.0),
                caption="PI force loop: F_c and F_e step responses")
+    _force_frequency(sec, ForceLoop(P, pi_control(4, "K_I")))
     ctx.rows.append(Row("§15", "force loops (P, PI)", "Routh", float("nan"), float("nan"),
                         time.perf_counter() - t0))
     arm = ctx.arm.with_parameters(g0=0.0)
@@ -355,6 +356,21 @@ def section_force(ctx: Context, sec: Section) -> None:
              f"rest p − p_d = {np.round(defl, 5).tolist()} and K_d⁻¹F_c = "
              f"{np.round(np.linalg.solve(Kd, Fc), 5).tolist()}.")
     sec.figure(plot_contact(res), caption="contact force and penetration")
+
+
+def _force_frequency(sec: Section, loop) -> None:
+    """Margins, Bode, Nyquist and the root locus over K_I of the PI loop (K_I = 20)."""
+    from ..plot.frequency import plot_force_frequency
+
+    m = loop.margins(K_I=20)
+    (k_cross,) = loop.locus_crossings("K_I")
+    sec.text(f"Loop gain L = PC at K_P = 4, K_I = 20: gain margin {m['gain_margin']:.4g} (the "
+             f"phase never reaches −180°), phase margin {m['phase_margin']:.4g}° at "
+             f"ω_gc = {m['gain_crossover']:.4g} rad/s. The root locus over K_I crosses the "
+             f"imaginary axis at K_I = {k_cross:.6g}, the Routh limit.")
+    sec.figure(plot_force_frequency(loop, gain="K_I", K_I=20),
+               caption="PI force loop: Bode and Nyquist plots of L = PC, root locus over K_I "
+                       "with the Routh range and the design K_I = 20 marked (python-control)")
 
 
 def section_hybrid(ctx: Context, sec: Section) -> None:
