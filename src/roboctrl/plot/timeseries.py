@@ -16,11 +16,32 @@ __all__ = ["plot_result", "new_figure"]
 
 def new_figure(
     nrows: int = 1, ncols: int = 1, *, fig: Figure | None = None,
-    figsize: tuple[float, float] | None = None, **kw: Any,
+    figsize: tuple[float, float] | None = None, ax: Any = None, **kw: Any,
 ) -> tuple[Figure, NDArray[np.object_]]:
-    """A figure with a grid of axes, without pyplot's global state (safe headless)."""
+    """A figure with a grid of axes, without pyplot's global state (safe headless).
+
+    With ``ax`` — one :class:`~matplotlib.axes.Axes` for a one-cell grid, else
+    ``nrows·ncols`` of them (a list or an array, row-major) — nothing is created: the
+    axes are returned as the grid, with the figure of the first.
+    """
+    import numpy as np
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+    if ax is not None:
+        from .._validate import describe
+        from ..errors import ParameterError
+
+        if fig is not None:
+            raise ParameterError("fig, ax: expected one of them, got both")
+        axes = np.empty(1, dtype=object)
+        axes[0] = ax
+        if not isinstance(ax, Axes):
+            axes = np.asarray(ax, dtype=object).reshape(-1)
+        if axes.size != nrows * ncols or not all(isinstance(a, Axes) for a in axes):
+            raise ParameterError(f"ax: expected {nrows * ncols} matplotlib Axes ({nrows} × "
+                                 f"{ncols}, row-major), got {describe(ax)}")
+        return axes[0].figure, axes.reshape(nrows, ncols)
     fig = fig if fig is not None else Figure(figsize=figsize or (4.2 * ncols, 2.6 * nrows),
                                              layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
@@ -32,15 +53,18 @@ def _flat(a):
     return a.reshape(a.shape[0], -1)
 
 
-def plot_result(result: SimulationResult, fig: Figure | None = None) -> Figure:
+def plot_result(result: SimulationResult, fig: Figure | None = None, *, ax: Any = None) -> Figure:
     """Joint positions (with the reference), errors and torques against time.
 
-    Returns the :class:`matplotlib.figure.Figure`; never shows it.
+    Draws on ``ax`` when given (3 Axes, or 2 for a law without an error), else on ``fig``
+    or a new figure. Returns the :class:`matplotlib.figure.Figure`; never shows it.
     """
+    from ..simulation.tables import joint_units
+
     has_ref = result.q_d is not None
     has_err = result.e is not None
     rows = 2 + int(has_err)
-    fig, axes = new_figure(rows, 1, fig=fig, figsize=(6.4, 2.2 * rows), sharex=True)
+    fig, axes = new_figure(rows, 1, fig=fig, figsize=(6.4, 2.2 * rows), sharex=True, ax=ax)
     ax = axes[:, 0]
     t = result.t
     n = result.q.shape[-1]
@@ -52,12 +76,14 @@ def plot_result(result: SimulationResult, fig: Figure | None = None) -> Figure:
         for j in range(min(n, qd.shape[1])):
             ax[0].plot(t, qd[:, j], "--", lw=1.0, color="0.3",
                        label="$q_d$" if j == 0 else None)
-    ax[0].set_ylabel("joint position")
+    units = joint_units(result.robot)
+    unit = lambda k: f" [{units[k]}]" if units[k] else ""  # noqa: E731
+    ax[0].set_ylabel("joint position" + unit("position"))
     ax[0].legend(loc="best", fontsize="small", ncol=2)
     row = 1
     if has_err:
         e = _flat(result.e)
-        label = "e = q_d − q" if has_ref else "e = p_d − p"
+        label = "e = q_d − q" + unit("position") if has_ref else "e = p_d − p [m]"
         for j in range(e.shape[1]):
             ax[row].plot(t, e[:, j], lw=1.0)
         ax[row].set_ylabel(label)
@@ -65,7 +91,7 @@ def plot_result(result: SimulationResult, fig: Figure | None = None) -> Figure:
     tau = _flat(result.tau)
     for j in range(tau.shape[1]):
         ax[row].plot(t, tau[:, j], lw=1.0, label=f"$u_{j % n + 1}$" if j < n else None)
-    ax[row].set_ylabel("torque [N m]")
+    ax[row].set_ylabel("torque" + unit("torque"))
     ax[row].set_xlabel("t [s]")
     ax[row].legend(loc="best", fontsize="small", ncol=2)
     for a in ax:

@@ -60,10 +60,12 @@ def _units(result: Any) -> dict[str, str]:
     u = joint_units(result.robot)
     out = {k: u["position"] for k in ("q", "q_d", "q_measured")}
     out.update({k: u["velocity"] for k in ("dq", "dq_d", "dq_measured")})
-    out.update({k: u["torque"] for k in ("tau", "tau_commanded", "limit_torque")})
+    out.update({k: u["torque"] for k in ("torque", "tau", "tau_commanded", "limit_torque")})
     out.update({"p": "m", "p_d": "m", "dp": "m/s", "dp_d": "m/s", "t": "s", "z": "",
                 "t_diverged": "s", "saturated_time": "s", "diverged": ""})
-    joint_ref = getattr(result, "q_d", None) is not None
+    ref = getattr(result.controller, "reference", None)
+    joint_ref = getattr(result, "q_d", None) is not None or (
+        getattr(result, "p_d", None) is None and getattr(ref, "space", "joint") == "joint")
     out["e"] = out["q"] if joint_ref else "m"
     out["de"] = out["dq"] if joint_ref else "m/s"
     out["error"] = out["e"] if (joint_ref or getattr(result, "p_d", None) is not None or
