@@ -15,6 +15,8 @@ from ..errors import ParameterError
 from .timeseries import new_figure
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
@@ -72,10 +74,12 @@ def task_errors(result: SimulationResult) -> tuple[NDArray[np.float64], NDArray[
     return task_frame_errors(path_frame(ref, result.t), result.e, result.de)
 
 
-def plot_task_frame_errors(result: SimulationResult, fig: Figure | None = None) -> Figure:
-    """Tangential and normal errors :math:`e_t = R^T(p_d - p)` against time (two rows)."""
+def plot_task_frame_errors(result: SimulationResult, fig: Figure | None = None, *,
+                           ax: Axes | Sequence[Axes] | None = None) -> Figure:
+    """Tangential and normal errors :math:`e_t = R^T(p_d - p)` against time (two rows, or
+    the two Axes ``ax``)."""
     e_t, _ = task_errors(result)
-    fig, axes = new_figure(2, 1, fig=fig, figsize=(6.0, 4.0), sharex=True)
+    fig, axes = new_figure(2, 1, fig=fig, figsize=(6.0, 4.0), sharex=True, ax=ax)
     e_t = _members(e_t)
     for i, name in enumerate(("tangential $e_{t,1}$ [m]", "normal $e_{t,2}$ [m]")):
         ax = axes[i, 0]
@@ -117,14 +121,20 @@ def plot_manipulability(result: SimulationResult, ax: Axes | None = None) -> Fig
     return fig
 
 
-def plot_cartesian(result: SimulationResult, fig: Figure | None = None) -> Figure:
+def plot_cartesian(result: SimulationResult, fig: Figure | None = None, *,
+                   ax: Axes | Sequence[Axes] | None = None) -> Figure:
     """Overview: path (left), task-frame errors (when the reference is planar and moving) and
-    manipulability (right)."""
-    fig, axes = new_figure(3, 2, fig=fig, figsize=(9.5, 6.5))
-    gs = axes[0, 0].get_gridspec()
-    for a in axes[:, 0]:
-        a.remove()
-    plot_path(result, ax=fig.add_subplot(gs[:, 0]))
+    manipulability (right); on ``ax``, four Axes: path, two errors, manipulability."""
+    if ax is not None:
+        fig, given = new_figure(4, 1, ax=ax)
+        path, axes = given[0, 0], np.array([[None, a] for a in given[1:, 0]], dtype=object)
+    else:
+        fig, axes = new_figure(3, 2, fig=fig, figsize=(9.5, 6.5))
+        gs = axes[0, 0].get_gridspec()
+        for a in axes[:, 0]:
+            a.remove()
+        path = fig.add_subplot(gs[:, 0])
+    plot_path(result, ax=path)
     try:
         e_t, _ = task_errors(result)
     except (ValueError, AttributeError):

@@ -15,6 +15,8 @@ from ..errors import ParameterError
 from .timeseries import new_figure
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
@@ -30,13 +32,14 @@ def _flat(a):
     return a.reshape(a.shape[0], -1)
 
 
-def plot_contact(result: SimulationResult, fig: Figure | None = None) -> Figure:
+def plot_contact(result: SimulationResult, fig: Figure | None = None, *,
+                 ax: Axes | Sequence[Axes] | None = None) -> Figure:
     """Contact force components and penetration against time (``result.extras``)."""
     ex = result.extras
     if "contact_force" not in ex:
         raise ParameterError("plot_contact: expected a run with contact signals (simulate(..., "
                              "environment=...)), got one without 'contact_force'")
-    fig, axes = new_figure(2, 1, fig=fig, figsize=(6.4, 4.4), sharex=True)
+    fig, axes = new_figure(2, 1, fig=fig, figsize=(6.4, 4.4), sharex=True, ax=ax)
     t = result.t
     F = _flat(ex["contact_force"])
     for j in range(F.shape[1]):
@@ -52,10 +55,11 @@ def plot_contact(result: SimulationResult, fig: Figure | None = None) -> Figure:
     return fig
 
 
-def plot_constraint(result: SimulationResult, fig: Figure | None = None) -> Figure:
+def plot_constraint(result: SimulationResult, fig: Figure | None = None, *,
+                    ax: Axes | Sequence[Axes] | None = None) -> Figure:
     """:math:`\\|h(q(t))\\|` (log scale) and the multipliers :math:`\\lambda(t)`."""
     ex = result.extras
-    fig, axes = new_figure(2, 1, fig=fig, figsize=(6.4, 4.4), sharex=True)
+    fig, axes = new_figure(2, 1, fig=fig, figsize=(6.4, 4.4), sharex=True, ax=ax)
     t = result.t
     viol = np.maximum(_flat(ex["constraint_violation"]), 1e-18)
     axes[0, 0].semilogy(t, viol, lw=1.2)
@@ -99,11 +103,12 @@ def plot_force_step(
     return fig
 
 
-def plot_hybrid(result: SimulationResult, law: HybridForceMotion, fig: Figure | None = None) -> Figure:
+def plot_hybrid(result: SimulationResult, law: HybridForceMotion, fig: Figure | None = None,
+                *, ax: Axes | Sequence[Axes] | None = None) -> Figure:
     """A hybrid run: the end-effector path against the surface, and the normal force vs
     :math:`f_d`."""
     env = law.environment
-    fig, axes = new_figure(1, 2, fig=fig, figsize=(9.0, 3.4))
+    fig, axes = new_figure(1, 2, fig=fig, figsize=(9.0, 3.4), ax=ax)
     p = law.model.forward_kinematics(result.q)
     a0, a1 = axes[0, 0], axes[0, 1]
     a0.plot(p[:, 0], p[:, 1], lw=1.4, label="end effector")

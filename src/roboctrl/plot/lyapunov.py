@@ -4,9 +4,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from .timeseries import new_figure
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
@@ -15,14 +19,18 @@ if TYPE_CHECKING:
 __all__ = ["plot_lyapunov"]
 
 
-def plot_lyapunov(trace: LyapunovTrace, ax: Axes | None = None) -> Figure:
+def plot_lyapunov(trace: LyapunovTrace, ax: Axes | Sequence[Axes] | None = None) -> Figure:
     """:math:`V` and its numerical derivative against time; returns the figure.
 
     ``trace`` is a :class:`~roboctrl.analysis.exercises.LyapunovTrace`
-    (:func:`roboctrl.analysis.lyapunov_along`); on a given ``ax`` only :math:`V` is drawn.
+    (:func:`roboctrl.analysis.lyapunov_along`); on one given Axes ``ax`` only :math:`V` is
+    drawn, on two both.
     """
     if ax is None:
         fig, axes = new_figure(2, 1, figsize=(6.0, 4.0), sharex=True)
+        ax0, ax1 = axes[:, 0]
+    elif np.size(np.asarray(ax, dtype=object)) == 2:
+        fig, axes = new_figure(2, 1, ax=ax)
         ax0, ax1 = axes[:, 0]
     else:
         fig, ax0, ax1 = ax.figure, ax, None

@@ -5,7 +5,10 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     import numpy as np
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
     from numpy.typing import NDArray
 
@@ -53,7 +56,8 @@ def _flat(a):
     return a.reshape(a.shape[0], -1)
 
 
-def plot_result(result: SimulationResult, fig: Figure | None = None, *, ax: Any = None) -> Figure:
+def plot_result(result: SimulationResult, fig: Figure | None = None, *,
+                ax: Axes | Sequence[Axes] | None = None) -> Figure:
     """Joint positions (with the reference), errors and torques against time.
 
     Draws on ``ax`` when given (3 Axes, or 2 for a law without an error), else on ``fig``

@@ -77,7 +77,7 @@ def plot_tracking_error(
 
 def plot_parameter_estimates(
     result: SimulationResult, a_true: ArrayLike | None = None, fig: Figure | None = None, *,
-    names: Sequence[str] | None = None,
+    names: Sequence[str] | None = None, ax: Axes | Sequence[Axes] | None = None,
 ) -> Figure:
     """The adaptive estimates :math:`\\hat a(t)` (the controller state) against ``a_true``.
 
@@ -96,7 +96,7 @@ def plot_parameter_estimates(
         a_true = np.asarray(a_true, dtype=float)
         if a_true.shape != (p,):
             raise ParameterError(f"a_true: expected shape ({p},), got shape {a_true.shape}")
-    fig, axes = new_figure(p, 1, fig=fig, figsize=(6.4, 1.5 * p + 0.6), sharex=True)
+    fig, axes = new_figure(p, 1, fig=fig, figsize=(6.4, 1.5 * p + 0.6), sharex=True, ax=ax)
     zf = z.reshape(len(result.t), -1, p)
     for i in range(p):
         a = axes[i, 0]
@@ -113,12 +113,13 @@ def plot_parameter_estimates(
 
 def plot_torques(
     results: SimulationResult | Mapping[str, SimulationResult] | ComparisonTable,
-    fig: Figure | None = None,
+    fig: Figure | None = None, *, ax: Axes | Sequence[Axes] | None = None,
 ) -> Figure:
-    """The commanded torques :math:`u_i(t)`, one panel per joint, one line per run."""
+    """The commanded torques :math:`u_i(t)`, one panel per joint (or per Axes of ``ax``),
+    one line per run."""
     runs = _runs(results)
     n = next(iter(runs.values())).tau.shape[-1]
-    fig, axes = new_figure(n, 1, fig=fig, figsize=(6.4, 2.0 * n), sharex=True)
+    fig, axes = new_figure(n, 1, fig=fig, figsize=(6.4, 2.0 * n), sharex=True, ax=ax)
     for name, res in runs.items():
         tau = np.asarray(res.tau).reshape(len(res.t), -1, n)
         for i in range(n):

@@ -12,6 +12,8 @@ import numpy as np
 from .timeseries import new_figure
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
     from mpl_toolkits.mplot3d import Axes3D
@@ -51,9 +53,10 @@ def plot_image_features(result: VisualServoResult, ax: Axes | None = None) -> Fi
     return fig
 
 
-def plot_servo_signals(result: VisualServoResult, fig: Figure | None = None) -> Figure:
+def plot_servo_signals(result: VisualServoResult, fig: Figure | None = None, *,
+                       ax: Axes | Sequence[Axes] | None = None) -> Figure:
     """Feature errors :math:`s - s^*` and the camera twist :math:`[V; \\Omega]` against time."""
-    fig, axes = new_figure(2, 1, fig=fig, figsize=(6.4, 4.6), sharex=True)
+    fig, axes = new_figure(2, 1, fig=fig, figsize=(6.4, 4.6), sharex=True, ax=ax)
     ax = axes[:, 0]
     t = result.t
     e = result.e
