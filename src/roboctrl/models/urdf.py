@@ -730,6 +730,19 @@ class URDFRobot(ModelBase):
 
         return self._map(one, (4, 4), self._q(q))
 
+    def joint_frames(self, q: ArrayLike) -> np.ndarray:
+        """The frames of the chain from the base to the end effector, world coordinates,
+        ``(..., n + 2, 4, 4)``: the world, each joint's frame :math:`{}^0T_j(q)` (Pinocchio's
+        ``oMi``, origin on the joint axis), the end-effector frame (:meth:`pose`)."""
+        pin, m, d, fid = _pinocchio(), self._model, self._data, self._fid
+        k = m.njoints  # the universe and the n joints
+
+        def one(qk):
+            pin.framesForwardKinematics(m, d, qk)
+            return np.stack([d.oMi[j].homogeneous for j in range(k)] + [d.oMf[fid].homogeneous])
+
+        return self._map(one, (k + 1, 4, 4), self._q(q))
+
     def forward_kinematics(self, q: ArrayLike) -> np.ndarray:
         """Position of the end-effector frame, world coordinates ``task_dims``."""
         return self.pose(q)[..., list(self.task_dims), 3]
