@@ -307,7 +307,5 @@ def test_result_views_raise_named_errors():
                                              r"reference .*got one without \(ZeroTorque\)"):
         free.error_norm()
     batch = simulate(robot, PD(10.0, 2.0, [0.0, 0.0]), 0.01, [[0.1, 0.0], [0.2, 0.0]])
-    with pytest.raises(DimensionError, match=r"to_dataframe: expected a single run, got a "
-                                             r"batch of shape \(2,\)"):
-        batch.to_dataframe()
+    assert batch.to_dataframe().shape[0] == 22  # a batch: one row per sample and member
     assert batch.member(1).to_dataframe().shape[0] == 11
