@@ -1,0 +1,95 @@
+"""The frames of every link of a serial arm, for drawing it in 3-D.
+
+:func:`joint_frames` returns homogeneous transforms :math:`{}^0T_i(q)`, ``(..., m, 4, 4)``, of
+the chain from the base (first) to the end effector (last); the polyline through their
+origins is the arm, the joints sit on the origins of the frames before the last.
+
+- a model with its own ``joint_frames(q)`` (a :class:`~roboctrl.models.urdf.URDFRobot`:
+  the world, each joint, the end-effector frame);
+- a planar chain with ``link_points(q)`` (the 2R, the planar nR): the plane :math:`z = 0`,
+  frame :math:`i` at the distal end of link :math:`i`, rotated by the absolute link angle
+  :math:`\\varphi_i = q_1 + \\dots + q_i` about :math:`z`;
+- a :class:`~roboctrl.models.symbolic.SymbolicModel` (a standard DH table, Siciliano et
+  al., *Robotics*, §2.8.2): :math:`{}^0T_i = A_1 \\cdots A_i` with
+  :math:`A_i = R_z(\\theta_i)\\,T_z(d_i)\\,T_x(a_i)\\,R_x(\\alpha_i)`, :math:`\\theta_i` (or
+  :math:`d_i`) carrying :math:`q_i`; numbers from the model's defaults and ``values``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ModelError
+
+__all__ = ["joint_frames", "dh_frames"]
+
+
+def _planar(points: np.ndarray) -> np.ndarray:
+    """Frames in the plane z = 0 from the base, joint and tip points ``(..., k, 2)``."""
+    seg = np.diff(points, axis=-2)
+    phi = np.arctan2(seg[..., 1], seg[..., 0])  # φ_i, the absolute angle of link i
+    phi = np.concatenate([np.zeros(phi.shape[:-1] + (1,)), phi], -1)
+    c, s = np.cos(phi), np.sin(phi)
+    T = np.zeros(points.shape[:-1] + (4, 4))
+    T[..., 0, 0], T[..., 0, 1], T[..., 1, 0], T[..., 1, 1] = c, -s, s, c
+    T[..., 2, 2] = T[..., 3, 3] = 1.0
+    T[..., :2, 3] = points
+    return T
+
+
+def dh_frames(model: Any, q: ArrayLike, **values: float) -> NDArray[np.float64]:
+    """:math:`{}^0T_0 = I, {}^0T_1, \\dots, {}^0T_n` of a symbolic DH chain,
+    ``(..., n + 1, 4, 4)``; ``values`` fill the parameters the model has no default for."""
+    import sympy as sp
+
+    n = model.n
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1:] != (n,):
+        raise ModelError(f"q: expected {n} joint values in the last axis, got shape {q.shape}")
+    subs = {str(k): v for k, v in {**model.defaults, **values}.items()}
+    num = {}
+    for i, r in enumerate(model.rows):
+        for name in ("a", "d"):
+            e = sp.sympify(getattr(r, name))
+            missing = sorted(str(x) for x in e.free_symbols if str(x) not in subs)
+            if missing:
+                raise ModelError(f"values: give numbers for {missing} (DH row {i + 1}, {name})")
+            num[i, name] = float(e.subs({x: subs[str(x)] for x in e.free_symbols}))
+    T = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4)).copy()
+    out = [T.copy()]
+    for i, r in enumerate(model.rows):
+        ct0, st0 = float(r.cos_theta), float(r.sin_theta)
+        ca, sa = float(r.cos_alpha), float(r.sin_alpha)
+        a, d = num[i, "a"], num[i, "d"]
+        if r.kind == "R":
+            cq, sq = np.cos(q[..., i]), np.sin(q[..., i])
+            ct, st, dd = cq * ct0 - sq * st0, sq * ct0 + cq * st0, np.full(q.shape[:-1], d)
+        else:
+            ct, st = np.full(q.shape[:-1], ct0), np.full(q.shape[:-1], st0)
+            dd = q[..., i] + d
+        A = np.zeros(q.shape[:-1] + (4, 4))
+        A[..., 0, :] = np.stack([ct, -st * ca, st * sa, a * ct], -1)
+        A[..., 1, :] = np.stack([st, ct * ca, -ct * sa, a * st], -1)
+        A[..., 2, 1], A[..., 2, 2], A[..., 2, 3], A[..., 3, 3] = sa, ca, dd, 1.0
+        T = T @ A
+        out.append(T)
+    return np.stack(out, -3)
+
+
+def joint_frames(robot: Any, q: ArrayLike, **values: float) -> NDArray[np.float64]:
+    """The frames of the chain of ``robot`` at ``q``, base first, end effector last,
+    ``(..., m, 4, 4)`` (see the module's description for each kind of model)."""
+    own = getattr(robot, "joint_frames", None)
+    if callable(own):
+        return np.asarray(own(q), dtype=float)
+    if hasattr(robot, "rows") and hasattr(robot, "defaults"):  # a SymbolicModel
+        return dh_frames(robot, q, **values)
+    points = getattr(robot, "link_points", None)
+    if callable(points):
+        return _planar(np.asarray(points(q), dtype=float))
+    raise ModelError(f"robot: expected a model with the frames of every link (joint_frames, "
+                     f"link_points or a DH table), got {type(robot).__name__}; a generated "
+                     f"model draws from its SymbolicModel (pass model=derive(...))")
