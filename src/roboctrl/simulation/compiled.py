@@ -132,9 +132,6 @@ def plan(robot: RobotModel, controller: Controller, *,
     if disturbance is not None and callable(disturbance):
         return Plan(False, "a callable disturbance has no compiled kernel (a constant vector "
                            "has)")
-    if hardware is not None:
-        return Plan(False, "the hardware parts (control_period, actuator, sensor, "
-                           "joint_limits) run on the numpy path")
     n = robot.n
     dist = np.zeros(n) if disturbance is None else np.asarray(disturbance, float)
     if dist.shape[-1:] != (n,):
@@ -149,6 +146,8 @@ def plan(robot: RobotModel, controller: Controller, *,
     if lk.state_size != int(getattr(controller, "state_size", 0)):
         return Plan(False, f"the law {type(controller).__name__} has state_size "
                            f"{controller.state_size}, its kernel {lk.state_size}")
+    if hardware is not None:
+        return _hardware_plan(mk, lk, dist, hardware)
     # the law's nominal model is the robot itself (same structure and parameters): the
     # forward dynamics may reuse the M, S q̇ + g the law computed at the same state
     share = bool(lk.leaves_dynamics and mk.reuses_dynamics and lk.nominal is not None
@@ -161,3 +160,29 @@ def plan(robot: RobotModel, controller: Controller, *,
         return loop.run(mk, lk, share, dist, x0, t_final, dt, float(state_bound), tb, **record)
 
     return Plan(True, "", runner)
+
+
+def _hardware_plan(mk, lk, dist, hw):
+    """The plan of a run with hardware parts (:mod:`roboctrl.simulation.hardware`): the
+    plant with its joint stops (:func:`~roboctrl.simulation.hardware.limits_kernel`), and
+    the sampled member loop when the law is sampled; never the 2R lane loop, which has no
+    hardware parts (``reason`` says so where it would have run)."""
+    from .hardware import limits_kernel, sampler_kernel
+
+    reason = ("the compiled member loop: the 2R lane loop has no hardware parts "
+              "(control_period, actuator, sensor, joint_limits)"
+              if mk.lane and lk.lane is not None else "")
+    if hw.joint_limits is not None:
+        mk = limits_kernel(hw.joint_limits, mk)
+
+    def runner(x0, t_final, dt, *, state_bound=1e6, torque_bound=None, **record):
+        tb = float("inf") if torque_bound is None else float(torque_bound)
+        if not hw.sampled:
+            return loop.run(mk, lk, False, dist, x0, t_final, dt, float(state_bound), tb,
+                            **record)
+        h = loop.grid(x0, t_final, dt)[3]
+        sampler = sampler_kernel(hw, hw.m * h)
+        return loop.run_sampled(mk, lk, sampler, hw, dist, x0, t_final, dt,
+                                float(state_bound), tb, **record)
+
+    return Plan(True, reason, runner)

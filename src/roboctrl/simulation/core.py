@@ -371,7 +371,8 @@ def simulate(
         plan = compiled_plan(robot, controller, disturbance=disturbance,
                              environment=environment, method=method, hardware=hw)
         if plan.ok:
-            out, used, reason = plan.run(x0, t_final, dt, **opts, **record), "compiled", ""
+            out, used = plan.run(x0, t_final, dt, **opts, **record), "compiled"
+            reason = plan.reason
         elif backend == "compiled":
             raise ModelError(f"backend='compiled': {plan.reason}")
         else:

@@ -427,3 +427,153 @@ def hardware(n: int, dt: float, *, control_period: Any = None, control_delay: An
         joint_limits.arrays(n)
     return Hardware(n, True, m, int(control_delay), actuator, sensor, joint_limits,
                     lim, rate, res)
+
+
+# -- the compiled forms ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class SamplerKernel:
+    """The compiled sensor and actuator of a run (:func:`sampler_kernel`), called by the
+    sampled member loop (:func:`roboctrl.simulation.loop.sampled_loop`) at each sample
+    ``s``::
+
+        measure(s, q, dq, H, nu, C, st, qm, dqm)     actuate(s, u, H, st, cmd, tau, sat)
+
+    ``H`` is the member's row of :meth:`rows` (ρ, τ_max, r T_c per joint), ``nu`` its noise
+    (samples × n, flat), ``C`` = (a, b) of the velocity estimate, ``st`` the member's
+    state (``state`` floats, zero at its start: the last q̂, the estimate, the delay line,
+    the last applied torque). ``measure`` writes q̂ and its velocity estimate; ``actuate``
+    the delayed command ``cmd``, the applied torque ``tau`` and ``sat`` (1.0 where they
+    differ). The same arithmetic, in the same order, as the numpy form of
+    :func:`roboctrl.simulation.core._run_sampled`.
+    """
+
+    n: int
+    key: str
+    measure: Any
+    actuate: Any
+    state: int
+    coefficients: NDArray[np.float64]
+
+    def rows(self, hw: Hardware, batch: tuple[int, ...]) -> NDArray[np.float64]:
+        """The per-member rows ``H`` (prod(batch), 3n)."""
+        n = hw.n
+        rho = np.zeros(n) if hw.resolution is None else hw.resolution
+        lim = np.full(n, np.inf) if hw.torque_limit is None else hw.torque_limit
+        rate = np.full(n, np.inf) if hw.rate_limit is None else hw.rate_limit
+        period = self.coefficients[2]
+        parts = np.broadcast_arrays(np.broadcast_to(rho, batch + (n,)), lim, rate * period)
+        return np.ascontiguousarray(np.concatenate(parts, axis=-1).reshape(-1, 3 * n))
+
+
+def _flags(hw: Hardware) -> tuple[int, ...]:
+    """The structure of a run's sampler: (n, velocity mode, quantised, noisy, delay,
+    saturated, rate limited); one compiled sampler per structure."""
+    act = hw.actuator is not None
+    rate = act and bool(np.any(np.isfinite(hw.rate_limit)))
+    quant = hw.resolution is not None and bool(np.any(hw.resolution))
+    return (hw.n, VELOCITY_MODES.index(hw.velocity), int(quant), int(hw.noisy), hw.delay,
+            int(act), int(rate))
+
+
+def sampler_kernel(hw: Hardware, period: float) -> SamplerKernel:
+    """The compiled :class:`SamplerKernel` of ``hw`` at the sample period ``period``."""
+    from ..kernel import kernel_key, memo
+
+    flags = _flags(hw)
+    key = kernel_key(_sampler_factory, *flags)
+    measure, actuate = memo(key, lambda: _sampler_factory(*flags))
+    a, b = hw.filter_coefficients(period)
+    n, d = hw.n, hw.delay
+    return SamplerKernel(n, key, measure, actuate, (3 + d) * n, np.array([a, b, period]))
+
+
+def _sampler_factory(N, VEL, QUANT, NOISE, D, ACT, RATE):
+    """``(measure, actuate)`` of :class:`SamplerKernel` for one structure: the sensor's
+    :math:`\\hat q = \\rho\\lfloor (q + \\nu)/\\rho + \\frac12\\rfloor`, its estimate
+    :math:`v_k = a v_{k-1} + b(\\hat q_k - \\hat q_{k-1})`, the delay line of ``D``
+    samples and the actuator's two clips (module notes)."""
+    from ..kernel import jit
+
+    A = (2 + D) * N  # the last applied torque in st
+
+    def measure(s, q, dq, H, nu, C, st, qm, dqm):
+        for i in range(N):
+            v = q[i]
+            if NOISE:
+                v = v + nu[s * N + i]
+            if QUANT:
+                r = H[i]
+                if r > 0.0:
+                    v = r * math.floor(v / r + 0.5)
+            qm[i] = v
+            if VEL == 0:
+                dqm[i] = dq[i]
+            else:
+                if s == 0:
+                    st[i] = v
+                est = C[0] * st[N + i] + C[1] * (v - st[i])
+                st[N + i] = est
+                st[i] = v
+                dqm[i] = est
+
+    def actuate(s, u, H, st, cmd, tau, sat):
+        for i in range(N):
+            c = u[i]
+            if D > 0:
+                slot = 2 * N + (s % D) * N + i
+                c = st[slot]
+                st[slot] = u[i]
+            cmd[i] = c
+            t = c
+            if ACT:
+                lim = H[N + i]
+                t = min(max(t, -lim), lim)
+                if RATE:
+                    step = H[2 * N + i]
+                    prev = st[A + i]
+                    t = min(max(t, prev - step), prev + step)
+                st[A + i] = t
+            tau[i] = t
+            sat[i] = 0.0 if t == c else 1.0
+
+    return jit(measure, cache=False, inline="always"), jit(actuate, cache=False, inline="always")
+
+
+def limits_kernel(limits: JointLimits, model: Any) -> Any:
+    """The robot's :class:`~roboctrl.kernel.ModelKernel` ``model`` with the stops of
+    ``limits``: its forward dynamics adds :math:`\\tau_{lim}(q, \\dot q)` to the torque
+    (the compiled form of :meth:`JointLimits.torque`); the parameter vector is the
+    model's followed by (lower, upper, k, d)."""
+    import dataclasses
+
+    from ..kernel import kernel_key, memo
+
+    NP = int(model.p.shape[0])
+    key = kernel_key(_limits_plant_factory, model, NP)
+    fd = memo(key, lambda: _limits_plant_factory(model, NP))
+    p = np.concatenate([np.asarray(model.p, float), *limits.arrays(model.n)])
+    return dataclasses.replace(model, p=p, key=key, forward_dynamics=fd,
+                               work=model.work + model.n, reuses_dynamics=False, lane=False)
+
+
+def _limits_plant_factory(model, NP):
+    """``forward_dynamics(q, dq, tau, p, ddq, w, share)`` of the model with joint stops
+    (:meth:`JointLimits.torque`, the same branches)."""
+    from ..kernel import jit
+
+    n, fd, W = model.n, model.forward_dynamics, model.work
+
+    def forward_dynamics(q, dq, tau, p, ddq, w, share):
+        tc = w[W:W + n]
+        for i in range(n):
+            lo, up = p[NP + i], p[NP + n + i]
+            k, d = p[NP + 2 * n + i], p[NP + 3 * n + i]
+            f = 0.0
+            if q[i] < lo:
+                f = max(0.0, k * (lo - q[i]) - d * dq[i])
+            elif q[i] > up:
+                f = -max(0.0, k * (q[i] - up) + d * dq[i])
+            tc[i] = tau[i] + f
+        fd(q, dq, tc, p[:NP], ddq, w, False)
+
+    return jit(forward_dynamics, cache=False)

@@ -20,7 +20,8 @@ from numpy.typing import ArrayLike, NDArray
 from ..kernel import LawKernel, ModelKernel, cached_jit, kernel_key
 
 __all__ = ["OK", "BAD_SAMPLE", "NONFINITE_STEP", "batch_loop", "scratch", "grid", "rows",
-           "in_threads", "threads", "stored_steps", "drive", "run"]
+           "in_threads", "threads", "stored_steps", "drive", "run", "sampled_loop",
+           "run_sampled"]
 
 # status codes of a member
 OK = 0
@@ -201,8 +202,8 @@ def stored_steps(steps: int, record_every: int) -> NDArray[np.int64]:
 
 def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: np.ndarray,
           n: int, sb: float, tb: float, *, block: int, work: Callable[[], tuple],
-          member_major: bool, record_every: int = 1, reduce: Callable | None = None
-          ) -> dict[str, Any]:
+          member_major: bool, record_every: int = 1, reduce: Callable | None = None,
+          extra: int = 0) -> dict[str, Any]:
     """Run a compiled loop ``loop(b0, b1, t, *consts, *members, sb, tb, re, X, U, XF, UF,
     status, fail, *work)`` over the members of ``x0`` (B, nx) in threads (chunks of
     multiples of ``block``); the raw result dict of :func:`roboctrl.simulate`.
@@ -212,12 +213,17 @@ def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: 
     ``reduce`` nothing is stored: chunks of members of about :data:`CHUNK_BYTES` run one
     after the other in each thread into a buffer of every step, and
     ``reduce(members_slice, steps, X, U, fail)`` (time-major views) folds each chunk in.
+    With ``extra`` the loop also takes ``E`` (``extra`` further signals of every stored
+    sample, laid out as ``X``) and ``S`` (B, n) after ``fail``; they come back as ``e``
+    (time-major; not with ``reduce``) and ``saturated_time``.
     """
     B, nx = x0.shape
     steps = t.shape[0] - 1
     status = np.zeros(B, dtype=np.int64)
     fail = np.full(B, -1, dtype=np.int64)
     XF, UF = np.full((B, nx), np.nan), np.full((B, n), np.nan)
+
+    S = np.zeros((B, n))
 
     def buffers(sl, T):
         m = sl.stop - sl.start
@@ -226,6 +232,9 @@ def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: 
         (X[:, 0] if member_major else X[0])[...] = x0[sl]
         return X, U
 
+    def more(sl, E):
+        return (E, S[sl]) if extra else ()
+
     def tmajor(a):
         return a.transpose(1, 0, 2) if member_major else a
 
@@ -233,9 +242,13 @@ def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: 
     t0 = _time.perf_counter()
     if reduce is None:
         X, U = buffers(slice(0, B), len(ks))
+        E = np.empty(X.shape[:2] + (extra,))
         in_threads(B, block, work, lambda b0, b1, w: loop(
-            b0, b1, t, *consts, *members, sb, tb, record_every, X, U, XF, UF, status, fail, *w))
+            b0, b1, t, *consts, *members, sb, tb, record_every, X, U, XF, UF, status, fail,
+            *more(slice(0, B), E), *w))
         out = {"x": tmajor(X), "u": tmajor(U)}
+        if extra:
+            out["e"] = tmajor(E)
     else:
         L = max(block, CHUNK_BYTES // (8 * (nx + n) * (steps + 1)) // block * block)
 
@@ -243,14 +256,17 @@ def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: 
             for c0 in range(b0, b1, L):
                 sl = slice(c0, min(b1, c0 + L))
                 X, U = buffers(sl, steps + 1)
+                E = np.empty(X.shape[:2] + (extra,))
                 loop(0, sl.stop - c0, t, *consts, *(a[sl] for a in members), sb, tb, 1, X, U,
-                     XF[sl], UF[sl], status[sl], fail[sl], *w)
+                     XF[sl], UF[sl], status[sl], fail[sl], *more(sl, E), *w)
                 reduce(sl, ks, tmajor(X), tmajor(U), fail[sl])
 
         in_threads(B, L, work, call)
         out = {}
     out.update(t=t[ks], steps=ks, dt=float(t[-1] / steps), wall_time=_time.perf_counter() - t0,
                status=status, fail=fail, fail_x=XF, fail_u=UF)
+    if extra:
+        out["saturated_time"] = S
     return out
 
 
@@ -303,3 +319,163 @@ def in_threads(B: int, block: int, work: Callable[[], tuple[np.ndarray, ...]],
     with ThreadPoolExecutor(workers) as pool:
         for job in [pool.submit(chunk, a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]:
             job.result()
+
+
+def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
+    """The compiled sampled-data loop ``run(b0, b1, t, p, C, P, dist, H, nu, sb, tb, re, X,
+    U, XF, UF, status, fail, E, S, *work)`` (:mod:`roboctrl.simulation.hardware`).
+
+    As :func:`batch_loop`, with the law evaluated only at every ``C[3]``-th step (the
+    sample instants) on the measurement of the ``sampler``
+    (:class:`~roboctrl.simulation.hardware.SamplerKernel`: sensor, delay line, actuator),
+    its state advanced there by :math:`z_{k+1} = z_k + T_c\\dot z_k` (``T_c = C[2]``), and
+    the applied torque held while RK4 integrates the plant (its ``q``, ``q̇``; ``z`` has no
+    derivative between samples). ``H`` (B, 3n) and ``nu`` (B, ·) are the sampler's rows
+    and each member's noise. Besides ``X`` and ``U`` (the applied torque) the loop writes
+    ``E`` (B, T, 3n): the measured q̂, the velocity estimate and the command of each stored
+    sample (those of the last sample instant), and adds to ``S`` (B, n) the time each
+    joint's applied torque differed from the command.
+    """
+    key = kernel_key(sampled_loop, plant, law, sampler)
+    loop = _LOOPS.get(key)
+    if loop is not None:
+        return loop
+    law_fn, fd = law.fn, plant.forward_dynamics
+    measure, actuate = sampler.measure, sampler.actuate
+    N, NZ = plant.n, law.state_size
+    NX = 2 * N + NZ
+
+    def run(b0, b1, t, p, C, P, dist, H, nu, sb, tb, re, X, U, XF, UF, status, fail, E, S,
+            x, xs, kk, u, q, dq, z, dz, tau, ddq, wl, wp, qm, dqm, cmd, held, sat, st):
+        steps = t.shape[0] - 1
+        h = t[steps] / steps
+        hh = 0.5 * h
+        h6 = h / 6.0
+        Tc = C[2]
+        M = int(C[3])
+        for b in range(b0, b1):
+            Pb, db, Hb, nub = P[b], dist[b], H[b], nu[b]
+            for i in range(NX):
+                x[i] = X[b, 0, i]
+            for i in range(wl.shape[0]):
+                wl[i] = math.nan
+            for i in range(st.shape[0]):
+                st[i] = 0.0
+            status[b] = OK
+            fail[b] = -1
+            j = 0  # the slot of this sample
+            c = 0  # k mod re
+            ms = 0  # k mod M
+            s = 0  # the sample instant
+            for k in range(steps + 1):
+                tk = t[k]
+                last = k == steps
+                if ms == 0:
+                    if s > 0:
+                        for i in range(NZ):
+                            x[2 * N + i] = x[2 * N + i] + Tc * dz[i]
+                    for i in range(N):
+                        q[i] = x[i]
+                        dq[i] = x[N + i]
+                    for i in range(NZ):
+                        z[i] = x[2 * N + i]
+                    measure(s, q, dq, Hb, nub, C, st, qm, dqm)
+                    law_fn(tk, qm, dqm, z, Pb, u, dz, wl)
+                    actuate(s, u, Hb, st, cmd, held, sat)
+                    s += 1
+                bad = False
+                for i in range(N):
+                    U[b, j, i] = held[i]
+                    E[b, j, i] = qm[i]
+                    E[b, j, N + i] = dqm[i]
+                    E[b, j, 2 * N + i] = cmd[i]
+                    if not math.isfinite(held[i]) or abs(held[i]) > tb:
+                        bad = True
+                for i in range(NX):
+                    X[b, j, i] = x[i]
+                    bad = bad or not math.isfinite(x[i])
+                    if i < 2 * N:
+                        bad = bad or abs(x[i]) > sb
+                if bad:
+                    status[b] = BAD_SAMPLE
+                    fail[b] = k
+                    for i in range(NX):
+                        XF[b, i] = X[b, j, i]
+                    for i in range(N):
+                        UF[b, i] = U[b, j, i]
+                    break
+                jw = j
+                if c == 0 or last:
+                    j += 1
+                if last:
+                    break
+                for i in range(N):
+                    S[b, i] += h * sat[i]
+                    tau[i] = held[i] + db[i]
+                for st_ in range(4):
+                    if st_ == 0:
+                        for i in range(2 * N):
+                            xs[i] = x[i]
+                    elif st_ == 3:
+                        for i in range(2 * N):
+                            xs[i] = x[i] + h * kk[2, i]
+                    else:
+                        for i in range(2 * N):
+                            xs[i] = x[i] + hh * kk[st_ - 1, i]
+                    for i in range(N):
+                        q[i] = xs[i]
+                        dq[i] = xs[N + i]
+                    fd(q, dq, tau, p, ddq, wp, False)
+                    for i in range(N):
+                        kk[st_, i] = dq[i]
+                        kk[st_, N + i] = ddq[i]
+                finite = True
+                for i in range(2 * N):
+                    x[i] = x[i] + h6 * (kk[0, i] + 2.0 * (kk[1, i] + kk[2, i]) + kk[3, i])
+                    if not math.isfinite(x[i]):
+                        finite = False
+                if not finite:
+                    status[b] = NONFINITE_STEP
+                    fail[b] = k + 1
+                    for i in range(NX):
+                        XF[b, i] = X[b, jw, i]
+                    for i in range(N):
+                        UF[b, i] = U[b, jw, i]
+                    break
+                c += 1
+                if c == re:
+                    c = 0
+                ms += 1
+                if ms == M:
+                    ms = 0
+
+    loop = _LOOPS[key] = cached_jit(run, key)
+    return loop
+
+
+def run_sampled(mk: ModelKernel, lk: LawKernel, sampler: Any, hw: Any, dist: ArrayLike,
+                x0: np.ndarray, t_final: float, dt: float, sb: float, tb: float, *,
+                record_every: int = 1, reduce: Callable | None = None) -> dict[str, Any]:
+    """A sampled-data closed loop (``hw``, a :class:`~roboctrl.simulation.hardware.Hardware`)
+    in :func:`sampled_loop`: the raw result dict of :func:`drive` with ``e`` and
+    ``saturated_time``, and the run's ``batch`` shape."""
+    n = mk.n
+    batch, _, t, h = grid(x0, t_final, dt)
+    batch = np.broadcast_shapes(lk.params.batch_shape, batch, hw.batch_shape())
+    nx = x0.shape[-1]
+    x0 = rows(x0, batch, (nx,))
+    B = x0.shape[0]
+    steps = t.shape[0] - 1
+    nu = hw.noise(B, steps).reshape(B, -1) if hw.noisy else np.zeros((B, 1))
+    C = np.append(sampler.coefficients, float(hw.m))
+
+    def work():
+        e = np.empty
+        return scratch(mk, lk) + (e(n), e(n), e(n), e(n), e(n), np.zeros(max(sampler.state, 1)))
+
+    out = drive(sampled_loop(mk, lk, sampler), t, (np.ascontiguousarray(mk.p, float), C),
+                (lk.params.rows(batch), rows(dist, batch, (n,)), sampler.rows(hw, batch),
+                 np.ascontiguousarray(nu)), x0, n, sb, tb, block=1, work=work,
+                member_major=True, record_every=record_every, reduce=reduce, extra=3 * n)
+    out["batch"] = batch
+    return out
