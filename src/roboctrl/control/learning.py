@@ -27,7 +27,7 @@ from .._validate import as_array, as_vector, check_finite, describe
 from ..errors import DimensionError, GainError, ParameterError
 from ..trajectory import as_setpoint
 from .base import JointLaw, matvec
-from .regulation import pd_kernel
+from .regulation import pd_kernel, saturation
 
 if TYPE_CHECKING:
     from ..kernel import LawKernel
@@ -54,6 +54,22 @@ class IterativeLearning(JointLaw):
         The feedforward :math:`u_{i-1}` learnt so far (default :math:`u_0 = 0`).
     iteration : int
         The index :math:`i` of this trial (1 for the first).
+    torque_limit : float or array (n,), optional
+        :math:`\\tau_{max}`: the command is :math:`\\mathrm{sat}(u)`, clipped joint by joint
+        to :math:`\\pm\\tau_{max}` (the actuator's limit).
+    anti_windup : {None, "clamping", "back-calculation"}
+        What bounds the learned term against the limit (needs ``torque_limit``). The
+        update accumulates :math:`u_i = u_{i-1} + \\gamma K_P e_i` (the command
+        :math:`v_i` at the rest point: a discrete integrator over the trials); when the
+        limit keeps the robot from :math:`q_d`, :math:`u_i` grows trial after trial far
+        past what the actuator delivers. ``"clamping"`` keeps it in the box,
+        :math:`u_i = \\mathrm{sat}(v_i)`; ``"back-calculation"`` removes the fraction
+        ``k_aw`` :math:`\\in (0, 1]` of the excess,
+        :math:`u_i = v_i + k_{aw}(\\mathrm{sat}(v_i) - v_i)` (Åström & Hägglund,
+        *Advanced PID Control*, §3.5, applied to the trial integrator; ``k_aw = 1`` is
+        clamping).
+    k_aw : float or array (n,)
+        The back-calculation fraction.
 
     Examples
     --------
@@ -67,7 +83,9 @@ class IterativeLearning(JointLaw):
     EQUATION = r"u = \gamma K_P(q_d - q) - K_D\dot q + u_{i-1}"
 
     def __init__(self, Kp: ArrayLike, Kd: ArrayLike, gamma: ArrayLike, q_d: Reference | ArrayLike,
-                 *, u_prev: ArrayLike | None = None, iteration: int = 1):
+                 *, u_prev: ArrayLike | None = None, iteration: int = 1,
+                 torque_limit: ArrayLike | None = None, anti_windup: str | None = None,
+                 k_aw: ArrayLike | None = None):
         n = int(q_d.n if hasattr(q_d, "evaluate") else np.size(q_d))
         self.n = n
         self._gains(n, Kp=Kp, Kd=Kd)
@@ -95,6 +113,11 @@ class IterativeLearning(JointLaw):
         if int(iteration) != iteration or iteration < 1:
             raise ParameterError(f"iteration: expected an integer ≥ 1, got {iteration!r}")
         self.iteration = int(iteration)
+        self.torque_limit, self.anti_windup, self.k_aw = saturation(
+            n, torque_limit, anti_windup, k_aw)
+        if self.k_aw is not None and np.any(self.k_aw > 1):
+            raise ParameterError(f"k_aw: expected a fraction in (0, 1] (the share of the "
+                                 f"excess removed at each update), got {describe(self.k_aw)}")
         self._freeze()
 
     @property
@@ -104,17 +127,26 @@ class IterativeLearning(JointLaw):
 
     def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
         q, dq = np.asarray(q, float), np.asarray(dq, float)
-        return matvec(self.Kp_hat, self.q_d - q) - matvec(self.Kd, dq) + self.u_prev
+        u = matvec(self.Kp_hat, self.q_d - q) - matvec(self.Kd, dq) + self.u_prev
+        if self.torque_limit is None:
+            return u
+        return np.clip(u, -self.torque_limit, self.torque_limit)
 
     def kernel(self, n: int) -> LawKernel:
         """The compiled form: :func:`~roboctrl.control.regulation.pd_kernel` with the gain
-        :math:`\\gamma K_P` and the constant feedforward :math:`u_{i-1}`."""
-        return pd_kernel(self, n, self.u_prev, Kp=self.Kp_hat)
+        :math:`\\gamma K_P`, the constant feedforward :math:`u_{i-1}` and the clip at
+        ``torque_limit``."""
+        return pd_kernel(self, n, self.u_prev, Kp=self.Kp_hat, torque_limit=self.torque_limit)
 
     def update(self, q_i: ArrayLike) -> np.ndarray:
-        """:math:`u_i = \\gamma K_P(q_d - q_i) + u_{i-1}` from the rest point ``q_i``."""
+        """:math:`u_i = \\gamma K_P(q_d - q_i) + u_{i-1}` from the rest point ``q_i``, bounded
+        by the anti-windup when the law has one."""
         q_i = as_vector("q_i", q_i, self.n)
-        return matvec(self.Kp_hat, self.q_d - q_i) + self.u_prev
+        v = matvec(self.Kp_hat, self.q_d - q_i) + self.u_prev
+        if self.anti_windup is None:
+            return v
+        s = np.clip(v, -self.torque_limit, self.torque_limit)
+        return s if self.anti_windup == "clamping" else v + self.k_aw * (s - v)
 
     def next_trial(self, result: SimulationResult) -> IterativeLearning:
         """A NEW law for trial :math:`i+1`, updated from the final sample of ``result``.
@@ -129,7 +161,8 @@ class IterativeLearning(JointLaw):
             )
         return IterativeLearning(self.Kp, self.Kd, self.gamma, self.q_d,
                                  u_prev=self.update(np.asarray(q)[-1]),
-                                 iteration=self.iteration + 1)
+                                 iteration=self.iteration + 1, torque_limit=self.torque_limit,
+                                 anti_windup=self.anti_windup, k_aw=self.k_aw)
 
     def diagnose(self, result: SimulationResult) -> list[str]:
         """Warn when a trial ends before the robot rests (the update assumes a rest point)."""

@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._validate import as_positive, describe
+from ..errors import DimensionError, ParameterError
 from ..trajectory import as_reference, as_setpoint
 from .base import JointLaw
 
@@ -20,7 +22,47 @@ if TYPE_CHECKING:
     from ..models.base import RobotModel
     from ..trajectory.base import Reference
 
-__all__ = ["PD", "PDGravityCancellation", "PDGravityCompensation", "PID", "pd_kernel"]
+__all__ = ["PD", "PDGravityCancellation", "PDGravityCompensation", "PID", "pd_kernel",
+           "ANTI_WINDUP"]
+
+#: the anti-windup schemes of :class:`PID` and
+#: :class:`~roboctrl.control.learning.IterativeLearning`
+ANTI_WINDUP = ("clamping", "back-calculation")
+
+
+def saturation(n: int, torque_limit: ArrayLike | None, anti_windup: str | None,
+               k_aw: ArrayLike | None) -> tuple[np.ndarray | None, str | None, np.ndarray | None]:
+    """The validated ``(torque_limit (n,), anti_windup, k_aw (n,))`` of a law that saturates
+    its command at :math:`\\pm\\tau_{max}` (``None`` entries when unused)."""
+    if torque_limit is None:
+        if anti_windup is not None:
+            raise ParameterError(f"anti_windup: {anti_windup!r} needs torque_limit (the "
+                                 f"limit the law's command saturates at)")
+        return None, None, None
+    lim = as_positive("torque_limit", torque_limit)
+    if lim.ndim > 1 or lim.size not in (1, n):
+        raise DimensionError(f"torque_limit: expected a scalar or {n} values (one per joint), "
+                             f"got {describe(lim)}")
+    lim = np.broadcast_to(lim, (n,)).copy()
+    lim.setflags(write=False)
+    if anti_windup is not None and anti_windup not in ANTI_WINDUP:
+        raise ParameterError(f"anti_windup: expected None, 'clamping' or 'back-calculation', "
+                             f"got {anti_windup!r}")
+    k = None
+    if anti_windup == "back-calculation":
+        if k_aw is None:
+            raise ParameterError("k_aw: back-calculation needs the anti-windup gain k_aw "
+                                 "(a positive scalar or one value per joint)")
+        k = as_positive("k_aw", k_aw)
+        if k.ndim > 1 or k.size not in (1, n):
+            raise DimensionError(f"k_aw: expected a scalar or {n} values (one per joint), "
+                                 f"got {describe(k)}")
+        k = np.broadcast_to(k, (n,)).copy()
+        k.setflags(write=False)
+    elif k_aw is not None:
+        raise ParameterError(f"k_aw: only back-calculation has a gain, anti_windup is "
+                             f"{anti_windup!r}")
+    return lim, anti_windup, k
 
 
 class _PDBase(JointLaw):
@@ -125,6 +167,27 @@ class PID(JointLaw):
     typo) the loop is unstable for every :math:`K_I > 0`. ``Ki`` may be positive
     semi-definite (zero disables the integral).
 
+    **Saturation and anti-windup.** With ``torque_limit`` :math:`\\tau_{max}` the command is
+    :math:`u = \\mathrm{sat}(v)`, :math:`v` the PID sum above clipped joint by joint to
+    :math:`\\pm\\tau_{max}` (the limit of the actuator the law drives). While a joint is
+    saturated the plain integrator keeps integrating the error and "winds up": the
+    integral term grows far past what the limit lets through and must be unwound by an
+    error of the opposite sign (overshoot). ``anti_windup`` (Åström & Hägglund,
+    *Advanced PID Control*, ISA 2006, §3.5; Åström & Murray, *Feedback Systems*, §10.4):
+
+    - ``"clamping"`` (conditional integration): :math:`\\dot z_i = 0` while joint
+      :math:`i` is saturated (:math:`v_i \\ne \\mathrm{sat}(v_i)`) and the error would drive
+      it further (:math:`e_i v_i > 0`), else :math:`\\dot z_i = e_i`;
+    - ``"back-calculation"``: :math:`\\dot z = e + k_{aw}\\,(\\mathrm{sat}(v) - v)`, the
+      excess fed back with the gain ``k_aw`` [rad/(N m s)] per joint. For a diagonal
+      :math:`K_I` this is Åström–Hägglund's tracking form
+      :math:`\\dot I = K_I e + (u - v)/T_t` of the integral term :math:`I = K_I z` with the
+      tracking time constant :math:`T_t = 1/(K_I k_{aw})`; they suggest
+      :math:`T_t = \\sqrt{T_i T_d}` with :math:`T_i = K_P/K_I`,
+      :math:`T_d = K_D/K_P`.
+
+    Without ``torque_limit`` (the default) the law is the unsaturated PID above.
+
     >>> law = PID(Kp=10.0, Ki=1.0, Kd=2.0, q_d=[1.0, 0.0])
     >>> law.state_size, law.torque(0.0, [0.0, 0.0], [0.0, 0.0], [0.5, 0.0])
     (2, array([10.5,  0. ]))
@@ -132,26 +195,43 @@ class PID(JointLaw):
 
     EQUATION = r"u = K_P e + K_I\int_0^t e\,d\tau + K_D\dot e"
 
-    def __init__(self, Kp: ArrayLike, Ki: ArrayLike, Kd: ArrayLike, q_d: Reference | ArrayLike):
+    def __init__(self, Kp: ArrayLike, Ki: ArrayLike, Kd: ArrayLike, q_d: Reference | ArrayLike,
+                 *, torque_limit: ArrayLike | None = None, anti_windup: str | None = None,
+                 k_aw: ArrayLike | None = None):
         n = q_d.n if hasattr(q_d, "evaluate") else np.size(q_d)
         self.n = int(n)
         self._gains(self.n, Kp=Kp, Ki=Ki, Kd=Kd)
         self.reference = as_reference("q_d", q_d, self.n, space="joint")
         self.q_d = self.reference.evaluate(0.0)[0]
         self.state_size = self.n
+        self.torque_limit, self.anti_windup, self.k_aw = saturation(
+            self.n, torque_limit, anti_windup, k_aw)
         self._freeze()
 
     def _errors(self, t, q, dq):
         r, dr, _ = self.reference.evaluate(t)
         return r - np.asarray(q, float), dr - np.asarray(dq, float)
 
-    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
-        e, de = self._errors(t, q, dq)
+    def _sum(self, e, de, z):
         return (self._times("Kp", e) + self._times("Ki", np.asarray(z, float))
                 + self._times("Kd", de))
 
+    def torque(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
+        e, de = self._errors(t, q, dq)
+        v = self._sum(e, de, z)
+        if self.torque_limit is None:
+            return v
+        return np.clip(v, -self.torque_limit, self.torque_limit)
+
     def state_derivative(self, t: ArrayLike, q: ArrayLike, dq: ArrayLike, z: ArrayLike) -> np.ndarray:
-        e, _ = self._errors(t, q, dq)
+        e, de = self._errors(t, q, dq)
+        if self.anti_windup is not None:
+            v = self._sum(e, de, z)
+            s = np.clip(v, -self.torque_limit, self.torque_limit)
+            if self.anti_windup == "clamping":
+                e = np.where((v != s) & (e * v > 0), 0.0, e)
+            else:
+                e = e + self.k_aw * (s - v)
         shape = np.broadcast_shapes(e.shape, self.batch_shape + (self.n,))
         return e if e.shape == shape else np.broadcast_to(e, shape)
 
@@ -164,6 +244,16 @@ class PID(JointLaw):
         params = Params.of(Kp=(self.Kp, (n, n)), Ki=(self.Ki, (n, n)), Kd=(self.Kd, (n, n))
                            ) + rk.params.prefixed("reference.")
         key = kernel_key(_pid_factory, n, rk)
+        if self.torque_limit is not None:  # u = sat(v) and the anti-windup ż
+            mode = ANTI_WINDUP.index(self.anti_windup) + 1 if self.anti_windup else 0
+            inner = memo(key, lambda: _pid_factory(n, rk))
+            key = kernel_key(_saturated_factory, n, key, mode)
+            k_aw = np.zeros(n) if self.k_aw is None else self.k_aw
+            UM = params.size
+            params = params + Params.of(torque_limit=(self.torque_limit, (n,)),
+                                        k_aw=(k_aw, (n,)))
+            return LawKernel(fn=memo(key, lambda: _saturated_factory(n, inner, mode, UM)),
+                             key=key, params=params, state_size=n, work=_tracking_work(n))
         return LawKernel(fn=memo(key, lambda: _pid_factory(n, rk)), key=key, params=params,
                          state_size=n, work=_tracking_work(n),
                          lane=LaneForm("pid", self.Kp, self.Kd, K3=self.Ki, reference=rk))
@@ -173,13 +263,15 @@ class PID(JointLaw):
 # compiled forms (see roboctrl.kernel)
 # ---------------------------------------------------------------------------------------
 def pd_kernel(law: JointLaw, n: int, u_ff: ArrayLike, model: RobotModel | None = None,
-              Kp: ArrayLike | None = None) -> LawKernel:
+              Kp: ArrayLike | None = None, torque_limit: ArrayLike | None = None) -> LawKernel:
     """The kernel of the PD family: :math:`u = K_P(q_d - q) - K_D\\dot q + u_{ff}
     [+ \\hat g(q)]`.
 
     Parameter row: ``Kp`` (n, n), ``Kd`` (n, n), ``q_d`` (n,), ``u_ff`` (n,) and, with a
     nominal ``model`` (gravity cancellation), its vector ``model.p``. ``Kp`` overrides the
     law's proportional gain (iterative learning runs this kernel with :math:`\\gamma K_P`).
+    With ``torque_limit`` (n,) the command is clipped to :math:`\\pm` it (then followed by
+    the parameters ``torque_limit`` and ``k_aw``, unused).
     """
     from ..kernel import LaneForm, LawKernel, Params, kernel_key, memo
 
@@ -190,13 +282,19 @@ def pd_kernel(law: JointLaw, n: int, u_ff: ArrayLike, model: RobotModel | None =
     if model is not None:
         mk = _nominal_kernel(law, model, n)
         params = params + Params.of(**{"model.p": (mk.p, mk.p.shape)})
-    fn = memo(kernel_key(_pd_factory, n, mk), lambda: _pd_factory(n, mk))
+    key = kernel_key(_pd_factory, n, mk)
+    fn = memo(key, lambda: _pd_factory(n, mk))
     lane = None
     if mk is None or mk.lane:
         lane = LaneForm("pd" if mk is None else "pd+g", Kp, law.Kd, v1=law.q_d, v2=u_ff,
                         nominal=None if mk is None else mk.p[:7])
-    return LawKernel(fn=fn, key=kernel_key(_pd_factory, n, mk), params=params,
-                     work=n, nominal=mk, lane=lane)
+    if torque_limit is not None:
+        UM = params.size
+        params = params + Params.of(torque_limit=(torque_limit, (n,)), k_aw=(np.zeros(n), (n,)))
+        inner, key = fn, kernel_key(_saturated_factory, n, key, 0)
+        fn = memo(key, lambda: _saturated_factory(n, inner, 0, UM))
+        lane = None
+    return LawKernel(fn=fn, key=key, params=params, work=n, nominal=mk, lane=lane)
 
 
 def _nominal_kernel(law, model, n):
@@ -298,3 +396,28 @@ def _pid_factory(n, rk):
             dz[i] = w[E + i]
 
     return jit(pid, cache=False)
+
+
+def _saturated_factory(n, inner, mode, UM):
+    """The law kernel ``inner`` (it writes :math:`v` into ``u`` and :math:`e` into ``dz``)
+    with :math:`u = \\mathrm{sat}(v)` at :math:`\\pm` ``P[UM:UM+n]`` and, by ``mode``, no
+    anti-windup (0), clamping (1: :math:`\\dot z_i = 0` when saturated with
+    :math:`e_i v_i > 0`) or back-calculation (2: :math:`\\dot z = e + k_{aw}(\\mathrm{sat}(v)
+    - v)`, ``k_aw`` at ``P[UM+n:UM+2n]``); ``dz`` may be empty (a law without state)."""
+    from ..kernel import jit
+
+    KA = UM + n
+
+    def saturated(t, q, dq, z, P, u, dz, w):
+        inner(t, q, dq, z, P, u, dz, w)
+        for i in range(n):
+            v, lim = u[i], P[UM + i]
+            s = min(max(v, -lim), lim)
+            u[i] = s
+            if mode == 1:
+                if v != s and dz[i] * v > 0:
+                    dz[i] = 0.0
+            elif mode == 2:
+                dz[i] = dz[i] + P[KA + i] * (s - v)
+
+    return jit(saturated, cache=False)
