@@ -154,3 +154,21 @@ def mathml(expr: Any, lhs: str = "") -> str:
         f"<mover><mi>q</mi><mo>{'¨' if m.group(1) else '˙'}</mo></mover>"), body)
     head = f"<mtext>{html.escape(lhs)}</mtext><mo>=</mo>" if lhs else ""
     return f'<math display="block"><mrow>{head}{body}</mrow></math>'
+
+
+def latex_mathml(tex: str, display: str = "block") -> str:
+    """A LaTeX formula as MathML (latex2mathml), or as ``<code>`` when it cannot convert it."""
+    try:
+        from latex2mathml.converter import convert
+
+        return convert(tex, display=display)
+    except Exception:  # noqa: BLE001 - an unsupported command: show the source, never fail
+        return f"<code>{html.escape(tex)}</code>"
+
+
+def report_html(title: str, header: Sequence[str], rows: Iterable[Sequence[Any]], *,
+                equation: str = "", notes: Iterable[str] = ()) -> str:
+    """A titled table (:func:`html_table`) with an optional LaTeX equation typeset above it."""
+    eq = latex_mathml(equation) if equation else ""
+    table = html_table(header, rows, notes=notes)
+    return f"<p><b>{html.escape(title)}</b></p>{eq}{table}"

@@ -447,3 +447,29 @@ class ForceLoop:
 
     def __repr__(self):
         return f"ForceLoop(P={self.P}, C={self.C})"
+
+    def _terms(self) -> list[tuple[str, Any]]:
+        """(name, expression) of the displayed transfer functions."""
+        return [("P(s)", self.P), ("C(s)", self.C), ("W(s)", self.W), ("W_e(s)", self.We),
+                ("n_L + d_L", self.characteristic_polynomial)]
+
+    def _repr_latex_(self) -> str:
+        """:math:`P`, :math:`C`, :math:`W`, :math:`W_e` and the characteristic polynomial."""
+        rows = " \\\\ ".join(f"{k.replace('W_e', 'W_{e}')} &= {sp.latex(v)}"
+                              for k, v in self._terms())
+        return f"$$\\begin{{aligned}}{rows}\\end{{aligned}}$$"
+
+    def _repr_html_(self) -> str:
+        """The transfer functions as MathML and, when every parameter is a number, the
+        closed-loop verdict (notebooks)."""
+        import html
+
+        from .._display import mathml
+
+        out = ["<p><b>Force loop</b> (unity feedback, formulary §15)</p>"]
+        out += [mathml(v, k) for k, v in self._terms()]
+        if not self.parameters:
+            out.append(f"<p>{html.escape(self.stability()['verdict'])}</p>")
+        else:
+            out.append(f"<p>parameters: {', '.join(sorted(map(str, self.parameters)))}</p>")
+        return "".join(out)

@@ -133,6 +133,14 @@ class ConditionReport:
     def __str__(self) -> str:
         return self.to_text()
 
+    def _repr_html_(self) -> str:
+        """The verdict, the law's equation (MathML) and the conditions as a table (notebooks)."""
+        from .._display import report_html
+
+        return report_html(self._header(), ["condition", "statement", "value", "threshold",
+                                            "holds"], [c._cells() for c in self.conditions],
+                           equation=self.equation, notes=self.notes)
+
 
 def _lam_min(K) -> float:
     return float(np.min(np.linalg.eigvalsh(np.asarray(K, float))))
