@@ -23,6 +23,12 @@ _LAZY = {
     "plot_image_features": ".vision",
     "plot_servo_signals": ".vision",
     "plot_camera_path": ".vision",
+    "plot_robot_3d": ".robot3d",
+    "plot_run_3d": ".robot3d",
+    "plot_bode": ".frequency",
+    "plot_nyquist": ".frequency",
+    "plot_root_locus": ".frequency",
+    "plot_force_frequency": ".frequency",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 

@@ -1,0 +1,260 @@
+"""3-D figures of a serial arm: links, joints, frames, the end-effector path of a run.
+
+Any model whose every link has a frame (:func:`roboctrl.models.frames.joint_frames`: URDF
+robots, the planar 2R and nR in the plane :math:`z = 0`, symbolic DH chains) is drawn as the
+polyline through the origins of its frames :math:`{}^0T_i(q)`, a marker on each joint, the
+axes of each frame (x red, y green, z blue) and, for a URDF with ``<visual>`` geometry, its
+meshes and primitives placed at :math:`{}^0T_{link}(q)\\,T_{origin}` (trimesh, an optional
+extra: without it the links alone are drawn). Axes are in metres with equal scaling.
+"""
+
+from __future__ import annotations
+
+import functools
+import pathlib
+import xml.etree.ElementTree as ET
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import ParameterError
+from ..models.frames import joint_frames
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..simulation.result import SimulationResult
+
+__all__ = ["plot_robot_3d", "plot_run_3d", "member_series", "urdf_visuals"]
+
+#: colours of the frame axes x, y, z
+AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
+
+
+def member_series(result: SimulationResult, x: np.ndarray | None,
+                  member: int | tuple[int, ...] | None) -> np.ndarray | None:
+    """The series ``(T, k)`` of one run of a batch (``x`` of shape ``(T, *batch, k)``); a
+    run without a batch as is; ``member`` an index into the batch."""
+    if x is None or x.ndim == 2:
+        return x
+    if member is None:
+        raise ParameterError(f"member: expected the index of one run of the batch "
+                             f"{result.q.shape[1:-1]} to draw, got None")
+    try:
+        out = x[(slice(None),) + np.index_exp[member]]
+    except (IndexError, TypeError):
+        out = None
+    if out is None or out.ndim != 2:
+        raise ParameterError(f"member: expected the index of one run of the batch "
+                             f"{result.q.shape[1:-1]} (one arm is drawn), got {member!r}")
+    return out
+
+
+def _rpy(rpy) -> np.ndarray:
+    """:math:`R = R_z(y)R_y(p)R_x(r)` (URDF's roll–pitch–yaw)."""
+    r, p, y = rpy
+    cr, sr, cp, sp_, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
+                     [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
+                     [-sp_, cp * sr, cp * cr]])
+
+
+def _resolve(filename: str, base: pathlib.Path) -> pathlib.Path | None:
+    """A mesh path of a URDF: relative to the file, ``file://``, or ``package://pkg/…``
+    looked up in the URDF's folder and its parents."""
+    if filename.startswith("file://"):
+        p = pathlib.Path(filename[7:])
+        return p if p.is_file() else None
+    if filename.startswith("package://"):
+        rest = pathlib.Path(filename[10:])
+        for root in (base, *base.parents):
+            for cand in (root / rest, root / pathlib.Path(*rest.parts[1:])):
+                if cand.is_file():
+                    return cand
+        return None
+    p = pathlib.Path(filename)
+    p = p if p.is_absolute() else base / p
+    return p if p.is_file() else None
+
+
+@functools.lru_cache(maxsize=8)
+def _visuals_of(path: str, stamp: float) -> tuple:
+    import trimesh
+
+    root = ET.parse(path).getroot()
+    base = pathlib.Path(path).parent
+    out = []
+    for link in root.iter("link"):
+        for vis in link.findall("visual"):
+            T = np.eye(4)
+            org = vis.find("origin")
+            if org is not None:
+                T[:3, 3] = [float(v) for v in org.get("xyz", "0 0 0").split()]
+                T[:3, :3] = _rpy([float(v) for v in org.get("rpy", "0 0 0").split()])
+            geo = vis.find("geometry")
+            shape = None if geo is None else next(iter(geo), None)
+            if shape is None:
+                continue
+            if shape.tag == "box":
+                mesh = trimesh.creation.box(extents=[float(v) for v in shape.get("size").split()])
+            elif shape.tag == "cylinder":
+                mesh = trimesh.creation.cylinder(radius=float(shape.get("radius")),
+                                                 height=float(shape.get("length")), sections=24)
+            elif shape.tag == "sphere":
+                mesh = trimesh.creation.icosphere(subdivisions=2, radius=float(shape.get("radius")))
+            elif shape.tag == "mesh":
+                f = _resolve(shape.get("filename", ""), base)
+                if f is None:
+                    continue
+                mesh = trimesh.load(str(f), force="mesh")
+                if shape.get("scale"):
+                    mesh.apply_scale([float(v) for v in shape.get("scale").split()])
+            else:
+                continue
+            out.append((link.get("name"), T, np.asarray(mesh.vertices, dtype=float),
+                        np.asarray(mesh.faces, dtype=int)))
+    return tuple(out)
+
+
+def urdf_visuals(robot: Any) -> list:
+    """``[(link name, T_origin (4, 4), vertices (V, 3), faces (F, 3)), …]`` of the
+    ``<visual>`` elements of the URDF file a :class:`~roboctrl.models.urdf.URDFRobot` was
+    read from; ``[]`` when it was not read from a file, has none, or trimesh is absent."""
+    source = pathlib.Path(str(getattr(robot, "source", "")))
+    if not source.is_file():
+        return []
+    try:
+        import trimesh  # noqa: F401 - optional
+    except ImportError:
+        return []
+    return list(_visuals_of(str(source), source.stat().st_mtime))
+
+
+def _link_poses(robot: Any, q: np.ndarray, names) -> dict:
+    """:math:`{}^0T_{link}(q)` of the URDF links ``names`` (Pinocchio body frames)."""
+    import pinocchio as pin
+
+    m = robot.pinocchio_model
+    d = m.createData()
+    pin.framesForwardKinematics(m, d, np.asarray(q, dtype=float))
+    return {nm: d.oMf[m.getFrameId(nm)].homogeneous for nm in names if m.existFrame(nm)}
+
+
+def _draw_meshes(ax, robot, q, max_faces: int = 4000) -> list:
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    vis = urdf_visuals(robot)
+    if not vis:
+        return []
+    poses = _link_poses(robot, q, {v[0] for v in vis})
+    out = []
+    for name, T0, V, Fc in vis:
+        if name not in poses:
+            continue
+        T = poses[name] @ T0
+        W = V @ T[:3, :3].T + T[:3, 3]
+        step = max(1, len(Fc) // max_faces)
+        coll = Poly3DCollection(W[Fc[::step]], facecolor="0.7", edgecolor="none", alpha=0.6)
+        coll.set_gid(f"mesh:{name}")
+        ax.add_collection3d(coll)
+        out.append(W)
+    return out
+
+
+def _axes3d(ax, figsize=(6.0, 6.0)):
+    if ax is not None:
+        if getattr(ax, "name", "") != "3d":
+            raise ParameterError("ax: expected 3-D axes (projection='3d'), got "
+                                 f"{type(ax).__name__}")
+        return ax.figure, ax
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.add_subplot(projection="3d")
+
+
+def equal_limits(ax: Any, points: np.ndarray, pad: float = 0.08) -> None:
+    """Equal scaling: a cube around ``points`` ``(k, 3)``, box aspect 1:1:1, labels in m."""
+    P = np.asarray(points, dtype=float).reshape(-1, 3)
+    P = P[np.all(np.isfinite(P), -1)]
+    lo, hi = (P.min(0), P.max(0)) if len(P) else (-np.ones(3), np.ones(3))
+    c, r = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo)) * (1 + pad) + 1e-3
+    ax.set_xlim(c[0] - r, c[0] + r)
+    ax.set_ylim(c[1] - r, c[1] + r)
+    ax.set_zlim(c[2] - r, c[2] + r)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+
+
+def draw_arm(ax: Any, F: np.ndarray, *, frames: bool = True, frame_scale: float | None = None,
+             colour: str = "tab:orange") -> list:
+    """Draw the chain of frames ``F`` ``(m, 4, 4)`` on 3-D axes: the links (gid ``links``,
+    the end effector is its last point), the joints (gid ``joints``) and each frame's
+    axes (gid ``frame:i:x|y|z``). Returns the artists."""
+    o = F[:, :3, 3]
+    (links,) = ax.plot(o[:, 0], o[:, 1], o[:, 2], "-", color=colour, lw=4, solid_capstyle="round")
+    links.set_gid("links")
+    (joints,) = ax.plot(o[:-1, 0], o[:-1, 1], o[:-1, 2], "o", color="k", ms=6)
+    joints.set_gid("joints")
+    (tip,) = ax.plot(o[-1:, 0], o[-1:, 1], o[-1:, 2], "s", color=colour, ms=7)
+    tip.set_gid("end_effector")
+    out = [links, joints, tip]
+    if frames:
+        span = float(np.ptp(o, axis=0).max()) if len(o) > 1 else 1.0
+        L = frame_scale if frame_scale is not None else 0.08 * (span or 1.0)
+        for i, T in enumerate(F):
+            for k, col in enumerate(AXIS_COLOURS):
+                e = T[:3, 3] + L * T[:3, k]
+                (a,) = ax.plot([T[0, 3], e[0]], [T[1, 3], e[1]], [T[2, 3], e[2]], color=col,
+                               lw=1.0)
+                a.set_gid(f"frame:{i}:{'xyz'[k]}")
+                out.append(a)
+    return out
+
+
+def plot_robot_3d(robot: Any, q: ArrayLike, *, ax: Axes | None = None,
+                  path: ArrayLike | None = None, frames: bool = True,
+                  frame_scale: float | None = None, meshes: bool = True,
+                  title: str | None = None, **values: float) -> Figure:
+    """The arm at the configuration ``q`` ``(n,)`` in 3-D (links, joints, frames, URDF
+    visuals), with an optional end-effector ``path`` ``(T, 2 or 3)``; equal axis scaling
+    in metres. ``values`` fill the parameters of a symbolic DH model without defaults."""
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 1:
+        raise ParameterError(f"q: expected one configuration (n,), got shape {q.shape}")
+    fig, ax = _axes3d(ax)
+    F = joint_frames(robot, q, **values)
+    pts = [F[:, :3, 3]]
+    if meshes:
+        pts += _draw_meshes(ax, robot, q) if hasattr(robot, "pinocchio_model") else []
+    draw_arm(ax, F, frames=frames, frame_scale=frame_scale)
+    if path is not None:
+        P = np.asarray(path, dtype=float)
+        P = np.concatenate([P, np.zeros(P.shape[:-1] + (3 - P.shape[-1],))], -1) \
+            if P.shape[-1] < 3 else P[..., :3]
+        (ln,) = ax.plot(P[:, 0], P[:, 1], P[:, 2], color="tab:blue", lw=1.0, alpha=0.8,
+                        label="end-effector path")
+        ln.set_gid("path")
+        pts.append(P)
+    equal_limits(ax, np.concatenate([p.reshape(-1, 3) for p in pts]))
+    ax.set_title(title if title is not None else f"{type(robot).__name__} at q = "
+                 f"{np.array2string(q, precision=3)}", fontsize=9)
+    return fig
+
+
+def plot_run_3d(result: SimulationResult, *, ax: Axes | None = None,
+                member: int | tuple[int, ...] | None = None, at: int = -1,
+                model: Any = None, **kw: Any) -> Figure:
+    """The arm of a run at sample ``at`` (default the last) with the end-effector path
+    over the whole run; ``model`` draws another description of the same arm (a
+    :class:`~roboctrl.models.symbolic.SymbolicModel` for a generated model)."""
+    robot = model if model is not None else result.robot
+    q = member_series(result, result.q, member)
+    F = joint_frames(robot, q)
+    i = int(np.arange(len(result.t))[at])
+    return plot_robot_3d(robot, q[i], ax=ax, path=F[:, -1, :3, 3],
+                         title=kw.pop("title", f"t = {result.t[i]:.3f} s"), **kw)
