@@ -96,3 +96,65 @@ def test_html_table_escapes_its_cells():
     out = html_table(["a<b"], [["<script>"]], title="T & U")
     assert "<script>" not in out and "&lt;script&gt;" in out and "T &amp; U" in out
     assert "overflow-x:auto" in out
+
+
+# ---------------------------------------------------------------- notebook displays
+def _visible_latex(html_text):
+    """Raw LaTeX left outside the MathML (what a reader would see as source)."""
+    outside = re.sub(r"<math.*?</math>", "", html_text, flags=re.S)
+    return re.findall(r"\\(?:frac|dot|begin|left)|\$\$", outside)
+
+
+def test_symbolic_model_displays():
+    from roboctrl.models import symbolic
+
+    m = symbolic.planar(2)
+    html = m._repr_html_()
+    # 5 coefficients, M(q) and g(q), each a block of MathML
+    assert html.count('<math display="block">') == 7 and not _visible_latex(html)
+    assert "<mtext>a₂</mtext>" in html and "<mtext>M(q)</mtext>" in html
+    tex = m._repr_latex_()
+    assert tex.startswith("$$\\begin{aligned}") and "a_{2} &= dc_{2} l_{1} m_{2}" in tex
+
+
+def test_condition_report_display():
+    from roboctrl.analysis import check_conditions
+    from roboctrl.control import PDGravityCompensation
+    from roboctrl.models import Planar2R
+
+    robot = Planar2R()
+    law = PDGravityCompensation(robot, Kp=np.diag([100.0, 100.0]), Kd=np.diag([20.0, 20.0]),
+                                q_d=[1.0, 0.5])
+    report = check_conditions(law, robot)
+    html = report._repr_html_()
+    assert html.count("<tr>") == len(report.conditions) + 1
+    assert "PDGravityCompensation: satisfied" in html and "<math" in html
+    assert not _visible_latex(html) and "λ_min(Kp) &gt; α" in html
+
+
+def test_force_loop_displays():
+    from roboctrl.analysis.force import ForceLoop, mass_spring_plant, pi_control
+
+    loop = ForceLoop(mass_spring_plant(1, 100, 10), pi_control(4, "K_I"))
+    html = loop._repr_html_()
+    assert html.count("<math") == 5 and "parameters: K_I" in html and not _visible_latex(html)
+    assert "\\frac{100}{s^{2} + 10 s + 100}" in loop._repr_latex_()
+    numeric = ForceLoop(mass_spring_plant(1, 100, 10), pi_control(4, 20))._repr_html_()
+    assert "asymptotically stable: every closed-loop pole has Re &lt; 0" in numeric
+
+
+def test_comparison_table_display():
+    from roboctrl.control import FeedbackLinearization, PadenPanja
+    from roboctrl.models import Planar2R
+    from roboctrl.simulation.compare import compare_laws
+    from roboctrl.trajectory import Quintic
+
+    robot = Planar2R()
+    ref = Quintic([0.0, 0.0], [1.0, 0.5], T=0.2)
+    table = compare_laws(robot, {"FL": FeedbackLinearization(robot, 100.0, 20.0, ref),
+                                 "PP": PadenPanja(robot, 100.0, 20.0, ref)}, 0.2,
+                         q0=[0.1, 0.0], dt=5e-3, backend="numpy")
+    html = table._repr_html_()
+    for head in ("RMS ‖e‖ [rad]", "final ‖e‖ [rad]", "max ‖e‖ [rad]", "peak |u| [N·m]"):
+        assert f"<th>{head}</th>" in html
+    assert f"<td>{table['PP']['rms_error']:.4g}</td>" in html and html.count("<tr>") == 3

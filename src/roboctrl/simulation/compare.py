@@ -70,6 +70,25 @@ class ComparisonTable:
         pd = require("pandas", "ComparisonTable.to_dataframe")
         return pd.DataFrame(self.rows).set_index("law")
 
+    def units(self) -> dict[str, str]:
+        """The unit of each column (from the robot's joint types: rad or m, N·m or N)."""
+        from .tables import joint_units
+
+        robot = next((r.robot for r in self.results.values()), None)
+        u = joint_units(robot)
+        return {"law": "", "rms_error": u["position"], "final_error": u["position"],
+                "max_error": u["position"], "peak_torque": u["torque"]}
+
+    def _repr_html_(self) -> str:
+        """The table with a unit in every numeric column header (notebooks)."""
+        from .._display import html_table, number
+
+        units = self.units()
+        names = ("law", "RMS ‖e‖", "final ‖e‖", "max ‖e‖", "peak |u|")
+        head = [n + (f" [{units[c]}]" if units[c] else "") for n, c in zip(names, self.COLUMNS)]
+        rows = [[r["law"]] + [number(r[c]) for c in self.COLUMNS[1:]] for r in self.rows]
+        return html_table(head, rows, title=f"{len(self.rows)} laws compared")
+
     def __repr__(self):
         return self.to_markdown()
 
