@@ -1,4 +1,4 @@
-"""Animated GIF of a planar arm along a simulated run (matplotlib Agg + Pillow)."""
+"""Animated GIF of an arm along a simulated run, planar or in 3-D (matplotlib Agg + Pillow)."""
 
 from __future__ import annotations
 
@@ -16,67 +16,79 @@ __all__ = ["arm_gif"]
 
 
 def arm_gif(
-    result: SimulationResult, *, frames: int = 40, size: tuple[float, float] = (3.2, 3.2),
-    dpi: int = 72, duration_ms: float | None = None, member: int | tuple[int, ...] | None = None,
+    result: SimulationResult, *, frames: int = 40, size: tuple[float, float] = (5.0, 5.0),
+    dpi: int = 96, duration_ms: float | None = None, member: int | tuple[int, ...] | None = None,
 ) -> bytes:
-    """GIF bytes of the arm drawn at ``frames`` instants of ``result``.
+    """GIF bytes of the arm drawn at ``frames`` instants of ``result`` (480 × 480 px by
+    default: ``size`` inches at ``dpi``), each frame with axes in metres and its time.
 
-    The robot must provide ``link_points(q)`` (shape ``(..., k, 2)``) — planar arms do.
-    ``member`` selects one run of a batch.
+    A planar arm (``link_points(q)``, shape ``(..., k, 2)``) is drawn in its plane, with
+    the end-effector path so far and the reference; any other robot with the frames of
+    every link (:func:`roboctrl.models.frames.joint_frames`: a URDF robot) in 3-D with
+    equal axes (:func:`roboctrl.plot.robot3d.draw_arm`). ``member`` selects one run of a
+    batch.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from PIL import Image
 
+    from ..models.frames import joint_frames
+    from .robot3d import draw_arm, equal_limits, member_series
+
     robot = result.robot
-    if not callable(getattr(robot, "link_points", None)):
-        raise ModelError(f"arm_gif: expected a planar arm with link_points(q) to draw, got "
-                         f"{type(robot).__name__}, which has none")
+    planar = callable(getattr(robot, "link_points", None))
+    if not planar and not callable(getattr(robot, "joint_frames", None)):
+        raise ModelError(f"arm_gif: expected a planar arm with link_points(q) or a robot with "
+                         f"the frames of every link (joint_frames(q)) to draw, got "
+                         f"{type(robot).__name__}, which has neither")
     if isinstance(frames, bool) or not isinstance(frames, int | np.integer) or frames < 1:
         raise ParameterError(f"frames: expected a positive integer, got {frames!r}")
     if duration_ms is not None and (isinstance(duration_ms, bool) or not isinstance(
             duration_ms, int | float | np.number) or not duration_ms > 0):
         raise ParameterError(f"duration_ms: expected a positive number of milliseconds or "
                              f"None, got {duration_ms!r}")
-    batch = result.q.shape[1:-1]
-
-    def one(x):
-        """The member's series of a (T, *batch, k) array (a shared (T, k) one as is)."""
-        if x is None or member is None or x.ndim == 2:
-            return x
-        return x[(slice(None),) + np.index_exp[member]]
-
-    try:
-        q = one(result.q)
-    except (IndexError, TypeError):
-        q = None
-    if q is None or q.ndim != 2:
-        raise ParameterError(f"member: expected the index of one run of the batch {batch} "
-                             f"(arm_gif draws one arm), got {member!r}")
+    q = member_series(result, result.q, member)
+    one = lambda x: member_series(result, x, member)
     idx = np.linspace(0, len(result.t) - 1, frames).round().astype(int)
-    pts = robot.link_points(q[idx])
-    reach = float(np.abs(robot.link_points(q)).max()) * 1.1 + 1e-9
-    tip_path = robot.link_points(q)[:, -1]
+    if planar:
+        pts = robot.link_points(q[idx])
+        reach = float(np.abs(robot.link_points(q)).max()) * 1.1 + 1e-9
+        tip_path = robot.link_points(q)[:, -1]
+    else:
+        F_all = joint_frames(robot, q)
+        tip_path = F_all[:, -1, :3, 3]
     goal = None
     p_d, q_d = one(result.p_d), one(result.q_d)
     if p_d is not None and p_d.ndim == 2:
-        goal = p_d[:, :2]
+        goal = p_d if not planar else p_d[:, :2]
     elif q_d is not None and q_d.ndim == 2:
-        goal = robot.link_points(q_d)[:, -1]
+        goal = robot.link_points(q_d)[:, -1] if planar else joint_frames(robot, q_d)[:, -1, :3, 3]
     images = []
     for k, i in enumerate(idx):
         fig = Figure(figsize=size, dpi=dpi)
         canvas = FigureCanvasAgg(fig)
-        ax = fig.add_axes((0.02, 0.02, 0.96, 0.90))
-        ax.set_xlim(-reach, reach)
-        ax.set_ylim(-reach, reach)
-        ax.set_aspect("equal")
-        ax.axis("off")
-        ax.plot(tip_path[: i + 1, 0], tip_path[: i + 1, 1], color="tab:blue", lw=0.8, alpha=0.6)
-        if goal is not None:
-            ax.plot(goal[:, 0], goal[:, 1], "--", color="0.5", lw=0.8)
-        ax.plot(pts[k, :, 0], pts[k, :, 1], "-o", color="tab:orange", lw=3, ms=5)
-        ax.set_title(f"t = {result.t[i]:.2f} s", fontsize=8)
+        stamp = f"t = {result.t[i]:.2f} s"
+        if planar:
+            ax = fig.add_axes((0.14, 0.11, 0.82, 0.80))
+            ax.set_xlim(-reach, reach)
+            ax.set_ylim(-reach, reach)
+            ax.set_aspect("equal")
+            ax.set_xlabel("x [m]")
+            ax.set_ylabel("y [m]")
+            ax.grid(True, alpha=0.3)
+            ax.plot(tip_path[: i + 1, 0], tip_path[: i + 1, 1], color="tab:blue", lw=0.8,
+                    alpha=0.6)
+            if goal is not None:
+                ax.plot(goal[:, 0], goal[:, 1], "--", color="0.5", lw=0.8)
+            ax.plot(pts[k, :, 0], pts[k, :, 1], "-o", color="tab:orange", lw=3, ms=5)
+        else:
+            ax = fig.add_axes((0.04, 0.06, 0.88, 0.86), projection="3d")
+            draw_arm(ax, F_all[i], frames=True)
+            ax.plot(*tip_path[: i + 1].T, color="tab:blue", lw=0.8, alpha=0.7)
+            if goal is not None and goal.shape[-1] == 3:
+                ax.plot(*goal.T, "--", color="0.5", lw=0.8)
+            equal_limits(ax, np.concatenate([F_all[:, :, :3, 3].reshape(-1, 3), tip_path]))
+        ax.set_title(stamp, fontsize=10)
         canvas.draw()
         rgba = np.asarray(canvas.buffer_rgba())
         images.append(Image.fromarray(rgba[..., :3]).convert("P", palette=Image.ADAPTIVE))
