@@ -22,7 +22,7 @@ SRC = pathlib.Path(__file__).resolve().parent.parent / "src" / "roboctrl"
 
 #: the README's table from the bottom up; one entry is one layer (plot and report share one)
 LAYERS = ("models", "trajectory", "control", "simulation", "analysis", "vision",
-          ("plot", "report"), "study", "scenario", "cli")
+          "identification", ("plot", "report"), "study", "scenario", "cli")
 RANK = {name: rank for rank, entry in enumerate(LAYERS)
         for name in ((entry,) if isinstance(entry, str) else entry)}
 CROSS_CUTTING = -1  # roboctrl's own top-level modules (errors, _validate, _lazy, …)

@@ -11,6 +11,7 @@ from .cartesian import (
     task_frame_errors,
 )
 from .expression import ExpressionReference, parse_expression
+from .fourier import FourierSeries, rest_coefficients
 from .joint import (
     Constant,
     Cubic,
@@ -32,6 +33,8 @@ __all__ = [
     "Polynomial",
     "Sinusoid",
     "Waypoints",
+    "FourierSeries",
+    "rest_coefficients",
     "as_reference",
     "as_setpoint",
     "is_constant",
