@@ -48,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         cmd_time_scaling,
         cmd_tour,
     )
+    from .examples import cmd_examples
 
     p = argparse.ArgumentParser(
         prog="roboctrl",
@@ -169,6 +170,15 @@ def build_parser() -> argparse.ArgumentParser:
     jk.add_argument("--degree", type=int, default=5, choices=(3, 5, 7, 9),
                     help="degree of the timing law")
     jk.add_argument("--markdown", action="store_true", help="print a worked solution")
+
+    ex = _add(sub, "examples", cmd_examples, "list the example files, or copy one out",
+              "Without NAME: list the example files shipped with the package (name, the "
+              "command that reads it, its first line). With NAME: copy that file into --to "
+              "DIR, to run and edit it, e.g. roboctrl examples pd_gravity_compensation && "
+              "roboctrl simulate pd_gravity_compensation.toml.")
+    ex.add_argument("name", nargs="?", help="an example's name (as listed; .toml optional)")
+    ex.add_argument("--to", default=".", metavar="DIR", help="folder to copy it into")
+    ex.add_argument("--force", action="store_true", help="overwrite an existing file")
 
     ly = _add(sub, "lyapunov", cmd_lyapunov, "a law's Lyapunov function along a simulated run",
               "Simulate a scenario file and evaluate the Lyapunov function of its law "
