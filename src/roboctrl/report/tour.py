@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ParameterError
-from .document import Report, Section
+from .document import Report, Section, Table, set_text, split_unit
 from .tour_context import (
     CONDITION_HEADER,
     Context,
@@ -35,6 +35,10 @@ if TYPE_CHECKING:
     from ..models.base import RobotModel
 
 __all__ = ["run_tour", "SECTIONS", "Row"]
+
+# the summary's error columns: a row's ``note`` names its quantity and unit
+JOINT_ERROR = "joint error ‖e‖ [rad]"
+TIP_ERROR = "end-effector error ‖e‖ [m]"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -79,9 +83,10 @@ def section_model(ctx: Context, sec: Section) -> None:
         sec.text("The symbolic derivation of the same arm from its DH table (SymPy) finds the "
                  "minimal dynamic coefficients and writes M(q) in them:")
         sec.table(["coefficient", "expression"],
-                  [[str(k), str(v)] for k, v in sym.coefficients.items()])
-        sec.equation("M(q) = " + sp.latex(sym.M))
-        sec.equation("S(q, \\dot q) = " + sp.latex(sym.S))
+                  [[sp.Symbol(str(k)), v] for k, v in sym.coefficients.items()],
+                  units=["", "SI"])
+        sec.equation(sym.M, lhs="M(q)")
+        sec.equation(sym.S, lhs="S(q, \\dot q)")
         ctx.rows.append(Row("models", "symbolic 2R derivation", "—", float("nan"),
                             float("nan"), time.perf_counter() - t0))
 
@@ -108,7 +113,7 @@ def section_regulation(ctx: Context, sec: Section) -> None:
     for name, law in laws.items():
         rep = check_regulation(law, robot, alpha=alpha)
         kw = {"disturbance": dist} if name.startswith("PID") else {}
-        res = ctx.run("§8", name, law, 4.0, q0, verdict=_verdict(rep), **kw)
+        res = ctx.run("§8", name, law, 4.0, q0, verdict=_verdict(rep), note=JOINT_ERROR, **kw)
         sub = sec
         sub.text(f"{name}:")
         sub.equation(law.EQUATION)
@@ -146,13 +151,12 @@ def section_learning(ctx: Context, sec: Section) -> None:
              f"iteration bound for tol = {out.tol:g}: {out.iteration_bound:.1f}; trials run: "
              f"{out.trials}; measured contractions ≤ ρ: "
              f"{bool(np.all(out.ratios <= out.rho + 1e-9))}.")
-    sec.table(["trial", "‖e_i‖", "bound ‖e_1‖ρ^(i−1)"],
+    sec.table(["trial", "‖e_i‖ [rad]", "bound ‖e_1‖ρ^(i−1) [rad]"],
               [[i + 1, f"{e:.3e}", f"{b:.3e}"] for i, (e, b) in
                enumerate(zip(np.ravel(out.errors), np.ravel(out.bound_curve())))])
     sec.figure(plot_ilc(out), caption="‖e_i‖ against the iteration with the a-priori bound")
     ctx.rows.append(Row("§9", "IterativeLearning", _verdict(out.report),
-                        float(np.max(out.errors[-1])), float("nan"), wall,
-                        f"{out.trials} trials"))
+                        float(np.max(out.errors[-1])), float("nan"), wall, JOINT_ERROR))
 
 
 def _tracking_reference(ctx):
@@ -207,7 +211,7 @@ def section_tracking(ctx: Context, sec: Section) -> None:
     for r in table.rows:
         verdict = _conditions(sec, laws[r["law"]], robot, r["law"])
         ctx.rows.append(Row("§10", r["law"], verdict, float(r["final_error"]),
-                            float(r["peak_torque"]), wall / len(laws)))
+                            float(r["peak_torque"]), wall / len(laws), JOINT_ERROR))
 
 
 def section_adaptive(ctx: Context, sec: Section) -> None:
@@ -221,9 +225,9 @@ def section_adaptive(ctx: Context, sec: Section) -> None:
     law = SlotineLi(wrong, kp, kd, gamma, ref)
     fl_law = FeedbackLinearization(wrong, 100.0, 20.0, ref)
     sec.equation(SlotineLi.EQUATION)
-    res = ctx.run("§12", "Slotine–Li (wrong model)", law, 8.0, q0,
+    res = ctx.run("§12", "Slotine–Li (wrong model)", law, 8.0, q0, note=JOINT_ERROR,
                   verdict=_conditions(sec, law, robot, "Slotine–Li"))
-    fl = ctx.run("§12", "FL (same wrong model)", fl_law, 8.0, q0,
+    fl = ctx.run("§12", "FL (same wrong model)", fl_law, 8.0, q0, note=JOINT_ERROR,
                  verdict=_conditions(sec, fl_law, robot, "FL on the wrong model"))
     sec.text(f"From a 30 % wrong initial estimate: final error {float(res.final_error()):.2e} "
              f"with adaptation, {float(fl.final_error()):.2e} with computed torque on the same "
@@ -245,6 +249,7 @@ def section_cartesian(ctx: Context, sec: Section) -> None:
     law = CartesianFeedbackLinearization(arm, 100.0, 20.0, circle)
     sec.equation(CartesianFeedbackLinearization.EQUATION)
     res = ctx.run("§13", "Cartesian FL (circle)", law, 3.2, [0.3, 1.2], robot=arm, dt=2e-3,
+                  note=TIP_ERROR,
                   verdict=_conditions(sec, law, arm, "Cartesian FL"))
     sec.figure(plot_path(res), caption="end-effector path against the circle")
     gif = arm_gif(res, frames=30)
@@ -254,6 +259,7 @@ def section_cartesian(ctx: Context, sec: Section) -> None:
     tf = TaskFrameControl(arm, [100.0, 400.0], [20.0, 40.0], ell)
     sec.equation(TaskFrameControl.EQUATION)
     res2 = ctx.run("§13", "task frame (ellipse)", tf, 4.2, [0.2, 1.3], robot=arm, dt=2e-3,
+                   note=TIP_ERROR,
                    verdict=_conditions(sec, tf, arm, "task-frame control"))
     sec.figure(plot_task_frame_errors(res2), caption="tangential and normal errors")
 
@@ -298,7 +304,7 @@ def section_constrained(ctx: Context, sec: Section) -> None:
     sec.equation(r"(F^TMF)\dot v = F^T(u - n - M\dot F v),\quad \dot F = -(E\dot A + F\dot D)F")
     sec.figure(plot_constraint(b), caption="constraint violation ‖h(q)‖ and λ(t), full model")
     ctx.rows.append(Row("§14", "reduced vs constrained (line)", "—", dq_gap, float("nan"), wall,
-                        "max |Δq| between the two models"))
+                        "max |Δq| reduced vs full [rad]"))
     import sympy as sp
 
     sym = planar(2)
@@ -308,7 +314,7 @@ def section_constrained(ctx: Context, sec: Section) -> None:
         steps = SymbolicReducedDynamics.from_model(sym, h, D=[[1, 0]])
         sec.text("The same reduction done symbolically, step by step (a worked solution):")
         for line_md in steps.to_markdown().split("\n\n")[:6]:
-            sec.text(line_md.replace("$$", " ").strip())
+            sec.text(line_md.strip())
     except (TypeError, ValueError) as exc:  # pragma: no cover - reported, not hidden
         sec.text(f"(symbolic reduction unavailable: {exc})")
 
@@ -335,8 +341,8 @@ def section_force(ctx: Context, sec: Section) -> None:
     rng = ForceLoop(P, pi_control(4, "K_I")).stable_range("K_I")
     sec.text("A mass pressing on a compliant environment, P(s) = k_e/(m s² + d s + k_e) with "
              "m = 1, d = 10, k_e = 100, under force control; F_d = 10. The final value theorem "
-             f"is applied only to asymptotically stable loops; PI is stable for K_I ∈ {rng}.")
-    sec.table(["controller", "asymptotically stable", "F_e,∞ (FVT)"], rows)
+             f"is applied only to asymptotically stable loops; PI is stable for {set_text(rng, 'K_I')}.")
+    sec.table(["controller", "asymptotically stable", "F_e,∞ (FVT) [N]"], rows, units=["", "", "N"])
     sec.figure(plot_force_step(ForceLoop(P, pi_control(4, 20)), np.linspace(0, 3, 600), F_d=10.0),
                caption="PI force loop: F_c and F_e step responses")
     _force_frequency(sec, ForceLoop(P, pi_control(4, "K_I")))
@@ -349,7 +355,8 @@ def section_force(ctx: Context, sec: Section) -> None:
     law = ImpedanceControl(arm, Md=np.diag([2.0, 2.0]), Dd=60.0, Kd=Kd, p_d=p_d, environment=wall)
     sec.equation(ImpedanceControl.EQUATION)
     res = ctx.run("§15", "impedance (wall)", law, 3.0, _ik([1.2, 0.4]), robot=arm,
-                  environment=wall, dt=2e-3, verdict=_conditions(sec, law, arm, "impedance"))
+                  environment=wall, dt=2e-3, verdict=_conditions(sec, law, arm, "impedance"),
+                  note=TIP_ERROR)
     Fc = res.extras["contact_force"][-1]
     defl = arm.forward_kinematics(res.q[-1]) - p_d
     sec.text(f"Impedance control against a wall at x = 1.3 with the rest point behind it: at "
@@ -404,7 +411,7 @@ def section_hybrid(ctx: Context, sec: Section) -> None:
              f"force error {e_f:.2e} N, tangential error {e_t:.2e} m.")
     sec.figure(plot_hybrid(res, law), caption="path along the wall and normal force")
     ctx.rows.append(Row("§16", "hybrid force/motion (wall)", verdict, e_t, float(np.abs(res.tau).max()),
-                        wall_t, f"force error {e_f:.1e} N"))
+                        wall_t, TIP_ERROR))
 
 
 def section_vision(ctx: Context, sec: Section) -> None:
@@ -453,14 +460,47 @@ def _load_robot(name: str):
     return URDFRobot.from_file(name)
 
 
+def summary_table(rows: Sequence[Row], caption: str = "") -> Table:
+    """The tour's summary as a :class:`Table`: section, law, conditions verdict, one column per
+    final-error quantity that the rows' ``note`` names as ``"quantity [unit]"`` (so each column
+    means one thing, in one unit), the peak torque, a note column for notes that name no unit,
+    and the wall time. A value that does not apply is "—"."""
+    quantities: list[tuple[str, str]] = []
+    for r in rows:
+        name, unit = split_unit(r.note)
+        if unit is not None and (name, unit) not in quantities:
+            quantities.append((name, unit))
+    free = [r for r in rows if r.note and split_unit(r.note)[1] is None]
+    unstated = any(split_unit(r.note)[1] is None and np.isfinite(r.final_error) for r in rows)
+    header = ["section", "law", "conditions", *(q for q, _ in quantities)]
+    units = ["", "", "", *(u for _, u in quantities)]
+    if unstated:
+        header.append("final error")
+        units.append("not stated")
+    header.append("peak |τ|")
+    units.append("N·m")
+    if free:
+        header.append("note")
+        units.append("")
+    header.append("wall time")
+    units.append("s")
+    cells = []
+    for r in rows:
+        quantity = split_unit(r.note)
+        row = [r.section, r.law, r.verdict]
+        row += [r.final_error if quantity == q else None for q in quantities]
+        if unstated:
+            row.append(r.final_error if quantity[1] is None else None)
+        row.append(r.peak_torque)
+        if free:
+            row.append(r.note if quantity[1] is None and r.note else None)
+        row.append(r.wall_time)
+        cells.append(row)
+    return Table(header, cells, caption, units)
+
+
 def _summary_table(rows) -> str:
-    head = ["section", "law", "conditions", "final error", "peak torque", "wall [s]"]
-    cells = [[r.section, r.law, r.verdict, f"{r.final_error:.3e}", f"{r.peak_torque:.4g}",
-              f"{r.wall_time:.2f}"] for r in rows]
-    widths = [max(len(h), *(len(c[i]) for c in cells)) if cells else len(h)
-              for i, h in enumerate(head)]
-    fmt = lambda r: "  ".join(s.ljust(w) for s, w in zip(r, widths))
-    return "\n".join([fmt(head), fmt(["-" * w for w in widths])] + [fmt(c) for c in cells])
+    return summary_table(rows).to_text()
 
 
 def _default_jobs() -> int:
@@ -573,11 +613,9 @@ def run_tour(out: str | os.PathLike[str] = "report", robot: str = "2r", progress
     report.sections.extend(sec for sec, _, _ in results)
     failures = [(sec.title, why) for sec, _, why in results if why is not None]
     summary = report.section("Summary")
-    summary.table(["section", "law", "conditions", "final error", "peak torque", "wall [s]"],
-                  [[r.section, r.law, r.verdict, r.final_error, r.peak_torque, r.wall_time]
-                   for r in rows],
-                  caption=f"total wall time {total:.1f} s ({jobs} worker"
-                          f"{'s' if jobs > 1 else ''})")
+    summary.blocks.append(("table", summary_table(
+        rows, caption=f"total wall time {total:.1f} s ({jobs} worker{'s' if jobs > 1 else ''}); "
+                      "errors at the final time; —: does not apply")))
     report.sections.insert(0, report.sections.pop())  # the summary first
     paths = report.write(outdir)
     print(_summary_table(rows))
