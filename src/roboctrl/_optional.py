@@ -21,6 +21,8 @@ OPTIONAL: dict[str, tuple[str, str, str]] = {
     "xarray": ("xarray", "xarray", "study"),
     "dask": ("Dask", "dask", "study"),
     "distributed": ("dask.distributed", "distributed", "study"),
+    "meshcat": ("meshcat", "meshcat", "viz"),
+    "trimesh": ("trimesh", "trimesh", "viz"),
 }
 
 
