@@ -311,10 +311,14 @@ class JointLimits:
         """:math:`\\tau_{lim}(q, \\dot q)` (…, n) (numpy form of :func:`_stop_torque`)."""
         lo, up, k, d = self.arrays(n)
         q, dq = np.asarray(q, float), np.asarray(dq, float)
-        with np.errstate(invalid="ignore"):
-            low = np.where(q < lo, np.maximum(0.0, k * (lo - q) - d * dq), 0.0)
-            high = np.where(q > up, np.maximum(0.0, k * (q - up) + d * dq), 0.0)
-        return low - high
+        below, above = q < lo, q > up
+        out = np.zeros(np.broadcast_shapes(q.shape, dq.shape))
+        with np.errstate(invalid="ignore"):  # a stop at ±inf: k·inf where it is not used
+            if below.any():
+                out = np.where(below, np.maximum(0.0, k * (lo - q) - d * dq), 0.0)
+            if above.any():
+                out = out - np.where(above, np.maximum(0.0, k * (q - up) + d * dq), 0.0)
+        return out
 
     def __repr__(self) -> str:
         return (f"JointLimits(lower={self.lower.tolist()}, upper={self.upper.tolist()}, "

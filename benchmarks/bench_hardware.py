@@ -1,0 +1,72 @@
+"""The cost of the digital controller and the imperfect robot on the compiled path.
+
+W2 of ``benchmarks/README.md`` (the planar 2R under computed torque, q_d = q0 + 0.5 sin t,
+Kp = 100, Kd = 20, 10 s at dt = 1 ms, one run, through ``roboctrl.simulate``), ideal and
+with every hardware part on: the law sampled at 1 kHz (zero-order hold), torque
+saturation with a rate limit, encoder quantisation (2^16 counts per revolution) with
+Gaussian noise, the filtered velocity (100 Hz) and joint stops. The target is at most 2×
+the ideal run. The ideal run uses the 2R lane loop, the hardware run the member loop
+(``result.backend_reason``); ``--member`` also times the ideal run forced into the member
+loop through a part that only takes the lane loop away (joint stops out of reach), which
+separates the cost of the loop from that of the hardware.
+
+Prints JSON lines (best of ``--repeats``) and the load average, since figures taken on a
+loaded machine mean little.
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_hardware.py [--repeats 5] [--member]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import DT, Q0_2R, T_W2, best_of, emit  # noqa: E402
+from _workloads import w2_2r  # noqa: E402
+
+import roboctrl  # noqa: E402
+from roboctrl import Actuator, JointLimits, Sensor  # noqa: E402
+
+
+def everything():
+    """The hardware keywords of the full case."""
+    return dict(control_period=DT,
+                actuator=Actuator(torque_limit=[80.0, 40.0], rate_limit=5e4),
+                sensor=Sensor(counts_per_rev=2**16, noise_std=1e-5, seed=0,
+                              velocity="filtered", cutoff=100.0),
+                joint_limits=JointLimits([-3.0, -3.0], [3.0, 3.0]))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--member", action="store_true",
+                    help="also time the ideal run in the member loop")
+    ap.add_argument("--t-final", type=float, default=T_W2)
+    args = ap.parse_args(argv)
+    robot, law, q0 = w2_2r()
+    T = args.t_final
+    cases = {"ideal": {}, "every part": everything()}
+    if args.member:
+        cases["ideal, member loop"] = dict(joint_limits=JointLimits(-100.0, 100.0))
+    walls = {}
+    for name, kw in cases.items():
+        roboctrl.simulate(robot, law, 0.01, q0, dt=DT, **kw)  # compile / load the cache
+        wall, cpu, res = best_of(lambda kw=kw: roboctrl.simulate(robot, law, T, Q0_2R, dt=DT,
+                                                                  **kw), args.repeats)
+        walls[name] = wall
+        emit(workload="W2+hardware", case=name, robot="2r", backend=res.backend,
+             loop=res.backend_reason or "lane loop", sim_time=T, wall_s=wall, cpu_s=cpu,
+             loop_wall_s=res.wall_time, ratio_to_ideal=wall / walls["ideal"],
+             saturated_s=float(res.saturated_time.max()),
+             load_average=os.getloadavg()[0])
+    ratio = walls["every part"] / walls["ideal"]
+    print(f"every part / ideal = {ratio:.2f} (target <= 2); load average "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
+
+
+if __name__ == "__main__":
+    main()
