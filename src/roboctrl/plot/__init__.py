@@ -29,6 +29,8 @@ _LAZY = {
     "plot_nyquist": ".frequency",
     "plot_root_locus": ".frequency",
     "plot_force_frequency": ".frequency",
+    "animation_html": "..simulation.viewer",
+    "write_animation": "..simulation.viewer",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 

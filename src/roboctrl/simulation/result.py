@@ -3,6 +3,8 @@ reduced on the fly) the per-member summary of the run."""
 
 from __future__ import annotations
 
+import os
+import pathlib
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
@@ -190,6 +192,14 @@ class SimulationResult(_Run):
 
         warn_moved("SimulationResult.plot()", "roboctrl.plot.plot_result(result)")
         return plot_result(self, fig=fig, ax=ax)
+
+    def animate(self, path: str | os.PathLike[str], **kw: Any) -> pathlib.Path:
+        """Write the run as an interactive animation, one self-contained HTML file (the arm
+        in 3-D, play/pause and a time slider, the end-effector trace, the contact force):
+        :func:`roboctrl.simulation.viewer.write_animation`, whose keywords ``kw`` are."""
+        from .viewer import write_animation
+
+        return write_animation(self, path, **kw)
 
     def to_dataframe(self) -> pandas.DataFrame:
         """A long-format :class:`pandas.DataFrame`: one row per sample (and member of a
