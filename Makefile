@@ -8,7 +8,7 @@ PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check -c co
 RUN    := $(VENV)/.installed-run
 DEV    := $(VENV)/.installed-dev
 
-.PHONY: tour test test-slow test-all lint bench bench-peers bench-ab clean
+.PHONY: tour test test-slow test-all lint bench bench-peers bench-peers-python bench-cpp bench-ab clean
 
 $(RUN): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 1; }
@@ -49,9 +49,20 @@ $(BENCH)/.installed: pyproject.toml constraints.txt benchmarks/requirements-peer
 		-e ".[urdf]" -r benchmarks/requirements-peers.txt
 	@touch $@
 
-bench-peers: $(BENCH)/.installed
+# every peer at its best beside roboctrl, every ratio from one run, written to
+# benchmarks/RESULTS.md (benchmarks/results.py; options through PEERS, e.g. PEERS=--quick)
+bench-peers: $(BENCH)/.installed bench-cpp
+	OMP_NUM_THREADS=1 $(BENCH)/bin/python benchmarks/results.py $(PEERS)
+
+# the peers driven from Python RK4 loops and their own simulators with Python callbacks
+bench-peers-python: $(BENCH)/.installed
 	@for f in benchmarks/bench_closed_loop.py benchmarks/bench_ur5.py; do echo "== $$f"; \
 		OMP_NUM_THREADS=1 $(BENCH)/bin/python $$f; done
+
+# the compiled Pinocchio peer (benchmarks/cpp: g++ -O3 -march=native with the pin wheel's
+# headers), built once into build/bench-cpp/<hash of sources and flags>/
+bench-cpp: $(BENCH)/.installed
+	-$(BENCH)/bin/python benchmarks/_cpp.py
 
 # the working tree against a base commit (default 1ca15e0), both sides in one run
 # (benchmarks/README.md); options through AB, e.g. make bench-ab AB="--base HEAD --quick"

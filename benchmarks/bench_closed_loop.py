@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _best_peers import pinocchio_parallel_w3  # noqa: E402
 from _common import (  # noqa: E402
     B_W3,
     DT,
-    KD,
     Q0_2R,
     T_W2,
     T_W3,
@@ -99,42 +99,9 @@ def w3_pinocchio(T, B, repeats, ours, nthreads=2):
     pin = peer("pinocchio")
     if pin is None or not hasattr(pin, "rneaInParallel"):
         return not_installed("pinocchio (with rneaInParallel)", "W3")
-    model = pin_model_from_data(pin, planar_2r())
-    n = model.nv
-    kp = np.linspace(50.0, 200.0, B)[:, None]
-    pool = pin.ModelPool(model, nthreads)
-    tau = np.zeros((n, B), order="F")
-    ddq = np.zeros((n, B), order="F")
-
-    def acc(t, q, v):
-        s, c = np.sin(t), np.cos(t)
-        a = np.ascontiguousarray(-0.5 * s + kp * (Q0_2R + 0.5 * s - q) + KD * (0.5 * c - v))
-        pin.rneaInParallel(nthreads, pool, q.T, v.T, a.T, tau)
-        pin.abaInParallel(nthreads, pool, q.T, v.T, tau, ddq)
-        return ddq.T.copy()
-
-    def run(T):
-        q, v, h = np.tile(Q0_2R, (B, 1)), np.zeros((B, n)), DT
-        for k in range(int(round(T / h))):
-            t = k * h
-            a1 = acc(t, q, v)
-            a2 = acc(t + h / 2, q + h / 2 * v, v + h / 2 * a1)
-            v2 = v + h / 2 * a1
-            a3 = acc(t + h / 2, q + h / 2 * v2, v + h / 2 * a2)
-            v3 = v + h / 2 * a2
-            a4 = acc(t + h, q + h * v3, v + h * a3)
-            v4 = v + h * a3
-            q = q + h / 6 * (v + 2 * (v2 + v3) + v4)
-            v = v + h / 6 * (a1 + 2 * (a2 + a3) + a4)
-        return q
-
-    run(0.02)
-    wall, cpu, q = best_of(lambda: run(T), repeats)
-    steps = B * int(round(T / DT))
-    emit(workload="W3", case="b", robot="2r", tool="pinocchio", version=pin.__version__,
-         method=f"batched python RK4, rneaInParallel/abaInParallel on {nthreads} threads",
-         batch=B, sim_time=T, wall_s=wall, cpu_s=cpu, robot_steps_per_s=steps / wall,
-         max_final_err=track_error(q, Q0_2R, T), ratio_roboctrl_over_peer=ours / (steps / wall))
+    row = pinocchio_parallel_w3(pin_model_from_data(pin, planar_2r()), Q0_2R, T, B, nthreads,
+                                repeats)
+    emit(workload="W3", case="b", **row, ratio_roboctrl_over_peer=ours / row["robot_steps_per_s"])
 
 
 def compile_times():
