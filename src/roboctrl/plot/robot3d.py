@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
 from ..models.frames import joint_frames
+from ..simulation.viewer import member_series
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -31,25 +32,6 @@ __all__ = ["plot_robot_3d", "plot_run_3d", "member_series", "urdf_visuals"]
 
 #: colours of the frame axes x, y, z
 AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
-
-
-def member_series(result: SimulationResult, x: np.ndarray | None,
-                  member: int | tuple[int, ...] | None) -> np.ndarray | None:
-    """The series ``(T, k)`` of one run of a batch (``x`` of shape ``(T, *batch, k)``); a
-    run without a batch as is; ``member`` an index into the batch."""
-    if x is None or x.ndim == 2:
-        return x
-    if member is None:
-        raise ParameterError(f"member: expected the index of one run of the batch "
-                             f"{result.q.shape[1:-1]} to draw, got None")
-    try:
-        out = x[(slice(None),) + np.index_exp[member]]
-    except (IndexError, TypeError):
-        out = None
-    if out is None or out.ndim != 2:
-        raise ParameterError(f"member: expected the index of one run of the batch "
-                             f"{result.q.shape[1:-1]} (one arm is drawn), got {member!r}")
-    return out
 
 
 def _rpy(rpy) -> np.ndarray:
