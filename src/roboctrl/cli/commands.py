@@ -69,6 +69,8 @@ def _write_outputs(result, outputs: dict, extra: dict | None = None) -> list[str
                 from ..plot.animation import arm_gif
 
                 path.write_bytes(arm_gif(result))
+            elif kind == "html":
+                result.animate(path)
         except RoboctrlError:
             raise
         except (OSError, ValueError) as exc:  # a folder, no permission, unknown image format
@@ -104,6 +106,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     sc = load_scenario(args.file, output_dir=args.out)
     outputs = _outputs(sc, args.plot)
+    animate = getattr(args, "animate", None)
+    if animate is not None:  # --animate [HTML]: by default beside the other outputs
+        src = pathlib.Path(args.file)
+        outputs["--animate"] = ("html", pathlib.Path(animate) if animate else
+                                pathlib.Path(args.out or src.parent) / (src.stem + ".html"))
     refuse_overwrite([(k, p) for k, (_, p) in outputs.items() if k != "--plot"], args.force,
                      hint=" (or --out DIR to write elsewhere)")
     refuse_overwrite([("--plot", p) for k, (_, p) in outputs.items() if k == "--plot"],

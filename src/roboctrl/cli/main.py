@@ -91,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
              "Examples of every law: the examples/ folder.")
     s.add_argument("file", help="scenario TOML file")
     s.add_argument("--plot", metavar="PNG", help="also write the time-series figure here")
+    s.add_argument("--animate", nargs="?", const="", default=None, metavar="HTML",
+                   help="also write an interactive 3-D animation of the run, one offline HTML "
+                        "file (default: FILE's name with .html, in --out DIR or FILE's folder)")
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
     s.add_argument("--out", metavar="DIR",
                    help="folder the [output] paths are relative to (default: the scenario "
