@@ -81,9 +81,7 @@ def _name(obj: Any) -> str:
 
 def _errors(result: Any) -> tuple[Any, Any]:
     """(final, RMS) error norm of the worst member, or (None, None) without a reference."""
-    from .result import SimulationSummary
-
-    if isinstance(result, SimulationSummary):
+    if not hasattr(result, "e"):  # a SimulationSummary: the reductions of the run
         if result.e_final is None:
             return None, None
         return np.nanmax(result.e_final), np.nanmax(result.e_rms)
