@@ -6,8 +6,11 @@ Schema (every key optional unless marked):
 
     [robot]          # model (required): "2r" | "cartesian" | "3r" | "ur5" | "2r_urdf" | a .urdf path
     model = "2r"     # + the model's own parameters (2r: l, m, dc, I, g0, fv)
+    [robot.friction] # optional: Coulomb/Stribeck/viscous friction of the plant
+    coulomb = [1.0, 0.5]  # viscous, coulomb, stribeck, stribeck_velocity, smoothing
     [nominal]        # the law's model: overrides of the robot's parameters, or scale = 1.2
-    m = [1.3, 0.7]
+    m = [1.3, 0.7]   # (it keeps the robot's friction unless [nominal.friction] is given,
+                     # or friction = false: the law's model without friction)
     [law]            # type (required): a law of roboctrl.control; the rest are its arguments
     type = "PDGravityCompensation"
     Kp = 100.0
@@ -18,6 +21,12 @@ Schema (every key optional unless marked):
                        # segment | circle | ellipse
     [environment]    # optional: type = "surface" (a compliant plane/line: point, normal,
     type = "surface" # stiffness, damping, unilateral) for impedance, contact and hybrid laws
+    [control]        # optional, the digital controller: period [s] (a multiple of dt),
+    period = 0.01    # delay (samples of computation delay)
+    [actuator]       # optional: torque_limit, rate_limit (per joint or one for all)
+    [sensor]         # optional: resolution | counts_per_rev, noise_std, seed, velocity
+                     # ("exact" | "difference" | "filtered"), cutoff [Hz]
+    [joint_limits]   # optional: lower, upper (±inf: no stop), stiffness, damping
     [simulation]     # t_final (required), q0 (required), dq0, dt, method, rtol, atol, backend,
     t_final = 5.0    # disturbance (a constant torque vector), state_bound, torque_bound,
                      # record_every, memory_budget (bytes of stored samples; default 2 GiB)
@@ -71,7 +80,8 @@ class Scenario:
         return simulate(self.robot, self.law, t_final, q0, dq0, **s)
 
 
-SECTIONS = ("robot", "nominal", "law", "reference", "environment", "simulation", "output")
+SECTIONS = ("robot", "nominal", "law", "reference", "environment", "control", "actuator",
+            "sensor", "joint_limits", "simulation", "output")
 _SIM_KEYS = {
     "t_final": "number", "q0": "vector", "dq0": "vector", "dt": "number", "method": "string",
     "rtol": "number", "atol": "number", "backend": "string", "disturbance": "vector",
@@ -311,8 +321,108 @@ def _finite_model(where: str, model):
     return model
 
 
+# -- the lab: friction, the digital controller, actuators, sensors, joint stops ---------------
+_FRICTION_KEYS = ("viscous", "coulomb", "stribeck", "stribeck_velocity", "smoothing")
+#: simulate's argument of each hardware section, and the section's keys
+_HARDWARE = {
+    "actuator": {"torque_limit": "per_joint", "rate_limit": "per_joint"},
+    "sensor": {"resolution": "per_joint", "counts_per_rev": "per_joint",
+               "noise_std": "per_joint", "seed": "int", "velocity": "string",
+               "cutoff": "number"},
+    "joint_limits": {"lower": "bound", "upper": "bound", "stiffness": "per_joint",
+                     "damping": "per_joint"},
+}
+_CONTROL_KEYS = {"period": "number", "delay": "int"}
+
+
+def _per_joint(path: str, value, n: int, *, bound: bool = False):
+    """A number or a list of ``n`` numbers at ``path`` (``bound``: ±inf allowed)."""
+    ok = (lambda x: isinstance(x, int | float) and not isinstance(x, bool)
+          and not math.isnan(x)) if bound else _is_number
+    what = "numbers (±inf for no stop)" if bound else "numbers"
+    if ok(value):
+        return float(value)
+    if not isinstance(value, list) or not value or not all(ok(v) for v in value):
+        raise ScenarioError(f"{path}: expected a number or a list of {n} {what}, got "
+                            f"{_fmt(value)}")
+    if len(value) != n:
+        raise ScenarioError(f"{path}: expected {n} values (one per joint), got {len(value)}")
+    return [float(v) for v in value]
+
+
+def _keys(section: str, table: dict, keys: dict, n: int) -> dict:
+    """The values of ``table`` (section ``section``), every key known and of its kind."""
+    out = {}
+    for k, v in table.items():
+        if k not in keys:
+            raise ScenarioError(f"{section}.{_k(k)}: unknown key; expected some of "
+                                f"{sorted(keys)}")
+        kind, path = keys[k], f"{section}.{k}"
+        out[k] = (_per_joint(path, v, n, bound=kind == "bound") if kind in ("per_joint", "bound")
+                  else _check(path, v, kind))
+    return out
+
+
+def _friction(section: str, table, n: int):
+    """A :class:`~roboctrl.models.friction.Friction` from the table at ``section``."""
+    from ..models.friction import Friction
+
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{section}: expected a table [{section}] of "
+                            f"{', '.join(_FRICTION_KEYS)}, got {_fmt(table)}")
+    kw = _keys(section, table, dict.fromkeys(_FRICTION_KEYS, "per_joint"), n)
+    try:
+        return Friction(**kw)
+    except BAD_VALUE as exc:  # (its messages name friction.<key>)
+        msg = _first_line(exc)
+        raise ScenarioError(f"{section}{msg[len('friction'):]}" if msg.startswith("friction.")
+                            else f"{section}: {msg}") from None
+
+
+def _hardware(spec: dict, n: int) -> dict:
+    """simulate's hardware arguments from [control], [actuator], [sensor], [joint_limits]."""
+    from ..simulation.hardware import Actuator, JointLimits, Sensor
+
+    out = {}
+    control = _keys("control", _table(spec, "control", False), _CONTROL_KEYS, n)
+    if "period" in control:
+        if control["period"] <= 0:
+            raise ScenarioError(f"control.period: expected a positive number [s], got "
+                                f"{control['period']}")
+        out["control_period"] = control["period"]
+    if "delay" in control:
+        if control["delay"] < 0:
+            raise ScenarioError(f"control.delay: expected a non-negative integer (samples), "
+                                f"got {control['delay']}")
+        out["control_delay"] = control["delay"]
+    for section, cls in (("actuator", Actuator), ("sensor", Sensor),
+                         ("joint_limits", JointLimits)):
+        table = _table(spec, section, False)
+        if not table:
+            continue
+        kw = _keys(section, table, _HARDWARE[section], n)
+        try:
+            out[section] = cls(**kw)
+        except BAD_VALUE as exc:  # (the parts' messages name "<section>.<key>" already)
+            if _first_line(exc).startswith((section + ".", section + ":")):
+                raise ScenarioError(_first_line(exc)) from None
+            _reraise(section, exc)
+    return out
+
+
 def _make_robot(table: dict, base_dir: pathlib.Path):
     from ..models import CartesianRobot, Planar2R
+
+    if "friction" in table:  # [robot.friction]: the plant's friction, on any model
+        from ..models.friction import with_friction
+
+        table = dict(table)
+        friction = table.pop("friction")
+        if not isinstance(friction, dict):
+            raise ScenarioError(f"robot.friction: expected a table [robot.friction] of "
+                                f"{', '.join(_FRICTION_KEYS)}, got {_fmt(friction)}")
+        robot = _make_robot(table, base_dir)
+        return with_friction(robot, _friction("robot.friction", friction, robot.n))
 
     if "model" not in table:
         raise ScenarioError("robot.model: missing; expected \"2r\", \"cartesian\", \"3r\", "
@@ -353,6 +463,22 @@ def _make_robot(table: dict, base_dir: pathlib.Path):
 
 
 def _nominal(robot, table: dict):
+    """The law's model: the robot, with the overrides of [nominal]; its friction is the
+    robot's unless ``[nominal.friction]`` gives its own (``friction = false``: none)."""
+    if "friction" in table:
+        from ..models.friction import FrictionModel, with_friction
+
+        table = dict(table)
+        friction = table.pop("friction")
+        model = _nominal(robot, table)
+        if isinstance(model, FrictionModel):
+            model = model.base
+        if friction is False:
+            return model
+        if isinstance(friction, bool):
+            raise ScenarioError("nominal.friction: expected a table [nominal.friction] or "
+                                "false (the law's model without friction), got true")
+        return with_friction(model, _friction("nominal.friction", friction, robot.n))
     if not table:
         return robot
     table = dict(table)
@@ -784,6 +910,26 @@ def build_scenario(spec: dict, base_dir: str | os.PathLike[str] = ".", *,
     environment = _environment(_table(spec, "environment", False))
     law = _law(law_table, nominal, reference, environment, robot)
     sim = _simulation(_table(spec, "simulation", True), robot.n)
+    hw = _hardware(spec, robot.n)
+    if hw:  # checked against the run (T_c a multiple of dt, …) before anything runs
+        from ..simulation.core import simulate
+        from ..simulation.hardware import hardware
+
+        dt = sim.get("dt", inspect.signature(simulate).parameters["dt"].default)
+        try:
+            hardware(robot.n, dt, **hw)
+        except BAD_VALUE as exc:
+            msg = _first_line(exc)
+            for arg, key in (("control_period", "control.period"),
+                             ("control_delay", "control.delay")):
+                if msg.startswith(arg + ":"):
+                    msg = key + msg[len(arg):]
+            raise ScenarioError(msg if msg.split(":")[0].split(".")[0] in SECTIONS
+                                else f"simulation: {msg}") from None
+        if sim.get("method", "rk4") != "rk4" and set(hw) - {"joint_limits"}:
+            raise ScenarioError("simulation.method: the sampled controller ([control], "
+                                "[actuator], [sensor]) integrates with \"rk4\"")
+        sim.update(hw)
     _memory(sim, robot.n, law)
     if reference is not None:
         _probe(reference, sim["t_final"])

@@ -28,6 +28,11 @@
     [sweep.perturbations]   # parameters of the TRUE robot (the law keeps its model)
     m2 = {dist = "relative", fraction = 0.2}
     l1 = {dist = "normal", mean = 1.0, std = 0.02}
+    [sweep.hardware]        # the lab as an axis: control_period (a sample rate),
+    control_period = [0.001, 0.01]   # torque_limit, rate_limit (of [actuator])
+
+The scenario's [control], [actuator], [sensor] and [joint_limits] apply to every run (a
+noisy [sensor] gives each sample its own noise stream).
 
 :func:`load_sweep` checks every key (errors start with the key path) before anything is
 simulated; :func:`run_sweep_file` then runs the sweep and writes its outputs with
@@ -61,7 +66,7 @@ if TYPE_CHECKING:
 
 __all__ = ["run_sweep_file", "load_sweep"]
 
-_SWEEP_KEYS = {"gains", "perturbations", "samples", "seed", "chunk_size", "metrics",
+_SWEEP_KEYS = {"gains", "perturbations", "hardware", "samples", "seed", "chunk_size", "metrics",
                "settle_rel", "settle_abs", "converge_tol", "plot_metric", "boundary"}
 _SIM_OK = {"t_final", "q0", "dq0", "dt", "backend", "state_bound", "method"}
 _NUMBER_KEYS = ("settle_rel", "settle_abs", "converge_tol")
@@ -121,6 +126,8 @@ def load_sweep(path: str | os.PathLike[str]) -> tuple[Scenario, dict[str, Any], 
             raise ScenarioError(f"sweep.{_k(k)}: unknown key; expected some of {sorted(_SWEEP_KEYS)}")
     sc = build_scenario(spec, base_dir=path.parent)
     sim = dict(sc.simulation)
+    lab = {k: sim.pop(k) for k in ("control_period", "control_delay", "actuator", "sensor",
+                                   "joint_limits") if k in sim}
     for k in sim:
         if k not in _SIM_OK:
             raise ScenarioError(f"simulation.{_k(k)}: not supported in a sweep; expected some of "
@@ -128,10 +135,11 @@ def load_sweep(path: str | os.PathLike[str]) -> tuple[Scenario, dict[str, Any], 
     if sim.pop("method", "rk4") != "rk4":
         raise ScenarioError("simulation.method: a sweep runs fixed-step \"rk4\"")
     kw = {"gains": _variables("sweep.gains", table.get("gains", {})),
-          "perturbations": _variables("sweep.perturbations", table.get("perturbations", {}))}
-    if not kw["gains"] and not kw["perturbations"]:
-        raise ScenarioError("sweep: nothing to sweep; give [sweep.gains] and/or "
-                            "[sweep.perturbations]")
+          "perturbations": _variables("sweep.perturbations", table.get("perturbations", {})),
+          "hardware": _variables("sweep.hardware", table.get("hardware", {})), **lab}
+    if not kw["gains"] and not kw["perturbations"] and not kw["hardware"]:
+        raise ScenarioError("sweep: nothing to sweep; give [sweep.gains], "
+                            "[sweep.perturbations] and/or [sweep.hardware]")
     for k in _INT_KEYS:
         if k in table:
             v = table[k]
@@ -160,7 +168,7 @@ def load_sweep(path: str | os.PathLike[str]) -> tuple[Scenario, dict[str, Any], 
         msg = _first_line(exc)
         head = msg.split(":", 1)[0]
         top = head.split(".", 1)[0]
-        if top in ("gains", "perturbations", "samples", "metrics", "seed", "chunk_size",
+        if top in ("gains", "perturbations", "hardware", "samples", "metrics", "seed", "chunk_size",
                    *_NUMBER_KEYS):
             raise ScenarioError(f"sweep.{msg}") from None
         raise ScenarioError(f"sweep: {msg}") from None

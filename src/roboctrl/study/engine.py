@@ -64,7 +64,10 @@ def sweep(robot: RobotModel, law: Controller | Callable[..., Any],
           seed: int = 0, chunk_size: int = 256, client: Any = None,
           workers: int | None = None, progress: bool | dict[str, Any] = False,
           state_bound: float = 1e4, backend: str = "auto", settle_rel: float = 0.02,
-          settle_abs: float = 0.0, converge_tol: float = 1e-3) -> StudyResult:
+          settle_abs: float = 0.0, converge_tol: float = 1e-3,
+          hardware: Mapping[str, Any] | None = None, control_period: float | None = None,
+          control_delay: int = 0, actuator: Any = None, sensor: Any = None,
+          joint_limits: Any = None) -> StudyResult:
     """Run a law over a grid and/or random samples of gains and model parameters.
 
     Parameters
@@ -110,6 +113,15 @@ def sweep(robot: RobotModel, law: Controller | Callable[..., Any],
         has not settled by ``t_final``.
     converge_tol : float
         ``converged`` is :math:`\\|e(t_f)\\| \\le` ``converge_tol`` (and not diverged).
+    hardware : dict
+        Hardware sweep axes: ``control_period`` (the sample rate, each value a multiple of
+        ``dt``), ``torque_limit`` and ``rate_limit`` (the actuator's, replacing those of
+        ``actuator``; a law with its own ``torque_limit``, e.g. a PID with anti-windup,
+        follows the actuator's), each ``name → list`` or a distribution.
+    control_period, control_delay, actuator, sensor, joint_limits
+        The hardware of every run, as in :func:`roboctrl.simulate`. With a noisy sensor
+        each sample runs alone, its noise seeded by ``(sensor.seed, sample)``:
+        independent between samples and the same whatever the chunking.
 
     Returns
     -------
@@ -130,7 +142,10 @@ def sweep(robot: RobotModel, law: Controller | Callable[..., Any],
     spec = prepare(robot, law, gains=gains, perturbations=perturbations, samples=samples,
                    metrics=metrics, t_final=t_final, q0=q0, dq0=dq0, dt=dt, seed=seed,
                    chunk_size=chunk_size, state_bound=state_bound, backend=backend,
-                   settle_rel=settle_rel, settle_abs=settle_abs, converge_tol=converge_tol)
+                   settle_rel=settle_rel, settle_abs=settle_abs, converge_tol=converge_tol,
+                   hardware=hardware, control_period=control_period,
+                   control_delay=control_delay, actuator=actuator, sensor=sensor,
+                   joint_limits=joint_limits)
     t0 = _time.perf_counter()
     if client is not None and workers is not None:
         raise ParameterError("workers: give either a Dask client or local workers, not both")

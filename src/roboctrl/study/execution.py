@@ -38,24 +38,26 @@ def _metrics(spec: StudySpec, res) -> dict:
     return out
 
 
-def _simulate(spec, robot, law):
+def _simulate(spec, robot, law, hw=None):
     # no lock: the loops have no numba parallel=True region, and each call owns its work
     # arrays, so the chunks of a threaded Dask worker simulate concurrently; a diverging
     # member does not stop the others (on_failure="keep": result.diverged marks it)
     from .. import simulate
 
     return simulate(robot, law, spec.t_final, spec.q0, spec.dq0, dt=spec.dt,
-                    state_bound=spec.state_bound, backend=spec.backend, on_failure="keep")
+                    state_bound=spec.state_bound, backend=spec.backend, on_failure="keep",
+                    **(spec.hardware if hw is None else hw))
 
 
-def _run_members(spec, robot, members, rows, out):
-    """Simulate the members (indices ``rows`` of the chunk) on ``robot``; fill ``out``."""
-    law = spec.build_law(members)
+def _run_members(spec, robot, members, rows, out, hw=None):
+    """Simulate the members (indices ``rows`` of the chunk) on ``robot`` with the hardware
+    arguments ``hw`` of simulate (default: the study's); fill ``out``."""
+    law = spec.build_law(members, spec.law_overrides(hw))
     if isinstance(law, list):
         for j, (lj, a) in enumerate(zip(law, members)):
-            _run_batch(spec, robot, lj, [a], [rows[j]], out)
+            _run_batch(spec, robot, lj, [a], [rows[j]], out, hw)
         return
-    _run_batch(spec, robot, law, members, rows, out)
+    _run_batch(spec, robot, law, members, rows, out, hw)
 
 
 def _diverged(out, rows, times):
@@ -69,21 +71,21 @@ def _diverged(out, rows, times):
     out["t_diverged"][rows] = times
 
 
-def _split(spec, robot, members, rows, out):
+def _split(spec, robot, members, rows, out, hw=None):
     half = len(rows) // 2
-    _run_members(spec, robot, members[:half], rows[:half], out)
-    _run_members(spec, robot, members[half:], rows[half:], out)
+    _run_members(spec, robot, members[:half], rows[:half], out, hw)
+    _run_members(spec, robot, members[half:], rows[half:], out, hw)
 
 
-def _run_batch(spec, robot, law, members, rows, out):
+def _run_batch(spec, robot, law, members, rows, out, hw=None):
     rows = np.asarray(rows)
     try:
-        res = _simulate(spec, robot, law)
+        res = _simulate(spec, robot, law, hw)
     except SimulationError as err:  # a failure at the first sample: nothing ran
         if len(rows) == 1:
             _diverged(out, rows, np.nan if err.time is None else float(err.time))
         else:
-            _split(spec, robot, members, rows, out)
+            _split(spec, robot, members, rows, out, hw)
         return
     failed = np.zeros(len(rows), bool) if res.diverged is None else \
         np.broadcast_to(res.diverged, (len(rows),)).copy()
@@ -94,7 +96,7 @@ def _run_batch(spec, robot, law, members, rows, out):
     except Exception:
         if not failed.any() or len(rows) == 1:
             raise
-        _split(spec, robot, members, rows, out)  # a custom metric that cannot take NaN rows
+        _split(spec, robot, members, rows, out, hw)  # a custom metric that cannot take NaN rows
         return
     for k in spec.metrics:
         out[k][rows] = m[k]
@@ -124,16 +126,22 @@ def run_chunk(spec: StudySpec, index: int) -> dict:
     res.setdefault("converged", np.zeros(L, bool))
     params = [v for v in spec.variables if v.kind == "param"]
     gains = [v for v in spec.variables if v.kind == "gain"]
+    # one simulation per robot and hardware; with a noisy sensor one per sample (its own
+    # noise stream, seeded by the sample number: independent of the chunking)
+    plant = [v for v in spec.variables if v.kind in ("param", "hardware")]
+    noisy = spec.noisy
     groups: dict = {}
     for j in range(L):
         key = tuple(spec.value(v, vals[v.name], j) if v.scalar else int(vals[v.name][j])
-                    for v in params)
+                    for v in plant) + ((int(s[j]),) if noisy else ())
         groups.setdefault(key, []).append(j)
     for rows in groups.values():
         j0 = rows[0]
         robot = spec.build_robot({v: spec.value(v, vals[v.name], j0) for v in params})
+        hw = spec.build_hardware({v: spec.value(v, vals[v.name], j0) for v in plant
+                                  if v.kind == "hardware"}, int(s[j0]) if noisy else None)
         members = [{v: spec.value(v, vals[v.name], j) for v in gains} for j in rows]
-        _run_members(spec, robot, members, np.asarray(rows), res)
+        _run_members(spec, robot, members, np.asarray(rows), res, hw)
     for k in spec.columns[3 + len(spec.variables):]:
         out[k] = res[k]
     return out

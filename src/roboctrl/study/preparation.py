@@ -32,8 +32,17 @@ if TYPE_CHECKING:
 __all__ = ["prepare"]
 
 
+#: the hardware a study may sweep: simulate's control period, the actuator's limits
+HARDWARE_AXES = ("control_period", "torque_limit", "rate_limit")
+
+
 def _robot_fields(robot):
     import dataclasses
+
+    from ..models.friction import FrictionModel
+
+    if isinstance(robot, FrictionModel):  # its parameters are the wrapped model's
+        return _robot_fields(robot.base)
 
     if dataclasses.is_dataclass(robot):
         return [f.name for f in dataclasses.fields(robot) if f.init and f.name not in
@@ -47,7 +56,9 @@ def prepare(robot: RobotModel, law: Controller | Callable[..., Any], *,
             t_final: float, q0: ArrayLike, dq0: ArrayLike | None = None, dt: float = 1e-3,
             seed: int = 0, chunk_size: int = 256, state_bound: float = 1e4,
             backend: str = "auto", settle_rel: float = 0.02, settle_abs: float = 0.0,
-            converge_tol: float = 1e-3) -> StudySpec:
+            converge_tol: float = 1e-3, hardware: Mapping[str, Any] | None = None,
+            control_period: float | None = None, control_delay: int = 0,
+            actuator: Any = None, sensor: Any = None, joint_limits: Any = None) -> StudySpec:
     """Validate a study and return its :class:`StudySpec`; nothing is simulated.
 
     Takes the arguments of :func:`sweep` (without the execution ones). Every problem
@@ -57,6 +68,11 @@ def prepare(robot: RobotModel, law: Controller | Callable[..., Any], *,
     n = int(robot.n)
     gains = {} if gains is None else dict(gains)
     perturbations = {} if perturbations is None else dict(perturbations)
+    axes = {} if hardware is None else dict(hardware)
+    settings = {k: v for k, v in (("control_period", control_period),
+                                  ("control_delay", control_delay), ("actuator", actuator),
+                                  ("sensor", sensor), ("joint_limits", joint_limits))
+                if v is not None and not (k == "control_delay" and v == 0)}
     # the law
     if isinstance(law, type) or (callable(law) and not hasattr(law, "torque")):
         factory, law_cls, law_args = law, None, {}
@@ -121,6 +137,22 @@ def prepare(robot: RobotModel, law: Controller | Callable[..., Any], *,
             raise ParameterError(f"{where}: a distribution gives a scalar; name a diagonal "
                                  f"entry such as {base}1 (or sweep a list of values)")
         variables.append(Variable(str(name), "gain", base, idx, vals, dist, nominal))
+    for name, spec in axes.items():
+        where = f"hardware.{name}"
+        if name not in HARDWARE_AXES:
+            raise ParameterError(f"{where}: unknown hardware axis {name!r}; expected one of "
+                                 f"{list(HARDWARE_AXES)}")
+        vals, dist = _values(where, spec)
+        nominal = None
+        if name == "control_period":
+            nominal = control_period if control_period is not None else dt
+        elif actuator is not None and getattr(actuator, name) is not None and \
+                np.ndim(getattr(actuator, name)) == 0:
+            nominal = float(getattr(actuator, name))
+        if dist is not None and nominal is None:
+            raise ParameterError(f"{where}: a distribution needs a nominal value; give the "
+                                 f"actuator's {name} (or sweep a list of values)")
+        variables.append(Variable(str(name), "hardware", name, None, vals, dist, nominal))
     names = [v.name for v in variables]
     dup = {x for x in names if names.count(x) > 1}
     if dup:
@@ -160,7 +192,7 @@ def prepare(robot: RobotModel, law: Controller | Callable[..., Any], *,
     spec = StudySpec(robot, law_cls, law_args, factory, tuple(variables), grid_shape,
                      int(samples), n_samples, int(chunk_size), int(seed), t_final, q0, dq0, dt,
                      state_bound, backend, names_m, custom, float(settle_rel), float(settle_abs),
-                     float(converge_tol), n)
+                     float(converge_tol), n, settings)
     _dry_check(spec)
     return spec
 
@@ -211,13 +243,28 @@ def _dry_check(spec: StudySpec):
         return [float(v.dist.ppf(u, v.nominal)) for u in EXTREME_QUANTILES]
 
     def where(v):
-        return f"{'perturbations' if v.kind == 'param' else 'gains'}.{v.name}"
+        return f"{ {'param': 'perturbations', 'hardware': 'hardware'}.get(v.kind, 'gains')}.{v.name}"
 
     def fail(v, x, exc):
         what = "distribution " + repr(v.dist) if v.dist is not None else "grid"
         raise type(exc)(f"{where(v)}: the {what} gives {x!r}, which is rejected: {exc}") from None
 
     mid = {v: probes(v)[0] if v.values is not None else probes(v)[1] for v in spec.variables}
+    from ..simulation.hardware import hardware
+
+    hw_vars = [v for v in spec.variables if v.kind == "hardware"]
+    for v in hw_vars or [None]:
+        for x in probes(v) if v is not None else [None]:
+            try:
+                hw = spec.build_hardware({} if v is None else {
+                    **{h: mid[h] for h in hw_vars}, v: x})
+                hardware(spec.n, spec.dt, **hw)
+                if spec.law_overrides(hw):  # a law that follows the swept torque limit
+                    spec.build_law([{}], spec.law_overrides(hw))
+            except (ValueError, TypeError) as exc:
+                if v is None:
+                    raise
+                fail(v, x, exc)
     for v in params:
         for x in probes(v):
             try:

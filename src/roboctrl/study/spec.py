@@ -37,8 +37,9 @@ class Variable:
     """One swept or sampled quantity."""
 
     name: str                 # as given: "Kp1", "m2", "Kp"
-    kind: str                 # "gain" or "param"
-    base: str                 # the law argument / robot field: "Kp", "m"
+    kind: str                 # "gain", "param" or "hardware"
+    base: str                 # the law argument / robot field / hardware axis: "Kp", "m",
+                              # "control_period", "torque_limit", "rate_limit"
     index: int | None         # 0-based element (diagonal entry of a gain), or None
     values: tuple | None      # grid values, or None for a random variable
     dist: Distribution | None
@@ -144,6 +145,52 @@ class StudySpec:
     settle_abs: float
     converge_tol: float
     n: int = field(default=0)
+    #: simulate's hardware arguments (control_period, control_delay, actuator, sensor,
+    #: joint_limits) of every run, before the hardware variables apply
+    hardware: dict = field(default_factory=dict)
+
+    @property
+    def noisy(self) -> bool:
+        """Whether the runs measure with a noisy sensor (each sample then runs alone, its
+        noise seeded by its sample number)."""
+        sensor = self.hardware.get("sensor")
+        return sensor is not None and bool(np.any(np.asarray(sensor.noise_std) > 0))
+
+    def build_hardware(self, assignment: dict, sample: int | None = None) -> dict:
+        """simulate's hardware arguments with the hardware variables of ``assignment``
+        (``control_period``; ``torque_limit``, ``rate_limit`` of the actuator) and, for
+        ``sample``, the sensor seeded by :math:`(seed_{sensor}, sample)`."""
+        import dataclasses
+
+        from ..simulation.hardware import Actuator
+
+        hw = dict(self.hardware)
+        act = {}
+        for var, val in assignment.items():
+            if var.base == "control_period":
+                hw["control_period"] = float(val)
+            else:
+                act[var.base] = val
+        if act:
+            old = hw.get("actuator")
+            hw["actuator"] = Actuator(**{
+                "torque_limit": None if old is None else old.torque_limit,
+                "rate_limit": None if old is None else old.rate_limit, **act})
+        if sample is not None and hw.get("sensor") is not None:
+            ss = np.random.SeedSequence([int(hw["sensor"].seed), int(sample)])
+            hw["sensor"] = dataclasses.replace(
+                hw["sensor"], seed=int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1)))
+        return hw
+
+    def law_overrides(self, hw: dict | None) -> dict:
+        """The law arguments the hardware sets: a law that knows its torque limit
+        (``torque_limit``, e.g. PID with anti-windup) follows the actuator's."""
+        if hw is None or self.factory is not None or self.law_args.get("torque_limit") is None:
+            return {}
+        act = hw.get("actuator")
+        if act is None or act is self.hardware.get("actuator") or act.torque_limit is None:
+            return {}
+        return {"torque_limit": act.torque_limit}
 
     @property
     def n_chunks(self) -> int:
@@ -216,8 +263,15 @@ class StudySpec:
             vals.append(val)
         return vals
 
-    def build_law(self, members: list[dict]) -> Controller | list[Controller]:
-        """One law for the members (batched over gains), or a list of per-member laws."""
+    def build_law(self, members: list[dict], overrides: dict | None = None
+                  ) -> Controller | list[Controller]:
+        """One law for the members (batched over gains), or a list of per-member laws;
+        ``overrides`` replace arguments of the template (:meth:`law_overrides`)."""
+        if overrides:
+            import dataclasses
+
+            return dataclasses.replace(self, law_args={**self.law_args, **overrides}
+                                       ).build_law(members)
         bases = sorted({v.base for a in members for v in a})
         if self.factory is not None:
             kw = {v.name: np.stack([np.asarray(a[v], float) for a in members])
