@@ -324,6 +324,12 @@ class Section:
         self.blocks.append(("gif", (data, caption)))
         return self
 
+    def page(self, text: str, caption: str = "", height: int = 560) -> Section:
+        """A self-contained HTML page (an interactive animation): embedded as an iframe's
+        ``srcdoc`` in the HTML report (no request), written beside the Markdown and linked."""
+        self.blocks.append(("page", (text, caption, int(height))))
+        return self
+
 
 _CSS = """
 *{box-sizing:border-box}
@@ -400,6 +406,12 @@ class Report:
                     parts.append(_equation_html(payload))
                 elif kind == "table":
                     parts.append(payload.to_html())
+                elif kind == "page":
+                    page, cap, height = payload
+                    parts.append(f"<figure><iframe title='{html.escape(cap, quote=True)}' "
+                                 f"style='width:100%;height:{height}px;border:1px solid #ccc' "
+                                 f"srcdoc='{html.escape(page, quote=True)}'></iframe>"
+                                 f"<figcaption>{html.escape(cap)}</figcaption></figure>")
                 else:
                     parts.append(_image_html(kind, *payload))
             parts.append("</section>")
@@ -420,6 +432,14 @@ class Report:
                     lines += ["$$", _equation_latex(payload), "$$", ""]
                 elif kind == "table":
                     lines += [payload.to_markdown(), ""]
+                elif kind == "page":
+                    page, cap, _ = payload
+                    name = f"page{k:02d}.html"
+                    k += 1
+                    if figure_dir is not None:
+                        figure_dir.mkdir(parents=True, exist_ok=True)
+                        (figure_dir / name).write_text(page, encoding="utf-8")
+                    lines += [f"[{cap}]({prefix}/{name})", ""]
                 else:
                     data, cap = payload
                     ext = "png" if kind == "figure" else "gif"
