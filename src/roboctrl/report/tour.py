@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .document import Report, Section, Table, set_text, split_unit
+from .tour_animation import section_animation
 from .tour_context import (
     CONDITION_HEADER,
     Context,
@@ -445,6 +446,7 @@ SECTIONS = [
     ("§15 Force control and impedance", section_force),
     ("§16 Hybrid force/motion control", section_hybrid),
     ("§17 Visual servoing", section_vision),
+    ("3-D view and interactive animation", section_animation),
 ]
 
 
