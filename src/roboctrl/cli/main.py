@@ -56,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
         "formulary, with its stability conditions checked and its closed loop simulated.",
         epilog="Examples:\n  roboctrl tour --out report\n  roboctrl simulate examples/"
         "pd_gravity_compensation.toml\n  roboctrl check examples/pd_gravity_compensation.toml\n"
-        "  roboctrl derive 2r --latex\n  roboctrl analyse-force examples/force_pi.toml",
+        "  roboctrl derive 2r\n  roboctrl analyse-force examples/force_pi.toml\n"
+        "  roboctrl examples                       (the example files, and --to DIR to copy one)",
         formatter_class=_Formatter,
     )
     p.add_argument("--version", action="version", version=f"roboctrl {_version()}",
@@ -176,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ex = _add(sub, "examples", cmd_examples, "list the example files, or copy one out",
               "Without NAME: list the example files shipped with the package (name, the "
-              "command that reads it, its first line). With NAME: copy that file into --to "
+              "command that reads it, its first sentence). With NAME: copy that file into --to "
               "DIR, to run and edit it, e.g. roboctrl examples pd_gravity_compensation && "
               "roboctrl simulate pd_gravity_compensation.toml.")
     ex.add_argument("name", nargs="?", help="an example's name (as listed; .toml optional)")
