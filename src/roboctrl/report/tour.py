@@ -31,6 +31,7 @@ from .tour_context import (
     _inertia_scaled,
     _verdict,
 )
+from .tour_identification import section_identification
 
 if TYPE_CHECKING:
     from ..models.base import RobotModel
@@ -447,6 +448,7 @@ SECTIONS = [
     ("§16 Hybrid force/motion control", section_hybrid),
     ("§17 Visual servoing", section_vision),
     ("3-D view and interactive animation", section_animation),
+    ("Dynamic identification", section_identification),
 ]
 
 
