@@ -11,7 +11,8 @@ Robotics and Automation 6(3), 1990; Gautier, "Numerical calculation of the base 
 parameters of robots", J. Robotic Systems 8(4), 1991).
 
 Numerically: stack :math:`Y` at random states into :math:`W` (``Nn × p``), scale every
-column to unit norm (so the decision does not depend on units), and factor
+column to unit norm (so the decision does not depend on units; a column of norm at most
+:data:`ZERO_RTOL` times the largest is rounding noise and counts as zero), and factor
 :math:`W P = Q R` with column pivoting (``scipy.linalg.qr(pivoting=True)``). The rank
 :math:`r` is the number of diagonal entries with :math:`|R_{kk}| > \\mathrm{rtol}\\,|R_{11}|`
 (``rtol`` stated, default :data:`RANK_RTOL`). The first :math:`r` pivoted columns are the
@@ -45,6 +46,8 @@ __all__ = ["RANK_RTOL", "BaseParameters", "base_parameters", "random_states", "s
 
 #: the rank tolerance: a pivot counts when |R_kk| > RANK_RTOL |R_11| (unit-norm columns)
 RANK_RTOL = 1e-8
+#: a column whose norm is at most ZERO_RTOL times the largest column's is zero
+ZERO_RTOL = 1e-10
 
 
 def random_states(model: Any, count: int, rng: np.random.Generator | int | None = 0
@@ -204,8 +207,12 @@ def base_parameters(model: Any = None, *, W: ArrayLike | None = None, samples: i
     from scipy.linalg import qr, solve_triangular
 
     scale = np.linalg.norm(W, axis=0)
-    zero = tuple(int(j) for j in np.flatnonzero(scale == 0))
-    scale[scale == 0] = 1.0
+    # a column at rounding level (a parameter that acts through cancelling terms only)
+    # is zero: scaled to unit norm, its rounding noise would look independent
+    tiny = scale <= ZERO_RTOL * scale.max()
+    zero = tuple(int(j) for j in np.flatnonzero(tiny))
+    W = np.where(tiny, 0.0, W)
+    scale[tiny] = 1.0
     _, R, piv = qr(W / scale, mode="economic", pivoting=True)
     d = np.abs(np.diag(R))
     if d[0] == 0:

@@ -7,11 +7,12 @@ The stacked model :math:`\\tau = W\\beta + \\varepsilon` (``W`` of shape ``(N, n
 * **OLS**: :math:`\\hat\\beta = (W^TW)^{-1}W^T\\tau`,
   :math:`\\hat\\sigma^2 = \\|\\tau - W\\hat\\beta\\|^2/(Nn - r)`,
   :math:`\\mathrm{cov}\\,\\hat\\beta = \\hat\\sigma^2 (W^TW)^{-1}`.
-* **WLS** (one noise level per joint): from the OLS residuals
+* **WLS** (one noise level per joint): from the residuals
   :math:`r_i` of joint :math:`i`, :math:`\\hat\\sigma_i^2 = \\|r_i\\|^2/(N - h_i)` with
-  :math:`h_i` the trace of the hat matrix :math:`H = W(W^TW)^{-1}W^T` over joint
-  :math:`i`'s rows (so :math:`\\sum_i h_i = r` and every :math:`\\hat\\sigma_i^2` is
-  unbiased), then with :math:`\\Sigma = \\mathrm{diag}(\\hat\\sigma_i^2)` per row,
+  :math:`h_i` the trace of the hat matrix :math:`H = W(W^TW)^{-1}W^T` (of the weighted
+  regressor) over joint :math:`i`'s rows (so :math:`\\sum_i h_i = r` and every
+  :math:`\\hat\\sigma_i^2` is unbiased at the right weights; iterated from the OLS
+  residuals until the levels settle), then with :math:`\\Sigma = \\mathrm{diag}(\\hat\\sigma_i^2)` per row,
   :math:`\\hat\\beta = (W^T\\Sigma^{-1}W)^{-1}W^T\\Sigma^{-1}\\tau` and
   :math:`\\mathrm{cov}\\,\\hat\\beta = (W^T\\Sigma^{-1}W)^{-1}`.
 
@@ -131,17 +132,26 @@ def ols(W: ArrayLike, tau: ArrayLike, names: tuple[str, ...] | None = None) -> E
                     names=names)
 
 
-def wls(W: ArrayLike, tau: ArrayLike, names: tuple[str, ...] | None = None) -> Estimate:
-    """Weighted least squares, one noise level per joint (module formulas)."""
+def wls(W: ArrayLike, tau: ArrayLike, names: tuple[str, ...] | None = None, *,
+        iterations: int = 10) -> Estimate:
+    """Weighted least squares, one noise level per joint (module formulas), the noise
+    levels re-estimated from the weighted fit's residuals (and its hat matrix) until they
+    settle (relative change below 1e-4, at most ``iterations`` fits)."""
     W, tau, names = _inputs(W, tau, names)
     N, n, r = W.shape
-    A = W.reshape(-1, r)
-    beta0, _, hat, _ = _solve(A, tau.reshape(-1))
-    res0 = tau - W @ beta0
-    h = hat.reshape(N, n).sum(axis=0)
-    var = np.sum(res0**2, axis=0) / np.maximum(N - h, 1e-12)
-    if np.any(var <= 0):
-        var = np.maximum(var, np.max(var) * 1e-24 + 1e-300)
+    w = np.ones(n)
+    var = None
+    for _ in range(iterations):
+        beta, inv, hat, cond = _solve((W * w[None, :, None]).reshape(-1, r), (tau * w).reshape(-1))
+        res = tau - W @ beta
+        h = hat.reshape(N, n).sum(axis=0)
+        new = np.sum(res**2, axis=0) / np.maximum(N - h, 1e-12)
+        new = np.maximum(new, np.max(new) * 1e-24 + 1e-300)
+        done = var is not None and np.all(np.abs(new / var - 1.0) < 1e-4)
+        var = new
+        if done:
+            break
+        w = 1.0 / np.sqrt(var)
     w = 1.0 / np.sqrt(var)
     beta, inv, _, cond = _solve((W * w[None, :, None]).reshape(-1, r), (tau * w).reshape(-1))
     return Estimate(beta=beta, std=np.sqrt(np.diag(inv)), covariance=inv, sigma=np.sqrt(var),
