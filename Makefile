@@ -71,3 +71,13 @@ bench-ab: $(DEV)
 
 clean:
 	rm -rf $(VENV) $(BENCH) report .pytest_cache
+
+# the documentation site (Sphinx, docs/conf.py) into build/docs; a warning is an error.
+# The formulary pages' plots are docs/figures/ (the tour's figures): make docs-figures.
+.PHONY: docs docs-figures
+docs: $(DEV)
+	$(BIN)/python -m sphinx -W --keep-going -q -b html docs build/docs
+	@echo "docs: build/docs/index.html"
+
+docs-figures: $(DEV)
+	$(BIN)/python docs/_ext/formulary_figures.py
