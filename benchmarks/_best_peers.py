@@ -13,7 +13,9 @@ missing or fails to build: its row says ``unavailable: <reason>``.
 * :func:`drake_idc` — Drake's C++ ``InverseDynamicsController`` in an all-C++ diagram
   (``Sine`` reference, ``MultibodyPlant``), fixed RK3 at 1 ms, the default integrator, and
   RK5 / RK3 with error control tuned until the final error matches a given one.
-* :func:`mujoco_step` — MuJoCo's ``mj_step`` (RK4, 1 ms) with the law in ``mjcb_control``.
+* :func:`mujoco_c` — MuJoCo's ``mj_step`` (RK4, 1 ms) from C with the law as a C
+  ``mjcb_control`` (``benchmarks/cpp/w2_mujoco.c``); :func:`mujoco_step` — the same from
+  Python with a Python callback.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import time
 
 import numpy as np
 from _common import DT, KD, KP, best_of, peer, rk4_python, track_error
+from _peers import _mujoco, _mujoco_M, _mujoco_own, _urdf_file
 
 
 def exact_error(q, q0, T):
@@ -53,11 +56,11 @@ def version(dist):
 
 
 # ------------------------------------------------------------ Pinocchio, compiled C++ --
-def _cpp_folder(log):
+def _cpp_folder(log, program="pinocchio"):
     import _cpp
 
     try:
-        return _cpp.build(log=log), None
+        return _cpp.build(program, log=log), None
     except _cpp.Unavailable as exc:
         return None, str(exc)
 
@@ -80,7 +83,8 @@ def pinocchio_cpp_w2(data, urdf, q0, T, repeats, Mref, qt, log=None):
     return [{**base, "method": f"{_cpp.label()} RK4 dt=1ms, {d['method']}, URDF by "
              f"pinocchio::urdf::buildModel, Eigen {head['eigen']}", "variant": d["variant"],
              "wall_s": d["wall_s"], "cpu_s": d["cpu_s"], "ns_per_step": d["ns_per_step"],
-             "final_err": d["final_err"], "same_model_max_dM": dM}
+             "final_err": track_error(d["q_final"], q0, T),
+             "exact_err": exact_error(d["q_final"], q0, T), "same_model_max_dM": dM}
             for d in lines[1:]]
 
 
@@ -215,7 +219,6 @@ def _drake_diagram(data, q0):
     """Plant and C++ ``InverseDynamicsController`` (Kp, Kd, Ki = 0, reference acceleration
     fed) with q_d = q0 + 0.5 sin t from a ``Sine`` (value, 1st and 2nd derivative ports):
     every system of the diagram is C++."""
-    from _peers import _urdf_file
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.multibody.tree import JointIndex
@@ -343,6 +346,37 @@ def drake_idc(data, q0, T, repeats, target_err, Mref=None, qt=None, quick=False,
 
 
 # -------------------------------------------------------------------------- MuJoCo --
+MJ_URDF_OPTIONS = '  <mujoco><compiler discardvisual="true" fusestatic="false"/></mujoco>'
+
+
+def mujoco_c(data, q0, T, repeats, Mref=None, qt=None, log=None):
+    """MuJoCo ``mj_step`` (RK4 at 1 ms) from C, the law a C ``mjcb_control``
+    (``benchmarks/cpp/w2_mujoco.c``; the robots of W2 have no joint damping)."""
+    import _cpp
+
+    base = dict(tool="mujoco", version=version("mujoco"), robot=data.name, sim_time=T,
+                method=f"{_cpp.label().replace('C++', 'C').replace(' -fopenmp', '')}: "
+                       f"mj_step RK4 dt=1ms, law a C mjcb_control (mj_mulM + qfrc_bias of "
+                       f"the stage)")
+    if any(link.damping for link in data.links):
+        return unavailable("w2_mujoco.c sets no joint damping", **base)
+    folder, why = _cpp_folder(log, "mujoco")
+    if folder is None:
+        return unavailable(why, **base)
+    if Mref is not None and peer("mujoco") is not None:
+        mj = peer("mujoco")
+        base["same_model_max_dM"] = float(np.abs(_mujoco_M(mj, _mujoco(mj, data),
+                                                           np.asarray(qt)) - Mref).max())
+    try:
+        d = _cpp.run_mujoco(folder, _urdf_file(data, MJ_URDF_OPTIONS), data.gravity, q0, T,
+                            DT, KP, KD, repeats)
+    except RuntimeError as exc:
+        return unavailable(str(exc), **base)
+    return {**base, "wall_s": d["wall_s"], "cpu_s": d["cpu_s"], "ns_per_step": d["ns_per_step"],
+            "final_err": track_error(d["q_final"], q0, T),
+            "exact_err": exact_error(d["q_final"], q0, T)}
+
+
 def mujoco_step(data, q0, T, repeats, Mref=None, qt=None):
     """MuJoCo ``mj_step`` (its RK4 at 1 ms) with the law in ``mjcb_control`` (M and the
     bias of the stage from MuJoCo's own data)."""
@@ -353,8 +387,6 @@ def mujoco_step(data, q0, T, repeats, Mref=None, qt=None):
     if mj is None:
         return unavailable("mujoco is not importable here (`make bench-peers` installs it "
                            "in .venv-bench)", **base)
-    from _peers import _mujoco, _mujoco_M, _mujoco_own
-
     m = _mujoco(mj, data)
     if Mref is not None:
         base["same_model_max_dM"] = float(np.abs(_mujoco_M(mj, m, np.asarray(qt)) - Mref).max())

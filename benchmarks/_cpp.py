@@ -1,4 +1,4 @@
-"""Build and run the compiled Pinocchio peer (``benchmarks/cpp/``).
+"""Build and run the compiled peers (``benchmarks/cpp/``): Pinocchio and MuJoCo.
 
 Not a test and not part of the package. ``w2_pinocchio.cpp`` is W2 (and W3) as a C++ user
 of Pinocchio writes it: a fixed-step RK4 loop around ``pinocchio::rnea`` (the law) and
@@ -6,16 +6,18 @@ of Pinocchio writes it: a fixed-step RK4 loop around ``pinocchio::rnea`` (the la
 the algorithms are Pinocchio's header templates instantiated in that file, compiled with
 :data:`CXXFLAGS` (``-O3 -march=native -DNDEBUG``). ``urdf_plain.cpp`` parses the URDF with
 Pinocchio's parser library of the wheel and prints the joints as numbers, which the timed
-program reads (a process of its own: see its header).
+program reads (a process of its own: see its header). ``w2_mujoco.c`` is W2 through MuJoCo's
+C API: ``mj_step`` (RK4) with the law as a C ``mjcb_control``, built with the same flags
+against the headers and ``libmujoco`` of the ``mujoco`` wheel.
 
 Headers and libraries come from the ``cmeel.prefix`` of the interpreter running this module
 (the ``pin`` wheel; Eigen from ``cmeel-eigen`` and the URDF headers from
 ``cmeel-urdfdom-headers``, both in ``requirements-peers.txt``, or from ``/usr/include``).
-The build is cached in ``build/bench-cpp/<hash>/``, keyed by a SHA-256 of the sources, the
-flags, the compiler's version and the prefix: a build takes minutes of CPU (Pinocchio's
-templates), an unchanged source reuses it.
+A build is cached in ``build/bench-cpp/<program>-<hash>/``, keyed by a SHA-256 of the
+sources, the compile lines (flags, header and library paths) and the compiler's version:
+Pinocchio's build takes minutes of CPU (its templates), an unchanged source reuses it.
 
-    .venv-bench/bin/python benchmarks/_cpp.py [--force]     # build (make bench-cpp)
+    .venv-bench/bin/python benchmarks/_cpp.py [--force]     # build both (make bench-cpp)
 """
 
 from __future__ import annotations
@@ -84,39 +86,62 @@ def _compiler_version() -> str:
     return subprocess.run([CXX, "--version"], capture_output=True, text=True).stdout
 
 
-def _key(pre: Path, incs: list[str]) -> str:
-    h = hashlib.sha256()
-    for name in SOURCES:
+def _mujoco_paths() -> tuple[Path, Path]:
+    """The ``include`` folder and ``libmujoco.so.*`` of the importable mujoco wheel."""
+    try:
+        import mujoco
+    except ImportError as exc:
+        raise Unavailable(f"mujoco is not importable here ({exc})") from None
+    root = Path(mujoco.__file__).parent
+    libs = sorted(root.glob("libmujoco.so*"))
+    if not (root / "include" / "mujoco" / "mujoco.h").is_file() or not libs:
+        raise Unavailable(f"the mujoco wheel at {root} has no include/mujoco/mujoco.h or "
+                          f"libmujoco.so")
+    return root / "include", libs[-1]
+
+
+def _commands(program: str, out: Path) -> tuple[list[list[str]], tuple[str, ...]]:
+    """The compile lines of ``program`` writing into ``out``, and its sources."""
+    if program == "pinocchio":
+        pre, incs = prefix()
+        lib = pre / "lib"
+        return [
+            [CXX, *CXXFLAGS, *DEFINES, *incs, str(SRC / "w2_pinocchio.cpp"), "-o",
+             str(out / "w2_pinocchio")],
+            [CXX, *LOADER_FLAGS, *DEFINES, *incs, str(SRC / "urdf_plain.cpp"), "-o",
+             str(out / "urdf_plain"), f"-L{lib}", f"-Wl,-rpath,{lib}", *LOADER_LIBS],
+        ], SOURCES
+    if program == "mujoco":
+        inc, lib = _mujoco_paths()
+        flags = [f for f in CXXFLAGS if f not in ("-std=c++17", "-fopenmp")]
+        return [[CXX, "-x", "c", "-std=c11", *flags, "-D_POSIX_C_SOURCE=200809L", f"-I{inc}",
+                 str(SRC / "w2_mujoco.c"), "-x", "none", "-o", str(out / "w2_mujoco"),
+                 str(lib), f"-Wl,-rpath,{lib.parent}", "-lm"]], ("w2_mujoco.c",)
+    raise ValueError(f"program: 'pinocchio' or 'mujoco', not {program!r}")
+
+
+def build(program: str = "pinocchio", force: bool = False, log=None) -> Path:
+    """The folder of ``program``'s executables (``pinocchio``: ``w2_pinocchio`` and
+    ``urdf_plain``; ``mujoco``: ``w2_mujoco``), built unless cached, or :class:`Unavailable`."""
+    placeholder = "@OUT@"
+    cmds, sources = _commands(program, Path(placeholder))
+    h = hashlib.sha256(program.encode() + b"\0" + _compiler_version().encode())
+    for name in sources:
         h.update(name.encode() + b"\0" + (SRC / name).read_bytes())
-    for part in (CXXFLAGS, LOADER_FLAGS, DEFINES, LOADER_LIBS, incs, [str(pre)],
-                 [_compiler_version()]):
-        h.update("\0".join(part).encode() + b"\1")
-    return h.hexdigest()[:16]
-
-
-def build(force: bool = False, log=None) -> Path:
-    """The folder holding ``w2_pinocchio`` and ``urdf_plain``, built unless cached."""
-    pre, incs = prefix()
-    out = CACHE / _key(pre, incs)
-    exe = out / "w2_pinocchio"
-    if exe.is_file() and (out / "urdf_plain").is_file() and not force:
+    for c in cmds:
+        h.update("\0".join(c).encode() + b"\1")
+    out = CACHE / f"{program}-{h.hexdigest()[:16]}"
+    if (out / "build.json").is_file() and not force:
         return out
     CACHE.mkdir(parents=True, exist_ok=True)
     with open(CACHE / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # one build at a time (make -j, two scripts)
-        if exe.is_file() and (out / "urdf_plain").is_file() and not force:
+        if (out / "build.json").is_file() and not force:
             return out
         tmp = Path(tempfile.mkdtemp(prefix="build-", dir=CACHE))
-        lib = pre / "lib"
-        link = [f"-L{lib}", f"-Wl,-rpath,{lib}"]
-        cmds = [
-            [CXX, *CXXFLAGS, *DEFINES, *incs, str(SRC / "w2_pinocchio.cpp"), "-o",
-             str(tmp / "w2_pinocchio")],
-            [CXX, *LOADER_FLAGS, *DEFINES, *incs, str(SRC / "urdf_plain.cpp"), "-o",
-             str(tmp / "urdf_plain"), *link, *LOADER_LIBS],
-        ]
+        cmds = [[a.replace(placeholder, str(tmp)) for a in c] for c in cmds]
         if log:
-            log("building the compiled Pinocchio peer (minutes of CPU, cached after): "
+            log(f"building the compiled {program} peer (cached after): "
                 + " && ".join(" ".join(c) for c in cmds))
         procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                   text=True) for c in cmds]  # both cores
@@ -151,9 +176,25 @@ def run(folder: Path, mode: str, urdf: Path, gravity, q0, **opts) -> list[dict]:
     return lines
 
 
+def run_mujoco(folder: Path, model: Path, gravity, q0, T, dt, kp, kd, repeats) -> dict:
+    """The JSON line of ``w2_mujoco``."""
+    args = [str(folder / "w2_mujoco"), str(model), ",".join(repr(float(g)) for g in gravity),
+            ",".join(repr(float(x)) for x in q0), *(repr(float(x)) for x in (T, dt, kp, kd)),
+            str(int(repeats))]
+    proc = subprocess.run(args, capture_output=True, text=True)
+    lines = [json.loads(s) for s in proc.stdout.splitlines() if s.startswith("{")]
+    if proc.returncode != 0 or not lines or lines[-1].get("event") != "w2":
+        raise RuntimeError(f"{args[0]}: " + (lines[-1].get("error", "") if lines else
+                                             proc.stderr.strip()[-300:]))
+    return lines[-1]
+
+
 if __name__ == "__main__":
-    try:
-        print(build("--force" in sys.argv[1:], log=print))
-    except Unavailable as exc:
-        print(f"unavailable: {exc}")
-        sys.exit(1)
+    status = 0
+    for name in ("pinocchio", "mujoco"):
+        try:
+            print(name, build(name, "--force" in sys.argv[1:], log=print))
+        except Unavailable as exc:
+            print(f"{name}: unavailable: {exc}")
+            status = 1
+    sys.exit(status)

@@ -6,7 +6,7 @@ the URDF written from the same DH table). The peers (:mod:`_best_peers`): Pinocc
 algorithms in a compiled RK4 loop (-O3 -march=native), single- and multi-threaded for the
 batch, Pinocchio's parallel Python API, the hand-vectorised numpy batch, Drake's C++
 ``InverseDynamicsController`` diagram (fixed RK3, default integrator, RK5 / RK3 at the
-accuracy of ours), MuJoCo ``mj_step``. A peer that is missing prints
+accuracy of ours), MuJoCo ``mj_step`` from C (law a C callback) and from Python. A peer that is missing prints
 ``unavailable: <reason>``.
 
 With an exact nominal model roboctrl's plant reuses the law's M, S q̇ + g within a stage
@@ -116,10 +116,12 @@ def ours_w2(case, robot, law, q0, T, repeats, **kw):
                 exact_err=bp.exact_error(res.q[-1], q0, T))
 
 
-def with_ratio(row, ours, case, workload, key="ratio_peer_over_roboctrl"):
+def with_ratio(row, ours, case, workload):
+    """Emit ``row`` with its wall and CPU times over ``ours`` (roboctrl's row of the case)."""
     row = {"case": case, "workload": workload, **row}
-    if "wall_s" in row and ours:
-        row[key] = row["wall_s"] / ours
+    if "wall_s" in row:
+        row["ratio_peer_over_roboctrl"] = row["wall_s"] / ours["wall_s"]
+        row["ratio_cpu_peer_over_roboctrl"] = row["cpu_s"] / ours["cpu_s"]
     emit(**row)
     return row
 
@@ -133,11 +135,12 @@ def case_a(T, R, log):
     data, qt = planar_2r(), q0 + np.linspace(-0.4, 0.3, 2)
     Mref, urdf = robot.inertia(qt), _urdf_file(data)
     for row in bp.pinocchio_cpp_w2(data, urdf, q0, T, R, Mref, qt, log=log):
-        with_ratio(row, ours["wall_s"], "a", "W2")
+        with_ratio(row, ours, "a", "W2")
     for row in bp.drake_idc(data, q0, T, max(1, R // 2), ours["exact_err"], Mref, qt,
                             quick=T < T_W2):
-        with_ratio(row, ours["wall_s"], "a", "W2")
-    with_ratio(bp.mujoco_step(data, q0, T, max(1, R // 2), Mref, qt), ours["wall_s"], "a", "W2")
+        with_ratio(row, ours, "a", "W2")
+    with_ratio(bp.mujoco_c(data, q0, T, R, Mref, qt, log=log), ours, "a", "W2")
+    with_ratio(bp.mujoco_step(data, q0, T, max(1, R // 2), Mref, qt), ours, "a", "W2")
 
 
 def ours_batch(B, T, R, threads):
@@ -156,7 +159,7 @@ def case_b(T, B, R, sizes, log):
     ours = {}
     for threads in (1, 2):
         q0, wall, cpu, res = ours_batch(B, T, R, threads)
-        ours[threads] = steps / wall
+        ours[threads] = (steps / wall, steps / cpu)
         emit(case="b", workload="W3", tool="roboctrl", version=roboctrl.__version__,
              backend=res.backend, method=f"compiled 2R lane loop, {threads} thread(s)",
              threads=threads, batch=B, sim_time=T, wall_s=wall, cpu_s=cpu,
@@ -166,7 +169,9 @@ def case_b(T, B, R, sizes, log):
     def ratio(row, threads):
         row = {"case": "b", "workload": "W3", **row}
         if "robot_steps_per_s" in row:
-            row["ratio_roboctrl_over_peer"] = ours[threads] / row["robot_steps_per_s"]
+            row["ratio_roboctrl_over_peer"] = ours[threads][0] / row["robot_steps_per_s"]
+            row["ratio_cpu_roboctrl_over_peer"] = (ours[threads][1] * row["cpu_s"]
+                                                   / (B * int(round(T / DT))))
             row["ratio_against_roboctrl_threads"] = threads
         emit(**row)
 
@@ -204,7 +209,7 @@ def case_c(T, R, log):
     on["ratio_reuse_off_over_on"] = off["wall_s"] / on["wall_s"]
     emit(**on)
     emit(**off)
-    ours = off["wall_s"]
+    ours = off
     data, qt = ur5(), q0 + np.linspace(-0.4, 0.3, 6)
     Mref, urdf = robot.inertia(qt), _urdf_file(data)
     for row in bp.pinocchio_cpp_w2(data, urdf, q0, T, R, Mref, qt, log=log):
@@ -212,6 +217,7 @@ def case_c(T, R, log):
     for row in bp.drake_idc(data, q0, T, max(1, R // 2), off["exact_err"], Mref, qt,
                             quick=T < T_W2):
         with_ratio(row, ours, "c", "W2")
+    with_ratio(bp.mujoco_c(data, q0, T, R, Mref, qt, log=log), ours, "c", "W2")
     with_ratio(bp.mujoco_step(data, q0, T, max(1, R // 2), Mref, qt), ours, "c", "W2")
 
 

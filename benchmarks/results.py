@@ -62,7 +62,7 @@ def fmt(x, spec=".2g"):
 
 def table(rows: list[dict], case: str) -> list[str]:
     out = ["| tool | version | what it is | wall | CPU | final error (tracking / vs exact) "
-           "| figure | ratio (this run) |", "|---|---|---|---|---|---|---|---|"]
+           "| figure | ratio, wall (CPU), this run |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if r.get("case") != case or r.get("event"):
             continue
@@ -80,9 +80,12 @@ def table(rows: list[dict], case: str) -> list[str]:
         figure = (f"{r['robot_steps_per_s']:.3g} robot-steps/s" if "robot_steps_per_s" in r
                   else f"{r['sim_time']:g} s simulated")
         if "ratio_peer_over_roboctrl" in r:
-            ratio = f"peer / roboctrl = **{r['ratio_peer_over_roboctrl']:.3g}**"
+            ratio = (f"peer / roboctrl = **{r['ratio_peer_over_roboctrl']:.3g}** "
+                     f"(CPU {r['ratio_cpu_peer_over_roboctrl']:.3g})")
         elif "ratio_roboctrl_over_peer" in r:
             ratio = f"roboctrl / peer = **{r['ratio_roboctrl_over_peer']:.3g}**"
+            if "ratio_cpu_roboctrl_over_peer" in r:
+                ratio += f" (CPU {r['ratio_cpu_roboctrl_over_peer']:.3g})"
             if "ratio_against_roboctrl_threads" in r:
                 ratio += f" (roboctrl on {r['ratio_against_roboctrl_threads']} thread(s))"
             if "roboctrl_1thread_robot_steps_per_s" in r:
@@ -114,7 +117,8 @@ def targets(rows: list[dict]) -> list[str]:
     ours_a = best(rows, "a", "roboctrl")
     cpp_a = best(rows, "a", "pinocchio", lambda r: "C++" in r.get("method", ""))
     if ours_a:
-        line(f"(a) 2R 10 s ≤ 3.5 ms: {fmt_time(ours_a['wall_s'])}",
+        line(f"(a) 2R ≤ 3.5 ms per 10 s: {fmt_time(ours_a['wall_s'])} for "
+             f"{ours_a['sim_time']:g} s",
              ours_a["wall_s"] <= 3.5e-3 * ours_a["sim_time"] / 10 if ours_a else None)
         line(f"(a) ≥ 10× the C++ Pinocchio RK4 loop: "
              f"{fmt(cpp_a and cpp_a['wall_s'] / ours_a['wall_s'], '.3g')}×",
@@ -132,7 +136,8 @@ def targets(rows: list[dict]) -> list[str]:
     off = best(rows, "c", "roboctrl", lambda r: r.get("reuse") is False)
     cpp_c = best(rows, "c", "pinocchio", lambda r: "C++" in r.get("method", ""))
     if off:
-        line(f"(c) UR5 10 s ≤ 30 ms with the reuse off: {fmt_time(off['wall_s'])}",
+        line(f"(c) UR5 ≤ 30 ms per 10 s with the reuse off: {fmt_time(off['wall_s'])} for "
+             f"{off['sim_time']:g} s",
              off["wall_s"] <= 30e-3 * off["sim_time"] / 10)
         line(f"(c) ≥ 4× the C++ Pinocchio RK4 loop: "
              f"{fmt(cpp_c and cpp_c['wall_s'] / off['wall_s'], '.3g')}×",
