@@ -49,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
         cmd_tour,
     )
     from .examples import cmd_examples
+    from .identify import cmd_identify
 
     p = argparse.ArgumentParser(
         prog="roboctrl",
@@ -192,6 +193,22 @@ def build_parser() -> argparse.ArgumentParser:
     ly.add_argument("--plot", metavar="PNG", help="write V(t) and dV/dt here")
     ly.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
     ly.add_argument("--markdown", action="store_true", help="print a worked solution")
+
+    idf = _add(sub, "identify", cmd_identify, "identify a robot's base parameters",
+               "Dynamic identification from a simulated experiment: the base parameters of the "
+               "robot's regressor (QR with column pivoting), a Fourier excitation optimised for "
+               "the condition number under [limits], the experiment with the [sensing] "
+               "(encoders, torque noise, zero-phase filter), the [estimator] (WLS or OLS, "
+               "standard deviation of every estimate) and the torque prediction on a held-out "
+               "excitation. Example: examples/identify_2r.toml.")
+    idf.add_argument("file", help="identification TOML file")
+    idf.add_argument("--json", action="store_true", help="print the summary as JSON")
+    idf.add_argument("--markdown", action="store_true", help="print the result as Markdown")
+    idf.add_argument("--report", metavar="PATH",
+                     help="write a report section: HTML, or Markdown when PATH ends in .md "
+                          "(figures beside it)")
+    idf.add_argument("--plot", metavar="PNG", help="write the held-out torque prediction here")
+    idf.add_argument("--force", action="store_true", help="overwrite existing output files")
     return p
 
 
