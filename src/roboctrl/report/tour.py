@@ -32,6 +32,7 @@ from .tour_context import (
     _verdict,
 )
 from .tour_identification import section_identification
+from .tour_lab import section_lab
 
 if TYPE_CHECKING:
     from ..models.base import RobotModel
@@ -449,6 +450,7 @@ SECTIONS = [
     ("§17 Visual servoing", section_vision),
     ("3-D view and interactive animation", section_animation),
     ("Dynamic identification", section_identification),
+    ("From the formulary to the lab", section_lab),
 ]
 
 
