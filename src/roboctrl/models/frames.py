@@ -90,6 +90,7 @@ def joint_frames(robot: Any, q: ArrayLike, **values: float) -> NDArray[np.float6
     points = getattr(robot, "link_points", None)
     if callable(points):
         return _planar(np.asarray(points(q), dtype=float))
+    hint = ("; a generated model draws from its SymbolicModel (pass model=derive(...))"
+            if hasattr(robot, "module") and hasattr(robot, "values") else "")
     raise ModelError(f"robot: expected a model with the frames of every link (joint_frames, "
-                     f"link_points or a DH table), got {type(robot).__name__}; a generated "
-                     f"model draws from its SymbolicModel (pass model=derive(...))")
+                     f"link_points or a DH table), got {type(robot).__name__}{hint}")
