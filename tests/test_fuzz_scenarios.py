@@ -54,13 +54,15 @@ def _kind(path: pathlib.Path) -> str:
         return "analyse-force"
     if "[[dh]]" in text:
         return "derive"
+    if "[excitation]" in text:
+        return "identify"  # optimises and simulates: tests/test_identification_cli.py
     return {"time_scaling": "time-scaling", "contact_force": "contact-force",
             "redundancy_3r": "redundancy"}[path.stem]
 
 
 FILES = {p: _kind(p) for p in sorted(EXAMPLES.glob("*.toml"))}
 SCENARIOS = [p for p, k in FILES.items() if k == "scenario"]
-TOOLS = [p for p, k in FILES.items() if k not in ("scenario", "sweep")]
+TOOLS = [p for p, k in FILES.items() if k not in ("scenario", "sweep", "identify")]
 SWEEPS = [p for p, k in FILES.items() if k == "sweep"]
 
 
@@ -421,7 +423,7 @@ def test_a_few_cases_in_a_fresh_interpreter(tmp_path):
 
 def test_the_generator_reaches_every_file_and_mutation():
     """The fuzzed cases are what the docstring says: every example file is a source."""
-    assert len(SCENARIOS) >= 13 and len(SWEEPS) == 2 and len(TOOLS) >= 6
+    assert len(SCENARIOS) >= 13 and len(SWEEPS) >= 2 and len(TOOLS) >= 6
     assert {FILES[p] for p in TOOLS} == {"analyse-force", "derive", "time-scaling",
                                          "contact-force", "redundancy"}
     spec = tomllib.loads((EXAMPLES / "pd.toml").read_text())
