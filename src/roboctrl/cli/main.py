@@ -129,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
              "(numbers or symbol names; [analysis]: F_d, t_final, gain), print W(s), W_e(s), "
              "the poles, the stability verdict, "
              "the steady-state error by the final value theorem (only when the loop is "
-             "asymptotically stable) and the gain range for stability.")
+             "asymptotically stable) and the gain range for stability (inequalities, each exact "
+             "bound followed by its decimal value).")
     f.add_argument("file", help="force-loop TOML file")
     f.add_argument("--markdown", action="store_true", help="print a worked solution in Markdown")
     f.add_argument("--plot", metavar="DIR", help="write the Bode, Nyquist and root-locus "
