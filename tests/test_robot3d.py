@@ -77,6 +77,7 @@ def test_symbolic_dh_frames_end_at_the_generated_pose():
     F = dh_frames(sym, q, **values)
     assert F.shape == (2, 4, 4, 4)
     np.testing.assert_allclose(F[:, -1], gen.pose(q), atol=1e-12)
+    np.testing.assert_allclose(joint_frames(gen, q), F, atol=1e-15)  # found by its key
     (ax,) = plot_robot_3d(sym, q[0], **values).axes
     np.testing.assert_allclose(_line(ax, "links")[-1, :2], gen.forward_kinematics(q[0]),
                                atol=1e-12)

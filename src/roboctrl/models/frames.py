@@ -10,7 +10,8 @@ origins is the arm, the joints sit on the origins of the frames before the last.
   frame :math:`i` at the distal end of link :math:`i`, rotated by the absolute link angle
   :math:`\\varphi_i = q_1 + \\dots + q_i` about :math:`z`;
 - a :class:`~roboctrl.models.symbolic.SymbolicModel` (a standard DH table, Siciliano et
-  al., *Robotics*, §2.8.2): :math:`{}^0T_i = A_1 \\cdots A_i` with
+  al., *Robotics*, §2.8.2), or the generated model of one of the catalog's robots or of a
+  ``planar(n)`` chain (its DH table found by the structural key): :math:`{}^0T_i = A_1 \\cdots A_i` with
   :math:`A_i = R_z(\\theta_i)\\,T_z(d_i)\\,T_x(a_i)\\,R_x(\\alpha_i)`, :math:`\\theta_i` (or
   :math:`d_i`) carrying :math:`q_i`; numbers from the model's defaults and ``values``.
 """
@@ -79,6 +80,35 @@ def dh_frames(model: Any, q: ArrayLike, **values: float) -> NDArray[np.float64]:
     return np.stack(out, -3)
 
 
+_SYMBOLIC: dict = {}
+
+
+def _symbolic_of(meta: dict) -> Any:
+    """The SymbolicModel a generated module was made from, when it is one of the catalog's
+    robots or a :func:`~roboctrl.models.symbolic.planar` chain (same structural key);
+    ``None`` otherwise."""
+    key = meta.get("key")
+    if key not in _SYMBOLIC:
+        from .robots import CATALOG
+        from .symbolic import derive_robot, planar
+
+        name, n = str(meta.get("name", "")), len(meta.get("joint_types", ()))
+        found = None
+        for make in ((lambda: derive_robot(name)) if name in CATALOG else None,
+                     lambda: planar(n), lambda: planar(n, gravity=False)):
+            if make is None:
+                continue
+            try:
+                sym = make()
+            except (ValueError, TypeError):
+                continue
+            if sym.key == key:
+                found = sym
+                break
+        _SYMBOLIC[key] = found
+    return _SYMBOLIC[key]
+
+
 def joint_frames(robot: Any, q: ArrayLike, **values: float) -> NDArray[np.float64]:
     """The frames of the chain of ``robot`` at ``q``, base first, end effector last,
     ``(..., m, 4, 4)`` (see the module's description for each kind of model)."""
@@ -90,6 +120,11 @@ def joint_frames(robot: Any, q: ArrayLike, **values: float) -> NDArray[np.float6
     points = getattr(robot, "link_points", None)
     if callable(points):
         return _planar(np.asarray(points(q), dtype=float))
+    meta = getattr(getattr(robot, "module", None), "META", None)
+    if isinstance(meta, dict):  # a generated model: the DH table of its symbolic model
+        sym = _symbolic_of(meta)
+        if sym is not None:
+            return dh_frames(sym, q, **{**robot.physical_parameters, **values})
     hint = ("; a generated model draws from its SymbolicModel (pass model=derive(...))"
             if hasattr(robot, "module") and hasattr(robot, "values") else "")
     raise ModelError(f"robot: expected a model with the frames of every link (joint_frames, "
