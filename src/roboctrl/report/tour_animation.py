@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 
+from ..errors import MissingDependencyError
 from .document import Section
 from .tour_context import Context, Row
 
@@ -45,8 +46,13 @@ def section_animation(ctx: Context, sec: Section) -> None:
         sec.text("`roboctrl tour --robot ur5` embeds this run as an interactive 3-D animation; "
                  "`result.animate(\"run.html\")` writes one for any run.")
     else:
-        sec.page(animation_html(res, frames=200),
-                 caption="interactive animation (meshcat, offline): Open Controls → "
-                         "Animations for play, pause and the time slider; drag to orbit")
+        try:
+            page = animation_html(res, frames=200)
+        except MissingDependencyError as exc:  # the viz extra is not installed
+            sec.text(f"(no interactive animation: {exc})")
+        else:
+            sec.page(page, caption="interactive animation (meshcat, offline): Open Controls → "
+                                   "Animations for play, pause and the time slider; drag to "
+                                   "orbit")
     ctx.rows.append(Row("3-D", "3-D view and animation", "—", float("nan"), float("nan"),
                         time.perf_counter() - t0))
