@@ -912,8 +912,10 @@ def build_scenario(spec: dict, base_dir: str | os.PathLike[str] = ".", *,
     sim = _simulation(_table(spec, "simulation", True), robot.n)
     hw = _hardware(spec, robot.n)
     if hw:  # checked against the run (T_c a multiple of dt, …) before anything runs
+        from ..simulation import hardware as _hw
         from ..simulation.core import simulate
-        from ..simulation.hardware import hardware
+
+        hardware = getattr(_hw, "resolve", None) or _hw.hardware  # (simulate's own check)
 
         dt = sim.get("dt", inspect.signature(simulate).parameters["dt"].default)
         try:

@@ -250,7 +250,9 @@ def _dry_check(spec: StudySpec):
         raise type(exc)(f"{where(v)}: the {what} gives {x!r}, which is rejected: {exc}") from None
 
     mid = {v: probes(v)[0] if v.values is not None else probes(v)[1] for v in spec.variables}
-    from ..simulation.hardware import hardware
+    from ..simulation import hardware as _hw
+
+    hardware = getattr(_hw, "resolve", None) or _hw.hardware  # (the check of simulate's)
 
     hw_vars = [v for v in spec.variables if v.kind == "hardware"]
     for v in hw_vars or [None]:
