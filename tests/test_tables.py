@@ -129,3 +129,12 @@ def test_measured_fields_are_exported_when_present(batch):
     ds = noisy.to_xarray()
     np.testing.assert_allclose(ds["q_measured"].values, batch.q + 1e-3)
     assert "q_measured1" in noisy.to_dataframe().columns
+
+
+def test_simulate_prints_units(capsys):
+    from roboctrl.cli.main import main
+
+    assert main(["simulate", "examples/pd.toml"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"final_error: [-0-9.e+]+ rad\n", out), out
+    assert re.search(r"peak_torque: [-0-9.e+]+ N·m\n", out) and re.search(r"wall_time: \S+ s\n", out)

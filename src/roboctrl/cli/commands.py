@@ -135,8 +135,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(json.dumps(_json_safe({**summary, "written": written, "warnings": result.warnings}),
                          indent=2))
     else:
+        from ..simulation.tables import summary_units
+
+        units = summary_units(result)
         for k, v in summary.items():
-            print(f"{k:>12}: {v:.6g}" if isinstance(v, float) else f"{k:>12}: {v}")
+            unit = f" {units[k]}" if units.get(k) and isinstance(v, float) and math.isfinite(v) else ""
+            print(f"{k:>12}: {v:.6g}{unit}" if isinstance(v, float) else f"{k:>12}: {v}")
         for w in result.warnings:
             print(f"     warning: {w}")
         for w in written:

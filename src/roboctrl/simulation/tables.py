@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from .result import SimulationResult, SimulationSummary
 
 __all__ = ["summary_rows", "result_repr", "result_html", "result_dataframe", "result_xarray",
-           "joint_units"]
+           "joint_units", "summary_units"]
 
 #: the time series exported, per joint unless named in _COMPONENT (optional ones by getattr)
 SERIES = ("q", "dq", "tau", "q_d", "dq_d", "e", "de", "p", "dp", "p_d", "dp_d", "z",
@@ -203,3 +203,10 @@ def result_xarray(result: SimulationResult) -> xarray.Dataset:
     attrs = {"robot": _name(result.robot), "law": _name(result.controller),
              "backend": result.backend, "method": result.method}
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def summary_units(result: Any) -> dict[str, str]:
+    """The unit of each entry of ``result.summary()`` (wall time, errors, peak torque)."""
+    u = _units(result)
+    return {"wall_time": "s", "final_error": u["error"], "rms_error": u["error"],
+            "peak_torque": u["torque"]}
