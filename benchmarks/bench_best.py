@@ -12,8 +12,9 @@ accuracy of ours), MuJoCo ``mj_step`` from C (law a C callback) and from Python.
 With an exact nominal model roboctrl's plant reuses the law's M, S q̇ + g within a stage
 (member loop: generated models, planar nR); the peers do not, so (c) is compared with that
 reuse off, and the reuse is measured on its own (:func:`reuse_off`). The 2R lane loop of
-(a) and (b) shares the stage's sine and cosine between law and plant and recomputes M:
-no switch turns that off.
+(a) and (b) shares the stage's sine and cosine between law and plant and recomputes M;
+(a) is also run in the member loop with the reuse off (law and plant evaluate everything
+separately), beside it.
 
 One JSON object per line; ``results.py`` (``make bench-peers``) writes RESULTS.md from them.
 
@@ -132,6 +133,17 @@ def case_a(T, R, log):
     ours["method"] = ("compiled 2R lane loop, RK4 dt=1ms (law and plant share the stage's "
                       "sine and cosine; M recomputed by the plant; no switch)")
     emit(**ours)
+    # the same closed loop with law and plant evaluating everything separately: a state
+    # bound above the lane loop's sine/cosine range sends it to the member loop, run there
+    # with the reuse off
+    with reuse_off() as (kw, how, seen):
+        sep = ours_w2("a", robot, law, q0, T, R, state_bound=1e7, **kw)
+    sep["method"] = (f"compiled member loop (state_bound=1e7 leaves the lane loop), law and "
+                     f"plant evaluate separately, reuse off: {how}")
+    sep["ratio_over_lane_loop"] = sep["wall_s"] / ours["wall_s"]
+    if seen is not None:
+        sep["reuse_was_on"] = any(seen)
+    emit(**sep)
     data, qt = planar_2r(), q0 + np.linspace(-0.4, 0.3, 2)
     Mref, urdf = robot.inertia(qt), _urdf_file(data)
     for row in bp.pinocchio_cpp_w2(data, urdf, q0, T, R, Mref, qt, log=log):

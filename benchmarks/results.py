@@ -91,6 +91,8 @@ def table(rows: list[dict], case: str) -> list[str]:
             if "roboctrl_1thread_robot_steps_per_s" in r:
                 ratio += (f" (roboctrl 1 thread at the same B: "
                           f"{r['roboctrl_1thread_robot_steps_per_s']:.3g} robot-steps/s)")
+        elif "ratio_over_lane_loop" in r:
+            ratio = f"this / lane loop = **{r['ratio_over_lane_loop']:.3g}**"
         elif "ratio_reuse_off_over_on" in r:
             ratio = f"reuse off / on = **{r['ratio_reuse_off_over_on']:.3g}**"
         else:
