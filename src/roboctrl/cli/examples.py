@@ -19,7 +19,8 @@ __all__ = ["scenario_folder", "list_examples", "copy_example", "cmd_examples"]
 MAX_DESCRIPTION = 100  # characters of a listed description
 
 #: the section that tells which command reads a file (else: simulate)
-_KINDS = (("sweep", "sweep"), ("plant", "analyse-force"), ("contact", "contact-force"),
+_KINDS = (("sweep", "sweep"), ("excitation", "identify"), ("plant", "analyse-force"),
+          ("contact", "contact-force"),
           ("limits", "time-scaling"), ("redundancy", "redundancy"), ("dh", "derive"))
 
 

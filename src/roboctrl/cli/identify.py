@@ -6,8 +6,8 @@ The file's sections (each key checked, a bad value reported with its key path):
   ``"ur5"``, a ``.urdf`` path, with the 2R's parameters);
 - ``[limits]`` — ``q_min``, ``q_max``, ``dq_max``, ``ddq_max`` of the excitation (a number
   or one per joint);
-- ``[excitation]`` (optional) — ``harmonics``, ``period`` [s], ``samples``, ``maxiter``,
-  ``seed``;
+- ``[excitation]`` — ``harmonics``, ``period`` [s], ``samples``, ``maxiter``, ``seed``
+  (each optional; the section marks the file as an identification file);
 - ``[sensing]`` (optional; absent: noise-free data) — ``counts_per_rev``, ``q_noise``,
   ``tau_noise``, ``cutoff`` [Hz], ``order``, ``seed``;
 - ``[estimator]`` (optional) — ``method = "wls"`` or ``"ols"``, ``validation_seed``;
@@ -89,7 +89,7 @@ def identify_file(path: str | pathlib.Path) -> Any:
     for req in ("q_min", "q_max", "dq_max", "ddq_max"):
         if req not in lim:
             raise ScenarioError(f"limits.{req}: missing")
-    exc = _values("excitation", _table(spec, "excitation", False), n)
+    exc = _values("excitation", _table(spec, "excitation", True), n)
     sensing_t = _table(spec, "sensing", False)
     sens = _values("sensing", sensing_t, n)
     est = _values("estimator", _table(spec, "estimator", False), n)

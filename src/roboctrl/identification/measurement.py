@@ -210,6 +210,9 @@ def run_experiment(robot: Any, reference: Any, *, sensing: Sensing | None = None
     """
     from ..simulation import simulate
 
+    if sensing is not None and sensing.cutoff >= 0.5 / dt:
+        raise ParameterError(f"sensing.cutoff: expected below the Nyquist frequency "
+                             f"{0.5 / dt:g} Hz, got {sensing.cutoff:g}")
     law = _default_law(robot, reference) if law is None else law
     T = float(getattr(reference, "duration", t_final) if t_final is None else t_final)
     if not (T > 0 and math.isfinite(T)):
