@@ -21,6 +21,7 @@ import html
 import json
 import os
 import pathlib
+import warnings
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -90,7 +91,9 @@ def animation_html(result: SimulationResult, *, member: int | tuple[int, ...] | 
     ``frames`` instants at most (the first and the last sample always among them);
     ``model`` draws another description of the same arm (a SymbolicModel for a generated
     model)."""
-    require("meshcat", "animation_html")
+    with warnings.catch_warnings():  # meshcat's server module imports zmq.eventloop (deprecated)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        require("meshcat", "animation_html")
     import meshcat
     import meshcat.geometry as g
     import umsgpack
