@@ -30,6 +30,17 @@ __all__ = ["PD", "PDGravityCancellation", "PDGravityCompensation", "PID", "pd_ke
 ANTI_WINDUP = ("clamping", "back-calculation")
 
 
+def _per_joint(name: str, x: ArrayLike, n: int) -> np.ndarray:
+    """A read-only (n,) array of positive values from a scalar or n values."""
+    a = as_positive(name, x)
+    if a.ndim > 1 or a.size not in (1, n):
+        raise DimensionError(f"{name}: expected a scalar or {n} values (one per joint), "
+                             f"got {describe(a)}")
+    a = np.broadcast_to(a, (n,)).copy()
+    a.setflags(write=False)
+    return a
+
+
 def saturation(n: int, torque_limit: ArrayLike | None, anti_windup: str | None,
                k_aw: ArrayLike | None) -> tuple[np.ndarray | None, str | None, np.ndarray | None]:
     """The validated ``(torque_limit (n,), anti_windup, k_aw (n,))`` of a law that saturates
@@ -39,12 +50,7 @@ def saturation(n: int, torque_limit: ArrayLike | None, anti_windup: str | None,
             raise ParameterError(f"anti_windup: {anti_windup!r} needs torque_limit (the "
                                  f"limit the law's command saturates at)")
         return None, None, None
-    lim = as_positive("torque_limit", torque_limit)
-    if lim.ndim > 1 or lim.size not in (1, n):
-        raise DimensionError(f"torque_limit: expected a scalar or {n} values (one per joint), "
-                             f"got {describe(lim)}")
-    lim = np.broadcast_to(lim, (n,)).copy()
-    lim.setflags(write=False)
+    lim = _per_joint("torque_limit", torque_limit, n)
     if anti_windup is not None and anti_windup not in ANTI_WINDUP:
         raise ParameterError(f"anti_windup: expected None, 'clamping' or 'back-calculation', "
                              f"got {anti_windup!r}")
@@ -53,12 +59,7 @@ def saturation(n: int, torque_limit: ArrayLike | None, anti_windup: str | None,
         if k_aw is None:
             raise ParameterError("k_aw: back-calculation needs the anti-windup gain k_aw "
                                  "(a positive scalar or one value per joint)")
-        k = as_positive("k_aw", k_aw)
-        if k.ndim > 1 or k.size not in (1, n):
-            raise DimensionError(f"k_aw: expected a scalar or {n} values (one per joint), "
-                                 f"got {describe(k)}")
-        k = np.broadcast_to(k, (n,)).copy()
-        k.setflags(write=False)
+        k = _per_joint("k_aw", k_aw, n)
     elif k_aw is not None:
         raise ParameterError(f"k_aw: only back-calculation has a gain, anti_windup is "
                              f"{anti_windup!r}")
