@@ -101,10 +101,6 @@ def test_cli_writes_the_figures(tmp_path, capsys):
     assert main(["analyse-force", str(EXAMPLES / "force_pi.toml"), "--plot", str(tmp_path)]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bode.png", "nyquist.png",
                                                          "root_locus.png"]
-    out = tmp_path / "sym"
-    assert main(["analyse-force", str(EXAMPLES / "force_p_symbolic.toml"), "--plot",
-                 str(out)]) == 0
-    assert [p.name for p in out.iterdir()] == ["root_locus_K_I.png"]
     f = tmp_path / "free.toml"
     f.write_text('[plant]\ntype = "mass_spring"\nm = 1.0\nk_e = 100.0\nd = 10.0\n'
                  '[controller]\ntype = "P"\nKp = "K_P"\n')
@@ -112,3 +108,10 @@ def test_cli_writes_the_figures(tmp_path, capsys):
     assert main(["analyse-force", str(f), "--plot", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--plot: loop: give numbers for ['K_P']" in err[0]
+
+
+@pytest.mark.slow
+def test_cli_draws_the_root_locus_over_the_named_gain(tmp_path):
+    assert main(["analyse-force", str(EXAMPLES / "force_p_symbolic.toml"), "--plot",
+                 str(tmp_path)]) == 0
+    assert [p.name for p in tmp_path.iterdir()] == ["root_locus_K_I.png"]
