@@ -29,8 +29,10 @@ _SUBPACKAGES = (
     "errors",
 )
 _LAZY = {"simulate": ".simulation", "SimulationResult": ".simulation",
-         "Actuator": ".simulation", "Sensor": ".simulation", "JointLimits": ".simulation"}
+         "Actuator": ".simulation", "Sensor": ".simulation", "JointLimits": ".simulation",
+         "Friction": ".models", "with_friction": ".models"}
 __getattr__, __dir__ = lazy_exports(__name__, _LAZY, _SUBPACKAGES)
 
-__all__ = ["simulate", "SimulationResult", "Actuator", "Sensor", "JointLimits", "__version__",
+__all__ = ["simulate", "SimulationResult", "Actuator", "Sensor", "JointLimits", "Friction",
+           "with_friction", "__version__",
            *_SUBPACKAGES]
