@@ -130,6 +130,8 @@ def test_condition_report_display():
     assert html.count("<tr>") == len(report.conditions) + 1
     assert "PDGravityCompensation: satisfied" in html and "<math" in html
     assert not _visible_latex(html) and "λ_min(Kp) &gt; α" in html
+    assert repr(report) == (f"ConditionReport(PDGravityCompensation: satisfied; alpha = "
+                            f"{report.alpha:.6g} (closed form); 4 of 4 conditions hold)")
 
 
 def test_force_loop_displays():

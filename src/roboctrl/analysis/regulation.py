@@ -133,6 +133,10 @@ class ConditionReport:
     def __str__(self) -> str:
         return self.to_text()
 
+    def __repr__(self) -> str:
+        held = sum(c.satisfied for c in self.conditions)
+        return f"ConditionReport({self._header()}; {held} of {len(self.conditions)} conditions hold)"
+
     def _repr_html_(self) -> str:
         """The verdict, the law's equation (MathML) and the conditions as a table (notebooks)."""
         from .._display import report_html
