@@ -86,8 +86,10 @@ class FourierSeries(_JointReference):
     >>> import numpy as np
     >>> a, b = rest_coefficients([[0.0, 0.4]], [[0.0, 0.2]])
     >>> r = FourierSeries([0.1], a, b, omega=2 * np.pi / 5)
-    >>> [np.round(x, 12).tolist() for x in r.evaluate(0.0)]
-    [[0.1], [0.0], [0.0]]
+    >>> [np.round(x, 12).tolist() for x in r.evaluate(0.0)]  # q(0) = q0 - Σ b/(ω l), at rest
+    [[0.338732414638], [0.0], [0.0]]
+    >>> [np.round(x, 12).tolist() for x in r.evaluate(r.period)]
+    [[0.338732414638], [0.0], [0.0]]
     """
 
     def __init__(self, offset: ArrayLike, a: ArrayLike, b: ArrayLike, omega: float,
