@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+import re
 import shutil
 from dataclasses import dataclass, field
 from typing import Any
@@ -101,3 +102,57 @@ def launch_browser(playwright: Any) -> Any:
         return playwright.chromium.launch(executable_path=exe, headless=True)
     except Exception as exc:  # a broken install: same treatment as a missing one
         unavailable(f"Chromium at {exe} did not start ({str(exc).splitlines()[0]})")
+
+
+# -- what a page shows a reader ---------------------------------------------------------------
+RAW_MARKUP = re.compile(r"\\begin|\\frac|\$\$|\*\*")
+"""Raw LaTeX or Markdown that a typeset page must not show as text."""
+
+_VISIBLE_TEXT_JS = """(skip) => {
+  const out = [];
+  const walk = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
+  for (let node = walk.nextNode(); node; node = walk.nextNode()) {
+    const el = node.parentElement;
+    if (!el || el.closest(skip)) continue;
+    if (el.getClientRects().length === 0) continue;          // not rendered
+    const style = getComputedStyle(el);
+    if (style.visibility === 'hidden' || style.display === 'none') continue;
+    out.push(node.nodeValue);
+  }
+  return out.join(' ');
+}"""
+
+PROSE_ONLY = "pre, code, kbd, samp, script, style, math, .sig, .highlight"
+"""Elements whose text is code or maths, not prose (raw markup there is legitimate)."""
+
+
+def visible_prose(bp: BrowserPage, skip: str = PROSE_ONLY) -> str:
+    """The rendered text of the page outside code, signatures and maths."""
+    return bp.page.evaluate(_VISIBLE_TEXT_JS, skip)
+
+
+def broken_images(bp: BrowserPage) -> list[str]:
+    """Images that did not decode (``naturalWidth == 0``), after waiting for each."""
+    return bp.page.evaluate("""async () => {
+      const imgs = Array.from(document.images);
+      await Promise.all(imgs.map(i => i.decode().catch(() => null)));
+      return imgs.filter(i => !i.complete || i.naturalWidth === 0)
+                 .map(i => (i.currentSrc || i.src).slice(0, 80));
+    }""")
+
+
+def maths_count(bp: BrowserPage) -> int:
+    """Typeset formulas on the page: MathML ``<math>`` elements (or inline SVG maths)."""
+    return bp.page.evaluate(
+        "document.querySelectorAll('math').length + document.querySelectorAll('svg.math').length")
+
+
+def assert_reads_well(bp: BrowserPage, min_maths: int = 1) -> None:
+    """No console error or failed request, every image decodes, maths typeset, and no raw
+    LaTeX or Markdown in the visible prose."""
+    bp.assert_clean()
+    assert broken_images(bp) == []
+    assert maths_count(bp) >= min_maths, "no typeset maths (MathML) on the page"
+    text = visible_prose(bp)
+    raw = [text[max(0, m.start() - 40):m.end() + 40] for m in RAW_MARKUP.finditer(text)]
+    assert raw == [], f"raw LaTeX/Markdown shown: {raw[:5]}"

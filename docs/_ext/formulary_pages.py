@@ -43,9 +43,14 @@ def page(title: str, body: str, figures: list[dict[str, str]], prefix: str) -> s
         lines += ["## Example plots", "",
                   "From the tour (`roboctrl tour`), which runs this section's laws on the 2R.", ""]
     for fig in figures:
-        lines += [f"```{{figure}} {prefix}{fig['file']}", f":alt: {fig['caption']}", "",
-                  fig["caption"], "```", ""]
+        lines += [f"```{{figure}} {prefix}{fig['file']}", f":alt: {fig['caption']}",
+                  f":width: {_css_width(FIGURES / fig['file'])}px", "", fig["caption"], "```", ""]
     return "\n".join(lines)
+
+
+def _css_width(png: pathlib.Path) -> int:
+    """CSS width of a figure rasterised at 192 dpi: half its pixels (sharp on a 2× screen)."""
+    return int.from_bytes(png.read_bytes()[16:20], "big") // 2
 
 
 def write_pages(app: Any) -> None:

@@ -60,7 +60,7 @@ def latex_mathml(latex: str, display: bool = True) -> str:
     return out.replace(f' xmlns="{_MATHML_NS}"', "", 1)  # HTML needs no namespace on <math>
 
 
-_DOTTED = re.compile(r"^([A-Za-z]+?)(ddot|dot)(\d*)$")
+_DOTTED = re.compile(r"^([A-Za-z]+?)(ddot|dot)_?(\d*)$")
 
 
 def _dotted_symbols(expr: Any) -> Any:
@@ -183,8 +183,10 @@ def markdown_html(text: str) -> str:
 
     def stash(m: re.Match) -> str:
         block, inline = m.group(1), m.group(2)
-        maths.append(latex_mathml(block if block is not None else inline,
-                                  display=block is not None))
+        if block is not None:  # a display formula scrolls by itself when wider than the page
+            maths.append(f"<span class='math-block'>{latex_mathml(block)}</span>")
+        else:
+            maths.append(latex_mathml(inline, display=False))
         return f"RCMATHX{len(maths) - 1}XRCMATH"
 
     body = markdown.markdown(_MATH.sub(stash, text), extensions=["tables", "sane_lists"])
@@ -344,7 +346,7 @@ td.na{color:#888;text-align:center}td.num{text-align:right;font-variant-numeric:
 caption{caption-side:bottom;font-style:italic;padding-top:4px;text-align:left}
 .eq{background:#f6f6fa;padding:6px 10px;border-left:3px solid #88a;overflow-x:auto;margin:1em 0}
 .eq math{font-size:115%}
-math[display=block]{margin:.3em 0}
+math[display=block]{margin:.3em 0}.math-block{display:block;overflow-x:auto;max-width:100%}
 figure{margin:1em 0}img{max-width:100%;height:auto}figcaption{font-size:90%;color:#555}
 """
 
