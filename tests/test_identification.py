@@ -401,3 +401,17 @@ def test_identify_2r_end_to_end_noisy():
     matplotlib.use("Agg")
     fig = noisy.prediction.plot()
     assert len(fig.axes) == 2
+
+
+def test_fourier_reference_runs_compiled_and_agrees_with_numpy():
+    from roboctrl import simulate
+    from roboctrl.control import PID
+
+    ref = random_excitation(LIM2, harmonics=3, period=2.0, seed=5)
+    law = PID(np.diag([200.0, 100.0]), np.diag([50.0, 20.0]), np.diag([30.0, 10.0]), ref)
+    q0 = ref.evaluate(0.0)[0]
+    fast = simulate(Planar2R(), law, 2.5, q0, backend="auto")
+    slow = simulate(Planar2R(), law, 2.5, q0, backend="numpy")
+    assert fast.backend != "numpy", fast.backend_reason
+    np.testing.assert_allclose(fast.q, slow.q, atol=1e-10)
+    np.testing.assert_allclose(fast.tau, slow.tau, atol=1e-8)
