@@ -149,3 +149,19 @@ def test_bad_input():
     assert isinstance(with_friction(WRAPPED[0], coulomb=2.0).base, Planar2R)  # replaced
     assert isinstance(WRAPPED[0].with_parameters(m=(2.0, 1.0)), FrictionModel)
     assert float(friction_torque(0.0, 1.0, 1.0, 1.0, 1.0, 1.0)) == 0.0
+
+
+def test_friction_under_the_sampled_controller_numpy_equals_compiled():
+    """The friction kernel inside the sampled loop (ZOH at 100 Hz, saturation, encoder)."""
+    from roboctrl.control import PDGravityCompensation
+    from roboctrl.simulation import Actuator, Sensor
+
+    robot = WRAPPED[0]
+    law = PDGravityCompensation(robot.base, 100.0, 20.0, [0.7, 0.4])
+    kw = dict(control_period=1e-2, actuator=Actuator(torque_limit=[40.0, 15.0]),
+              sensor=Sensor(counts_per_rev=4096, velocity="difference"))
+    a = simulate(robot, law, 1.0, [0.0, 0.0], backend="numpy", **kw)
+    b = simulate(robot, law, 1.0, [0.0, 0.0], backend="compiled", **kw)
+    assert b.backend == "compiled", b.backend_reason
+    np.testing.assert_allclose(b.q, a.q, atol=1e-10, rtol=0)
+    np.testing.assert_allclose(b.tau, a.tau, atol=1e-10, rtol=0)

@@ -133,3 +133,24 @@ def test_noisy_sweep_members_get_independent_reproducible_noise():
     b = sweep(robot, law, **kw, chunk_size=1).frame
     np.testing.assert_array_equal(a["final_error"], b["final_error"])  # chunking-free
     assert len(set(a["final_error"])) == 3  # same gains, different noise streams
+
+
+def test_a_law_with_its_own_limit_follows_the_swept_actuator():
+    from roboctrl.control import PID
+    from roboctrl.models import CartesianRobot
+    from roboctrl.study import prepare
+
+    robot = CartesianRobot(m=(1.0,))
+    law = PID(100.0, 400.0, 20.0, [1.0], torque_limit=10.0, anti_windup="clamping")
+    spec = prepare(robot, law, hardware={"torque_limit": [5.0, 10.0]}, t_final=0.5, q0=[0.0],
+                   actuator=Actuator(torque_limit=10.0), metrics=["peak_torque"])
+    var = spec.variables[0]
+    for limit in (5.0, 20.0):
+        hw = spec.build_hardware({var: limit})
+        assert float(hw["actuator"].torque_limit) == limit
+        built = spec.build_law([{}], spec.law_overrides(hw))
+        np.testing.assert_array_equal(built.torque_limit, [limit])
+        assert built.anti_windup == "clamping"
+    res = sweep(robot, law, hardware={"torque_limit": [5.0, 10.0]}, t_final=0.5, q0=[0.0],
+                actuator=Actuator(torque_limit=10.0), metrics=["peak_torque"]).frame
+    np.testing.assert_allclose(res["peak_torque"], [5.0, 10.0])
