@@ -126,3 +126,18 @@ def test_bad_input():
     with pytest.raises(ParameterError, match=r"k_aw: expected a fraction in \(0, 1\]"):
         IterativeLearning(Kp=1.0, Kd=1.0, gamma=2.0, q_d=[0.0], torque_limit=1.0,
                           anti_windup="back-calculation", k_aw=2.0)
+
+
+def test_sampled_anti_windup_numpy_equals_compiled():
+    """Under the digital controller (the law's state advanced by Euler at the samples)."""
+    from roboctrl.simulation import Actuator
+
+    law = PID(Kp=100.0, Ki=400.0, Kd=20.0, q_d=[1.0], torque_limit=LIMIT,
+              anti_windup="back-calculation", k_aw=0.5)
+    kw = dict(control_period=2e-3, actuator=Actuator(torque_limit=LIMIT))
+    a = simulate(ROBOT, law, 2.0, [0.0], backend="numpy", **kw)
+    b = simulate(ROBOT, law, 2.0, [0.0], backend="compiled", **kw)
+    assert b.backend == "compiled", b.backend_reason
+    np.testing.assert_allclose(b.q, a.q, atol=1e-10, rtol=0)
+    np.testing.assert_allclose(b.z, a.z, atol=1e-10, rtol=0)
+    assert np.abs(a.tau).max() <= LIMIT and abs(a.q[-1, 0] - 1.0) < 1e-2
