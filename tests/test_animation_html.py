@@ -107,3 +107,29 @@ def test_the_file_is_self_contained(ur5_run):
 def test_bad_frames_are_refused(ur5_run):
     with pytest.raises(ParameterError, match=r"frames: expected an integer of at least 2"):
         animation_html(ur5_run, frames=1)
+
+
+@pytest.mark.slow
+def test_the_ur5_tour_embeds_the_animation(browser_page, tmp_path):
+    """The tour's 3-D section on the UR5: the report carries the run's animation inline
+    (an iframe's srcdoc, no request), ending where the run ends."""
+    from roboctrl.report.document import Report
+    from roboctrl.report.tour_animation import section_animation
+    from roboctrl.report.tour_context import Context
+
+    robot = URDFRobot.builtin("ur5")
+    report = Report("tour")
+    ctx = Context(robot, "ur5", report, tmp_path)
+    section_animation(ctx, report.section("3-D"))
+    assert [k for k, _ in report.sections[0].blocks].count("page") == 1
+    paths = report.write(tmp_path / "report")
+    requests = []
+    browser_page.page.on("request", lambda r: requests.append(r.url))
+    browser_page.goto(paths["html"])
+    (frame,) = [f for f in browser_page.page.frames if f != browser_page.page.main_frame]
+    frame.wait_for_function("window.viewer && viewer.animator.duration > 0")
+    page = frame.evaluate(SEEK, None)
+    browser_page.assert_clean()
+    assert requests == [paths["html"].resolve().as_uri()]
+    np.testing.assert_allclose(page["ee"], page["run"]["final_ee"], atol=1e-6)
+    assert page["run"]["t_final"] == pytest.approx(2.0)
