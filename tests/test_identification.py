@@ -415,3 +415,42 @@ def test_fourier_reference_runs_compiled_and_agrees_with_numpy():
     assert fast.backend != "numpy", fast.backend_reason
     np.testing.assert_allclose(fast.q, slow.q, atol=1e-10)
     np.testing.assert_allclose(fast.tau, slow.tau, atol=1e-8)
+
+
+# ---------------------------------------------------------------------------------------
+# physically consistent estimates (optional: the sdp extra)
+# ---------------------------------------------------------------------------------------
+def test_pseudo_inertia_of_a_point_mass_and_of_a_bad_link():
+    from roboctrl.identification import pseudo_inertia
+
+    # a point mass m at c: J = m [c; 1][c; 1]^T (rank one, PSD)
+    m, c = 2.0, np.array([0.3, -0.1, 0.2])
+    I = m * (c @ c * np.eye(3) - np.outer(c, c))
+    pi = [m, *(m * c), I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]]
+    np.testing.assert_allclose(pseudo_inertia(pi), m * np.outer(np.r_[c, 1.0], np.r_[c, 1.0]),
+                               atol=1e-14)
+    # Izz > Ixx + Iyy breaks the triangle inequality: not PSD
+    assert np.linalg.eigvalsh(pseudo_inertia([1.0, 0, 0, 0, 0.1, 0, 0.1, 0, 0, 0.5]))[0] < 0
+
+
+@pytest.mark.parametrize("name", ["2r", pytest.param("ur5", marks=pytest.mark.slow)])
+def test_consistent_estimate_is_physical_and_keeps_the_base_fit(name):
+    pytest.importorskip("cvxpy")
+    from roboctrl.identification import consistent_estimate, pseudo_inertia
+
+    robot = _urdf(name)
+    n = robot.n
+    lim = LIM2 if n == 2 else Limits(q_min=-2.5, q_max=2.5, dq_max=1.5, ddq_max=5.0, n=n)
+    base = base_parameters(robot)
+    data = _ideal(robot, limits=lim, period=8.0, dt=0.02)
+    W = stack_regressor(robot, data.q, data.dq, data.ddq)
+    sigma = np.full(n, 0.2)
+    tau = data.tau + sigma * np.random.default_rng(0).standard_normal(data.tau.shape)
+    # the minimum-norm least-squares π fits as well and is not physical
+    pinv = np.linalg.lstsq(W.reshape(-1, W.shape[-1]), tau.reshape(-1), rcond=None)[0]
+    assert min(np.linalg.eigvalsh(pseudo_inertia(pinv[10 * i:10 * i + 10]))[0]
+               for i in range(n)) < -1e-3
+    est = consistent_estimate(W, tau, base, links=n, sigma=sigma)
+    assert est.status == "optimal" and np.all(est.min_eigenvalues > -1e-8)
+    o = ols(base.regressor(W), tau)
+    assert np.all(np.abs(est.beta - o.beta) < 2.0 * o.std)
