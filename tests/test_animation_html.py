@@ -133,3 +133,34 @@ def test_the_ur5_tour_embeds_the_animation(browser_page, tmp_path):
     assert requests == [paths["html"].resolve().as_uri()]
     np.testing.assert_allclose(page["ee"], page["run"]["final_ee"], atol=1e-6)
     assert page["run"]["t_final"] == pytest.approx(2.0)
+
+
+def test_urdf_visuals_move_with_their_links(browser_page, tmp_path):
+    pytest.importorskip("trimesh")
+    from importlib.resources import files
+
+    from roboctrl.control import PD
+
+    text = (files("roboctrl") / "data" / "urdf" / "2r.urdf").read_text()
+    box = ('<visual><origin xyz="0.5 0 0" rpy="0 0 0"/><geometry><box size="1.0 0.1 0.1"/>'
+           '</geometry></visual>')
+    text = text.replace('<link name="link2">', '<link name="link2">' + box, 1)
+    (tmp_path / "arm.urdf").write_text(text)
+    robot = URDFRobot.from_file(tmp_path / "arm.urdf", gravity=[0.0, 0.0, 0.0])
+    res = simulate(robot, PD(20.0, 5.0, [0.7, -0.9]), 0.3, q0=[0.0, 0.0], dt=2e-3,
+                   backend="numpy")
+    page = tmp_path / "arm.html"
+    res.animate(page)
+    browser_page.goto(page)
+    browser_page.page.wait_for_function("window.viewer && viewer.animator.duration > 0")
+    got = browser_page.page.evaluate("""() => {
+        const a = viewer.animator; a.pause(); a.seek(a.duration);
+        const o = viewer.scene_tree.find(["meshcat", "roboctrl", "visual0"]).object;
+        return [o.position.toArray(), o.quaternion.toArray()];
+    }""")
+    browser_page.assert_clean()
+    q1, q12 = res.q[-1, 0], res.q[-1].sum()
+    # link2's frame: at the elbow, turned by q1 + q2 about z (closed form of the 2R)
+    np.testing.assert_allclose(got[0], [np.cos(q1), np.sin(q1), 0.0], atol=1e-6)
+    np.testing.assert_allclose(np.abs(got[1]), np.abs([0, 0, np.sin(q12 / 2), np.cos(q12 / 2)]),
+                               atol=1e-6)

@@ -141,6 +141,7 @@ def animation_html(result: SimulationResult, *, member: int | tuple[int, ...] | 
         cmds.append(SetObject(g.triad(0.08 * reach), path=path(f"frame{i}", "axes")))
         _track(anim, path(f"frame{i}"), t[idx], position=o[:, i],
                quaternion=_quat_of(F[:, i, :3, :3]))
+    _visuals(cmds, anim, robot, q[idx], t[idx], path)
     obj(g.Sphere(2.0 * r), 0x1F77B4, "ee")
     _track(anim, path("ee"), t[idx], position=o[:, -1])
     line(ee, 0x1F77B4, "trace")
@@ -186,6 +187,32 @@ def animation_html(result: SimulationResult, *, member: int | tuple[int, ...] | 
     return _PAGE.format(title=name, bundle=js.replace("</script", "<\\/script"),
                         data=json.dumps(data).replace("</", "<\\/"),
                         commands=json.dumps(blobs))
+
+
+def _visuals(cmds, anim, robot, q, times, path) -> None:
+    """The URDF's visual geometry (:func:`roboctrl.models.visuals.urdf_visuals`), each
+    element a mesh in its link's frame, moved with the link."""
+    if not hasattr(robot, "pinocchio_model"):
+        return
+    import meshcat.geometry as g
+    from meshcat.commands import SetObject, SetTransform
+
+    from ..models.visuals import link_poses, urdf_visuals
+
+    vis = urdf_visuals(robot)
+    if not vis:
+        return
+    names = {v[0] for v in vis}
+    poses = [link_poses(robot, qk, names) for qk in q]
+    for j, (name, T0, V, Fc) in enumerate(vis):
+        if name not in poses[0]:
+            continue
+        mat = g.MeshLambertMaterial(color=0xB0B0B0, opacity=0.6, transparent=True)
+        cmds.append(SetObject(g.TriangularMeshGeometry(V, Fc), mat, path(f"visual{j}", "mesh")))
+        cmds.append(SetTransform(T0, path(f"visual{j}", "mesh")))
+        T = np.stack([pk[name] for pk in poses])
+        _track(anim, path(f"visual{j}"), times, position=T[:, :3, 3],
+               quaternion=_quat_of(T[:, :3, :3]))
 
 
 def _translate_y(y: float) -> np.ndarray:
