@@ -192,7 +192,8 @@ def _agree(a, b, scale):
         x, y = getattr(a, name), getattr(b, name)
         assert (x is None) == (y is None), name
         if x is not None:
-            assert np.allclose(x, y, rtol=0, atol=1e-10 * scale.get(name, 1.0)), name
+            assert np.allclose(x, y, rtol=0, atol=1e-10 * scale.get(name, 1.0),
+                               equal_nan=True), name
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -280,3 +281,69 @@ def test_bad_simulate_arguments(kw, exc, match):
 def test_bad_parts(make, match):
     with pytest.raises((ParameterError, DimensionError), match=match):
         make()
+
+
+def test_a_diverging_member_stops_alone_on_both_paths():
+    robot = CartesianRobot(m=(M,), fv=(C,))
+    # K_P T_c² / M beyond the sampled loop's stability: member 1 diverges, member 0 not
+    law = PD(Kp=np.array([10.0, 4000.0])[:, None, None], Kd=1.0, q_d=[QD])
+    kw = dict(control_period=0.05, state_bound=1e3, on_failure="keep")
+    a = simulate(robot, law, 3.0, [0.0], backend="numpy", **kw)
+    b = simulate(robot, law, 3.0, [0.0], backend="compiled", **kw)
+    assert a.diverged.tolist() == b.diverged.tolist() == [False, True]
+    assert a.t_diverged[1] == b.t_diverged[1]
+    for r in (a, b):  # the failed member's samples from its failure on are NaN, all signals
+        assert np.isnan(r.tau_commanded[-1, 1]).all() and np.isnan(r.q[-1, 1]).all()
+    assert np.isfinite(a.q[:, 0]).all()
+    _agree(a.member(0), b.member(0), {"tau": 100.0, "tau_commanded": 100.0})
+
+
+def _head(res, k):
+    """The signals of ``res`` over its first ``k`` samples."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(**{name: None if getattr(res, name) is None else
+                              getattr(res, name)[:k] for name in SIGNALS if name !=
+                              "saturated_time"}, saturated_time=None)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ["feedback_linearization", "slotine_li", "pd", "paden_panja"])
+def test_compiled_agrees_with_numpy_for_more_laws(law):
+    from roboctrl.control import FeedbackLinearization, PadenPanja, SlotineLi
+    from roboctrl.trajectory import Sinusoid
+
+    robot = Planar2R()
+    ref = Sinusoid(offset=[0.0, 0.5], amplitude=0.4, omega=[1.0, 2.0])
+    wrong = robot.with_parameters(m=(1.4, 0.6))
+    ctrl = {"feedback_linearization": lambda: FeedbackLinearization(wrong, Kp=100.0, Kd=20.0,
+                                                                    reference=ref),
+            "slotine_li": lambda: SlotineLi(wrong, Kp=100.0, Kd=20.0, Gamma=2.0, reference=ref),
+            "pd": lambda: PD(Kp=50.0, Kd=10.0, q_d=[0.3, 0.2]),
+            "paden_panja": lambda: PadenPanja(wrong, Kp=100.0, Kd=20.0, reference=ref)}[law]()
+    for kw in CASES.values():  # a run may diverge (a rough estimate, a slow sample rate)
+        a = simulate(robot, ctrl, 1.0, [0.0, 0.5], backend="numpy", on_failure="keep", **kw)
+        b = simulate(robot, ctrl, 1.0, [0.0, 0.5], backend="compiled", on_failure="keep",
+                     **kw)
+        assert a.diverged == b.diverged
+        if a.diverged:  # the growth amplifies rounding: compare the first half of the run
+            assert abs(a.t_diverged - b.t_diverged) < 0.01
+            half = len(a.t[a.t < a.t_diverged / 2])
+            a, b = (_head(r, half) for r in (a, b))
+        _agree(a, b, {"tau": 100.0, "tau_commanded": 100.0, "limit_torque": 1e6})
+
+
+@pytest.mark.slow
+def test_compiled_agrees_with_numpy_with_a_contact_and_stops():
+    from roboctrl.simulation.environment import CompliantSurface
+
+    robot = Planar2R()
+    law = PDGravityCompensation(robot, Kp=200.0, Kd=30.0, q_d=[0.3, 0.9])
+    wall = CompliantSurface(point=[1.2, 0.0], normal=[-1.0, 0.0], stiffness=2000.0)
+    kw = dict(environment=wall, joint_limits=JointLimits(-1.0, 0.8), control_period=0.004,
+              actuator=Actuator(torque_limit=60.0), disturbance=[0.5, -0.2])
+    a = simulate(robot, law, 1.0, [0.0, 0.0], backend="numpy", **kw)
+    b = simulate(robot, law, 1.0, [0.0, 0.0], backend="compiled", **kw)
+    assert b.backend == "compiled"
+    _agree(a, b, {"tau": 100.0, "tau_commanded": 100.0, "limit_torque": 1e6})
+    assert np.allclose(a.extras["contact_force"], b.extras["contact_force"], atol=1e-6)

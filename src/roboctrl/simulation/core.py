@@ -37,7 +37,7 @@ from .._validate import as_array, as_positive, as_vector, check_finite, describe
 from ..errors import DimensionError, ModelError, ParameterError
 from .compiled import plan as compiled_plan
 from .failure import BAD_SAMPLE, NONFINITE_STEP, STEP_FAILED, settle, stiffness_hint
-from .hardware import Actuator, Hardware, JointLimits, Sensor, hardware
+from .hardware import Actuator, Hardware, JointLimits, Sensor, resolve
 from .loop import CHUNK_BYTES, stored_steps
 from .result import Reduction, SimulationResult, SimulationSummary
 
@@ -330,7 +330,7 @@ def simulate(
         np.shape(disturbance)[:-1] if disturbance is not None and not callable(disturbance)
         else (),
     )
-    hw = hardware(n, dt, control_period=control_period, control_delay=control_delay,
+    hw = resolve(n, dt, control_period=control_period, control_delay=control_delay,
                   actuator=actuator, sensor=sensor, joint_limits=joint_limits)
     if hw is not None and hw.sampled:
         batch = np.broadcast_shapes(batch, hw.batch_shape())

@@ -44,6 +44,15 @@ the cut-off must lie below the Nyquist frequency :math:`1/(2T_c)`.
 :math:`-\\max(0, k(q - u) + d\\dot q)` above the upper one (a stop pushes, never pulls),
 reported in ``result.limit_torque``. RK4 needs :math:`dt\\sqrt{k/M_{ii}} \\lesssim 2.8`.
 
+With the rest of :func:`roboctrl.simulate`: the stored ``tau`` is the applied torque
+(``tau_commanded`` the command before the actuator), ``torque_bound`` (which aborts a run)
+is checked on the applied torque, a ``disturbance`` and an ``environment`` act on the plant
+at every RK4 stage, and the sampled loop integrates with ``method="rk4"`` only. On the
+compiled path the parts run in the sampled member loop
+(:func:`roboctrl.simulation.loop.sampled_loop`), never in the 2R lane loop
+(``result.backend_reason`` says so); a run with joint stops only keeps the continuous
+member loop, with the stops in the plant's kernel (:func:`limits_kernel`).
+
 References: Franklin, Powell & Workman, *Digital Control of Dynamic Systems*, 3rd ed.,
 §4.3 (ZOH equivalents), §6.3 (Tustin's rule); Åström & Wittenmark, *Computer-Controlled
 Systems*, §7.
@@ -61,7 +70,8 @@ from numpy.typing import ArrayLike, NDArray
 from .._validate import as_array, check_finite, describe
 from ..errors import DimensionError, ParameterError
 
-__all__ = ["Actuator", "Sensor", "JointLimits", "VELOCITY_MODES", "Hardware", "hardware"]
+__all__ = ["Actuator", "Sensor", "JointLimits", "VELOCITY_MODES", "Hardware", "resolve",
+           "SamplerKernel", "sampler_kernel", "limits_kernel"]
 
 #: the velocity estimates a :class:`Sensor` offers the law
 VELOCITY_MODES = ("exact", "difference", "filtered")
@@ -328,7 +338,7 @@ class JointLimits:
 # -- the run's hardware, resolved for a robot of n joints ------------------------------------
 @dataclass(frozen=True, eq=False)
 class Hardware:
-    """What :func:`hardware` resolved for one run: the sample period as ``m`` integration
+    """What :func:`resolve` resolved for one run: the sample period as ``m`` integration
     steps, the delay, and the parts as per-joint arrays. ``sampled`` is False for a run
     with joint limits only (the law stays continuous)."""
 
@@ -386,7 +396,7 @@ def _multiple(name, period, dt):
     return int(m)
 
 
-def hardware(n: int, dt: float, *, control_period: Any = None, control_delay: Any = 0,
+def resolve(n: int, dt: float, *, control_period: Any = None, control_delay: Any = 0,
              actuator: Actuator | None = None, sensor: Sensor | None = None,
              joint_limits: JointLimits | None = None) -> Hardware | None:
     """Check the hardware arguments of :func:`roboctrl.simulate` for a robot of ``n``
