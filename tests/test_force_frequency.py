@@ -101,6 +101,12 @@ def test_cli_writes_the_figures(tmp_path, capsys):
     assert main(["analyse-force", str(EXAMPLES / "force_pi.toml"), "--plot", str(tmp_path)]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bode.png", "nyquist.png",
                                                          "root_locus.png"]
+    capsys.readouterr()
+    assert main(["analyse-force", str(EXAMPLES / "force_pi.toml"), "--plot", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--plot:" in err[0] and "bode.png" in err[0] and "--force" in err[0]
+    assert main(["analyse-force", str(EXAMPLES / "force_pi.toml"), "--plot", str(tmp_path),
+                 "--force"]) == 0
     f = tmp_path / "free.toml"
     f.write_text('[plant]\ntype = "mass_spring"\nm = 1.0\nk_e = 100.0\nd = 10.0\n'
                  '[controller]\ntype = "P"\nKp = "K_P"\n')

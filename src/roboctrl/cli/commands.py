@@ -309,6 +309,12 @@ def cmd_analyse_force(args: argparse.Namespace) -> int:
     from ..scenario.force import analyse_force_file
 
     report = analyse_force_file(args.file)
+    if getattr(args, "plot", None):
+        from ..plot.frequency import force_figure_names
+        from ..scenario.build import refuse_overwrite
+
+        refuse_overwrite([("--plot", pathlib.Path(args.plot) / n)
+                          for n in force_figure_names(report.gain)], args.force)
     print(report.to_markdown() if args.markdown else report.to_text())
     if getattr(args, "plot", None):
         from ..errors import ParameterError

@@ -135,6 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--markdown", action="store_true", help="print a worked solution in Markdown")
     f.add_argument("--plot", metavar="DIR", help="write the Bode, Nyquist and root-locus "
                    "figures (PNG) into this folder (the root locus over analysis.gain when named)")
+    f.add_argument("--force", action="store_true", help="overwrite existing --plot figures")
 
     w = _add(sub, "sweep", cmd_sweep, "run a gain sweep / Monte-Carlo study",
              "Run a scenario over a grid of gains and/or random model perturbations ([sweep] "

@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from ..analysis.force import ForceLoop
 
 __all__ = ["plot_bode", "plot_nyquist", "plot_root_locus", "plot_force_frequency",
-           "write_force_figures"]
+           "write_force_figures", "force_figure_names"]
 
 
 def plot_bode(loop: ForceLoop, ax: list[Axes] | None = None) -> Figure:
@@ -66,22 +66,26 @@ def plot_force_frequency(loop: ForceLoop, fig: Figure | None = None, gain: str |
     return fig
 
 
+def force_figure_names(gain: str | None = None) -> list[str]:
+    """The files :func:`write_force_figures` writes (for a refusal to overwrite them)."""
+    return ["bode.png", "nyquist.png", "root_locus.png"] if gain is None else \
+        [f"root_locus_{gain}.png"]
+
+
 def write_force_figures(loop: ForceLoop, directory: str | os.PathLike[str],
                         gain: str | None = None, dpi: int = 96) -> list[str]:
     """Write ``bode.png``, ``nyquist.png`` and ``root_locus.png`` (over :math:`kC`) of a
     numeric loop into ``directory``; with a symbolic ``gain`` (every other parameter a
     number) only ``root_locus_<gain>.png``. Returns the paths written."""
-    out = pathlib.Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
-    figures = {}
-    if gain is not None:
-        figures[f"root_locus_{gain}.png"] = lambda: loop.root_locus(gain=gain)
-    elif loop.parameters:
+    if gain is None and loop.parameters:
         raise ParameterError(f"loop: give numbers for {sorted(map(str, loop.parameters))} (or "
                              "name one as the gain) to draw its frequency response")
-    else:
-        figures = {"bode.png": loop.bode, "nyquist.png": loop.nyquist,
-                   "root_locus.png": loop.root_locus}
+    draw = {"bode.png": loop.bode, "nyquist.png": loop.nyquist,
+            "root_locus.png": loop.root_locus} if gain is None else {
+        f"root_locus_{gain}.png": lambda: loop.root_locus(gain=gain)}
+    figures = {name: draw[name] for name in force_figure_names(gain)}
+    out = pathlib.Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
     written = []
     for name, draw in figures.items():
         path = out / name
