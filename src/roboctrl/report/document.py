@@ -274,9 +274,10 @@ class Table:
                              f"<br><span class='unit'>{shown}</span></th>")
         body = "".join("<tr>" + "".join(self._html_cell(c) for c in r) + "</tr>"
                        for r in self.rows)
-        cap = f"<caption>{html.escape(self.caption)}</caption>" if self.caption else ""
-        return (f"<div class='table-wrap'><table>{cap}<thead><tr>{''.join(heads)}</tr></thead>"
-                f"<tbody>{body}</tbody></table></div>")
+        # the caption below the scrolling box, so that it wraps to the screen, not the table
+        cap = f"<p class='caption'>{html.escape(self.caption)}</p>" if self.caption else ""
+        return (f"<div class='table-wrap'><table><thead><tr>{''.join(heads)}</tr></thead>"
+                f"<tbody>{body}</tbody></table></div>{cap}")
 
 
 def _is_symbolic(x: Any) -> bool:
@@ -338,12 +339,12 @@ _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;max-width:1000px;margin:2em auto;
 padding:0 1em;color:#222;line-height:1.5}
 h1{border-bottom:2px solid #345;font-size:1.8em}h2{margin-top:2em;border-bottom:1px solid #ccc}
-.table-wrap{overflow-x:auto;max-width:100%;margin:1em 0}
+.table-wrap{overflow-x:auto;max-width:100%;margin:1em 0 .2em}
 table{border-collapse:collapse;font-size:90%}
 td,th{border:1px solid #bbb;padding:3px 8px;text-align:left;vertical-align:top}
 th{background:#eef}th .unit{font-weight:normal;color:#556;font-size:90%;white-space:nowrap}
-td.na{color:#888;text-align:center}td.num{text-align:right;font-variant-numeric:tabular-nums}
-caption{caption-side:bottom;font-style:italic;padding-top:4px;text-align:left}
+td.na{color:#888;text-align:center}td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+p.caption{font-style:italic;margin-top:0;font-size:90%}
 .eq{background:#f6f6fa;padding:6px 10px;border-left:3px solid #88a;overflow-x:auto;margin:1em 0}
 .eq math{font-size:115%}
 math[display=block]{margin:.3em 0}.math-block{display:block;overflow-x:auto;max-width:100%}
