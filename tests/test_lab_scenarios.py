@@ -154,3 +154,17 @@ def test_a_law_with_its_own_limit_follows_the_swept_actuator():
     res = sweep(robot, law, hardware={"torque_limit": [5.0, 10.0]}, t_final=0.5, q0=[0.0],
                 actuator=Actuator(torque_limit=10.0), metrics=["peak_torque"]).frame
     np.testing.assert_allclose(res["peak_torque"], [5.0, 10.0])
+
+
+def test_perturbations_of_a_robot_with_friction():
+    """The sweep names the wrapped model's parameters (m2) and keeps the friction."""
+    from roboctrl.models import with_friction
+    from roboctrl.study import prepare
+
+    robot = with_friction(Planar2R(), coulomb=0.5)
+    law = PDGravityCompensation(Planar2R(), 100.0, 20.0, [0.5, 0.2])
+    spec = prepare(robot, law, perturbations={"m2": [0.8, 1.2]}, t_final=1.0, q0=[0.0, 0.0],
+                   metrics=["final_error"])
+    moved = spec.build_robot({spec.variables[0]: 1.2})
+    assert isinstance(moved, FrictionModel) and moved.m == (1.0, 1.2)
+    assert moved.law == robot.law
