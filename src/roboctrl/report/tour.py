@@ -483,7 +483,7 @@ def summary_table(rows: Sequence[Row], caption: str = "") -> Table:
     if unstated:
         header.append("final error")
         units.append("not stated")
-    header.append("peak |τ|")
+    header.append("peak torque")
     units.append("N·m")
     if free:
         header.append("note")
