@@ -311,7 +311,7 @@ def test_zero_phase_filter_and_differences_recover_velocity_and_acceleration():
     ref = random_excitation(LIM2, period=6.0, seed=4)
     t = np.arange(0.0, 6.0, 1e-3)
     q, dq, ddq = ref.evaluate(t)
-    sensing = Sensing(counts_per_rev=2**18, q_noise=1e-5, cutoff=8.0)
+    sensing = Sensing(counts_per_rev=2**18, q_noise=1e-5, cutoff=8.0, decimate=1)
     rng = np.random.default_rng(0)
     meas = measure(t, sensing.quantise(q + 1e-5 * rng.standard_normal(q.shape)), np.zeros_like(q),
                    sensing)
@@ -454,3 +454,29 @@ def test_consistent_estimate_is_physical_and_keeps_the_base_fit(name):
     assert est.status == "optimal" and np.all(est.min_eigenvalues > -1e-8)
     o = ols(base.regressor(W), tau)
     assert np.all(np.abs(est.beta - o.beta) < 2.0 * o.std)
+
+
+def test_filtered_and_decimated_data_keep_the_reported_std_honest():
+    """Torque noise through the zero-phase filter is correlated; after the default
+    decimation the WLS standard deviations match the spread over 60 seeded experiments
+    (within 30 %: a Butterworth is no brick wall, and 60 runs know the spread to ~9 %);
+    without decimation they understate it several times."""
+    robot = Planar2R()
+    base = base_parameters(robot)
+    ref = random_excitation(LIM2, period=6.0, seed=3)
+    t = np.arange(0.0, 6.0, 1e-3)
+    data = ideal_measurements(robot, ref, t)
+    sigma = np.array([0.1, 0.03])
+    out = {}
+    for decimate in (None, 1):
+        sensing = Sensing(tau_noise=tuple(sigma), cutoff=8.0, decimate=decimate)
+        rng = np.random.default_rng(0)
+        betas, stds = [], []
+        for _ in range(60 if decimate is None else 20):
+            meas = measure(t, data.q, data.tau + sigma * rng.standard_normal(data.tau.shape), sensing)
+            est = wls(*regressor_data(robot, base, meas))
+            betas.append(est.beta)
+            stds.append(est.std)
+        out[decimate] = np.std(betas, axis=0, ddof=1) / np.mean(stds, axis=0)
+    assert np.all(np.abs(out[None] - 1.0) < 0.3), out[None]
+    assert np.all(out[1] > 3.0), out[1]

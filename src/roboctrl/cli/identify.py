@@ -9,7 +9,7 @@ The file's sections (each key checked, a bad value reported with its key path):
 - ``[excitation]`` — ``harmonics``, ``period`` [s], ``samples``, ``maxiter``, ``seed``
   (each optional; the section marks the file as an identification file);
 - ``[sensing]`` (optional; absent: noise-free data) — ``counts_per_rev``, ``q_noise``,
-  ``tau_noise``, ``cutoff`` [Hz], ``order``, ``seed``;
+  ``tau_noise``, ``cutoff`` [Hz], ``order``, ``seed``, ``decimate``;
 - ``[estimator]`` (optional) — ``method = "wls"`` or ``"ols"``, ``validation_seed``;
 - ``[simulation]`` (optional) — ``dt``.
 """
@@ -29,7 +29,7 @@ _SECTIONS = {
     "excitation": {"harmonics": "int", "period": "number", "samples": "int", "maxiter": "int",
                    "seed": "int"},
     "sensing": {"counts_per_rev": "int", "q_noise": "number", "tau_noise": "joint",
-                "cutoff": "number", "order": "int", "seed": "int"},
+                "cutoff": "number", "order": "int", "seed": "int", "decimate": "int"},
     "estimator": {"method": "string", "validation_seed": "int"},
     "simulation": {"dt": "number"},
 }
@@ -37,7 +37,8 @@ _RANGES = {  # integer keys: (smallest, largest)
     "excitation.harmonics": (2, 20), "excitation.samples": (4, 5000),
     "excitation.maxiter": (0, 10000), "excitation.seed": (0, 2**32 - 1),
     "sensing.counts_per_rev": (1, 2**40), "sensing.order": (1, 10),
-    "sensing.seed": (0, 2**32 - 1), "estimator.validation_seed": (0, 2**32 - 1),
+    "sensing.seed": (0, 2**32 - 1), "sensing.decimate": (1, 10**6),
+    "estimator.validation_seed": (0, 2**32 - 1),
 }
 
 

@@ -15,7 +15,14 @@ with :math:`B` a Butterworth low-pass of order ``order`` and cut-off :math:`f_c`
 phase lag, magnitude :math:`|B|^2`), :math:`D` the central difference
 (``numpy.gradient``) and :math:`\\rho = 2\\pi/\\text{counts}`. The torque passes the same
 filter as the positions ("parallel filtering"), so both sides of :math:`\\tau = Y\\beta` see
-the same distortion; a few filter lengths at both ends are dropped (``edge``).
+the same distortion; a few filter lengths at both ends are dropped (``edge``). The filtered
+noise is correlated over about :math:`1/(2f_c)`, so the samples are then decimated
+(``decimate``, default :math:`\\lfloor f_s/(1.5 f_c)\\rfloor`: "parallel decimation",
+Gautier 1997): the kept samples are nearly independent and :math:`\\sigma^2(W^TW)^{-1}` does not
+understate the spread by the square root of the correlation length. A sampled controller
+holds :math:`\\tau_k` over :math:`[t_k, t_{k+1})`; the central difference at :math:`t_k`
+averages the accelerations on both sides, so the torque paired with it is
+:math:`(\\tau_{k-1} + \\tau_k)/2`.
 
 With :mod:`roboctrl.simulation.hardware` the encoder model is the simulator's own
 ``Sensor`` (the controller then runs on the measured positions), see :func:`run_experiment`.
@@ -54,6 +61,10 @@ class Sensing:
         Order of the Butterworth filter (run twice by ``filtfilt``).
     seed : int
         Seed of the noise (``numpy.random.default_rng``).
+    decimate : int or None
+        Keep every ``decimate``-th filtered sample (``None``:
+        :math:`\\lfloor f_s/(1.5 f_c)\\rfloor`, so the kept samples' Nyquist frequency is
+        :math:`0.75 f_c` and the filtered noise on them nearly uncorrelated).
     """
 
     counts_per_rev: int | None = None
@@ -62,6 +73,7 @@ class Sensing:
     cutoff: float = 10.0
     order: int = 4
     seed: int = 0
+    decimate: int | None = None
 
     def __post_init__(self) -> None:
         if self.counts_per_rev is not None and (
@@ -81,6 +93,10 @@ class Sensing:
                                  f"joint, got {self.tau_noise!r}")
         if isinstance(self.order, bool) or not isinstance(self.order, int) or not 1 <= self.order <= 10:
             raise ParameterError(f"sensing.order: expected an integer in [1, 10], got {self.order!r}")
+        if self.decimate is not None and (isinstance(self.decimate, bool) or not isinstance(
+                self.decimate, int) or self.decimate < 1):
+            raise ParameterError(f"sensing.decimate: expected an integer ≥ 1 or None, got "
+                                 f"{self.decimate!r}")
 
     @property
     def resolution(self) -> float:
@@ -133,7 +149,7 @@ def measure(t: ArrayLike, q_measured: ArrayLike, tau_measured: ArrayLike, sensin
 
     ``q_measured`` and ``tau_measured`` are what the sensors gave (quantised, noisy), at
     the uniform times ``t``; ``edge`` samples are dropped at both ends (default: three
-    periods of the cut-off, :math:`3/(f_c T_s)`).
+    periods of the cut-off, :math:`3/(f_c T_s)`), then every ``sensing.decimate``-th is kept.
     """
     from scipy.signal import butter, filtfilt
 
@@ -158,7 +174,9 @@ def measure(t: ArrayLike, q_measured: ArrayLike, tau_measured: ArrayLike, sensin
     dq = np.gradient(qf, dt, axis=0)
     ddq = np.gradient(dq, dt, axis=0)
     tf = filtfilt(b, a, tau, axis=0)
-    keep = slice(edge, q.shape[0] - edge)
+    step = (max(1, int(1.0 / (1.5 * sensing.cutoff * dt))) if sensing.decimate is None
+            else sensing.decimate)
+    keep = slice(edge, q.shape[0] - edge, step)
     return Measurements(t=t[keep], q=qf[keep], dq=dq[keep], ddq=ddq[keep], tau=tf[keep])
 
 
@@ -228,5 +246,8 @@ def run_experiment(robot: Any, reference: Any, *, sensing: Sensing | None = None
     q_meas = getattr(res, "q_measured", None)
     if q_meas is None:
         q_meas = sensing.quantise(res.q + sensing.q_noise * rng.standard_normal(res.q.shape))
-    tau = res.tau + sensing.tau_sigma(robot.n) * rng.standard_normal(res.tau.shape)
+    tau = np.asarray(res.tau, dtype=float)
+    if sensor is not None:  # a sampled controller: τ_k is held over [t_k, t_k+1)
+        tau = np.concatenate([tau[:1], 0.5 * (tau[1:] + tau[:-1])])
+    tau = tau + sensing.tau_sigma(robot.n) * rng.standard_normal(tau.shape)
     return measure(res.t, q_meas, tau, sensing)

@@ -78,8 +78,10 @@ def section_identification(ctx: Context, sec: Section) -> None:
              f"({TOUR_SENSING['counts_per_rev']} counts per revolution, noise "
              f"{TOUR_SENSING['q_noise']:g} rad) and the torque sensors (noise "
              f"{TOUR_SENSING['tau_noise']:g} N m) are sampled at 1 kHz; positions and "
-             f"torques pass a zero-phase Butterworth filter at {TOUR_SENSING['cutoff']:g} Hz "
-             "and velocities and accelerations are central differences.")
+             f"torques pass a zero-phase Butterworth filter at {TOUR_SENSING['cutoff']:g} Hz, "
+             "velocities and accelerations are central differences, and the filtered samples "
+             "are decimated so that their noise is nearly uncorrelated (the reported standard "
+             "deviations then hold: the last column stays of order one).")
     identification_section(sec, res)
     ref = Sinusoid(offset=[0.0, 0.5], amplitude=[0.8, 0.6], omega=[1.5, 2.0])
     q0 = ref.evaluate(0.0)[0] + 0.1
