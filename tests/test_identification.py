@@ -387,14 +387,15 @@ def test_identify_2r_end_to_end_noise_free():
 
 @pytest.mark.slow
 def test_identify_2r_end_to_end_noisy():
-    """Encoders, torque noise, zero-phase filter: within 1 % (the filter's and the
-    sampled controller's bias dominate the reported standard deviations)."""
+    """Encoders, torque noise, zero-phase filter, decimation: within 1 %, and within four
+    reported standard deviations of the truth."""
     robot = Planar2R()
     noisy = identify(robot, LIM2, period=6.0, harmonics=4, samples=40, maxiter=10,
                      sensing=Sensing(counts_per_rev=2**16, q_noise=1e-4, tau_noise=0.05,
                                      cutoff=8.0))
     rel = np.abs(noisy.estimate.beta - noisy.true_beta) / noisy.true_beta
     assert np.all(rel < 1e-2) and np.all(noisy.prediction.relative_rms < 0.02)
+    assert np.all(np.abs(noisy.estimate.beta - noisy.true_beta) < 4 * noisy.estimate.std)
     assert "| `a1` |" in noisy.to_markdown() and "<table>" in noisy.to_html()
     import matplotlib
 
