@@ -18,7 +18,7 @@ CASES = [(None, None), ("clamping", None), ("back-calculation", 0.5)]
 def _step(anti_windup, k_aw, backend):
     law = PID(Kp=100.0, Ki=400.0, Kd=20.0, q_d=[1.0], torque_limit=LIMIT,
               anti_windup=anti_windup, k_aw=k_aw)
-    return simulate(ROBOT, law, 3.0, [0.0], backend=backend)
+    return simulate(ROBOT, law, 3.0, [0.0], dt=2e-3, backend=backend)
 
 
 @pytest.fixture(scope="module")
@@ -33,12 +33,12 @@ def test_saturated_step_winds_up_without_anti_windup(runs):
     # the plain integrator winds up (to > 3 rad s) and the loop falls into a limit cycle
     # of saturated swings; with anti-windup the integrator stays small and the joint settles
     z_plain = np.abs(plain.z).max()
-    assert z_plain > 3.0 and np.abs(plain.q[-500:, 0] - 1.0).max() > 1.0
+    assert z_plain > 3.0 and np.abs(plain.q[-250:, 0] - 1.0).max() > 1.0
     for aw in ("clamping", "back-calculation"):
         a = runs[aw][0]
         assert np.abs(a.z).max() < 0.1 * z_plain, aw
         assert a.q.max() - 1.0 < 0.25 * (plain.q.max() - 1.0), aw  # smaller overshoot
-        assert np.abs(a.q[-500:, 0] - 1.0).max() < 3e-3, aw
+        assert np.abs(a.q[-250:, 0] - 1.0).max() < 3e-3, aw
     # the clamped integrator does not move while saturated with e·v > 0 (from t = 0)
     clamp = runs["clamping"][0]
     sat = np.abs(clamp.tau[:, 0]) >= LIMIT

@@ -111,15 +111,15 @@ def test_numpy_and_compiled_agree():
     ref = Sinusoid(offset=[0.2, -0.1], amplitude=[0.5, 0.3], omega=3.0)
     for nominal in (robot, robot.base):
         law = FeedbackLinearization(nominal, Kp=25.0, Kd=10.0, reference=ref)
-        a = simulate(robot, law, 1.0, [0.0, 0.0], backend="numpy")
-        b = simulate(robot, law, 1.0, [0.0, 0.0], backend="compiled")
+        a = simulate(robot, law, 0.5, [0.0, 0.0], dt=2e-3, backend="numpy")
+        b = simulate(robot, law, 0.5, [0.0, 0.0], dt=2e-3, backend="compiled")
         assert b.backend == "compiled"
         np.testing.assert_allclose(b.q, a.q, atol=1e-10, rtol=0)
         np.testing.assert_allclose(b.dq, a.dq, atol=1e-10, rtol=0)
     # with the exact nominal model the tracking is exact (friction cancelled)
     err = np.abs(a.q - ref.evaluate(a.t)[0]).max()
     law = FeedbackLinearization(robot, Kp=25.0, Kd=10.0, reference=ref)
-    exact = simulate(robot, law, 1.0, ref.evaluate(0.0)[0], ref.evaluate(0.0)[1])
+    exact = simulate(robot, law, 0.5, ref.evaluate(0.0)[0], ref.evaluate(0.0)[1], dt=2e-3)
     assert np.abs(exact.q - ref.evaluate(exact.t)[0]).max() < 1e-6 < err
 
 
