@@ -481,3 +481,27 @@ def test_filtered_and_decimated_data_keep_the_reported_std_honest():
         out[decimate] = np.std(betas, axis=0, ddof=1) / np.mean(stds, axis=0)
     assert np.all(np.abs(out[None] - 1.0) < 0.3), out[None]
     assert np.all(out[1] > 3.0), out[1]
+
+
+def test_urdf_robot_with_identified_parameters_has_the_true_dynamics():
+    """robot.with_parameters(parameters=a) with T a = β̂ and the rest from a wrong CAD
+    prior: a different standard vector, the same torque everywhere."""
+    from roboctrl.identification import identified_model
+
+    robot = _urdf("2r")
+    base = base_parameters(robot)
+    W, tau = regressor_data(robot, base, _ideal(robot, dt=0.02))
+    beta = ols(W, tau).beta
+    q, dq, ddq = random_states(robot, 5, rng=4)
+    # a CAD model 10 % heavy: the corrected bodies stay rigid, a URDF robot comes back;
+    # 30 % heavy: the corrected first body breaks the triangle inequality (its unidentified
+    # I_yy kept, its I_zz lowered), the estimate stays an IdentifiedModel
+    for scale, kind in ((1.1, "URDFRobot"), (1.3, "IdentifiedModel")):
+        cad = robot.with_parameters(scale=scale)
+        a = base.standard(beta, cad.parameters)
+        np.testing.assert_allclose(base.beta(a), beta, atol=1e-10)
+        assert np.abs(a - robot.parameters).max() > 1e-2  # unidentifiable parts: the CAD's
+        model = identified_model(cad, base, beta)
+        assert type(model).__name__ == kind
+        np.testing.assert_allclose(model.inverse_dynamics(q, dq, ddq),
+                                   robot.inverse_dynamics(q, dq, ddq), atol=1e-8)

@@ -32,7 +32,14 @@ from .estimation import Estimate, estimate, ols, wls
 from .excitation import Excitation, Limits, condition_number, fourier_basis, optimise_excitation
 from .measurement import Measurements, Sensing, ideal_measurements, measure, run_experiment
 from .model import IdentifiedModel, IdentifiedPlanar2R, identified_planar2r
-from .validation import Identification, Prediction, identify, predict, regressor_data
+from .validation import (
+    Identification,
+    Prediction,
+    identified_model,
+    identify,
+    predict,
+    regressor_data,
+)
 
 __all__ = [
     "RANK_RTOL", "BaseParameters", "base_parameters", "random_states", "span_ranks",
@@ -42,5 +49,5 @@ __all__ = [
     "Excitation", "Limits", "condition_number", "fourier_basis", "optimise_excitation",
     "Measurements", "Sensing", "ideal_measurements", "measure", "run_experiment",
     "IdentifiedModel", "IdentifiedPlanar2R", "identified_planar2r",
-    "Identification", "Prediction", "identify", "predict", "regressor_data",
+    "Identification", "Prediction", "identify", "identified_model", "predict", "regressor_data",
 ]

@@ -138,6 +138,19 @@ class BaseParameters:
             raise DimensionError(f"a: expected {self.size} standard parameters, got shape {a.shape}")
         return a @ self.T.T
 
+    def standard(self, beta: ArrayLike, prior: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Standard parameters with base set ``beta``, nearest to ``prior`` (default zero):
+        :math:`a = a_0 + T^+(\\beta - T a_0)`, so :math:`T a = \\beta` and the directions
+        the torque does not see keep the prior's values (e.g. a CAD model's)."""
+        beta = check_finite("beta", as_array("beta", beta))
+        if beta.shape != (self.rank,):
+            raise DimensionError(f"beta: expected shape ({self.rank},), got shape {beta.shape}")
+        a0 = np.zeros(self.size) if prior is None else check_finite("prior", as_array("prior", prior))
+        if a0.shape != (self.size,):
+            raise DimensionError(f"prior: expected shape ({self.size},), got shape {a0.shape}")
+        T = self.T
+        return a0 + np.linalg.pinv(T) @ (beta - T @ a0)
+
     def regressor(self, Y: ArrayLike) -> NDArray[np.float64]:
         """:math:`Y_B`, the base columns of a full regressor (shape ``(..., n, p)``)."""
         Y = np.asarray(Y, dtype=float)

@@ -27,7 +27,8 @@ from .excitation import Excitation, Limits, optimise_excitation, random_excitati
 from .measurement import Measurements, Sensing, run_experiment
 from .model import IdentifiedModel, identified_planar2r
 
-__all__ = ["Prediction", "Identification", "predict", "regressor_data", "identify"]
+__all__ = ["Prediction", "Identification", "predict", "regressor_data", "identify",
+           "identified_model"]
 
 
 def regressor_data(template: Any, base: BaseParameters, data: Measurements
@@ -199,14 +200,27 @@ def identify(robot: Any, limits: Limits, *, template: Any = None, sensing: Sensi
     true = None
     if len(robot.parameters) == base.size and tuple(robot.parameter_names) == base.names:
         true = base.beta(robot.parameters)
+    model = identified_model(template, base, est.beta)
+    return Identification(base=base, excitation=exc, estimate=est, true_beta=true,
+                          prediction=pred, model=model)
+
+
+def identified_model(template: Any, base: BaseParameters, beta: NDArray[np.float64]) -> Any:
+    """The identified model in the template's own class where it can take the estimate:
+    the 2R with :math:`a_1 \\dots a_5` (:func:`identified_planar2r`); a URDF robot with
+    standard parameters of base set :math:`\\hat\\beta` nearest to its own
+    (:meth:`BaseParameters.standard`; ``robot.with_parameters(parameters=...)``, refused
+    when they are no rigid bodies); else :class:`IdentifiedModel`."""
     from ..models.planar2r import Planar2R
 
     if isinstance(template, Planar2R) and base.rank == base.size:
-        model = identified_planar2r(template, est.beta)
-    else:
-        model = IdentifiedModel(template, base, est.beta)
-    return Identification(base=base, excitation=exc, estimate=est, true_beta=true,
-                          prediction=pred, model=model)
+        return identified_planar2r(template, beta)
+    if hasattr(template, "inertial_parameters"):
+        try:
+            return template.with_parameters(parameters=base.standard(beta, template.parameters))
+        except ValueError:  # not a rigid body (ParameterError): keep the estimate as it is
+            pass
+    return IdentifiedModel(template, base, beta)
 
 
 def _reseeded(sensing: Sensing, seed: int) -> Sensing:
