@@ -13,7 +13,7 @@ DEV    := $(VENV)/.installed-dev
 $(RUN): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(PIP) -e ".[urdf]"
+	$(PIP) -e ".[urdf,viz]"
 	@touch $(RUN)
 
 $(DEV): $(RUN)
