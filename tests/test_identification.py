@@ -179,6 +179,12 @@ def test_numeric_base_of_pinocchio_spans_the_symbolic_base_ur5():
     q, dq, ddq = random_states(flat, 40, rng=2)
     WB = base_parameters(flat).regressor(stack_regressor(flat, q, dq, ddq))
     assert span_ranks(WB, stack_regressor(sym, q, dq, ddq)) == (34, 34, 34)
+    heavy = _urdf("ur5")
+    symg = derive(CATALOG["ur5"](), structural_zeros=False).numeric()
+    W = stack_regressor(heavy, q, dq, ddq)
+    r1, r2, r12 = span_ranks(base_parameters(heavy).regressor(W), stack_regressor(symg, q, dq, ddq))
+    assert (r1, r12) == (36, r2) and r2 > r1
+    assert span_ranks(W, stack_regressor(symg, q, dq, ddq))[0] == 36  # the full regressor too
 
 
 def test_base_parameters_input_errors():

@@ -246,7 +246,8 @@ def base_parameters(model: Any = None, *, W: ArrayLike | None = None, samples: i
 
 def span_ranks(W1: ArrayLike, W2: ArrayLike, rtol: float = RANK_RTOL) -> tuple[int, int, int]:
     """Ranks of :math:`W_1`, :math:`W_2` and :math:`[W_1\\ W_2]` (same rows, unit-norm
-    columns, singular values above ``rtol`` times the largest): the column spaces are equal
+    columns, a column of norm at most :data:`ZERO_RTOL` of the largest left out, singular
+    values above ``rtol`` times the largest): the column spaces are equal
     when all three agree, and :math:`\\mathrm{span}\\,W_1 \\subseteq \\mathrm{span}\\,W_2`
     when the last two do."""
     A, B = _flat(W1), _flat(W2)
@@ -255,7 +256,8 @@ def span_ranks(W1: ArrayLike, W2: ArrayLike, rtol: float = RANK_RTOL) -> tuple[i
 
     def rank(M):
         nrm = np.linalg.norm(M, axis=0)
-        M = M[:, nrm > 0] / nrm[nrm > 0]
+        keep = nrm > ZERO_RTOL * nrm.max(initial=0.0)  # rounding-level columns are zero
+        M = M[:, keep] / nrm[keep]
         s = np.linalg.svd(M, compute_uv=False)
         return int(np.sum(s > rtol * s[0])) if s.size else 0
 
