@@ -102,7 +102,8 @@ def pinocchio_cpp_w3(data, urdf, q0, T, B, threads, repeats, log=None):
     except RuntimeError as exc:
         return [unavailable(str(exc), **base, method=f"{_cpp.label()} batch")]
     return [{**base, "method": f"{_cpp.label()} RK4 dt=1ms, {d['method']}, {d['threads']} "
-             f"thread(s)", "threads": d["threads"], "wall_s": d["wall_s"], "cpu_s": d["cpu_s"],
+             f"thread(s) (OpenMP team of {d.get('team', '?')})", "threads": d["threads"],
+             "wall_s": d["wall_s"], "cpu_s": d["cpu_s"],
              "robot_steps_per_s": d["robot_steps_per_s"], "max_final_err": d["max_final_err"]}
             for d in lines[1:]]
 

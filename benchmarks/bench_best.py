@@ -58,13 +58,16 @@ REUSE_KEYWORD = "reuse_dynamics"
 
 
 def cpu_model():
+    """The CPU's model name and the vector extensions -march=native may use."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        info = Path("/proc/cpuinfo").read_text().splitlines()
     except OSError:
-        pass
-    return platform.processor() or platform.machine()
+        return platform.processor() or platform.machine()
+    name = next((s.split(":", 1)[1].strip() for s in info if s.startswith("model name")),
+                platform.machine())
+    flags = next((s.split(":", 1)[1].split() for s in info if s.startswith("flags")), [])
+    have = [f for f in ("avx2", "fma", "avx512f") if f in flags]
+    return f"{name} ({', '.join(have) or 'no AVX2'})"
 
 
 def git_rev():

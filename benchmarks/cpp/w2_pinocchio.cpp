@@ -294,6 +294,7 @@ int main(int argc, char ** argv) {
       for (double ntd : parse_list(opt["threads"])) {
         const int nt = (int)ntd;
         std::vector<double> errs(B);
+        int team = 0;  // the threads OpenMP actually ran
         double best = std::numeric_limits<double>::infinity(), best_cpu = 0.0;
         for (int r = 0; r <= repeats; ++r) {  // round 0 warms up on a short run
           const long st = r == 0 ? std::min<long>(steps, 20) : steps;
@@ -301,6 +302,8 @@ int main(int argc, char ** argv) {
 #pragma omp parallel num_threads(nt)
           {
             Loop loop(model, Variant::RneaAba, q0, kp, kd);
+#pragma omp single
+            team = omp_get_num_threads();
 #pragma omp for schedule(static)
             for (int b = 0; b < B; ++b) {
               loop.kp = B > 1 ? lo + (hi - lo) * b / (B - 1) : lo;
@@ -313,11 +316,11 @@ int main(int argc, char ** argv) {
         }
         double emax = 0.0;
         for (double e : errs) emax = std::max(emax, e);
-        std::printf("{\"event\": \"w3\", \"threads\": %d, \"batch\": %d, \"sim_time\": %.17g, "
+        std::printf("{\"event\": \"w3\", \"threads\": %d, \"team\": %d, \"batch\": %d, \"sim_time\": %.17g, "
                     "\"method\": \"%s, member after member, OpenMP static schedule over members\", "
                     "\"repeats\": %d, \"wall_s\": %.9g, \"cpu_s\": %.9g, \"robot_steps_per_s\": %.6g, "
                     "\"max_final_err\": %.6g}\n",
-                    nt, B, T, variant_name(Variant::RneaAba), repeats, best, best_cpu,
+                    nt, team, B, T, variant_name(Variant::RneaAba), repeats, best, best_cpu,
                     (double)B * steps / best, emax);
       }
     } else {
