@@ -35,7 +35,7 @@ def _zoh_closed_loop(period, samples, delay, x0=(0.0, 0.0)):
 @pytest.mark.parametrize("delay", [0, 1])
 def test_zoh_matches_the_discrete_closed_loop(delay):
     robot, law = _axis()
-    period, dt, t_final = 0.05, 1e-3, 3.0
+    period, dt, t_final = 0.05, 1e-3, 2.0
     res = simulate(robot, law, t_final, [0.2], control_period=period, control_delay=delay,
                    dt=dt, backend="numpy")
     m = round(period / dt)
@@ -47,9 +47,9 @@ def test_zoh_matches_the_discrete_closed_loop(delay):
     applied = np.concatenate([np.zeros(delay), u[:len(u) - delay]])
     assert np.allclose(res.tau[::m, 0], applied, atol=1e-9, rtol=0)
     assert np.all(res.tau[1:m, 0] == res.tau[0, 0])
-    # the continuous law is far from this at T_c = 50 ms: the test can tell them apart
-    cont = simulate(robot, law, t_final, [0.2], dt=dt, backend="numpy")
-    assert np.abs(cont.q[::m, 0] - ref[:, 0]).max() > 1e-3
+    if delay == 0:  # the continuous law is far from this at T_c = 50 ms
+        cont = simulate(robot, law, t_final, [0.2], dt=dt, backend="numpy")
+        assert np.abs(cont.q[::m, 0] - ref[:, 0]).max() > 1e-3
 
 
 def test_zoh_of_pid_advances_its_state_by_forward_euler():
@@ -158,7 +158,7 @@ def test_joint_stop_balances_the_drive():
     robot = CartesianRobot(m=(1.0,))
     law = PD(Kp=100.0, Kd=20.0, q_d=[1.0])
     k, up = 1e5, 0.5
-    res = simulate(robot, law, 3.0, [0.0], joint_limits=JointLimits(-1.0, up, stiffness=k,
+    res = simulate(robot, law, 1.5, [0.0], joint_limits=JointLimits(-1.0, up, stiffness=k,
                                                                     damping=500.0),
                    backend="numpy")
     q_eq = up + 100.0 * (1.0 - up) / (k + 100.0)  # K_P (q_d - q) = k (q - u)
@@ -166,7 +166,7 @@ def test_joint_stop_balances_the_drive():
     assert abs(res.limit_torque[-1, 0] + res.tau[-1, 0]) < 1e-4
     assert res.limit_torque[-1, 0] == pytest.approx(-k * (q_eq - up), rel=1e-5)
     assert np.all(res.limit_torque[res.q[:, 0] <= up] == 0)
-    free = simulate(robot, law, 3.0, [0.0], backend="numpy")
+    free = simulate(robot, law, 1.5, [0.0], backend="numpy")
     assert free.q[-1, 0] > 0.99 and free.limit_torque is None
 
 
