@@ -14,7 +14,15 @@ __all__ = ["main", "build_parser"]
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    pass
+    """Adds "(default: …)" only where it tells something: not to a flag (store_true), a
+    default of None, or a help text that states its default already."""
+
+    def _get_help_string(self, action):
+        help_ = action.help or ""
+        if ("default" in help_ or action.default is None or action.nargs == 0
+                or action.default is argparse.SUPPRESS):
+            return help_
+        return super()._get_help_string(action)
 
 
 def _add(sub, name, func, help_, description, epilog=""):
@@ -69,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
              "Run every capability of the library (regulation with its conditions, iterative "
              "learning, tracking with an exact and a wrong model, adaptive, Cartesian and "
              "task-frame control, constrained/reduced dynamics, force loops, impedance, hybrid, "
-             "visual servoing), print a summary table and write report.html (self-contained) "
+             "visual servoing, the digital controller on an imperfect robot, dynamic "
+             "identification, the arm in 3-D), print a summary table and write report.html (self-contained) "
              "and report.md into the output folder.")
     t.add_argument("--out", default="report",
                    help="output folder (the tour's own: its report files are rewritten)")
@@ -80,17 +89,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes running the sections side by side (default: one "
                         "per core, at most 4; 1 runs them in this process)")
     t.add_argument("--only", action="append", default=None, metavar="PREFIX",
-                   help="run only the sections whose title starts with PREFIX (e.g. §8; "
-                        "repeatable)")
+                   help="run only the sections whose title starts with PREFIX (e.g. §8 or "
+                        "'From the formulary'; repeatable)")
 
     s = _add(sub, "simulate", cmd_simulate, "simulate a scenario file",
              "Build the robot, the nominal model, the law and the reference of a TOML scenario "
              "file ([robot], optional [nominal], [law], optional [reference] and [environment], "
-             "[simulation]), simulate the closed loop and print a summary (final and RMS error, "
-             "peak torque). Outputs named in [output] (plot, csv, json, gif) are written "
-             "inside the file's folder (or --out DIR); an existing file is kept unless "
-             "--force. After a divergence (exit status 1) the outputs hold the run up to it. "
-             "Examples of every law: the examples/ folder.")
+             "[simulation]; the lab's optional [control] period and delay, [actuator], "
+             "[sensor], [joint_limits], [robot.friction]), simulate the closed loop and print a "
+             "summary (final and RMS error, peak torque). Outputs named in [output] (plot, "
+             "csv, json, gif) are written inside the file's folder (or --out DIR); an "
+             "existing file is kept unless --force. After a divergence (exit status 1) the "
+             "outputs hold the run up to it. Examples of every law: the examples/ folder.")
     s.add_argument("file", help="scenario TOML file")
     s.add_argument("--plot", metavar="PNG", help="also write the time-series figure here")
     s.add_argument("--animate", nargs="?", const="", default=None, metavar="HTML",
@@ -139,7 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     w = _add(sub, "sweep", cmd_sweep, "run a gain sweep / Monte-Carlo study",
              "Run a scenario over a grid of gains and/or random model perturbations ([sweep] "
-             "section), print a summary and write the per-sample table (CSV) and plots.")
+             "section; [sweep.hardware] makes control_period, torque_limit or rate_limit an "
+             "axis), print a summary and write the per-sample table (CSV) and plots.")
     w.add_argument("file", help="sweep TOML file")
     w.add_argument("--out", default="sweep", help="output folder")
     w.add_argument("--force", action="store_true",
