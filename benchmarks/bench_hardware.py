@@ -21,14 +21,28 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import DT, Q0_2R, T_W2, best_of, emit  # noqa: E402
+from _common import DT, Q0_2R, T_W2, emit  # noqa: E402
 from _workloads import w2_2r  # noqa: E402
 
 import roboctrl  # noqa: E402
 from roboctrl import Actuator, JointLimits, Sensor  # noqa: E402
+
+
+def best_run(fn, repeats):
+    """``(wall, cpu, result)`` of the fastest of ``repeats`` calls of ``fn`` (its own
+    result, so the loop's time is that of the same run)."""
+    best = (float("inf"), float("nan"), None)
+    for _ in range(repeats):
+        c0, t0 = time.process_time(), time.perf_counter()
+        res = fn()
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        if wall < best[0]:
+            best = (wall, cpu, res)
+    return best
 
 
 def everything():
@@ -55,8 +69,8 @@ def main(argv=None):
     walls = {}
     for name, kw in cases.items():
         roboctrl.simulate(robot, law, 0.01, q0, dt=DT, **kw)  # compile / load the cache
-        wall, cpu, res = best_of(lambda kw=kw: roboctrl.simulate(robot, law, T, Q0_2R, dt=DT,
-                                                                  **kw), args.repeats)
+        wall, cpu, res = best_run(lambda kw=kw: roboctrl.simulate(robot, law, T, Q0_2R, dt=DT,
+                                                                   **kw), args.repeats)
         walls[name] = wall
         emit(workload="W2+hardware", case=name, robot="2r", backend=res.backend,
              loop=res.backend_reason or "lane loop", sim_time=T, wall_s=wall, cpu_s=cpu,
