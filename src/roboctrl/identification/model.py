@@ -121,6 +121,16 @@ class IdentifiedModel(ModelBase):
     def friction(self, dq: ArrayLike) -> NDArray[np.float64]:
         return self.fv * self._q(dq, "dq")
 
+    def inverse_dynamics(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> NDArray[np.float64]:
+        """:math:`Y_B(q, \\dot q, \\dot q, \\ddot q)\\hat\\beta`, one regressor evaluation."""
+        q, dq, ddq = self._q(q), self._q(dq, "dq"), self._q(ddq, "ddq")
+        return self._tau(q, dq, dq, ddq)
+
+    def bias(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
+        """:math:`Y_B(q, \\dot q, \\dot q, 0)\\hat\\beta = c + g + F_v\\dot q`."""
+        q, dq = self._q(q), self._q(dq, "dq")
+        return self._tau(q, dq, dq, np.zeros_like(dq))
+
     def potential_energy(self, q: ArrayLike) -> NDArray[np.float64]:
         q = self._q(q)
         s = 0.5 * (_NODES + 1.0)
