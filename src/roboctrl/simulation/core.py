@@ -766,11 +766,9 @@ def _run_sampled(robot, controller, hw: Hardware, disturbance, environment, x0, 
     period, m, d = hw.m * h, hw.m, hw.delay
     noise = hw.noise(B, steps).transpose(1, 0, 2).reshape((-1,) + batch + (n,)) \
         if hw.noisy else None
-    rho = hw.resolution if hw.resolution is not None and np.any(hw.resolution) else None
+    quantise = hw.sensor.quantise if hw.resolution is not None and np.any(hw.resolution) \
+        else None
     a, b = hw.filter_coefficients(period)
-    lim = hw.torque_limit if hw.actuator is not None else None
-    step = None if lim is None or not np.any(np.isfinite(hw.rate_limit)) \
-        else hw.rate_limit * period
     external = _external(robot, disturbance, environment, hw.joint_limits)
     torque, forward_dynamics = controller.torque, robot.forward_dynamics
     derivative = controller.state_derivative if controller.state_size else None
@@ -803,9 +801,8 @@ def _run_sampled(robot, controller, hw: Hardware, disturbance, environment, x0, 
                 x[..., 2 * n:] += period * dz
             q, dq, z = x[..., :n], x[..., n:2 * n], x[..., 2 * n:]
             qm = q if noise is None else q + noise[s]
-            if rho is not None:
-                qm = np.where(rho > 0, rho * np.floor(qm / np.where(rho > 0, rho, 1.0) + 0.5),
-                              qm)
+            if quantise is not None:
+                qm = quantise(qm, n)
             if hw.velocity == "exact":
                 dqm = dq
             else:
@@ -823,10 +820,8 @@ def _run_sampled(robot, controller, hw: Hardware, disturbance, environment, x0, 
                 queue.append(u)
                 u = queue.pop(0)
             command = u
-            if lim is not None:
-                u = np.minimum(np.maximum(u, -lim), lim)
-                if step is not None:
-                    u = np.minimum(np.maximum(u, applied - step), applied + step)
+            if hw.actuator is not None:
+                u = hw.actuator.apply(u, applied, period, n)
                 sat = u != command
             applied = _fit(u, batch + (n,))
             held = np.where(np.isfinite(applied), applied, 0.0)

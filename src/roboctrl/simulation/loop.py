@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..kernel import LawKernel, ModelKernel, cached_jit, kernel_key
+from ..kernel import LawKernel, ModelKernel, cached_jit, kernel_key, memo
 
 __all__ = ["OK", "BAD_SAMPLE", "NONFINITE_STEP", "batch_loop", "scratch", "grid", "rows",
            "in_threads", "threads", "stored_steps", "drive", "run", "sampled_loop",
@@ -32,6 +32,48 @@ NONFINITE_STEP = 2  # the RK4 step produced a non-finite state at sample k
 CHUNK_BYTES = 4 << 20
 
 _LOOPS: dict[str, object] = {}
+
+
+def _rk4_update(x, kk, h6, m):
+    """``x[:m] += h/6 (k1 + 2(k2 + k3) + k4)``; whether the new state is finite."""
+    finite = True
+    for i in range(m):
+        x[i] = x[i] + h6 * (kk[0, i] + 2.0 * (kk[1, i] + kk[2, i]) + kk[3, i])
+        if not math.isfinite(x[i]):
+            finite = False
+    return finite
+
+
+def _record(b, j, x, u, X, U, sb, tb, n):
+    """Write the sample ``x``, ``u`` to slot ``j`` of member ``b``; whether it is bad
+    (non-finite, :math:`|q_i|, |\\dot q_i| > sb` or :math:`|u_i| > tb`)."""
+    bad = False
+    for i in range(n):
+        U[b, j, i] = u[i]
+        if not math.isfinite(u[i]) or abs(u[i]) > tb:
+            bad = True
+    for i in range(x.shape[0]):
+        X[b, j, i] = x[i]
+        bad = bad or not math.isfinite(x[i])
+        if i < 2 * n:
+            bad = bad or abs(x[i]) > sb
+    return bad
+
+
+def _keep_failure(b, j, X, U, XF, UF):
+    """A failed member's sample: slot ``j`` of ``X``, ``U`` into ``XF[b]``, ``UF[b]``."""
+    for i in range(X.shape[2]):
+        XF[b, i] = X[b, j, i]
+    for i in range(U.shape[2]):
+        UF[b, i] = U[b, j, i]
+
+
+def _steps_compiled():
+    """The compiled helpers of the member loops, inlined into them."""
+    from ..kernel import jit
+
+    return memo("roboctrl.simulation.loop.helpers", lambda: tuple(
+        jit(f, inline="always") for f in (_rk4_update, _keep_failure, _record)))
 
 
 def scratch(plant: ModelKernel, law: LawKernel) -> tuple[np.ndarray, ...]:
@@ -68,6 +110,7 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
     if loop is not None:
         return loop
     law_fn, fd = law.fn, plant.forward_dynamics
+    rk4_update, keep_failure, record = _steps_compiled()
     N, NZ = plant.n, law.state_size
     NX = 2 * N + NZ
     SHARE = bool(share)
@@ -114,17 +157,7 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
                         z[i] = xs[2 * N + i]
                     law_fn(ts, q, dq, z, Pb, u, dz, wl)
                     if st == 0:
-                        bad = False
-                        for i in range(N):
-                            U[b, j, i] = u[i]
-                            if not math.isfinite(u[i]) or abs(u[i]) > tb:
-                                bad = True
-                        for i in range(NX):
-                            X[b, j, i] = x[i]
-                            bad = bad or not math.isfinite(x[i])
-                            if i < 2 * N:
-                                bad = bad or abs(x[i]) > sb
-                        if bad:
+                        if record(b, j, x, u, X, U, sb, tb, N):
                             status[b] = BAD_SAMPLE
                             fail[b] = k
                             stop = True
@@ -145,25 +178,14 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
                     for i in range(NZ):
                         kk[st, 2 * N + i] = dz[i]
                 if stop:
-                    for i in range(NX):
-                        XF[b, i] = X[b, jw, i]
-                    for i in range(N):
-                        UF[b, i] = U[b, jw, i]
+                    keep_failure(b, jw, X, U, XF, UF)
                     break
                 if last:
                     break
-                finite = True
-                for i in range(NX):
-                    x[i] = x[i] + h6 * (kk[0, i] + 2.0 * (kk[1, i] + kk[2, i]) + kk[3, i])
-                    if not math.isfinite(x[i]):
-                        finite = False
-                if not finite:
+                if not rk4_update(x, kk, h6, NX):
                     status[b] = NONFINITE_STEP
                     fail[b] = k + 1
-                    for i in range(NX):
-                        XF[b, i] = X[b, jw, i]
-                    for i in range(N):
-                        UF[b, i] = U[b, jw, i]
+                    keep_failure(b, jw, X, U, XF, UF)
                     break
                 c += 1
                 if c == re:
@@ -342,6 +364,7 @@ def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
         return loop
     law_fn, fd = law.fn, plant.forward_dynamics
     measure, actuate = sampler.measure, sampler.actuate
+    rk4_update, keep_failure, record = _steps_compiled()
     N, NZ = plant.n, law.state_size
     NX = 2 * N + NZ
 
@@ -383,26 +406,14 @@ def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
                     law_fn(tk, qm, dqm, z, Pb, u, dz, wl)
                     actuate(s, u, Hb, st, cmd, held, sat)
                     s += 1
-                bad = False
                 for i in range(N):
-                    U[b, j, i] = held[i]
                     E[b, j, i] = qm[i]
                     E[b, j, N + i] = dqm[i]
                     E[b, j, 2 * N + i] = cmd[i]
-                    if not math.isfinite(held[i]) or abs(held[i]) > tb:
-                        bad = True
-                for i in range(NX):
-                    X[b, j, i] = x[i]
-                    bad = bad or not math.isfinite(x[i])
-                    if i < 2 * N:
-                        bad = bad or abs(x[i]) > sb
-                if bad:
+                if record(b, j, x, held, X, U, sb, tb, N):
                     status[b] = BAD_SAMPLE
                     fail[b] = k
-                    for i in range(NX):
-                        XF[b, i] = X[b, j, i]
-                    for i in range(N):
-                        UF[b, i] = U[b, j, i]
+                    keep_failure(b, j, X, U, XF, UF)
                     break
                 jw = j
                 if c == 0 or last:
@@ -429,18 +440,10 @@ def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
                     for i in range(N):
                         kk[st_, i] = dq[i]
                         kk[st_, N + i] = ddq[i]
-                finite = True
-                for i in range(2 * N):
-                    x[i] = x[i] + h6 * (kk[0, i] + 2.0 * (kk[1, i] + kk[2, i]) + kk[3, i])
-                    if not math.isfinite(x[i]):
-                        finite = False
-                if not finite:
+                if not rk4_update(x, kk, h6, 2 * N):
                     status[b] = NONFINITE_STEP
                     fail[b] = k + 1
-                    for i in range(NX):
-                        XF[b, i] = X[b, jw, i]
-                    for i in range(N):
-                        UF[b, i] = U[b, jw, i]
+                    keep_failure(b, jw, X, U, XF, UF)
                     break
                 c += 1
                 if c == re:
