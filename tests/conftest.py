@@ -29,6 +29,12 @@ def _browser():
 
 
 @pytest.fixture(scope="session")
+def browser_tools():
+    """tests/_browser.py: the page checks (``assert_reads_well``, ``visible_prose``, ``attach``)."""
+    return _browser()
+
+
+@pytest.fixture(scope="session")
 def chromium_browser():
     """The headless Chromium for the session (skipped outside CI when absent, failed in CI)."""
     launch_browser, unavailable = _browser().launch_browser, _browser().unavailable

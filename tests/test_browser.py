@@ -5,24 +5,13 @@ the first screen (desktop and phone width) go to report/ for a reviewer."""
 
 from __future__ import annotations
 
-import importlib.util
 import pathlib
 import re
-import sys
 
 import pytest
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 SHOTS = REPO / "report"
-
-
-def _helpers():
-    name = "_roboctrl_browser"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, pathlib.Path(__file__).with_name("_browser.py"))
-        sys.modules[name] = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(sys.modules[name])
-    return sys.modules[name]
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +25,8 @@ def report_html(tmp_path_factory):
     return out / "report.html"
 
 
-def test_report_reads_as_typeset_maths_and_text(browser_page, report_html):
-    b = _helpers()
+def test_report_reads_as_typeset_maths_and_text(browser_page, report_html, browser_tools):
+    b = browser_tools
     browser_page.goto(report_html)
     b.assert_reads_well(browser_page, min_maths=10)
     text = browser_page.page.inner_text("body")
@@ -73,8 +62,8 @@ def test_every_summary_column_names_its_unit(browser_page, report_html):
     assert "final error\n" not in joined          # no column mixing quantities
 
 
-def test_report_on_a_phone_scrolls_its_tables_not_the_page(chromium_browser, report_html):
-    b = _helpers()
+def test_report_on_a_phone_scrolls_its_tables_not_the_page(chromium_browser, report_html, browser_tools):
+    b = browser_tools
     context = chromium_browser.new_context(viewport={"width": 390, "height": 844},
                                            device_scale_factor=2)
     try:

@@ -6,7 +6,6 @@ A screenshot of an API page goes to report/ for a reviewer."""
 
 from __future__ import annotations
 
-import importlib.util
 import pathlib
 import re
 import subprocess
@@ -18,15 +17,6 @@ import pytest
 REPO = pathlib.Path(__file__).resolve().parent.parent
 DOCS = REPO / "docs"
 SHOTS = REPO / "report"
-
-
-def _helpers():
-    name = "_roboctrl_browser"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, pathlib.Path(__file__).with_name("_browser.py"))
-        sys.modules[name] = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(sys.modules[name])
-    return sys.modules[name]
 
 
 @pytest.fixture(scope="module")
@@ -84,16 +74,16 @@ def test_api_reference_documents_every_public_package(site):
     ("index.html", "browser-docs-index.png"),
     ("_generated/api/roboctrl.control.html", "browser-docs-api-control.png"),
 ])
-def test_pages_read_well_in_a_browser(browser_page, site, page, shot):
-    b = _helpers()
+def test_pages_read_well_in_a_browser(browser_page, site, page, shot, browser_tools):
+    b = browser_tools
     html, _ = site
     browser_page.goto(html / page)
     b.assert_reads_well(browser_page, min_maths=1 if page == "index.html" else 20)
     browser_page.screenshot(SHOTS / shot)
 
 
-def test_a_formulary_page_shows_its_plots(browser_page, site):
-    b = _helpers()
+def test_a_formulary_page_shows_its_plots(browser_page, site, browser_tools):
+    b = browser_tools
     html, _ = site
     page = next((html / "_generated" / "formulary").glob("*-s15.html"))
     browser_page.goto(page)

@@ -260,7 +260,8 @@ class Table:
         text = _cell_text(x)
         if text == NOT_APPLICABLE:
             return "<td class='na'>—</td>"
-        number = isinstance(x, int | float) and not isinstance(x, bool) or _is_sympy(x)
+        number = (isinstance(x, int | float) and not isinstance(x, bool)
+                  or _is_sympy(x) and getattr(x, "is_number", False))
         return f"<td class='num'>{html.escape(text)}</td>" if number else f"<td>{html.escape(text)}</td>"
 
     def to_html(self) -> str:

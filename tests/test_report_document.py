@@ -1,0 +1,126 @@
+"""The report's typesetting pieces: MathML, Markdown, units, "—", sets as inequalities,
+figures at 2×, and the tour summary's one-quantity-per-column table."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import matplotlib
+import pytest
+import sympy as sp
+
+matplotlib.use("Agg")
+
+from roboctrl.report.document import (  # noqa: E402
+    FIGURE_DPI,
+    Formula,
+    Report,
+    Table,
+    latex_mathml,
+    markdown_html,
+    set_text,
+    split_unit,
+)
+
+
+def test_sets_read_as_inequalities_with_decimals():
+    k = sp.Symbol("K_I")
+    upper = -sp.Rational(166125, 4418) + 525 * sp.sqrt(101209) / 4418
+    assert set_text(sp.Interval.open(0, upper), k) == f"0 < K_I < {float(upper):.4g}"
+    assert set_text(sp.Interval(1, 2), "x") == "1 ≤ x ≤ 2"
+    assert set_text(sp.Interval.Lopen(-sp.oo, 3), "x") == "x ≤ 3"
+    assert set_text(sp.Interval.open(0, 1) | sp.Interval.open(2, 3), "x") == "0 < x < 1 or 2 < x < 3"
+    assert set_text(sp.S.EmptySet, "x") == "no value" and set_text(sp.S.Reals) == "any value"
+    assert set_text(sp.FiniteSet(sp.Rational(1, 3)), "x") == "x ∈ {0.3333}"
+
+
+def test_latex_becomes_mathml_without_a_namespace_url():
+    out = latex_mathml(r"\frac{a}{b} + \dot q")
+    assert out.startswith("<math") and "<mfrac>" in out and "http" not in out
+    assert 'display="block"' in out and 'display="inline"' in latex_mathml("x", display=False)
+
+
+def test_a_sympy_formula_is_typeset_by_sympys_printer_with_dotted_symbols():
+    q2, qd1, a2 = sp.symbols("q_2 qdot_1 a2")
+    f = Formula(sp.Matrix([[a2 * sp.sin(q2) * qd1]]), lhs="S(q, \\dot q)")
+    ml = f.to_mathml()
+    assert ml.count("<math") == 1 and "<mtable>" in ml and "qdot" not in ml
+    assert "&#775;" in ml or "\u0307" in ml                        # the dot over q
+    assert f.to_latex().startswith("S(q, \\dot q) = ") and "\\dot{q}_{1}" in f.to_latex()
+
+
+def test_markdown_is_rendered_and_its_maths_typeset():
+    out = markdown_html("**Step 1.** the model\n\n$$M\\ddot q = u$$\n\nwith $K_P > 0$ and a_b_c")
+    assert "<strong>Step 1.</strong>" in out and "**" not in out
+    assert out.count("<math") == 2 and "$" not in out
+    assert "math-block" in out                                     # a display formula scrolls
+    assert "a_b_c" in out                                          # no emphasis inside words
+    table = markdown_html("| a | b |\n|---|---|\n| 1 | $x$ |")
+    assert "<div class='table-wrap'><table>" in table and "<math" in table
+
+
+def test_table_units_and_not_applicable_cells():
+    t = Table(["law", "error [rad]", "peak torque", "note"], [["PD", float("nan"), 1.5, None]],
+              units=None)
+    assert t.columns() == [("law", None), ("error", "rad"), ("peak torque", None), ("note", None)]
+    t = Table(["law", "error", "peak torque"], [["PD", float("nan"), 2.0]], "cap", ["", "rad", "N·m"])
+    html = t.to_html()
+    assert "no unit" in html and "[rad]" in html and "[N·m]" in html
+    assert "nan" not in html and "—" in html
+    assert "<p class='caption'>cap</p>" in html and "table-wrap" in html
+    md = t.to_markdown()
+    assert "| law | error [rad] | peak torque [N·m] |" in md and "| PD | — | 2 |" in md
+    text = t.to_text()
+    assert text.splitlines()[0].split() == ["law", "error", "[rad]", "peak", "torque", "[N·m]"]
+    assert split_unit("feature error [px]") == ("feature error", "px")
+    assert split_unit("12 trials") == ("12 trials", None)
+
+
+def test_sympy_cells_are_maths_in_html_and_latex_in_markdown():
+    dc1, m1 = sp.symbols("dc1 m1")
+    t = Table(["coefficient", "expression"], [[sp.Symbol("a1"), dc1**2 * m1]])
+    assert "dc1**2" not in t.to_html() and t.to_html().count("<math") == 2
+    assert "$dc_{1}^{2} m_{1}$" in t.to_markdown()
+
+
+def test_figures_are_twice_the_screen_resolution():
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4, 3))
+    fig.add_subplot().plot([0, 1], [0, 1])
+    report = Report("r")
+    report.section("s").figure(fig, "a line")
+    html = report.to_html()
+    width = int(re.search(r"<img[^>]* width='(\d+)'", html).group(1))
+    assert width == 4 * 96 and FIGURE_DPI == 192
+    png = report.sections[0].blocks[0][1][0]
+    assert int.from_bytes(png[16:20], "big") == 4 * FIGURE_DPI     # pixels: 2× the CSS width
+    assert "<meta name='viewport'" in html
+
+
+def test_summary_has_one_error_column_per_quantity_named_by_the_notes():
+    from roboctrl.report.tour import JOINT_ERROR, TIP_ERROR, summary_table
+    from roboctrl.report.tour_context import Row
+
+    rows = [Row("§8", "PD", "satisfied", 1e-3, 20.0, 0.1, JOINT_ERROR),
+            Row("§13", "Cartesian FL", "satisfied", 2e-4, 30.0, 0.2, TIP_ERROR),
+            Row("§17", "IBVS", "—", 0.5, float("nan"), 0.3, "feature error [px]"),
+            Row("models", "identities", "skew ✓", float("nan"), float("nan"), 0.05),
+            Row("§9", "ILC", "satisfied", 3e-6, float("nan"), 0.4, "12 trials")]
+    t = summary_table(rows)
+    names = [n for n, _ in t.columns()]
+    units = [u for _, u in t.columns()]
+    assert names[:3] == ["section", "law", "conditions"] and names[-1] == "wall time"
+    assert units[3:6] == ["rad", "m", "px"] and "" in units and None not in units
+    assert "final error" in names and "note" in names              # a note without a unit
+    cells = {r[1]: r for r in t.rows}
+    assert cells["PD"][3] == 1e-3 and cells["PD"][4] is None       # one quantity per column
+    assert cells["Cartesian FL"][4] == 2e-4 and cells["IBVS"][5] == 0.5
+    assert math.isnan(rows[3].final_error) and cells["identities"][3:6] == [None, None, None]
+    assert "nan" not in t.to_html() and "nan" not in t.to_markdown()
+
+
+@pytest.mark.parametrize("cls", [sp.Interval.open(0, 50)])
+def test_a_set_in_a_cell_reads_as_an_inequality(cls):
+    assert "<td>0 &lt; x &lt; 50</td>" in Table(["stable for"], [[cls]]).to_html()
