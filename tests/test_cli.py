@@ -1,9 +1,10 @@
 """The command line and scenario files: examples run, malformed files fail cleanly."""
 
 import copy
-import json
+import importlib.util
 import pathlib
 import re
+import sys
 import tomllib
 
 import numpy as np
@@ -266,33 +267,14 @@ def test_environment_section_errors(tmp_path, capsys):
     assert "environment: HybridForceMotion needs a contact environment" in capsys.readouterr().err
 
 
-def _q(x) -> str:
-    """A TOML basic string (JSON escapes, plus DEL, which TOML wants escaped)."""
-    return json.dumps(x, ensure_ascii=False).replace("\x7f", "\\u007f")
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return "nan" if v != v else ("inf" if v == float("inf") else
-                                     "-inf" if v == float("-inf") else repr(v))
-    if isinstance(v, int | str):
-        return _q(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return "{" + ", ".join(f"{_q(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-
-
 def _toml(spec: dict) -> str:
-    out = []
-    for sec, table in spec.items():
-        if not isinstance(table, dict):
-            out.append(f"{_q(sec)} = {_toml_value(table)}")
-            continue
-        out.append(f"[{_q(sec)}]")
-        out += [f"{_q(k)} = {_toml_value(v)}" for k, v in table.items()]
-    return "\n".join(out) + "\n"
+    """TOML text of ``spec`` (tests/_toml.py; the tests folder is not on sys.path)."""
+    name = "_roboctrl_toml"
+    if name not in sys.modules:
+        spec_ = importlib.util.spec_from_file_location(name, pathlib.Path(__file__).with_name("_toml.py"))
+        sys.modules[name] = importlib.util.module_from_spec(spec_)
+        spec_.loader.exec_module(sys.modules[name])
+    return sys.modules[name].to_toml(spec)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -20,8 +20,8 @@ under a minute of ``make test``.
 
 import contextlib
 import copy
+import importlib.util
 import io
-import json
 import math
 import os
 import pathlib
@@ -37,77 +37,35 @@ import pytest
 from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
 
-from roboctrl.cli.main import MAX_MESSAGE, main
+from roboctrl.cli.examples import list_examples
+from roboctrl.cli.main import MAX_MESSAGE, build_parser, main
 
 EXAMPLES = pathlib.Path(__file__).parent.parent / "examples"
 CASE_SECONDS = 20.0          # wall time of one case (a loaded two-core machine)
 CASE_MEMORY = 512 * 2**20    # growth of the process's peak resident memory in one case
 
 
-def _kind(path: pathlib.Path) -> str:
-    text = path.read_text()
-    if "\n[sweep" in "\n" + text:
-        return "sweep"
-    if "[law]" in text:
-        return "scenario"
-    if "[plant]" in text:
-        return "analyse-force"
-    if "[[dh]]" in text:
-        return "derive"
-    if "[excitation]" in text:
-        return "identify"  # optimises and simulates: tests/test_identification_cli.py
-    return {"time_scaling": "time-scaling", "contact_force": "contact-force",
-            "redundancy_3r": "redundancy"}[path.stem]
+def _load_toml_helpers():
+    """tests/_toml.py (the tests folder is not on sys.path: importlib mode)."""
+    name = "_roboctrl_toml"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, pathlib.Path(__file__).with_name("_toml.py"))
+        sys.modules[name] = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(sys.modules[name])
+    return sys.modules[name]
 
 
-FILES = {p: _kind(p) for p in sorted(EXAMPLES.glob("*.toml"))}
+Raw, to_toml = _load_toml_helpers().Raw, _load_toml_helpers().to_toml
+
+#: the commands whose files the harness mutates; an example read by another command (e.g.
+#: identify, which optimises and simulates: tests/test_identification_cli.py) has its own tests
+TOOL_COMMANDS = ("analyse-force", "derive", "time-scaling", "contact-force", "redundancy")
+# the command of each file as `roboctrl examples` tells it (simulate: a scenario)
+FILES = {EXAMPLES / f"{name}.toml": "scenario" if cmd == "simulate" else cmd
+         for name, (cmd, _) in list_examples().items()}
 SCENARIOS = [p for p, k in FILES.items() if k == "scenario"]
-TOOLS = [p for p, k in FILES.items() if k not in ("scenario", "sweep", "identify")]
+TOOLS = [p for p, k in FILES.items() if k in TOOL_COMMANDS]
 SWEEPS = [p for p, k in FILES.items() if k == "sweep"]
-
-
-# -- TOML text -------------------------------------------------------------------------------
-class Raw(str):
-    """Text written into the TOML file as it is (a value no Python object round-trips)."""
-
-
-def _q(x) -> str:
-    return json.dumps(x, ensure_ascii=False).replace("\x7f", "\\u007f")
-
-
-def _value(v) -> str:
-    if isinstance(v, Raw):
-        return str(v)
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return "nan" if v != v else "inf" if v == math.inf else "-inf" if v == -math.inf \
-            else repr(v)
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, str):
-        return _q(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    return "{" + ", ".join(f"{_q(k)} = {_value(x)}" for k, x in v.items()) + "}"
-
-
-def to_toml(spec: dict) -> str:
-    """TOML text of ``spec``: top-level tables as [sections], arrays of tables as [[rows]]."""
-    out = []
-    for k, v in spec.items():
-        if not isinstance(v, dict) and not (isinstance(v, list) and v and all(
-                isinstance(r, dict) for r in v)):
-            out.append(f"{_q(k)} = {_value(v)}")
-    for k, v in spec.items():
-        if isinstance(v, dict):
-            out.append(f"[{_q(k)}]")
-            out += [f"{_q(a)} = {_value(b)}" for a, b in v.items()]
-        elif isinstance(v, list) and v and all(isinstance(r, dict) for r in v):
-            for row in v:
-                out.append(f"[[{_q(k)}]]")
-                out += [f"{_q(a)} = {_value(b)}" for a, b in row.items()]
-    return "\n".join(out) + "\n"
 
 
 # -- mutations -------------------------------------------------------------------------------
@@ -389,7 +347,7 @@ FREE_TEXT = ("name", "plot_metric")  # keys whose value may be any text
 
 
 @settings(max_examples=examples(40), **FUZZ)
-@given(src=st.sampled_from([p for p in FILES if FILES[p] != "sweep"]), raw=RAW, data=st.data())
+@given(src=st.sampled_from(SCENARIOS + TOOLS), raw=RAW, data=st.data())
 def test_raw_values_in_examples(src, raw, data, tmp):
     """A value that no mutation of the parsed table can make, written into the file's text
     in place of one of its values."""
@@ -424,8 +382,10 @@ def test_a_few_cases_in_a_fresh_interpreter(tmp_path):
 def test_the_generator_reaches_every_file_and_mutation():
     """The fuzzed cases are what the docstring says: every example file is a source."""
     assert len(SCENARIOS) >= 13 and len(SWEEPS) >= 2 and len(TOOLS) >= 6
-    assert {FILES[p] for p in TOOLS} == {"analyse-force", "derive", "time-scaling",
-                                         "contact-force", "redundancy"}
+    assert {FILES[p] for p in TOOLS} == set(TOOL_COMMANDS)
+    assert set(FILES) == set(EXAMPLES.glob("*.toml"))  # every file has a command
+    commands = build_parser()._subparsers._group_actions[0].choices
+    assert {"simulate" if k == "scenario" else k for k in FILES.values()} <= set(commands)
     spec = tomllib.loads((EXAMPLES / "pd.toml").read_text())
     assert tomllib.loads(to_toml(spec)) == spec
     assert tomllib.loads(to_toml(copy.deepcopy(spec)) + "") == spec
