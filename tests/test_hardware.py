@@ -52,6 +52,18 @@ def test_zoh_matches_the_discrete_closed_loop(delay):
         assert np.abs(cont.q[::m, 0] - ref[:, 0]).max() > 1e-3
 
 
+def test_zoh_with_the_adaptive_plant_integration():
+    robot, law = _axis()
+    period = 0.05
+    res = simulate(robot, law, 1.0, [0.2], control_period=period, control_delay=1, dt=1e-2,
+                   method="adaptive", rtol=1e-12, atol=1e-14)
+    assert res.method == "adaptive" and res.backend == "numpy"
+    ref = _zoh_closed_loop(period, len(res.t[::5]), 1, (0.2, 0.0))
+    assert np.abs(res.q[::5, 0] - ref[:, 0]).max() < 1e-9
+    assert np.abs(res.dq[::5, 0] - ref[:, 1]).max() < 1e-9
+    assert np.abs(res.tau[1:5, 0] - res.tau[0, 0]).max() == 0
+
+
 def test_zoh_of_pid_advances_its_state_by_forward_euler():
     robot = CartesianRobot(m=(M,), fv=(C,))
     law = PID(Kp=KP, Ki=5.0, Kd=KD, q_d=[QD])
@@ -251,7 +263,6 @@ BAD = [
     (dict(joint_limits=JointLimits([-1, -1, -1], 1.0)), DimensionError, "joint_limits.lower"),
     (dict(control_period=0.01, sensor=Sensor(velocity="filtered", cutoff=60.0)),
      ParameterError, "sensor.cutoff: expected below the Nyquist frequency"),
-    (dict(sensor=Sensor(), method="adaptive"), ParameterError, "method: the sampled"),
 ]
 
 

@@ -752,12 +752,11 @@ def _run_sampled(robot, controller, hw: Hardware, disturbance, environment, x0, 
     """The sampled-data loop (:mod:`roboctrl.simulation.hardware`) on the numpy path: at
     every ``hw.m``-th step the sensor measures, the law runs on the measurement, its state
     advances by forward Euler and the actuator turns the (delayed) command into the applied
-    torque; between samples RK4 integrates the plant under that held torque. The raw
-    result dict, with ``e`` (T, B, 3n) = measured q, measured q̇ and the command of each
-    stored sample, and ``saturated_time`` (B, n)."""
-    if method != "rk4":
-        raise ParameterError(f"method: the sampled controller (control_period, actuator, "
-                             f"sensor) integrates with 'rk4', got {method!r}")
+    torque; between samples RK4 (or, with ``method="adaptive"``, Dormand–Prince restarted
+    at every sample instant, so no step crosses a jump of the torque, sampled every ``dt``
+    from its dense output) integrates the plant under that held torque. The raw result
+    dict, with ``e`` (T, B, 3n) = measured q, measured q̇ and the command of each stored
+    sample, and ``saturated_time`` (B, n)."""
     n, shape = robot.n, x0.shape
     batch, B = shape[:-1], math.prod(shape[:-1])
     steps, h = _steps(t_final, dt)
@@ -786,6 +785,7 @@ def _run_sampled(robot, controller, hw: Hardware, disturbance, environment, x0, 
 
     rec = _Recorder(shape, n, steps, record_every, reduce, sb, tb, extra=3 * n)
     bar = _Progress(steps, progress)
+    advance = None if method == "rk4" else _Interval(plant, shape, t, m, rtol, atol)
     sat_time = np.zeros(batch + (n,))
     sat = np.zeros(batch + (n,), dtype=bool)
     queue = [np.zeros(batch + (n,)) for _ in range(d)]
@@ -834,6 +834,10 @@ def _run_sampled(robot, controller, hw: Hardware, disturbance, environment, x0, 
         dead = rec.mask
         if fails is not None:
             dead = rec.dead
+        if advance is not None:
+            x = rec.step(k + 1, advance(k, x, dead), x)
+            bar.update(k + 1)
+            continue
         k1 = plant(tk, x, x, dead)
         k2 = plant(tk + hh, x + hh * k1, x, dead)
         k3 = plant(tk + hh, x + hh * k2, x, dead)
@@ -843,7 +847,82 @@ def _run_sampled(robot, controller, hw: Hardware, disturbance, environment, x0, 
     bar.close()
     out = rec.finish(t, h)
     out["saturated_time"] = sat_time.reshape(B, n)
+    if advance is not None:
+        out["nfev"] = advance.nfev
     return out
+
+
+class _Interval:
+    """The adaptive plant integration of the sampled loop: ``advance(k, x, dead)`` is the
+    state at step ``k + 1`` from the state ``x`` at step ``k``, by
+    :class:`scipy.integrate.RK45` started afresh at each sample instant (every ``m``-th
+    step, and after a member failed) and run to the next one. A member whose derivative
+    turns non-finite comes back NaN (it fails there) and the others go on from a new start;
+    when the solver gives up, every member still running fails."""
+
+    def __init__(self, plant, shape, t, m, rtol, atol):
+        from scipy.integrate import RK45  # 0.75 s of import, only for this method
+
+        self.RK45, self.plant, self.shape, self.t, self.m = RK45, plant, shape, t, m
+        self.rtol, self.atol = rtol, atol
+        self.solver, self.nfev, self.ndead = None, 0, 0
+
+    def __call__(self, k, x, dead):
+        failed = None
+        while True:
+            ndead = 0 if dead is None else int(dead.sum())
+            if k % self.m == 0 or self.solver is None or ndead != self.ndead:
+                self._start(k, x, dead, ndead)
+            try:
+                out = self._to(self.t[k + 1])
+            except _NonFinite as exc:
+                bad = exc.args[0]
+                failed = bad if failed is None else failed | bad
+                dead = bad if dead is None else dead | bad
+                self._stop()
+                continue
+            break
+        if out is None:  # the solver failed: every member still running fails
+            out = np.where(np.zeros(self.shape[:-1], bool)[..., None] if dead is None
+                           else dead[..., None], x, np.nan)
+        elif failed is not None:
+            out = np.where(failed[..., None], np.nan, out)
+        if out is None or k + 1 == len(self.t) - 1 or (k + 1) % self.m == 0:
+            self._stop()
+        return out
+
+    def _to(self, target):
+        """The state at ``target`` (None when the solver failed)."""
+        solver = self.solver
+        while solver.t < target and solver.status == "running":
+            solver.step()
+        if solver.status == "failed":
+            return None
+        if solver.t == target:
+            return solver.y.reshape(self.shape).copy()
+        return solver.dense_output()(target).reshape(self.shape)
+
+    def _stop(self):
+        if self.solver is not None:
+            self.nfev += self.solver.nfev
+        self.solver = None
+
+    def _start(self, k, x, dead, ndead):
+        self._stop()
+        t, steps = self.t, len(self.t) - 1
+        end = t[min(steps, (k // self.m + 1) * self.m)]
+        self.ndead, shape, plant = ndead, self.shape, self.plant
+
+        def fun(s, y):
+            dx = plant(s, y.reshape(shape), x, dead)
+            bad = _rows_bad(dx)
+            if bad is not None:
+                live = bad if dead is None else bad & ~dead
+                if live.any():
+                    raise _NonFinite(live)
+            return dx.ravel()
+
+        self.solver = self.RK45(fun, t[k], x.ravel(), end, rtol=self.rtol, atol=self.atol)
 
 
 def _saturated_time(out, n):
