@@ -47,8 +47,9 @@ reported in ``result.limit_torque``. RK4 needs :math:`dt\\sqrt{k/M_{ii}} \\lesss
 With the rest of :func:`roboctrl.simulate`: the stored ``tau`` is the applied torque
 (``tau_commanded`` the command before the actuator), ``torque_bound`` (which aborts a run)
 is checked on the applied torque, a ``disturbance`` and an ``environment`` act on the plant
-at every RK4 stage, and the sampled loop integrates with ``method="rk4"`` only. On the
-compiled path the parts run in the sampled member loop
+at every stage of the integrator; with ``method="adaptive"`` (numpy path) the plant is
+integrated by Dormand–Prince restarted at every sample instant, so that no step crosses a
+jump of the held torque. On the compiled path the parts run in the sampled member loop
 (:func:`roboctrl.simulation.loop.sampled_loop`), never in the 2R lane loop
 (``result.backend_reason`` says so); a run with joint stops only keeps the continuous
 member loop, with the stops in the plant's kernel (:func:`limits_kernel`).
