@@ -21,6 +21,7 @@ _SUBPACKAGES = (
     "simulation",
     "analysis",
     "vision",
+    "identification",
     "plot",
     "report",
     "study",
