@@ -35,6 +35,7 @@ class _Run:
     method: str = "rk4"
     backend: str = "numpy"
     #: why the run is not on the compiled path ("" when it is): the part and the reason
+    #: (on it, with hardware parts on the 2R: why not in the 2R lane loop)
     backend_reason: str = ""
     dt: float | None = None
     wall_time: float = float("nan")
