@@ -80,3 +80,23 @@ def test_cartesian_overview_on_four_axes():
     assert rplot.plot_cartesian(res, ax=axes) is fig
     np.testing.assert_allclose(axes[0, 0].lines[1].get_xydata(), res.p)
     assert len(fig.axes) == 4
+
+
+def test_the_servo_result_methods_take_ax_too():
+    """The deprecated VisualServoResult.plot_* shims pass ax= on, like plot_servo_signals."""
+    import warnings
+
+    from roboctrl.report.vision import tour_section
+    from roboctrl.vision.ibvs import VisualServoResult
+
+    methods = [n for n in vars(VisualServoResult) if n.startswith("plot")]
+    assert len(methods) == 3
+    assert all("ax" in inspect.signature(getattr(VisualServoResult, n)).parameters for n in methods)
+    servo, _ = tour_section(T=0.2, dt=0.05)
+    fig, axes = new_figure(2, 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        assert servo.plot_errors(ax=axes[:, 0]) is fig
+    np.testing.assert_allclose(axes[0, 0].lines[0].get_ydata(), servo.e[:, 0])
+    np.testing.assert_allclose(axes[1, 0].lines[5].get_ydata(), servo.twist[:, 5])
+    assert len(fig.axes) == 2

@@ -65,6 +65,8 @@ from .geometry import pose as make_pose
 from .geometry import quat_mul, quat_to_rot, rot_to_quat, skew
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
@@ -303,12 +305,14 @@ class VisualServoResult:
         warn_moved("VisualServoResult.plot_features()", "roboctrl.plot.plot_image_features(result)")
         return plot_image_features(self, ax=ax)
 
-    def plot_errors(self, fig: Figure | None = None) -> Figure:
-        """Deprecated: :func:`roboctrl.plot.plot_servo_signals`."""
+    def plot_errors(self, fig: Figure | None = None, *,
+                    ax: Axes | Sequence[Axes] | None = None) -> Figure:
+        """Deprecated: :func:`roboctrl.plot.plot_servo_signals` (the same ``fig=`` / ``ax=``:
+        two axes, the feature errors and the twist)."""
         from ..plot.vision import plot_servo_signals  # the deprecation shim (tests/test_layers.py)
 
         warn_moved("VisualServoResult.plot_errors()", "roboctrl.plot.plot_servo_signals(result)")
-        return plot_servo_signals(self, fig=fig)
+        return plot_servo_signals(self, fig=fig, ax=ax)
 
     def plot_path(self, ax: Axes | None = None) -> Figure:
         """Deprecated: :func:`roboctrl.plot.plot_camera_path`."""
