@@ -511,3 +511,14 @@ def test_urdf_robot_with_identified_parameters_has_the_true_dynamics():
         assert type(model).__name__ == kind
         np.testing.assert_allclose(model.inverse_dynamics(q, dq, ddq),
                                    robot.inverse_dynamics(q, dq, ddq), atol=1e-8)
+
+
+@pytest.mark.slow
+def test_optimised_ur5_excitation_is_better_conditioned_and_inside_every_limit(ur5):
+    lim = Limits(q_min=[-2.5, -2.0, -2.5, -3.0, -3.0, -3.0], q_max=[2.5, 0.5, 2.5, 3.0, 3.0, 3.0],
+                 dq_max=1.5, ddq_max=5.0)
+    exc = optimise_excitation(ur5, lim, harmonics=4, period=10.0, samples=60, maxiter=15)
+    assert exc.condition < 0.5 * exc.initial_condition
+    q, dq, ddq = exc.reference.evaluate(np.arange(0.0, 10.0, 1e-3))
+    assert np.all(q >= lim.q_min) and np.all(q <= lim.q_max)
+    assert np.all(np.abs(dq) <= lim.dq_max) and np.all(np.abs(ddq) <= lim.ddq_max)
