@@ -59,8 +59,9 @@ bench-peers-python: $(BENCH)/.installed
 	@for f in benchmarks/bench_closed_loop.py benchmarks/bench_ur5.py; do echo "== $$f"; \
 		OMP_NUM_THREADS=1 $(BENCH)/bin/python $$f; done
 
-# the compiled Pinocchio peer (benchmarks/cpp: g++ -O3 -march=native with the pin wheel's
-# headers), built once into build/bench-cpp/<hash of sources and flags>/
+# the compiled peers (benchmarks/cpp: Pinocchio with the pin wheel's headers, MuJoCo's C API
+# with the mujoco wheel's; g++ -O3 -march=native), built once into
+# build/bench-cpp/<program>-<hash of sources and compile lines>/ (a failed build: rows say so)
 bench-cpp: $(BENCH)/.installed
 	-$(BENCH)/bin/python benchmarks/_cpp.py
 
