@@ -270,7 +270,7 @@ def drake_idc(data, q0, T, repeats, target_err, Mref=None, qt=None, quick=False,
               tune_budget_s=120.0):
     """Rows of Drake's C++ ``InverseDynamicsController`` diagram: fixed RK3 at 1 ms (Drake
     has no RK4), the default integrator, and RK5 / RK3 with error control at the loosest
-    target accuracy (decades 1e-6 … 1e-14) whose error against the exact solution
+    target accuracy (half decades 1e-6 … 1e-14) whose error against the exact solution
     (:func:`exact_error`) is within 2× ``target_err``."""
     base = dict(tool="drake", version=version("drake"), robot=data.name, sim_time=T)
     if peer("pydrake") is None:
@@ -320,8 +320,8 @@ def drake_idc(data, q0, T, repeats, target_err, Mref=None, qt=None, quick=False,
                     f"{d.accuracy:g}, error control), {law}", d))
     for name in ("runge_kutta5", "runge_kutta3"):
         found, tried, spent = None, [], 0.0
-        for exp in range(6, 15):
-            acc = 10.0 ** -exp
+        for half in range(12, 29):  # 1e-6, 3.2e-7, 1e-7, … 1e-14
+            acc = 10.0 ** (-half / 2)
             configure(scheme(name, acc))
             t0 = time.perf_counter()
             err = exact_error(run(T), q0, T)
@@ -333,13 +333,13 @@ def drake_idc(data, q0, T, repeats, target_err, Mref=None, qt=None, quick=False,
             if spent > (tune_budget_s / 4 if quick else tune_budget_s):
                 break
         if found is None:
-            rows.append(unavailable(f"no target accuracy down to {tried[-1][0]:g} reached "
+            rows.append(unavailable(f"no target accuracy down to {tried[-1][0]:.2g} reached "
                                     f"the error {target_err:.2g} within the tuning budget "
                                     f"(tried {tried})", **base,
                                     method=f"Simulator, {name} error-controlled, matched "
                                            f"accuracy, {law}"))
             continue
-        rows.append(row(f"Simulator, {name} error-controlled at target accuracy {found:g} "
+        rows.append(row(f"Simulator, {name} error-controlled at target accuracy {found:.2g} "
                         f"(matched to the error {target_err:.2g}), {law}", scheme(name, found),
                         reps=max(1, repeats // 2), matched_to=target_err,
                         target_accuracy=found, tuning=tried))
