@@ -128,10 +128,12 @@ def identify_file(path: str | pathlib.Path) -> Any:
     except BAD_VALUE as e:  # a refusal by the pipeline (its message names the argument)
         msg = _first_line(e)
         head = msg.split(":", 1)[0]
-        section = {"limits": "limits", "sensing": "sensing", "offset": "limits",
-                   "t": "simulation", "W": "excitation"}.get(head.split(".")[0], "excitation")
-        raise ScenarioError(msg if head.startswith(("limits.", "sensing.")) else
-                            f"{section}: {msg}") from None
+        if head.startswith(("limits.", "sensing.")):
+            raise ScenarioError(msg) from None
+        for section in ("excitation", "simulation"):
+            if head in _SECTIONS[section]:
+                raise ScenarioError(f"{section}.{msg}") from None
+        raise ScenarioError(f"excitation: {msg}") from None
 
 
 def cmd_identify(args: argparse.Namespace) -> int:

@@ -211,6 +211,9 @@ def optimise_excitation(model: Any, limits: Limits, *, harmonics: int = 5, perio
         raise ParameterError(f"samples: expected an integer ≥ 4, got {samples!r}")
     L, omega = int(harmonics), 2.0 * math.pi / period
     base = base_parameters(model) if base is None else base
+    if samples * n < 2 * base.rank:
+        raise ParameterError(f"samples: expected at least {-(-2 * base.rank // n)} (two rows per "
+                             f"base parameter, {base.rank} of them), got {samples}")
     offset = (0.5 * (limits.q_min + limits.q_max) if offset is None
               else _per_joint("offset", offset, n, positive=False))
     if np.any(offset <= limits.q_min) or np.any(offset >= limits.q_max):
