@@ -94,10 +94,30 @@ def test_key_path_errors(change, message):
         build_scenario(_with(**change), EXAMPLES)
 
 
-def test_the_lab_examples_are_scenarios_the_cli_runs():
+def test_the_lab_examples_are_scenarios_the_cli_runs(tmp_path, capsys):
+    """roboctrl simulate on a lab file prints the seconds the actuator clipped, per joint
+    (and a file without [actuator] does not)."""
+    import json
+
+    from roboctrl.cli.main import main
+
     names = {p.name for p in EXAMPLES.glob("lab_*.toml")}
     assert {"lab_pd_gravity_compensation.toml", "lab_pid_anti_windup.toml",
             "lab_sweep_sample_rate.toml"} <= names
+    text = (EXAMPLES / "lab_pd_gravity_compensation.toml").read_text().replace(
+        "t_final = 3.0", "t_final = 0.5\nbackend = \"numpy\"")
+    f = tmp_path / "lab.toml"
+    f.write_text(text)
+    assert main(["simulate", str(f), "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)["saturated_time"]
+    expected = build_scenario(tomllib.loads(text), tmp_path).run().saturated_time
+    assert len(printed) == 2 and printed[0] > 0.0
+    np.testing.assert_allclose(printed, expected, rtol=0, atol=0)
+    assert main(["simulate", str(f)]) == 0
+    assert f"saturated_time: {printed[0]:.6g}, {printed[1]:.6g} s" in capsys.readouterr().out
+    f.write_text(text.replace("[actuator]\ntorque_limit = [40.0, 15.0]\n", ""))
+    assert main(["simulate", str(f), "--json"]) == 0
+    assert "saturated_time" not in json.loads(capsys.readouterr().out)
 
 
 def test_sweep_over_the_sample_rate_and_the_torque_limit():

@@ -130,6 +130,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary = {"law": type(sc.law).__name__, **result.summary(), "backend": result.backend}
     if result.backend_reason:  # why not the compiled path: the part, or the option
         summary["backend_reason"] = result.backend_reason
+    if "actuator" in sc.spec and result.saturated_time is not None:  # seconds clipped, per joint
+        summary["saturated_time"] = [float(x) for x in result.saturated_time.ravel()]
     written = _write_outputs(result, outputs)
     if args.json:
         print(json.dumps(_json_safe({**summary, "written": written, "warnings": result.warnings}),
@@ -140,6 +142,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         units = summary_units(result)
         for k, v in summary.items():
             unit = f" {units[k]}" if units.get(k) and isinstance(v, float) and math.isfinite(v) else ""
+            if isinstance(v, list):  # per joint
+                v = ", ".join(f"{x:.6g}" for x in v) + (f" {units[k]}" if units.get(k) else "")
             print(f"{k:>12}: {v:.6g}{unit}" if isinstance(v, float) else f"{k:>12}: {v}")
         for w in result.warnings:
             print(f"     warning: {w}")

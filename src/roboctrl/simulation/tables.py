@@ -206,7 +206,8 @@ def result_xarray(result: SimulationResult) -> xarray.Dataset:
 
 
 def summary_units(result: Any) -> dict[str, str]:
-    """The unit of each entry of ``result.summary()`` (wall time, errors, peak torque)."""
+    """The unit of each entry of ``result.summary()`` (wall time, errors, peak torque) and of
+    the per-joint saturated time."""
     u = _units(result)
     return {"wall_time": "s", "final_error": u["error"], "rms_error": u["error"],
-            "peak_torque": u["torque"]}
+            "peak_torque": u["torque"], "saturated_time": "s"}
