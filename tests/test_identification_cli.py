@@ -75,6 +75,7 @@ def test_existing_output_is_kept_without_force(tmp_path, capsys):
     (("[excitation]", "[excite]"), "excite: unknown section"),
     (("period = 4.0", "period = -4.0"), "excitation.period: expected a positive number"),
     (("samples = 30", "samples = 4"), "excitation.samples: expected at least 5"),
+    (("dq_max = 2.0", "dq_max = 1e-300"), "limits: no excitation within these limits"),
 ])
 def test_bad_values_exit_2_with_the_key_path(tmp_path, capsys, change, expected):
     old, new = change

@@ -128,7 +128,7 @@ def identify_file(path: str | pathlib.Path) -> Any:
     except BAD_VALUE as e:  # a refusal by the pipeline (its message names the argument)
         msg = _first_line(e)
         head = msg.split(":", 1)[0]
-        if head.startswith(("limits.", "sensing.")):
+        if head.startswith(("limits.", "sensing.")) or head == "limits":
             raise ScenarioError(msg) from None
         for section in ("excitation", "simulation"):
             if head in _SECTIONS[section]:

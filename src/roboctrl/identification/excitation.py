@@ -36,6 +36,9 @@ from ..errors import DimensionError, ParameterError
 from ..trajectory.fourier import FourierSeries, rest_coefficients
 from .base import BaseParameters, base_parameters, stack_regressor
 
+#: the largest condition number of an excitation that is accepted
+COND_MAX = 1e10
+
 __all__ = ["Limits", "Excitation", "fourier_basis", "optimise_excitation", "condition_number",
            "random_excitation"]
 
@@ -262,6 +265,11 @@ def optimise_excitation(model: Any, limits: Limits, *, harmonics: int = 5, perio
         x = x * ((1.0 - 1e-9) / ratio)
         ref = _series(x, n, L, offset, omega)
         ratio = limits.ratio(ref, grid)
-    return Excitation(reference=ref, initial=_series(x0, n, L, offset, omega), condition=cond(x),
+    final = cond(x)
+    if not final < COND_MAX:
+        raise ParameterError(f"limits: no excitation within these limits excites every base "
+                             f"parameter (condition number {final:.3g} of the stacked base "
+                             f"regressor); widen them")
+    return Excitation(reference=ref, initial=_series(x0, n, L, offset, omega), condition=final,
                       initial_condition=c0, limit_ratio=ratio, success=bool(res.success),
                       message=str(res.message), iterations=int(res.get("nit", 0)))
