@@ -66,6 +66,7 @@ class IdentifiedModel(ModelBase):
         self.n = int(template.n)
         self.joint_types = tuple(template.joint_types)
         self._cols = list(base.independent)
+        self._fv: NDArray[np.float64] | None = None
 
     @property
     def parameters(self) -> NDArray[np.float64]:
@@ -79,9 +80,12 @@ class IdentifiedModel(ModelBase):
     @property
     def fv(self) -> NDArray[np.float64]:
         """Diagonal of :math:`\\hat F_v` (zero when the template regresses no friction)."""
-        zero = np.zeros(self.n)
-        cols = self._with_unit(zero, "dqr") - self.gravity(zero)[..., None, :]
-        return np.diagonal(cols, axis1=-2, axis2=-1).copy()
+        if self._fv is None:
+            zero = np.zeros(self.n)
+            cols = self._with_unit(zero, "dqr") - self.gravity(zero)[..., None, :]
+            self._fv = np.diagonal(cols, axis1=-2, axis2=-1).copy()
+            self._fv.setflags(write=False)
+        return self._fv
 
     def regressor(self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike, ddq_r: ArrayLike
                   ) -> NDArray[np.float64]:
