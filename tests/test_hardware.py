@@ -358,3 +358,14 @@ def test_compiled_agrees_with_numpy_with_a_contact_and_stops():
     assert b.backend == "compiled"
     _agree(a, b, {"tau": 100.0, "tau_commanded": 100.0, "limit_torque": 1e6})
     assert np.allclose(a.extras["contact_force"], b.extras["contact_force"], atol=1e-6)
+
+
+def test_a_torque_limit_per_member_as_a_sweep_axis():
+    robot, law = _two_r()
+    limits = np.array([5.0, 50.0])[:, None]  # (B, 1): one limit for both joints of a member
+    res = simulate(robot, law, 0.2, [0.0, 0.0], control_period=0.002,
+                   actuator=Actuator(torque_limit=limits), backend="numpy")
+    assert res.batch_shape == (2,)
+    assert np.abs(res.tau[:, 0]).max() == 5.0 and np.abs(res.tau[:, 1]).max() <= 50.0
+    assert np.all(res.saturated_time[0] >= res.saturated_time[1])
+    assert res.saturated_time[0, 1] > res.saturated_time[1, 1]

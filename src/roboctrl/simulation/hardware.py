@@ -95,9 +95,12 @@ def _positive(name, x, *, strict=True, batch=False):
 
 
 def _per_joint(name, a, n, *, batch=False):
-    """``a`` (a scalar or ``(…, n)``) as ``(…, n)``; DimensionError naming ``name``."""
+    """``a`` (a scalar or ``(…, n)``; with ``batch`` also ``(…, 1)``, one value for every
+    joint) as ``(…, n)``; DimensionError naming ``name``."""
     if a.ndim == 0:
         return np.full(n, float(a))
+    if batch and a.ndim > 1 and a.shape[-1] == 1:
+        return np.broadcast_to(a, a.shape[:-1] + (n,))
     if a.shape[-1] != n or (a.ndim > 1 and not batch):
         want = f"(..., {n})" if batch else f"({n},)"
         raise DimensionError(f"{name}: expected a scalar or shape {want} for the robot's "
@@ -113,7 +116,8 @@ class Actuator:
     ----------
     torque_limit : float or array (…, n), optional
         :math:`\\tau_{max} > 0` [N·m or N]; ``None``: no limit. Leading axes are a batch
-        (broadcast with the run's), e.g. a torque limit as a sweep axis.
+        (broadcast with the run's), e.g. a torque limit as a sweep axis (``(B, 1)``: one
+        limit for every joint of a member).
     rate_limit : float or array (…, n), optional
         :math:`r > 0` [N·m/s]: the applied torque changes by at most :math:`r T_c` per
         sample; ``None``: no limit.
