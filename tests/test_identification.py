@@ -522,3 +522,18 @@ def test_optimised_ur5_excitation_is_better_conditioned_and_inside_every_limit(u
     q, dq, ddq = exc.reference.evaluate(np.arange(0.0, 10.0, 1e-3))
     assert np.all(q >= lim.q_min) and np.all(q <= lim.q_max)
     assert np.all(np.abs(dq) <= lim.dq_max) and np.all(np.abs(ddq) <= lim.ddq_max)
+
+
+@pytest.mark.slow
+def test_ur5_full_pipeline_predicts_held_out_torque_within_the_noise(ur5):
+    """Simulated UR5 under PID on an optimised excitation, encoders and torque noise,
+    zero-phase filter and decimation, WLS: every estimate within 3 reported standard
+    deviations, the held-out prediction error at the (filtered) noise level per joint."""
+    lim = Limits(q_min=[-2.5, -2.0, -2.5, -3.0, -3.0, -3.0], q_max=[2.5, 0.5, 2.5, 3.0, 3.0, 3.0],
+                 dq_max=1.5, ddq_max=5.0)
+    res = identify(ur5, lim, harmonics=4, period=10.0, samples=60, maxiter=15,
+                   sensing=Sensing(counts_per_rev=2**18, q_noise=1e-5, tau_noise=0.1, cutoff=5.0))
+    err = np.abs(res.estimate.beta - res.true_beta) / res.estimate.std
+    assert np.all(err < 3.0), err
+    assert np.all(res.prediction.rms < 1.3 * res.estimate.sigma)
+    assert np.all(res.prediction.rms > 0.7 * res.estimate.sigma)
