@@ -39,9 +39,10 @@ if TYPE_CHECKING:
 
 __all__ = ["run_tour", "SECTIONS", "Row"]
 
-# the summary's error columns: a row's ``note`` names its quantity and unit
-JOINT_ERROR = "joint error ‖e‖ [rad]"
-TIP_ERROR = "end-effector error ‖e‖ [m]"
+# the summary's error columns (the norm ‖e‖ at the final time): a row's ``note`` names its
+# quantity and unit, and rows of the same note share a column
+JOINT_ERROR = "joint error [rad]"
+TIP_ERROR = "end-effector error [m]"
 
 
 # ---------------------------------------------------------------------------------------------
