@@ -79,3 +79,21 @@ def test_report_on_a_phone_scrolls_its_tables_not_the_page(chromium_browser, rep
         bp.screenshot(SHOTS / "browser-report-phone.png")
     finally:
         context.close()
+
+
+@pytest.mark.slow
+def test_the_whole_tour_report_reads_well(browser_page, browser_tools, tmp_path):
+    """Every section of the tour, as `make tour` writes it."""
+    from roboctrl.report.tour import run_tour
+
+    assert run_tour(tmp_path, progress=False) == 0
+    browser_page.goto(tmp_path / "report.html")
+    browser_tools.assert_reads_well(browser_page, min_maths=20)
+    heads = browser_page.page.evaluate("""() => {
+        const h2 = Array.from(document.querySelectorAll('h2')).find(h => h.textContent === 'Summary');
+        return Array.from(h2.parentElement.querySelector('table').querySelectorAll('thead th'))
+                    .map(th => th.innerText);
+    }""")
+    assert all(re.search(r"\[[^\]]+\]|no unit", h) for h in heads), heads
+    assert "nan" not in re.findall(r"\b\w+\b", browser_page.page.inner_text("body"))
+    browser_page.screenshot(SHOTS / "browser-report-full-tour.png")
