@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import MissingDependencyError
 from .document import Section
-from .tour_context import Context, Row
+from .tour_context import JOINT_ERROR, Context, Row
 
 __all__ = ["section_animation"]
 
@@ -32,7 +32,7 @@ def section_animation(ctx: Context, sec: Section) -> None:
     m = np.diag(robot.inertia(q_d))
     k = np.maximum(25.0 * m, 1.5 * alpha)  # λ_min(K_P) > α (formulary §8)
     law = PDGravityCompensation(robot, np.diag(k), np.diag(2.0 * np.sqrt(k * m)), q_d)
-    res = ctx.run("3-D", "PD + g(q_d) (3-D view)", law, 2.0, q0, note="joint error [rad]")
+    res = ctx.run("3-D", "PD + g(q_d) (3-D view)", law, 2.0, q0, note=JOINT_ERROR)
     t0 = time.perf_counter()
     tip = joint_frames(robot, res.q[-1])[-1, :3, 3]
     sec.text(f"PD + g(q_d) on the {type(robot).__name__} from q = 0 to q_d = "

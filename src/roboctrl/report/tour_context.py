@@ -20,7 +20,12 @@ if TYPE_CHECKING:
     from ..models.base import RobotModel
     from ..simulation.result import SimulationResult
 
-__all__ = ["Row", "Context", "CONDITION_HEADER"]
+__all__ = ["Row", "Context", "CONDITION_HEADER", "JOINT_ERROR", "TIP_ERROR"]
+
+#: the summary's error columns: a row's ``note`` names its quantity and unit (rows with the
+#: same note share a column, so every section takes these rather than its own spelling)
+JOINT_ERROR = "joint error [rad]"
+TIP_ERROR = "end-effector error [m]"
 
 
 @dataclass

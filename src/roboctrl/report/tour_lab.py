@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .tour_context import Context
+from .tour_context import JOINT_ERROR, Context
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -27,7 +27,6 @@ if TYPE_CHECKING:
 __all__ = ["section_lab", "plot_lab_errors", "plot_windup", "plot_estimate_drift",
            "steady_error", "limit_cycle"]
 
-JOINT_ERROR = "joint error ‖e‖ [rad]"
 #: samples drawn per line at most (a figure of 20 000-sample runs is slow to rasterise)
 MAX_POINTS = 1200
 
@@ -210,7 +209,7 @@ def section_lab(ctx: Context, sec: Section) -> None:
                       "first-order filtered derivative (f_c = 30 Hz) of the noisy encoder")
     sec.text("With exact measurements the estimate converges towards a (the reference is "
              "rich enough). Noise on q enters the regressor and the sliding variable, and "
-             "the gradient law ȧ = Γ⁻¹Yᵀs integrates it: â wanders off a at a rate that "
+             "the gradient law dâ/dt = ΓYᵀs integrates it: â wanders off a at a rate that "
              "grows with σ (parameter drift; a σ-modification or a dead zone would bound it).")
     sec.figure(plot_estimate_drift(adapt, a), caption="Slotine–Li: ‖â(t) − a‖ with and "
                                                       "without encoder noise")
