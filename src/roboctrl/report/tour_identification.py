@@ -82,6 +82,14 @@ def section_identification(ctx: Context, sec: Section) -> None:
              "velocities and accelerations are central differences, and the filtered samples "
              "are decimated so that their noise is nearly uncorrelated (the reported standard "
              "deviations then hold: the last column stays of order one).")
+    from ..identification import symbolic_base
+    from ..models.symbolic import planar
+
+    sym = symbolic_base(planar(2))
+    sec.table(["coefficient", "in the physical parameters", "identified", "true"],
+              [[k, v, b, t] for (k, v), b, t in zip(sym.items(), res.estimate.beta, res.true_beta)],
+              caption="the symbolic base set (roboctrl.models.symbolic: minimal by construction), "
+                      "which the numeric one spans")
     identification_section(sec, res)
     ref = Sinusoid(offset=[0.0, 0.5], amplitude=[0.8, 0.6], omega=[1.5, 2.0])
     q0 = ref.evaluate(0.0)[0] + 0.1
