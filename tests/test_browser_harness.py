@@ -27,3 +27,22 @@ def test_harness_clean_page(browser_page, tmp_path):
     browser_page.assert_clean()
     shot = browser_page.screenshot(tmp_path / "shot.png")
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_without_a_browser_the_test_is_skipped_with_a_hint_and_fails_in_ci(tmp_path):
+    """ROBOCTRL_CHROMIUM naming no binary stands for a machine without Chromium."""
+    import os
+    import subprocess
+    import sys
+
+    node = f"{__file__}::test_harness_clean_page"
+    env = {k: v for k, v in os.environ.items() if k not in ("CI", "PYTEST_XDIST_WORKER")}
+    env["ROBOCTRL_CHROMIUM"] = str(tmp_path / "no-chromium")
+    cmd = [sys.executable, "-m", "pytest", "-q", "-rs", "-p", "no:cacheprovider", "-p", "no:xdist",
+           node]
+    skipped = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert skipped.returncode == 0 and "1 skipped" in skipped.stdout, skipped.stdout[-800:]
+    assert "apt-get install chromium" in skipped.stdout
+    failed = subprocess.run(cmd, env={**env, "CI": "true"}, capture_output=True, text=True,
+                            timeout=120)
+    assert failed.returncode == 1 and "no Chromium found" in failed.stdout, failed.stdout[-800:]
