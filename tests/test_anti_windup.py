@@ -117,6 +117,12 @@ def test_bad_input():
         PID(**kw, anti_windup="clamping")
     with pytest.raises(ParameterError, match="anti_windup: expected None, 'clamping' or"):
         PID(**kw, torque_limit=1.0, anti_windup="clip")
+    with pytest.raises(ParameterError, match="anti_windup: expected None, 'clamping' or"):
+        PID(**kw, anti_windup="clip")  # the value first, whatever else is missing
+    with pytest.raises(ParameterError, match="anti_windup: expected None, 'clamping' or"):
+        PID(**kw, torque_limit=1.0, anti_windup=["clamping"])
+    with pytest.raises(ParameterError, match="k_aw: only back-calculation has a gain"):
+        PID(**kw, k_aw=0.1)  # not silently dropped
     with pytest.raises(ParameterError, match="k_aw: back-calculation needs"):
         PID(**kw, torque_limit=1.0, anti_windup="back-calculation")
     with pytest.raises(ParameterError, match="torque_limit: expected positive"):

@@ -45,15 +45,18 @@ def saturation(n: int, torque_limit: ArrayLike | None, anti_windup: str | None,
                k_aw: ArrayLike | None) -> tuple[np.ndarray | None, str | None, np.ndarray | None]:
     """The validated ``(torque_limit (n,), anti_windup, k_aw (n,))`` of a law that saturates
     its command at :math:`\\pm\\tau_{max}` (``None`` entries when unused)."""
+    if anti_windup is not None and (not isinstance(anti_windup, str)
+                                    or anti_windup not in ANTI_WINDUP):
+        raise ParameterError(f"anti_windup: expected None, 'clamping' or 'back-calculation', "
+                             f"got {anti_windup!r}")
     if torque_limit is None:
         if anti_windup is not None:
             raise ParameterError(f"anti_windup: {anti_windup!r} needs torque_limit (the "
                                  f"limit the law's command saturates at)")
+        if k_aw is not None:
+            raise ParameterError("k_aw: only back-calculation has a gain, anti_windup is None")
         return None, None, None
     lim = _per_joint("torque_limit", torque_limit, n)
-    if anti_windup is not None and anti_windup not in ANTI_WINDUP:
-        raise ParameterError(f"anti_windup: expected None, 'clamping' or 'back-calculation', "
-                             f"got {anti_windup!r}")
     k = None
     if anti_windup == "back-calculation":
         if k_aw is None:
