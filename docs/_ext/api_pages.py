@@ -20,6 +20,7 @@ PACKAGES = {
     "roboctrl.simulation": "closed-loop simulation",
     "roboctrl.trajectory": "references",
     "roboctrl.vision": "visual servoing",
+    "roboctrl.identification": "dynamic identification",
     "roboctrl.plot": "figures",
     "roboctrl.report": "reports and the tour",
     "roboctrl.scenario": "scenario files",
