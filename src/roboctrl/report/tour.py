@@ -24,6 +24,8 @@ from .document import Report, Section, Table, set_text, split_unit
 from .tour_animation import section_animation
 from .tour_context import (
     CONDITION_HEADER,
+    JOINT_ERROR,
+    TIP_ERROR,
     Context,
     Row,
     _conditions,
@@ -38,11 +40,6 @@ if TYPE_CHECKING:
     from ..models.base import RobotModel
 
 __all__ = ["run_tour", "SECTIONS", "Row"]
-
-# the summary's error columns (the norm ‖e‖ at the final time): a row's ``note`` names its
-# quantity and unit, and rows of the same note share a column
-JOINT_ERROR = "joint error [rad]"
-TIP_ERROR = "end-effector error [m]"
 
 
 # ---------------------------------------------------------------------------------------------
