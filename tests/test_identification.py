@@ -410,6 +410,7 @@ def test_identify_2r_end_to_end_noisy():
     assert len(fig.axes) == 2
 
 
+@pytest.mark.slow
 def test_fourier_reference_runs_compiled_and_agrees_with_numpy():
     from roboctrl import simulate
     from roboctrl.control import PID
