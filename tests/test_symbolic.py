@@ -384,7 +384,7 @@ def test_kernels_agree_with_numpy_methods(models, name):
     # parameters travel in p: another parameter set through the same kernel
     other = num.with_parameters(m2=1.5 * num.physical_parameters["m2"])
     out = np.empty((n, n))
-    kernels["inertia"](q, other.p, out)
+    kernels["inertia"](q, other.compiled_kernels()[1], out)
     np.testing.assert_allclose(out, other.inertia(Q)[0], rtol=1e-13)
     assert not np.allclose(out, num.inertia(q))
 

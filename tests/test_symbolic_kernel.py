@@ -52,7 +52,10 @@ def test_kernel_functions_equal_the_numpy_methods(models, name):
     n, m, r = num.n, num.task_dim, num.parameters.size
     assert (k.n, k.task_dim, k.regressor_columns) == (n, m, r)
     assert k.reuses_dynamics and not k.lane
-    np.testing.assert_array_equal(k.p, num.p)
+    # the physical values, then the coefficients a computed once from them (numpy route)
+    P = len(num.p)
+    np.testing.assert_array_equal(k.p[:P], num.p)
+    np.testing.assert_allclose(k.p[P:], num.parameters, rtol=1e-15, atol=1e-15)
     q, dq, dqr, ddqr, _ = _state(n, 1)
     calls = {
         "inertia": ((q, k.p), (n, n), num.inertia(q)),
@@ -144,6 +147,58 @@ def test_kernel_text_is_straight_line_arithmetic(models):
                 assert ast.unparse(node.func) in ("math.sin", "math.cos"), (name, ast.dump(node))
     # the numpy functions keep their powers (the printer of the kernels differs)
     assert any(isinstance(node, ast.Pow) for node in ast.walk(functions["v_inertia"]))
+
+
+def _calls_and_reads(fn: ast.FunctionDef):
+    """The sine/cosine calls of a generated function and the items of ``p`` it reads."""
+    calls = [ast.unparse(n) for n in ast.walk(fn) if isinstance(n, ast.Call)]
+    reads = [n.slice.value for n in ast.walk(fn) if isinstance(n, ast.Subscript)
+             and isinstance(n.value, ast.Name) and n.value.id == "p"]
+    return calls, reads
+
+
+def test_kernels_read_the_coefficients_and_share_sines_and_cosines(models):
+    """Each kernel reads the coefficients a_k from p (no parameter-only arithmetic at a
+    call), and the plant's one kernel k_dynamics evaluates each distinct sine and cosine of
+    the joint angles once where k_inertia, k_coriolis_matrix and k_gravity call them
+    apart (the UR5: 28 calls, 10 distinct)."""
+    num = models["ur5"]
+    source = Path(num.module.__file__).read_text(encoding="utf-8")
+    functions = {f.name: f for f in ast.parse(source).body if isinstance(f, ast.FunctionDef)}
+    P = len(num.p)
+    for name in ("inertia", "coriolis_matrix", "gravity", "dynamics"):
+        fn = functions["k_" + name]
+        for stmt in fn.body:  # a coefficient is loaded, never computed
+            target = stmt.targets[0] if isinstance(stmt, ast.Assign) else None
+            if isinstance(target, ast.Name) and target.id.startswith("a_"):
+                assert isinstance(stmt.value, ast.Subscript), ast.unparse(stmt)
+        assert all(j >= P for j in _calls_and_reads(fn)[1]), name
+    apart = [c for nm in ("inertia", "coriolis_matrix", "gravity")
+             for c in _calls_and_reads(functions["k_" + nm])[0]]
+    fused = _calls_and_reads(functions["k_dynamics"])[0]
+    assert (len(apart), len(set(apart))) == (28, 10)
+    assert sorted(fused) == sorted(set(apart))
+    # k_coefficients computes what the kernels read: the model's coefficients
+    kernels, p = num.compiled_kernels()
+    a = np.empty(len(p) - P)
+    kernels["coefficients"](p, a)
+    np.testing.assert_array_equal(a, p[P:])
+
+
+@pytest.mark.parametrize("name", ["3r", "ur5", "2r_friction"])
+def test_dynamics_kernel_equals_the_numpy_methods(models, name):
+    """k_dynamics (the plant's terms in one kernel) against the numpy M(q) and S(q, dq) dq + g(q)."""
+    num = models[name]
+    n = num.n
+    plain, p = num.compiled_kernels()
+    for seed in range(3):
+        q, dq, *_ = _state(n, 40 + seed)
+        Q, DQ = q[None], dq[None]
+        expected = np.concatenate([num.inertia(Q)[0].ravel(),
+                                   num.coriolis_matrix(Q, DQ)[0] @ dq + num.gravity(Q)[0]])
+        out = np.full(n * n + n, np.nan)
+        plain["dynamics"](q, dq, p, out)
+        np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-12)
 
 
 def test_kernel_printer_folds_constants_and_expands_powers():

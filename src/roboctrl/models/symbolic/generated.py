@@ -123,6 +123,12 @@ class GeneratedModel(ModelBase):
         """The physical parameter vector (float64) passed to the generated functions."""
         return np.array(self.values, dtype=float)
 
+    @functools.cached_property
+    def _kp(self) -> np.ndarray:
+        """The kernels' parameter vector: the physical values, then the coefficients
+        :math:`a` computed from them (once per parameter vector, not at every call)."""
+        return _kernel_parameters(self.module, self.p)
+
     @property
     def physical_parameter_names(self) -> tuple[str, ...]:
         return tuple(self.module.META["parameters"])
@@ -172,13 +178,17 @@ class GeneratedModel(ModelBase):
         ``jacobian(q, p, out)``, ``jacobian_dot(q, dq, p, out)`` and
         ``regressor(q, dq, dqr, ddqr, p, out)`` to plain Python functions (scalar ``math``,
         array indexing, numba-jittable) that fill preallocated outputs; ``p`` is the float64
-        vector of physical parameters (it is an argument, so one compiled function serves
-        every parameter set). Extra kernels: ``coriolis``, ``gravity_jacobian``,
-        ``coefficients(p, out)``, ``pose``, ``geometric_jacobian``.
+        vector of the physical parameters followed by the coefficients :math:`a` computed
+        from them (it is an argument, so one compiled function serves every parameter set;
+        the parameter-only terms are computed once per set, not at every call). Extra
+        kernels: ``coriolis``, ``gravity_jacobian``, ``coefficients(p, out)``, ``pose``,
+        ``geometric_jacobian``, ``dynamics(q, dq, p, out)`` (:math:`M` row-major in
+        ``out[0:n*n]``, :math:`c + g` in ``out[n*n:n*n+n]``).
         """
-        extra = ("coriolis", "gravity_jacobian", "coefficients", "pose", "geometric_jacobian")
+        extra = ("coriolis", "gravity_jacobian", "coefficients", "pose", "geometric_jacobian",
+                 "dynamics")
         kernels = {k: getattr(self.module, "k_" + k) for k in _KERNEL_NAMES + extra}
-        return kernels, self.p
+        return kernels, self._kp.copy()
 
     def kernel(self) -> ModelKernel:
         """The compiled form (:class:`~roboctrl.kernel.ModelKernel`): the generated scalar
@@ -202,13 +212,13 @@ class GeneratedModel(ModelBase):
         >>> M
         array([[0.6]])
         """
-        return dataclasses.replace(_compiled(self.module), p=self.p)
+        return dataclasses.replace(_compiled(self.module), p=self._kp.copy())
 
     def _eval(self, name, shape, *args):
         """Generated function ``name``: the scalar kernel for one state, numpy for batches."""
         if all(a.ndim == 1 for a in args):
             out = np.empty(shape(self))
-            getattr(self.module, "k_" + name)(*args, self.p, out)
+            getattr(self.module, "k_" + name)(*args, self._kp, out)
             return out
         return getattr(self.module, "v_" + name)(*args, self.p)
 
@@ -257,6 +267,14 @@ class GeneratedModel(ModelBase):
                   ddq_r: ArrayLike) -> np.ndarray:
         return self.module.v_regressor(self._q(q), self._q(dq, "dq"), self._q(dq_r, "dq_r"),
                                        self._q(ddq_r, "ddq_r"), self.p)
+
+
+def _kernel_parameters(module, p: np.ndarray) -> np.ndarray:
+    """``p`` (the physical values) followed by the coefficients :math:`a(p)` that the
+    kernels ``k_*`` read from it (``META["hoisted"]`` is where they start)."""
+    a = np.empty(len(module.META["coefficients"]))
+    module.k_coefficients(p, a)
+    return np.concatenate([p, a])
 
 
 # ---------------------------------------------------------------------------------------
@@ -314,39 +332,31 @@ def _build(module, key):
     source = _text_of(module)
     if source is not None:
         fns = {name: compile_function(source, "k_" + name, module=module, key=key)
-               for name in _KERNEL_NAMES}
+               for name in _KERNEL_NAMES + ("dynamics",)}
     else:
-        fns = {name: jit(getattr(module, "k_" + name), cache=False) for name in _KERNEL_NAMES}
-    fd = _forward_dynamics(n, fns["inertia"], fns["coriolis_matrix"], fns["gravity"],
-                           fns["friction"])
-    return ModelKernel(n=n, p=np.zeros(len(meta["parameters"])), key=key, forward_dynamics=fd,
-                       regressor_columns=len(meta["coefficients"]), work=n * n + 2 * n,
+        fns = {name: jit(getattr(module, "k_" + name), cache=False)
+               for name in _KERNEL_NAMES + ("dynamics",)}
+    fd = _forward_dynamics(n, fns.pop("dynamics"), fns["friction"])
+    r = len(meta["coefficients"])
+    return ModelKernel(n=n, p=np.zeros(len(meta["parameters"]) + r), key=key,
+                       forward_dynamics=fd, regressor_columns=r, work=n * n + n,
                        task_dim=int(meta["task_dim"]), reuses_dynamics=True, **fns)
 
 
-def _forward_dynamics(n, inertia, coriolis_matrix, gravity, friction):
+def _forward_dynamics(n, dynamics, friction):
     """``forward_dynamics(q, dq, tau, p, out, w, share)`` of the n-joint generated model.
 
-    Scratch ``w``: :math:`M` row-major in ``w[0:n*n]`` (where :math:`S` is formed first),
-    :math:`h = S\\dot q + g` in ``w[n*n:n*n+n]``, :math:`g` in ``w[n*n+n:n*n+2n]``."""
-    from ...kernel import cholesky_solve, jit, matrix_view
+    Scratch ``w``: :math:`M` row-major in ``w[0:n*n]`` and :math:`h = c + g` in
+    ``w[n*n:n*n+n]``, both from the one kernel ``k_dynamics`` (its sines, cosines and
+    common subexpressions shared)."""
+    from ...kernel import cholesky_solve, jit
 
-    chol, view = cholesky_solve(), matrix_view()
+    chol = cholesky_solve()
     NN = n * n
 
     def forward_dynamics(q, dq, tau, p, out, w, share):
         if not share:
-            A = view(w, 0, n, n)
-            coriolis_matrix(q, dq, p, A)
-            for i in range(n):
-                acc = 0.0
-                for j in range(n):
-                    acc += A[i, j] * dq[j]
-                w[NN + i] = acc
-            gravity(q, p, w[NN + n:NN + 2 * n])
-            for i in range(n):
-                w[NN + i] += w[NN + n + i]
-            inertia(q, p, A)
+            dynamics(q, dq, p, w)  # writes w[0:NN + n]
         friction(dq, p, out)
         for i in range(n):
             out[i] = tau[i] - w[NN + i] - out[i]
