@@ -206,7 +206,9 @@ def section_tracking(ctx: Context, sec: Section) -> None:
     sec.text("Computed torque with the exact model imposes ë + K_D ė + K_P e = 0; with masses "
              "and inertias off by 30 % a residual error remains. Paden–Panja uses the Christoffel "
              "S and converges without cancelling the nonlinearities.")
-    sec.table(list(table.COLUMNS), [[r[c] for c in table.COLUMNS] for r in table.rows])
+    sec.table(["law", "RMS ‖e‖", "final ‖e‖", "max ‖e‖", "peak |u|"],
+              [[r[c] for c in table.COLUMNS] for r in table.rows],
+              units=["", "rad", "rad", "rad", "N·m"])
     sec.figure(plot_tracking_error(table.results), caption="tracking-error norms")
     sec.figure(plot_torques(table.results), caption="torques")
     for r in table.rows:
