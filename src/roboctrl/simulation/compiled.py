@@ -114,7 +114,7 @@ def _build_kernel(part, what: str, *args):
 
 def plan(robot: RobotModel, controller: Controller, *,
          disturbance: ArrayLike | Callable | None = None, environment: Any = None,
-         method: str = "rk4", hardware: Any = None) -> Plan:
+         method: str = "rk4", hardware: Any = None, reuse_dynamics: bool = True) -> Plan:
     """Decide whether this closed loop can run compiled, and prepare the runner.
 
     Returns ``Plan(False, reason)`` naming the unsupported part (the method, the robot, the
@@ -125,6 +125,10 @@ def plan(robot: RobotModel, controller: Controller, *,
     forward dynamics adds :math:`J^T F_c` to the torque, as
     :meth:`~roboctrl.simulation.environment.CompliantSurface.kernel` does), which the loop
     integrates as the plant.
+
+    ``reuse_dynamics=False`` makes the member loop evaluate the plant's M, S q̇ + g itself
+    even when the law's nominal model is the robot (as a peer without that shortcut would;
+    the benchmarks compare so); the result is the same to rounding.
     """
     if method != "rk4":
         return Plan(False, f"method={method!r} runs on the numpy path (the compiled loop is "
@@ -150,7 +154,7 @@ def plan(robot: RobotModel, controller: Controller, *,
         return _hardware_plan(mk, lk, dist, hardware)
     # the law's nominal model is the robot itself (same structure and parameters): the
     # forward dynamics may reuse the M, S q̇ + g the law computed at the same state
-    share = bool(lk.leaves_dynamics and mk.reuses_dynamics and lk.nominal is not None
+    share = bool(reuse_dynamics and lk.leaves_dynamics and mk.reuses_dynamics and lk.nominal is not None
                  and lk.nominal.key == mk.key and np.array_equal(lk.nominal.p, mk.p))
 
     def runner(x0, t_final, dt, *, state_bound=1e6, torque_bound=None, **record):

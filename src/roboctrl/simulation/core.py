@@ -216,6 +216,7 @@ def simulate(
     actuator: Actuator | None = None,
     sensor: Sensor | None = None,
     joint_limits: JointLimits | None = None,
+    reuse_dynamics: bool = True,
 ) -> SimulationResult | SimulationSummary:
     """Simulate the closed loop of ``robot`` under ``controller`` from ``(q0, dq0)``.
 
@@ -284,6 +285,12 @@ def simulate(
         ``result.q_measured``, ``result.dq_measured``.
     joint_limits : JointLimits, optional
         Stiff unilateral stops in the plant; ``result.limit_torque``.
+    reuse_dynamics : bool
+        On the compiled member loop, when the law's nominal model is the simulated robot
+        itself, the plant reuses the :math:`M`, :math:`S\\dot q + g` the law computed at the
+        same state (a stage evaluates them once). ``False`` evaluates them twice, as a
+        simulator that does not share terms between law and plant would (for fair
+        benchmarks); the result is the same to rounding.
 
     Returns
     -------
@@ -312,7 +319,8 @@ def simulate(
     state_bound = _positive_bound("state_bound", state_bound)
     torque_bound = _positive_bound("torque_bound", torque_bound, allow_none=True)
     record_every = _count("record_every", record_every)
-    for name, flag in (("summary_only", summary_only), ("progress", progress)):
+    for name, flag in (("summary_only", summary_only), ("progress", progress),
+                       ("reuse_dynamics", reuse_dynamics)):
         if not isinstance(flag, bool | np.bool_) and not (name == "progress" and flag is None):
             raise ParameterError(f"{name}: expected True or False, got {describe(flag)}")
     if method == "adaptive":
@@ -369,7 +377,8 @@ def simulate(
     out, used, reason = None, "numpy", "backend='numpy' was asked for"
     if backend in ("auto", "compiled"):
         plan = compiled_plan(robot, controller, disturbance=disturbance,
-                             environment=environment, method=method, hardware=hw)
+                             environment=environment, method=method, hardware=hw,
+                             reuse_dynamics=reuse_dynamics)
         if plan.ok:
             out, used = plan.run(x0, t_final, dt, **opts, **record), "compiled"
             reason = plan.reason
