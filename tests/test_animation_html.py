@@ -17,6 +17,7 @@ from roboctrl import simulate
 from roboctrl.cli.main import main
 from roboctrl.control import PDGravityCompensation
 from roboctrl.errors import ParameterError
+from roboctrl.models import Planar2R
 from roboctrl.simulation.viewer import animation_html
 
 pytest.importorskip("meshcat")
@@ -102,6 +103,28 @@ def test_the_file_is_self_contained(ur5_run):
     assert "MeshCat.Viewer" in text and 'id="roboctrl-run"' in text
     data = json.loads(text.split('id="roboctrl-run">', 1)[1].split("</script>", 1)[0])
     assert len(data["t"]) == 5 and data["t"][0] == ur5_run.t[0]
+
+
+def test_unwritable_paths_are_refused(tmp_path, capsys):
+    """A folder, or a file as a folder, is refused with the argument named (the API: path;
+    simulate --animate: the flag, before the run)."""
+    robot = Planar2R()
+    run = simulate(robot, PDGravityCompensation(robot, 30.0, 10.0, [0.5, 0.0]), 0.05,
+                   [0.0, 0.0], backend="numpy")
+    (tmp_path / "afile").write_text("")
+    with pytest.raises(ParameterError, match=r"^path: '.*' is a folder; expected the HTML"):
+        run.animate(tmp_path)
+    with pytest.raises(ParameterError, match=r"^path: '.*afile' is a file, not a folder"):
+        run.animate(tmp_path / "afile" / "run.html")
+    assert run.animate(tmp_path / "new" / "run.html").is_file()  # a missing folder is made
+    scenario = tmp_path / "pd.toml"
+    shutil.copy(pathlib.Path(__file__).parent.parent / "examples" / "pd.toml", scenario)
+    for target, message in ((tmp_path, "is a folder; expected a file path"),
+                            (tmp_path / "afile" / "x.html", "is a file, not a folder")):
+        assert main(["simulate", str(scenario), "--animate", str(target)]) == 2
+        out, err = capsys.readouterr()
+        assert out == "" and err.count("\n") == 1
+        assert err.startswith("roboctrl simulate: error: --animate: ") and message in err
 
 
 def test_bad_frames_are_refused(ur5_run):

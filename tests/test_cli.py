@@ -331,7 +331,7 @@ def test_outputs_that_cannot_be_written_are_one_line_errors(tmp_path, capsys):
     base = ("[robot]\nmodel = '2r'\n[law]\ntype = 'PD'\nKp = 10.0\nKd = 5.0\nq_d = [0.1, 0.2]\n"
             "[simulation]\nt_final = 0.02\nq0 = [0.0, 0.0]\n[output]\n")
     f = tmp_path / "o.toml"
-    for out, pattern in (("json = 'd'", r"output\.json: cannot write .*Is a directory"),
+    for out, pattern in (("json = 'd'", r"output\.json: '.*d' is a folder; expected a file path"),
                          ("plot = 'a.xyz'", r"output\.plot: cannot write .*'xyz' is not supported")):
         f.write_text(base + out + "\n")
         assert main(["simulate", str(f)]) == 2

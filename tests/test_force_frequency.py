@@ -114,10 +114,19 @@ def test_cli_writes_the_figures(tmp_path, capsys):
     assert main(["analyse-force", str(f), "--plot", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--plot: loop: give numbers for ['K_P']" in err[0]
+    # --plot into a file: refused before the analysis, with or without --force
+    (tmp_path / "afile").write_text("")
+    for force in ((), ("--force",)):
+        assert main(["analyse-force", str(EXAMPLES / "force_pi.toml"), "--plot",
+                     str(tmp_path / "afile"), *force]) == 2
+        out, err = capsys.readouterr()
+        assert out == "" and err.count("\n") == 1
+        assert f"--plot: '{tmp_path / 'afile'}' is a file, not a folder" in err
 
 
 @pytest.mark.slow
-def test_cli_draws_the_root_locus_over_the_named_gain(tmp_path):
+def test_cli_draws_the_root_locus_over_the_named_gain(tmp_path, capsys):
     assert main(["analyse-force", str(EXAMPLES / "force_p_symbolic.toml"), "--plot",
                  str(tmp_path)]) == 0
     assert [p.name for p in tmp_path.iterdir()] == ["root_locus_K_I.png"]
+    assert "no Bode or Nyquist plot: they need a number for K_I" in capsys.readouterr().out

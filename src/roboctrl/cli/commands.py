@@ -335,6 +335,9 @@ def cmd_analyse_force(args: argparse.Namespace) -> int:
                                 f"{_first_line(exc)}") from None
         for w in written:
             print(f"       wrote: {w}")
+        if report.gain is not None:
+            print(f"        note: no Bode or Nyquist plot: they need a number for "
+                  f"{report.gain}, whose root locus is drawn instead")
     return 0
 
 

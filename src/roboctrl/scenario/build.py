@@ -876,7 +876,17 @@ def _inside(where: str, name: str, root: str | os.PathLike[str]) -> pathlib.Path
 def refuse_overwrite(files: Iterable[tuple[str, str | os.PathLike[str]]], force: bool,
                      hint: str = "") -> None:
     """Refuse, before any work, to overwrite an existing file unless ``force``; ``files``
-    are pairs (key path or option, path), e.g. ``("output.json", "out/run.json")``."""
+    are pairs (key path or option, path), e.g. ``("output.json", "out/run.json")``. A path
+    that is a folder, or below a file, is refused even with ``force`` (it cannot be written)."""
+    files = list(files)
+    for where, path in files:
+        path = pathlib.Path(path)
+        if path.is_dir() and not path.is_symlink():
+            raise ScenarioError(f"{where}: {_fmt(str(path))} is a folder; expected a file path")
+        blocked = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+        if blocked is not None:
+            raise ScenarioError(f"{where}: {_fmt(str(blocked))} is a file, not a folder to "
+                                f"write {_fmt(path.name)} into")
     if force:
         return
     for where, path in files:

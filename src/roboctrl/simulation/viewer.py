@@ -237,11 +237,28 @@ def _track(anim, p, times, *, position, quaternion=None, scale=None) -> None:
 
 def write_animation(result: SimulationResult, path: str | os.PathLike[str],
                     **kw: Any) -> pathlib.Path:
-    """Write :func:`animation_html` of ``result`` to ``path``; returns the path."""
+    """Write :func:`animation_html` of ``result`` to ``path`` (its folder made when missing);
+    returns the path. A folder as ``path``, or a file that cannot be written, is refused
+    before the page is built."""
     path = pathlib.Path(path)
+    if path.is_dir():
+        raise ParameterError(f"path: {str(path)[:120]!r} is a folder; expected the HTML file "
+                             f"to write, e.g. {str(path / 'run.html')[:120]!r}")
+    blocked = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+    if blocked is not None:
+        raise ParameterError(f"path: {str(blocked)[:120]!r} is a file, not a folder to write "
+                             f"{path.name[:60]!r} into")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"path: cannot make the folder of {str(path)[:120]!r}: "
+                             f"{exc.strerror or exc}") from None
     text = animation_html(result, **kw)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
+    try:
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError(f"path: cannot write {str(path)[:120]!r}: "
+                             f"{exc.strerror or exc}") from None
     return path
 
 
