@@ -90,3 +90,18 @@ def test_a_formulary_page_shows_its_plots(browser_page, site, browser_tools):
     b.assert_reads_well(browser_page, min_maths=0)
     assert browser_page.page.evaluate("document.images.length") >= 1
     browser_page.screenshot(SHOTS / "browser-docs-s15.png", full_page=True)
+
+
+def test_docstring_text_is_escaped_only_outside_maths_and_literals():
+    sys.path.insert(0, str(DOCS / "_ext"))
+    try:
+        from docstring_rst import escape_line, process
+    finally:
+        sys.path.remove(str(DOCS / "_ext"))
+    assert escape_line("q, dq : (T, *batch, n)") == "q, dq : (T, \\*batch, n)"
+    assert escape_line("Peak |velocity| and :math:`|e|`") == "Peak \\|velocity\\| and :math:`|e|`"
+    assert escape_line("an *emphasis* stays, ``a|b`` too") == "an *emphasis* stays, ``a|b`` too"
+    assert escape_line("arrays of shape (T, *batch, k)") == "arrays of shape (T, \\*batch, k)"
+    lines = ["Parameters", "----------", "x : float", "    A value.", "", "The rest is prose."]
+    process(None, "function", "f", None, None, lines)
+    assert lines[-3:] == ["Notes", "-----", "The rest is prose."]    # not read as a field
