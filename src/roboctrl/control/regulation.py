@@ -183,8 +183,8 @@ class PID(JointLaw):
       :math:`i` is saturated (:math:`v_i \\ne \\mathrm{sat}(v_i)`) and the error would drive
       it further (:math:`e_i v_i > 0`), else :math:`\\dot z_i = e_i`;
     - ``"back-calculation"``: :math:`\\dot z = e + k_{aw}\\,(\\mathrm{sat}(v) - v)`, the
-      excess fed back with the gain ``k_aw`` [rad/(N m s)] per joint. For a diagonal
-      :math:`K_I` this is Åström–Hägglund's tracking form
+      excess fed back with the gain ``k_aw`` [rad/(N m)] per joint (:math:`\\dot z` is in
+      rad, the excess in N m). For a diagonal :math:`K_I` this is Åström–Hägglund's tracking form
       :math:`\\dot I = K_I e + (u - v)/T_t` of the integral term :math:`I = K_I z` with the
       tracking time constant :math:`T_t = 1/(K_I k_{aw})`; they suggest
       :math:`T_t = \\sqrt{T_i T_d}` with :math:`T_i = K_P/K_I`,
