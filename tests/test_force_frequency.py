@@ -68,6 +68,27 @@ def test_gain_margin_is_the_routh_limit_over_the_design_gain(P, C, name, design)
                                               abs=1e-6)
 
 
+def test_the_margins_are_printed_and_drawn(capsys):
+    """analyse-force prints the margins of a numeric loop; the Bode figure's title carries
+    the same line (python-control's read "Gm = inf (at nan rad/s)" without a crossing)."""
+    from roboctrl.analysis.frequency import margins_text
+
+    finite = ForceLoop(mass_spring_plant(1, 100, 10), pi_control(1.5, 22.5))  # K = 1.5 above
+    m = finite.margins()
+    assert margins_text(m) == (f"gain margin {m['gain_margin']:.3g} "
+                               f"({20 * np.log10(m['gain_margin']):.1f} dB) at ω = "
+                               f"{m['phase_crossover']:.3g} rad/s; phase margin "
+                               f"{m['phase_margin']:.1f}° at ω = {m['gain_crossover']:.3g} rad/s")
+    assert m["gain_margin"] == pytest.approx(2.0 / 1.5, rel=1e-6)
+    assert "nan" not in finite.bode().axes[0].get_title()
+    assert main(["analyse-force", str(EXAMPLES / "force_pi.toml")]) == 0
+    line = [x for x in capsys.readouterr().out.splitlines() if "margins of L = PC" in x]
+    assert len(line) == 1 and "gain margin ∞ (the phase never reaches −180°)" in line[0]
+    loop = ForceLoop(mass_spring_plant(1, 100, 10), pi_control(4, 20))  # force_pi.toml
+    assert line[0].endswith(margins_text(loop.margins()))
+    assert loop.bode().axes[0].get_title().endswith(margins_text(loop.margins()))
+
+
 def test_a_loop_stable_for_every_gain_has_an_infinite_gain_margin():
     loop = ForceLoop(mass_spring_plant(1, 100, 10), p_control(4))
     assert loop.margins()["gain_margin"] == float("inf")
@@ -85,7 +106,7 @@ def test_root_locus_figure_marks_the_routh_limit_on_the_imaginary_axis():
     axis = np.abs(np.asarray(x)) < 1e-6
     assert axis.sum() == 2 and np.allclose(np.abs(np.asarray(y)[axis]), np.sqrt(300), rtol=1e-6)
     bode = loop.bode()
-    assert len(bode.axes) == 2 and "Gm = 2.00" in bode.axes[0].get_title()
+    assert len(bode.axes) == 2 and "gain margin 2 (6.0 dB)" in bode.axes[0].get_title()
     assert loop.nyquist().axes
 
 

@@ -87,6 +87,9 @@ def analyse_force(plant: str, plant_params: dict, controller: str, gains: dict, 
         st = loop.stability()
         rep.add("poles", np.array2string(st["poles"], precision=5))
         rep.add("verdict", st["verdict"])
+        from .frequency import margins_text
+
+        rep.add("margins of L = PC", margins_text(loop.margins()))
         try:
             e_inf = loop.steady_state_error(F_d)
             rep.add("steady-state error (FVT)", f"F_e,∞ = W_e(0)·F_d = {e_inf:.6g} for F_d = {F_d:g}")

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-__all__ = ["margins_of", "locus_crossings", "draw_bode", "draw_nyquist", "draw_root_locus"]
+__all__ = ["margins_of", "margins_text", "locus_crossings", "draw_bode", "draw_nyquist", "draw_root_locus"]
 
 
 def _axes(ax, shape, figsize):
@@ -63,6 +63,17 @@ def margins_of(L: Any) -> dict:
             "phase_margin": f(pm), "stability_margin": f(sm),
             "phase_crossover": nan(w_pc), "gain_crossover": nan(w_gc),
             "stability_margin_frequency": nan(w_sm)}
+
+
+def margins_text(m: dict) -> str:
+    """One line of the margins of :func:`margins_of`: each with its crossover frequency, or
+    why it is infinite."""
+    gm = (f"gain margin {m['gain_margin']:.3g} ({m['gain_margin_db']:.1f} dB) at "
+          f"ω = {m['phase_crossover']:.3g} rad/s" if np.isfinite(m["gain_margin"]) else
+          "gain margin ∞ (the phase never reaches −180°)")
+    pm = (f"phase margin {m['phase_margin']:.1f}° at ω = {m['gain_crossover']:.3g} rad/s"
+          if np.isfinite(m["phase_margin"]) else "phase margin ∞ (|L| never crosses 1)")
+    return f"{gm}; {pm}"
 
 
 def _max_real(G, k: float) -> float:
@@ -106,8 +117,10 @@ def draw_bode(L: Any, ax: Any = None, *, omega: Any = None, title: str = "") -> 
 
     fig, axes = _axes(ax, (2, 1), (6.4, 4.8))
     L = control.tf(L, name="L")
-    control.bode_plot(L, omega, ax=axes, display_margins=True,
-                      title=title or "Bode plot of the loop gain L = PC")
+    control.bode_plot(L, omega, ax=axes, display_margins=True)
+    # the title python-control writes there reads "Gm = inf (at nan rad/s)" without a crossing
+    axes[0, 0].set_title(f"{title or 'Bode plot of the loop gain L = PC'}\n"
+                         f"{margins_text(margins_of(L))}", fontsize=9)
     axes[0, 0].set_ylabel("|L(jω)|")
     axes[1, 0].set_ylabel("∠L(jω) [deg]")
     axes[1, 0].set_xlabel("ω [rad/s]")
@@ -121,8 +134,8 @@ def draw_nyquist(L: Any, ax: Axes | None = None, *, title: str = "") -> Figure:
 
     fig, axes = _axes(ax, (1, 1), (5.0, 4.6))
     a = axes[0, 0]
-    control.nyquist_plot(L, ax=a, unit_circle=True,
-                         title=title or "Nyquist plot of the loop gain L = PC")
+    control.nyquist_plot(L, ax=a, unit_circle=True)
+    a.set_title(title or "Nyquist plot of the loop gain L = PC", fontsize=9)
     a.set_xlabel("Re L(jω)")
     a.set_ylabel("Im L(jω)")
     return fig
@@ -156,7 +169,7 @@ def draw_root_locus(G: Any, *, design: float | None, routh: tuple[float, float],
     a.plot(p.real, p.imag, "x", color="k", ms=8, label="open-loop poles (k = 0)")
     if len(zz):
         a.plot(zz.real, zz.imag, "o", mfc="none", color="k", ms=7, label="zeros")
-    rng = f"{name} ∈ ({lo:.6g}, {hi:.6g})"
+    rng = f"{name} ∈ ({lo:.6g}, {'∞' if hi == float('inf') else f'{hi:.6g}'})"
     for x in ends:
         r = control.root_locus_map(G, [x]).loci[0]
         a.plot(r.real, r.imag, "D", color="tab:purple", ms=7,
