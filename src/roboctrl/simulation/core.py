@@ -24,6 +24,7 @@ error and the peak torque, no trajectory).
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time as _time
@@ -39,7 +40,7 @@ from .compiled import plan as compiled_plan
 from .failure import BAD_SAMPLE, NONFINITE_STEP, STEP_FAILED, settle, stiffness_hint
 from .hardware import Actuator, Hardware, JointLimits, Sensor, resolve
 from .loop import CHUNK_BYTES, stored_steps
-from .result import Reduction, SimulationResult, SimulationSummary
+from .result import Deferred, Reduction, SimulationResult, SimulationSummary
 
 if TYPE_CHECKING:
     from ..control.base import Controller
@@ -1082,17 +1083,31 @@ def _finish(robot, controller, out, method, backend, environment, reason="", *,
     extras = {k: v for k, v in out.items() if k not in _RAW}
     ref = getattr(controller, "reference", None)
     if ref is not None and len(t):
-        pad = (slice(None),) + (None,) * (q.ndim - 2)
-        r, dr, _ = ref.evaluate(t)
-        r, dr = r[pad], dr[pad]
-        if getattr(ref, "space", "joint") == "joint" and ref.n == n:
-            kw.update(q_d=np.broadcast_to(r, q.shape), dq_d=np.broadcast_to(dr, q.shape))
-        elif getattr(ref, "space", "joint") == "task":
+        # the reference samples (and the task-space signals) are formed on first read
+        space = getattr(ref, "space", "joint")
+
+        @functools.cache
+        def samples():
+            pad = (slice(None),) + (None,) * (q.ndim - 2)
+            r, dr, _ = ref.evaluate(t)
+            return r[pad], dr[pad]
+
+        @functools.cache
+        def task():
             p = _rowwise(lambda q: robot.forward_kinematics(q)[..., : ref.n], q)
             dp = _rowwise(lambda q, dq: np.matmul(robot.jacobian(q), dq[..., None])[..., : ref.n, 0],
                           q, dq)
-            kw.update(p=p, dp=dp, p_d=np.broadcast_to(r, p.shape),
-                      dp_d=np.broadcast_to(dr, p.shape))
+            return p, dp
+
+        def along(shape, i):
+            return Deferred(lambda: np.broadcast_to(samples()[i], shape()))
+
+        if space == "joint" and ref.n == n:
+            kw.update(q_d=along(lambda: q.shape, 0), dq_d=along(lambda: q.shape, 1))
+        elif space == "task":
+            kw.update(p=Deferred(lambda: task()[0]), dp=Deferred(lambda: task()[1]),
+                      p_d=along(lambda: task()[0].shape, 0),
+                      dp_d=along(lambda: task()[0].shape, 1))
     if environment is not None and hasattr(environment, "signals") and len(t):
         extras.update(_rowwise(lambda q, dq: environment.signals(robot, q, dq), q, dq))
     res = SimulationResult(extras=extras, **kw)

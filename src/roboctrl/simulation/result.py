@@ -23,7 +23,38 @@ if TYPE_CHECKING:
     from ..control.base import Controller
     from ..models.base import RobotModel
 
-__all__ = ["SimulationResult", "SimulationSummary", "Reduction"]
+__all__ = ["SimulationResult", "SimulationSummary", "Reduction", "Deferred"]
+
+
+class Deferred:
+    """A value of a :class:`SimulationResult` field computed on first access:
+    ``Deferred(fn)`` in place of the array, ``fn()`` called once when the field is read
+    (e.g. the reference sampled at every stored time, which a run whose reference samples
+    are never read does not pay for)."""
+
+    __slots__ = ("fn",)
+
+    def __init__(self, fn: Any) -> None:
+        self.fn = fn
+
+
+class _Lazy:
+    """A dataclass field that takes an array, None or a :class:`Deferred` (evaluated and
+    kept at the first read): reading it always gives the array (or None)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.slot = "_" + name
+
+    def __get__(self, obj: Any, objtype: type | None = None) -> Any:
+        if obj is None:  # the class attribute: the field's default
+            return None
+        v = obj.__dict__.get(self.slot)
+        if isinstance(v, Deferred):
+            v = obj.__dict__[self.slot] = v.fn()
+        return v
+
+    def __set__(self, obj: Any, value: Any) -> None:
+        obj.__dict__[self.slot] = value
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -92,12 +123,13 @@ class SimulationResult(_Run):
     dq: NDArray[np.float64]
     z: NDArray[np.float64]
     tau: NDArray[np.float64]
-    q_d: NDArray[np.float64] | None = None
-    dq_d: NDArray[np.float64] | None = None
-    p: NDArray[np.float64] | None = None
-    dp: NDArray[np.float64] | None = None
-    p_d: NDArray[np.float64] | None = None
-    dp_d: NDArray[np.float64] | None = None
+    # the reference and task-space signals may be given as Deferred (sampled on first read)
+    q_d: NDArray[np.float64] | None = _Lazy()  # type: ignore[assignment]
+    dq_d: NDArray[np.float64] | None = _Lazy()  # type: ignore[assignment]
+    p: NDArray[np.float64] | None = _Lazy()  # type: ignore[assignment]
+    dp: NDArray[np.float64] | None = _Lazy()  # type: ignore[assignment]
+    p_d: NDArray[np.float64] | None = _Lazy()  # type: ignore[assignment]
+    dp_d: NDArray[np.float64] | None = _Lazy()  # type: ignore[assignment]
     extras: dict[str, Any] = field(default_factory=dict)
     record_every: int = 1
     diverged: NDArray[np.bool_] | None = None
@@ -107,6 +139,13 @@ class SimulationResult(_Run):
     tau_commanded: NDArray[np.float64] | None = None
     saturated_time: NDArray[np.float64] | None = None
     limit_torque: NDArray[np.float64] | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The fields for pickling, :class:`Deferred` ones evaluated (their functions are
+        closures)."""
+        for name in _LAZY:
+            getattr(self, name)
+        return dict(self.__dict__)
 
     @cached_property
     def e(self) -> NDArray[np.float64] | None:
@@ -225,6 +264,9 @@ class SimulationResult(_Run):
         from .tables import result_html
 
         return result_html(self)
+
+
+_LAZY = ("q_d", "dq_d", "p", "dp", "p_d", "dp_d")
 
 
 @dataclass(frozen=True, eq=False)
