@@ -138,3 +138,23 @@ def test_simulate_prints_units(capsys):
     out = capsys.readouterr().out
     assert re.search(r"final_error: [-0-9.e+]+ rad\n", out), out
     assert re.search(r"peak_torque: [-0-9.e+]+ N·m\n", out) and re.search(r"wall_time: \S+ s\n", out)
+
+
+def test_the_summary_tells_the_seconds_an_actuator_clipped():
+    """Per joint, the worst member, from the stored torques (independently: the samples
+    at the limit times dt); absent when nothing clipped."""
+    from roboctrl import Actuator
+    from roboctrl.simulation.tables import summary_rows
+
+    robot = Planar2R()
+    law = PDGravityCompensation(robot, Kp=30.0, Kd=10.0, q_d=[0.8, 0.0])
+    res = simulate(robot, law, 0.5, [[0.0, 0.0], [0.3, 0.0]], dt=1e-3, backend="numpy",
+                   actuator=Actuator(torque_limit=[20.0, 10.0]))
+    rows = dict(summary_rows(res))
+    at_limit = (np.abs(res.tau) >= np.array([20.0, 10.0]) - 1e-12).sum(axis=0) * 1e-3  # (B, n)
+    cells = rows["saturated time per joint (worst member)"].split(", ")
+    assert len(cells) == 2 and all(c.endswith(" s") for c in cells)
+    assert at_limit.max(axis=0)[0] > 0.1
+    np.testing.assert_allclose([float(c[:-2]) for c in cells], at_limit.max(axis=0), atol=2e-3)
+    assert not any(k.startswith("saturated") for k, _ in summary_rows(
+        simulate(robot, law, 0.1, [0.0, 0.0], dt=1e-3, backend="numpy")))

@@ -99,7 +99,8 @@ def _duration(result: Any) -> float:
 def summary_rows(result: SimulationResult | SimulationSummary) -> list[tuple[str, str]]:
     """(quantity, value with its unit) rows of a run: robot, law, backend, duration, batch
     shape, final and RMS error norms (the worst member; "—" without a reference), peak
-    torque, failed members and warnings. No arrays."""
+    torque, the seconds an actuator clipped (when it did), failed members and warnings.
+    No arrays."""
     u = _units(result)
     final, rms = _errors(result)
     batch = tuple(result.batch_shape)
@@ -114,6 +115,11 @@ def summary_rows(result: SimulationResult | SimulationSummary) -> list[tuple[str
             (f"final ‖e‖{worst}", number(final, 4, u["error"])),
             (f"RMS ‖e‖{worst}", number(rms, 4, u["error"])),
             (f"peak |τ|{worst}", number(peak, 4, u["torque"]))]
+    sat = getattr(result, "saturated_time", None)
+    if sat is not None and np.size(sat) and np.any(np.asarray(sat) > 0):  # an actuator clipped
+        per_joint = np.max(np.asarray(sat).reshape(-1, np.shape(sat)[-1]), axis=0)
+        rows.append((f"saturated time per joint{worst}",
+                     ", ".join(number(x, 3, "s") for x in per_joint)))
     diverged = getattr(result, "diverged", None)
     if diverged is not None and np.any(diverged):
         rows.append(("failed members", f"{int(np.sum(diverged))} of {max(1, np.size(diverged))}"))
