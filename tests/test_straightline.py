@@ -65,3 +65,23 @@ def _abi():
     import sys
 
     return f"{sys.version_info[0]}{sys.version_info[1]}{getattr(sys, 'abiflags', '')}"
+
+
+def test_contraction_fuses_multiply_adds_and_keeps_nan():
+    """contract=True: products and the sums they feed become fused multiply–adds where the
+    processor has them (one rounding: the exact a*b + c, where the text rounds a*b first),
+    NaN still propagates; without it the result is the Python text's bit for bit."""
+    src = "def k_g(x, out):\n    out[0] = x[0] * x[1] + x[2]\n    return out\n"
+    plain, fused = compile_function(src, "k_g"), compile_function(src, "k_g", contract=True)
+    a = 1.0 + 2.0 ** -30
+    x = np.array([a, a, -(1.0 + 2.0 ** -29)])  # a*a + c = 2^-60 exactly; a*a rounds it away
+    out = np.empty(1)
+    plain(x, out)
+    assert out[0] == x[0] * x[1] + x[2] == 0.0
+    fused(x, out)
+    if "vfmadd" in "".join(fused.inspect_asm().values()):  # x86-64 with FMA3
+        assert out[0] == 2.0 ** -60
+    else:
+        assert out[0] in (0.0, 2.0 ** -60)
+    fused(np.array([np.nan, 1.0, 1.0]), out)
+    assert np.isnan(out[0])

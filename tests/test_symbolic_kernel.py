@@ -111,9 +111,10 @@ def test_kernel_key_names_the_structure_not_the_values(models):
 
 
 @pytest.mark.parametrize("name", ["3r", "ur5", "2r_friction"])
-def test_compiled_kernels_equal_the_generated_python_bit_for_bit(models, name):
+def test_compiled_kernels_equal_the_generated_python_to_rounding(models, name):
     """The kernels are translated from the text of the generated functions (through LLVM,
-    no reassociation, no fused multiply–adds): the same operations in the same order."""
+    no reassociation): the same operations in the same order, a product and the sum it
+    feeds fused into one multiply–add (one rounding instead of two)."""
     num = models[name]
     k, (plain, p) = num.kernel(), num.compiled_kernels()
     n, m, r = num.n, num.task_dim, num.parameters.size
@@ -131,7 +132,10 @@ def test_compiled_kernels_equal_the_generated_python_bit_for_bit(models, name):
             fast, slow = np.full(shape, np.nan), np.full(shape, np.nan)
             getattr(k, what)(*xs, k.p, fast)
             plain[what](*xs, p, slow)
-            np.testing.assert_array_equal(fast, slow, err_msg=what)
+            scale = max(1.0, float(np.abs(slow).max()))
+            np.testing.assert_allclose(fast, slow, rtol=1e-13, atol=1e-13 * scale,
+                                       err_msg=what)
+            assert not np.isnan(fast).any(), what
 
 
 def test_kernel_text_is_straight_line_arithmetic(models):

@@ -15,7 +15,12 @@ which :func:`compile_function` translates to LLVM IR itself, inside a numba intr
 jitted wrapper compiles in a fraction of a second, is callable from Python and from other
 jitted code, and performs the same IEEE operations in the same order as the Python text (no
 reassociation, no contraction into fused multiply–adds), so its results equal the
-interpreted function's bit for bit. A function of a generated module (a file) can be
+interpreted function's bit for bit. With ``contract=True`` each ``+ - *`` carries LLVM's
+``contract`` fast-math flag and nothing else: LLVM may fuse a product and the sum or
+difference it feeds into one fused multiply–add (one rounding where the text has two, so
+results then differ from the interpreted ones at the rounding level), still without
+reassociation, and with NaN and infinity propagated as IEEE prescribes (a loop's NaN checks
+still see them). A function of a generated module (a file) can be
 cached on disk under a key that names its text and this translator: it is then named after
 that module (its machine-code symbol and its cache entry), and another process loads it
 without parsing or translating anything.
@@ -32,7 +37,8 @@ from typing import Any
 __all__ = ["compile_function"]
 
 
-def compile_function(source: str, name: str, *, module: Any = None, key: str = "") -> Any:
+def compile_function(source: str, name: str, *, module: Any = None, key: str = "",
+                     contract: bool = False) -> Any:
     """The jitted form of the function ``name`` defined in ``source`` (module notes).
 
     Its arguments are arrays (float64, any layout); it returns nothing. With the
@@ -41,7 +47,8 @@ def compile_function(source: str, name: str, *, module: Any = None, key: str = "
     on disk (:func:`roboctrl._cache.keyed_function_cache`, entries named after the module
     and ``name``): another process loads it instead of translating again. Otherwise it has
     a name of its own in this process, and is compiled into, and cached with, the loop
-    that calls it.
+    that calls it. ``contract`` allows fused multiply–adds (module notes; it is part of
+    the cache entry's key).
 
     >>> import numpy as np
     >>> src = "def k_f(x, out):\\n    t0 = x[0] * x[1]\\n    out[0] = t0 - 1.0\\n"
@@ -64,7 +71,7 @@ def compile_function(source: str, name: str, *, module: Any = None, key: str = "
     # a cached function is named after the generated module and placed at its line there
     # (its symbol and its cache entry); another one gets a unique name when jitted
     line = source.count("\n", 0, head.start())
-    scope: dict[str, Any] = {"body": _intrinsic(source, name, params),
+    scope: dict[str, Any] = {"body": _intrinsic(source, name, params, contract),
                              "__name__": module.__name__ if path else __name__}
     pad = "\n" * line if path else ""
     text = f"{pad}def {name}({args}):\n    body({args})\n"
@@ -75,7 +82,7 @@ def compile_function(source: str, name: str, *, module: Any = None, key: str = "
     from .._cache import keyed_function_cache
 
     disp = jit(fn, cache=True)  # numba's cache keys by the file: keyed by ``key`` instead
-    disk = keyed_function_cache(fn, key)
+    disk = keyed_function_cache(fn, key + ("+contract" if contract else ""))
     if disk is not None:
         disp._cache = disk
     return disp
@@ -87,14 +94,14 @@ def _functions(source: str) -> dict[str, ast.FunctionDef]:
     return {f.name: f for f in ast.parse(source).body if isinstance(f, ast.FunctionDef)}
 
 
-def _intrinsic(source: str, name: str, params: tuple[str, ...]) -> Callable:
+def _intrinsic(source: str, name: str, params: tuple[str, ...], contract: bool) -> Callable:
     from numba.core import types
     from numba.extending import intrinsic
 
     def typer(typingctx, *tys):
         body = _functions(source)[name].body
         return types.none(*tys), lambda context, builder, sig, args: _lower(
-            params, body, context, builder, sig, args)
+            params, body, context, builder, sig, args, contract)
 
     # numba reads the arguments of an intrinsic from its signature: spell them out
     args = ", ".join(f"a{i}" for i in range(len(params)))
@@ -107,7 +114,7 @@ _FCMP = {ast.Eq: "==", ast.Lt: "<", ast.Gt: ">", ast.LtE: "<=", ast.GtE: ">="}
 _MATH = {"sin": "llvm.sin", "cos": "llvm.cos", "floor": "llvm.floor"}
 
 
-def _lower(params, body, context, builder, sig, args):
+def _lower(params, body, context, builder, sig, args, contract=False):
     from llvmlite import ir
     from numba.core import cgutils, types
     from numba.np.arrayobj import make_array
@@ -116,6 +123,7 @@ def _lower(params, body, context, builder, sig, args):
     arrays = {p: (ty, make_array(ty)(context, builder, v))
               for p, ty, v in zip(params, sig.args, args)}
     env: dict[str, Any] = {}
+    flags = ("contract",) if contract else ()
 
     def pointer(node):
         name = node.value.id
@@ -131,7 +139,7 @@ def _lower(params, body, context, builder, sig, args):
         if isinstance(node, ast.BinOp):
             a, b = value(node.left), value(node.right)
             op = {ast.Add: builder.fadd, ast.Sub: builder.fsub, ast.Mult: builder.fmul}
-            return op[type(node.op)](a, b)
+            return op[type(node.op)](a, b, flags=flags)
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
             return builder.fneg(value(node.operand))
         if isinstance(node, ast.Constant):

@@ -19,7 +19,8 @@ The kernels are straight-line code in the subset that
 the float it evaluates to (``0.425``, the value Python's constant folding gives
 ``(17/40)``) and an integer power as a parenthesised product (:math:`x^2` as ``(x*x)``,
 what LLVM makes of ``x**2.0``), so the compiled kernels compute what the interpreted ones
-do, in the same order, bit for bit.
+do, in the same order (bit for bit, unless the products are contracted into fused
+multiply–adds, see :mod:`.generated`).
 """
 
 from __future__ import annotations

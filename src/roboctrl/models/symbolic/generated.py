@@ -8,7 +8,9 @@ its compiled form compiles the same kernels (numba is imported then, not with th
 their text, straight-line arithmetic, is translated to LLVM IR directly by
 :func:`~roboctrl.models._straightline.compile_function` (a UR5 Coriolis matrix in about
 half a second; numba's front end took seconds per function), with the same operations in
-the same order as the interpreted kernels, so the results are equal bit for bit. Each
+the same order as the interpreted kernels, a product and the sum it feeds contracted into
+one fused multiply–add where the processor has them (``contract=True``: one rounding
+instead of two, so the results agree with the interpreted kernels to rounding). Each
 compiled kernel is cached on disk beside its loop, keyed by the module's text and the
 translator's (:func:`_compiled`); a module kept in memory (an unwritable cache) is jitted
 by numba instead.
@@ -331,7 +333,8 @@ def _build(module, key):
     n = len(meta["joint_types"])
     source = _text_of(module)
     if source is not None:
-        fns = {name: compile_function(source, "k_" + name, module=module, key=key)
+        fns = {name: compile_function(source, "k_" + name, module=module, key=key,
+                                      contract=True)
                for name in _KERNEL_NAMES + ("dynamics",)}
     else:
         fns = {name: jit(getattr(module, "k_" + name), cache=False)
