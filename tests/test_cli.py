@@ -373,7 +373,12 @@ def test_the_sweep_examples_run_as_shipped(tmp_path, capsys):
     err = mc.pivot(index="draw", columns="Kp", values="final_error")
     assert (err[200.0] < err[50.0]).all()
     assert (tmp_path / "mc" / "distribution.png").stat().st_size > 1000
-    capsys.readouterr()
+    printed = capsys.readouterr().out
+    # every statistic with its unit, the median from the table
+    final = f"{mc['final_error'].median():.4g} rad, 5–95 % ["
+    assert f"final_error: median {final}" in printed, printed
+    assert re.search(r"settling_time: median \S+ s, 5–95 % \[\S+, \S+\] s", printed)
+    assert re.search(r"peak_torque: median \S+ N·m, 5–95 % \[\S+, \S+\] N·m", printed)
 
 
 DH = "[[dh]]\ntype = 'R'\na = 1.0\n"

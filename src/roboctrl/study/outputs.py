@@ -78,12 +78,27 @@ def write_sweep(robot: RobotModel, law: Controller | Callable[..., Any], sweep_k
     print(f"{'diverged':>20}: {100 * summary['diverged_fraction']:.1f} %")
     if "alpha" in summary:
         print(f"{'alpha':>20}: {summary['alpha']:.6g}")
+    units = _metric_units(robot, law)
     for k, v in summary.items():
         if isinstance(v, dict):
-            print(f"{k:>20}: median {v['median']:.4g}, 5–95 % [{v['p05']:.4g}, {v['p95']:.4g}]")
+            u = f" {units[k]}" if units.get(k) else ""
+            print(f"{k:>20}: median {v['median']:.4g}{u}, 5–95 % [{v['p05']:.4g}, "
+                  f"{v['p95']:.4g}]{u}")
     for w in written:
         print(f"{'wrote':>20}: {w}")
     return 0
+
+
+def _metric_units(robot: Any, law: Any) -> dict[str, str]:
+    """The units of the built-in sweep metrics (a joint-space law's error in the joints'
+    unit, a task-space one's in m)."""
+    from ..simulation.tables import joint_units
+
+    u = joint_units(robot)
+    joint = getattr(getattr(law, "reference", None), "space", "joint") == "joint"
+    err = u["position"] if joint else "m"
+    return {"final_error": err, "rms_error": err, "settling_time": "s",
+            "peak_torque": u["torque"], "t_diverged": "s"}
 
 
 def _lam_min(Kp, i, j, X, Y):
