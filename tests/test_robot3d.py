@@ -142,3 +142,12 @@ def test_urdf_visuals_are_drawn_where_the_links_are(tmp_path):
             np.asarray(c._vec[:3]).T
         # both shapes are centrally symmetric: the centre of their bounding box is theirs
         np.testing.assert_allclose(0.5 * (verts.min(0) + verts.max(0)), centre, atol=1e-9)
+
+
+def test_the_default_title_lists_q_as_numbers():
+    """Not numpy's array print ("[ 0.3 -1.   1.2]", its padding and trailing dots)."""
+    from roboctrl.models import Planar2R
+    from roboctrl.plot import plot_robot_3d
+
+    fig = plot_robot_3d(Planar2R(), [0.3, -1.0])
+    assert fig.axes[0].get_title() == "Planar2R at q = [0.3, -1]"

@@ -131,8 +131,8 @@ def plot_robot_3d(robot: Any, q: ArrayLike, *, ax: Axes | None = None,
         ln.set_gid("path")
         pts.append(P)
     equal_limits(ax, np.concatenate([p.reshape(-1, 3) for p in pts]))
-    ax.set_title(title if title is not None else f"{type(robot).__name__} at q = "
-                 f"{np.array2string(q, precision=3)}", fontsize=9)
+    ax.set_title(title if title is not None else f"{type(robot).__name__} at q = ["
+                 + ", ".join(f"{x:.3g}" for x in np.ravel(q)) + "]", fontsize=9)
     return fig
 
 
