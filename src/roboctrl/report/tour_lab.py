@@ -65,7 +65,7 @@ def plot_lab_errors(runs: dict[str, SimulationResult], q_d: Any, fig: Figure | N
         axes[i, 0].set_ylabel(f"$e_{i + 1}$ [rad]")
         axes[i, 0].set_yscale("symlog", linthresh=1e-3)
         axes[i, 0].grid(True, alpha=0.3)
-    axes[0, 0].legend(fontsize=7)
+    axes[0, 0].legend(fontsize=7, loc="upper right", ncol=2)  # above the settled errors
     axes[-1, 0].set_xlabel("t [s]")
     return fig
 
