@@ -446,15 +446,14 @@ def test_lane_sincos_matches_libm(rng):
         rng.uniform(-10.0, 10.0, 20000), k * (np.pi / 2),
         k * (np.pi / 2) + rng.uniform(-1e-6, 1e-6, k.size), [0.0, -0.0, 1e-300, 1e-9]])
     x = x[np.abs(x) < lanes.LANE_ANGLE_MAX]
-    s, c = np.array([lanes._lane_sincos(v) for v in x]).T  # the plain-Python form
-    scale = np.spacing(np.maximum(np.abs(np.sin(x)), 1e-300))
-    assert np.max(np.abs(s - np.sin(x)) / scale) <= 4
-    scale = np.spacing(np.maximum(np.abs(np.cos(x)), 1e-300))
-    assert np.max(np.abs(c - np.cos(x)) / scale) <= 4
-    # and compiled, as the loop runs it
-    sj, cj = np.array([lanes.lane_sincos(v) for v in x]).T
-    np.testing.assert_array_equal(sj, s)
-    np.testing.assert_array_equal(cj, c)
+    s_scale = np.spacing(np.maximum(np.abs(np.sin(x)), 1e-300))
+    c_scale = np.spacing(np.maximum(np.abs(np.cos(x)), 1e-300))
+    # the plain-Python form, and compiled with the loop's contraction (fused multiply-adds
+    # round differently: the two may differ in the last bit, both within 4 ulp)
+    for fn in (lanes._lane_sincos, lanes.lane_sincos):
+        s, c = np.array([fn(v) for v in x]).T
+        assert np.max(np.abs(s - np.sin(x)) / s_scale) <= 4
+        assert np.max(np.abs(c - np.cos(x)) / c_scale) <= 4
 
 
 @pytest.fixture

@@ -61,21 +61,36 @@ G_KP, G_KD, G_K3, G_V1, G_V2, G_DIST = 0, 4, 8, 12, 14, 16
 NG = 18
 
 
-def _lane_sincos(x):
-    """``(sin x, cos x)`` by arithmetic only, to ≈ 1 ulp for |x| < LANE_ANGLE_MAX.
+# minimax polynomials of sin and cos on |r| ≤ π/4 (fdlibm's k_sin.c and k_cos.c, Sun
+# Microsystems 1993; approximation error below 2⁻⁵⁸): sin r ≈ r + r³ (S1 + S2 r² + … + S6 r¹⁰),
+# cos r ≈ 1 − r²/2 + r⁴ (C1 + C2 r² + … + C6 r¹⁰)
+S1, S2, S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+S4, S5, S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+C1, C2, C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+C4, C5, C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+#: the fast-math flags of the lane loop: contraction (FMA) only — no 'nnan' / 'ninf', so
+#: NaN and infinity keep their IEEE meaning and the checks of a sample stay
+CONTRACT = frozenset({"contract"})
 
-    x = kπ/2 + r with |r| ≤ π/4 (three-part π/2), then the Taylor series of sin r to r¹⁷ and
-    of cos r to r¹⁸ (remainders below |r|¹⁹/19! < 1e-19), and the quadrant k mod 4.
+
+def _lane_sincos(x):
+    """``(sin x, cos x)`` by arithmetic only, within 4 ulp of libm for |x| < LANE_ANGLE_MAX
+    (≤ 2 ulp but near the zeros, where the reduction's last rounding shows).
+
+    x = kπ/2 + r with |r| ≤ π/4 (Cody–Waite, three-part π/2), then fdlibm's minimax
+    polynomials of sin r (degree 13) and cos r (degree 14) in z = r², each evaluated by
+    Estrin's scheme (pairs in z, then z², z⁴: a shorter dependency chain than Horner's),
+    and the quadrant k mod 4.
     """
     k = np.floor(x * TWO_OVER_PI + 0.5)
     r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3
     z = r * r
-    s = r * (1.0 + z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (
-        1.0 / 362880.0 + z * (-1.0 / 39916800.0 + z * (1.0 / 6227020800.0 + z * (
-            -1.0 / 1307674368000.0 + z * (1.0 / 355687428096000.0)))))))))
-    c = 1.0 + z * (-0.5 + z * (1.0 / 24.0 + z * (-1.0 / 720.0 + z * (1.0 / 40320.0 + z * (
-        -1.0 / 3628800.0 + z * (1.0 / 479001600.0 + z * (-1.0 / 87178291200.0 + z * (
-            1.0 / 20922789888000.0 + z * (-1.0 / 6402373705728000.0)))))))))
+    z2 = z * z
+    z4 = z2 * z2
+    ps = (S1 + z * S2) + z2 * (S3 + z * S4) + z4 * (S5 + z * S6)
+    pc = (C1 + z * C2) + z2 * (C3 + z * C4) + z4 * (C5 + z * C6)
+    s = r + (r * z) * ps
+    c = 1.0 - (0.5 * z - z2 * pc)
     j = np.int64(k) & 3
     if j & 1:
         s, c = c, -s
@@ -85,8 +100,9 @@ def _lane_sincos(x):
 
 
 def _jit_inline(fn):
-    """``fn`` compiled to be inlined into the lane loop, cached in the checked cache."""
-    return jit(fn, inline="always")
+    """``fn`` compiled to be inlined into the lane loop (with its flags, :data:`CONTRACT`),
+    cached in the checked cache."""
+    return jit(fn, inline="always", fastmath=set(CONTRACT))
 
 
 def lane_sincos(x: float) -> tuple[float, float]:
@@ -326,7 +342,11 @@ def _build(kind, ref, key):
                 if cr == re:
                     cr = 0
 
-    return cached_jit(run, key)
+    loop = cached_jit(run, key)
+    # compiled (at its first call) with floating-point contraction: the stage, the law, the
+    # dynamics and the sine/cosine inlined into it use fused multiply-adds
+    loop.targetoptions["fastmath"] = set(CONTRACT)
+    return loop
 
 
 def scratch() -> tuple[np.ndarray, ...]:
