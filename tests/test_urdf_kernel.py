@@ -3,7 +3,8 @@
 Routes: the generated code against Pinocchio (M, S, g, S q̇ + g, FK, J, J̇, forward
 dynamics) on the UR5, a pendulum, an arm with a prismatic joint, tilted placements and an
 unaligned axis (damping and armature too) and a branching tree; the compiled functions
-against the interpreted generated Python (bit for bit: the LLVM translation); the Christoffel
+against the interpreted generated Python (to rounding: the LLVM translation, with fused
+multiply-adds); the Christoffel
 structure by finite differences of M, independent of Pinocchio; compiled against numpy
 simulations; the fallback with its reason; sin/cos against libm.
 """
@@ -155,7 +156,7 @@ def kernels():
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_compiled_functions_equal_the_generated_python_bit_for_bit(kernels, rng, name):
+def test_compiled_functions_equal_the_generated_python_to_rounding(kernels, rng, name):
     robot, mk = ROBOTS[name], kernels[name]
     module = uk.module_of(uk.tree_of(robot))
     for q, dq, _ in _states(robot, rng, 2):
@@ -164,7 +165,9 @@ def test_compiled_functions_equal_the_generated_python_bit_for_bit(kernels, rng,
                 continue  # compiled inside forward_dynamics, checked below
             out = _call(getattr(mk, term), term, q, dq, mk.p, np.full(np.shape(ref), np.nan))
             py = _call(getattr(module, "k_" + term), term, q, dq, mk.p, np.empty(np.shape(ref)))
-            np.testing.assert_array_equal(out, py, err_msg=term)
+            # fused multiply-adds in the compiled code: one rounding where Python has two
+            scale = max(1.0, float(np.abs(py).max()))
+            np.testing.assert_allclose(out, py, rtol=1e-13, atol=1e-13 * scale, err_msg=term)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -352,6 +355,16 @@ def test_compiled_sincos_propagates_nan_and_handles_large_angles():
     assert np.isnan(out).all()
     f(np.array([np.inf]), np.zeros(1), out)
     assert np.isnan(out).all()
+    # as the kernels compile it (fused multiply-adds): still within an ulp of libm
+    fused = compile_function(src, "k_sc", contract=True)
+    eps = np.finfo(float).eps
+    for x in np.concatenate([np.linspace(-40.0, 40.0, 4001),
+                             np.random.default_rng(5).uniform(-1e5, 1e5, 500)]):
+        fused(np.array([x]), np.zeros(1), out)
+        for got, ref in zip(out, (math.sin(x), math.cos(x))):
+            assert abs(got - ref) <= eps * max(abs(ref), 2.0 ** -20), (x, got, ref)
+    fused(np.array([np.nan]), np.zeros(1), out)
+    assert np.isnan(out).all()
 
 
 def test_generated_module_is_cached_by_structure(tmp_path, monkeypatch):
@@ -378,7 +391,7 @@ def test_regressor_equals_pinocchio_compiled_and_generated(kernels, rng, name):
         Y, Ypy = np.full(ref.shape, np.nan), np.empty(ref.shape)
         mk.regressor(q, dq, a, b, mk.p, Y)
         module.k_regressor(q, dq, a, b, mk.p, Ypy)
-        np.testing.assert_array_equal(Y, Ypy)
+        np.testing.assert_allclose(Y, Ypy, rtol=1e-13, atol=1e-13 * max(1.0, abs(Ypy).max()))
         np.testing.assert_allclose(Y, ref, rtol=0, atol=1e-12 * abs(ref).max())
         # Y a = M q̈_r + S q̇_r + g (+ F_v q̇_r), the identity the regressor stands for
         np.testing.assert_allclose(

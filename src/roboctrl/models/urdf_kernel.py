@@ -6,7 +6,9 @@ scalar code — every loop over joints unrolled, the constants of the tree (plac
 the end-effector offset) folded in, zero parameters dropped — written once to the
 generated-code cache (:func:`roboctrl._cache.generated_module`) and compiled through LLVM
 by :func:`~roboctrl.models._straightline.compile_function` (numba's own front end would
-take ~20 s for a 6-joint Coriolis matrix; this takes ~0.5 s). Each revolute joint's sine
+take ~20 s for a 6-joint Coriolis matrix; this takes ~0.5 s), a product and the sum it
+feeds fused into one multiply–add (``contract=True``: the compiled functions agree with
+the generated Python to rounding, not bit for bit). Each revolute joint's sine
 and cosine come from one range reduction and two polynomials (:func:`sincos`, within an
 ulp of libm, half the time of the two libm calls). The algorithms, in world coordinates
 at the world origin (spatial vectors :math:`[v; \\omega]`, linear part first, as in
@@ -928,7 +930,7 @@ def _build(module, tree, key):
 
     path = getattr(module, "__file__", "")
     source = Path(path).read_text(encoding="utf-8") if path else module_source(tree)
-    fns = {name: compile_function(source, "k_" + name) for name in _FUNCTIONS}
+    fns = {name: compile_function(source, "k_" + name, contract=True) for name in _FUNCTIONS}
     n = tree.n
     fd = _forward_dynamics(n, fns["inertia"], fns["bias"], fns["friction"])
     return ModelKernel(n=n, p=np.zeros(0), key=key, inertia=fns["inertia"],
