@@ -110,6 +110,19 @@ def test_root_locus_figure_marks_the_routh_limit_on_the_imaginary_axis():
     assert loop.nyquist().axes
 
 
+def test_a_far_zero_is_named_not_drawn_into_the_view():
+    """The two-mass loop's zero at −100 (a branch ends there only as K_I → ∞) no longer
+    squeezes the crossings near the imaginary axis into a corner."""
+    loop = ForceLoop(two_mass_plant(1, 0.5, 200, 100, 2), pi_control(0.5, "K_I"))  # the file's
+    (ax,) = loop.root_locus(gain="K_I").axes
+    lo, hi = ax.get_xlim()
+    assert lo > -10 and hi > 0  # the poles at −3 … 0 and the crossings fill the view
+    labels = [ln.get_label() for ln in ax.lines]
+    assert "zeros off the view: -100" in labels and "zeros" not in labels
+    (ax,) = ForceLoop(mass_spring_plant(1, 100, 10), pi_control(4, 20)).root_locus().axes
+    assert "zeros" in [ln.get_label() for ln in ax.lines]  # the zero at −5 is in view
+
+
 def test_bad_gain_is_refused_with_its_name():
     loop = ForceLoop(mass_spring_plant(1, 100, 10), pi_control("K_P", "K_I"))
     with pytest.raises(ValueError, match=r"gain: 'x' is not a parameter"):

@@ -167,8 +167,23 @@ def draw_root_locus(G: Any, *, design: float | None, routh: tuple[float, float],
                color="tab:red", lw=1.2)
     p, zz = control.poles(G), control.zeros(G)
     a.plot(p.real, p.imag, "x", color="k", ms=8, label="open-loop poles (k = 0)")
-    if len(zz):
-        a.plot(zz.real, zz.imag, "o", mfc="none", color="k", ms=7, label="zeros")
+    # the view: the drawn branches and the poles; a zero far beyond them (where a branch
+    # ends only as k → ∞) would squeeze the crossing into a corner, so it is named instead
+    seen = np.concatenate([loci[np.isfinite(loci)], p])
+    lo_x, hi_x = min(seen.real.min(), 0.0), max(seen.real.max(), 0.0)
+    half_y = max(np.abs(seen.imag).max(), 1e-9)
+    pad_x, pad_y = 0.08 * (hi_x - lo_x) + 1e-9, 0.08 * half_y
+    inside = ((zz.real >= lo_x - pad_x) & (zz.real <= hi_x + pad_x)
+              & (np.abs(zz.imag) <= half_y + pad_y))
+    if inside.any():
+        a.plot(zz[inside].real, zz[inside].imag, "o", mfc="none", color="k", ms=7,
+               label="zeros")
+    if (~inside).any():
+        far = ", ".join(f"{z.real:.3g}" + (f"{z.imag:+.3g}j" if z.imag else "")
+                        for z in zz[~inside])
+        a.plot([], [], " ", label=f"zeros off the view: {far}")
+    a.set_xlim(lo_x - pad_x, hi_x + pad_x)
+    a.set_ylim(-half_y - pad_y, half_y + pad_y)
     rng = f"{name} ∈ ({lo:.6g}, {'∞' if hi == float('inf') else f'{hi:.6g}'})"
     for x in ends:
         r = control.root_locus_map(G, [x]).loci[0]
