@@ -71,29 +71,29 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--T", type=float, default=T_W2)
+    ap.add_argument("--only", choices=("symbolic", "urdf", "both"), default="both")
     a = ap.parse_args()
     label = str(Path(roboctrl.__file__).parent)
     robot, law, _ = w2_ur5()
-    emit(what="kernel_ns", model="symbolic ur5", src=label, load=os.getloadavg(),
+    if a.only != "urdf":
+        _runs(robot, law, "symbolic ur5", label, a)
+    if a.only != "symbolic":
+        from roboctrl.models import URDFRobot
+
+        urdf = URDFRobot.builtin("ur5")
+        _runs(urdf, _computed_torque(urdf, Q0_UR5), "urdf ur5", label, a)
+
+
+def _runs(robot, law, model, label, a):
+    """The kernels' per-call times and the W2 run with the reuse off, of one model."""
+    emit(what="kernel_ns", model=model, src=label, load=os.getloadavg(),
          **_per_call(robot.kernel()))
     with reuse_off() as (kw, how, _):
         roboctrl.simulate(robot, law, 0.01, Q0_UR5, **kw)
         wall, cpu, res = best_of(lambda: roboctrl.simulate(robot, law, a.T, Q0_UR5, **kw),
                                  a.repeats)
-        emit(what="W2 c reuse off", model="symbolic ur5", src=label, T=a.T, wall_s=wall,
-             cpu_s=cpu, backend=res.backend, q_end=res.q[-1].tolist(), how=how,
-             load=os.getloadavg())
-        from roboctrl.models import URDFRobot
-
-        urdf = URDFRobot.builtin("ur5")
-        emit(what="kernel_ns", model="urdf ur5", src=label, load=os.getloadavg(),
-             **_per_call(urdf.kernel()))
-        ulaw = _computed_torque(urdf, Q0_UR5)
-        roboctrl.simulate(urdf, ulaw, 0.01, Q0_UR5, **kw)
-        wall, cpu, res = best_of(lambda: roboctrl.simulate(urdf, ulaw, a.T, Q0_UR5, **kw),
-                                 a.repeats)
-        emit(what="W2 c reuse off", model="urdf ur5", src=label, T=a.T, wall_s=wall,
-             cpu_s=cpu, backend=res.backend, q_end=res.q[-1].tolist(), load=os.getloadavg())
+    emit(what="W2 c reuse off", model=model, src=label, T=a.T, wall_s=wall, cpu_s=cpu,
+         backend=res.backend, q_end=res.q[-1].tolist(), how=how, load=os.getloadavg())
 
 
 if __name__ == "__main__":
