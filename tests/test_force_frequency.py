@@ -86,7 +86,7 @@ def test_the_margins_are_printed_and_drawn(capsys):
     assert len(line) == 1 and "gain margin ∞ (the phase never reaches −180°)" in line[0]
     loop = ForceLoop(mass_spring_plant(1, 100, 10), pi_control(4, 20))  # force_pi.toml
     assert line[0].endswith(margins_text(loop.margins()))
-    assert loop.bode().axes[0].get_title().endswith(margins_text(loop.margins()))
+    assert loop.bode().axes[0].get_title().split("\n")[1:] == margins_text(loop.margins()).split("; ")
 
 
 def test_a_loop_stable_for_every_gain_has_an_infinite_gain_margin():

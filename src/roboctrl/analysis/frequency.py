@@ -119,8 +119,9 @@ def draw_bode(L: Any, ax: Any = None, *, omega: Any = None, title: str = "") -> 
     L = control.tf(L, name="L")
     control.bode_plot(L, omega, ax=axes, display_margins=True)
     # the title python-control writes there reads "Gm = inf (at nan rad/s)" without a crossing
-    axes[0, 0].set_title(f"{title or 'Bode plot of the loop gain L = PC'}\n"
-                         f"{margins_text(margins_of(L))}", fontsize=9)
+    lines = [title or "Bode plot of the loop gain L = PC",
+             *margins_text(margins_of(L)).split("; ")]  # a line each: narrow panels
+    axes[0, 0].set_title("\n".join(lines), fontsize=9)
     axes[0, 0].set_ylabel("|L(jω)|")
     axes[1, 0].set_ylabel("∠L(jω) [deg]")
     axes[1, 0].set_xlabel("ω [rad/s]")
