@@ -188,3 +188,28 @@ def test_perturbations_of_a_robot_with_friction():
     moved = spec.build_robot({spec.variables[0]: 1.2})
     assert isinstance(moved, FrictionModel) and moved.m == (1.0, 1.2)
     assert moved.law == robot.law
+
+
+def test_the_sweep_heatmap_axes_carry_units(tmp_path, monkeypatch, capsys):
+    """control_period [s] × torque_limit [N·m], the colour bar final_error [rad]."""
+    from matplotlib.figure import Figure
+
+    from roboctrl.cli.main import main
+
+    labels = {}
+
+    def record(fig, path, **kw):
+        if pathlib.Path(path).name == "heatmap.png":
+            labels.update(x=fig.axes[0].get_xlabel(), y=fig.axes[0].get_ylabel(),
+                          bar=fig.axes[-1].get_ylabel())
+
+    monkeypatch.setattr(Figure, "savefig", record)
+    text = (EXAMPLES / "lab_sweep_sample_rate.toml").read_text()
+    text = text.replace("t_final = 3.0", "t_final = 0.2").replace(
+        "control_period = [0.001, 0.005, 0.01, 0.02, 0.04]", "control_period = [0.001, 0.01]")
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    assert main(["sweep", str(f), "--out", str(tmp_path / "out")]) == 0
+    capsys.readouterr()
+    assert labels == {"x": "control_period [s]", "y": "torque_limit [N·m]",
+                      "bar": "final_error [rad]"}

@@ -58,6 +58,11 @@ def write_sweep(robot: RobotModel, law: Controller | Callable[..., Any], sweep_k
             boundary = lambda X, Y: _lam_min(Kp, i, j, X, Y) - a  # noqa: E731
             label = f"λ_min = α = {a:.3g}"
         fig = res.heatmap(metric, x, y, boundary=boundary, boundary_label=label)
+        units = _metric_units(robot, law)
+        with_unit = lambda name: f"{name} [{units[name]}]" if units.get(name) else name  # noqa: E731
+        fig.axes[0].set_xlabel(with_unit(x))
+        fig.axes[0].set_ylabel(with_unit(y))
+        fig.axes[-1].set_ylabel(with_unit(metric))  # the colour bar
         fig.savefig(out / "heatmap.png", dpi=96)
         written.append(out / "heatmap.png")
     if res.random_names:
@@ -91,14 +96,15 @@ def write_sweep(robot: RobotModel, law: Controller | Callable[..., Any], sweep_k
 
 def _metric_units(robot: Any, law: Any) -> dict[str, str]:
     """The units of the built-in sweep metrics (a joint-space law's error in the joints'
-    unit, a task-space one's in m)."""
+    unit, a task-space one's in m) and of the hardware axes."""
     from ..simulation.tables import joint_units
 
     u = joint_units(robot)
     joint = getattr(getattr(law, "reference", None), "space", "joint") == "joint"
     err = u["position"] if joint else "m"
     return {"final_error": err, "rms_error": err, "settling_time": "s",
-            "peak_torque": u["torque"], "t_diverged": "s"}
+            "peak_torque": u["torque"], "t_diverged": "s", "control_period": "s",
+            "torque_limit": u["torque"], "rate_limit": f"{u['torque']}/s" if u["torque"] else ""}
 
 
 def _lam_min(Kp, i, j, X, Y):
