@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .tour_context import JOINT_ERROR, Context
+from .tour_context import JOINT_ERROR, Context, _verdict
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -111,6 +111,7 @@ def plot_estimate_drift(runs: dict[str, SimulationResult], a_true: Any,
 
 
 def section_lab(ctx: Context, sec: Section) -> None:
+    from ..analysis import check_conditions
     from ..control import PID, PDGravityCompensation, SlotineLi
     from ..models import with_friction
     from ..simulation import Actuator, Sensor
@@ -136,9 +137,11 @@ def section_lab(ctx: Context, sec: Section) -> None:
     lab = dict(actuator=Actuator(torque_limit=lim),
                sensor=Sensor(counts_per_rev=counts, velocity="difference"))
     plant = with_friction(arm, coulomb=[1.0, 0.5])
+    # the formulary's sufficient condition speaks of the continuous loop only
+    verdict = _verdict(check_conditions(law, arm))
     runs = {
         "ideal (continuous, exact q, q̇)": ctx.run("lab", "PD + g(q_d) ideal", law, 5.0, q0,
-                                                 robot=arm, note=JOINT_ERROR),
+                                                 robot=arm, note=JOINT_ERROR, verdict=verdict),
         "1 kHz": ctx.run("lab", "PD + g(q_d) 1 kHz", law, 5.0, q0, robot=arm, note=JOINT_ERROR,
                          control_period=1e-3, **lab),
         "100 Hz": ctx.run("lab", "PD + g(q_d) 100 Hz", law, 5.0, q0, robot=arm,
