@@ -156,9 +156,12 @@ def test_tour_command_line_only_and_jobs(tmp_path, capsys):
     """`roboctrl tour --only PREFIX --jobs N`: a prefix that matches nothing and a zero
     jobs count are bad input (exit 2, one line naming the option)."""
     assert main(["tour", "--out", str(tmp_path), "--quiet", "--only", "§99"]) == 2
-    assert "only = ['§99'] matches no section" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith("roboctrl tour: error: --only: ['§99'] matches no section")
+    assert err.count("\n") == 1
     assert main(["tour", "--out", str(tmp_path), "--quiet", "--jobs", "0"]) == 2
-    assert "jobs must be a positive integer" in capsys.readouterr().err
+    assert capsys.readouterr().err == ("roboctrl tour: error: --jobs: expected a positive "
+                                       "number of worker processes, got 0\n")
     assert main(["tour", "--out", str(tmp_path), "--quiet", "--only", "Models",
                  "--jobs", "1"]) == 0
     assert "Models: the planar 2R" in (tmp_path / "report.md").read_text()

@@ -14,10 +14,20 @@ __all__ = [
 
 
 def cmd_tour(args: argparse.Namespace) -> int:
+    from ..errors import ParameterError
     from ..report.tour import run_tour
 
-    return run_tour(out=args.out, robot=args.robot, progress=not args.quiet, jobs=args.jobs,
-                    only=args.only)
+    if args.jobs is not None and args.jobs < 1:
+        raise ParameterError(f"--jobs: expected a positive number of worker processes, got "
+                             f"{args.jobs}")
+    try:
+        return run_tour(out=args.out, robot=args.robot, progress=not args.quiet,
+                        jobs=args.jobs, only=args.only)
+    except ParameterError as exc:  # run_tour names its argument only=; here it is --only
+        head, sep, rest = str(exc).partition(" matches no section")
+        if sep and head.startswith("only = "):
+            raise ParameterError(f"--only: {head[len('only = '):]}{sep}{rest}") from None
+        raise
 
 
 def _short(path) -> str:
