@@ -137,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
              "Build the plant P(s) of a mass–spring–damper contact model ([plant]: mass_spring "
              "or two_mass) and the controller C(s) ([controller]: P or PI) from a TOML file "
              "(numbers or symbol names; [analysis]: F_d, t_final, gain), print W(s), W_e(s), "
-             "the poles, the stability verdict, "
+             "the poles, the stability verdict, the gain and phase margins of L = PC, "
              "the steady-state error by the final value theorem (only when the loop is "
              "asymptotically stable) and the gain range for stability (inequalities, each exact "
              "bound followed by its decimal value).")
