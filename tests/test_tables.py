@@ -97,6 +97,11 @@ def test_batch_dataframe_has_the_member_column(single, batch):
     np.testing.assert_array_equal(one["e1"].to_numpy(), batch.e[:, 2, 0])
     # a single run keeps the historical layout: t first, no member column
     assert list(single.to_dataframe().columns[:3]) == ["t", "q1", "q2"]
+    # every column but the member index has its unit in attrs
+    units = df.attrs["units"]
+    assert set(units) == set(df.columns) - {"member"}
+    assert (units["t"], units["q2"], units["dq1"], units["tau2"], units["e1"]) == (
+        "s", "rad", "rad/s", "N·m", "rad")
 
 
 def test_xarray_dims_include_the_batch(batch):

@@ -158,7 +158,8 @@ def _batch_names(batch: tuple[int, ...]) -> list[str]:
 def result_dataframe(result: SimulationResult) -> pandas.DataFrame:
     """A long-format :class:`pandas.DataFrame`, one row per sample and member: a batch's
     index in the column ``member`` (``member_0``, ``member_1``, … for a batch of several
-    axes), then ``t`` and one column per component (``q1``, ``q2``, ``tau1``, …)."""
+    axes), then ``t`` and one column per component (``q1``, ``q2``, ``tau1``, …); each
+    column's unit in ``frame.attrs["units"]``."""
     pd = require("pandas", "SimulationResult.to_dataframe")
     batch = tuple(result.batch_shape)
     T = result.t.shape[0]
@@ -176,7 +177,11 @@ def result_dataframe(result: SimulationResult) -> pandas.DataFrame:
         flat = np.moveaxis(a, 0, -2).reshape(B * T, a.shape[-1])  # (*batch, T, k) → (B·T, k)
         for i in range(a.shape[-1]):
             cols[f"{name}{i + 1}"] = flat[:, i]
-    return pd.DataFrame(cols)
+    frame = pd.DataFrame(cols)
+    units = _units(result)  # per column in ``attrs`` (the CSV keeps its plain header)
+    frame.attrs["units"] = {c: units.get(c.rstrip("0123456789"), "") for c in cols
+                            if not c.startswith("member")}
+    return frame
 
 
 def result_xarray(result: SimulationResult) -> xarray.Dataset:
