@@ -124,3 +124,13 @@ def test_summary_has_one_error_column_per_quantity_named_by_the_notes():
 @pytest.mark.parametrize("cls", [sp.Interval.open(0, 50)])
 def test_a_set_in_a_cell_reads_as_an_inequality(cls):
     assert "<td>0 &lt; x &lt; 50</td>" in Table(["stable for"], [[cls]]).to_html()
+
+
+def test_a_quantity_named_with_or_without_its_norm_is_one_column():
+    from roboctrl.report.tour import summary_table
+    from roboctrl.report.tour_context import Row
+
+    t = summary_table([Row("a", "x", "—", 1.0, 2.0, 0.1, "joint error ‖e‖ [rad]"),
+                       Row("b", "y", "—", 3.0, 4.0, 0.1, "joint error [rad]")])
+    assert [n for n, _ in t.columns()].count("joint error") == 1
+    assert [r[3] for r in t.rows] == [1.0, 3.0]

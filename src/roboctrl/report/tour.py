@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+import re
 import sys
 import time
 import traceback
@@ -471,9 +472,14 @@ def summary_table(rows: Sequence[Row], caption: str = "") -> Table:
     final-error quantity that the rows' ``note`` names as ``"quantity [unit]"`` (so each column
     means one thing, in one unit), the peak torque, a note column for notes that name no unit,
     and the wall time. A value that does not apply is "—"."""
+    def quantity(note: str) -> tuple[str, str | None]:
+        # "joint error ‖e‖ [rad]" and "joint error [rad]" are one quantity (a norm named or not)
+        name, unit = split_unit(note)
+        return re.sub(r"\s*‖[^‖]*‖", "", name).strip() or name, unit
+
     quantities: list[tuple[str, str]] = []
     for r in rows:
-        name, unit = split_unit(r.note)
+        name, unit = quantity(r.note)
         if unit is not None and (name, unit) not in quantities:
             quantities.append((name, unit))
     free = [r for r in rows if r.note and split_unit(r.note)[1] is None]
@@ -492,14 +498,14 @@ def summary_table(rows: Sequence[Row], caption: str = "") -> Table:
     units.append("s")
     cells = []
     for r in rows:
-        quantity = split_unit(r.note)
+        q_r = quantity(r.note)
         row = [r.section, r.law, r.verdict]
-        row += [r.final_error if quantity == q else None for q in quantities]
+        row += [r.final_error if q_r == q else None for q in quantities]
         if unstated:
-            row.append(r.final_error if quantity[1] is None else None)
+            row.append(r.final_error if q_r[1] is None else None)
         row.append(r.peak_torque)
         if free:
-            row.append(r.note if quantity[1] is None and r.note else None)
+            row.append(r.note if q_r[1] is None and r.note else None)
         row.append(r.wall_time)
         cells.append(row)
     return Table(header, cells, caption, units)
