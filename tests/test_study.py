@@ -291,6 +291,14 @@ def test_xarray_and_distribution_plot(robot, law):
                                   res.frame.final_error[res.frame.Kp == 150.0].to_numpy())
     fig = res.distribution("final_error", by="Kp", log=True)
     assert len(fig.axes) == 2 and "diverged 0 (0.0 %)" in fig._suptitle.get_text()
+    from roboctrl.plot import new_figure
+
+    own, axes = new_figure(2, 1)  # on the caller's axes: nothing added, no suptitle
+    assert res.distribution("final_error", ax=axes[:, 0]) is own
+    assert len(own.axes) == 2 and own._suptitle is None
+    assert "diverged 0 (0.0 %)" in axes[0, 0].get_title()
+    np.testing.assert_allclose(axes[1, 0].lines[0].get_xdata(),
+                               np.sort(res.frame.final_error.to_numpy()))
     x, F = ecdf([0.3, np.nan, 0.1, 0.2])
     np.testing.assert_allclose(x, [0.1, 0.2, 0.3])
     np.testing.assert_allclose(F, [1 / 3, 2 / 3, 1.0])

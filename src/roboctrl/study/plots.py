@@ -7,7 +7,7 @@ Both take ``ax=None`` (draw into a new figure from
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -124,7 +124,8 @@ def ecdf(values: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 
 
 def distribution(result: StudyResult, metric: str, *, fig: Figure | None = None, bins: int = 30,
-                 log: bool = False, by: str | None = None) -> Figure:
+                 log: bool = False, by: str | None = None,
+                 ax: Sequence[Axes] | None = None) -> Figure:
     """Histogram and empirical CDF of a metric over the samples, with the diverged fraction.
 
     Diverged samples (and samples where the metric is not finite, such as an unsettled
@@ -137,6 +138,9 @@ def distribution(result: StudyResult, metric: str, *, fig: Figure | None = None,
     metric : str
     by : str, optional
         A grid variable: one curve per value.
+    ax : two matplotlib Axes, optional
+        Draw the histogram and the ECDF there (the counts then title the first one, not
+        the caller's figure).
 
     Returns
     -------
@@ -145,7 +149,7 @@ def distribution(result: StudyResult, metric: str, *, fig: Figure | None = None,
     col = _column(result, metric).to_numpy(float)
     div = result.frame["diverged"].to_numpy(bool) if "diverged" in result.frame else \
         np.zeros(len(col), bool)
-    fig, axes = new_figure(1, 2, fig=fig, figsize=(9.0, 3.4))
+    fig, axes = new_figure(1, 2, fig=fig, figsize=(9.0, 3.4), ax=ax)
     h, c = axes[0, 0], axes[0, 1]
     groups = [(None, np.ones(len(col), bool))]
     if by is not None:
@@ -179,6 +183,10 @@ def distribution(result: StudyResult, metric: str, *, fig: Figure | None = None,
     n = len(col)
     n_div = int(div.sum())
     n_nan = int((~div & ~np.isfinite(col)).sum())
-    fig.suptitle(f"{metric}: {n} samples, diverged {n_div} ({100 * n_div / max(n, 1):.1f} %)"
-                 + (f", not finite {n_nan}" if n_nan else ""), fontsize="small")
+    title = (f"{metric}: {n} samples, diverged {n_div} ({100 * n_div / max(n, 1):.1f} %)"
+             + (f", not finite {n_nan}" if n_nan else ""))
+    if ax is None:
+        fig.suptitle(title, fontsize="small")
+    else:
+        h.set_title(title, fontsize="small")
     return fig
