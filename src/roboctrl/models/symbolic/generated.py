@@ -122,7 +122,8 @@ class GeneratedModel(ModelBase):
     # -- parameters ----------------------------------------------------------------
     @property
     def p(self) -> np.ndarray:
-        """The physical parameter vector (float64) passed to the generated functions."""
+        """The physical parameter vector (float64) passed to the generated numpy functions
+        (the kernels take it followed by the coefficients, :meth:`compiled_kernels`)."""
         return np.array(self.values, dtype=float)
 
     @functools.cached_property
@@ -196,7 +197,8 @@ class GeneratedModel(ModelBase):
         """The compiled form (:class:`~roboctrl.kernel.ModelKernel`): the generated scalar
         kernels ``k_*`` of :meth:`compiled_kernels`, compiled from their text on first use
         (module notes; one compilation per generated module, serving every parameter
-        vector ``p = self.p``), and the
+        vector: ``p`` is :attr:`p` followed by the coefficients :math:`a` computed from it
+        once, see :meth:`compiled_kernels`), and the
         forward dynamics (formulary §9)
 
         .. math:: M(q)\\ddot q = \\tau - S(q, \\dot q)\\dot q - g(q) - F_v\\dot q
@@ -204,7 +206,8 @@ class GeneratedModel(ModelBase):
         solved by an in-place Cholesky factorisation of :math:`M` in its scratch ``w``
         (:func:`~roboctrl.kernel.cholesky_solve`). With ``share`` a feedback-linearising
         law on the same model has left :math:`M` in ``w[0:n*n]`` and
-        :math:`S\\dot q + g` in ``w[n*n:n*n+n]``: only the friction and the solve remain.
+        :math:`S\\dot q + g` in ``w[n*n:n*n+n]``: only the friction and the solve remain;
+        otherwise ``k_dynamics`` computes both in one call.
 
         >>> import numpy as np
         >>> from roboctrl.models.symbolic import planar
