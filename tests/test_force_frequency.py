@@ -164,3 +164,17 @@ def test_cli_draws_the_root_locus_over_the_named_gain(tmp_path, capsys):
                  str(tmp_path)]) == 0
     assert [p.name for p in tmp_path.iterdir()] == ["root_locus_K_I.png"]
     assert "no Bode or Nyquist plot: they need a number for K_I" in capsys.readouterr().out
+
+
+def test_the_panel_figure_draws_on_the_callers_axes():
+    """plot_force_frequency(ax=four Axes): magnitude, phase, Nyquist, root locus there."""
+    from roboctrl.plot import new_figure
+    from roboctrl.plot.frequency import plot_force_frequency
+
+    loop = ForceLoop(mass_spring_plant(1, 100, 10), pi_control(4, "K_I"))
+    fig, axes = new_figure(2, 2)
+    assert plot_force_frequency(loop, gain="K_I", K_I=20, ax=axes.ravel()) is fig
+    assert len(fig.axes) == 4  # nothing added
+    assert axes[0, 0].get_ylabel() == "|L(jω)|" and axes[0, 1].get_ylabel() == "∠L(jω) [deg]"
+    assert axes[1, 0].get_xlabel() == "Re L(jω)"
+    assert axes[1, 1].get_title().startswith("root locus over K_I; stable for K_I ∈ (0, 50)")

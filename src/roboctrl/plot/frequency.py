@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from ..analysis.frequency import draw_bode, draw_nyquist, draw_root_locus
@@ -44,25 +45,30 @@ def plot_root_locus(loop: ForceLoop, ax: Axes | None = None, gain: str | None = 
 
 
 def plot_force_frequency(loop: ForceLoop, fig: Figure | None = None, gain: str | None = None,
-                         **values: float) -> Figure:
+                         *, ax: Sequence[Axes] | None = None, **values: float) -> Figure:
     """One figure: Bode (magnitude, phase), Nyquist and root locus of the loop with
     ``values`` substituted; the root locus over ``gain`` (default :math:`C \\to kC`), its
-    design value taken from ``values``."""
+    design value taken from ``values``. ``ax``: four Axes of the caller's (magnitude,
+    phase, Nyquist, root locus) instead of a new figure."""
     free = loop.subs(**values).parameters if values else loop.parameters
     if free:
         raise ParameterError(f"loop: give numbers for {sorted(map(str, free))} to "
                              "draw its frequency response")
-    fig, axes = new_figure(2, 3, fig=fig, figsize=(13.0, 5.6))
-    gs = axes[0, 1].get_gridspec()
-    for a in (*axes[:, 1], *axes[:, 2]):
-        a.remove()
+    if ax is not None:
+        fig, axes = new_figure(4, 1, ax=ax)
+        mag_phase, nyquist, locus = axes[:2, 0], axes[2, 0], axes[3, 0]
+    else:
+        fig, axes = new_figure(2, 3, fig=fig, figsize=(13.0, 5.6))
+        gs = axes[0, 1].get_gridspec()
+        for a in (*axes[:, 1], *axes[:, 2]):
+            a.remove()
+        mag_phase, nyquist, locus = axes[:, 0], fig.add_subplot(gs[:, 1]), fig.add_subplot(gs[:, 2])
     L = loop.to_control("L", **values)
     ls = loop.locus_system(gain, **values)
-    draw_bode(L, axes[:, 0])
-    draw_nyquist(L, fig.add_subplot(gs[:, 1]))
+    draw_bode(L, mag_phase)
+    draw_nyquist(L, nyquist)
     draw_root_locus(ls["G"], design=ls["design"], routh=ls["routh"],
-                    crossings=loop.locus_crossings(gain, **values), name=ls["name"],
-                    ax=fig.add_subplot(gs[:, 2]))
+                    crossings=loop.locus_crossings(gain, **values), name=ls["name"], ax=locus)
     return fig
 
 
