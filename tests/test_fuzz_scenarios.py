@@ -307,10 +307,16 @@ def tmp(tmp_path_factory):
     return tmp_path_factory.mktemp("fuzz")
 
 
-@settings(max_examples=examples(200), **FUZZ)
-@given(case=mutated(SCENARIOS),
-       command=st.sampled_from(["simulate"] * 6 + ["check", "check", "lyapunov"]))
-def test_mutated_scenarios(case, command, tmp):
+def fuzz_pair(n: int, body, **strategies):
+    """``body`` as two tests: a quarter of its budget of ``n`` cases in ``make test`` and the
+    whole budget with the slow tests (``make test-slow``); derandomised, both draw the same
+    first cases."""
+    def test(budget):
+        return settings(max_examples=examples(budget), **FUZZ)(given(**strategies)(body))
+    return test(max(1, n // 4)), pytest.mark.slow(test(n))
+
+
+def mutated_scenarios(case, command, tmp):
     """``roboctrl simulate`` (and ``check``, ``lyapunov``) on mutated example scenarios; the
     outputs of a run are written with ``--force`` (a second case would find them)."""
     _, _, spec, where = case
@@ -318,12 +324,19 @@ def test_mutated_scenarios(case, command, tmp):
     check_case(command, to_toml(spec), tmp, *(("--force",) if command == "simulate" else ()))
 
 
-@settings(max_examples=examples(60), **FUZZ)
-@given(case=mutated(TOOLS))
-def test_mutated_tool_files(case, tmp):
+test_mutated_scenarios, test_mutated_scenarios_full = fuzz_pair(
+    200, mutated_scenarios, case=mutated(SCENARIOS),
+    command=st.sampled_from(["simulate"] * 6 + ["check", "check", "lyapunov"]))
+
+
+def mutated_tool_files(case, tmp):
     """analyse-force, time-scaling, contact-force, redundancy and derive on mutated examples."""
     _, command, spec, where = case
     check_case(command, to_toml(spec), tmp)
+
+
+test_mutated_tool_files, test_mutated_tool_files_full = fuzz_pair(
+    60, mutated_tool_files, case=mutated(TOOLS))
 
 
 @settings(max_examples=examples(8), **FUZZ)
