@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike
 from ..errors import ParameterError
 from ..models.frames import joint_frames
 from ..models.visuals import link_poses, urdf_visuals
-from ..simulation.viewer import member_series
+from ..simulation.viewer import member_series, pad3
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -123,9 +123,7 @@ def plot_robot_3d(robot: Any, q: ArrayLike, *, ax: Axes | None = None,
         pts += _draw_meshes(ax, robot, q) if hasattr(robot, "pinocchio_model") else []
     draw_arm(ax, F, frames=frames, frame_scale=frame_scale)
     if path is not None:
-        P = np.asarray(path, dtype=float)
-        P = np.concatenate([P, np.zeros(P.shape[:-1] + (3 - P.shape[-1],))], -1) \
-            if P.shape[-1] < 3 else P[..., :3]
+        P = pad3(path)
         (ln,) = ax.plot(P[:, 0], P[:, 1], P[:, 2], color="tab:blue", lw=1.0, alpha=0.8,
                         label="end-effector path")
         ln.set_gid("path")

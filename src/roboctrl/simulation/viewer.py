@@ -25,6 +25,7 @@ import warnings
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._optional import require
 from ..errors import ParameterError
@@ -79,7 +80,8 @@ def _quat_of(R: np.ndarray) -> np.ndarray:
     return np.array([np.roll(quaternion_from_matrix(Tk), -1) for Tk in T])
 
 
-def _pad3(P: np.ndarray) -> np.ndarray:
+def pad3(P: ArrayLike) -> np.ndarray:
+    """Points ``(..., k)`` as 3-D points ``(..., 3)``: a planar path gets z = 0."""
     P = np.asarray(P, dtype=float)
     return np.concatenate([P, np.zeros(P.shape[:-1] + (3 - P.shape[-1],))], -1) \
         if P.shape[-1] < 3 else P[..., :3]
@@ -121,7 +123,7 @@ def animation_html(result: SimulationResult, *, member: int | tuple[int, ...] | 
         cmds.append(SetObject(geometry, mat, path(*p)))
 
     def line(points, colour, *p):
-        geo = g.PointsGeometry(np.ascontiguousarray(_pad3(points).T, dtype=np.float32))
+        geo = g.PointsGeometry(np.ascontiguousarray(pad3(points).T, dtype=np.float32))
         cmds.append(SetObject(g.Line(geo, g.LineBasicMaterial(color=colour, linewidth=2)),
                               path=path(*p)))
 
@@ -149,14 +151,14 @@ def animation_html(result: SimulationResult, *, member: int | tuple[int, ...] | 
     p_d, q_d = member_series(result, result.p_d, member), member_series(result, result.q_d,
                                                                         member)
     if p_d is not None:
-        ref = _pad3(p_d)
+        ref = pad3(p_d)
     elif q_d is not None:
         ref = joint_frames(robot, q_d)[:, -1, :3, 3]
     if ref is not None:
         line(ref, 0x888888, "reference")
     force = None
     if "contact_force" in result.extras:
-        fc = _pad3(member_series(result, np.asarray(result.extras["contact_force"]), member))
+        fc = pad3(member_series(result, np.asarray(result.extras["contact_force"]), member))
         force = fc[idx]
         mag = np.linalg.norm(force, axis=-1)
         top = float(mag.max()) or 1.0
