@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 
 from ..kernel import LawKernel, ModelKernel, cached_jit, jit, kernel_key, memo
 from ..models.planar2r import accel
-from .loop import BAD_SAMPLE, NONFINITE_STEP, OK, drive, grid, rows
+from .loop import BAD_SAMPLE, CONTRACT, NONFINITE_STEP, OK, contracted, drive, grid, rows
 
 __all__ = ["LANES", "LANE_ANGLE_MAX", "lane_sincos", "accepts", "run"]
 
@@ -68,9 +68,6 @@ S1, S2, S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.9841269
 S4, S5, S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
 C1, C2, C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
 C4, C5, C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
-#: the fast-math flags of the lane loop: contraction (FMA) only — no 'nnan' / 'ninf', so
-#: NaN and infinity keep their IEEE meaning and the checks of a sample stay
-CONTRACT = frozenset({"contract"})
 
 
 def _lane_sincos(x):
@@ -301,12 +298,13 @@ def _build(kind, ref, key):
                             u1, u2 = KW[6 * LANES + j], KW[7 * LANES + j]
                             U[s, blk + j, 0] = u1
                             U[s, blk + j, 1] = u2
-                            good = abs(u1) <= tb and abs(u2) <= tb and abs(u1) < math.inf \
-                                and abs(u2) < math.inf
+                            # & rather than and: no branch per test
+                            good = (abs(u1) <= tb) & (abs(u2) <= tb) & (abs(u1) < math.inf) \
+                                & (abs(u2) < math.inf)
                             for i in range(NX):
                                 x = XS[i * LANES + j]
                                 X[s, blk + j, i] = x
-                                good = good and (abs(x) <= sb if i < 4 else abs(x) < math.inf)
+                                good &= (abs(x) <= sb) if i < 4 else (abs(x) < math.inf)
                             if not good and status[blk + j] == OK:
                                 status[blk + j] = BAD_SAMPLE
                                 fail[blk + j] = k
@@ -320,11 +318,14 @@ def _build(kind, ref, key):
                 if last or alive == 0:
                     break
                 K0, K1, K2, K3 = KK[0], KK[1], KK[2], KK[3]
+                finite = True  # every new state finite: the per-member check is skipped
                 for i in range(NX):
                     for j in range(NL):
                         o = i * LANES + j
-                        XS[o] = XS[o] + h6 * (K0[o] + 2.0 * (K1[o] + K2[o]) + K3[o])
-                for j in range(L):
+                        x = XS[o] + h6 * (K0[o] + 2.0 * (K1[o] + K2[o]) + K3[o])
+                        XS[o] = x
+                        finite &= abs(x) < math.inf
+                for j in range(0 if finite else L):
                     good = True
                     for i in range(NX):
                         good = good and abs(XS[i * LANES + j]) < math.inf
@@ -342,11 +343,8 @@ def _build(kind, ref, key):
                 if cr == re:
                     cr = 0
 
-    loop = cached_jit(run, key)
-    # compiled (at its first call) with floating-point contraction: the stage, the law, the
-    # dynamics and the sine/cosine inlined into it use fused multiply-adds
-    loop.targetoptions["fastmath"] = set(CONTRACT)
-    return loop
+    # the stage, the law, the dynamics and the sine/cosine inlined into it use FMAs
+    return contracted(cached_jit(run, key))
 
 
 def scratch() -> tuple[np.ndarray, ...]:

@@ -19,9 +19,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..kernel import LawKernel, ModelKernel, cached_jit, kernel_key, memo
 
-__all__ = ["OK", "BAD_SAMPLE", "NONFINITE_STEP", "batch_loop", "scratch", "grid", "rows",
-           "in_threads", "threads", "stored_steps", "drive", "run", "sampled_loop",
-           "run_sampled"]
+__all__ = ["OK", "BAD_SAMPLE", "NONFINITE_STEP", "CONTRACT", "contracted", "batch_loop",
+           "scratch", "grid", "rows", "in_threads", "threads", "stored_steps", "drive", "run",
+           "sampled_loop", "run_sampled"]
 
 # status codes of a member
 OK = 0
@@ -32,6 +32,19 @@ NONFINITE_STEP = 2  # the RK4 step produced a non-finite state at sample k
 CHUNK_BYTES = 4 << 20
 
 _LOOPS: dict[str, object] = {}
+
+#: the fast-math flags of the compiled loops: floating-point contraction (FMA) only — no
+#: 'nnan' / 'ninf', so NaN and infinity keep their IEEE meaning and the checks of a sample
+#: stay
+CONTRACT = frozenset({"contract"})
+
+
+def contracted(loop: Any) -> Any:
+    """The compiled ``loop`` (not yet compiled: a dispatcher of :func:`~roboctrl.kernel.
+    cached_jit`) set to compile with :data:`CONTRACT`: its arithmetic, and that of the
+    functions inlined into it, may use fused multiply-adds."""
+    loop.targetoptions["fastmath"] = set(CONTRACT)
+    return loop
 
 
 def _rk4_update(x, kk, h6, m):
@@ -73,7 +86,8 @@ def _steps_compiled():
     from ..kernel import jit
 
     return memo("roboctrl.simulation.loop.helpers", lambda: tuple(
-        jit(f, inline="always") for f in (_rk4_update, _keep_failure, _record)))
+        jit(f, inline="always", fastmath=set(CONTRACT))
+        for f in (_rk4_update, _keep_failure, _record)))
 
 
 def scratch(plant: ModelKernel, law: LawKernel) -> tuple[np.ndarray, ...]:
@@ -191,7 +205,7 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
                 if c == re:
                     c = 0
 
-    loop = _LOOPS[key] = cached_jit(run, key)
+    loop = _LOOPS[key] = contracted(cached_jit(run, key))
     return loop
 
 
@@ -452,7 +466,7 @@ def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
                 if ms == M:
                     ms = 0
 
-    loop = _LOOPS[key] = cached_jit(run, key)
+    loop = _LOOPS[key] = contracted(cached_jit(run, key))
     return loop
 
 
