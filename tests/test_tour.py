@@ -27,6 +27,15 @@ class _Images(html.parser.HTMLParser):
             self._in_h2 = False
 
 
+# The whole tour takes 100 CPU-s on a cold cache (mostly compiling each section's loops): it
+# runs with the slow tests. make test runs a part of it through the same command (a GIF and
+# figures, two law sections with their conditions tables, a summary); the other sections run
+# in make test on their own: Models and §9 (test_sections_in_worker_processes_...), §14 and
+# §15 (tests/test_browser.py), the 3-D view (tests/test_animation_html.py), identification
+# and the lab (tests/test_tour_identification.py, tests/test_tour_lab.py).
+PART = ["Models", "§13", "§16"]
+
+
 @pytest.fixture(scope="module")
 def tour(tmp_path_factory):
     out = tmp_path_factory.mktemp("tour")
@@ -34,6 +43,15 @@ def tour(tmp_path_factory):
     return status, out
 
 
+@pytest.fixture(scope="module")
+def tour_part(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tour-part")
+    status = main(["tour", "--out", str(out), "--quiet", "--jobs", "1",
+                   *(a for title in PART for a in ("--only", title))])
+    return status, out
+
+
+@pytest.mark.slow
 def test_tour_runs_every_section(tour, capsys):
     status, out = tour
     assert status == 0
@@ -45,12 +63,23 @@ def test_tour_runs_every_section(tour, capsys):
     assert "FAILED" not in text
 
 
-def test_report_html_is_self_contained_and_every_image_decodes(tour):
-    _, out = tour
+def test_part_of_the_tour_runs_its_sections_only(tour_part):
+    status, out = tour_part
+    assert status == 0
+    text = (out / "report.md").read_text()
+    for title in ("Models: the planar 2R", "§13 Cartesian", "§16 Hybrid", "Summary"):
+        assert title in text, title
+    assert "§8 Regulation" not in text and "§15 Force" not in text
+    assert "FAILED" not in text
+
+
+@pytest.mark.parametrize("which", ["tour_part", pytest.param("tour", marks=pytest.mark.slow)])
+def test_report_html_is_self_contained_and_every_image_decodes(which, request):
+    _, out = request.getfixturevalue(which)
     page = (out / "report.html").read_text()
     parser = _Images()
     parser.feed(page)
-    assert len(parser.srcs) >= 15
+    assert len(parser.srcs) >= (15 if which == "tour" else 4)
     kinds = set()
     for src in parser.srcs:
         assert src.startswith("data:image/"), src[:40]
@@ -74,21 +103,26 @@ def test_tour_on_the_ur5(tmp_path):
     assert "roboctrl tour — ur5" in text
 
 
-def test_every_law_section_shows_its_conditions_table(tour):
-    """Issue 11: each section carries the law's equation, the conditions table and plots;
-    only §8 had conditions tables, and the impedance and hybrid rows no verdict."""
-    _, out = tour
+@pytest.mark.parametrize("which", ["tour_part", pytest.param("tour", marks=pytest.mark.slow)])
+def test_every_law_section_shows_its_conditions_table(which, request):
+    """Each law section carries the law's equation, the conditions table and plots, and the
+    impedance, hybrid and Slotine–Li rows of the summary their verdict."""
+    _, out = request.getfixturevalue(which)
+    full = which == "tour"
     sections = {}
     for block in (out / "report.md").read_text().split("\n## ")[1:]:
         title, _, body = block.partition("\n")
         sections[title] = body
     header = "| condition | statement | value | threshold | holds |"
     for key, laws in (("§8", 4), ("§10", 4), ("§12", 2), ("§13", 2), ("§15", 1), ("§16", 1)):
+        if not (full or any(key == title.split()[0] for title in PART)):
+            continue
         body = next(b for t, b in sections.items() if t.startswith(key))
         assert body.count(header) >= laws, key
         assert "$$" in body and "![" in body, key                # an equation and a figure
     summary = sections["Summary"]
-    for law in ("impedance (wall)", "hybrid force/motion (wall)", "Slotine–Li (wrong model)"):
+    laws = ("impedance (wall)", "hybrid force/motion (wall)", "Slotine–Li (wrong model)")
+    for law in laws if full else ("hybrid force/motion (wall)",):
         row = next(r for r in summary.splitlines() if f"| {law} |" in r)
         assert "| satisfied |" in row or "| not guaranteed |" in row, row
 
@@ -111,7 +145,8 @@ def test_learning_section_on_an_arm_without_gravity(tmp_path):
     assert "ρ = α/(γλ_min(K_P) − α) = 0.5000" in text      # α/(2 · 1.5α − α)
 
 
-def test_markdown_tables_are_well_formed(tour):
+@pytest.mark.parametrize("which", ["tour_part", pytest.param("tour", marks=pytest.mark.slow)])
+def test_markdown_tables_are_well_formed(which, request):
     """Each row of every table of report.md has its header's cell count (a | inside a
     cell or a header, such as |u| or |g + JᵀF|, must be escaped)."""
     import re
@@ -119,7 +154,7 @@ def test_markdown_tables_are_well_formed(tour):
     from roboctrl.report.document import Table
 
     md = Table(["law", "peak |u|"], [["PD", "|x| = 1"]]).to_markdown().splitlines()
-    _, out = tour
+    _, out = request.getfixturevalue(which)
     header = None
     for number, line in enumerate((out / "report.md").read_text().splitlines() + md, 1):
         if not line.startswith("|"):
