@@ -1,0 +1,43 @@
+"""The compiled loops allow floating-point contraction (FMA) and no other fast-math flag: NaN
+and infinity keep their IEEE meaning, so a non-finite state or torque is still caught (the
+same failure, at the same step, as the numpy path)."""
+
+import numpy as np
+import pytest
+
+from roboctrl import simulate
+from roboctrl.control import PD, FeedbackLinearization
+from roboctrl.errors import SimulationError
+from roboctrl.models import Planar2R
+from roboctrl.simulation import lanes, loop
+from roboctrl.trajectory import Sinusoid
+
+ROBOT = Planar2R()
+Q0 = np.array([0.3, 0.6])
+
+
+def test_the_flags_are_contraction_only():
+    assert loop.CONTRACT == {"contract"}
+    law = FeedbackLinearization(ROBOT, Kp=100.0, Kd=20.0, reference=Sinusoid(Q0, 0.5, 1.0))
+    lk, mk = law.kernel(2), ROBOT.kernel()
+    lane = lanes.lane_loop(lk.lane.kind, lk.lane.reference, mk)
+    member = loop.batch_loop(mk, lk, True)
+    for compiled in (lane, member):
+        assert compiled.targetoptions["fastmath"] == {"contract"}
+
+
+@pytest.mark.parametrize("state_bound", [1e3, 1e7])  # the lane loop, the member loop
+def test_an_infinite_torque_is_caught_as_in_numpy(state_bound):
+    # K_P e overflows to ±inf in the second member: 'ninf' would let the compiler drop the
+    # test |u| < inf
+    Kp = np.array([50.0, 8e307, 100.0])[:, None, None] * np.eye(2)
+    law = PD(Kp=Kp, Kd=5.0, q_d=[5.0, 0.5])
+    errs = []
+    for backend in ("compiled", "numpy"):
+        with pytest.raises(SimulationError) as info:
+            simulate(ROBOT, law, 0.2, Q0, backend=backend, state_bound=state_bound,
+                     torque_bound=np.inf)
+        errs.append(info.value)
+    assert str(errs[0]) == str(errs[1])
+    for e in errs:
+        np.testing.assert_array_equal(e.result.diverged, [False, True, False])
