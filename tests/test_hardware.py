@@ -369,3 +369,18 @@ def test_a_torque_limit_per_member_as_a_sweep_axis():
     assert np.abs(res.tau[:, 0]).max() == 5.0 and np.abs(res.tau[:, 1]).max() <= 50.0
     assert np.all(res.saturated_time[0] >= res.saturated_time[1])
     assert res.saturated_time[0, 1] > res.saturated_time[1, 1]
+
+
+def test_a_law_saturating_itself_at_the_actuator_limit_counts_as_saturated():
+    """PID(torque_limit=τ_max) commands exactly ±τ_max; the actuator then never clips, but
+    the joint is saturated: saturated_time = the time |τ| sits at the limit, both paths."""
+    robot = Planar2R()
+    law = PID(Kp=400.0, Ki=200.0, Kd=40.0, q_d=[1.2, -0.6], torque_limit=15.0)
+    runs = [simulate(robot, law, 1.0, [0.0, 0.0], dt=1e-3, control_period=1e-3,
+                     actuator=Actuator(torque_limit=15.0), backend=b)
+            for b in ("numpy", "compiled")]
+    for res in runs:
+        at_limit = np.abs(res.tau[:-1]) >= 15.0
+        assert at_limit.any()
+        np.testing.assert_allclose(res.saturated_time, 1e-3 * at_limit.sum(axis=0), atol=1e-12)
+    np.testing.assert_allclose(runs[0].saturated_time, runs[1].saturated_time, atol=1e-12)

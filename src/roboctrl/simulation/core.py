@@ -832,7 +832,7 @@ def _run_sampled(robot, controller, hw: Hardware, disturbance, environment, x0, 
             command = u
             if hw.actuator is not None:
                 u = hw.actuator.apply(u, applied, period, n)
-                sat = u != command
+                sat = (u != command) | (np.abs(u) >= hw.actuator.limits(n)[0])
             applied = _fit(u, batch + (n,))
             held = np.where(np.isfinite(applied), applied, 0.0)
             extra = np.concatenate(np.broadcast_arrays(qm, dqm, command), axis=-1)

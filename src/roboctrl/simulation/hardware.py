@@ -20,7 +20,8 @@ before the first command arrives the actuator outputs zero. With an ``actuator``
 then, with a rate limit :math:`r`, to :math:`\\tau_{k-1} \\pm r T_c` (from
 :math:`\\tau_{-1} = 0`): :math:`\\tau_k = \\mathrm{clip}(\\mathrm{clip}(u_k, \\pm\\tau_{max}),
 \\tau_{k-1} \\pm rT_c)`. ``result.saturated_time`` is the time, per member and joint,
-during which the applied torque differed from the command.
+during which the applied torque was at :math:`\\pm\\tau_{max}` or differed from the command
+(so a law that saturates itself at the actuator's limit counts as saturated too).
 
 :class:`Sensor` — encoder quantisation and noise,
 :math:`\\hat q_k = \\rho\\,\\lfloor (q(t_k) + \\nu_k)/\\rho + \\tfrac12\\rfloor` with the
@@ -553,7 +554,8 @@ def _sampler_factory(N, VEL, QUANT, NOISE, D, ACT, RATE):
                     t = min(max(t, prev - step), prev + step)
                 st[A + i] = t
             tau[i] = t
-            sat[i] = 0.0 if t == c else 1.0
+            # at the limit (also when a law saturating itself commands exactly it), or clipped
+            sat[i] = 0.0 if t == c and not (ACT and abs(t) >= H[N + i]) else 1.0
 
     return jit(measure, cache=False, inline="always"), jit(actuate, cache=False, inline="always")
 
