@@ -538,3 +538,22 @@ def test_ur5_full_pipeline_predicts_held_out_torque_within_the_noise(ur5):
     assert np.all(err < 3.0), err
     assert np.all(res.prediction.rms < 1.3 * res.estimate.sigma)
     assert np.all(res.prediction.rms > 0.7 * res.estimate.sigma)
+
+
+def test_validation_plot_draws_on_given_axes():
+    """Prediction.plot(ax=...) draws measured and predicted torque on the caller's Axes
+    (one per joint), like every figure of roboctrl; a wrong count is a named error."""
+    from matplotlib.figure import Figure
+
+    from roboctrl.errors import ParameterError
+    from roboctrl.identification.validation import Prediction
+
+    t = np.linspace(0.0, 1.0, 11)
+    tau = np.stack([np.sin(t), np.cos(t)], axis=1)
+    pred = Prediction(t=t, tau=tau, tau_hat=tau + 0.01, rms=np.full(2, 0.01))
+    fig = Figure()
+    axes = fig.subplots(2, 1)
+    assert pred.plot(ax=axes) is fig
+    np.testing.assert_allclose(axes[1].lines[1].get_ydata(), tau[:, 1] + 0.01)
+    with pytest.raises(ParameterError, match="ax"):
+        pred.plot(ax=axes[:1])

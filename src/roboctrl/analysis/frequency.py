@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .._figure import new_figure
 from ..errors import ParameterError
 
 if TYPE_CHECKING:
@@ -32,13 +33,7 @@ __all__ = ["margins_of", "margins_text", "locus_crossings", "draw_bode", "draw_n
 
 def _axes(ax, shape, figsize):
     """``(figure, axes)``: the caller's axes, else a new pyplot-free figure."""
-    if ax is not None:
-        axes = np.asarray(ax, dtype=object).reshape(shape)
-        return axes.flat[0].figure, axes
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize, layout="constrained")
-    return fig, np.asarray(fig.subplots(*shape, squeeze=False), dtype=object)
+    return new_figure(*shape, ax=ax, figsize=figsize)
 
 
 def margins_of(L: Any) -> dict:

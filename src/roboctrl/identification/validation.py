@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._figure import new_figure
 from ..errors import DimensionError, ParameterError
 from .base import BaseParameters, base_parameters, stack_regressor
 from .estimation import Estimate, estimate
@@ -62,13 +63,13 @@ class Prediction:
         """:math:`e_{rms,i}` over the RMS of the measured torque of joint :math:`i`."""
         return self.rms / np.sqrt(np.mean(self.tau**2, axis=0))
 
-    def plot(self, fig: Any = None) -> Any:
-        """Measured and predicted torque per joint against time (one axis per joint)."""
-        import matplotlib.pyplot as plt
-
+    def plot(self, fig: Any = None, *, ax: Any = None) -> Any:
+        """Measured and predicted torque per joint against time (one axis per joint; on
+        the caller's ``fig`` or ``n`` Axes ``ax``, else a new pyplot-free figure)."""
         n = self.tau.shape[1]
-        fig = plt.figure(figsize=(7.0, 1.8 * n + 0.6)) if fig is None else fig
-        axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+        fig, grid = new_figure(n, 1, fig=fig, ax=ax, figsize=(7.0, 1.8 * n + 0.6),
+                               **({} if ax is not None else {"sharex": True}))
+        axes = grid[:, 0]
         for i, ax in enumerate(axes):
             ax.plot(self.t, self.tau[:, i], color="0.6", lw=1.0, label="measured")
             ax.plot(self.t, self.tau_hat[:, i], color="C0", lw=1.0, ls="--", label="predicted")
@@ -77,7 +78,8 @@ class Prediction:
                     va="top", fontsize=8)
         axes[0].legend(loc="upper left", fontsize=8)
         axes[-1].set_xlabel("t [s]")
-        fig.suptitle("held-out torque prediction")
+        if ax is None:
+            fig.suptitle("held-out torque prediction")
         return fig
 
 
