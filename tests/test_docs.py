@@ -1,9 +1,14 @@
-"""Every python block of docs/formulary.md runs, in order, in one namespace."""
+"""Every python block of docs/formulary.md runs, in order, in one namespace; so do the
+guide pages' (PAGES), each in its own."""
 
 import pathlib
 import re
 
+import pytest
+
 DOC = pathlib.Path(__file__).parent.parent / "docs" / "formulary.md"
+# the guide pages whose python blocks run too, each page in its own namespace
+PAGES = ("lab.md", "identification.md", "views.md")
 
 
 def test_formulary_examples_run(capsys):
@@ -12,6 +17,22 @@ def test_formulary_examples_run(capsys):
     namespace: dict = {}
     for i, code in enumerate(blocks):
         exec(compile(code, f"{DOC.name}[block {i}]", "exec"), namespace)  # noqa: S102 - our own doc
+
+
+@pytest.mark.parametrize("name", PAGES)
+def test_guide_examples_run(name):
+    page = DOC.parent / name
+    blocks = re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.S)
+    assert blocks, f"docs/{name} has no python block"
+    namespace: dict = {}
+    for i, code in enumerate(blocks):
+        exec(compile(code, f"{name}[block {i}]", "exec"), namespace)  # noqa: S102 - our own doc
+
+
+def test_guide_pages_are_in_the_navigation():
+    index = (DOC.parent / "index.md").read_text()
+    for name in PAGES:
+        assert f"\n{name.removesuffix('.md')}\n" in index, f"docs/index.md: no toctree entry for {name}"
 
 
 def test_readme_example_runs():
