@@ -21,13 +21,30 @@ SCENARIOS = [p for p in EXAMPLES
              if "[law]" in p.read_text() and "\n[sweep" not in "\n" + p.read_text()]
 
 
-@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
-def test_every_example_scenario_runs(path, capsys, tmp_path, monkeypatch):
+# Each example compiles its own loop (3–5 s on a cold cache): make test runs every example
+# for 0.1 s on the NumPy backend (read, built, run, outputs written) and two as shipped; the
+# slow tests run every one as shipped (compiled, its whole t_final). The laws' compiled loops
+# are checked against the NumPy path in tests/test_compiled.py.
+AS_SHIPPED = ("pd_gravity_compensation", "cartesian_circle")
+
+
+def _short_numpy(text: str) -> str:
+    text = re.sub(r"(?m)^t_final = .*$", "t_final = 0.1", text, count=1)
+    return text.replace("[simulation]\n", '[simulation]\nbackend = "numpy"\n', 1)
+
+
+@pytest.mark.parametrize("path, shipped", [
+    pytest.param(p, shipped, id=f"{p.stem}-{'shipped' if shipped else 'numpy-0.1s'}",
+                 marks=() if not shipped or p.stem in AS_SHIPPED else (pytest.mark.slow,))
+    for p in SCENARIOS for shipped in (False, True)])
+def test_every_example_scenario_runs(path, shipped, capsys, tmp_path, monkeypatch):
     # a copy: [output] paths are relative to the file, and the suite must not write into
     # the source tree (examples/out/)
     monkeypatch.chdir(tmp_path)
     copy_ = tmp_path / path.name
-    copy_.write_text(path.read_text())
+    text = path.read_text()
+    copy_.write_text(text if shipped else _short_numpy(text))
+    assert shipped or 'backend = "numpy"' in copy_.read_text()
     assert main(["simulate", str(copy_), "--json"]) == 0
     out = capsys.readouterr().out
     assert '"final_error"' in out or '"peak_torque"' in out
