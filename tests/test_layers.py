@@ -276,7 +276,8 @@ def test_the_drawing_methods_still_draw_and_warn():
     res = simulate(robot, PD(100.0, 20.0, [0.0, 0.0]), 0.2, [0.1, 0.1], dt=1e-2,
                    backend="numpy")
     ilc = run_iterative_learning(robot, IterativeLearning(60.0, 30.0, 2.0, [0.3, 0.1]),
-                                 [0.0, 0.0], trials=2, settle_time=0.5, dt=1e-2)
+                                 [0.0, 0.0], trials=2, settle_time=0.5, dt=1e-2,
+                                 backend="numpy")  # what is drawn, not a loop to compile
     servo, _ = tour_section(T=0.2, dt=0.05)
     calls = [(res.plot, "SimulationResult.plot", "plot_result"),
              (ilc.plot, "ILCResult.plot", "plot_ilc"),
