@@ -32,7 +32,42 @@ def test_sets_read_as_inequalities_with_decimals():
     assert set_text(sp.Interval.Lopen(-sp.oo, 3), "x") == "x ≤ 3"
     assert set_text(sp.Interval.open(0, 1) | sp.Interval.open(2, 3), "x") == "0 < x < 1 or 2 < x < 3"
     assert set_text(sp.S.EmptySet, "x") == "no value" and set_text(sp.S.Reals) == "any value"
-    assert set_text(sp.FiniteSet(sp.Rational(1, 3)), "x") == "x ∈ {0.3333}"
+    assert set_text(sp.FiniteSet(sp.Rational(1, 3)), "x") == "x = 0.3333"
+    assert set_text(sp.Interval.open(1, sp.oo), "k") == "k > 1"
+
+
+def test_set_text_is_the_displays_inequality_with_decimal_bounds():
+    """One writer of sets: the report's cells and the CLI's stable range read alike, the
+    CLI adding the exact bound before its decimal."""
+    from roboctrl._display import set_as_inequality
+
+    region = sp.Interval.open(0, sp.sqrt(2)) | sp.Interval(3, 4)
+    assert set_text(region, "K_I") == set_as_inequality(region, "K_I", exact=False)
+    assert set_text(region, "K_I") == "0 < K_I < 1.414 or 3 ≤ K_I ≤ 4"
+    assert set_as_inequality(region, "K_I") == "0 < K_I < sqrt(2) ≈ 1.414 or 3 ≤ K_I ≤ 4"
+
+
+def test_writing_a_report_clears_only_the_figures_an_earlier_one_left(tmp_path):
+    """A longer report then a shorter one into the same folder: no stale figNN.png; the
+    files a report does not write stay."""
+    import matplotlib.pyplot as plt
+
+    def report(n):
+        rep = Report("r")
+        sec = rep.section("s")
+        for _ in range(n):
+            fig, _ax = plt.subplots()
+            sec.figure(fig, caption="c")
+            plt.close(fig)
+        return rep
+
+    report(3).write(tmp_path)
+    figures = tmp_path / "figures"
+    assert sorted(p.name for p in figures.iterdir()) == ["fig00.png", "fig01.png", "fig02.png"]
+    (figures / "mine.png").write_bytes(b"x")
+    (figures / "fig_extra.png").write_bytes(b"x")
+    report(1).write(tmp_path)
+    assert sorted(p.name for p in figures.iterdir()) == ["fig00.png", "fig_extra.png", "mine.png"]
 
 
 def test_latex_becomes_mathml_without_a_namespace_url():

@@ -94,9 +94,11 @@ def with_decimal(expr: Any, digits: int = 4) -> str:
     return f"{e} ≈ {v.real:.{digits}g}"
 
 
-def set_as_inequality(region: Any, symbol: Any, digits: int = 4) -> str:
+def set_as_inequality(region: Any, symbol: Any, digits: int = 4, *, exact: bool = True) -> str:
     """A SymPy set of values of ``symbol`` written as (in)equalities with decimals:
-    ``Interval.open(0, 50)`` → ``0 < K_I < 50``, a union joined by "or".
+    ``Interval.open(0, 50)`` → ``0 < K_I < 50``, a union joined by "or". An exact bound is
+    written with its decimal value (:func:`with_decimal`); ``exact=False`` writes the
+    decimal alone (:func:`number`: ``0 < K_I < 1.414``), as a table cell does.
 
     >>> import sympy as sp
     >>> set_as_inequality(sp.Interval.open(0, sp.sqrt(2)), "K_I")
@@ -107,13 +109,13 @@ def set_as_inequality(region: Any, symbol: Any, digits: int = 4) -> str:
     import sympy as sp
 
     x = str(symbol)
-    dec = lambda v: with_decimal(v, digits)  # noqa: E731
+    dec = (lambda v: with_decimal(v, digits)) if exact else (lambda v: number(v, digits))  # noqa: E731
     if region == sp.S.EmptySet:
         return f"no real value of {x}"
     if region == sp.S.Reals:
         return f"every real {x}"
     if isinstance(region, sp.Union):
-        return " or ".join(set_as_inequality(a, x, digits) for a in region.args)
+        return " or ".join(set_as_inequality(a, x, digits, exact=exact) for a in region.args)
     if isinstance(region, sp.FiniteSet):
         return " or ".join(f"{x} = {dec(v)}" for v in region)
     if isinstance(region, sp.Interval):
@@ -124,7 +126,7 @@ def set_as_inequality(region: Any, symbol: Any, digits: int = 4) -> str:
             return f"{x} {'>' if region.left_open else '≥'} {dec(lo)}"
         return f"{left}{x}{right}"
     if isinstance(region, sp.Complement) and isinstance(region.args[1], sp.FiniteSet):
-        return (f"{set_as_inequality(region.args[0], x, digits)}, "
+        return (f"{set_as_inequality(region.args[0], x, digits, exact=exact)}, "
                 + ", ".join(f"{x} ≠ {dec(v)}" for v in region.args[1]))
     return f"{x} ∈ {region}"
 

@@ -19,12 +19,13 @@ from __future__ import annotations
 import base64
 import html
 import io
-import math
 import pathlib
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
+
+from .._display import NOT_APPLICABLE, number, set_as_inequality
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -34,8 +35,6 @@ __all__ = ["Report", "Section", "Table", "Formula", "figure_png", "latex_mathml"
 
 FIGURE_DPI = 192
 """Figures are rasterised at twice the 96 dpi of a CSS pixel (sharp on a 2× screen)."""
-
-NOT_APPLICABLE = "—"
 
 
 def figure_png(fig: Figure, dpi: int = FIGURE_DPI) -> bytes:
@@ -112,35 +111,18 @@ class Formula:
         return f'<math display="{mode}">{inner_l}{inner_r}</math>'
 
 
-def _number(x: float) -> str:
-    return f"{x:.4g}"
-
-
 def set_text(s: Any, symbol: Any = None) -> str:
     """A SymPy set as inequalities with decimals: ``Interval.open(0, 12.34)`` with symbol
-    ``K_I`` reads ``0 < K_I < 12.34``; a union joins its parts with "or"; a finite set lists
-    its values; the empty set is "no value", the reals "any value"."""
+    ``K_I`` reads ``0 < K_I < 12.34``; a union joins its parts with "or", a finite set reads
+    ``x = 0.3333``; the empty set is "no value", the reals "any value"
+    (:func:`roboctrl._display.set_as_inequality` with decimal bounds)."""
     import sympy as sp
 
-    name = str(symbol) if symbol is not None else "x"
     if s is sp.S.EmptySet:
         return "no value"
     if s is sp.S.Reals:
         return "any value"
-    if isinstance(s, sp.Interval):
-        lo, hi = s.start, s.end
-        parts = []
-        if lo.is_finite:
-            parts += [_number(float(lo)), "≤" if not s.left_open else "<"]
-        parts.append(name)
-        if hi.is_finite:
-            parts += ["≤" if not s.right_open else "<", _number(float(hi))]
-        return " ".join(parts)
-    if isinstance(s, sp.Union):
-        return " or ".join(set_text(a, symbol) for a in s.args)
-    if isinstance(s, sp.FiniteSet):
-        return f"{name} ∈ {{" + ", ".join(_number(float(v)) for v in s) + "}"
-    return str(s)
+    return set_as_inequality(s, "x" if symbol is None else symbol, exact=False)
 
 
 def _cell_text(x: Any) -> str:
@@ -150,7 +132,7 @@ def _cell_text(x: Any) -> str:
     if isinstance(x, bool):
         return "yes" if x else "no"
     if isinstance(x, float):
-        return NOT_APPLICABLE if math.isnan(x) else _number(x)
+        return number(x)  # NaN: NOT_APPLICABLE
     if isinstance(x, str):
         return NOT_APPLICABLE if x.strip().lower() == "nan" else x
     if _is_sympy(x):
@@ -159,7 +141,7 @@ def _cell_text(x: Any) -> str:
         if isinstance(x, sp.Set):
             return set_text(x)
         if x.is_number and x.is_real:
-            return _number(float(x))
+            return number(x)
         return str(x)
     return str(x)
 
@@ -353,6 +335,20 @@ figure{margin:1em 0}img{max-width:100%;height:auto}figcaption{font-size:90%;colo
 """
 
 
+_OWN_FIGURE = re.compile(r"(fig\d{2,}\.(png|gif)|page\d{2,}\.html)")
+"""The names :meth:`Report.to_markdown` gives the figures it writes (``fig00.png``, …)."""
+
+
+def _clear_figures(folder: pathlib.Path) -> None:
+    """Delete the figures an earlier report left in ``folder`` (only the names a report
+    writes, :data:`_OWN_FIGURE`; any other file stays), so a shorter report leaves none of
+    the longer one's behind."""
+    if folder.is_dir():
+        for path in folder.iterdir():
+            if path.is_file() and _OWN_FIGURE.fullmatch(path.name):
+                path.unlink()
+
+
 def _png_width(data: bytes) -> int | None:
     """Pixel width of a PNG (its IHDR chunk), ``None`` for anything else."""
     if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
@@ -459,6 +455,7 @@ class Report:
         """Write ``report.html`` and ``report.md`` (+ ``figures/``) into the folder ``out``."""
         out = pathlib.Path(out)
         out.mkdir(parents=True, exist_ok=True)
+        _clear_figures(out / "figures")
         (out / "report.html").write_text(self.to_html(), encoding="utf-8")
         (out / "report.md").write_text(self.to_markdown(out / "figures"), encoding="utf-8")
         return {"html": out / "report.html", "markdown": out / "report.md"}
