@@ -344,7 +344,7 @@ def _build(kind, ref, key):
                     cr = 0
 
     # the stage, the law, the dynamics and the sine/cosine inlined into it use FMAs
-    return contracted(cached_jit(run, key))
+    return contracted(cached_jit(run, key), ref_eval)
 
 
 def scratch() -> tuple[np.ndarray, ...]:

@@ -39,10 +39,18 @@ _LOOPS: dict[str, object] = {}
 CONTRACT = frozenset({"contract"})
 
 
-def contracted(loop: Any) -> Any:
+def contracted(loop: Any, *callees: Any) -> Any:
     """The compiled ``loop`` (not yet compiled: a dispatcher of :func:`~roboctrl.kernel.
     cached_jit`) set to compile with :data:`CONTRACT`: its arithmetic, and that of the
-    functions inlined into it, may use fused multiply-adds."""
+    functions inlined into it, may use fused multiply-adds.
+
+    numba compiles a called function that sets no fast-math flags of its own with its
+    caller's; the ``callees`` (the kernels the loop calls, not inlined) are set to none, so
+    they — and the functions they call — compute as they do when called on their own."""
+    for f in callees:
+        opts = getattr(f, "targetoptions", None)
+        if opts is not None:
+            opts.setdefault("fastmath", False)
     loop.targetoptions["fastmath"] = set(CONTRACT)
     return loop
 
@@ -205,7 +213,7 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
                 if c == re:
                     c = 0
 
-    loop = _LOOPS[key] = contracted(cached_jit(run, key))
+    loop = _LOOPS[key] = contracted(cached_jit(run, key), law_fn, fd)
     return loop
 
 
@@ -466,7 +474,7 @@ def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
                 if ms == M:
                     ms = 0
 
-    loop = _LOOPS[key] = contracted(cached_jit(run, key))
+    loop = _LOOPS[key] = contracted(cached_jit(run, key), law_fn, fd, measure, actuate)
     return loop
 
 
