@@ -17,6 +17,8 @@ def test_identification_section_identifies_and_tracks(tmp_path):
         row = next(r for r in body.splitlines() if r.startswith(f"| a{k} |"))
         est, std, true = (float(x) for x in row.split("|")[2:5])
         assert abs(est - true) < 0.01 * abs(true) and std > 0
+    assert "| law | RMS ‖e‖ [rad] | final ‖e‖ [rad] | max ‖e‖ [rad] | peak \\|u\\| [N·m] |" in body
+    assert "rms_error" not in body  # readable headers with units, not the column keys
     rows = {r.split("|")[1].strip(): r.split("|")[2:] for r in body.splitlines()
             if r.startswith("| FL ")}
     rms = {k: float(v[0]) for k, v in rows.items()}

@@ -102,7 +102,11 @@ def section_identification(ctx: Context, sec: Section) -> None:
     sec.text("Feedback linearisation with the identified model, handed straight to the law "
              "(its a1 … a5 in the 2R's formulas and kernel), tracks like the true model; the "
              "model with masses and inertias 30 % high leaves a residual error.")
-    sec.table(list(table.COLUMNS), [[r[c] for c in table.COLUMNS] for r in table.rows])
+    units = table.units()
+    sec.table(["law", "RMS ‖e‖", "final ‖e‖", "max ‖e‖", "peak |u|"],
+              [[r[c] for c in table.COLUMNS] for r in table.rows],
+              units=[units[c] for c in table.COLUMNS],
+              caption="joint-error norms over the run and the peak torque over the joints")
     sec.figure(plot_tracking_error(table.results), caption="tracking-error norms")
     ctx.rows.append(Row("Identification", "WLS of a1 … a5 (noisy experiment)", "—",
                         float(np.max(res.prediction.rms)), float("nan"), wall_id,
