@@ -35,6 +35,14 @@ def test_guide_pages_are_in_the_navigation():
         assert f"\n{name.removesuffix('.md')}\n" in index, f"docs/index.md: no toctree entry for {name}"
 
 
+def test_every_page_with_python_blocks_is_run():
+    """A new page's examples run too: its python blocks are run here (PAGES), as the
+    formulary's, or by tests/test_extending.py (extending.md)."""
+    covered = {"formulary.md", "extending.md", *PAGES}
+    pages = {p.name for p in DOC.parent.glob("*.md") if "```python" in p.read_text()}
+    assert pages <= covered, f"docs pages whose python blocks no test runs: {sorted(pages - covered)}"
+
+
 def test_readme_example_runs():
     readme = DOC.parent.parent / "README.md"
     blocks = re.findall(r"```python\n(.*?)```", readme.read_text(), flags=re.S)
