@@ -19,8 +19,8 @@ DOCS = REPO / "docs"
 SHOTS = REPO / "report"
 
 
-# the build (every formulary page runs its simulations for the plots) takes a minute or more
-# on a cold cache: the site tests run with the slow tests (make test-slow, in CI)
+# the build runs no simulation (the section pages show the committed docs/figures; `make
+# docs-figures` remakes them): about 20 CPU-s, so make test builds the site, as `make docs` does
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     pytest.importorskip("sphinx", reason="the docs extra is not installed (pip install -e '.[dev]')")
@@ -35,14 +35,12 @@ def site(tmp_path_factory):
     return out / "html", time.perf_counter() - t0
 
 
-@pytest.mark.slow
 def test_the_site_builds_without_warnings(site):
     html, seconds = site
     assert (html / "index.html").exists()
     print(f"docs built in {seconds:.1f} s")
 
 
-@pytest.mark.slow
 def test_front_page_is_the_formulary_map_and_every_section_has_a_page(site):
     html, _ = site
     index = (html / "index.html").read_text(encoding="utf-8")
@@ -54,7 +52,6 @@ def test_front_page_is_the_formulary_map_and_every_section_has_a_page(site):
     assert "PDGravityCompensation" in regulation and "<img" in regulation   # table + plots
 
 
-@pytest.mark.slow
 def test_api_reference_documents_every_public_package(site):
     html, _ = site
     sys.path.insert(0, str(DOCS / "_ext"))
@@ -75,7 +72,6 @@ def test_api_reference_documents_every_public_package(site):
         assert not re.search(r"<(script|link)[^>]+(src|href)=\"https?://", text), page
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("page, shot", [
     ("index.html", "browser-docs-index.png"),
     ("_generated/api/roboctrl.control.html", "browser-docs-api-control.png"),
@@ -88,7 +84,6 @@ def test_pages_read_well_in_a_browser(browser_page, site, page, shot, browser_to
     browser_page.screenshot(SHOTS / shot)
 
 
-@pytest.mark.slow
 def test_a_formulary_page_shows_its_plots(browser_page, site, browser_tools):
     b = browser_tools
     html, _ = site
