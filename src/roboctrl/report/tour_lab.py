@@ -129,7 +129,7 @@ def section_lab(ctx: Context, sec: Section) -> None:
         "every T_c and holds its command (zero-order hold), the actuators clip at "
         f"τ_max = {lim.tolist()} N·m, the encoders count {counts} steps per revolution "
         f"(ρ = {step:.2e} rad) and the law differentiates them, "
-        "v_k = (q̂_k − q̂_{k−1})/T_c.")
+        "$v_k = (\\hat q_k - \\hat q_{k-1})/T_c$.")
 
     # -- PD + g(q_d) at 1 kHz and at 100 Hz ---------------------------------------------------
     law = PDGravityCompensation(arm, 100.0, 20.0, q_d)
@@ -161,7 +161,7 @@ def section_lab(ctx: Context, sec: Section) -> None:
     sec.text(
         "The ideal loop converges to q_d. The digital ones do not: one encoder count crossed "
         "between two samples is a velocity of ρ/T_c, so the derivative term kicks by "
-        f"K_D ρ/T_c = {kick['1 kHz']:.3g} N·m at 1 kHz (beyond τ_max,2: the actuator "
+        f"K_D ρ/T_c = {kick['1 kHz']:.3g} N·m at 1 kHz (beyond $\\tau_{{max,2}}$: the actuator "
         "saturates on quantisation alone, see the saturated time) and "
         f"{kick['100 Hz']:.3g} N·m at 100 Hz. At 1 kHz the arm is left chattering within a "
         "few counts of q_d (a steady error of that size, a sub-count cycle); at 100 Hz the "
