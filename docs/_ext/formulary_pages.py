@@ -14,6 +14,7 @@ import pathlib
 import re
 from typing import Any
 
+from api_pages import _write  # the sibling extension (docs/_ext is on sys.path)
 from sphinx.util import logging
 
 logger = logging.getLogger(__name__)
@@ -69,11 +70,6 @@ def write_pages(app: Any) -> None:
                 logger.warning("docs figure %s of %r is missing: run `make docs-figures`",
                                fig["file"], title)
         _write(out / f"{i + 1:02d}-{key}.md", page(title, body, figures, prefix))
-
-
-def _write(path: pathlib.Path, text: str) -> None:
-    if not path.exists() or path.read_text(encoding="utf-8") != text:
-        path.write_text(text, encoding="utf-8")
 
 
 def setup(app: Any) -> dict[str, Any]:
