@@ -130,6 +130,21 @@ def with_ratio(row, ours, case, workload):
     return row
 
 
+def w2_peers(case, data, robot, q0, T, R, ours, log):
+    """The compiled peers of W2 on ``data`` (C++ Pinocchio, Drake's C++ controller at
+    ``ours``' accuracy, MuJoCo from C and from Python), each row with its ratio to ``ours``;
+    the same model checked through M(q) at a test configuration."""
+    qt = q0 + np.linspace(-0.4, 0.3, len(q0))
+    Mref, urdf = robot.inertia(qt), _urdf_file(data)
+    for row in bp.pinocchio_cpp_w2(data, urdf, q0, T, R, Mref, qt, log=log):
+        with_ratio(row, ours, case, "W2")
+    for row in bp.drake_idc(data, q0, T, max(1, R // 2), ours["exact_err"], Mref, qt,
+                            quick=T < T_W2):
+        with_ratio(row, ours, case, "W2")
+    with_ratio(bp.mujoco_c(data, q0, T, R, Mref, qt, log=log), ours, case, "W2")
+    with_ratio(bp.mujoco_step(data, q0, T, max(1, R // 2), Mref, qt), ours, case, "W2")
+
+
 def case_a(T, R, log):
     robot, law, q0 = w2_2r()
     ours = ours_w2("a", robot, law, q0, T, R)
@@ -147,15 +162,7 @@ def case_a(T, R, log):
     if seen is not None:
         sep["reuse_was_on"] = any(seen)
     emit(**sep)
-    data, qt = planar_2r(), q0 + np.linspace(-0.4, 0.3, 2)
-    Mref, urdf = robot.inertia(qt), _urdf_file(data)
-    for row in bp.pinocchio_cpp_w2(data, urdf, q0, T, R, Mref, qt, log=log):
-        with_ratio(row, ours, "a", "W2")
-    for row in bp.drake_idc(data, q0, T, max(1, R // 2), ours["exact_err"], Mref, qt,
-                            quick=T < T_W2):
-        with_ratio(row, ours, "a", "W2")
-    with_ratio(bp.mujoco_c(data, q0, T, R, Mref, qt, log=log), ours, "a", "W2")
-    with_ratio(bp.mujoco_step(data, q0, T, max(1, R // 2), Mref, qt), ours, "a", "W2")
+    w2_peers("a", planar_2r(), robot, q0, T, R, ours, log)
 
 
 def ours_batch(B, T, R, threads):
@@ -224,16 +231,7 @@ def case_c(T, R, log):
     on["ratio_reuse_off_over_on"] = off["wall_s"] / on["wall_s"]
     emit(**on)
     emit(**off)
-    ours = off
-    data, qt = ur5(), q0 + np.linspace(-0.4, 0.3, 6)
-    Mref, urdf = robot.inertia(qt), _urdf_file(data)
-    for row in bp.pinocchio_cpp_w2(data, urdf, q0, T, R, Mref, qt, log=log):
-        with_ratio(row, ours, "c", "W2")
-    for row in bp.drake_idc(data, q0, T, max(1, R // 2), off["exact_err"], Mref, qt,
-                            quick=T < T_W2):
-        with_ratio(row, ours, "c", "W2")
-    with_ratio(bp.mujoco_c(data, q0, T, R, Mref, qt, log=log), ours, "c", "W2")
-    with_ratio(bp.mujoco_step(data, q0, T, max(1, R // 2), Mref, qt), ours, "c", "W2")
+    w2_peers("c", ur5(), robot, q0, T, R, off, log)
 
 
 def main():
