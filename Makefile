@@ -4,7 +4,9 @@
 PYTHON ?= python3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
-PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt
+# --no-compile: no byte-compilation of the ~1 GB installed (measured 79 → 48 s for both
+# sets); Python compiles the modules a run imports, once, when it first imports them
+PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -c constraints.txt
 RUN    := $(VENV)/.installed-run
 DEV    := $(VENV)/.installed-dev
 

@@ -49,7 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import NoKernel
 
 __all__ = ["NoKernel", "Params", "ModelKernel", "ReferenceKernel", "LawKernel", "LaneForm",
-           "jit", "kernel_key", "cached_jit", "memo", "matvec_add", "cholesky_solve",
+           "jit", "kernel_key", "cached_jit", "memo", "entry", "signatures", "matvec_add", "cholesky_solve",
            "matrix_view"]
 
 
@@ -125,7 +125,8 @@ def kernel_key(factory: Callable, *parts: Any) -> str:
             f"+{_file_hash(__file__)}({inner})")
 
 
-def cached_jit(fn: Callable, key: str, *, nogil: bool = True) -> Any:
+def cached_jit(fn: Callable, key: str, *, nogil: bool = True, signature: Any = None,
+               options: dict[str, Any] | None = None) -> Any:
     """Compile the closure ``fn`` (a loop over other kernels) with an on-disk cache entry
     named by ``key``.
 
@@ -133,19 +134,78 @@ def cached_jit(fn: Callable, key: str, *, nogil: bool = True) -> Any:
     functions differ from process to process, so it never hits; this keys it by the stable
     ``key`` of :func:`kernel_key` instead. An empty key, or one with a part not defined in
     a module file (typed in a notebook: its source has no stable hash), disables the disk
-    cache for that loop."""
+    cache for that loop. With a ``signature`` the loop is compiled for it alone (its
+    function-typed arguments then take any kernel of that signature); ``options`` are
+    further compilation options (e.g. those of another dispatcher, see :func:`entry`)."""
     from numba import njit
 
     if key:  # the loop's own symbol: one name per key, the same in every process
         fn.__qualname__ = f"{fn.__qualname__}_{hashlib.sha256(key.encode()).hexdigest()[:20]}"
-    disp = njit(nogil=nogil, **_JIT_OPTIONS)(fn)
+    opts = {"nogil": nogil, **_JIT_OPTIONS, **(options or {})}
+    disp = njit(**opts)(fn)
     if key and _NO_FILE not in key:
         from ._cache import keyed_function_cache
 
         cache = keyed_function_cache(fn, key)
         if cache is not None:
             disp._cache = cache
+    if signature is not None:
+        disp.compile(signature)
+        disp.disable_compile()
     return disp
+
+
+def signatures() -> dict[str, Any]:
+    """The numba signatures of the kernel protocol, for loops that call kernels through
+    function pointers (one compiled loop for every law and plant of the protocol):
+    ``"law"`` (``fn(t, q, dq, z, P, u, dz, w)``), ``"forward_dynamics"`` (``(q, dq, tau, p,
+    ddq, w, share)``), ``"reference"`` (``fn(t, P, out)``), each with its function type
+    (``"…_fn"``), and the array types ``"a1"``, ``"a2"``, ``"a3"`` (C-contiguous float64 of
+    1–3 dimensions) and ``"i1"`` (int64)."""
+    return memo("roboctrl.kernel.signatures", _signatures)
+
+
+def _signatures():
+    from numba import types as T
+
+    a1, a2, a3 = T.float64[::1], T.float64[:, ::1], T.float64[:, :, ::1]
+    sig = {"law": T.void(T.float64, a1, a1, a1, a1, a1, a1, a1),
+           "forward_dynamics": T.void(a1, a1, a1, a1, a1, a1, T.boolean),
+           "reference": T.void(T.float64, a1, a1)}
+    sig.update({f"{k}_fn": T.FunctionType(v) for k, v in list(sig.items())})
+    sig.update(a1=a1, a2=a2, a3=a3, i1=T.int64[::1])
+    return sig
+
+
+def entry(fn: Any, key: str) -> Any:
+    """The compiled kernel ``fn`` as an entry point a loop calls through a pointer: a
+    module-level kernel is itself (cached on disk by numba); a closure made by a factory is
+    recompiled with its options under an on-disk cache entry named by its stable ``key``
+    (:func:`cached_jit`), once per process. Called inside a loop, a closure is compiled
+    into the loop's own entry; called through a pointer, it needs one of its own."""
+    py = getattr(fn, "py_func", None)
+    if py is None or (py.__closure__ is None and getattr(fn, "_cache", None) is not None
+                      and type(fn._cache).__name__ != "NullCache"):
+        return fn
+    return memo(f"entry:{key}:{id(py)}" if not key else f"entry:{key}",
+                lambda: cached_jit(_copy(py), key, options={
+                    k: v for k, v in fn.targetoptions.items() if k != "nopython"}))
+
+
+def _copy(py: Callable) -> Callable:
+    """A copy of the function ``py`` (same code, globals and cells) under its factory's
+    name, without the per-process suffix of :func:`_unique_name`: :func:`cached_jit` names
+    the copy's cache entry and symbol by its key, the same in every process, and leaves
+    ``py`` (and its own dispatcher) as they are."""
+    import re
+    import types
+
+    f = types.FunctionType(py.__code__, py.__globals__, py.__name__, py.__defaults__,
+                           py.__closure__)
+    f.__qualname__ = re.sub(r"_[0-9a-f]{32}$", "", py.__qualname__)
+    f.__module__ = py.__module__
+    f.__kwdefaults__ = py.__kwdefaults__
+    return f
 
 
 _MEMO: dict[str, Any] = {}

@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..kernel import LawKernel, ModelKernel, cached_jit, jit, kernel_key, memo
+from ..kernel import LawKernel, ModelKernel, cached_jit, entry, jit, kernel_key, memo, signatures
 from ..models.planar2r import accel
-from .loop import BAD_SAMPLE, CONTRACT, NONFINITE_STEP, OK, contracted, drive, grid, rows
+from .loop import BAD_SAMPLE, CONTRACT, NONFINITE_STEP, OK, drive, grid, rows
 
 __all__ = ["LANES", "LANE_ANGLE_MAX", "lane_sincos", "accepts", "run"]
 
@@ -193,20 +193,29 @@ def _no_reference(t, P, out):
 
 def lane_loop(kind: str, ref: Any, plant: ModelKernel) -> Any:
     """The compiled lane loop of law ``kind`` with reference kernel ``ref`` (or None) on
-    the 2R ``plant`` (whose key names the source of :func:`accel`)."""
-    key = kernel_key(lane_loop, kind, ref, plant)
-    return memo(key, lambda: _build(kind, ref, key))
+    the 2R ``plant`` (whose key names the source of :func:`accel`): the loop of ``kind``
+    (one for every reference: it calls the reference, once per stage time outside the
+    vectorised loop, through a pointer) bound to the reference's kernel."""
+    import functools
+
+    key = kernel_key(lane_loop, kind, plant)
+    loop = memo(key, lambda: _build(kind, key))
+    fn = memo("roboctrl.simulation.lanes.no_reference", lambda: jit(_no_reference)) \
+        if ref is None else entry(ref.fn, ref.key)
+    return functools.partial(loop, fn)
 
 
-def _build(kind, ref, key):
+def _build(kind, key):
+    from numba import types as T
+
     fns = _compiled()
     sincos, accel_ = fns["sincos"], fns["accel"]
     law = lane_law(kind)
-    ref_eval = jit(_no_reference) if ref is None else ref.fn
     NZ = 2 if kind == "pid" else 0
     NX = 4 + NZ
 
-    def run(b0, b1, t, p, pn, rp, G, sb, tb, re, X, U, XF, UF, status, fail, XS, KK, GB, R):
+    def run(ref_eval, b0, b1, t, p, pn, rp, G, sb, tb, re, X, U, XF, UF, status, fail, XS,
+            KK, GB, R):
         """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time.
 
         The same closed loop, checks, status codes and recorded samples (every ``re``-th
@@ -343,8 +352,12 @@ def _build(kind, ref, key):
                 if cr == re:
                     cr = 0
 
+    s = signatures()
+    a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
+    sig = T.void(s["reference_fn"], i8, i8, a1, a1, a1, a1, a2, f8, f8, i8, a3, a3, a2, a2,
+                 i1, i1, a1, a2, a1, a1)
     # the stage, the law, the dynamics and the sine/cosine inlined into it use FMAs
-    return contracted(cached_jit(run, key), ref_eval)
+    return cached_jit(run, key, signature=sig, options={"fastmath": set(CONTRACT)})
 
 
 def scratch() -> tuple[np.ndarray, ...]:
@@ -383,8 +396,8 @@ def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, 
     if lane.nominal is not None:
         pn[:] = np.asarray(lane.nominal, float)[:7]
     ref = lane.reference
-    rp = np.zeros(1) if ref is None else np.ascontiguousarray(ref.params.rows(())[0])
-    out = drive(lane_loop(lane.kind, ref, mk), t, (np.ascontiguousarray(mk.p, float), pn, rp),
+    rp = np.zeros(1) if ref is None else np.array(ref.params.rows(())[0], dtype=float)
+    out = drive(lane_loop(lane.kind, ref, mk), t, (np.array(mk.p, dtype=float), pn, rp),
                 (G,), rows(x0, batch, (nx,)), 2, sb, tb, block=LANES, work=scratch,
                 member_major=False, record_every=record_every, reduce=reduce)
     out["batch"] = batch

@@ -1,10 +1,12 @@
 """The compiled member loop: RK4 over the kernels of a robot and a law, member by member.
 
-:func:`batch_loop` closes a numba loop over the plant's ``forward_dynamics`` and the
-law's kernel (:mod:`roboctrl.kernel`), both passed in as compiled functions; it knows
-nothing of what they compute. The loop of one (plant, law) structure is compiled once and
-cached on disk under the parts' stable keys; one compiled loop serves every parameter set
-and batch of that structure (parameters travel as arrays).
+:func:`member_loop` is one numba loop for every closed loop: it calls the plant's
+``forward_dynamics`` and the law's kernel (:mod:`roboctrl.kernel`) through function
+pointers of the protocol's signatures and knows nothing of what they compute, so it is
+compiled once and cached on disk by numba; :func:`batch_loop` binds it to a plant and a
+law. Each kernel is compiled on its own, once per structure, and cached under its stable
+key (:func:`roboctrl.kernel.entry`); parameters travel as arrays, so one compiled kernel
+serves every parameter set and batch member of its structure.
 """
 
 from __future__ import annotations
@@ -17,10 +19,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..kernel import LawKernel, ModelKernel, cached_jit, kernel_key, memo
+from ..kernel import LawKernel, ModelKernel, cached_jit, entry, jit, kernel_key, memo, signatures
 
 __all__ = ["OK", "BAD_SAMPLE", "NONFINITE_STEP", "CONTRACT", "contracted", "batch_loop",
-           "scratch", "grid", "rows", "in_threads", "threads", "stored_steps", "drive", "run",
+           "member_loop", "scratch", "grid", "rows", "in_threads", "threads", "stored_steps", "drive", "run",
            "sampled_loop", "run_sampled"]
 
 # status codes of a member
@@ -91,8 +93,6 @@ def _keep_failure(b, j, X, U, XF, UF):
 
 def _steps_compiled():
     """The compiled helpers of the member loops, inlined into them."""
-    from ..kernel import jit
-
     return memo("roboctrl.simulation.loop.helpers", lambda: tuple(
         jit(f, inline="always", fastmath=set(CONTRACT))
         for f in (_rk4_update, _keep_failure, _record)))
@@ -109,7 +109,7 @@ def scratch(plant: ModelKernel, law: LawKernel) -> tuple[np.ndarray, ...]:
 
 def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
     """The compiled loop ``run(b0, b1, t, p, P, dist, sb, tb, re, X, U, XF, UF, status, fail,
-    *work)``.
+    *work)`` of this plant and law: :func:`member_loop` bound to their kernels.
 
     It integrates the members ``b0 … b1-1`` with RK4 on the grid ``t`` and writes every
     ``re``-th sample (and the last) to ``X`` (B, T, nx) and ``U`` (B, T, n), member-major, so
@@ -127,94 +127,126 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
     Sample ``k`` is written to slot ``j = ⌈k / re⌉`` at every step, so a slot holds the last
     sample written to it, the recorded one: no branch on the record.
     """
-    key = kernel_key(batch_loop, plant, law, share)
-    loop = _LOOPS.get(key)
-    if loop is not None:
-        return loop
-    law_fn, fd = law.fn, plant.forward_dynamics
-    rk4_update, keep_failure, record = _steps_compiled()
-    N, NZ = plant.n, law.state_size
+    import functools
+
+    return functools.partial(member_loop(), entry(law.fn, law.key),
+                             entry(plant.forward_dynamics, plant.key + ".forward_dynamics"),
+                             plant.n, law.state_size, bool(share))
+
+
+def member_loop() -> Any:
+    """The one compiled member loop ``run(law, fd, n, nz, share, b0, b1, t, …)`` of every
+    closed loop (:func:`batch_loop` binds its first five arguments).
+
+    The law's kernel and the plant's ``forward_dynamics`` are function-typed arguments
+    (:func:`roboctrl.kernel.signatures`): the loop calls them through pointers, so it is
+    compiled once, whatever the law, the plant or their sizes, and cached on disk by numba;
+    each kernel is compiled (and cached) on its own (:func:`roboctrl.kernel.entry`)."""
+    return memo("roboctrl.simulation.loop.member_loop", _build_member_loop)
+
+
+def _member_run(law_fn, fd, N, NZ, SHARE, b0, b1, t, p, P, dist, sb, tb, re, X, U, XF, UF,
+                status, fail, x, xs, kk, u, q, dq, z, dz, tau, ddq, wl, wp):
+    """The body of :func:`member_loop` (see :func:`batch_loop`); ``_rk4_update``,
+    ``_record`` and ``_keep_failure`` are their compiled forms here (:func:`_bind_steps`)."""
     NX = 2 * N + NZ
-    SHARE = bool(share)
+    steps = t.shape[0] - 1
+    h = t[steps] / steps
+    hh = 0.5 * h
+    h6 = h / 6.0
+    for b in range(b0, b1):
+        Pb, db = P[b], dist[b]
+        for i in range(NX):
+            x[i] = X[b, 0, i]
+        for i in range(wl.shape[0]):
+            wl[i] = math.nan
+        status[b] = OK
+        fail[b] = -1
+        j = 0  # the slot of this sample
+        c = 0  # k mod re
+        for k in range(steps + 1):
+            tk = t[k]
+            last = k == steps
+            stop = False
+            jw = j
+            for st in range(1 if last else 4):
+                # the stage state xs and time ts
+                if st == 0:
+                    ts = tk
+                    for i in range(NX):
+                        xs[i] = x[i]
+                elif st == 3:
+                    ts = tk + h
+                    for i in range(NX):
+                        xs[i] = x[i] + h * kk[2, i]
+                else:
+                    ts = tk + hh
+                    for i in range(NX):
+                        xs[i] = x[i] + hh * kk[st - 1, i]
+                for i in range(N):
+                    q[i] = xs[i]
+                    dq[i] = xs[N + i]
+                for i in range(NZ):
+                    z[i] = xs[2 * N + i]
+                law_fn(ts, q, dq, z, Pb, u, dz, wl)
+                if st == 0:
+                    if _record_c(b, j, x, u, X, U, sb, tb, N):
+                        status[b] = BAD_SAMPLE
+                        fail[b] = k
+                        stop = True
+                        break
+                    if c == 0 or last:
+                        j += 1
+                    if last:
+                        break
+                for i in range(N):
+                    tau[i] = u[i] + db[i]
+                if SHARE:
+                    fd(q, dq, tau, p, ddq, wl, True)
+                else:
+                    fd(q, dq, tau, p, ddq, wp, False)
+                for i in range(N):
+                    kk[st, i] = dq[i]
+                    kk[st, N + i] = ddq[i]
+                for i in range(NZ):
+                    kk[st, 2 * N + i] = dz[i]
+            if stop:
+                _keep_failure_c(b, jw, X, U, XF, UF)
+                break
+            if last:
+                break
+            if not _rk4_update_c(x, kk, h6, NX):
+                status[b] = NONFINITE_STEP
+                fail[b] = k + 1
+                _keep_failure_c(b, jw, X, U, XF, UF)
+                break
+            c += 1
+            if c == re:
+                c = 0
 
-    def run(b0, b1, t, p, P, dist, sb, tb, re, X, U, XF, UF, status, fail,
-            x, xs, kk, u, q, dq, z, dz, tau, ddq, wl, wp):
-        steps = t.shape[0] - 1
-        h = t[steps] / steps
-        hh = 0.5 * h
-        h6 = h / 6.0
-        for b in range(b0, b1):
-            Pb, db = P[b], dist[b]
-            for i in range(NX):
-                x[i] = X[b, 0, i]
-            for i in range(wl.shape[0]):
-                wl[i] = math.nan
-            status[b] = OK
-            fail[b] = -1
-            j = 0  # the slot of this sample
-            c = 0  # k mod re
-            for k in range(steps + 1):
-                tk = t[k]
-                last = k == steps
-                stop = False
-                jw = j
-                for st in range(1 if last else 4):
-                    # the stage state xs and time ts
-                    if st == 0:
-                        ts = tk
-                        for i in range(NX):
-                            xs[i] = x[i]
-                    elif st == 3:
-                        ts = tk + h
-                        for i in range(NX):
-                            xs[i] = x[i] + h * kk[2, i]
-                    else:
-                        ts = tk + hh
-                        for i in range(NX):
-                            xs[i] = x[i] + hh * kk[st - 1, i]
-                    for i in range(N):
-                        q[i] = xs[i]
-                        dq[i] = xs[N + i]
-                    for i in range(NZ):
-                        z[i] = xs[2 * N + i]
-                    law_fn(ts, q, dq, z, Pb, u, dz, wl)
-                    if st == 0:
-                        if record(b, j, x, u, X, U, sb, tb, N):
-                            status[b] = BAD_SAMPLE
-                            fail[b] = k
-                            stop = True
-                            break
-                        if c == 0 or last:
-                            j += 1
-                        if last:
-                            break
-                    for i in range(N):
-                        tau[i] = u[i] + db[i]
-                    if SHARE:
-                        fd(q, dq, tau, p, ddq, wl, True)
-                    else:
-                        fd(q, dq, tau, p, ddq, wp, False)
-                    for i in range(N):
-                        kk[st, i] = dq[i]
-                        kk[st, N + i] = ddq[i]
-                    for i in range(NZ):
-                        kk[st, 2 * N + i] = dz[i]
-                if stop:
-                    keep_failure(b, jw, X, U, XF, UF)
-                    break
-                if last:
-                    break
-                if not rk4_update(x, kk, h6, NX):
-                    status[b] = NONFINITE_STEP
-                    fail[b] = k + 1
-                    keep_failure(b, jw, X, U, XF, UF)
-                    break
-                c += 1
-                if c == re:
-                    c = 0
 
-    loop = _LOOPS[key] = contracted(cached_jit(run, key), law_fn, fd)
-    return loop
+def _bind_steps():
+    """Bind the compiled helpers to the names :func:`_member_run` calls them by."""
+    global _rk4_update_c, _keep_failure_c, _record_c
+    _rk4_update_c, _keep_failure_c, _record_c = _steps_compiled()
+
+
+_rk4_update_c = _keep_failure_c = _record_c = None
+
+
+def _build_member_loop():
+    from numba import types as T
+
+    _bind_steps()
+    s = signatures()
+    a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
+    sig = T.void(s["law_fn"], s["forward_dynamics_fn"], i8, i8, T.boolean, i8, i8, a1, a1,
+                 a2, a2, f8, f8, i8, a3, a3, a2, a2, i1, i1,
+                 a1, a1, a2, a1, a1, a1, a1, a1, a1, a1, a1, a1)
+    disp = jit(_member_run, nogil=True, fastmath=set(CONTRACT))
+    disp.compile(sig)
+    disp.disable_compile()
+    return disp
 
 
 def threads() -> int:
@@ -324,7 +356,7 @@ def run(mk: ModelKernel, lk: LawKernel, share: bool, dist: ArrayLike, x0: np.nda
     batch = np.broadcast_shapes(lk.params.batch_shape, batch)
     nx = x0.shape[-1]
     x0 = rows(x0, batch, (nx,))
-    out = drive(batch_loop(mk, lk, share), t, (np.ascontiguousarray(mk.p, float),),
+    out = drive(batch_loop(mk, lk, share), t, (np.array(mk.p, dtype=float),),
                 (lk.params.rows(batch), rows(dist, batch, (n,))), x0, n, sb, tb, block=1,
                 work=lambda: scratch(mk, lk), member_major=True, record_every=record_every,
                 reduce=reduce)
@@ -380,18 +412,29 @@ def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
     sample (those of the last sample instant), and adds to ``S`` (B, n) the time each
     joint's applied torque differed from the command.
     """
-    key = kernel_key(sampled_loop, plant, law, sampler)
+    import functools
+
+    key = kernel_key(sampled_loop, sampler)
     loop = _LOOPS.get(key)
-    if loop is not None:
-        return loop
-    law_fn, fd = law.fn, plant.forward_dynamics
+    if loop is None:
+        loop = _LOOPS[key] = _build_sampled_loop(sampler, key)
+    return functools.partial(loop, entry(law.fn, law.key),
+                             entry(plant.forward_dynamics, plant.key + ".forward_dynamics"),
+                             plant.n, law.state_size)
+
+
+def _build_sampled_loop(sampler, key):
+    """The sampled loop of one sensor and actuator (inlined), for every law and plant
+    (function-typed arguments, as in :func:`member_loop`)."""
+    from numba import types as T
+
     measure, actuate = sampler.measure, sampler.actuate
     rk4_update, keep_failure, record = _steps_compiled()
-    N, NZ = plant.n, law.state_size
-    NX = 2 * N + NZ
 
-    def run(b0, b1, t, p, C, P, dist, H, nu, sb, tb, re, X, U, XF, UF, status, fail, E, S,
-            x, xs, kk, u, q, dq, z, dz, tau, ddq, wl, wp, qm, dqm, cmd, held, sat, st):
+    def run(law_fn, fd, N, NZ, b0, b1, t, p, C, P, dist, H, nu, sb, tb, re, X, U, XF, UF,
+            status, fail, E, S, x, xs, kk, u, q, dq, z, dz, tau, ddq, wl, wp, qm, dqm, cmd,
+            held, sat, st):
+        NX = 2 * N + NZ
         steps = t.shape[0] - 1
         h = t[steps] / steps
         hh = 0.5 * h
@@ -474,8 +517,13 @@ def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
                 if ms == M:
                     ms = 0
 
-    loop = _LOOPS[key] = contracted(cached_jit(run, key), law_fn, fd, measure, actuate)
-    return loop
+    s = signatures()
+    a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
+    sig = T.void(s["law_fn"], s["forward_dynamics_fn"], i8, i8, i8, i8, a1, a1, a1, a2, a2,
+                 a2, a2, f8, f8, i8, a3, a3, a2, a2, i1, i1, a3, a2,
+                 a1, a1, a2, a1, a1, a1, a1, a1, a1, a1, a1, a1,
+                 a1, a1, a1, a1, a1, a1)
+    return cached_jit(run, key, signature=sig, options={"fastmath": set(CONTRACT)})
 
 
 def run_sampled(mk: ModelKernel, lk: LawKernel, sampler: Any, hw: Any, dist: ArrayLike,
@@ -498,7 +546,7 @@ def run_sampled(mk: ModelKernel, lk: LawKernel, sampler: Any, hw: Any, dist: Arr
         e = np.empty
         return scratch(mk, lk) + (e(n), e(n), e(n), e(n), e(n), np.zeros(max(sampler.state, 1)))
 
-    out = drive(sampled_loop(mk, lk, sampler), t, (np.ascontiguousarray(mk.p, float), C),
+    out = drive(sampled_loop(mk, lk, sampler), t, (np.array(mk.p, dtype=float), C),
                 (lk.params.rows(batch), rows(dist, batch, (n,)), sampler.rows(hw, batch),
                  np.ascontiguousarray(nu)), x0, n, sb, tb, block=1, work=work,
                 member_major=True, record_every=record_every, reduce=reduce, extra=3 * n)
