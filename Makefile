@@ -18,15 +18,27 @@ $(RUN): pyproject.toml constraints.txt
 	$(PIP) -e ".[urdf,viz]"
 	@touch $(RUN)
 
-$(DEV): $(RUN)
-	$(PIP) -e ".[dev]"
-	@touch $(DEV)
+# the examples' closed loops compiled into the cache ahead of their first run (roboctrl
+# compile; again after a change of the sources, loading what is cached)
+WARM   := $(VENV)/.compiled
+SOURCES := $(shell find src/roboctrl -name '*.py' 2>/dev/null)
+$(WARM): $(RUN) $(SOURCES)
+	$(BIN)/roboctrl compile --quiet
+	@touch $(WARM)
 
-tour: $(RUN)
+# the development tools (pyproject's dev extra, without reinstalling roboctrl, which the
+# compilation is importing), installed while the examples compile (pip uses about one core)
+DEV_REQS = $(shell $(PYTHON) -c "import shlex, tomllib; print(' '.join(shlex.quote(r) for r in \
+	tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['dev']))")
+$(DEV): $(RUN)
+	$(BIN)/roboctrl compile --quiet & warm=$$!; $(PIP) $(DEV_REQS) && wait $$warm
+	@touch $(WARM) $(DEV)
+
+tour: $(RUN) $(WARM)
 	$(BIN)/roboctrl tour --out report
 
 # the suite on both cores (pytest-xdist), each file in one worker (its loops compile once)
-test: $(DEV)
+test: $(DEV) $(WARM)
 	$(BIN)/python -m pytest -m "not slow" -n auto --dist loadfile src tests
 
 test-slow: $(DEV)

@@ -159,7 +159,8 @@ def signatures() -> dict[str, Any]:
     """The numba signatures of the kernel protocol, for loops that call kernels through
     function pointers (one compiled loop for every law and plant of the protocol):
     ``"law"`` (``fn(t, q, dq, z, P, u, dz, w)``), ``"forward_dynamics"`` (``(q, dq, tau, p,
-    ddq, w, share)``), ``"reference"`` (``fn(t, P, out)``), each with its function type
+    ddq, w, share)``), ``"reference"`` (``fn(t, P, out)``), the sampler's ``"measure"`` and
+    ``"actuate"`` (:class:`~roboctrl.simulation.hardware.SamplerKernel`), each with its function type
     (``"…_fn"``), and the array types ``"a1"``, ``"a2"``, ``"a3"`` (C-contiguous float64 of
     1–3 dimensions) and ``"i1"`` (int64)."""
     return memo("roboctrl.kernel.signatures", _signatures)
@@ -171,7 +172,9 @@ def _signatures():
     a1, a2, a3 = T.float64[::1], T.float64[:, ::1], T.float64[:, :, ::1]
     sig = {"law": T.void(T.float64, a1, a1, a1, a1, a1, a1, a1),
            "forward_dynamics": T.void(a1, a1, a1, a1, a1, a1, T.boolean),
-           "reference": T.void(T.float64, a1, a1)}
+           "reference": T.void(T.float64, a1, a1),
+           "measure": T.void(T.int64, a1, a1, a1, a1, a1, a1, a1, a1),
+           "actuate": T.void(T.int64, a1, a1, a1, a1, a1, a1)}
     sig.update({f"{k}_fn": T.FunctionType(v) for k, v in list(sig.items())})
     sig.update(a1=a1, a2=a2, a3=a3, i1=T.int64[::1])
     return sig
@@ -189,7 +192,7 @@ def entry(fn: Any, key: str) -> Any:
         return fn
     return memo(f"entry:{key}:{id(py)}" if not key else f"entry:{key}",
                 lambda: cached_jit(_copy(py), key, options={
-                    k: v for k, v in fn.targetoptions.items() if k != "nopython"}))
+                    k: v for k, v in fn.targetoptions.items() if k not in ("nopython", "inline")}))
 
 
 def _copy(py: Callable) -> Callable:

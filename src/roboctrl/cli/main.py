@@ -56,6 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
         cmd_time_scaling,
         cmd_tour,
     )
+    from .compile import cmd_compile
     from .examples import cmd_examples
     from .identify import cmd_identify
 
@@ -197,6 +198,18 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("name", nargs="?", help="an example's name (as listed; .toml optional)")
     ex.add_argument("--to", default=".", metavar="DIR", help="folder to copy it into")
     ex.add_argument("--force", action="store_true", help="overwrite an existing file")
+
+    co = _add(sub, "compile", cmd_compile, "compile the examples' closed loops ahead of time",
+              "Compile the loops and kernels of every example `roboctrl simulate` reads (each "
+              "run for two steps, in worker processes side by side) into roboctrl's cache, so "
+              "that their first run, and that of any closed loop of the same laws, models "
+              "and references, loads machine code instead of compiling it. make runs it after "
+              "installing; running it again loads what is cached. Exit status 1 if an "
+              "example failed (named on stderr).")
+    co.add_argument("--jobs", type=int, default=None,
+                    help="worker processes (default: one per core, at most 4; 1 compiles in "
+                         "this process)")
+    co.add_argument("--quiet", action="store_true", help="print nothing unless one failed")
 
     ly = _add(sub, "lyapunov", cmd_lyapunov, "a law's Lyapunov function along a simulated run",
               "Simulate a scenario file and evaluate the Lyapunov function of its law "

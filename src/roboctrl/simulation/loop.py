@@ -33,8 +33,6 @@ NONFINITE_STEP = 2  # the RK4 step produced a non-finite state at sample k
 #: the bytes of trajectory one chunk of members holds while a batch is reduced on the fly
 CHUNK_BYTES = 4 << 20
 
-_LOOPS: dict[str, object] = {}
-
 #: the fast-math flags of the compiled loops: floating-point contraction (FMA) only — no
 #: 'nnan' / 'ninf', so NaN and infinity keep their IEEE meaning and the checks of a sample
 #: stay
@@ -410,28 +408,28 @@ def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
     and each member's noise. Besides ``X`` and ``U`` (the applied torque) the loop writes
     ``E`` (B, T, 3n): the measured q̂, the velocity estimate and the command of each stored
     sample (those of the last sample instant), and adds to ``S`` (B, n) the time each
-    joint's applied torque differed from the command.
+    joint's applied torque differed from the command. One compiled loop serves every law,
+    plant and sampler: it calls their kernels through pointers (:func:`member_loop`).
     """
     import functools
 
-    key = kernel_key(sampled_loop, sampler)
-    loop = _LOOPS.get(key)
-    if loop is None:
-        loop = _LOOPS[key] = _build_sampled_loop(sampler, key)
+    key = kernel_key(sampled_loop)
+    loop = memo(key, lambda: _build_sampled_loop(key))
     return functools.partial(loop, entry(law.fn, law.key),
                              entry(plant.forward_dynamics, plant.key + ".forward_dynamics"),
+                             entry(sampler.measure, sampler.key + ".measure"),
+                             entry(sampler.actuate, sampler.key + ".actuate"),
                              plant.n, law.state_size)
 
 
-def _build_sampled_loop(sampler, key):
-    """The sampled loop of one sensor and actuator (inlined), for every law and plant
-    (function-typed arguments, as in :func:`member_loop`)."""
+def _build_sampled_loop(key):
+    """The one sampled loop, for every law, plant, sensor and actuator (function-typed
+    arguments, as in :func:`member_loop`)."""
     from numba import types as T
 
-    measure, actuate = sampler.measure, sampler.actuate
     rk4_update, keep_failure, record = _steps_compiled()
 
-    def run(law_fn, fd, N, NZ, b0, b1, t, p, C, P, dist, H, nu, sb, tb, re, X, U, XF, UF,
+    def run(law_fn, fd, measure, actuate, N, NZ, b0, b1, t, p, C, P, dist, H, nu, sb, tb, re, X, U, XF, UF,
             status, fail, E, S, x, xs, kk, u, q, dq, z, dz, tau, ddq, wl, wp, qm, dqm, cmd,
             held, sat, st):
         NX = 2 * N + NZ
@@ -519,7 +517,8 @@ def _build_sampled_loop(sampler, key):
 
     s = signatures()
     a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
-    sig = T.void(s["law_fn"], s["forward_dynamics_fn"], i8, i8, i8, i8, a1, a1, a1, a2, a2,
+    sig = T.void(s["law_fn"], s["forward_dynamics_fn"], s["measure_fn"], s["actuate_fn"],
+                 i8, i8, i8, i8, a1, a1, a1, a2, a2,
                  a2, a2, f8, f8, i8, a3, a3, a2, a2, i1, i1, a3, a2,
                  a1, a1, a2, a1, a1, a1, a1, a1, a1, a1, a1, a1,
                  a1, a1, a1, a1, a1, a1)
