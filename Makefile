@@ -4,9 +4,9 @@
 PYTHON ?= python3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
-# --no-compile: no byte-compilation of the ~1 GB installed (measured 79 → 48 s for both
-# sets); Python compiles the modules a run imports, once, when it first imports them
-PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -c constraints.txt
+# pip byte-compiles what it installs (about 30 s of the 80): imports then take a third of
+# the time, also where $$PYTHONDONTWRITEBYTECODE keeps Python from writing .pyc files itself
+PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt
 RUN    := $(VENV)/.installed-run
 DEV    := $(VENV)/.installed-dev
 
