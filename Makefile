@@ -19,10 +19,12 @@ $(RUN): pyproject.toml constraints.txt
 	@touch $(RUN)
 
 # the examples' closed loops compiled into the cache ahead of their first run (roboctrl
-# compile; again after a change of the sources, loading what is cached)
+# compile; again after a change of the sources, loading what is cached), and roboctrl's own
+# modules byte-compiled (pip compiles what it installs, not an editable source tree)
 WARM   := $(VENV)/.compiled
 SOURCES := $(shell find src/roboctrl -name '*.py' 2>/dev/null)
 $(WARM): $(RUN) $(SOURCES)
+	$(BIN)/python -m compileall -q -j 0 src/roboctrl >/dev/null
 	$(BIN)/roboctrl compile --quiet
 	@touch $(WARM)
 
@@ -31,6 +33,7 @@ $(WARM): $(RUN) $(SOURCES)
 DEV_REQS = $(shell $(PYTHON) -c "import shlex, tomllib; print(' '.join(shlex.quote(r) for r in \
 	tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['dev']))")
 $(DEV): $(RUN)
+	$(BIN)/python -m compileall -q -j 0 src/roboctrl >/dev/null
 	$(BIN)/roboctrl compile --quiet & warm=$$!; $(PIP) $(DEV_REQS) && wait $$warm
 	@touch $(WARM) $(DEV)
 
