@@ -384,8 +384,12 @@ class ModelKernel:
         regressor(q, dq, dqr, ddqr, p, Y)           (None: no regressor kernel)
         forward_kinematics(q, p, x)      jacobian(q, p, J)      jacobian_dot(q, dq, p, Jd)
         forward_dynamics(q, dq, tau, p, ddq, w, share)
+        dynamics(q, dq, p, w)                       (None: no fused kernel)
 
-    ``forward_dynamics`` solves :math:`M\\ddot q = \\tau - S\\dot q - g - F_v\\dot q` with
+    ``dynamics`` writes :math:`M(q)` row-major into ``w[0:n*n]`` and
+    :math:`S(q,\\dot q)\\dot q + g(q)` into ``w[n*n:n*n+n]`` in one call (the model's
+    sines, cosines and common terms computed once; a law that needs no :math:`S` matrix
+    uses it). ``forward_dynamics`` solves :math:`M\\ddot q = \\tau - S\\dot q - g - F_v\\dot q` with
     ``work`` floats of scratch ``w``; with ``share`` true a law on the same model at the
     same state has left :math:`M` in ``w[0:n*n]`` (row-major) and :math:`S\\dot q + g` in
     ``w[n*n:n*n+n]`` (see :attr:`LawKernel.leaves_dynamics`), which the model may reuse.
@@ -405,6 +409,7 @@ class ModelKernel:
     jacobian: Any = None
     jacobian_dot: Any = None
     regressor: Any = None
+    dynamics: Any = None
     regressor_columns: int = 0
     work: int = 0
     task_dim: int = 0

@@ -283,6 +283,30 @@ def _dynamics(n, mk):
     return jit(nominal, cache=False)
 
 
+def _bias_dynamics(n, mk):
+    """``nominal(q, dq, p, w)``: :math:`\\hat M(q)` into ``w[0:n*n]`` and :math:`\\hat h =
+    \\hat S(q, \\dot q)\\dot q + \\hat g(q)` into ``w[n*n:n*n+n]`` — the model's fused
+    ``dynamics`` kernel when it has one (no :math:`S` matrix formed), else
+    :func:`_dynamics` and the product :math:`\\hat S\\dot q`."""
+    from ..kernel import jit, matvec_add
+
+    if mk.dynamics is not None:
+        return mk.dynamics
+    _, H, S, _, C, _ = _offsets(n)
+    terms, mva = _dynamics(n, mk), matvec_add()
+
+    def nominal(q, dq, p, w):
+        terms(q, dq, p, w)
+        c = w[C:C + n]
+        for i in range(n):
+            c[i] = 0.0
+        mva(w, S, dq, n, c)
+        for i in range(n):
+            w[H + i] = c[i] + w[H + i]
+
+    return jit(nominal, cache=False)
+
+
 def _parts(n, rk, mk):
     """What both kernels close over: in P the offset of K_D, of ``model.p`` and its size
     (the reference's parameters lie between, after K_P, K_D), in w the start of the
@@ -299,27 +323,25 @@ def _feedback_linearization_factory(n, rk, mk):
     from ..kernel import jit, matvec_add
 
     mva = matvec_add()
-    KD, PM, NP, W, errors, nominal, friction = _parts(n, rk, mk)
-    _, H, S, A, C, F = _offsets(n)
+    KD, PM, NP, W, errors, _, friction = _parts(n, rk, mk)
+    nominal = _bias_dynamics(n, mk)
+    _, H, _, A, _, F = _offsets(n)
     DDR, E, DE = W + 2 * n, W + 4 * n + 1, W + 5 * n + 1
 
     def feedback_linearization(t, q, dq, z, P, u, dz, w):
         errors(t, q, dq, P, w)
         p = P[PM:PM + NP]
-        a, c = w[A:A + n], w[C:C + n]
+        a = w[A:A + n]
         for i in range(n):
             a[i] = w[DDR + i]
-            c[i] = 0.0
             u[i] = 0.0
         mva(P, 0, w[E:E + n], n, a)
         mva(P, KD, w[DE:DE + n], n, a)
         nominal(q, dq, p, w)
-        mva(w, S, dq, n, c)
         friction(dq, p, w[F:F + n])
         mva(w, 0, a, n, u)
         for i in range(n):
-            u[i] = u[i] + c[i] + w[H + i] + w[F + i]
-            w[H + i] = c[i] + w[H + i]
+            u[i] = u[i] + w[H + i] + w[F + i]
 
     return jit(feedback_linearization, cache=False)
 

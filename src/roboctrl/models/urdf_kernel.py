@@ -932,8 +932,9 @@ def _build(module, tree, key):
     source = Path(path).read_text(encoding="utf-8") if path else module_source(tree)
     fns = {name: compile_function(source, "k_" + name, contract=True) for name in _FUNCTIONS}
     n = tree.n
-    fd = _forward_dynamics(n, fns["inertia"], fns["bias"], fns["friction"])
-    return ModelKernel(n=n, p=np.zeros(0), key=key, inertia=fns["inertia"],
+    dynamics = _dynamics(n, fns["inertia"], fns["bias"])
+    fd = _forward_dynamics(n, dynamics, fns["friction"])
+    return ModelKernel(n=n, p=np.zeros(0), key=key, inertia=fns["inertia"], dynamics=dynamics,
                        coriolis_matrix=fns["coriolis_matrix"], gravity=fns["gravity"],
                        friction=fns["friction"], forward_dynamics=fd,
                        forward_kinematics=fns["forward_kinematics"], jacobian=fns["jacobian"],
@@ -942,20 +943,35 @@ def _build(module, tree, key):
                        task_dim=len(tree.task_dims), reuses_dynamics=True)
 
 
-def _forward_dynamics(n, inertia, bias, friction):
+def _dynamics(n, inertia, bias):
+    """``dynamics(q, dq, p, w)``: :math:`M` into ``w[0:n*n]`` (the composite-rigid-body
+    kernel) and :math:`h = S\\dot q + g` into ``w[n*n:n*n+n]`` (Newton–Euler with
+    :math:`\\ddot q = 0`: no :math:`S` matrix formed)."""
+    from ..kernel import jit, matrix_view
+
+    view = matrix_view()
+    NN = n * n
+
+    def dynamics(q, dq, p, w):
+        inertia(q, p, view(w, 0, n, n))
+        bias(q, dq, p, w[NN:NN + n])
+
+    return jit(dynamics, cache=False)
+
+
+def _forward_dynamics(n, dynamics, friction):
     """``forward_dynamics(q, dq, tau, p, out, w, share)``: :math:`M\\ddot q = \\tau - h -
     F_v\\dot q` with :math:`M` in ``w[0:n*n]`` and :math:`h = C\\dot q + g` in
     ``w[n*n:n*n+n]`` (left there by a feedback-linearising law when ``share``, otherwise
-    computed: :math:`h` by Newton–Euler), solved by Cholesky in place."""
-    from ..kernel import cholesky_solve, jit, matrix_view
+    computed by :func:`_dynamics`), solved by Cholesky in place."""
+    from ..kernel import cholesky_solve, jit
 
-    chol, view = cholesky_solve(), matrix_view()
+    chol = cholesky_solve()
     NN = n * n
 
     def forward_dynamics(q, dq, tau, p, out, w, share):
         if not share:
-            inertia(q, p, view(w, 0, n, n))
-            bias(q, dq, p, w[NN:NN + n])
+            dynamics(q, dq, p, w)
         friction(dq, p, out)
         for i in range(n):
             out[i] = tau[i] - w[NN + i] - out[i]

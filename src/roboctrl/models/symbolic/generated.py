@@ -342,7 +342,7 @@ def _build(module, key):
     else:
         fns = {name: jit(getattr(module, "k_" + name), cache=False)
                for name in _KERNEL_NAMES + ("dynamics",)}
-    fd = _forward_dynamics(n, fns.pop("dynamics"), fns["friction"])
+    fd = _forward_dynamics(n, fns["dynamics"], fns["friction"])
     r = len(meta["coefficients"])
     return ModelKernel(n=n, p=np.zeros(len(meta["parameters"]) + r), key=key,
                        forward_dynamics=fd, regressor_columns=r, work=n * n + n,
