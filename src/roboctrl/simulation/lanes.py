@@ -17,6 +17,7 @@ member, so it is evaluated once per stage time, outside the member loop.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -196,8 +197,6 @@ def lane_loop(kind: str, ref: Any, plant: ModelKernel) -> Any:
     the 2R ``plant`` (whose key names the source of :func:`accel`): the loop of ``kind``
     (one for every reference: it calls the reference, once per stage time outside the
     vectorised loop, through a pointer) bound to the reference's kernel."""
-    import functools
-
     key = kernel_key(lane_loop, kind, plant)
     loop = memo(key, lambda: _build(kind, key))
     fn = memo("roboctrl.simulation.lanes.no_reference", lambda: jit(_no_reference)) \

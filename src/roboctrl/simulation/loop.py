@@ -11,6 +11,7 @@ serves every parameter set and batch member of its structure.
 
 from __future__ import annotations
 
+import functools
 import math
 import time as _time
 from collections.abc import Callable
@@ -125,8 +126,6 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
     Sample ``k`` is written to slot ``j = ⌈k / re⌉`` at every step, so a slot holds the last
     sample written to it, the recorded one: no branch on the record.
     """
-    import functools
-
     return functools.partial(member_loop(), entry(law.fn, law.key),
                              entry(plant.forward_dynamics, plant.key + ".forward_dynamics"),
                              plant.n, law.state_size, bool(share))
@@ -411,8 +410,6 @@ def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
     joint's applied torque differed from the command. One compiled loop serves every law,
     plant and sampler: it calls their kernels through pointers (:func:`member_loop`).
     """
-    import functools
-
     key = kernel_key(sampled_loop)
     loop = memo(key, lambda: _build_sampled_loop(key))
     return functools.partial(loop, entry(law.fn, law.key),
