@@ -22,10 +22,11 @@ def test_the_flags_are_contraction_only():
     lk, mk = law.kernel(2), ROBOT.kernel()
     lane = lanes.lane_loop(lk.lane.kind, lk.lane.reference, mk)
     member = loop.batch_loop(mk, lk, True)
-    for bound in (lane, member):  # the shared loops, bound to this law's kernels
-        assert bound.func.targetoptions["fastmath"] == {"contract"}
-    # the kernels they call through pointers keep their own flags (none)
-    for kernel in (member.args[0], member.args[1], lane.args[0]):
+    assert lane.targetoptions["fastmath"] == {"contract"}
+    # the shared member loop, bound to this law's kernels, which it calls through pointers:
+    # they keep their own flags (none)
+    assert member.func.targetoptions["fastmath"] == {"contract"}
+    for kernel in member.args[:2]:
         assert not kernel.targetoptions.get("fastmath")
 
 
@@ -46,25 +47,26 @@ def test_an_infinite_torque_is_caught_as_in_numpy(state_bound):
         np.testing.assert_array_equal(e.result.diverged, [False, True, False])
 
 
-def test_kernels_a_loop_calls_compute_as_on_their_own():
-    # the loops call a law's or a reference's kernel through a pointer to its own compiled
-    # code (roboctrl.kernel.entry), so the loop's contraction never reaches it: a reference
-    # kernel run inside the lane loop gives bit for bit what it gives alone
+def test_kernels_a_loop_calls_compute_as_on_their_own(monkeypatch):
+    # numba compiles a callee without flags of its own with its caller's: the loops set the
+    # kernels they call to none, so a reference kernel first compiled inside the lane loop
+    # (no disk cache here: compiled in this process) gives bit for bit what it gives alone
     from numba import njit
 
-    from roboctrl.kernel import entry
+    from roboctrl.kernel import cached_jit
     from roboctrl.trajectory import Polynomial
 
     ref = Polynomial([0.3, -0.4], [0.0, 0.8], T=0.6, t0=0.05, degree=9)
     law = FeedbackLinearization(ROBOT, Kp=100.0, Kd=20.0, reference=ref)
+    monkeypatch.setattr(lanes, "cached_jit", lambda fn, key: cached_jit(fn, ""))
+    monkeypatch.setattr(lanes, "memo", lambda key, build: build())
     simulate(ROBOT, law, 0.05, Q0, backend="compiled")
     rk = law.kernel(2).lane.reference
-    called = entry(rk.fn, rk.key)
-    assert not called.targetoptions.get("fastmath")
+    assert rk.fn.targetoptions["fastmath"] is False
     alone = njit(rk.fn.py_func, error_model="numpy")
     P = rk.params.rows(())[0]
     for t in np.linspace(-0.1, 0.8, 37):
         a, b = np.full(4 * rk.n, np.nan), np.full(4 * rk.n, np.nan)
-        called(t, P, a)
+        rk.fn(t, P, a)
         alone(t, P, b)
         np.testing.assert_array_equal(a, b)

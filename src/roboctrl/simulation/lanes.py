@@ -17,7 +17,6 @@ member, so it is evaluated once per stage time, outside the member loop.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -25,9 +24,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..kernel import LawKernel, ModelKernel, cached_jit, entry, jit, kernel_key, memo, signatures
+from ..kernel import LawKernel, ModelKernel, cached_jit, jit, kernel_key, memo
 from ..models.planar2r import accel
-from .loop import BAD_SAMPLE, CONTRACT, NONFINITE_STEP, OK, drive, grid, rows
+from .loop import BAD_SAMPLE, CONTRACT, NONFINITE_STEP, OK, contracted, drive, grid, rows
 
 __all__ = ["LANES", "LANE_ANGLE_MAX", "lane_sincos", "accepts", "run"]
 
@@ -194,27 +193,23 @@ def _no_reference(t, P, out):
 
 def lane_loop(kind: str, ref: Any, plant: ModelKernel) -> Any:
     """The compiled lane loop of law ``kind`` with reference kernel ``ref`` (or None) on
-    the 2R ``plant`` (whose key names the source of :func:`accel`): the loop of ``kind``
-    (one for every reference: it calls the reference, once per stage time outside the
-    vectorised loop, through a pointer) bound to the reference's kernel."""
-    key = kernel_key(lane_loop, kind, plant)
-    loop = memo(key, lambda: _build(kind, key))
-    fn = memo("roboctrl.simulation.lanes.no_reference", lambda: jit(_no_reference)) \
-        if ref is None else entry(ref.fn, ref.key)
-    return functools.partial(loop, fn)
+    the 2R ``plant`` (whose key names the source of :func:`accel`). Unlike the member loop
+    it calls its reference directly, not through a pointer: three pointer calls per step
+    cost the 2R's 10 s run ≈ 0.3 of its 3.4 ms (measured), so one lane loop is compiled
+    per law kind and reference kernel."""
+    key = kernel_key(lane_loop, kind, ref, plant)
+    return memo(key, lambda: _build(kind, ref, key))
 
 
-def _build(kind, key):
-    from numba import types as T
-
+def _build(kind, ref, key):
     fns = _compiled()
     sincos, accel_ = fns["sincos"], fns["accel"]
     law = lane_law(kind)
+    ref_eval = jit(_no_reference) if ref is None else ref.fn
     NZ = 2 if kind == "pid" else 0
     NX = 4 + NZ
 
-    def run(ref_eval, b0, b1, t, p, pn, rp, G, sb, tb, re, X, U, XF, UF, status, fail, XS,
-            KK, GB, R):
+    def run(b0, b1, t, p, pn, rp, G, sb, tb, re, X, U, XF, UF, status, fail, XS, KK, GB, R):
         """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time.
 
         The same closed loop, checks, status codes and recorded samples (every ``re``-th
@@ -351,12 +346,8 @@ def _build(kind, key):
                 if cr == re:
                     cr = 0
 
-    s = signatures()
-    a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
-    sig = T.void(s["reference_fn"], i8, i8, a1, a1, a1, a1, a2, f8, f8, i8, a3, a3, a2, a2,
-                 i1, i1, a1, a2, a1, a1)
     # the stage, the law, the dynamics and the sine/cosine inlined into it use FMAs
-    return cached_jit(run, key, signature=sig, options={"fastmath": set(CONTRACT)})
+    return contracted(cached_jit(run, key), ref_eval)
 
 
 def scratch() -> tuple[np.ndarray, ...]:
