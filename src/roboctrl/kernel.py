@@ -39,6 +39,7 @@ import functools
 import hashlib
 import math
 import sys
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -190,9 +191,20 @@ def entry(fn: Any, key: str) -> Any:
     if py is None or (py.__closure__ is None and getattr(fn, "_cache", None) is not None
                       and type(fn._cache).__name__ != "NullCache"):
         return fn
-    return memo(f"entry:{key}:{id(py)}" if not key else f"entry:{key}",
-                lambda: cached_jit(_copy(py), key, options={
-                    k: v for k, v in fn.targetoptions.items() if k not in ("nopython", "inline")}))
+
+    def build():
+        options = {k: v for k, v in fn.targetoptions.items() if k not in ("nopython", "inline")}
+        return cached_jit(_copy(py), key, options=options)
+
+    if key:
+        return memo(f"entry:{key}", build)
+    made = _KEYLESS.get(fn)  # no key (a user's kernel): one entry per compiled function
+    if made is None:
+        made = _KEYLESS[fn] = build()
+    return made
+
+
+_KEYLESS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _copy(py: Callable) -> Callable:
