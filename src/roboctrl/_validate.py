@@ -6,6 +6,7 @@ the expected shape or property and what was received.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -155,6 +156,9 @@ def as_positive(
     name: str, x: ArrayLike, shape: Iterable[int] | None = None, *, strict: bool = True
 ) -> NDArray[np.float64]:
     """A float array of positive (or non-negative) entries, optionally of a given shape."""
+    if type(x) in (float, int) and (shape is None or tuple(shape) == ()) \
+            and math.isfinite(x) and (x > 0 if strict else x >= 0):
+        return np.asarray(float(x))  # the common case, without the array checks
     a = check_finite(name, as_array(name, x))
     if shape is not None and a.shape != tuple(shape):
         raise DimensionError(f"{name}: expected shape {tuple(shape)}, got shape {a.shape}")
