@@ -379,9 +379,12 @@ def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, 
     for col, a, tail in ((G_KP, lane.Kp, (2, 2)), (G_KD, lane.Kd, (2, 2)),
                          (G_K3, lane.K3, (2, 2)), (G_V1, lane.v1, (2,)),
                          (G_V2, lane.v2, (2,)), (G_DIST, dist, (2,))):
-        if a is not None:
-            cols = rows(a, batch, tail)
-            G[:, col: col + cols.shape[1]] = cols
+        if a is None:
+            continue
+        if batch == ():  # one run: the row as it is (no broadcast, no copy)
+            G[0, col: col + math.prod(tail)] = np.ravel(a)
+        else:
+            G[:, col: col + math.prod(tail)] = rows(a, batch, tail)
     pn = np.zeros(7)  # the nominal 2R's (a1 … a5, fv1, fv2); zeros for laws without
     if lane.nominal is not None:
         pn[:] = np.asarray(lane.nominal, float)[:7]
