@@ -310,10 +310,10 @@ def _bias_dynamics(n, mk):
 def _parts(n, rk, mk):
     """What both kernels close over: in P the offset of K_D, of ``model.p`` and its size
     (the reference's parameters lie between, after K_P, K_D), in w the start of the
-    reference block, and the kernels ``errors``, ``nominal``, ``friction``."""
+    reference block, and the kernels ``errors``, ``friction``."""
     RP, W = 2 * n * n, _base(n, mk)
     return (n * n, RP + rk.params.size, mk.p.shape[0], W, _tracking_errors(n, rk, RP, W),
-            _dynamics(n, mk), mk.friction)
+            mk.friction)
 
 
 def _feedback_linearization_factory(n, rk, mk):
@@ -323,7 +323,7 @@ def _feedback_linearization_factory(n, rk, mk):
     from ..kernel import jit, matvec_add
 
     mva = matvec_add()
-    KD, PM, NP, W, errors, _, friction = _parts(n, rk, mk)
+    KD, PM, NP, W, errors, friction = _parts(n, rk, mk)
     nominal = _bias_dynamics(n, mk)
     _, H, _, A, _, F = _offsets(n)
     DDR, E, DE = W + 2 * n, W + 4 * n + 1, W + 5 * n + 1
@@ -353,7 +353,8 @@ def _paden_panja_factory(n, rk, mk):
     from ..kernel import jit, matvec_add
 
     mva = matvec_add()
-    KD, PM, NP, W, errors, nominal, friction = _parts(n, rk, mk)
+    KD, PM, NP, W, errors, friction = _parts(n, rk, mk)
+    nominal = _dynamics(n, mk)
     _, H, S, _, C, F = _offsets(n)
     DR, DDR, E, DE = W + n, W + 2 * n, W + 4 * n + 1, W + 5 * n + 1
 
