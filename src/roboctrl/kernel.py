@@ -187,9 +187,11 @@ def entry(fn: Any, key: str) -> Any:
     recompiled with its options under an on-disk cache entry named by its stable ``key``
     (:func:`cached_jit`), once per process. Called inside a loop, a closure is compiled
     into the loop's own entry; called through a pointer, it needs one of its own."""
+    from numba.core.caching import NullCache
+
     py = getattr(fn, "py_func", None)
-    if py is None or (py.__closure__ is None and getattr(fn, "_cache", None) is not None
-                      and type(fn._cache).__name__ != "NullCache"):
+    if py is None or (py.__closure__ is None
+                      and not isinstance(getattr(fn, "_cache", None), (NullCache, type(None)))):
         return fn
 
     def build():

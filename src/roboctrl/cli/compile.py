@@ -12,6 +12,7 @@ cached loads and is not compiled twice).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
@@ -56,33 +57,29 @@ def _attempt(call, *args):
         return None, exc
 
 
-def _jobs(value: int | None) -> int:
-    return max(1, value if value is not None else min(os.cpu_count() or 1, 4))
-
-
 def cmd_compile(args: argparse.Namespace) -> int:
     from ..errors import ParameterError
+    from ..report.tour import _default_jobs
 
     names = simulate_examples()
     if args.jobs is not None and args.jobs < 1:
         raise ParameterError(f"--jobs: expected a positive number of processes, got {args.jobs}")
-    jobs = min(_jobs(args.jobs), len(names)) or 1
+    jobs = max(1, min(args.jobs or _default_jobs(), len(names)))
     start = time.perf_counter()
     failed = []
-    if jobs == 1:
-        results = ((name, _attempt(compile_example, name)) for name in names)
-    else:
-        pool = ProcessPoolExecutor(jobs, mp_context=get_context("spawn"))
-        futures = [(name, pool.submit(compile_example, name)) for name in names]
-        results = ((name, _attempt(fut.result)) for name, fut in futures)
-    for name, (item, exc) in results:
-        if exc is not None:  # one example's failure is reported, the others run
-            failed.append(name)
-            print(f"{name}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        elif not args.quiet:
-            print(f"{name:34s} {item[2]:6.2f} s  {item[1]}", flush=True)
-    if jobs > 1:
-        pool.shutdown()
+    with contextlib.ExitStack() as stack:
+        if jobs == 1:
+            results = ((name, _attempt(compile_example, name)) for name in names)
+        else:
+            pool = stack.enter_context(ProcessPoolExecutor(jobs, mp_context=get_context("spawn")))
+            futures = [(name, pool.submit(compile_example, name)) for name in names]
+            results = ((name, _attempt(fut.result)) for name, fut in futures)
+        for name, (item, exc) in results:
+            if exc is not None:  # one example's failure is reported, the others run
+                failed.append(name)
+                print(f"{name}: {type(exc).__name__}: {exc}", file=sys.stderr)
+            elif not args.quiet:
+                print(f"{name:34s} {item[2]:6.2f} s  {item[1]}", flush=True)
     if not args.quiet or failed:
         print(f"compiled the closed loops of {len(names) - len(failed)} of {len(names)} "
               f"examples in {time.perf_counter() - start:.1f} s ({jobs} processes)")

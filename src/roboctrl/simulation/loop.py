@@ -137,113 +137,100 @@ def member_loop() -> Any:
 
     The law's kernel and the plant's ``forward_dynamics`` are function-typed arguments
     (:func:`roboctrl.kernel.signatures`): the loop calls them through pointers, so it is
-    compiled once, whatever the law, the plant or their sizes, and cached on disk by numba;
-    each kernel is compiled (and cached) on its own (:func:`roboctrl.kernel.entry`)."""
-    return memo("roboctrl.simulation.loop.member_loop", _build_member_loop)
+    compiled once, whatever the law, the plant or their sizes, and cached on disk; each
+    kernel is compiled (and cached) on its own (:func:`roboctrl.kernel.entry`)."""
+    key = kernel_key(member_loop)
+    return memo(key, lambda: _build_member_loop(key))
 
 
-def _member_run(law_fn, fd, N, NZ, SHARE, b0, b1, t, p, P, dist, sb, tb, re, X, U, XF, UF,
-                status, fail, x, xs, kk, u, q, dq, z, dz, tau, ddq, wl, wp):
-    """The body of :func:`member_loop` (see :func:`batch_loop`); ``_rk4_update``,
-    ``_record`` and ``_keep_failure`` are their compiled forms here (:func:`_bind_steps`)."""
-    NX = 2 * N + NZ
-    steps = t.shape[0] - 1
-    h = t[steps] / steps
-    hh = 0.5 * h
-    h6 = h / 6.0
-    for b in range(b0, b1):
-        Pb, db = P[b], dist[b]
-        for i in range(NX):
-            x[i] = X[b, 0, i]
-        for i in range(wl.shape[0]):
-            wl[i] = math.nan
-        status[b] = OK
-        fail[b] = -1
-        j = 0  # the slot of this sample
-        c = 0  # k mod re
-        for k in range(steps + 1):
-            tk = t[k]
-            last = k == steps
-            stop = False
-            jw = j
-            for st in range(1 if last else 4):
-                # the stage state xs and time ts
-                if st == 0:
-                    ts = tk
-                    for i in range(NX):
-                        xs[i] = x[i]
-                elif st == 3:
-                    ts = tk + h
-                    for i in range(NX):
-                        xs[i] = x[i] + h * kk[2, i]
-                else:
-                    ts = tk + hh
-                    for i in range(NX):
-                        xs[i] = x[i] + hh * kk[st - 1, i]
-                for i in range(N):
-                    q[i] = xs[i]
-                    dq[i] = xs[N + i]
-                for i in range(NZ):
-                    z[i] = xs[2 * N + i]
-                law_fn(ts, q, dq, z, Pb, u, dz, wl)
-                if st == 0:
-                    if _record_c(b, j, x, u, X, U, sb, tb, N):
-                        status[b] = BAD_SAMPLE
-                        fail[b] = k
-                        stop = True
-                        break
-                    if c == 0 or last:
-                        j += 1
-                    if last:
-                        break
-                for i in range(N):
-                    tau[i] = u[i] + db[i]
-                if SHARE:
-                    fd(q, dq, tau, p, ddq, wl, True)
-                else:
-                    fd(q, dq, tau, p, ddq, wp, False)
-                for i in range(N):
-                    kk[st, i] = dq[i]
-                    kk[st, N + i] = ddq[i]
-                for i in range(NZ):
-                    kk[st, 2 * N + i] = dz[i]
-            if stop:
-                _keep_failure_c(b, jw, X, U, XF, UF)
-                break
-            if last:
-                break
-            if not _rk4_update_c(x, kk, h6, NX):
-                status[b] = NONFINITE_STEP
-                fail[b] = k + 1
-                _keep_failure_c(b, jw, X, U, XF, UF)
-                break
-            c += 1
-            if c == re:
-                c = 0
-
-
-def _bind_steps():
-    """Bind the compiled helpers to the names :func:`_member_run` calls them by."""
-    global _rk4_update_c, _keep_failure_c, _record_c
-    _rk4_update_c, _keep_failure_c, _record_c = _steps_compiled()
-
-
-_rk4_update_c = _keep_failure_c = _record_c = None
-
-
-def _build_member_loop():
+def _build_member_loop(key):
     from numba import types as T
 
-    _bind_steps()
+    rk4_update, keep_failure, record = _steps_compiled()
+
+    def run(law_fn, fd, N, NZ, SHARE, b0, b1, t, p, P, dist, sb, tb, re, X, U, XF, UF,
+            status, fail, x, xs, kk, u, q, dq, z, dz, tau, ddq, wl, wp):
+        NX = 2 * N + NZ
+        steps = t.shape[0] - 1
+        h = t[steps] / steps
+        hh = 0.5 * h
+        h6 = h / 6.0
+        for b in range(b0, b1):
+            Pb, db = P[b], dist[b]
+            for i in range(NX):
+                x[i] = X[b, 0, i]
+            for i in range(wl.shape[0]):
+                wl[i] = math.nan
+            status[b] = OK
+            fail[b] = -1
+            j = 0  # the slot of this sample
+            c = 0  # k mod re
+            for k in range(steps + 1):
+                tk = t[k]
+                last = k == steps
+                stop = False
+                jw = j
+                for st in range(1 if last else 4):
+                    # the stage state xs and time ts
+                    if st == 0:
+                        ts = tk
+                        for i in range(NX):
+                            xs[i] = x[i]
+                    elif st == 3:
+                        ts = tk + h
+                        for i in range(NX):
+                            xs[i] = x[i] + h * kk[2, i]
+                    else:
+                        ts = tk + hh
+                        for i in range(NX):
+                            xs[i] = x[i] + hh * kk[st - 1, i]
+                    for i in range(N):
+                        q[i] = xs[i]
+                        dq[i] = xs[N + i]
+                    for i in range(NZ):
+                        z[i] = xs[2 * N + i]
+                    law_fn(ts, q, dq, z, Pb, u, dz, wl)
+                    if st == 0:
+                        if record(b, j, x, u, X, U, sb, tb, N):
+                            status[b] = BAD_SAMPLE
+                            fail[b] = k
+                            stop = True
+                            break
+                        if c == 0 or last:
+                            j += 1
+                        if last:
+                            break
+                    for i in range(N):
+                        tau[i] = u[i] + db[i]
+                    if SHARE:
+                        fd(q, dq, tau, p, ddq, wl, True)
+                    else:
+                        fd(q, dq, tau, p, ddq, wp, False)
+                    for i in range(N):
+                        kk[st, i] = dq[i]
+                        kk[st, N + i] = ddq[i]
+                    for i in range(NZ):
+                        kk[st, 2 * N + i] = dz[i]
+                if stop:
+                    keep_failure(b, jw, X, U, XF, UF)
+                    break
+                if last:
+                    break
+                if not rk4_update(x, kk, h6, NX):
+                    status[b] = NONFINITE_STEP
+                    fail[b] = k + 1
+                    keep_failure(b, jw, X, U, XF, UF)
+                    break
+                c += 1
+                if c == re:
+                    c = 0
+
     s = signatures()
     a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
     sig = T.void(s["law_fn"], s["forward_dynamics_fn"], i8, i8, T.boolean, i8, i8, a1, a1,
                  a2, a2, f8, f8, i8, a3, a3, a2, a2, i1, i1,
                  a1, a1, a2, a1, a1, a1, a1, a1, a1, a1, a1, a1)
-    disp = jit(_member_run, nogil=True, fastmath=set(CONTRACT))
-    disp.compile(sig)
-    disp.disable_compile()
-    return disp
+    return cached_jit(run, key, signature=sig, options={"fastmath": set(CONTRACT)})
 
 
 def threads() -> int:
