@@ -4,9 +4,12 @@
 PYTHON ?= python3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
-# pip byte-compiles what it installs (about 30 s of the 80): imports then take a third of
-# the time, also where $$PYTHONDONTWRITEBYTECODE keeps Python from writing .pyc files itself
-PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt
+# The installer is uv (PyPI's `uv`, pinned in constraints.txt, put into the venv by its pip):
+# it installs the same pinned set as pip in a third of the time (18 s against 60 s for the
+# run-time set here). It byte-compiles what it installs: imports then take a third of the
+# time, also where $$PYTHONDONTWRITEBYTECODE keeps Python from writing .pyc files itself.
+UV     := $(BIN)/uv
+PIP    := $(UV) pip install --quiet --python $(BIN)/python --compile-bytecode -c constraints.txt
 RUN    := $(VENV)/.installed-run
 DEV    := $(VENV)/.installed-dev
 
@@ -15,6 +18,7 @@ DEV    := $(VENV)/.installed-dev
 $(RUN): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	test -x $(UV) || $(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt uv
 	$(PIP) -e ".[urdf,viz]"
 	@touch $(RUN)
 
@@ -29,7 +33,7 @@ $(WARM): $(RUN) $(SOURCES)
 	@touch $(WARM)
 
 # the development tools (pyproject's dev extra, without reinstalling roboctrl, which the
-# compilation is importing), installed while the examples compile (pip uses about one core)
+# compilation is importing), installed while the examples compile
 DEV_REQS = $(shell $(PYTHON) -c "import shlex, tomllib; print(' '.join(shlex.quote(r) for r in \
 	tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['dev']))")
 $(DEV): $(RUN)
@@ -62,7 +66,9 @@ bench: $(DEV)
 BENCH := .venv-bench
 $(BENCH)/.installed: pyproject.toml constraints.txt benchmarks/requirements-peers.txt
 	test -x $(BENCH)/bin/python || $(PYTHON) -m venv $(BENCH)
-	$(BENCH)/bin/python -m pip install --quiet --disable-pip-version-check -c constraints.txt \
+	test -x $(BENCH)/bin/uv || $(BENCH)/bin/python -m pip install --quiet --disable-pip-version-check \
+		-c constraints.txt uv
+	$(BENCH)/bin/uv pip install --quiet --python $(BENCH)/bin/python --compile-bytecode -c constraints.txt \
 		-e ".[urdf]" -r benchmarks/requirements-peers.txt
 	@touch $@
 
