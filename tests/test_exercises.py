@@ -70,11 +70,23 @@ def test_max_contact_force_matches_brute_force():
         assert sol.magnitude == pytest.approx(brute, abs=2e-3)
         assert abs(abs(sol.tau[sol.binding_joint]) - tau_max[sol.binding_joint]) < 1e-9
     best = max_contact_force(robot, q, tau_max)
-    along = lambda a: max_contact_force(robot, q, tau_max, direction=[np.cos(a), np.sin(a)]).magnitude
+
+    def along(a):
+        """The largest f ≥ 0 with |g + f Jᵀd(a)| ≤ τ_max joint by joint (each joint bounds f
+        by its own limit on the side Jᵀd pushes it), for an array of angles ``a``."""
+        b = np.stack([np.cos(a), np.sin(a)], -1) @ J  # (Jᵀ d)ᵢ for every angle
+        with np.errstate(divide="ignore"):
+            room = np.where(b > 0, (tau_max - g) / b, np.where(b < 0, (tau_max + g) / -b, np.inf))
+        return room.min(axis=-1)
+
+    for a in (0.1, 2.0, 4.0):  # the closed form agrees with the directional solution
+        direction = [np.cos(a), np.sin(a)]
+        assert along(np.array(a)) == pytest.approx(
+            max_contact_force(robot, q, tau_max, direction=direction).magnitude, rel=1e-12)
     angles = np.linspace(0, 2 * np.pi, 721)
-    a0 = angles[np.argmax([along(a) for a in angles])]
+    a0 = angles[np.argmax(along(angles))]
     fine = np.linspace(a0 - 0.01, a0 + 0.01, 4001)  # refine around the best direction
-    brute_any = max(along(a) for a in fine)
+    brute_any = along(fine).max()
     assert best.magnitude == pytest.approx(brute_any, rel=1e-5)  # grid step 5e-6 rad
     assert best.magnitude >= brute_any - 1e-9 and feasible(best.force)
     with pytest.raises(InfeasibleError, match="gravity alone"):

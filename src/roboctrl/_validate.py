@@ -81,9 +81,18 @@ def as_array(name: str, x: ArrayLike, dtype: DTypeLike = float) -> NDArray[Any]:
         raise DimensionError(f"{name}: expected numbers, got {describe(x)}") from exc
 
 
+#: arrays up to this size are checked value by value in Python (0.3 µs for a 2-vector against
+#: 3 µs for ``np.all(np.isfinite(a))``: the check runs on every model call of a numpy-path step)
+_SMALL = 64
+
+
 def check_finite(name: str, a: NDArray[Any]) -> NDArray[Any]:
     """Raise if ``a`` holds NaN or infinity."""
-    if not np.all(np.isfinite(a)):
+    if a.size <= _SMALL and a.dtype.kind in "fiub":
+        ok = all(map(math.isfinite, a.ravel().tolist()))
+    else:
+        ok = bool(np.isfinite(a).all())
+    if not ok:
         raise DimensionError(f"{name}: expected finite values, got {describe(a)}")
     return a
 

@@ -142,6 +142,14 @@ class Planar2R(ModelBase):
             "a5": self.g0 * m2 * d2,
         }
 
+    @functools.cached_property
+    def _a(self) -> tuple[float, float, float, float, float]:
+        """:math:`(a_1, \\dots, a_5)` read once from :attr:`coefficients` (the model is
+        immutable; a subclass may override :attr:`coefficients`): the numpy formulas use
+        them at every call."""
+        a = self.coefficients
+        return (a["a1"], a["a2"], a["a3"], a["a4"], a["a5"])
+
     @property
     def parameter_names(self) -> tuple[str, ...]:
         names = ("a1", "a2", "a3", "a4", "a5")
@@ -160,34 +168,42 @@ class Planar2R(ModelBase):
     # -- dynamics ------------------------------------------------------------------
     def inertia(self, q: ArrayLike) -> NDArray[np.float64]:
         q = self._q(q)
-        a = self.coefficients
+        a1, a2, a3 = self._a[:3]
         c2 = np.cos(q[..., 1])
-        m11 = a["a1"] + 2 * a["a2"] * c2
-        m12 = a["a3"] + a["a2"] * c2
-        m22 = np.full_like(c2, a["a3"])
-        return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
+        M = np.empty(c2.shape + (2, 2))
+        M[..., 0, 0] = a1 + 2 * a2 * c2
+        M[..., 0, 1] = M[..., 1, 0] = a3 + a2 * c2
+        M[..., 1, 1] = a3
+        return M
 
     def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         q, dq = self._q(q), self._q(dq, "dq")
-        h = self.coefficients["a2"] * np.sin(q[..., 1])
+        h = self._a[1] * np.sin(q[..., 1])
         d1, d2 = dq[..., 0], dq[..., 1]
-        zero = np.zeros_like(h * d1)
-        return np.stack(
-            [np.stack([-h * d2, -h * (d1 + d2)], -1), np.stack([h * d1, zero], -1)], -2
-        )
+        S = np.empty(np.broadcast_shapes(h.shape, d1.shape) + (2, 2))
+        S[..., 0, 0] = -h * d2
+        S[..., 0, 1] = -h * (d1 + d2)
+        S[..., 1, 0] = h * d1
+        S[..., 1, 1] = 0.0
+        return S
 
     def coriolis(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """:math:`c = (-a_2 \\sin q_2 (2\\dot q_1 + \\dot q_2)\\dot q_2,\\ a_2\\sin q_2\\,\\dot q_1^2)`."""
         q, dq = self._q(q), self._q(dq, "dq")
-        h = self.coefficients["a2"] * np.sin(q[..., 1])
+        h = self._a[1] * np.sin(q[..., 1])
         d1, d2 = dq[..., 0], dq[..., 1]
-        return np.stack([-h * (2 * d1 + d2) * d2, h * d1**2], -1)
+        c = np.empty(np.broadcast_shapes(h.shape, d1.shape) + (2,))
+        c[..., 0] = -h * (2 * d1 + d2) * d2
+        c[..., 1] = h * d1**2
+        return c
 
     def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
         q = self._q(q)
-        a = self.coefficients
-        c1, c12 = np.cos(q[..., 0]), np.cos(q[..., 0] + q[..., 1])
-        return np.stack([a["a4"] * c1 + a["a5"] * c12, a["a5"] * c12], -1)
+        a4, a5 = self._a[3:]
+        g = np.empty(q.shape)
+        g[..., 1] = a5 * np.cos(q[..., 0] + q[..., 1])
+        g[..., 0] = a4 * np.cos(q[..., 0]) + g[..., 1]
+        return g
 
     def gravity_jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """The gravity Jacobian (a symmetric Hessian), exact.
@@ -198,10 +214,12 @@ class Planar2R(ModelBase):
                                                      a_5 s_{12} & a_5 s_{12}\\end{pmatrix}
         """
         q = self._q(q)
-        a = self.coefficients
+        a4, a5 = self._a[3:]
         s1, s12 = np.sin(q[..., 0]), np.sin(q[..., 0] + q[..., 1])
-        g12 = -a["a5"] * s12
-        return np.stack([np.stack([-a["a4"] * s1 + g12, g12], -1), np.stack([g12, g12], -1)], -2)
+        G = np.empty(q.shape + (2,))
+        G[..., 0, 1] = G[..., 1, 0] = G[..., 1, 1] = g12 = -a5 * s12
+        G[..., 0, 0] = -a4 * s1 + g12
+        return G
 
     def gravity_gradient_bound(self) -> float:
         """The tight bound :math:`\\alpha = \\max_q \\|\\partial g/\\partial q\\|_2` in closed form.
@@ -223,21 +241,23 @@ class Planar2R(ModelBase):
     def potential_energy(self, q: ArrayLike) -> NDArray[np.float64]:
         """:math:`U_g = a_4\\sin q_1 + a_5\\sin(q_1+q_2)`."""
         q = self._q(q)
-        a = self.coefficients
-        return a["a4"] * np.sin(q[..., 0]) + a["a5"] * np.sin(q[..., 0] + q[..., 1])
+        a4, a5 = self._a[3:]
+        return a4 * np.sin(q[..., 0]) + a5 * np.sin(q[..., 0] + q[..., 1])
 
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         """:math:`\\ddot q = M^{-1}(\\tau - n)` with the 2×2 inverse in closed form."""
         q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
-        a = self.coefficients
+        a1, a2, a3 = self._a[:3]
         c2 = np.cos(q[..., 1])
-        m11, m12, m22 = a["a1"] + 2 * a["a2"] * c2, a["a3"] + a["a2"] * c2, a["a3"]
-        r = tau - self.coriolis(q, dq) - self.gravity(q) - np.asarray(self.fv) * dq
+        m11, m12, m22 = a1 + 2 * a2 * c2, a3 + a2 * c2, a3
+        r = tau - self.coriolis(q, dq) - self.gravity(q)
+        if self.fv != (0.0, 0.0):
+            r = r - np.asarray(self.fv) * dq
         det = m11 * m22 - m12 * m12
-        return np.stack(
-            [(m22 * r[..., 0] - m12 * r[..., 1]) / det, (m11 * r[..., 1] - m12 * r[..., 0]) / det],
-            -1,
-        )
+        ddq = np.empty(r.shape)
+        ddq[..., 0] = (m22 * r[..., 0] - m12 * r[..., 1]) / det
+        ddq[..., 1] = (m11 * r[..., 1] - m12 * r[..., 0]) / det
+        return ddq
 
     def regressor(
         self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike, ddq_r: ArrayLike
@@ -263,14 +283,18 @@ class Planar2R(ModelBase):
         d1, d2 = dq[..., 0], dq[..., 1]
         r1, r2 = dqr[..., 0], dqr[..., 1]
         a1, a2 = ddqr[..., 0], ddqr[..., 1]
-        z = np.zeros(shape)
-        b = lambda x: np.broadcast_to(x, shape)
-        row1 = [b(a1), b(c2 * (2 * a1 + a2) - s2 * (d2 * r1 + (d1 + d2) * r2)), b(a2), b(c1), b(c12)]
-        row2 = [z, b(c2 * a1 + s2 * d1 * r1), b(a1 + a2), z, b(c12)]
+        Y = np.zeros(shape + (2, 7 if self.regress_friction else 5))
+        Y[..., 0, 0] = a1
+        Y[..., 0, 1] = c2 * (2 * a1 + a2) - s2 * (d2 * r1 + (d1 + d2) * r2)
+        Y[..., 0, 2] = a2
+        Y[..., 0, 3] = c1
+        Y[..., 0, 4] = Y[..., 1, 4] = c12
+        Y[..., 1, 1] = c2 * a1 + s2 * d1 * r1
+        Y[..., 1, 2] = a1 + a2
         if self.regress_friction:
-            row1 += [b(r1), z]
-            row2 += [z, b(r2)]
-        return np.stack([np.stack(row1, -1), np.stack(row2, -1)], -2)
+            Y[..., 0, 5] = r1
+            Y[..., 1, 6] = r2
+        return Y
 
     def friction(self, dq: ArrayLike) -> NDArray[np.float64]:
         return np.asarray(self.fv) * self._q(dq, "dq")
@@ -280,7 +304,10 @@ class Planar2R(ModelBase):
         """:math:`p(q) = (l_1 c_1 + l_2 c_{12},\\ l_1 s_1 + l_2 s_{12})`."""
         q = self._q(q)
         (l1, l2), q1, q12 = self.l, q[..., 0], q[..., 0] + q[..., 1]
-        return np.stack([l1 * np.cos(q1) + l2 * np.cos(q12), l1 * np.sin(q1) + l2 * np.sin(q12)], -1)
+        p = np.empty(q.shape)
+        p[..., 0] = l1 * np.cos(q1) + l2 * np.cos(q12)
+        p[..., 1] = l1 * np.sin(q1) + l2 * np.sin(q12)
+        return p
 
     def link_points(self, q: ArrayLike) -> NDArray[np.float64]:
         """Base, elbow and tip positions, shape ``(..., 3, 2)`` (for drawing the arm)."""
@@ -293,26 +320,24 @@ class Planar2R(ModelBase):
         q = self._q(q)
         (l1, l2), q1, q12 = self.l, q[..., 0], q[..., 0] + q[..., 1]
         s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
-        return np.stack(
-            [
-                np.stack([-(l1 * s1 + l2 * s12), -l2 * s12], -1),
-                np.stack([l1 * c1 + l2 * c12, l2 * c12], -1),
-            ],
-            -2,
-        )
+        J = np.empty(q.shape + (2,))
+        J[..., 0, 0] = -(l1 * s1 + l2 * s12)
+        J[..., 0, 1] = -l2 * s12
+        J[..., 1, 0] = l1 * c1 + l2 * c12
+        J[..., 1, 1] = l2 * c12
+        return J
 
     def jacobian_dot(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         q, dq = self._q(q), self._q(dq, "dq")
         (l1, l2), q1, q12 = self.l, q[..., 0], q[..., 0] + q[..., 1]
         w1, w12 = dq[..., 0], dq[..., 0] + dq[..., 1]
         s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
-        return -np.stack(
-            [
-                np.stack([l1 * c1 * w1 + l2 * c12 * w12, l2 * c12 * w12], -1),
-                np.stack([l1 * s1 * w1 + l2 * s12 * w12, l2 * s12 * w12], -1),
-            ],
-            -2,
-        )
+        Jd = np.empty(np.broadcast_shapes(q1.shape, w1.shape) + (2, 2))
+        Jd[..., 0, 0] = -(l1 * c1 * w1 + l2 * c12 * w12)
+        Jd[..., 0, 1] = -(l2 * c12 * w12)
+        Jd[..., 1, 0] = -(l1 * s1 * w1 + l2 * s12 * w12)
+        Jd[..., 1, 1] = -(l2 * s12 * w12)
+        return Jd
 
     # -- compiled form ---------------------------------------------------------------
     def kernel(self) -> ModelKernel:
