@@ -2,6 +2,8 @@
 
 import pathlib
 
+import pytest
+
 
 def test_harness_records_console_errors_and_failed_requests(browser_page, tmp_path):
     page = tmp_path / "p.html"
@@ -29,6 +31,7 @@ def test_harness_clean_page(browser_page, tmp_path):
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow  # two pytest sessions in subprocesses (6 s): checked by make test-slow
 def test_without_a_browser_the_test_is_skipped_with_a_hint_and_fails_in_ci(tmp_path):
     """ROBOCTRL_CHROMIUM naming no binary stands for a machine without Chromium."""
     import os

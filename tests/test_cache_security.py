@@ -448,6 +448,7 @@ def _numbers(out):
     return {k: out.get(k) for k in ("M", "Mk", "g", "q")}
 
 
+@pytest.mark.slow  # four processes generating and compiling from empty caches (10 s)
 def test_damaged_and_read_only_caches_give_the_same_numbers(tmp_path, read_only):
     cache = tmp_path / "cache"
     first, warned = _run(tmp_path, cache)

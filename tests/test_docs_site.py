@@ -14,6 +14,10 @@ import time
 
 import pytest
 
+# the Sphinx build is 20 CPU-s of make test's budget: the site is checked by make test-slow
+# (.ci/run), and built by make docs
+pytestmark = pytest.mark.slow
+
 REPO = pathlib.Path(__file__).resolve().parent.parent
 DOCS = REPO / "docs"
 SHOTS = REPO / "report"

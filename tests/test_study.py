@@ -355,6 +355,7 @@ def test_dask_in_process_identical_to_local(robot, law):
     pd.testing.assert_frame_equal(by_address.frame, local)
 
 
+@pytest.mark.slow  # a process pool whose worker is killed and replaced (7 s)
 def test_killed_worker_still_returns_every_sample(robot, law):
     distributed = pytest.importorskip("distributed")
 

@@ -315,7 +315,9 @@ def section_constrained(ctx: Context, sec: Section) -> None:
     l1, l2, x0 = sp.symbols("l1 l2 x_0")
     h = lambda q: [l1 * sp.cos(q[0]) + l2 * sp.cos(q[0] + q[1]) - x0]
     try:
-        steps = SymbolicReducedDynamics.from_model(sym, h, D=[[1, 0]])
+        # the report shows the first three steps (model, constraint, A(q)), which are the same
+        # unsimplified: SymPy's simplify of the later steps (3 s) would be thrown away
+        steps = SymbolicReducedDynamics.from_model(sym, h, D=[[1, 0]], simplify=False)
         sec.text("The same reduction done symbolically, step by step (a worked solution):")
         for line_md in steps.to_markdown().split("\n\n")[:6]:
             sec.text(line_md.strip())
