@@ -51,3 +51,38 @@ def test_bad_arguments_are_named(runs, kw, match):
     """member=2 was a bare IndexError, frames=0 an IndexError after drawing nothing."""
     with pytest.raises(ParameterError, match=match):
         arm_gif(runs[0], **kw)
+
+
+def test_each_frame_is_the_full_drawing_of_that_instant():
+    """The planar frames are drawn over a copy of the still parts (blitting): each is the
+    picture a fresh figure drawn in full at that instant gives, pixel for pixel (the path
+    so far, the reference path and the arm, in that order)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from roboctrl.control import FeedbackLinearization
+    from roboctrl.trajectory import Quintic
+
+    robot, frames = Planar2R(), 4
+    run = simulate(robot, FeedbackLinearization(robot, 50.0, 10.0, Quintic([0.0, 0.0], [1.0, 0.5],
+                                                                         T=0.5)),
+                   0.5, [0.3, 0.0], dt=5e-3)
+    got = _frames(arm_gif(run, frames=frames))
+    idx = np.linspace(0, len(run.t) - 1, frames).round().astype(int)
+    pts, goal = robot.link_points(run.q), robot.link_points(run.q_d)[:, -1]
+    reach = float(np.abs(pts).max()) * 1.1 + 1e-9
+    for k, i in enumerate(idx):
+        fig = Figure(figsize=(5.0, 5.0), dpi=96)
+        canvas = FigureCanvasAgg(fig)
+        ax = fig.add_axes((0.14, 0.11, 0.82, 0.80))
+        ax.set(xlim=(-reach, reach), ylim=(-reach, reach), aspect="equal", xlabel="x [m]",
+               ylabel="y [m]")
+        ax.grid(True, alpha=0.3)
+        ax.plot(pts[: i + 1, -1, 0], pts[: i + 1, -1, 1], color="tab:blue", lw=0.8, alpha=0.6)
+        ax.plot(goal[:, 0], goal[:, 1], "--", color="0.5", lw=0.8)
+        ax.plot(pts[i, :, 0], pts[i, :, 1], "-o", color="tab:orange", lw=3, ms=5)
+        ax.set_title(f"t = {run.t[i]:.2f} s", fontsize=10)
+        canvas.draw()
+        want = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]).convert(
+            "P", palette=Image.ADAPTIVE)
+        assert np.array_equal(got[k], np.asarray(want.convert("RGB"))), k

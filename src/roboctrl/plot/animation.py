@@ -64,34 +64,52 @@ def arm_gif(
     elif q_d is not None and q_d.ndim == 2:
         goal = robot.link_points(q_d)[:, -1] if planar else joint_frames(robot, q_d)[:, -1, :3, 3]
     images = []
-    for k, i in enumerate(idx):
+
+    def grab(canvas):  # the canvas as it is drawn: one palette frame
+        rgba = np.asarray(canvas.buffer_rgba())
+        images.append(Image.fromarray(rgba[..., :3]).convert("P", palette=Image.ADAPTIVE))
+
+    if planar:  # one figure: each frame moves the arm, extends the path and restamps the
+        # time over a copy of the still parts (the pixels of a full draw, at a third of its cost)
         fig = Figure(figsize=size, dpi=dpi)
         canvas = FigureCanvasAgg(fig)
-        stamp = f"t = {result.t[i]:.2f} s"
-        if planar:
-            ax = fig.add_axes((0.14, 0.11, 0.82, 0.80))
-            ax.set_xlim(-reach, reach)
-            ax.set_ylim(-reach, reach)
-            ax.set_aspect("equal")
-            ax.set_xlabel("x [m]")
-            ax.set_ylabel("y [m]")
-            ax.grid(True, alpha=0.3)
-            ax.plot(tip_path[: i + 1, 0], tip_path[: i + 1, 1], color="tab:blue", lw=0.8,
-                    alpha=0.6)
-            if goal is not None:
-                ax.plot(goal[:, 0], goal[:, 1], "--", color="0.5", lw=0.8)
-            ax.plot(pts[k, :, 0], pts[k, :, 1], "-o", color="tab:orange", lw=3, ms=5)
-        else:
+        ax = fig.add_axes((0.14, 0.11, 0.82, 0.80))
+        ax.set_xlim(-reach, reach)
+        ax.set_ylim(-reach, reach)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.grid(True, alpha=0.3)
+        (path,) = ax.plot([], [], color="tab:blue", lw=0.8, alpha=0.6, animated=True)
+        moving = [path]  # drawn in this order over the still parts (the order of plotting)
+        if goal is not None:
+            moving += ax.plot(goal[:, 0], goal[:, 1], "--", color="0.5", lw=0.8, animated=True)
+        (arm,) = ax.plot([], [], "-o", color="tab:orange", lw=3, ms=5, animated=True)
+        title = ax.set_title("", fontsize=10, animated=True)
+        moving += [arm, title]
+        canvas.draw()  # the still parts (axes, grid, labels) once: every frame is its lines
+        still = canvas.copy_from_bbox(fig.bbox)  # and its time drawn over a copy of them
+        for k, i in enumerate(idx):
+            canvas.restore_region(still)
+            path.set_data(tip_path[: i + 1, 0], tip_path[: i + 1, 1])
+            arm.set_data(pts[k, :, 0], pts[k, :, 1])
+            title.set_text(f"t = {result.t[i]:.2f} s")
+            for artist in moving:
+                fig.draw_artist(artist)
+            grab(canvas)
+    else:
+        for i in idx:
+            fig = Figure(figsize=size, dpi=dpi)
+            canvas = FigureCanvasAgg(fig)
             ax = fig.add_axes((0.04, 0.06, 0.88, 0.86), projection="3d")
             draw_arm(ax, F_all[i], frames=True)
             ax.plot(*tip_path[: i + 1].T, color="tab:blue", lw=0.8, alpha=0.7)
             if goal is not None and goal.shape[-1] == 3:
                 ax.plot(*goal.T, "--", color="0.5", lw=0.8)
             equal_limits(ax, np.concatenate([F_all[:, :, :3, 3].reshape(-1, 3), tip_path]))
-        ax.set_title(stamp, fontsize=10)
-        canvas.draw()
-        rgba = np.asarray(canvas.buffer_rgba())
-        images.append(Image.fromarray(rgba[..., :3]).convert("P", palette=Image.ADAPTIVE))
+            ax.set_title(f"t = {result.t[i]:.2f} s", fontsize=10)
+            canvas.draw()
+            grab(canvas)
     buf = io.BytesIO()
     span = float(result.t[-1] - result.t[0])
     duration = duration_ms or max(40, int(1000 * span / frames))
