@@ -182,12 +182,12 @@ def test_kernels_read_the_coefficients_and_share_sines_and_cosines(models):
     fused = _calls_and_reads(functions["k_dynamics"])[0]
     assert (len(apart), len(set(apart))) == (28, 10)
     assert sorted(fused) == sorted(set(apart))
-    # k_dynamics is eliminated with SymPy's "basic" optimisations: 853 products (the plain
-    # elimination of the same terms printed 1213) and 624 sums (734)
+    # the kernels are eliminated with SymPy's subtraction pass: k_dynamics prints 828
+    # products and 705 sums (the plain elimination of the same terms: 1213 and 734)
     ops = lambda fn, *kinds: sum(isinstance(x, ast.BinOp) and isinstance(x.op, kinds)
                                  for x in ast.walk(fn))
     assert ops(functions["k_dynamics"], ast.Mult) <= 900
-    assert ops(functions["k_dynamics"], ast.Add, ast.Sub) <= 650
+    assert ops(functions["k_dynamics"], ast.Add, ast.Sub) <= 720
     # k_coefficients computes what the kernels read: the model's coefficients
     kernels, p = num.compiled_kernels()
     a = np.empty(len(p) - P)
