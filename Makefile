@@ -8,6 +8,8 @@ BIN    := $(VENV)/bin
 # it installs the same pinned set as pip in a third of the time (18 s against 60 s for the
 # run-time set here). It byte-compiles what it installs: imports then take a third of the
 # time, also where $$PYTHONDONTWRITEBYTECODE keeps Python from writing .pyc files itself.
+# uv reads PyPI (and $$SSL_CERT_FILE), not pip's configuration: a machine whose packages come
+# from a mirror set in pip.conf needs UV_INDEX_URL (or UV_DEFAULT_INDEX) set to it too.
 UV     := $(BIN)/uv
 PIP    := $(UV) pip install --quiet --python $(BIN)/python --compile-bytecode -c constraints.txt
 RUN    := $(VENV)/.installed-run
@@ -18,13 +20,13 @@ DEV    := $(VENV)/.installed-dev
 $(RUN): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	test -x $(UV) || $(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt uv
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt uv
 	$(PIP) -e ".[urdf,viz]"
 	@touch $(RUN)
 
 # the examples' closed loops compiled into the cache ahead of their first run (roboctrl
 # compile; again after a change of the sources, loading what is cached), and roboctrl's own
-# modules byte-compiled (pip compiles what it installs, not an editable source tree)
+# modules byte-compiled (uv compiles what it installs, not an editable source tree)
 WARM   := $(VENV)/.compiled
 SOURCES := $(shell find src/roboctrl -name '*.py' 2>/dev/null)
 $(WARM): $(RUN) $(SOURCES)
@@ -66,8 +68,7 @@ bench: $(DEV)
 BENCH := .venv-bench
 $(BENCH)/.installed: pyproject.toml constraints.txt benchmarks/requirements-peers.txt
 	test -x $(BENCH)/bin/python || $(PYTHON) -m venv $(BENCH)
-	test -x $(BENCH)/bin/uv || $(BENCH)/bin/python -m pip install --quiet --disable-pip-version-check \
-		-c constraints.txt uv
+	$(BENCH)/bin/python -m pip install --quiet --disable-pip-version-check -c constraints.txt uv
 	$(BENCH)/bin/uv pip install --quiet --python $(BENCH)/bin/python --compile-bytecode -c constraints.txt \
 		-e ".[urdf]" -r benchmarks/requirements-peers.txt
 	@touch $@

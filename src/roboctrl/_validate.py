@@ -49,8 +49,9 @@ def describe(x: Any) -> str:
             return f"an array of shape {a.shape}"
         if a.dtype.kind in "USaO" and any(isinstance(v, str | bytes) for v in a.flat):
             return elide(repr(x))
-        text = np.array2string(np.asarray(x, dtype=float), precision=4, separator=", ",
-                               max_line_width=10_000)
+        a = np.asarray(x)
+        text = np.array2string(a if a.dtype.kind == "c" else np.asarray(x, dtype=float),
+                               precision=4, separator=", ", max_line_width=10_000)
         return elide(" ".join(text.split()))
     except (TypeError, ValueError, OverflowError):
         return elide(repr(x))
@@ -88,7 +89,8 @@ _SMALL = 64
 
 def check_finite(name: str, a: NDArray[Any]) -> NDArray[Any]:
     """Raise if ``a`` holds NaN or infinity."""
-    if a.size <= _SMALL and a.dtype.kind in "fiub":
+    if type(a) is np.ndarray and a.size <= _SMALL and a.dtype.kind in "fiub" \
+            and a.dtype.itemsize <= 8:  # (a long double beyond float64's range is finite)
         ok = all(map(math.isfinite, a.ravel().tolist()))
     else:
         ok = bool(np.isfinite(a).all())

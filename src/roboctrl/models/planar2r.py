@@ -250,9 +250,7 @@ class Planar2R(ModelBase):
         a1, a2, a3 = self._a[:3]
         c2 = np.cos(q[..., 1])
         m11, m12, m22 = a1 + 2 * a2 * c2, a3 + a2 * c2, a3
-        r = tau - self.coriolis(q, dq) - self.gravity(q)
-        if self.fv != (0.0, 0.0):
-            r = r - np.asarray(self.fv) * dq
+        r = tau - self.coriolis(q, dq) - self.gravity(q) - np.asarray(self.fv) * dq
         det = m11 * m22 - m12 * m12
         ddq = np.empty(r.shape)
         ddq[..., 0] = (m22 * r[..., 0] - m12 * r[..., 1]) / det
