@@ -36,8 +36,11 @@ def test_what_the_value_by_value_test_cannot_read_goes_to_numpy():
     huge = np.array([np.longdouble("1e400")])  # finite, beyond float64's range
     if np.isfinite(huge).all() and huge.dtype.itemsize > 8:
         assert check_finite("x", huge) is huge
-    with pytest.raises(DimensionError):
-        check_finite("x", np.matrix([[1.0, np.nan]]))  # a subclass: numpy's test
+    class Sub(np.ndarray):
+        pass
+
+    with pytest.raises(DimensionError):  # a subclass: numpy's test
+        check_finite("x", np.array([[1.0, np.nan]]).view(Sub))
     with pytest.raises(DimensionError):
         check_finite("z", np.array([1.0 + 0j, complex(0, np.inf)]))
     assert check_finite("z", np.array([1.0 + 2j])) is not None
