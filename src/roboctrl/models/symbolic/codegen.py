@@ -13,7 +13,7 @@ g(q)` together (one common-subexpression elimination over all their terms): each
 sine and cosine of the joint angles once, where the three separate kernels call them apart
 (a UR5: 10 calls instead of 28). The kernels are eliminated with SymPy's subtraction pass
 (``a - b`` taken as ``a + (-1)b``, so terms that differ in sign share their products): a
-UR5's k_dynamics prints 828 products instead of 1213, and its forward dynamics take 13 % less
+UR5's k_dynamics prints 828 products instead of 1213, and its forward dynamics take 11–13 % less
 time.
 
 The kernels are straight-line code in the subset that
