@@ -51,7 +51,7 @@ from .errors import NoKernel
 
 __all__ = ["NoKernel", "Params", "ModelKernel", "ReferenceKernel", "LawKernel", "LaneForm",
            "jit", "kernel_key", "cached_jit", "memo", "entry", "signatures", "matvec_add", "cholesky_solve",
-           "matrix_view"]
+           "fused_forward_dynamics", "matrix_view"]
 
 
 # Kernels allocate nothing, so they are compiled without reference counting
@@ -280,6 +280,29 @@ def _cholesky_solve(A, off, n, b):
 def cholesky_solve() -> Any:
     """The compiled :func:`_cholesky_solve` (the forward dynamics of the n-joint models)."""
     return memo("roboctrl.kernel.cholesky_solve", lambda: jit(_cholesky_solve))
+
+
+def fused_forward_dynamics(n: int, dynamics: Any, friction: Any) -> Any:
+    """``forward_dynamics(q, dq, tau, p, out, w, share)`` of a model with a fused
+    ``dynamics(q, dq, p, w)`` kernel (:class:`ModelKernel`):
+
+    .. math:: M(q)\\ddot q = \\tau - h(q, \\dot q) - F_v\\dot q,\\qquad h = S(q,\\dot q)\\dot q + g(q),
+
+    with :math:`M` in ``w[0:n*n]`` and :math:`h` in ``w[n*n:n*n+n]`` — left there by a law
+    on the same model at the same state when ``share`` is true, else written by
+    ``dynamics`` — solved by Cholesky in place (:func:`cholesky_solve`)."""
+    chol = cholesky_solve()
+    NN = n * n
+
+    def forward_dynamics(q, dq, tau, p, out, w, share):
+        if not share:
+            dynamics(q, dq, p, w)
+        friction(dq, p, out)
+        for i in range(n):
+            out[i] = tau[i] - w[NN + i] - out[i]
+        chol(w, 0, n, out)
+
+    return jit(forward_dynamics, cache=False)
 
 
 def matrix_view() -> Any:

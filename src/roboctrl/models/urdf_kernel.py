@@ -925,7 +925,7 @@ def _make(robot):
 def _build(module, tree, key):
     """The kernel of a generated module: each ``k_*`` compiled from its text through LLVM
     (:func:`~._straightline.compile_function`; jitted on first call)."""
-    from ..kernel import ModelKernel
+    from ..kernel import ModelKernel, fused_forward_dynamics
     from ._straightline import compile_function
 
     path = getattr(module, "__file__", "")
@@ -933,7 +933,7 @@ def _build(module, tree, key):
     fns = {name: compile_function(source, "k_" + name, contract=True) for name in _FUNCTIONS}
     n = tree.n
     dynamics = _dynamics(n, fns["inertia"], fns["bias"])
-    fd = _forward_dynamics(n, dynamics, fns["friction"])
+    fd = fused_forward_dynamics(n, dynamics, fns["friction"])
     return ModelKernel(n=n, p=np.zeros(0), key=key, inertia=fns["inertia"], dynamics=dynamics,
                        coriolis_matrix=fns["coriolis_matrix"], gravity=fns["gravity"],
                        friction=fns["friction"], forward_dynamics=fd,
@@ -957,24 +957,3 @@ def _dynamics(n, inertia, bias):
         bias(q, dq, p, w[NN:NN + n])
 
     return jit(dynamics, cache=False)
-
-
-def _forward_dynamics(n, dynamics, friction):
-    """``forward_dynamics(q, dq, tau, p, out, w, share)``: :math:`M\\ddot q = \\tau - h -
-    F_v\\dot q` with :math:`M` in ``w[0:n*n]`` and :math:`h = C\\dot q + g` in
-    ``w[n*n:n*n+n]`` (left there by a feedback-linearising law when ``share``, otherwise
-    computed by :func:`_dynamics`), solved by Cholesky in place."""
-    from ..kernel import cholesky_solve, jit
-
-    chol = cholesky_solve()
-    NN = n * n
-
-    def forward_dynamics(q, dq, tau, p, out, w, share):
-        if not share:
-            dynamics(q, dq, p, w)
-        friction(dq, p, out)
-        for i in range(n):
-            out[i] = tau[i] - w[NN + i] - out[i]
-        chol(w, 0, n, out)
-
-    return jit(forward_dynamics, cache=False)

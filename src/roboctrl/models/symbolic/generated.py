@@ -329,7 +329,7 @@ def _build(module, key):
     (compiled in a fraction of a second where numba's front end takes seconds per
     function), or jitted by numba when that text is not at hand (a module that lives in
     memory only, or whose file has changed since it was imported)."""
-    from ...kernel import ModelKernel, jit
+    from ...kernel import ModelKernel, fused_forward_dynamics, jit
     from .._straightline import compile_function
 
     meta = module.META
@@ -342,30 +342,8 @@ def _build(module, key):
     else:
         fns = {name: jit(getattr(module, "k_" + name), cache=False)
                for name in _KERNEL_NAMES + ("dynamics",)}
-    fd = _forward_dynamics(n, fns["dynamics"], fns["friction"])
+    fd = fused_forward_dynamics(n, fns["dynamics"], fns["friction"])
     r = len(meta["coefficients"])
     return ModelKernel(n=n, p=np.zeros(len(meta["parameters"]) + r), key=key,
                        forward_dynamics=fd, regressor_columns=r, work=n * n + n,
                        task_dim=int(meta["task_dim"]), reuses_dynamics=True, **fns)
-
-
-def _forward_dynamics(n, dynamics, friction):
-    """``forward_dynamics(q, dq, tau, p, out, w, share)`` of the n-joint generated model.
-
-    Scratch ``w``: :math:`M` row-major in ``w[0:n*n]`` and :math:`h = c + g` in
-    ``w[n*n:n*n+n]``, both from the one kernel ``k_dynamics`` (its sines, cosines and
-    common subexpressions shared)."""
-    from ...kernel import cholesky_solve, jit
-
-    chol = cholesky_solve()
-    NN = n * n
-
-    def forward_dynamics(q, dq, tau, p, out, w, share):
-        if not share:
-            dynamics(q, dq, p, w)  # writes w[0:NN + n]
-        friction(dq, p, out)
-        for i in range(n):
-            out[i] = tau[i] - w[NN + i] - out[i]
-        chol(w, 0, n, out)
-
-    return jit(forward_dynamics, cache=False)
