@@ -126,9 +126,14 @@ def batch_loop(plant: ModelKernel, law: LawKernel, share: bool) -> Any:
     Sample ``k`` is written to slot ``j = ⌈k / re⌉`` at every step, so a slot holds the last
     sample written to it, the recorded one: no branch on the record.
     """
-    return functools.partial(member_loop(), entry(law.fn, law.key),
-                             entry(plant.forward_dynamics, plant.key + ".forward_dynamics"),
-                             plant.n, law.state_size, bool(share))
+    return functools.partial(member_loop(), *_entries(plant, law), plant.n, law.state_size,
+                             bool(share))
+
+
+def _entries(plant: ModelKernel, law: LawKernel) -> tuple[Any, Any]:
+    """The law's kernel and the plant's ``forward_dynamics`` as the entry points the shared
+    loops call through pointers (:func:`roboctrl.kernel.entry`, each under its stable key)."""
+    return entry(law.fn, law.key), entry(plant.forward_dynamics, plant.key + ".forward_dynamics")
 
 
 def member_loop() -> Any:
@@ -399,8 +404,7 @@ def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:
     """
     key = kernel_key(sampled_loop)
     loop = memo(key, lambda: _build_sampled_loop(key))
-    return functools.partial(loop, entry(law.fn, law.key),
-                             entry(plant.forward_dynamics, plant.key + ".forward_dynamics"),
+    return functools.partial(loop, *_entries(plant, law),
                              entry(sampler.measure, sampler.key + ".measure"),
                              entry(sampler.actuate, sampler.key + ".actuate"),
                              plant.n, law.state_size)
