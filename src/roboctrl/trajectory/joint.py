@@ -230,6 +230,17 @@ class Sinusoid(_JointReference):
         common = np.all(w == w[0]) and np.all(phase == phase[0])
         self._common = (float(w[0]), float(phase[0])) if common else None
 
+    def evaluate(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:math:`(q_d(t), \\dot q_d(t), \\ddot q_d(t))`; at one finite float time with one
+        :math:`\\omega` and :math:`\\varphi` for all joints (a simulation's usual case), one
+        sine, one cosine and the three products of :meth:`derivatives`, without its list."""
+        if self._common is not None and isinstance(t, float) and math.isfinite(t):
+            w, phase = self._common
+            arg = w * t + phase
+            s = math.sin(arg)
+            return self.offset + self.amplitude * s, self._scale[1] * math.cos(arg), self._scale[2] * s
+        return super().evaluate(t)
+
     def _factor(self, k: int) -> NDArray[np.float64]:
         """:math:`A\\omega^k` with the sign of the k-th derivative (sin, cos, -sin, -cos)."""
         return self.amplitude * self.omega**k * (1.0, 1.0, -1.0, -1.0)[k % 4]
