@@ -77,7 +77,7 @@ def _lane_sincos(x):
     x = kπ/2 + r with |r| ≤ π/4 (Cody–Waite, three-part π/2), then fdlibm's minimax
     polynomials of sin r (degree 13) and cos r (degree 14) in z = r², each evaluated by
     Estrin's scheme (pairs in z, then z², z⁴: a shorter dependency chain than Horner's),
-    and the quadrant k mod 4.
+    and the quadrant k mod 4 (from floor(k/2) and floor(k/4)).
     """
     k = np.floor(x * TWO_OVER_PI + 0.5)
     r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3
@@ -88,10 +88,12 @@ def _lane_sincos(x):
     pc = (C1 + z * C2) + z2 * (C3 + z * C4) + z4 * (C5 + z * C6)
     s = r + (r * z) * ps
     c = 1.0 - (0.5 * z - z2 * pc)
-    j = np.int64(k) & 3
-    if j & 1:
+    # the quadrant k mod 4 in floating point (exact for |k| < 2⁵²): an integer conversion
+    # has no AVX2 instruction and would leave the vector registers lane by lane
+    half = np.floor(k * 0.5)
+    if k - 2.0 * half != 0.0:  # k odd
         s, c = c, -s
-    if j & 2:
+    if half - 2.0 * np.floor(k * 0.25) != 0.0:  # k mod 4 ≥ 2
         s, c = -s, -c
     return s, c
 
@@ -109,7 +111,8 @@ def lane_sincos(x: float) -> tuple[float, float]:
 
 def _compiled():
     return memo("roboctrl.simulation.lanes", lambda: {
-        "sincos": _jit_inline(_lane_sincos), "accel": _jit_inline(accel)})
+        "sincos": _jit_inline(_lane_sincos), "accel": _jit_inline(accel),
+        "good": _jit_inline(_lane_good)})
 
 
 def accepts(mk: ModelKernel, lk: LawKernel, state_bound: float) -> bool:
@@ -186,6 +189,18 @@ def lane_law(kind: str) -> Any:
     return _jit_inline(law)
 
 
+def _lane_good(KW, XS, j, NX, sb, tb):
+    """Whether lane ``j``'s sample is good: q, q̇ within ±sb (false for NaN), z and u finite,
+    |u| ≤ tb (``&`` rather than ``and``: no branch per test, so a loop over the lanes
+    vectorises)."""
+    u1, u2 = KW[6 * LANES + j], KW[7 * LANES + j]
+    good = (abs(u1) <= tb) & (abs(u2) <= tb) & (abs(u1) < math.inf) & (abs(u2) < math.inf)
+    for i in range(NX):
+        x = XS[i * LANES + j]
+        good &= (abs(x) <= sb) if i < 4 else (abs(x) < math.inf)
+    return good
+
+
 def _no_reference(t, P, out):
     for i in range(8):
         out[i] = 0.0
@@ -203,7 +218,7 @@ def lane_loop(kind: str, ref: Any, plant: ModelKernel) -> Any:
 
 def _build(kind, ref, key):
     fns = _compiled()
-    sincos, accel_ = fns["sincos"], fns["accel"]
+    sincos, accel_, lane_good = fns["sincos"], fns["accel"], fns["good"]
     law = lane_law(kind)
     ref_eval = jit(_no_reference) if ref is None else ref.fn
     NZ = 2 if kind == "pid" else 0
@@ -296,18 +311,20 @@ def _build(kind, ref, key):
                     if st == 0:
                         # the sample: u, and its check (q, q̇ within ±sb — false for NaN —,
                         # z and u finite, |u| ≤ tb), outside the vectorised loop (a branch
-                        # there stops the vectoriser)
+                        # there stops the vectoriser): the samples are stored, whether any
+                        # lane is bad is one vectorised reduction, and only then are the
+                        # lanes looked at one by one
                         for j in range(L):
-                            u1, u2 = KW[6 * LANES + j], KW[7 * LANES + j]
-                            U[s, blk + j, 0] = u1
-                            U[s, blk + j, 1] = u2
-                            # & rather than and: no branch per test
-                            good = (abs(u1) <= tb) & (abs(u2) <= tb) & (abs(u1) < math.inf) \
-                                & (abs(u2) < math.inf)
+                            U[s, blk + j, 0] = KW[6 * LANES + j]
+                            U[s, blk + j, 1] = KW[7 * LANES + j]
                             for i in range(NX):
-                                x = XS[i * LANES + j]
-                                X[s, blk + j, i] = x
-                                good &= (abs(x) <= sb) if i < 4 else (abs(x) < math.inf)
+                                X[s, blk + j, i] = XS[i * LANES + j]
+                        some_bad = False
+                        for j in range(L):
+                            some_bad |= not lane_good(KW, XS, j, NX, sb, tb)
+                        for j in range(L if some_bad else 0):
+                            u1, u2 = KW[6 * LANES + j], KW[7 * LANES + j]
+                            good = lane_good(KW, XS, j, NX, sb, tb)
                             if not good and status[blk + j] == OK:
                                 status[blk + j] = BAD_SAMPLE
                                 fail[blk + j] = k
