@@ -135,6 +135,30 @@ def test_a_summary_marks_the_failed_members(backend):
     assert kept.warnings == [str(info.value)]
 
 
+@pytest.mark.parametrize("backend,bound", PATHS)
+def test_chunks_with_and_without_a_failed_member_fold_alike(backend, bound, monkeypatch):
+    # a chunk without a failed member is folded in compiled, one with a failed member
+    # by numpy (its samples from the failure on blanked): the healthy members' summaries
+    # are the reductions of the kept full run whichever way their chunk went
+    monkeypatch.setattr(loop, "CHUNK_BYTES", 20_000)
+    monkeypatch.setattr(core, "CHUNK_BYTES", 20_000)
+    Kp = np.full(70, 80.0)
+    Kp[50] = 1e7
+    law = PD(Kp=Kp[:, None, None] * np.eye(2), Kd=10.0, q_d=[0.5, 0.5])
+    kw = dict(backend=backend, state_bound=bound, on_failure="keep")
+    full = roboctrl.simulate(ROBOT, law, 0.3, Q0, **kw)
+    s = roboctrl.simulate(ROBOT, law, 0.3, Q0, summary_only=True, **kw)
+    assert list(np.flatnonzero(s.diverged)) == [50]
+    good = np.arange(70) != 50
+    np.testing.assert_array_equal(s.q[good], full.q[-1][good])
+    np.testing.assert_array_equal(s.peak_torque()[good], full.peak_torque()[good])
+    np.testing.assert_allclose(s.max_error()[good], full.error_norm().max(axis=0)[good],
+                               rtol=1e-14, atol=0)
+    np.testing.assert_allclose(s.final_error()[good], full.final_error()[good], rtol=1e-14)
+    np.testing.assert_allclose(s.rms_error()[good], full.rms_error()[good], rtol=1e-12)
+    assert np.isnan(s.max_error()[50]) and np.isnan(s.peak_torque()[50]).all()
+
+
 def test_a_long_batch_summary_stores_no_trajectory():
     # 2,000 members × 5,001 steps would be 480 MB stored; the summary holds a few MB
     import tracemalloc

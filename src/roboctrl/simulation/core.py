@@ -470,6 +470,8 @@ def _tracking_error(robot, controller, batch, n):
             lambda q: robot.forward_kinematics(q)[..., :m], q)
         return r - y
 
+    if space == "joint":  # the reference samples alone (Reduction folds them compiled)
+        error.reference = lambda t: ref.evaluate(t)[0]
     return error
 
 

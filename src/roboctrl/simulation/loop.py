@@ -290,12 +290,19 @@ def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: 
 
     S = np.zeros((B, n))
 
-    def buffers(sl, T):
+    def buffers(sl, T, kept=None):
+        """``X``, ``U``, ``E`` for the members ``sl`` (the arrays ``kept`` when they have
+        that shape: a thread's chunks reuse theirs, and touch no fresh memory), the first
+        sample the initial state."""
         m = sl.stop - sl.start
-        X = np.empty(((m, T) if member_major else (T, m)) + (nx,))
-        U = np.empty(X.shape[:2] + (n,))
+        shape = ((m, T) if member_major else (T, m)) + (nx,)
+        if kept is not None and kept[0].shape == shape:
+            X, U, E = kept
+        else:
+            X = np.empty(shape)
+            U, E = np.empty(X.shape[:2] + (n,)), np.empty(X.shape[:2] + (extra,))
         (X[:, 0] if member_major else X[0])[...] = x0[sl]
-        return X, U
+        return X, U, E
 
     def more(sl, E):
         return (E, S[sl]) if extra else ()
@@ -306,8 +313,7 @@ def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: 
     ks = stored_steps(steps, 1 if reduce is not None else record_every)
     t0 = _time.perf_counter()
     if reduce is None:
-        X, U = buffers(slice(0, B), len(ks))
-        E = np.empty(X.shape[:2] + (extra,))
+        X, U, E = buffers(slice(0, B), len(ks))
         in_threads(B, block, work, lambda b0, b1, w: loop(
             b0, b1, t, *consts, *members, sb, tb, record_every, X, U, XF, UF, status, fail,
             *more(slice(0, B), E), *w))
@@ -318,10 +324,10 @@ def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: 
         L = max(block, CHUNK_BYTES // (8 * (nx + n) * (steps + 1)) // block * block)
 
         def call(b0, b1, w):
+            kept = None
             for c0 in range(b0, b1, L):
                 sl = slice(c0, min(b1, c0 + L))
-                X, U = buffers(sl, steps + 1)
-                E = np.empty(X.shape[:2] + (extra,))
+                X, U, E = kept = buffers(sl, steps + 1, kept)
                 loop(0, sl.stop - c0, t, *consts, *(a[sl] for a in members), sb, tb, 1, X, U,
                      XF[sl], UF[sl], status[sl], fail[sl], *more(sl, E), *w)
                 reduce(sl, ks, tmajor(X), tmajor(U), fail[sl])

@@ -3,6 +3,7 @@ reduced on the fly) the per-member summary of the run."""
 
 from __future__ import annotations
 
+import math
 import os
 import pathlib
 from dataclasses import dataclass, field
@@ -14,6 +15,7 @@ from numpy.typing import NDArray
 
 from .._deprecated import warn_moved
 from ..errors import ParameterError
+from ..kernel import jit, memo
 
 if TYPE_CHECKING:
     import pandas
@@ -354,6 +356,39 @@ class SimulationSummary(_Run):
         return result_html(self)
 
 
+def _fold(X, U, r, t, peak, e2max, e2int, t_prev, e_prev, e_final, last):
+    """Fold a chunk of finite samples into the reductions of :class:`Reduction`: per member
+    ``j`` of ``X`` (T, m, nx), ``U`` (T, m, n) at the times ``t`` against the reference
+    samples ``r`` (T, k) of its first k coordinates, :math:`\\max_t |u_i|`, with
+    :math:`\\epsilon(t) = \\|r(t) - q(t)\\|^2` its maximum, its trapezoidal integral (joined
+    to the member's previous sample ``t_prev``, ``e_prev`` when there is one) and, at the
+    ``last`` chunk, its final value: the numpy reductions of ``Reduction.__call__``, in one
+    pass over the samples in memory order (time, then member)."""
+    T, m, n, k = X.shape[0], X.shape[1], U.shape[2], r.shape[1]
+    for i in range(T):
+        dt = t[i] - t[i - 1] if i > 0 else 0.0
+        for j in range(m):
+            for c in range(n):
+                a = abs(U[i, j, c])
+                if a > peak[j, c]:
+                    peak[j, c] = a
+            e = 0.0
+            for c in range(k):
+                d = r[i, c] - X[i, j, c]
+                e += d * d
+            if e > e2max[j]:
+                e2max[j] = e
+            if i > 0:
+                e2int[j] += 0.5 * (e + e_prev[j]) * dt
+            elif not math.isnan(t_prev[j]):  # the trapezoid joining the previous chunk
+                e2int[j] += 0.5 * (e_prev[j] + e) * (t[0] - t_prev[j])
+            e_prev[j] = e
+    for j in range(m):
+        t_prev[j] = t[T - 1]
+        if last:
+            e_final[j] = e_prev[j]
+
+
 class Reduction:
     """The per-member reductions of :class:`SimulationSummary`, folded in chunk by chunk.
 
@@ -362,7 +397,10 @@ class Reduction:
     (consecutive chunks of a member arrive in time order) and ``fail``, each member's failed
     step or -1: samples from the failure on count as NaN. ``error(t, X, members)`` gives
     the tracking error (T, m, k), or is None. Chunks of disjoint members may be folded in
-    from several threads at once.
+    from several threads at once. A chunk without a failed member, under a joint-space
+    reference shared by every member (``error.reference(t)``, its samples computed once
+    for the chunks' common steps), is folded in by one compiled pass (:func:`_fold`);
+    the others by numpy.
     """
 
     def __init__(self, B: int, nx: int, n: int, steps: int, dt: float,
@@ -372,17 +410,28 @@ class Reduction:
         self.peak = np.zeros((B, n))
         self.e2 = {k: np.zeros(B) for k in ("max", "int", "final")}
         self.prev = np.full((2, B), np.nan)  # the time and |e|² of a member's last sample
+        self._samples: tuple[Any, Any] = (None, None)  # (steps key, reference samples)
 
     def __call__(self, members: slice, steps: NDArray[np.int64], X: NDArray[np.float64],
                  U: NDArray[np.float64], fail: NDArray[np.int64]) -> None:
-        if np.any(fail >= 0):
+        failed = bool(np.any(fail >= 0))
+        if failed:
             after = steps[:, None] >= np.where(fail >= 0, fail, self.steps + 1)[None, :]
             X[after], U[after] = np.nan, np.nan
-        peak = self.peak[members]
-        np.maximum(peak, np.abs(U).max(axis=0), out=peak)
         last = steps[-1] == self.steps
         if last:
             self.x[members], self.u[members] = X[-1], U[-1]
+        r = None if failed or self.error is None else self._reference(steps)
+        if r is not None and self.error is not None:
+            # one compiled pass over the chunk (the numpy reductions below, in one loop)
+            t = steps * self.dt
+            m = members
+            memo("roboctrl.simulation.result.fold", lambda: jit(_fold, nogil=True))(
+                X, U, r, t, self.peak[m], self.e2["max"][m], self.e2["int"][m],
+                self.prev[0, m], self.prev[1, m], self.e2["final"][m], bool(last))
+            return
+        peak = self.peak[members]
+        np.maximum(peak, np.abs(U).max(axis=0), out=peak)
         if self.error is None:
             return
         t = steps * self.dt
@@ -397,6 +446,19 @@ class Reduction:
         self.prev[0, members], self.prev[1, members] = t[-1], en2[-1]
         if last:
             self.e2["final"][members] = en2[-1]
+
+    def _reference(self, steps: NDArray[np.int64]) -> NDArray[np.float64] | None:
+        """The samples (T, k) of a joint-space reference shared by every member at
+        ``steps`` (the error's ``reference``; chunks of members share their steps, so they
+        are computed once), or None: no such reference, or a batched one."""
+        sample = getattr(self.error, "reference", None)
+        if sample is None:
+            return None
+        key = (len(steps), int(steps[0]), int(steps[-1]))
+        if self._samples[0] != key:
+            r = np.asarray(sample(steps * self.dt), dtype=float)
+            self._samples = (key, np.ascontiguousarray(r) if r.ndim == 2 else None)
+        return self._samples[1]
 
     def summary(self, batch: tuple[int, ...], n: int, **kw: Any) -> SimulationSummary:
         """The :class:`SimulationSummary` of the folded run (``kw``: its other fields)."""
