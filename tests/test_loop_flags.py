@@ -20,9 +20,11 @@ def test_the_flags_are_contraction_only():
     assert loop.CONTRACT == {"contract"}
     law = FeedbackLinearization(ROBOT, Kp=100.0, Kd=20.0, reference=Sinusoid(Q0, 0.5, 1.0))
     lk, mk = law.kernel(2), ROBOT.kernel()
-    lane = lanes.lane_loop(lk.lane.kind, lk.lane.reference, mk)
+    lane = lanes.lane_loop(lk.lane.kind, mk)
     member = loop.batch_loop(mk, lk, True)
     assert lane.targetoptions["fastmath"] == {"contract"}
+    # the window of reference samples the lane loop calls through a pointer: none
+    assert not lanes.reference_window(lk.lane.reference).targetoptions.get("fastmath")
     # the shared member loop, bound to this law's kernels, which it calls through pointers:
     # they keep their own flags (none)
     assert member.func.targetoptions["fastmath"] == {"contract"}
@@ -48,9 +50,10 @@ def test_an_infinite_torque_is_caught_as_in_numpy(state_bound):
 
 
 def test_kernels_a_loop_calls_compute_as_on_their_own(monkeypatch):
-    # numba compiles a callee without flags of its own with its caller's: the loops set the
-    # kernels they call to none, so a reference kernel first compiled inside the lane loop
-    # (no disk cache here: compiled in this process) gives bit for bit what it gives alone
+    # numba compiles a callee without flags of its own with its caller's: a reference
+    # kernel first compiled inside the lane loop's window of samples (no disk cache here:
+    # compiled in this process) gives bit for bit what it gives alone, and so does the
+    # window, at the stage times the lane loop reads
     from numba import njit
 
     from roboctrl.kernel import cached_jit
@@ -58,11 +61,10 @@ def test_kernels_a_loop_calls_compute_as_on_their_own(monkeypatch):
 
     ref = Polynomial([0.3, -0.4], [0.0, 0.8], T=0.6, t0=0.05, degree=9)
     law = FeedbackLinearization(ROBOT, Kp=100.0, Kd=20.0, reference=ref)
-    monkeypatch.setattr(lanes, "cached_jit", lambda fn, key: cached_jit(fn, ""))
+    monkeypatch.setattr(lanes, "cached_jit", lambda fn, key, **kw: cached_jit(fn, "", **kw))
     monkeypatch.setattr(lanes, "memo", lambda key, build: build())
     simulate(ROBOT, law, 0.05, Q0, backend="compiled")
     rk = law.kernel(2).lane.reference
-    assert rk.fn.targetoptions["fastmath"] is False
     alone = njit(rk.fn.py_func, error_model="numpy")
     P = rk.params.rows(())[0]
     for t in np.linspace(-0.1, 0.8, 37):
@@ -70,3 +72,13 @@ def test_kernels_a_loop_calls_compute_as_on_their_own(monkeypatch):
         rk.fn(t, P, a)
         alone(t, P, b)
         np.testing.assert_array_equal(a, b)
+    t = np.linspace(0.0, 0.6, 301)
+    h = t[-1] / 300
+    RW, R = np.full(301 * lanes.RW_COLS, np.nan), np.full(8, np.nan)
+    lanes.reference_window(rk)(t, 0, 301, h, 0.5 * h, P, R, RW)
+    RW = RW.reshape(301, lanes.RW_COLS)
+    for k, col in ((7, 0), (7, 6), (7, 12), (300, 0)):
+        b = np.full(8, np.nan)
+        alone(t[k] + (0.0, 0.5 * h, h)[col // 6], P, b)
+        np.testing.assert_array_equal(RW[k, col:col + 6], b[:6])
+    assert np.isnan(RW[300, 6:]).all()  # the last step has no further stage

@@ -160,7 +160,9 @@ def signatures() -> dict[str, Any]:
     """The numba signatures of the kernel protocol, for loops that call kernels through
     function pointers (one compiled loop for every law and plant of the protocol):
     ``"law"`` (``fn(t, q, dq, z, P, u, dz, w)``), ``"forward_dynamics"`` (``(q, dq, tau, p,
-    ddq, w, share)``), ``"reference"`` (``fn(t, P, out)``), the sampler's ``"measure"`` and
+    ddq, w, share)``), ``"reference"`` (``fn(t, P, out)``), the lane loop's
+    ``"reference_window"`` (:func:`roboctrl.simulation.lanes.reference_window`), the
+    sampler's ``"measure"`` and
     ``"actuate"`` (:class:`~roboctrl.simulation.hardware.SamplerKernel`), each with its function type
     (``"…_fn"``), and the array types ``"a1"``, ``"a2"``, ``"a3"`` (C-contiguous float64 of
     1–3 dimensions) and ``"i1"`` (int64)."""
@@ -174,6 +176,7 @@ def _signatures():
     sig = {"law": T.void(T.float64, a1, a1, a1, a1, a1, a1, a1),
            "forward_dynamics": T.void(a1, a1, a1, a1, a1, a1, T.boolean),
            "reference": T.void(T.float64, a1, a1),
+           "reference_window": T.void(a1, T.int64, T.int64, T.float64, T.float64, a1, a1, a1),
            "measure": T.void(T.int64, a1, a1, a1, a1, a1, a1, a1, a1),
            "actuate": T.void(T.int64, a1, a1, a1, a1, a1, a1)}
     sig.update({f"{k}_fn": T.FunctionType(v) for k, v in list(sig.items())})

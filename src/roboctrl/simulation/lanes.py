@@ -12,11 +12,14 @@ the 2R dynamics are the model's own scalar body (:func:`roboctrl.models.planar2r
 and the sine and cosine come from :func:`lane_sincos` (vectorisable arithmetic; libm's are
 calls that stop the vectoriser). Tests run every lane law against the numpy path and the
 member loop, which keeps the two forms consistent. The reference is the same for every
-member, so it is evaluated once per stage time, outside the member loop.
+member, so it is evaluated outside the member loop, into windows of samples at the stage
+times (:func:`reference_window`, called through a pointer): one lane loop is compiled per
+law kind, whatever the reference.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -24,9 +27,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..kernel import LawKernel, ModelKernel, cached_jit, jit, kernel_key, memo
+from ..kernel import LawKernel, ModelKernel, cached_jit, jit, kernel_key, memo, signatures
 from ..models.planar2r import accel
-from .loop import BAD_SAMPLE, CONTRACT, NONFINITE_STEP, OK, contracted, drive, grid, rows
+from .loop import BAD_SAMPLE, CONTRACT, NONFINITE_STEP, OK, drive, grid, rows
 
 __all__ = ["LANES", "LANE_ANGLE_MAX", "lane_sincos", "accepts", "run"]
 
@@ -206,25 +209,69 @@ def _no_reference(t, P, out):
         out[i] = 0.0
 
 
-def lane_loop(kind: str, ref: Any, plant: ModelKernel) -> Any:
-    """The compiled lane loop of law ``kind`` with reference kernel ``ref`` (or None) on
-    the 2R ``plant`` (whose key names the source of :func:`accel`). Unlike the member loop
-    it calls its reference directly, not through a pointer: three pointer calls per step
-    cost the 2R's 10 s run ≈ 0.3 of its 3.4 ms (measured), so one lane loop is compiled
-    per law kind and reference kernel."""
-    key = kernel_key(lane_loop, kind, ref, plant)
-    return memo(key, lambda: _build(kind, ref, key))
+#: steps per window of reference samples (:func:`reference_window`)
+WINDOW = 256
+#: columns of a window row: (r, ṙ, r̈) at t_k, at t_k + h/2 and at t_k + h
+RW_COLS = 18
 
 
-def _build(kind, ref, key):
+def reference_window(ref: Any) -> Any:
+    """The compiled ``window(t, k0, count, h, hh, P, R, RW)`` of the reference kernel
+    ``ref`` (None: a reference of zeros): row ``i`` of ``RW`` (flat, :data:`RW_COLS` a
+    row) gets :math:`(r, \\dot r, \\ddot r)` at the stage times of step ``k0 + i`` —
+    :math:`t_k`, :math:`t_k + h/2`, :math:`t_k + h` (the last step: :math:`t_k` alone) —
+    each evaluated into the scratch ``R`` (8). The lane loop calls it through a pointer,
+    once per :data:`WINDOW` steps, so one lane loop serves every reference; the kernel is
+    compiled into the window as it is on its own (no fast-math flags)."""
+    key = kernel_key(reference_window, ref)
+    return memo(key, lambda: _build_window(ref, key))
+
+
+def _build_window(ref, key):
+    ev = jit(_no_reference) if ref is None else ref.fn
+
+    def window(t, k0, count, h, hh, P, R, RW):
+        steps = t.shape[0] - 1
+        for i in range(count):
+            k = k0 + i
+            tk = t[k]
+            o = i * RW_COLS
+            ev(tk, P, R)
+            for c in range(6):
+                RW[o + c] = R[c]
+            if k < steps:
+                ev(tk + hh, P, R)
+                for c in range(6):
+                    RW[o + 6 + c] = R[c]
+                ev(tk + h, P, R)
+                for c in range(6):
+                    RW[o + 12 + c] = R[c]
+
+    return cached_jit(window, key, signature=signatures()["reference_window"])
+
+
+def lane_loop(kind: str, plant: ModelKernel) -> Any:
+    """The compiled lane loop ``run(window, b0, b1, t, …)`` of law ``kind`` on the 2R
+    ``plant`` (whose key names the source of :func:`accel`): one per law kind, whatever
+    the reference, which it reads from windows of samples that ``window`` (a
+    :func:`reference_window`, a function-typed argument) fills once per :data:`WINDOW`
+    steps — one pointer call per window, against three direct evaluations per step before
+    (the same evaluations, the same numbers)."""
+    key = kernel_key(lane_loop, kind, plant)
+    return memo(key, lambda: _build(kind, key))
+
+
+def _build(kind, key):
+    from numba import types as T
+
     fns = _compiled()
     sincos, accel_, lane_good = fns["sincos"], fns["accel"], fns["good"]
     law = lane_law(kind)
-    ref_eval = jit(_no_reference) if ref is None else ref.fn
     NZ = 2 if kind == "pid" else 0
     NX = 4 + NZ
 
-    def run(b0, b1, t, p, pn, rp, G, sb, tb, re, X, U, XF, UF, status, fail, XS, KK, GB, R):
+    def run(window, b0, b1, t, p, pn, rp, G, sb, tb, re, X, U, XF, UF, status, fail, XS, KK,
+            GB, R, RW):
         """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time.
 
         The same closed loop, checks, status codes and recorded samples (every ``re``-th
@@ -242,6 +289,7 @@ def _build(kind, ref, key):
         h = t[steps] / steps
         hh = 0.5 * h
         h6 = h / 6.0
+        K = RW.shape[0] // RW_COLS
         a1, a2, a3, a4, a5, f1, f2 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
         n1, n2, n3, n4, n5, n6, n7 = pn[0], pn[1], pn[2], pn[3], pn[4], pn[5], pn[6]
         for blk in range(b0, b1, LANES):
@@ -264,20 +312,23 @@ def _build(kind, ref, key):
             alive = L
             s = 0  # the slot of this sample
             cr = 0  # k mod re
+            w = K  # the row of step k in the window of reference samples
             for k in range(steps + 1):
-                tk = t[k]
                 last = k == steps
                 sw = s
+                if w == K:  # the reference samples of the next K steps
+                    window(t, k, min(K, steps + 1 - k), h, hh, rp, R, RW)
+                    w = 0
                 for st in range(1 if last else 4):
                     if st == 0:
-                        ts, c, sp = tk, 0.0, 3
+                        c, sp, o = 0.0, 3, 0
                     elif st == 3:
-                        ts, c, sp = tk + h, h, 2
+                        c, sp, o = h, 2, 12
                     else:
-                        ts, c, sp = tk + hh, hh, st - 1
-                    if st != 2:
-                        ref_eval(ts, rp, R)
-                    r1, r2, dr1, dr2, ddr1, ddr2 = R[0], R[1], R[2], R[3], R[4], R[5]
+                        c, sp, o = hh, st - 1, 6
+                    o += w * RW_COLS
+                    r1, r2, dr1, dr2 = RW[o], RW[o + 1], RW[o + 2], RW[o + 3]
+                    ddr1, ddr2 = RW[o + 4], RW[o + 5]
                     KR = KK[sp]
                     KW = KK[st]
                     # the stage of every lane of the block: one vectorised loop
@@ -359,22 +410,27 @@ def _build(kind, ref, key):
                         UF[blk + j, 1] = U[sw, blk + j, 1]
                 if alive == 0:
                     break
+                w += 1
                 cr += 1
                 if cr == re:
                     cr = 0
 
+    s = signatures()
+    a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
+    sig = T.void(s["reference_window_fn"], i8, i8, a1, a1, a1, a1, a2, f8, f8, i8, a3, a3, a2,
+                 a2, i1, i1, a1, a2, a1, a1, a1)
     # the stage, the law, the dynamics and the sine/cosine inlined into it use FMAs
-    return contracted(cached_jit(run, key), ref_eval)
+    return cached_jit(run, key, signature=sig, options={"fastmath": set(CONTRACT)})
 
 
 def scratch() -> tuple[np.ndarray, ...]:
     """The work arrays of one thread of the lane loop, flat with the lane last (entry
     ``r·LANES + j`` of row ``r``, so the rows are a constant distance apart for LLVM): the
     state of the lanes of a block (6 rows), per RK4 stage its derivatives and u (4 × 8
-    rows), the gains (NG rows); and the reference's (r, ṙ, r̈, r⃛) (a reference kernel
-    writes up to its order 3)."""
+    rows), the gains (NG rows); the reference's (r, ṙ, r̈, r⃛) (a reference kernel writes
+    up to its order 3) and a window of its samples (:func:`reference_window`)."""
     return (np.zeros(6 * LANES), np.zeros((4, 8 * LANES)), np.zeros(NG * LANES),
-            np.full(8, np.nan))
+            np.full(8, np.nan), np.full(WINDOW * RW_COLS, np.nan))
 
 
 def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, t_final: float,
@@ -407,7 +463,8 @@ def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, 
         pn[:] = np.asarray(lane.nominal, float)[:7]
     ref = lane.reference
     rp = np.zeros(1) if ref is None else np.array(ref.params.rows(())[0], dtype=float)
-    out = drive(lane_loop(lane.kind, ref, mk), t, (np.array(mk.p, dtype=float), pn, rp),
+    loop = functools.partial(lane_loop(lane.kind, mk), reference_window(ref))
+    out = drive(loop, t, (np.array(mk.p, dtype=float), pn, rp),
                 (G,), rows(x0, batch, (nx,)), 2, sb, tb, block=LANES, work=scratch,
                 member_major=False, record_every=record_every, reduce=reduce)
     out["batch"] = batch
