@@ -165,13 +165,14 @@ def case_a(T, R, log):
     w2_peers("a", planar_2r(), robot, q0, T, R, ours, log)
 
 
-def ours_batch(B, T, R, threads):
-    """roboctrl's W3 batch of ``B`` on ``threads`` threads: ``(q0, best wall, its CPU, result)``."""
+def ours_batch(B, T, R, threads, **kw):
+    """roboctrl's W3 batch of ``B`` on ``threads`` threads (``kw``: further ``simulate``
+    options): ``(q0, best wall, its CPU, result)``."""
     robot, law, q0 = w3_2r(B)
     os.environ["ROBOCTRL_NUM_THREADS"] = str(threads)
     try:
-        roboctrl.simulate(robot, law, 0.01, q0)
-        return (q0, *best_of(lambda: roboctrl.simulate(robot, law, T, q0, dt=DT), R))
+        roboctrl.simulate(robot, law, 0.01, q0, **kw)
+        return (q0, *best_of(lambda: roboctrl.simulate(robot, law, T, q0, dt=DT, **kw), R))
     finally:
         del os.environ["ROBOCTRL_NUM_THREADS"]
 
@@ -183,10 +184,20 @@ def case_b(T, B, R, sizes, log):
         q0, wall, cpu, res = ours_batch(B, T, R, threads)
         ours[threads] = (steps / wall, steps / cpu)
         emit(case="b", workload="W3", tool="roboctrl", version=roboctrl.__version__,
-             backend=res.backend, method=f"compiled 2R lane loop, {threads} thread(s)",
+             backend=res.backend, method=f"compiled 2R lane loop, every sample stored, "
+             f"{threads} thread(s)", record="every sample",
              threads=threads, batch=B, sim_time=T, wall_s=wall, cpu_s=cpu,
              loop_wall_s=res.wall_time, robot_steps_per_s=steps / wall,
              max_final_err=track_error(res.q[-1], q0, T))
+        # what the peers return: each member's final state (and here its error and torque
+        # reductions), no trajectory
+        q0, wall, cpu, res = ours_batch(B, T, R, threads, summary_only=True)
+        emit(case="b", workload="W3", tool="roboctrl", version=roboctrl.__version__,
+             backend=res.backend, method=f"compiled 2R lane loop, summary_only=True (final "
+             f"states and per-member reductions, no trajectory, as the peers), {threads} "
+             f"thread(s)", record="summary", threads=threads, batch=B, sim_time=T,
+             wall_s=wall, cpu_s=cpu, robot_steps_per_s=steps / wall,
+             max_final_err=track_error(res.q, q0, T))
 
     def ratio(row, threads):
         row = {"case": "b", "workload": "W3", **row}

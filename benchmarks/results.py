@@ -125,14 +125,20 @@ def targets(rows: list[dict]) -> list[str]:
         line(f"(a) ≥ 10× the C++ Pinocchio RK4 loop: "
              f"{fmt(cpp_a and cpp_a['wall_s'] / ours_a['wall_s'], '.3g')}×",
              cpp_a and cpp_a["wall_s"] / ours_a["wall_s"] >= 10)
-    ours_b = [r for r in rows if r.get("case") == "b" and r.get("tool") == "roboctrl"]
     np_b = next((r for r in rows if r.get("case") == "b" and r.get("workload") == "W3"
                  and r.get("tool") == "numpy" and "status" not in r), None)
-    if ours_b:
+    for record in ("every sample", "summary"):
+        ours_b = [r for r in rows if r.get("case") == "b" and r.get("tool") == "roboctrl"
+                  and r.get("record", "every sample") == record and "robot_steps_per_s" in r]
+        if not ours_b:
+            continue
         top = max(ours_b, key=lambda r: r["robot_steps_per_s"])
-        line(f"(b) ≥ 5·10⁷ robot-steps/s on 2 cores: {top['robot_steps_per_s']:.3g} "
-             f"({top['threads']} thread(s))", top["robot_steps_per_s"] >= 5e7)
-        line(f"(b) ≥ 30× the numpy batch at B = {top['batch']}: "
+        what = ("every sample stored" if record == "every sample"
+                else "summary_only, final states as the peers")
+        line(f"(b) ≥ 5·10⁷ robot-steps/s on 2 cores ({what}): "
+             f"{top['robot_steps_per_s']:.3g} ({top['threads']} thread(s))",
+             top["robot_steps_per_s"] >= 5e7)
+        line(f"(b) ≥ 30× the numpy batch at B = {top['batch']} ({what}): "
              f"{fmt(np_b and top['robot_steps_per_s'] / np_b['robot_steps_per_s'], '.3g')}×",
              np_b and top["robot_steps_per_s"] / np_b["robot_steps_per_s"] >= 30)
     off = best(rows, "c", "roboctrl", lambda r: r.get("reuse") is False)
