@@ -74,11 +74,44 @@ def test_kernels_a_loop_calls_compute_as_on_their_own(monkeypatch):
         np.testing.assert_array_equal(a, b)
     t = np.linspace(0.0, 0.6, 301)
     h = t[-1] / 300
-    RW, R = np.full(301 * lanes.RW_COLS, np.nan), np.full(8, np.nan)
-    lanes.reference_window(rk)(t, 0, 301, h, 0.5 * h, P, R, RW)
+    RW = np.full(301 * lanes.RW_COLS, np.nan)
+    lanes.reference_window(rk)(t, 0, 301, h, 0.5 * h, P, RW)
     RW = RW.reshape(301, lanes.RW_COLS)
-    for k, col in ((7, 0), (7, 6), (7, 12), (300, 0)):
+    for k, col in ((7, 0), (7, 8), (7, 16), (300, 0)):
         b = np.full(8, np.nan)
-        alone(t[k] + (0.0, 0.5 * h, h)[col // 6], P, b)
-        np.testing.assert_array_equal(RW[k, col:col + 6], b[:6])
-    assert np.isnan(RW[300, 6:]).all()  # the last step has no further stage
+        alone(t[k] + (0.0, 0.5 * h, h)[col // 8], P, b)
+        np.testing.assert_array_equal(RW[k, col:col + 8], b)
+    assert np.isnan(RW[300, 8:]).all()  # the last step has no further stage
+
+
+def test_a_pointer_is_made_once_and_typed_as_its_signature():
+    # the lane loop takes its window of reference samples as a pointer whose address and
+    # numba type are made once; it fills the same samples as the dispatcher it points to
+    from numba import typeof
+
+    from roboctrl.kernel import pointer, signatures
+
+    law = FeedbackLinearization(ROBOT, Kp=100.0, Kd=20.0, reference=Sinusoid(Q0, 0.5, 1.0))
+    rk = law.kernel(2).lane.reference
+    window = lanes.reference_window(rk)
+    p = pointer(window, "reference_window")
+    assert pointer(window, "reference_window") is p and p.fn is window
+    assert typeof(p) == signatures()["reference_window_fn"]
+    assert p.__wrapper_address__() > 0
+    t = np.linspace(0.0, 1.0, 41)
+    P = rk.params.rows(())[0]
+    mk = ROBOT.kernel()
+    loop = lanes.lane_loop(law.kernel(2).lane.kind, mk)
+    outs = []
+    for fn in (p, window):  # the loop called through the pointer and through the dispatcher
+        X, U = np.zeros((41, 1, 4)), np.zeros((41, 1, 2))
+        X[0, 0] = [0.3, 0.6, 0.0, 0.0]
+        G = np.zeros((1, lanes.NG))
+        G[0, :4], G[0, 4:8] = [100.0, 0, 0, 100.0], [20.0, 0, 0, 20.0]
+        loop(fn, 0, 1, t, np.array(mk.p, float), np.array(mk.p[:7], float), P, G, 1e6, np.inf,
+             1, X, U, np.zeros((1, 4)), np.zeros((1, 2)), np.zeros(1, np.int64),
+             np.zeros(1, np.int64), *lanes.scratch())
+        outs.append((X, U))
+    np.testing.assert_array_equal(outs[0][0], outs[1][0])
+    np.testing.assert_array_equal(outs[0][1], outs[1][1])
+    assert np.isfinite(outs[0][0]).all() and np.abs(outs[0][0][-1, 0, :2] - Q0).max() < 0.6

@@ -176,7 +176,7 @@ def _signatures():
     sig = {"law": T.void(T.float64, a1, a1, a1, a1, a1, a1, a1),
            "forward_dynamics": T.void(a1, a1, a1, a1, a1, a1, T.boolean),
            "reference": T.void(T.float64, a1, a1),
-           "reference_window": T.void(a1, T.int64, T.int64, T.float64, T.float64, a1, a1, a1),
+           "reference_window": T.void(a1, T.int64, T.int64, T.float64, T.float64, a1, a1),
            "measure": T.void(T.int64, a1, a1, a1, a1, a1, a1, a1, a1),
            "actuate": T.void(T.int64, a1, a1, a1, a1, a1, a1)}
     sig.update({f"{k}_fn": T.FunctionType(v) for k, v in list(sig.items())})
@@ -210,6 +210,51 @@ def entry(fn: Any, key: str) -> Any:
 
 
 _KEYLESS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def pointer(fn: Any, kind: str) -> Any:
+    """The compiled ``fn`` as a first-class function of the protocol signature ``kind``
+    (:func:`signatures`) whose machine address and numba type are made once: passed to a
+    loop compiled with that function type, it costs the loop's call ≈ 1 µs, where a
+    dispatcher costs ≈ 60 µs (two symbol lookups and its type, at every call). The loop
+    then calls it through its C entry point, a few ns more per call than a dispatcher's
+    own: for a function called rarely (the lane loop's window of reference samples), not
+    for the kernels the member loop calls at every stage. ``fn`` stays alive with it."""
+    made = _POINTERS.get((fn, kind))
+    if made is None:
+        made = _POINTERS[(fn, kind)] = _pointer_class()(fn, signatures()[kind])
+    return made
+
+
+_POINTERS: dict[tuple[Any, str], Any] = {}
+
+
+@functools.cache
+def _pointer_class():
+    from numba import types
+    from numba.core.types.function_type import WrapperAddressProtocol
+    from numba.experimental.function_type import _get_wrapper_address
+    from numba.extending import typeof_impl
+
+    class Pointer(WrapperAddressProtocol):
+        __slots__ = ("fn", "sig", "address", "type")
+
+        def __init__(self, fn, sig):
+            self.fn, self.sig = fn, sig
+            self.address = _get_wrapper_address(fn, sig)
+            self.type = types.FunctionType(sig)
+
+        def __wrapper_address__(self):
+            return self.address
+
+        def signature(self):
+            return self.sig
+
+    @typeof_impl.register(Pointer)
+    def _typeof_pointer(val, c):  # its type made once (numba's own makes it at every call)
+        return val.type
+
+    return Pointer
 
 
 def _copy(py: Callable) -> Callable:

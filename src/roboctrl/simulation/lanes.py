@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..kernel import LawKernel, ModelKernel, cached_jit, jit, kernel_key, memo, signatures
+from ..kernel import LawKernel, ModelKernel, _copy, cached_jit, jit, kernel_key, memo, pointer, signatures
 from ..models.planar2r import accel
 from .loop import BAD_SAMPLE, CONTRACT, NONFINITE_STEP, OK, drive, grid, rows
 
@@ -211,41 +211,38 @@ def _no_reference(t, P, out):
 
 #: steps per window of reference samples (:func:`reference_window`)
 WINDOW = 256
-#: columns of a window row: (r, ṙ, r̈) at t_k, at t_k + h/2 and at t_k + h
-RW_COLS = 18
+#: columns of a window row: (r, ṙ, r̈, r⃛) at t_k, at t_k + h/2 and at t_k + h
+RW_COLS = 24
 
 
 def reference_window(ref: Any) -> Any:
-    """The compiled ``window(t, k0, count, h, hh, P, R, RW)`` of the reference kernel
-    ``ref`` (None: a reference of zeros): row ``i`` of ``RW`` (flat, :data:`RW_COLS` a
-    row) gets :math:`(r, \\dot r, \\ddot r)` at the stage times of step ``k0 + i`` —
-    :math:`t_k`, :math:`t_k + h/2`, :math:`t_k + h` (the last step: :math:`t_k` alone) —
-    each evaluated into the scratch ``R`` (8). The lane loop calls it through a pointer,
-    once per :data:`WINDOW` steps, so one lane loop serves every reference; the kernel is
-    compiled into the window as it is on its own (no fast-math flags)."""
+    """The compiled ``window(t, k0, count, h, hh, P, RW)`` of the reference kernel ``ref``
+    (None: a reference of zeros): row ``i`` of ``RW`` (flat, :data:`RW_COLS` a row) holds
+    what the kernel writes, :math:`(r, \\dot r, \\ddot r, \\dddot r)`, at the stage times of
+    step ``k0 + i``: :math:`t_k`, :math:`t_k + h/2`, :math:`t_k + h` (the last step:
+    :math:`t_k` alone). The lane loop calls it through a pointer, once per :data:`WINDOW`
+    steps, so one lane loop serves every reference; the kernel's code is inlined into the
+    window, compiled as it is on its own (no fast-math flags)."""
     key = kernel_key(reference_window, ref)
     return memo(key, lambda: _build_window(ref, key))
 
 
 def _build_window(ref, key):
-    ev = jit(_no_reference) if ref is None else ref.fn
+    # the kernel's own code inlined (a call per evaluation, its arrays passed field by
+    # field, cost a sixth of the 2R's run)
+    ev = jit(_copy(_no_reference if ref is None else ref.fn.py_func), cache=False,
+             inline="always")
 
-    def window(t, k0, count, h, hh, P, R, RW):
+    def window(t, k0, count, h, hh, P, RW):
         steps = t.shape[0] - 1
         for i in range(count):
             k = k0 + i
             tk = t[k]
             o = i * RW_COLS
-            ev(tk, P, R)
-            for c in range(6):
-                RW[o + c] = R[c]
+            ev(tk, P, RW[o:o + 8])
             if k < steps:
-                ev(tk + hh, P, R)
-                for c in range(6):
-                    RW[o + 6 + c] = R[c]
-                ev(tk + h, P, R)
-                for c in range(6):
-                    RW[o + 12 + c] = R[c]
+                ev(tk + hh, P, RW[o + 8:o + 16])
+                ev(tk + h, P, RW[o + 16:o + 24])
 
     return cached_jit(window, key, signature=signatures()["reference_window"])
 
@@ -271,7 +268,7 @@ def _build(kind, key):
     NX = 4 + NZ
 
     def run(window, b0, b1, t, p, pn, rp, G, sb, tb, re, X, U, XF, UF, status, fail, XS, KK,
-            GB, R, RW):
+            GB, RW):
         """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time.
 
         The same closed loop, checks, status codes and recorded samples (every ``re``-th
@@ -312,113 +309,115 @@ def _build(kind, key):
             alive = L
             s = 0  # the slot of this sample
             cr = 0  # k mod re
-            w = K  # the row of step k in the window of reference samples
-            for k in range(steps + 1):
-                last = k == steps
-                sw = s
-                if w == K:  # the reference samples of the next K steps
-                    window(t, k, min(K, steps + 1 - k), h, hh, rp, R, RW)
-                    w = 0
-                for st in range(1 if last else 4):
-                    if st == 0:
-                        c, sp, o = 0.0, 3, 0
-                    elif st == 3:
-                        c, sp, o = h, 2, 12
-                    else:
-                        c, sp, o = hh, st - 1, 6
-                    o += w * RW_COLS
-                    r1, r2, dr1, dr2 = RW[o], RW[o + 1], RW[o + 2], RW[o + 3]
-                    ddr1, ddr2 = RW[o + 4], RW[o + 5]
-                    KR = KK[sp]
-                    KW = KK[st]
-                    # the stage of every lane of the block: one vectorised loop
-                    for j in range(NL):
-                        q1 = XS[j] + c * KR[j]
-                        q2 = XS[LANES + j] + c * KR[LANES + j]
-                        v1 = XS[2 * LANES + j] + c * KR[2 * LANES + j]
-                        v2 = XS[3 * LANES + j] + c * KR[3 * LANES + j]
-                        z1, z2 = 0.0, 0.0
-                        if NZ > 0:
-                            z1 = XS[4 * LANES + j] + c * KR[4 * LANES + j]
-                            z2 = XS[5 * LANES + j] + c * KR[5 * LANES + j]
-                        s1, c1 = sincos(q1)
-                        s2, c2 = sincos(q2)
-                        c12 = c1 * c2 - s1 * s2
-                        u1, u2, dz1, dz2 = law(GB, j, r1, r2, dr1, dr2, ddr1, ddr2, q1, q2,
-                                               v1, v2, z1, z2, c1, c2, s2, c12,
-                                               n1, n2, n3, n4, n5, n6, n7)
-                        w1, w2 = accel_(
-                            u1 + GB[G_DIST * LANES + j], u2 + GB[(G_DIST + 1) * LANES + j],
-                            v1, v2, c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2)
-                        KW[j] = v1
-                        KW[LANES + j] = v2
-                        KW[2 * LANES + j] = w1
-                        KW[3 * LANES + j] = w2
-                        if NZ > 0:
-                            KW[4 * LANES + j] = dz1
-                            KW[5 * LANES + j] = dz2
-                        KW[6 * LANES + j] = u1
-                        KW[7 * LANES + j] = u2
-                    if st == 0:
-                        # the sample: u, and its check (q, q̇ within ±sb — false for NaN —,
-                        # z and u finite, |u| ≤ tb), outside the vectorised loop (a branch
-                        # there stops the vectoriser): the samples are stored, whether any
-                        # lane is bad is one vectorised reduction, and only then are the
-                        # lanes looked at one by one
-                        for j in range(L):
-                            U[s, blk + j, 0] = KW[6 * LANES + j]
-                            U[s, blk + j, 1] = KW[7 * LANES + j]
-                            for i in range(NX):
-                                X[s, blk + j, i] = XS[i * LANES + j]
-                        some_bad = False
-                        for j in range(L):
-                            some_bad |= not lane_good(KW, XS, j, NX, sb, tb)
-                        for j in range(L if some_bad else 0):
-                            u1, u2 = KW[6 * LANES + j], KW[7 * LANES + j]
-                            good = lane_good(KW, XS, j, NX, sb, tb)
-                            if not good and status[blk + j] == OK:
-                                status[blk + j] = BAD_SAMPLE
-                                fail[blk + j] = k
-                                alive -= 1
+            # windows of K steps: the reference samples of the window, then its steps (the
+            # call out of the steps' loop, so nothing there is opaque to the compiler)
+            for k0 in range(0, steps + 1, K):
+                window(t, k0, min(K, steps + 1 - k0), h, hh, rp, RW)
+                for k in range(k0, min(k0 + K, steps + 1)):
+                    w = k - k0
+                    last = k == steps
+                    sw = s
+                    for st in range(1 if last else 4):
+                        if st == 0:
+                            c, sp, o = 0.0, 3, 0
+                        elif st == 3:
+                            c, sp, o = h, 2, 16
+                        else:
+                            c, sp, o = hh, st - 1, 8
+                        o += w * RW_COLS
+                        r1, r2, dr1, dr2 = RW[o], RW[o + 1], RW[o + 2], RW[o + 3]
+                        ddr1, ddr2 = RW[o + 4], RW[o + 5]
+                        KR = KK[sp]
+                        KW = KK[st]
+                        # the stage of every lane of the block: one vectorised loop
+                        for j in range(NL):
+                            q1 = XS[j] + c * KR[j]
+                            q2 = XS[LANES + j] + c * KR[LANES + j]
+                            v1 = XS[2 * LANES + j] + c * KR[2 * LANES + j]
+                            v2 = XS[3 * LANES + j] + c * KR[3 * LANES + j]
+                            z1, z2 = 0.0, 0.0
+                            if NZ > 0:
+                                z1 = XS[4 * LANES + j] + c * KR[4 * LANES + j]
+                                z2 = XS[5 * LANES + j] + c * KR[5 * LANES + j]
+                            s1, c1 = sincos(q1)
+                            s2, c2 = sincos(q2)
+                            c12 = c1 * c2 - s1 * s2
+                            u1, u2, dz1, dz2 = law(GB, j, r1, r2, dr1, dr2, ddr1, ddr2, q1, q2,
+                                                   v1, v2, z1, z2, c1, c2, s2, c12,
+                                                   n1, n2, n3, n4, n5, n6, n7)
+                            w1, w2 = accel_(
+                                u1 + GB[G_DIST * LANES + j], u2 + GB[(G_DIST + 1) * LANES + j],
+                                v1, v2, c1, c2, s2, c12, a1, a2, a3, a4, a5, f1, f2)
+                            KW[j] = v1
+                            KW[LANES + j] = v2
+                            KW[2 * LANES + j] = w1
+                            KW[3 * LANES + j] = w2
+                            if NZ > 0:
+                                KW[4 * LANES + j] = dz1
+                                KW[5 * LANES + j] = dz2
+                            KW[6 * LANES + j] = u1
+                            KW[7 * LANES + j] = u2
+                        if st == 0:
+                            # the sample: u, and its check (q, q̇ within ±sb — false for NaN —,
+                            # z and u finite, |u| ≤ tb), outside the vectorised loop (a branch
+                            # there stops the vectoriser): the samples are stored, whether any
+                            # lane is bad is one vectorised reduction, and only then are the
+                            # lanes looked at one by one
+                            for j in range(L):
+                                U[s, blk + j, 0] = KW[6 * LANES + j]
+                                U[s, blk + j, 1] = KW[7 * LANES + j]
                                 for i in range(NX):
-                                    XF[blk + j, i] = X[s, blk + j, i]
-                                UF[blk + j, 0] = u1
-                                UF[blk + j, 1] = u2
-                        if cr == 0 or last:
-                            s += 1
-                if last or alive == 0:
-                    break
-                K0, K1, K2, K3 = KK[0], KK[1], KK[2], KK[3]
-                finite = True  # every new state finite: the per-member check is skipped
-                for i in range(NX):
-                    for j in range(NL):
-                        o = i * LANES + j
-                        x = XS[o] + h6 * (K0[o] + 2.0 * (K1[o] + K2[o]) + K3[o])
-                        XS[o] = x
-                        finite &= abs(x) < math.inf
-                for j in range(0 if finite else L):
-                    good = True
+                                    X[s, blk + j, i] = XS[i * LANES + j]
+                            some_bad = False
+                            for j in range(L):
+                                some_bad |= not lane_good(KW, XS, j, NX, sb, tb)
+                            for j in range(L if some_bad else 0):
+                                u1, u2 = KW[6 * LANES + j], KW[7 * LANES + j]
+                                good = lane_good(KW, XS, j, NX, sb, tb)
+                                if not good and status[blk + j] == OK:
+                                    status[blk + j] = BAD_SAMPLE
+                                    fail[blk + j] = k
+                                    alive -= 1
+                                    for i in range(NX):
+                                        XF[blk + j, i] = X[s, blk + j, i]
+                                    UF[blk + j, 0] = u1
+                                    UF[blk + j, 1] = u2
+                            if cr == 0 or last:
+                                s += 1
+                    if last or alive == 0:
+                        break
+                    K0, K1, K2, K3 = KK[0], KK[1], KK[2], KK[3]
+                    finite = True  # every new state finite: the per-member check is skipped
                     for i in range(NX):
-                        good = good and abs(XS[i * LANES + j]) < math.inf
-                    if not good and status[blk + j] == OK:
-                        status[blk + j] = NONFINITE_STEP
-                        fail[blk + j] = k + 1
-                        alive -= 1
-                        for i in range(NX):  # the last finite sample
-                            XF[blk + j, i] = X[sw, blk + j, i]
-                        UF[blk + j, 0] = U[sw, blk + j, 0]
-                        UF[blk + j, 1] = U[sw, blk + j, 1]
+                        for j in range(NL):
+                            o = i * LANES + j
+                            x = XS[o] + h6 * (K0[o] + 2.0 * (K1[o] + K2[o]) + K3[o])
+                            XS[o] = x
+                            finite &= abs(x) < math.inf
+                    for j in range(0 if finite else L):
+                        good = True
+                        for i in range(NX):
+                            good = good and abs(XS[i * LANES + j]) < math.inf
+                        if not good and status[blk + j] == OK:
+                            status[blk + j] = NONFINITE_STEP
+                            fail[blk + j] = k + 1
+                            alive -= 1
+                            for i in range(NX):  # the last finite sample
+                                XF[blk + j, i] = X[sw, blk + j, i]
+                            UF[blk + j, 0] = U[sw, blk + j, 0]
+                            UF[blk + j, 1] = U[sw, blk + j, 1]
+                    if alive == 0:
+                        break
+                    cr += 1
+                    if cr == re:
+                        cr = 0
                 if alive == 0:
                     break
-                w += 1
-                cr += 1
-                if cr == re:
-                    cr = 0
 
     s = signatures()
     a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
     sig = T.void(s["reference_window_fn"], i8, i8, a1, a1, a1, a1, a2, f8, f8, i8, a3, a3, a2,
-                 a2, i1, i1, a1, a2, a1, a1, a1)
+                 a2, i1, i1, a1, a2, a1, a1)
     # the stage, the law, the dynamics and the sine/cosine inlined into it use FMAs
     return cached_jit(run, key, signature=sig, options={"fastmath": set(CONTRACT)})
 
@@ -427,10 +426,10 @@ def scratch() -> tuple[np.ndarray, ...]:
     """The work arrays of one thread of the lane loop, flat with the lane last (entry
     ``r·LANES + j`` of row ``r``, so the rows are a constant distance apart for LLVM): the
     state of the lanes of a block (6 rows), per RK4 stage its derivatives and u (4 × 8
-    rows), the gains (NG rows); the reference's (r, ṙ, r̈, r⃛) (a reference kernel writes
-    up to its order 3) and a window of its samples (:func:`reference_window`)."""
+    rows), the gains (NG rows); and a window of reference samples
+    (:func:`reference_window`)."""
     return (np.zeros(6 * LANES), np.zeros((4, 8 * LANES)), np.zeros(NG * LANES),
-            np.full(8, np.nan), np.full(WINDOW * RW_COLS, np.nan))
+            np.full(WINDOW * RW_COLS, np.nan))
 
 
 def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, t_final: float,
@@ -463,7 +462,8 @@ def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, 
         pn[:] = np.asarray(lane.nominal, float)[:7]
     ref = lane.reference
     rp = np.zeros(1) if ref is None else np.array(ref.params.rows(())[0], dtype=float)
-    loop = functools.partial(lane_loop(lane.kind, mk), reference_window(ref))
+    loop = functools.partial(lane_loop(lane.kind, mk),
+                             pointer(reference_window(ref), "reference_window"))
     out = drive(loop, t, (np.array(mk.p, dtype=float), pn, rp),
                 (G,), rows(x0, batch, (nx,)), 2, sb, tb, block=LANES, work=scratch,
                 member_major=False, record_every=record_every, reduce=reduce)
