@@ -50,10 +50,10 @@ def test_an_infinite_torque_is_caught_as_in_numpy(state_bound):
 
 
 def test_kernels_a_loop_calls_compute_as_on_their_own(monkeypatch):
-    # numba compiles a callee without flags of its own with its caller's: a reference
-    # kernel first compiled inside the lane loop's window of samples (no disk cache here:
-    # compiled in this process) gives bit for bit what it gives alone, and so does the
-    # window, at the stage times the lane loop reads
+    # numba compiles a callee without flags of its own with its caller's: the lane loop
+    # (contraction) reads its reference from a window of samples compiled on its own (no
+    # disk cache here: compiled in this process), which holds bit for bit what the
+    # reference kernel gives alone at the stage times the lane loop reads
     from numba import njit
 
     from roboctrl.kernel import cached_jit
@@ -67,11 +67,6 @@ def test_kernels_a_loop_calls_compute_as_on_their_own(monkeypatch):
     rk = law.kernel(2).lane.reference
     alone = njit(rk.fn.py_func, error_model="numpy")
     P = rk.params.rows(())[0]
-    for t in np.linspace(-0.1, 0.8, 37):
-        a, b = np.full(4 * rk.n, np.nan), np.full(4 * rk.n, np.nan)
-        rk.fn(t, P, a)
-        alone(t, P, b)
-        np.testing.assert_array_equal(a, b)
     t = np.linspace(0.0, 0.6, 301)
     h = t[-1] / 300
     RW = np.full(301 * lanes.RW_COLS, np.nan)
@@ -115,3 +110,24 @@ def test_a_pointer_is_made_once_and_typed_as_its_signature():
     np.testing.assert_array_equal(outs[0][0], outs[1][0])
     np.testing.assert_array_equal(outs[0][1], outs[1][1])
     assert np.isfinite(outs[0][0]).all() and np.abs(outs[0][0][-1, 0, :2] - Q0).max() < 0.6
+
+
+@pytest.mark.parametrize("steps", [1, 255, 256, 257, 512, 513])
+@pytest.mark.parametrize("record_every", [1, 256])
+def test_the_lane_loop_reads_its_reference_across_window_boundaries(steps, record_every,
+                                                                   monkeypatch):
+    # windows of 256 steps: a run of one step, one window, one window and the last step
+    # alone, two windows, …: the lane loop agrees with the numpy path at every stored sample
+    seen = []
+    run = lanes.run
+    monkeypatch.setattr(lanes, "run", lambda *a, **k: seen.append(1) or run(*a, **k))
+    Kp = np.array([60.0, 140.0])[:, None, None] * np.eye(2)
+    law = FeedbackLinearization(ROBOT, Kp=Kp, Kd=20.0,
+                                reference=Sinusoid(Q0, [0.4, 0.3], [3.0, 5.0], [0.2, 0.0]))
+    kw = dict(dt=1e-3, record_every=record_every)
+    fast = simulate(ROBOT, law, steps * 1e-3, Q0, **kw)
+    slow = simulate(ROBOT, law, steps * 1e-3, Q0, backend="numpy", **kw)
+    assert fast.backend == "compiled" and seen == [1]
+    np.testing.assert_array_equal(fast.t, slow.t)
+    np.testing.assert_allclose(fast.q, slow.q, rtol=1e-11, atol=1e-12)
+    np.testing.assert_allclose(fast.tau, slow.tau, rtol=1e-10, atol=1e-9)

@@ -139,16 +139,31 @@ def test_a_summary_marks_the_failed_members(backend):
 def test_chunks_with_and_without_a_failed_member_fold_alike(backend, bound, monkeypatch):
     # a chunk without a failed member is folded in compiled, one with a failed member
     # by numpy (its samples from the failure on blanked): the healthy members' summaries
-    # are the reductions of the kept full run whichever way their chunk went
+    # are the reductions of the kept full run whichever way their chunk went. Small chunks
+    # (of 32 members, or of 5 steps on the numpy path), one thread (its chunks reuse their
+    # buffers), and member 50 unstable under RK4 at this step: it fails at step 5, after
+    # the first block of steps
+    from roboctrl.simulation.result import Reduction
+
     monkeypatch.setattr(loop, "CHUNK_BYTES", 20_000)
     monkeypatch.setattr(core, "CHUNK_BYTES", 20_000)
+    monkeypatch.setenv("ROBOCTRL_NUM_THREADS", "1")
+    seen = {"fold": 0, "numpy": 0}
+    fold_in = Reduction.__call__
+
+    def spy(self, members, steps, X, U, fail):
+        seen["numpy" if np.any(fail >= 0) else "fold"] += 1
+        return fold_in(self, members, steps, X, U, fail)
+
+    monkeypatch.setattr(Reduction, "__call__", spy)
     Kp = np.full(70, 80.0)
-    Kp[50] = 1e7
+    Kp[50] = 5.7e5
     law = PD(Kp=Kp[:, None, None] * np.eye(2), Kd=10.0, q_d=[0.5, 0.5])
-    kw = dict(backend=backend, state_bound=bound, on_failure="keep")
+    kw = dict(backend=backend, state_bound=bound, torque_bound=np.inf, on_failure="keep")
     full = roboctrl.simulate(ROBOT, law, 0.3, Q0, **kw)
     s = roboctrl.simulate(ROBOT, law, 0.3, Q0, summary_only=True, **kw)
-    assert list(np.flatnonzero(s.diverged)) == [50]
+    assert seen["fold"] and seen["numpy"]
+    assert list(np.flatnonzero(s.diverged)) == [50] and s.t_diverged[50] == pytest.approx(0.005)
     good = np.arange(70) != 50
     np.testing.assert_array_equal(s.q[good], full.q[-1][good])
     np.testing.assert_array_equal(s.peak_torque()[good], full.peak_torque()[good])

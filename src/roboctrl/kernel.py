@@ -39,6 +39,7 @@ import functools
 import hashlib
 import math
 import sys
+import threading
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -214,15 +215,18 @@ _KEYLESS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 def pointer(fn: Any, kind: str) -> Any:
     """The compiled ``fn`` as a first-class function of the protocol signature ``kind``
-    (:func:`signatures`) whose machine address and numba type are made once: passed to a
-    loop compiled with that function type, it costs the loop's call ≈ 1 µs, where a
-    dispatcher costs ≈ 60 µs (two symbol lookups and its type, at every call). The loop
+    (:func:`signatures`) whose machine address and numba type are made once: a call of a
+    loop compiled with that function type takes ≈ 8 µs with it, ≈ 62 µs with the
+    dispatcher itself (whose two symbol lookups and type are made at every call). The loop
     then calls it through its C entry point, a few ns more per call than a dispatcher's
     own: for a function called rarely (the lane loop's window of reference samples), not
     for the kernels the member loop calls at every stage. ``fn`` stays alive with it."""
     made = _POINTERS.get((fn, kind))
     if made is None:
-        made = _POINTERS[(fn, kind)] = _pointer_class()(fn, signatures()[kind])
+        with _lock_of(("pointer", kind)):
+            made = _POINTERS.get((fn, kind))
+            if made is None:
+                made = _POINTERS[(fn, kind)] = _pointer_class()(fn, signatures()[kind])
     return made
 
 
@@ -277,11 +281,29 @@ _MEMO: dict[str, Any] = {}
 
 
 def memo(key: str, build: Callable[[], Any]) -> Any:
-    """``build()`` once per process for ``key`` (a :func:`kernel_key`)."""
+    """``build()`` once per process for ``key`` (a :func:`kernel_key`), also when threads
+    ask for it at once."""
     value = _MEMO.get(key)
     if value is None:
-        value = _MEMO[key] = build()
+        with _lock_of(key):
+            value = _MEMO.get(key)
+            if value is None:
+                value = _MEMO[key] = build()
     return value
+
+
+_LOCKS: dict[Any, threading.RLock] = {}
+_LOCKS_GUARD = threading.Lock()
+
+
+def _lock_of(key: Any) -> threading.RLock:
+    """The lock of one key of :func:`memo` or :func:`pointer` (one per key: a build never
+    waits for another key's)."""
+    with _LOCKS_GUARD:
+        lock = _LOCKS.get(key)
+        if lock is None:
+            lock = _LOCKS[key] = threading.RLock()
+    return lock
 
 
 def _matvec_add(A, off, x, n, out):

@@ -228,8 +228,7 @@ def reference_window(ref: Any) -> Any:
 
 
 def _build_window(ref, key):
-    # the kernel's own code inlined (a call per evaluation, its arrays passed field by
-    # field, cost a sixth of the 2R's run)
+    # the kernel's own code inlined into the window (no call per evaluation)
     ev = jit(_copy(_no_reference if ref is None else ref.fn.py_func), cache=False,
              inline="always")
 
@@ -252,8 +251,8 @@ def lane_loop(kind: str, plant: ModelKernel) -> Any:
     ``plant`` (whose key names the source of :func:`accel`): one per law kind, whatever
     the reference, which it reads from windows of samples that ``window`` (a
     :func:`reference_window`, a function-typed argument) fills once per :data:`WINDOW`
-    steps — one pointer call per window, against three direct evaluations per step before
-    (the same evaluations, the same numbers)."""
+    steps: one pointer call per window, and the reference's own evaluations at the stage
+    times (the same numbers as evaluating it in the loop)."""
     key = kernel_key(lane_loop, kind, plant)
     return memo(key, lambda: _build(kind, key))
 

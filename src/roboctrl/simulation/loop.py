@@ -292,8 +292,8 @@ def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: 
 
     def buffers(sl, T, kept=None):
         """``X``, ``U``, ``E`` for the members ``sl`` (the arrays ``kept`` when they have
-        that shape: a thread's chunks reuse theirs, and touch no fresh memory), the first
-        sample the initial state."""
+        that shape: the chunks of one call reuse theirs, and touch no fresh memory), the
+        first sample the initial state."""
         m = sl.stop - sl.start
         shape = ((m, T) if member_major else (T, m)) + (nx,)
         if kept is not None and kept[0].shape == shape:

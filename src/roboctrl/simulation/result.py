@@ -363,7 +363,9 @@ def _fold(X, U, r, t, peak, e2max, e2int, t_prev, e_prev, e_final, last):
     :math:`\\epsilon(t) = \\|r(t) - q(t)\\|^2` its maximum, its trapezoidal integral (joined
     to the member's previous sample ``t_prev``, ``e_prev`` when there is one) and, at the
     ``last`` chunk, its final value: the numpy reductions of ``Reduction.__call__``, in one
-    pass over the samples in memory order (time, then member)."""
+    pass over the samples in memory order (time, then member). The samples are finite (a
+    chunk with a failed member, whose blanked samples are NaN, is folded by numpy, whose
+    maximum keeps a NaN where this one's comparison would skip it)."""
     T, m, n, k = X.shape[0], X.shape[1], U.shape[2], r.shape[1]
     for i in range(T):
         dt = t[i] - t[i - 1] if i > 0 else 0.0
@@ -455,10 +457,12 @@ class Reduction:
         if sample is None:
             return None
         key = (len(steps), int(steps[0]), int(steps[-1]))
-        if self._samples[0] != key:
+        kept, r = self._samples  # one read: another thread may replace the pair
+        if kept != key:
             r = np.asarray(sample(steps * self.dt), dtype=float)
-            self._samples = (key, np.ascontiguousarray(r) if r.ndim == 2 else None)
-        return self._samples[1]
+            r = np.ascontiguousarray(r) if r.ndim == 2 else None
+            self._samples = (key, r)
+        return r
 
     def summary(self, batch: tuple[int, ...], n: int, **kw: Any) -> SimulationSummary:
         """The :class:`SimulationSummary` of the folded run (``kw``: its other fields)."""

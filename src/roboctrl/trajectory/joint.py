@@ -232,14 +232,29 @@ class Sinusoid(_JointReference):
 
     def evaluate(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:math:`(q_d(t), \\dot q_d(t), \\ddot q_d(t))`; at one finite float time with one
-        :math:`\\omega` and :math:`\\varphi` for all joints (a simulation's usual case), one
-        sine, one cosine and the three products of :meth:`derivatives`, without its list."""
+        :math:`\\omega` and :math:`\\varphi` for all joints (a simulation's usual case), the
+        series of :meth:`derivatives` at once, without its checks."""
         if self._common is not None and isinstance(t, float) and math.isfinite(t):
-            w, phase = self._common
-            arg = w * t + phase
-            s = math.sin(arg)
-            return self.offset + self.amplitude * s, self._scale[1] * math.cos(arg), self._scale[2] * s
+            d = self._series(*self._sincos(t), 2)
+            return d[0], d[1], d[2]
         return super().evaluate(t)
+
+    def _sincos(self, t: float) -> tuple[float, float]:
+        """:math:`\\sin` and :math:`\\cos` of :math:`\\omega t + \\varphi` at one time, when
+        every joint has the same :math:`\\omega` and :math:`\\varphi`."""
+        w, phase = self._common
+        arg = w * t + phase
+        return math.sin(arg), math.cos(arg)
+
+    def _series(self, s: float | NDArray[np.float64], c: float | NDArray[np.float64],
+                order: int) -> list[NDArray[np.float64]]:
+        """The derivatives 0 … ``order`` from the sines ``s`` and cosines ``c``:
+        :math:`o + A\\sin`, then :math:`\\pm A\\omega^k` times the cosine (odd k) or sine."""
+        out = [self.offset + self.amplitude * s]
+        for k in range(1, order + 1):
+            scale = self._scale[k] if k < 4 else self._factor(k)
+            out.append(scale * (c if k % 2 else s))
+        return out
 
     def _factor(self, k: int) -> NDArray[np.float64]:
         """:math:`A\\omega^k` with the sign of the k-th derivative (sin, cos, -sin, -cos)."""
@@ -248,17 +263,11 @@ class Sinusoid(_JointReference):
     def derivatives(self, t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
         order = check_order(order)
         if t.ndim == 0 and self._common is not None:  # one argument: one sin, one cos
-            w, phase = self._common
-            arg = w * float(t) + phase
-            s, c = math.sin(arg), math.cos(arg)
+            s, c = self._sincos(float(t))
         else:
             arg = self.omega * t[..., None] + self.phase
             s, c = np.sin(arg), np.cos(arg)
-        out = [self.offset + self.amplitude * s]
-        for k in range(1, order + 1):
-            scale = self._scale[k] if k < 4 else self._factor(k)
-            out.append(scale * (c if k % 2 else s))
-        return out
+        return self._series(s, c, order)
 
     def __repr__(self) -> str:
         return (
