@@ -294,6 +294,7 @@ def _toml(spec: dict) -> str:
     return sys.modules[name].to_toml(spec)
 
 
+@pytest.mark.slow  # fuzz: many command-line runs
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_fuzz_mutated_examples_run_through_the_command_line_cleanly(data):

@@ -32,6 +32,7 @@ def _fresh(code, cache):
     return out.stdout.split()
 
 
+@pytest.mark.slow  # two fresh processes, one compiling on an empty cache
 def test_a_compiled_example_runs_in_a_fresh_process_without_compiling(tmp_path):
     cold = _fresh(COUNT, tmp_path / "cache")
     warm = _fresh(COUNT, tmp_path / "cache")

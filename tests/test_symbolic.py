@@ -34,17 +34,6 @@ pin = pytest.importorskip("pinocchio")
 # ---------------------------------------------------------------------------------------
 # fixtures
 # ---------------------------------------------------------------------------------------
-@pytest.fixture(scope="module", autouse=True)
-def _cache(tmp_path_factory):
-    old = os.environ.get("ROBOCTRL_CACHE")
-    os.environ["ROBOCTRL_CACHE"] = str(tmp_path_factory.mktemp("symcache"))
-    yield
-    if old is None:
-        os.environ.pop("ROBOCTRL_CACHE", None)
-    else:
-        os.environ["ROBOCTRL_CACHE"] = old
-
-
 def _rpr_data() -> RobotData:
     """A general arm: a prismatic joint, DH offsets, odd twists, full inertias, oblique g."""
     rng = np.random.default_rng(7)

@@ -228,6 +228,7 @@ def test_kernel_printer_folds_constants_and_expands_powers():
         _code(sp.sqrt(x), "kernel")
 
 
+@pytest.mark.slow  # two fresh processes
 def test_a_second_process_loads_the_kernels_without_translating(tmp_path):
     """The kernel key is the same in every process, and the compiled kernels are cached
     on disk under it: a second process neither parses nor translates the text."""

@@ -165,6 +165,7 @@ def test_markdown_tables_are_well_formed(which, request):
         assert cells == header, (number, line)
 
 
+@pytest.mark.slow  # spawns worker processes
 def test_sections_in_worker_processes_give_the_same_report(tmp_path):
     """`jobs=2` runs the sections in two spawned workers; the report is the serial one
     (same sections in the same order, same rows), wall times aside."""

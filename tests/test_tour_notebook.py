@@ -11,6 +11,9 @@ nbformat = pytest.importorskip("nbformat", reason="the dev extra (nbformat, nbcl
 nbclient = pytest.importorskip("nbclient", reason="the dev extra (nbformat, nbclient, ipykernel)")
 pytest.importorskip("ipykernel", reason="the dev extra (nbformat, nbclient, ipykernel)")
 
+# a Jupyter kernel in a fresh process running every cell: with the slow tests (make test-slow)
+pytestmark = pytest.mark.slow
+
 NOTEBOOK = pathlib.Path(__file__).resolve().parent.parent / "examples" / "tour.ipynb"
 
 

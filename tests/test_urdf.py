@@ -156,10 +156,9 @@ def test_3r_equals_the_closed_form_planar_arm(rng):
                                        atol=1e-11, err_msg=meth)
 
 
-def test_ur5_equals_the_symbolic_model(rng, tmp_path, monkeypatch):
+def test_ur5_equals_the_symbolic_model(rng):
     """The 6-joint arm: Pinocchio on the shipped URDF == SymPy derivation from the DH table."""
     symbolic = pytest.importorskip("roboctrl.models.symbolic")
-    monkeypatch.setenv("ROBOCTRL_CACHE", str(tmp_path))
     sym, urdf = symbolic.derive(ur5()).numeric(), ROBOTS["ur5"]
     for q, dq, a, b in _states(rng, 6, 3):
         for meth, args in [("inertia", (q,)), ("coriolis_matrix", (q, dq)), ("gravity", (q,)),
