@@ -182,7 +182,8 @@ def test_fuzz_mutated_examples_never_traceback(data):
     except ScenarioError as exc:
         msg = str(exc)
         assert "\n" not in msg.strip()
-        key = r'([A-Za-z_][\w-]*|"(?:[^"\\]|\\.)*")'  # bare, or quoted with escapes (TOML)
+        # bare, or quoted with escapes (TOML); a long one cut, saying its length
+        key = r'([A-Za-z_][\w-]*…?|"(?:[^"\\]|\\.)*")( \(\d+ characters\))?'
         assert re.match(rf'^{key}(\.{key})*(\[\d+\])?: ', msg) \
             or msg.startswith("scenario:"), msg
         return

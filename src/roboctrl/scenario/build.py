@@ -199,10 +199,23 @@ def _key_at(text: str, offset: int) -> str:
 
 
 def _k(key) -> str:
-    """A key as it appears in a key path: bare when it is an identifier, else quoted;
-    a long key is cut (``kkkk… (100000 characters)``)."""
+    """A key as it appears in a key path: bare when it is an identifier, else quoted (JSON
+    escapes); a long key is cut, a quoted one inside its quotes, so the path still parses
+    (``kkkk… (100000 characters)``, ``"k\\u0007k…" (62 characters)``)."""
     key = str(key)
-    return elide(key if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", key) else json.dumps(key), 60)
+    if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", key):
+        return elide(key, 60)
+    quoted = json.dumps(key)
+    if len(quoted) <= 60:
+        return quoted
+    head, size = [], 0
+    for c in key:  # whole escapes only, up to 40 characters of them
+        e = json.dumps(c)[1:-1]
+        if size + len(e) > 40:
+            break
+        head.append(e)
+        size += len(e)
+    return f'"{"".join(head)}…" ({len(key)} characters)'
 
 
 def _fmt(x) -> str:
