@@ -148,21 +148,29 @@ def test_chunks_with_and_without_a_failed_member_fold_alike(backend, bound, monk
     monkeypatch.setattr(loop, "CHUNK_BYTES", 20_000)
     monkeypatch.setattr(core, "CHUNK_BYTES", 20_000)
     monkeypatch.setenv("ROBOCTRL_NUM_THREADS", "1")
-    seen = {"fold": 0, "numpy": 0}
-    fold_in = Reduction.__call__
+    seen = {"fold": 0, "numpy": 0, "loop": 0}
+    fold_in, take = Reduction.__call__, Reduction.take
 
     def spy(self, members, steps, X, U, fail):
         seen["numpy" if np.any(fail >= 0) else "fold"] += 1
         return fold_in(self, members, steps, X, U, fail)
 
+    def spy_take(self, *args):
+        seen["loop"] += 1
+        return take(self, *args)
+
     monkeypatch.setattr(Reduction, "__call__", spy)
+    monkeypatch.setattr(Reduction, "take", spy_take)
     Kp = np.full(70, 80.0)
     Kp[50] = 5.7e5
     law = PD(Kp=Kp[:, None, None] * np.eye(2), Kd=10.0, q_d=[0.5, 0.5])
     kw = dict(backend=backend, state_bound=bound, torque_bound=np.inf, on_failure="keep")
     full = roboctrl.simulate(ROBOT, law, 0.3, Q0, **kw)
     s = roboctrl.simulate(ROBOT, law, 0.3, Q0, summary_only=True, **kw)
-    assert seen["fold"] and seen["numpy"]
+    # the lane loop (bound 1e6) reduces the run itself, once; the others fold chunks both ways
+    lane = backend == "compiled" and bound == 1e6
+    assert (seen["loop"] == 1 and not seen["fold"] + seen["numpy"]) if lane else \
+        (seen["fold"] and seen["numpy"] and not seen["loop"])
     assert list(np.flatnonzero(s.diverged)) == [50] and s.t_diverged[50] == pytest.approx(0.005)
     good = np.arange(70) != 50
     np.testing.assert_array_equal(s.q[good], full.q[-1][good])
@@ -186,3 +194,34 @@ def test_a_long_batch_summary_stores_no_trajectory():
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     assert peak < 40e6 and s.final_error().max() < 1e-6
+
+
+def test_the_lane_loop_reduces_a_run_itself(monkeypatch):
+    # a 2R batch in the lane loop summarised inside the loop (Reduction.take, no chunk of
+    # samples folded) under a setpoint law (the error is the lane's q_d - q) and a tracking
+    # law (the reference samples the loop reads): the reductions of the full run, over two
+    # blocks of lanes and a partial third, members from different initial states
+    from roboctrl.simulation import lanes
+    from roboctrl.simulation.result import Reduction
+
+    taken, folded = [], []
+    take, fold_in = Reduction.take, Reduction.__call__
+    monkeypatch.setattr(Reduction, "take", lambda self, *a: (taken.append(1), take(self, *a)))
+    monkeypatch.setattr(Reduction, "__call__",
+                        lambda self, *a: (folded.append(1), fold_in(self, *a)))
+    B = 70
+    q0 = np.stack([np.linspace(0.2, 0.9, B), np.linspace(-0.5, 0.4, B)], axis=-1)
+    for law in (PD(Kp=90.0, Kd=14.0, q_d=[0.6, 0.2]),
+                FeedbackLinearization(ROBOT, Kp=100.0, Kd=20.0, reference=Sinusoid(Q0, 0.3, 2.0))):
+        assert lanes.accepts(ROBOT.kernel(), law.kernel(2), 1e6)
+        taken.clear()
+        full = roboctrl.simulate(ROBOT, law, 0.4, q0)
+        s = roboctrl.simulate(ROBOT, law, 0.4, q0, summary_only=True)
+        assert taken == [1] and not folded and s.backend == "compiled"
+        np.testing.assert_array_equal(s.q, full.q[-1])
+        np.testing.assert_array_equal(s.tau, full.tau[-1])
+        np.testing.assert_array_equal(s.peak_torque(), full.peak_torque())
+        np.testing.assert_allclose(s.max_error(), full.error_norm().max(axis=0), rtol=1e-14)
+        np.testing.assert_allclose(s.final_error(), full.final_error(), rtol=1e-14)
+        np.testing.assert_allclose(s.rms_error(), full.rms_error(), rtol=1e-12)
+        assert len(set(np.round(s.max_error(), 9))) == B  # the members differ

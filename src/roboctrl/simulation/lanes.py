@@ -265,9 +265,10 @@ def _build(kind, key):
     law = lane_law(kind)
     NZ = 2 if kind == "pid" else 0
     NX = 4 + NZ
+    SETPOINT = kind in ("pd", "pd+g")  # the error is the lane's setpoint minus q
 
-    def run(window, b0, b1, t, p, pn, rp, G, sb, tb, re, X, U, XF, UF, status, fail, XS, KK,
-            GB, RW):
+    def run(window, b0, b1, t, p, pn, rp, keep, G, RD, sb, tb, re, X, U, XF, UF, status, fail,
+            XS, KK, GB, RW, AC):
         """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time.
 
         The same closed loop, checks, status codes and recorded samples (every ``re``-th
@@ -280,6 +281,16 @@ def _build(kind, key):
         its first member and discards them. A member that fails keeps being integrated
         with its block (its status and sample are those of the first failure); a block
         whose members have all failed stops.
+
+        With ``keep`` 0 the loop stores no trajectory: slot 0 of ``X``, ``U`` (1, B, ·)
+        holds each member's latest sample, and the loop reduces every step's sample itself
+        into ``RD`` (B, 5), with :math:`\\epsilon_k = \\|r(t_k) - q_k\\|^2` against the
+        stage-0 reference samples (the lane's setpoint under PD laws): :math:`\\max_k
+        |u_{k,1}|`, :math:`\\max_k |u_{k,2}|`, :math:`\\max_k \\epsilon_k`,
+        :math:`\\sum_k \\tfrac h2(\\epsilon_{k-1} + \\epsilon_k)` and the last
+        :math:`\\epsilon_k` (the reductions of :class:`~roboctrl.simulation.result.Reduction`;
+        a failed member's are left to the caller to blank), accumulated per lane in ``AC``
+        (5 rows).
         """
         steps = t.shape[0] - 1
         h = t[steps] / steps
@@ -305,6 +316,8 @@ def _build(kind, key):
                         KK[st, i * LANES + j] = 0.0
                 for r in range(NG):
                     GB[r * LANES + j] = G[b, r]
+                for r in range(5):
+                    AC[r * LANES + j] = 0.0
             alive = L
             s = 0  # the slot of this sample
             cr = 0  # k mod re
@@ -381,7 +394,28 @@ def _build(kind, key):
                                         XF[blk + j, i] = X[s, blk + j, i]
                                     UF[blk + j, 0] = u1
                                     UF[blk + j, 1] = u2
-                            if cr == 0 or last:
+                            if keep == 0:
+                                # the reductions of the sample, every lane at once
+                                wi = hh if k > 0 else 0.0  # the trapezoid's weight
+                                for j in range(NL):
+                                    a = abs(KW[6 * LANES + j])
+                                    m = AC[j]
+                                    AC[j] = a if a > m else m
+                                    a = abs(KW[7 * LANES + j])
+                                    m = AC[LANES + j]
+                                    AC[LANES + j] = a if a > m else m
+                                    if SETPOINT:
+                                        d1 = GB[G_V1 * LANES + j] - XS[j]
+                                        d2 = GB[(G_V1 + 1) * LANES + j] - XS[LANES + j]
+                                    else:
+                                        d1 = r1 - XS[j]
+                                        d2 = r2 - XS[LANES + j]
+                                    e = d1 * d1 + d2 * d2
+                                    m = AC[2 * LANES + j]
+                                    AC[2 * LANES + j] = e if e > m else m
+                                    AC[3 * LANES + j] += wi * (e + AC[4 * LANES + j])
+                                    AC[4 * LANES + j] = e
+                            elif cr == 0 or last:
                                 s += 1
                     if last or alive == 0:
                         break
@@ -412,11 +446,15 @@ def _build(kind, key):
                         cr = 0
                 if alive == 0:
                     break
+            if keep == 0:
+                for j in range(L):
+                    for r in range(5):
+                        RD[blk + j, r] = AC[r * LANES + j]
 
     s = signatures()
     a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
-    sig = T.void(s["reference_window_fn"], i8, i8, a1, a1, a1, a1, a2, f8, f8, i8, a3, a3, a2,
-                 a2, i1, i1, a1, a2, a1, a1)
+    sig = T.void(s["reference_window_fn"], i8, i8, a1, a1, a1, a1, i8, a2, a2, f8, f8, i8, a3,
+                 a3, a2, a2, i1, i1, a1, a2, a1, a1, a1)
     # the stage, the law, the dynamics and the sine/cosine inlined into it use FMAs
     return cached_jit(run, key, signature=sig, options={"fastmath": set(CONTRACT)})
 
@@ -425,10 +463,10 @@ def scratch() -> tuple[np.ndarray, ...]:
     """The work arrays of one thread of the lane loop, flat with the lane last (entry
     ``r·LANES + j`` of row ``r``, so the rows are a constant distance apart for LLVM): the
     state of the lanes of a block (6 rows), per RK4 stage its derivatives and u (4 × 8
-    rows), the gains (NG rows); and a window of reference samples
-    (:func:`reference_window`)."""
+    rows), the gains (NG rows); a window of reference samples (:func:`reference_window`);
+    and the lanes' reductions of a run that stores no trajectory (5 rows)."""
     return (np.zeros(6 * LANES), np.zeros((4, 8 * LANES)), np.zeros(NG * LANES),
-            np.full(WINDOW * RW_COLS, np.nan))
+            np.full(WINDOW * RW_COLS, np.nan), np.zeros(5 * LANES))
 
 
 def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, t_final: float,
@@ -463,8 +501,18 @@ def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, 
     rp = np.zeros(1) if ref is None else np.array(ref.params.rows(())[0], dtype=float)
     loop = functools.partial(lane_loop(lane.kind, mk),
                              pointer(reference_window(ref), "reference_window"))
-    out = drive(loop, t, (np.array(mk.p, dtype=float), pn, rp),
-                (G,), rows(x0, batch, (nx,)), 2, sb, tb, block=LANES, work=scratch,
-                member_major=False, record_every=record_every, reduce=reduce)
+    # a run reduced on the fly is reduced inside the loop (nothing stored, no chunks): its
+    # error, if any, is a joint-space reference minus q, the reference the loop reads (or
+    # under PD laws the setpoint)
+    error = None if reduce is None else reduce.error
+    inside = reduce is not None and (error is None or getattr(error, "reference", None)
+                                     is not None)
+    RD = np.zeros((B, 5))
+    out = drive(loop, t, (np.array(mk.p, dtype=float), pn, rp, 0 if inside else 1),
+                (G, RD), rows(x0, batch, (nx,)), 2, sb, tb, block=LANES, work=scratch,
+                member_major=False, record_every=record_every,
+                reduce=None if inside else reduce, last_only=inside)
+    if inside:
+        reduce.take(out.pop("x")[0], out.pop("u")[0], RD, out["fail"])
     out["batch"] = batch
     return out

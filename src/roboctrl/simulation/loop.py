@@ -268,7 +268,7 @@ def stored_steps(steps: int, record_every: int) -> NDArray[np.int64]:
 def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: np.ndarray,
           n: int, sb: float, tb: float, *, block: int, work: Callable[[], tuple],
           member_major: bool, record_every: int = 1, reduce: Callable | None = None,
-          extra: int = 0) -> dict[str, Any]:
+          extra: int = 0, last_only: bool = False) -> dict[str, Any]:
     """Run a compiled loop ``loop(b0, b1, t, *consts, *members, sb, tb, re, X, U, XF, UF,
     status, fail, *work)`` over the members of ``x0`` (B, nx) in threads (chunks of
     multiples of ``block``); the raw result dict of :func:`roboctrl.simulate`.
@@ -280,7 +280,9 @@ def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: 
     ``reduce(members_slice, steps, X, U, fail)`` (time-major views) folds each chunk in.
     With ``extra`` the loop also takes ``E`` (``extra`` further signals of every stored
     sample, laid out as ``X``) and ``S`` (B, n) after ``fail``; they come back as ``e``
-    (time-major; not with ``reduce``) and ``saturated_time``.
+    (time-major; not with ``reduce``) and ``saturated_time``. With ``last_only`` (a loop
+    that reduces its run itself) ``X``, ``U`` hold one sample, each member's latest, and
+    come back as ``x``, ``u`` (1, B, ·); the steps are those of a reduced run.
     """
     B, nx = x0.shape
     steps = t.shape[0] - 1
@@ -310,10 +312,10 @@ def drive(loop: Any, t: NDArray[np.float64], consts: tuple, members: tuple, x0: 
     def tmajor(a):
         return a.transpose(1, 0, 2) if member_major else a
 
-    ks = stored_steps(steps, 1 if reduce is not None else record_every)
+    ks = stored_steps(steps, 1 if reduce is not None or last_only else record_every)
     t0 = _time.perf_counter()
     if reduce is None:
-        X, U, E = buffers(slice(0, B), len(ks))
+        X, U, E = buffers(slice(0, B), 1 if last_only else len(ks))
         in_threads(B, block, work, lambda b0, b1, w: loop(
             b0, b1, t, *consts, *members, sb, tb, record_every, X, U, XF, UF, status, fail,
             *more(slice(0, B), E), *w))

@@ -464,6 +464,21 @@ class Reduction:
             self._samples = (key, r)
         return r
 
+    def take(self, x: NDArray[np.float64], u: NDArray[np.float64],
+             folded: NDArray[np.float64], fail: NDArray[np.int64]) -> None:
+        """The reductions of a loop that folded the whole run in itself: every member's
+        final sample ``x`` (B, nx), ``u`` (B, n) and ``folded`` (B, n + 3): the peak
+        :math:`|u_i|`, then the maximum, trapezoidal integral and final value of
+        :math:`\\|e\\|^2`, over every step. A failed member (``fail`` ≥ 0) gets NaN in all
+        of them, as its samples from the failure on count as NaN."""
+        n = self.u.shape[1]
+        self.x[:], self.u[:], self.peak[:] = x, u, folded[:, :n]
+        for i, k in enumerate(("max", "int", "final")):
+            self.e2[k][:] = folded[:, n + i]
+        bad = fail >= 0
+        for a in (self.x, self.u, self.peak, *self.e2.values()):
+            a[bad] = np.nan
+
     def summary(self, batch: tuple[int, ...], n: int, **kw: Any) -> SimulationSummary:
         """The :class:`SimulationSummary` of the folded run (``kw``: its other fields)."""
         x = self.x.reshape(batch + self.x.shape[-1:])
