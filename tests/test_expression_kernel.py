@@ -142,6 +142,7 @@ print("sympy" in sys.modules)
 """
 
 
+@pytest.mark.slow  # fresh processes
 def test_a_warm_cache_builds_the_reference_and_its_kernel_without_sympy(tmp_path):
     env = dict(os.environ, ROBOCTRL_CACHE=str(tmp_path / "cache"),
                NUMBA_CACHE_DIR=str(tmp_path / "numba"))

@@ -306,6 +306,7 @@ def test_xarray_and_distribution_plot(robot, law):
     assert s["samples"] == 12 and s["diverged_fraction"] == 0.0
 
 
+@pytest.mark.slow  # a fresh process
 def test_study_plots_never_import_pyplot():
     """In a fresh interpreter (python-control, imported by other tests, loads pyplot)."""
     import subprocess
@@ -402,6 +403,7 @@ def test_killed_worker_still_returns_every_sample(robot, law):
     pd.testing.assert_frame_equal(res.frame.drop(columns="slow"), local)
 
 
+@pytest.mark.slow  # a pool of spawned processes
 def test_local_process_pool_identical(robot, law):
     local = sweep(robot, law, **_mc_kw()).frame
 

@@ -517,6 +517,7 @@ def test_from_robot_data_is_derive():
         derive(planar_2r()).coefficients
 
 
+@pytest.mark.slow  # fresh processes
 def test_second_process_does_not_derive(tmp_path):
     script = textwrap.dedent("""
         import numpy as np
