@@ -391,6 +391,21 @@ def test_dh_kinematics_jacobian_by_finite_differences_and_against_closed_form():
                                [np.cos(0.3) + np.cos(-0.4), np.sin(0.3) + np.sin(-0.4)])
 
 
+def test_dh_kinematics_keeps_the_last_frames_without_sharing_them():
+    # pose and Jacobian at one q share the frames of the last q asked for: a caller that
+    # writes into a returned pose changes neither the kept frames nor the next answer
+    arm = DHKinematics(ur5())
+    q = np.array([0.1, -0.7, 0.4, 1.2, -0.3, 0.5])
+    T = arm.pose(q)
+    T0 = T.copy()
+    T[:] = 0.0
+    np.testing.assert_array_equal(arm.pose(q), T0)
+    J = arm.geometric_jacobian(q)
+    np.testing.assert_array_equal(arm.geometric_jacobian(q.copy()), J)
+    assert not np.array_equal(arm.pose(q + 0.1), T0)  # a new q: new frames
+    np.testing.assert_array_equal(arm.pose(q), T0)
+
+
 def test_dh_kinematics_agrees_with_pinocchio():
     URDFRobot = pytest.importorskip("roboctrl.models.urdf").URDFRobot
     pin_arm, dh_arm = URDFRobot.builtin("ur5"), DHKinematics(ur5())

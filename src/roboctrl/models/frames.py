@@ -18,6 +18,8 @@ origins is the arm, the joints sit on the origins of the frames before the last.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -25,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ModelError
 
-__all__ = ["joint_frames", "dh_frames"]
+__all__ = ["joint_frames", "dh_frames", "dh_chain"]
 
 
 def _planar(points: np.ndarray) -> np.ndarray:
@@ -59,13 +61,37 @@ def dh_frames(model: Any, q: ArrayLike, **values: float) -> NDArray[np.float64]:
             if missing:
                 raise ModelError(f"values: give numbers for {missing} (DH row {i + 1}, {name})")
             num[i, name] = float(e.subs({x: subs[str(x)] for x in e.free_symbols}))
+    return dh_chain([(r.kind == "R", num[i, "a"], float(r.cos_alpha), float(r.sin_alpha),
+                      num[i, "d"], float(r.cos_theta), float(r.sin_theta))
+                     for i, r in enumerate(model.rows)], q)
+
+
+def dh_chain(rows: Sequence[tuple[bool, float, float, float, float, float, float]],
+             q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:math:`{}^0T_0 = I, {}^0T_1 = A_1, \\dots, {}^0T_n = A_1 \\cdots A_n`, ``(..., n + 1,
+    4, 4)``, of a standard DH chain at ``q`` (..., n): :math:`A_i = R_z(\\theta_i)\\,T_z(d_i)
+    \\,T_x(a_i)\\,R_x(\\alpha_i)` (Siciliano et al., *Robotics*, eq. 2.52), row ``i`` the
+    numbers ``(revolute, a, cos α, sin α, d, cos θ, sin θ)``, :math:`q_i` added to
+    :math:`\\theta_i` (as :math:`\\cos(q_i + \\theta_i) = \\cos q_i \\cos\\theta_i - \\sin q_i
+    \\sin\\theta_i`) or to :math:`d_i`. One configuration (``q`` of one axis) is built from
+    floats, a batch with array operations."""
+    if q.ndim == 1:
+        T = np.eye(4)
+        out = [T]
+        for (rev, a, ca, sa, d, ct0, st0), qi in zip(rows, q.tolist()):
+            if rev:
+                cq, sq = math.cos(qi), math.sin(qi)
+                ct, st = cq * ct0 - sq * st0, sq * ct0 + cq * st0
+            else:
+                ct, st, d = ct0, st0, qi + d
+            T = T @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
+                              [0.0, sa, ca, d], [0.0, 0.0, 0.0, 1.0]])
+            out.append(T)
+        return np.stack(out)
     T = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4)).copy()
     out = [T.copy()]
-    for i, r in enumerate(model.rows):
-        ct0, st0 = float(r.cos_theta), float(r.sin_theta)
-        ca, sa = float(r.cos_alpha), float(r.sin_alpha)
-        a, d = num[i, "a"], num[i, "d"]
-        if r.kind == "R":
+    for i, (rev, a, ca, sa, d, ct0, st0) in enumerate(rows):
+        if rev:
             cq, sq = np.cos(q[..., i]), np.sin(q[..., i])
             ct, st, dd = cq * ct0 - sq * st0, sq * ct0 + cq * st0, np.full(q.shape[:-1], d)
         else:

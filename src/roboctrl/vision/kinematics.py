@@ -8,6 +8,7 @@ origin, in the base frame). Any model with these two members can carry the camer
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -16,23 +17,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_vector
 from ..errors import ModelError
+from ..models.frames import dh_chain
 
 if TYPE_CHECKING:
     from ..models.robots import RobotData
 
 __all__ = ["DHKinematics"]
-
-
-def _dh(a, alpha, d, theta) -> np.ndarray:
-    """:math:`\\mathrm{Rot}_z(\\theta)\\mathrm{Trans}_z(d)\\mathrm{Trans}_x(a)\\mathrm{Rot}_x(\\alpha)`."""
-    ct, st = np.cos(theta), np.sin(theta)
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    T = np.zeros(np.shape(theta) + (4, 4))
-    T[..., 0, 0], T[..., 0, 1], T[..., 0, 2], T[..., 0, 3] = ct, -st * ca, st * sa, a * ct
-    T[..., 1, 0], T[..., 1, 1], T[..., 1, 2], T[..., 1, 3] = st, ct * ca, -ct * sa, a * st
-    T[..., 2, 1], T[..., 2, 2], T[..., 2, 3] = sa, ca, d
-    T[..., 3, 3] = 1.0
-    return T
 
 
 @dataclass(frozen=True)
@@ -57,28 +47,33 @@ class DHKinematics:
         dh = getattr(self.data, "dh", None)
         if not dh:
             raise ModelError(f"data: expected a RobotData with a DH table, got {self.data!r}")
+        # the numbers of each row for dh_chain, and the frames of the last q asked for
+        # (pose and Jacobian are asked for at the same q, one after the other)
+        rows = tuple((row.joint_type == "R", float(row.a), math.cos(row.alpha),
+                      math.sin(row.alpha), float(row.d), math.cos(row.theta),
+                      math.sin(row.theta)) for row in dh)
+        object.__setattr__(self, "_rows", rows)
+        object.__setattr__(self, "_last", (None, None))
 
     @property
     def n(self) -> int:
         return len(self.data.dh)
 
     def _frames(self, q) -> np.ndarray:
-        """Frames 0..n in the base frame, shape ``(n+1, ..., 4, 4)``."""
+        """Frames 0..n in the base frame, shape ``(..., n+1, 4, 4)`` (read-only: the frames
+        of the last ``q`` are kept for the next call)."""
         q = as_vector("q", q, self.n)
-        T = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4)).copy()
-        out = [T]
-        for i, row in enumerate(self.data.dh):
-            if row.joint_type == "R":
-                A = _dh(row.a, row.alpha, row.d, q[..., i] + row.theta)
-            else:
-                A = _dh(row.a, row.alpha, q[..., i] + row.d, np.full(q.shape[:-1], row.theta))
-            T = T @ A
-            out.append(T)
-        return np.stack(out)
+        key = (q.shape, q.tobytes())
+        kept, F = self._last  # one read: another thread may replace the pair
+        if kept != key:
+            F = dh_chain(self._rows, q)
+            F.flags.writeable = False
+            object.__setattr__(self, "_last", (key, F))
+        return F
 
     def pose(self, q: ArrayLike) -> NDArray[np.float64]:
         """Pose ``(..., 4, 4)`` of the last DH frame in the base frame."""
-        return self._frames(q)[-1]
+        return self._frames(q)[..., -1, :, :].copy()
 
     def geometric_jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """:math:`J(q)` ``(..., 6, n)``: :math:`[v; \\omega] = J\\dot q`, base frame.
@@ -87,12 +82,8 @@ class DHKinematics:
         or :math:`[z_{i-1}; 0]` (prismatic).
         """
         F = self._frames(q)
-        pn = F[-1][..., :3, 3]
-        cols = []
-        for i, row in enumerate(self.data.dh):
-            z, p = F[i][..., :3, 2], F[i][..., :3, 3]
-            if row.joint_type == "R":
-                cols.append(np.concatenate([np.cross(z, pn - p), z], axis=-1))
-            else:
-                cols.append(np.concatenate([z, np.zeros_like(z)], axis=-1))
-        return np.stack(cols, axis=-1)
+        z, p = F[..., :-1, :3, 2], F[..., :-1, :3, 3]  # (..., n, 3)
+        rev = np.array([r[0] for r in self._rows])[:, None]
+        v = np.where(rev, np.cross(z, F[..., -1:, :3, 3] - p), z)
+        w = np.where(rev, z, 0.0)
+        return np.swapaxes(np.concatenate([v, w], axis=-1), -1, -2)
