@@ -196,7 +196,8 @@ def test_a_long_batch_summary_stores_no_trajectory():
     assert peak < 40e6 and s.final_error().max() < 1e-6
 
 
-def test_the_lane_loop_reduces_a_run_itself(monkeypatch):
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_the_lane_loop_reduces_a_run_itself(monkeypatch, threads):
     # a 2R batch in the lane loop summarised inside the loop (Reduction.take, no chunk of
     # samples folded) under a setpoint law (the error is the lane's q_d - q) and a tracking
     # law (the reference samples the loop reads): the reductions of the full run, over two
@@ -204,6 +205,7 @@ def test_the_lane_loop_reduces_a_run_itself(monkeypatch):
     from roboctrl.simulation import lanes
     from roboctrl.simulation.result import Reduction
 
+    monkeypatch.setenv("ROBOCTRL_NUM_THREADS", threads)
     taken, folded = [], []
     take, fold_in = Reduction.take, Reduction.__call__
     monkeypatch.setattr(Reduction, "take", lambda self, *a: (taken.append(1), take(self, *a)))
@@ -225,3 +227,24 @@ def test_the_lane_loop_reduces_a_run_itself(monkeypatch):
         np.testing.assert_allclose(s.final_error(), full.final_error(), rtol=1e-14)
         np.testing.assert_allclose(s.rms_error(), full.rms_error(), rtol=1e-12)
         assert len(set(np.round(s.max_error(), 9))) == B  # the members differ
+
+
+def test_a_lane_loop_summary_blanks_a_member_whose_step_turned_non_finite():
+    # Kp = 1e200: the first RK4 step of member 3 overflows (NONFINITE_STEP at step 1); its
+    # final sample and every reduction are NaN, and its recorded failure is the initial
+    # sample, as in the stored run; the others are the full run's reductions
+    Kp = np.full(40, 80.0)
+    Kp[3] = 1e200
+    law = PD(Kp=Kp[:, None, None] * np.eye(2), Kd=10.0, q_d=[0.5, 0.5])
+    kw = dict(torque_bound=np.inf, on_failure="keep")
+    full = roboctrl.simulate(ROBOT, law, 0.2, Q0, **kw)
+    s = roboctrl.simulate(ROBOT, law, 0.2, Q0, summary_only=True, **kw)
+    assert s.backend == full.backend == "compiled"
+    assert list(np.flatnonzero(s.diverged)) == [3] and s.t_diverged[3] == full.t_diverged[3]
+    assert s.warnings == full.warnings
+    for a in (s.q[3], s.tau[3], s.peak_torque()[3], [s.max_error()[3]], [s.final_error()[3]],
+              [s.rms_error()[3]]):
+        assert np.isnan(a).all()
+    good = np.arange(40) != 3
+    np.testing.assert_array_equal(s.q[good], full.q[-1][good])
+    np.testing.assert_allclose(s.rms_error()[good], full.rms_error()[good], rtol=1e-12)

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 import scipy.linalg
 
 from roboctrl.errors import DimensionError, ModelError, ParameterError, SimulationError
+from roboctrl.models.frames import dh_chain
 from roboctrl.models.robots import planar_2r, ur5
 from roboctrl.vision import (
     IBVS,
@@ -404,6 +407,17 @@ def test_dh_kinematics_keeps_the_last_frames_without_sharing_them():
     np.testing.assert_array_equal(arm.geometric_jacobian(q.copy()), J)
     assert not np.array_equal(arm.pose(q + 0.1), T0)  # a new q: new frames
     np.testing.assert_array_equal(arm.pose(q), T0)
+    q[0] += 0.2  # the caller's array changed in place: new frames too
+    assert not np.array_equal(arm.pose(q), T0)
+    arm.pose(np.zeros((1000, 6)))  # a batch is not kept (nor pickled with the arm)
+    assert arm._last[1].shape == (7, 4, 4)
+    back = pickle.loads(pickle.dumps(arm))
+    assert back == arm and back._last == (None, None)
+    np.testing.assert_array_equal(back.pose(q), arm.pose(q))
+    J = arm.geometric_jacobian(np.zeros((3, 6)))
+    assert J.shape == (3, 6, 6) and J.flags.c_contiguous
+    with pytest.raises(ModelError, match="q: expected 6 joint values"):
+        dh_chain(arm._rows, np.zeros(5))
 
 
 def test_dh_kinematics_agrees_with_pinocchio():

@@ -75,6 +75,9 @@ def dh_chain(rows: Sequence[tuple[bool, float, float, float, float, float, float
     :math:`\\theta_i` (as :math:`\\cos(q_i + \\theta_i) = \\cos q_i \\cos\\theta_i - \\sin q_i
     \\sin\\theta_i`) or to :math:`d_i`. One configuration (``q`` of one axis) is built from
     floats, a batch with array operations."""
+    if q.shape[-1:] != (len(rows),):
+        raise ModelError(f"q: expected {len(rows)} joint values in the last axis, got shape "
+                         f"{q.shape}")
     if q.ndim == 1:
         T = np.eye(4)
         out = [T]

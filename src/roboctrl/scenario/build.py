@@ -201,7 +201,8 @@ def _key_at(text: str, offset: int) -> str:
 def _k(key) -> str:
     """A key as it appears in a key path: bare when it is an identifier, else quoted (JSON
     escapes); a long key is cut, a quoted one inside its quotes, so the path still parses
-    (``kkkk… (100000 characters)``, ``"k\\u0007k…" (62 characters)``)."""
+    (``kkkk… (100000 characters)``; ``"\\u0007\\u0007…" (30 characters)``: up to 40
+    characters of whole escapes)."""
     key = str(key)
     if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", key):
         return elide(key, 60)

@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -30,6 +29,9 @@ from numpy.typing import ArrayLike
 from ..kernel import LawKernel, ModelKernel, _copy, cached_jit, jit, kernel_key, memo, pointer, signatures
 from ..models.planar2r import accel
 from .loop import BAD_SAMPLE, CONTRACT, NONFINITE_STEP, OK, drive, grid, rows
+
+if TYPE_CHECKING:
+    from .result import Reduction
 
 __all__ = ["LANES", "LANE_ANGLE_MAX", "lane_sincos", "accepts", "run"]
 
@@ -471,7 +473,7 @@ def scratch() -> tuple[np.ndarray, ...]:
 
 def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, t_final: float,
         dt: float, sb: float, tb: float, *, record_every: int = 1,
-        reduce: Callable | None = None) -> dict[str, Any]:
+        reduce: Reduction | None = None) -> dict[str, Any]:
     """Run the closed loop in the lane loop (see :func:`accepts`); the raw result dict of
     :func:`~roboctrl.simulation.loop.drive`, with the run's ``batch`` shape."""
     lane = lk.lane

@@ -402,7 +402,8 @@ class Reduction:
     from several threads at once. A chunk without a failed member, under a joint-space
     reference shared by every member (``error.reference(t)``, its samples computed once
     for the chunks' common steps), is folded in by one compiled pass (:func:`_fold`);
-    the others by numpy.
+    the others by numpy. A loop that reduces the whole run itself (the 2R lane loop) hands
+    over its reductions at once instead (:meth:`take`).
     """
 
     def __init__(self, B: int, nx: int, n: int, steps: int, dt: float,

@@ -47,8 +47,8 @@ class DHKinematics:
         dh = getattr(self.data, "dh", None)
         if not dh:
             raise ModelError(f"data: expected a RobotData with a DH table, got {self.data!r}")
-        # the numbers of each row for dh_chain, and the frames of the last q asked for
-        # (pose and Jacobian are asked for at the same q, one after the other)
+        # the numbers of each row for dh_chain, and the frames of the last configuration
+        # asked for (pose and Jacobian are asked for at the same q, one after the other)
         rows = tuple((row.joint_type == "R", float(row.a), math.cos(row.alpha),
                       math.sin(row.alpha), float(row.d), math.cos(row.theta),
                       math.sin(row.theta)) for row in dh)
@@ -59,11 +59,16 @@ class DHKinematics:
     def n(self) -> int:
         return len(self.data.dh)
 
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_last": (None, None)}  # not the kept frames
+
     def _frames(self, q) -> np.ndarray:
-        """Frames 0..n in the base frame, shape ``(..., n+1, 4, 4)`` (read-only: the frames
-        of the last ``q`` are kept for the next call)."""
+        """Frames 0..n in the base frame, shape ``(..., n+1, 4, 4)``; those of the last
+        single configuration are kept (read-only) for the next call."""
         q = as_vector("q", q, self.n)
-        key = (q.shape, q.tobytes())
+        if q.ndim != 1:  # a batch: computed, not kept
+            return dh_chain(self._rows, q)
+        key = q.tobytes()
         kept, F = self._last  # one read: another thread may replace the pair
         if kept != key:
             F = dh_chain(self._rows, q)
@@ -86,4 +91,4 @@ class DHKinematics:
         rev = np.array([r[0] for r in self._rows])[:, None]
         v = np.where(rev, np.cross(z, F[..., -1:, :3, 3] - p), z)
         w = np.where(rev, z, 0.0)
-        return np.swapaxes(np.concatenate([v, w], axis=-1), -1, -2)
+        return np.ascontiguousarray(np.swapaxes(np.concatenate([v, w], axis=-1), -1, -2))
