@@ -117,7 +117,9 @@ def lane_sincos(x: float) -> tuple[float, float]:
 def _compiled():
     return memo("roboctrl.simulation.lanes", lambda: {
         "sincos": _jit_inline(_lane_sincos), "accel": _jit_inline(accel),
-        "good": _jit_inline(_lane_good)})
+        "good": _jit_inline(_lane_good),
+        # called, not inlined: compiled once for every law kind
+        "reduce": jit(_lane_reduce, fastmath=set(CONTRACT))})
 
 
 def accepts(mk: ModelKernel, lk: LawKernel, state_bound: float) -> bool:
@@ -206,6 +208,35 @@ def _lane_good(KW, XS, j, NX, sb, tb):
     return good
 
 
+def _lane_reduce(KW, XS, GB, RD, blk, L, r1, r2, wi, setpoint):
+    """Fold the sample of lanes ``0 … L-1`` (members ``blk …``) into their reductions, the
+    columns ``blk + j`` of ``RD`` (5, B), zero at the start (see the lane loop):
+    :math:`\\max |u_1|`, :math:`\\max |u_2|`, :math:`\\max \\epsilon`, the trapezoid
+    :math:`w_i(\\epsilon + \\epsilon_{prev})` added to the integral (``wi`` = h/2, 0 at the
+    first sample) and :math:`\\epsilon_{prev} = \\epsilon`, with :math:`\\epsilon = \\|r -
+    q\\|^2`, ``r`` the reference sample ``(r1, r2)`` or, with ``setpoint``, the lane's
+    setpoint (row ``G_V1`` of ``GB``)."""
+    for j in range(L):
+        b = blk + j
+        a = abs(KW[6 * LANES + j])
+        m = RD[0, b]
+        RD[0, b] = a if a > m else m
+        a = abs(KW[7 * LANES + j])
+        m = RD[1, b]
+        RD[1, b] = a if a > m else m
+        if setpoint:
+            d1 = GB[G_V1 * LANES + j] - XS[j]
+            d2 = GB[(G_V1 + 1) * LANES + j] - XS[LANES + j]
+        else:
+            d1 = r1 - XS[j]
+            d2 = r2 - XS[LANES + j]
+        e = d1 * d1 + d2 * d2
+        m = RD[2, b]
+        RD[2, b] = e if e > m else m
+        RD[3, b] += wi * (e + RD[4, b])
+        RD[4, b] = e
+
+
 def _no_reference(t, P, out):
     for i in range(8):
         out[i] = 0.0
@@ -263,14 +294,14 @@ def _build(kind, key):
     from numba import types as T
 
     fns = _compiled()
-    sincos, accel_, lane_good = fns["sincos"], fns["accel"], fns["good"]
+    sincos, accel_, lane_good, reduce_ = fns["sincos"], fns["accel"], fns["good"], fns["reduce"]
     law = lane_law(kind)
     NZ = 2 if kind == "pid" else 0
     NX = 4 + NZ
     SETPOINT = kind in ("pd", "pd+g")  # the error is the lane's setpoint minus q
 
-    def run(window, b0, b1, t, p, pn, rp, keep, G, RD, sb, tb, re, X, U, XF, UF, status, fail,
-            XS, KK, GB, RW, AC):
+    def run(window, b0, b1, t, p, pn, rp, keep, RD, G, sb, tb, re, X, U, XF, UF, status, fail,
+            XS, KK, GB, RW):
         """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time.
 
         The same closed loop, checks, status codes and recorded samples (every ``re``-th
@@ -286,13 +317,12 @@ def _build(kind, key):
 
         With ``keep`` 0 the loop stores no trajectory: slot 0 of ``X``, ``U`` (1, B, ·)
         holds each member's latest sample, and the loop reduces every step's sample itself
-        into ``RD`` (B, 5), with :math:`\\epsilon_k = \\|r(t_k) - q_k\\|^2` against the
-        stage-0 reference samples (the lane's setpoint under PD laws): :math:`\\max_k
+        into the columns of ``RD`` (5, B), with :math:`\\epsilon_k = \\|r(t_k) - q_k\\|^2`
+        against the stage-0 reference samples (the lane's setpoint under PD laws): :math:`\\max_k
         |u_{k,1}|`, :math:`\\max_k |u_{k,2}|`, :math:`\\max_k \\epsilon_k`,
         :math:`\\sum_k \\tfrac h2(\\epsilon_{k-1} + \\epsilon_k)` and the last
         :math:`\\epsilon_k` (the reductions of :class:`~roboctrl.simulation.result.Reduction`;
-        a failed member's are left to the caller to blank), accumulated per lane in ``AC``
-        (5 rows).
+        a failed member's are left to the caller to blank).
         """
         steps = t.shape[0] - 1
         h = t[steps] / steps
@@ -318,8 +348,6 @@ def _build(kind, key):
                         KK[st, i * LANES + j] = 0.0
                 for r in range(NG):
                     GB[r * LANES + j] = G[b, r]
-                for r in range(5):
-                    AC[r * LANES + j] = 0.0
             alive = L
             s = 0  # the slot of this sample
             cr = 0  # k mod re
@@ -396,27 +424,9 @@ def _build(kind, key):
                                         XF[blk + j, i] = X[s, blk + j, i]
                                     UF[blk + j, 0] = u1
                                     UF[blk + j, 1] = u2
-                            if keep == 0:
-                                # the reductions of the sample, every lane at once
-                                wi = hh if k > 0 else 0.0  # the trapezoid's weight
-                                for j in range(NL):
-                                    a = abs(KW[6 * LANES + j])
-                                    m = AC[j]
-                                    AC[j] = a if a > m else m
-                                    a = abs(KW[7 * LANES + j])
-                                    m = AC[LANES + j]
-                                    AC[LANES + j] = a if a > m else m
-                                    if SETPOINT:
-                                        d1 = GB[G_V1 * LANES + j] - XS[j]
-                                        d2 = GB[(G_V1 + 1) * LANES + j] - XS[LANES + j]
-                                    else:
-                                        d1 = r1 - XS[j]
-                                        d2 = r2 - XS[LANES + j]
-                                    e = d1 * d1 + d2 * d2
-                                    m = AC[2 * LANES + j]
-                                    AC[2 * LANES + j] = e if e > m else m
-                                    AC[3 * LANES + j] += wi * (e + AC[4 * LANES + j])
-                                    AC[4 * LANES + j] = e
+                            if keep == 0:  # the sample's reductions, every lane at once
+                                reduce_(KW, XS, GB, RD, blk, L, r1, r2,
+                                        hh if k > 0 else 0.0, SETPOINT)
                             elif cr == 0 or last:
                                 s += 1
                     if last or alive == 0:
@@ -448,15 +458,11 @@ def _build(kind, key):
                         cr = 0
                 if alive == 0:
                     break
-            if keep == 0:
-                for j in range(L):
-                    for r in range(5):
-                        RD[blk + j, r] = AC[r * LANES + j]
 
     s = signatures()
     a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
     sig = T.void(s["reference_window_fn"], i8, i8, a1, a1, a1, a1, i8, a2, a2, f8, f8, i8, a3,
-                 a3, a2, a2, i1, i1, a1, a2, a1, a1, a1)
+                 a3, a2, a2, i1, i1, a1, a2, a1, a1)
     # the stage, the law, the dynamics and the sine/cosine inlined into it use FMAs
     return cached_jit(run, key, signature=sig, options={"fastmath": set(CONTRACT)})
 
@@ -465,10 +471,10 @@ def scratch() -> tuple[np.ndarray, ...]:
     """The work arrays of one thread of the lane loop, flat with the lane last (entry
     ``r·LANES + j`` of row ``r``, so the rows are a constant distance apart for LLVM): the
     state of the lanes of a block (6 rows), per RK4 stage its derivatives and u (4 × 8
-    rows), the gains (NG rows); a window of reference samples (:func:`reference_window`);
-    and the lanes' reductions of a run that stores no trajectory (5 rows)."""
+    rows), the gains (NG rows); and a window of reference samples
+    (:func:`reference_window`)."""
     return (np.zeros(6 * LANES), np.zeros((4, 8 * LANES)), np.zeros(NG * LANES),
-            np.full(WINDOW * RW_COLS, np.nan), np.zeros(5 * LANES))
+            np.full(WINDOW * RW_COLS, np.nan))
 
 
 def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, t_final: float,
@@ -509,12 +515,12 @@ def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, 
     error = None if reduce is None else reduce.error
     inside = reduce is not None and (error is None or getattr(error, "reference", None)
                                      is not None)
-    RD = np.zeros((B, 5))
-    out = drive(loop, t, (np.array(mk.p, dtype=float), pn, rp, 0 if inside else 1),
-                (G, RD), rows(x0, batch, (nx,)), 2, sb, tb, block=LANES, work=scratch,
+    RD = np.zeros((5, B if inside else 1))  # (written by absolute member index: no chunks)
+    out = drive(loop, t, (np.array(mk.p, dtype=float), pn, rp, 0 if inside else 1, RD),
+                (G,), rows(x0, batch, (nx,)), 2, sb, tb, block=LANES, work=scratch,
                 member_major=False, record_every=record_every,
                 reduce=None if inside else reduce, last_only=inside)
     if inside:
-        reduce.take(out.pop("x")[0], out.pop("u")[0], RD, out["fail"])
+        reduce.take(out.pop("x")[0], out.pop("u")[0], RD.T, out["fail"])
     out["batch"] = batch
     return out
