@@ -98,12 +98,13 @@ def test_a_pointer_is_made_once_and_typed_as_its_signature():
     mk = ROBOT.kernel()
     loop = lanes.lane_loop(law.kernel(2).lane.kind, mk)
     outs = []
+    reduce_ = pointer(lanes._compiled()["reduce"], "lane_reduce")
     for fn in (p, window):  # the loop called through the pointer and through the dispatcher
         X, U = np.zeros((41, 1, 4)), np.zeros((41, 1, 2))
         X[0, 0] = [0.3, 0.6, 0.0, 0.0]
         G = np.zeros((1, lanes.NG))
         G[0, :4], G[0, 4:8] = [100.0, 0, 0, 100.0], [20.0, 0, 0, 20.0]
-        loop(fn, 0, 1, t, np.array(mk.p, float), np.array(mk.p[:7], float), P, 1,
+        loop(fn, reduce_, 0, 1, t, np.array(mk.p, float), np.array(mk.p[:7], float), P, 1,
              np.zeros((5, 1)), G, 1e6, np.inf, 1, X, U, np.zeros((1, 4)), np.zeros((1, 2)),
              np.zeros(1, np.int64), np.zeros(1, np.int64), *lanes.scratch())
         outs.append((X, U))

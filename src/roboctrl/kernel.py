@@ -162,7 +162,8 @@ def signatures() -> dict[str, Any]:
     function pointers (one compiled loop for every law and plant of the protocol):
     ``"law"`` (``fn(t, q, dq, z, P, u, dz, w)``), ``"forward_dynamics"`` (``(q, dq, tau, p,
     ddq, w, share)``), ``"reference"`` (``fn(t, P, out)``), the lane loop's
-    ``"reference_window"`` (:func:`roboctrl.simulation.lanes.reference_window`), the
+    ``"reference_window"`` (:func:`roboctrl.simulation.lanes.reference_window`) and
+    ``"lane_reduce"`` (its reduction of a summarised run), the
     sampler's ``"measure"`` and
     ``"actuate"`` (:class:`~roboctrl.simulation.hardware.SamplerKernel`), each with its function type
     (``"…_fn"``), and the array types ``"a1"``, ``"a2"``, ``"a3"`` (C-contiguous float64 of
@@ -178,6 +179,8 @@ def _signatures():
            "forward_dynamics": T.void(a1, a1, a1, a1, a1, a1, T.boolean),
            "reference": T.void(T.float64, a1, a1),
            "reference_window": T.void(a1, T.int64, T.int64, T.float64, T.float64, a1, a1),
+           "lane_reduce": T.void(a1, a1, a1, a2, T.int64, T.int64, T.float64, T.float64,
+                                 T.float64, T.boolean),
            "measure": T.void(T.int64, a1, a1, a1, a1, a1, a1, a1, a1),
            "actuate": T.void(T.int64, a1, a1, a1, a1, a1, a1)}
     sig.update({f"{k}_fn": T.FunctionType(v) for k, v in list(sig.items())})

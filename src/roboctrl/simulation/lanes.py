@@ -118,7 +118,7 @@ def _compiled():
     return memo("roboctrl.simulation.lanes", lambda: {
         "sincos": _jit_inline(_lane_sincos), "accel": _jit_inline(accel),
         "good": _jit_inline(_lane_good),
-        # called, not inlined: compiled once for every law kind
+        # called through a pointer, not inlined: compiled once for every law kind
         "reduce": jit(_lane_reduce, fastmath=set(CONTRACT))})
 
 
@@ -280,12 +280,14 @@ def _build_window(ref, key):
 
 
 def lane_loop(kind: str, plant: ModelKernel) -> Any:
-    """The compiled lane loop ``run(window, b0, b1, t, …)`` of law ``kind`` on the 2R
-    ``plant`` (whose key names the source of :func:`accel`): one per law kind, whatever
+    """The compiled lane loop ``run(window, reduce_, b0, b1, t, …)`` of law ``kind`` on the
+    2R ``plant`` (whose key names the source of :func:`accel`): one per law kind, whatever
     the reference, which it reads from windows of samples that ``window`` (a
     :func:`reference_window`, a function-typed argument) fills once per :data:`WINDOW`
     steps: one pointer call per window, and the reference's own evaluations at the stage
-    times (the same numbers as evaluating it in the loop)."""
+    times (the same numbers as evaluating it in the loop). ``reduce_`` (the pointer to
+    :func:`_lane_reduce`, one kernel for every kind) folds a summarised run's samples:
+    called, not compiled into each loop (inlined, it cost each loop ≈ 0.3 s of compilation)."""
     key = kernel_key(lane_loop, kind, plant)
     return memo(key, lambda: _build(kind, key))
 
@@ -294,14 +296,14 @@ def _build(kind, key):
     from numba import types as T
 
     fns = _compiled()
-    sincos, accel_, lane_good, reduce_ = fns["sincos"], fns["accel"], fns["good"], fns["reduce"]
+    sincos, accel_, lane_good = fns["sincos"], fns["accel"], fns["good"]
     law = lane_law(kind)
     NZ = 2 if kind == "pid" else 0
     NX = 4 + NZ
     SETPOINT = kind in ("pd", "pd+g")  # the error is the lane's setpoint minus q
 
-    def run(window, b0, b1, t, p, pn, rp, keep, RD, G, sb, tb, re, X, U, XF, UF, status, fail,
-            XS, KK, GB, RW):
+    def run(window, reduce_, b0, b1, t, p, pn, rp, keep, RD, G, sb, tb, re, X, U, XF, UF,
+            status, fail, XS, KK, GB, RW):
         """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time.
 
         The same closed loop, checks, status codes and recorded samples (every ``re``-th
@@ -461,8 +463,8 @@ def _build(kind, key):
 
     s = signatures()
     a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
-    sig = T.void(s["reference_window_fn"], i8, i8, a1, a1, a1, a1, i8, a2, a2, f8, f8, i8, a3,
-                 a3, a2, a2, i1, i1, a1, a2, a1, a1)
+    sig = T.void(s["reference_window_fn"], s["lane_reduce_fn"], i8, i8, a1, a1, a1, a1, i8, a2,
+                 a2, f8, f8, i8, a3, a3, a2, a2, i1, i1, a1, a2, a1, a1)
     # the stage, the law, the dynamics and the sine/cosine inlined into it use FMAs
     return cached_jit(run, key, signature=sig, options={"fastmath": set(CONTRACT)})
 
@@ -508,7 +510,8 @@ def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, 
     ref = lane.reference
     rp = np.zeros(1) if ref is None else np.array(ref.params.rows(())[0], dtype=float)
     loop = functools.partial(lane_loop(lane.kind, mk),
-                             pointer(reference_window(ref), "reference_window"))
+                             pointer(reference_window(ref), "reference_window"),
+                             pointer(_compiled()["reduce"], "lane_reduce"))
     # a run reduced on the fly is reduced inside the loop (nothing stored, no chunks): its
     # error, if any, is a joint-space reference minus q, the reference the loop reads (or
     # under PD laws the setpoint)
