@@ -118,8 +118,9 @@ def _compiled():
     return memo("roboctrl.simulation.lanes", lambda: {
         "sincos": _jit_inline(_lane_sincos), "accel": _jit_inline(accel),
         "good": _jit_inline(_lane_good),
-        # called through a pointer, not inlined: compiled once for every law kind
-        "reduce": jit(_lane_reduce, fastmath=set(CONTRACT))})
+        # called through a pointer, not inlined: compiled once for every law kind (and
+        # only by a summarised run; a stored one passes the empty kernel)
+        "reduce": jit(_lane_reduce, fastmath=set(CONTRACT)), "no_reduce": jit(_no_reduce)})
 
 
 def accepts(mk: ModelKernel, lk: LawKernel, state_bound: float) -> bool:
@@ -235,6 +236,10 @@ def _lane_reduce(KW, XS, GB, RD, blk, L, r1, r2, wi, setpoint):
         RD[2, b] = e if e > m else m
         RD[3, b] += wi * (e + RD[4, b])
         RD[4, b] = e
+
+
+def _no_reduce(KW, XS, GB, RD, blk, L, r1, r2, wi, setpoint):
+    """The ``reduce_`` of a lane loop that stores its samples: nothing."""
 
 
 def _no_reference(t, P, out):
@@ -509,15 +514,16 @@ def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, 
         pn[:] = np.asarray(lane.nominal, float)[:7]
     ref = lane.reference
     rp = np.zeros(1) if ref is None else np.array(ref.params.rows(())[0], dtype=float)
-    loop = functools.partial(lane_loop(lane.kind, mk),
-                             pointer(reference_window(ref), "reference_window"),
-                             pointer(_compiled()["reduce"], "lane_reduce"))
     # a run reduced on the fly is reduced inside the loop (nothing stored, no chunks): its
     # error, if any, is a joint-space reference minus q, the reference the loop reads (or
     # under PD laws the setpoint)
     error = None if reduce is None else reduce.error
     inside = reduce is not None and (error is None or getattr(error, "reference", None)
                                      is not None)
+    loop = functools.partial(lane_loop(lane.kind, mk),
+                             pointer(reference_window(ref), "reference_window"),
+                             pointer(_compiled()["reduce" if inside else "no_reduce"],
+                                     "lane_reduce"))
     RD = np.zeros((5, B if inside else 1))  # (written by absolute member index: no chunks)
     out = drive(loop, t, (np.array(mk.p, dtype=float), pn, rp, 0 if inside else 1, RD),
                 (G,), rows(x0, batch, (nx,)), 2, sb, tb, block=LANES, work=scratch,
