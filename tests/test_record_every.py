@@ -248,3 +248,20 @@ def test_a_lane_loop_summary_blanks_a_member_whose_step_turned_non_finite():
     good = np.arange(40) != 3
     np.testing.assert_array_equal(s.q[good], full.q[-1][good])
     np.testing.assert_allclose(s.rms_error()[good], full.rms_error()[good], rtol=1e-12)
+
+
+@pytest.mark.parametrize("Kp, torque_bound", [(1e200, np.inf), (5.7e5, np.inf), (80.0, 30.0)],
+                         ids=["non-finite step", "state bound", "torque bound"])
+def test_a_lane_loop_summary_reports_a_failure_as_the_stored_run(Kp, torque_bound):
+    # the summarised lane loop stores one sample per member: the failure it reports (time,
+    # what, the state and torque of the sample, or of the last finite one) is the stored
+    # run's
+    law = PD(Kp=Kp, Kd=10.0, q_d=[0.5, 0.5])
+    errs = []
+    for summary_only in (False, True):
+        with pytest.raises(SimulationError) as info:
+            roboctrl.simulate(ROBOT, law, 0.2, Q0, summary_only=summary_only,
+                              torque_bound=torque_bound)
+        errs.append(info.value)
+    assert str(errs[0]) == str(errs[1])
+    assert errs[1].result.backend == "compiled"

@@ -308,7 +308,7 @@ def _build(kind, key):
     SETPOINT = kind in ("pd", "pd+g")  # the error is the lane's setpoint minus q
 
     def run(window, reduce_, b0, b1, t, p, pn, rp, keep, RD, G, sb, tb, re, X, U, XF, UF,
-            status, fail, XS, KK, GB, RW):
+            status, fail, XS, KK, GB, RW, XP):
         """Integrate the 2R members ``b0 … b1-1`` with RK4, LANES at a time.
 
         The same closed loop, checks, status codes and recorded samples (every ``re``-th
@@ -323,13 +323,15 @@ def _build(kind, key):
         whose members have all failed stops.
 
         With ``keep`` 0 the loop stores no trajectory: slot 0 of ``X``, ``U`` (1, B, ·)
-        holds each member's latest sample, and the loop reduces every step's sample itself
-        into the columns of ``RD`` (5, B), with :math:`\\epsilon_k = \\|r(t_k) - q_k\\|^2`
-        against the stage-0 reference samples (the lane's setpoint under PD laws): :math:`\\max_k
-        |u_{k,1}|`, :math:`\\max_k |u_{k,2}|`, :math:`\\max_k \\epsilon_k`,
-        :math:`\\sum_k \\tfrac h2(\\epsilon_{k-1} + \\epsilon_k)` and the last
-        :math:`\\epsilon_k` (the reductions of :class:`~roboctrl.simulation.result.Reduction`;
-        a failed member's are left to the caller to blank).
+        gets each member's last sample (a failure's sample is in ``XF``, ``UF`` as always:
+        the sample, or the state before a step that turned non-finite, kept in ``XP``), and
+        the loop reduces every step's sample itself into the columns of ``RD`` (5, B), with
+        :math:`\\epsilon_k = \\|r(t_k) - q_k\\|^2` against the stage-0 reference samples (the
+        lane's setpoint under PD laws): :math:`\\max_k |u_{k,1}|`, :math:`\\max_k |u_{k,2}|`,
+        :math:`\\max_k \\epsilon_k`, :math:`\\sum_k \\tfrac h2(\\epsilon_{k-1} + \\epsilon_k)`
+        and the last :math:`\\epsilon_k` (the reductions of
+        :class:`~roboctrl.simulation.result.Reduction`; a failed member's are left to the
+        caller to blank).
         """
         steps = t.shape[0] - 1
         h = t[steps] / steps
@@ -412,7 +414,7 @@ def _build(kind, key):
                             # there stops the vectoriser): the samples are stored, whether any
                             # lane is bad is one vectorised reduction, and only then are the
                             # lanes looked at one by one
-                            for j in range(L):
+                            for j in range(L if keep != 0 or last else 0):
                                 U[s, blk + j, 0] = KW[6 * LANES + j]
                                 U[s, blk + j, 1] = KW[7 * LANES + j]
                                 for i in range(NX):
@@ -428,7 +430,7 @@ def _build(kind, key):
                                     fail[blk + j] = k
                                     alive -= 1
                                     for i in range(NX):
-                                        XF[blk + j, i] = X[s, blk + j, i]
+                                        XF[blk + j, i] = XS[i * LANES + j]
                                     UF[blk + j, 0] = u1
                                     UF[blk + j, 1] = u2
                             if keep == 0:  # the sample's reductions, every lane at once
@@ -439,6 +441,9 @@ def _build(kind, key):
                     if last or alive == 0:
                         break
                     K0, K1, K2, K3 = KK[0], KK[1], KK[2], KK[3]
+                    if keep == 0:  # the sample, for a step that turns non-finite
+                        for o in range(NX * LANES):
+                            XP[o] = XS[o]
                     finite = True  # every new state finite: the per-member check is skipped
                     for i in range(NX):
                         for j in range(NL):
@@ -455,9 +460,10 @@ def _build(kind, key):
                             fail[blk + j] = k + 1
                             alive -= 1
                             for i in range(NX):  # the last finite sample
-                                XF[blk + j, i] = X[sw, blk + j, i]
-                            UF[blk + j, 0] = U[sw, blk + j, 0]
-                            UF[blk + j, 1] = U[sw, blk + j, 1]
+                                XF[blk + j, i] = X[sw, blk + j, i] if keep != 0 else \
+                                    XP[i * LANES + j]
+                            UF[blk + j, 0] = K0[6 * LANES + j]
+                            UF[blk + j, 1] = K0[7 * LANES + j]
                     if alive == 0:
                         break
                     cr += 1
@@ -469,7 +475,7 @@ def _build(kind, key):
     s = signatures()
     a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
     sig = T.void(s["reference_window_fn"], s["lane_reduce_fn"], i8, i8, a1, a1, a1, a1, i8, a2,
-                 a2, f8, f8, i8, a3, a3, a2, a2, i1, i1, a1, a2, a1, a1)
+                 a2, f8, f8, i8, a3, a3, a2, a2, i1, i1, a1, a2, a1, a1, a1)
     # the stage, the law, the dynamics and the sine/cosine inlined into it use FMAs
     return cached_jit(run, key, signature=sig, options={"fastmath": set(CONTRACT)})
 
@@ -478,10 +484,10 @@ def scratch() -> tuple[np.ndarray, ...]:
     """The work arrays of one thread of the lane loop, flat with the lane last (entry
     ``r·LANES + j`` of row ``r``, so the rows are a constant distance apart for LLVM): the
     state of the lanes of a block (6 rows), per RK4 stage its derivatives and u (4 × 8
-    rows), the gains (NG rows); and a window of reference samples
-    (:func:`reference_window`)."""
+    rows), the gains (NG rows); a window of reference samples (:func:`reference_window`);
+    and the state before the step of a run that stores no samples (6 rows)."""
     return (np.zeros(6 * LANES), np.zeros((4, 8 * LANES)), np.zeros(NG * LANES),
-            np.full(WINDOW * RW_COLS, np.nan))
+            np.full(WINDOW * RW_COLS, np.nan), np.zeros(6 * LANES))
 
 
 def run(mk: ModelKernel, lk: LawKernel, dist: ArrayLike | None, x0: np.ndarray, t_final: float,
