@@ -78,35 +78,34 @@ def dh_chain(rows: Sequence[tuple[bool, float, float, float, float, float, float
     if q.shape[-1:] != (len(rows),):
         raise ModelError(f"q: expected {len(rows)} joint values in the last axis, got shape "
                          f"{q.shape}")
-    if q.ndim == 1:
-        T = np.eye(4)
-        out = [T]
-        for (rev, a, ca, sa, d, ct0, st0), qi in zip(rows, q.tolist()):
-            if rev:
-                cq, sq = math.cos(qi), math.sin(qi)
-                ct, st = cq * ct0 - sq * st0, sq * ct0 + cq * st0
-            else:
-                ct, st, d = ct0, st0, qi + d
-            T = T @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
-                              [0.0, sa, ca, d], [0.0, 0.0, 0.0, 1.0]])
-            out.append(T)
-        return np.stack(out)
-    T = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4)).copy()
-    out = [T.copy()]
-    for i, (rev, a, ca, sa, d, ct0, st0) in enumerate(rows):
+    batch = q.shape[:-1]
+    cos, sin = (math.cos, math.sin) if not batch else (np.cos, np.sin)
+    T = np.tile(np.eye(4), batch + (1, 1)) if batch else np.eye(4)
+    out = [T]
+    for (rev, a, ca, sa, d, ct0, st0), qi in zip(rows, q.tolist() if not batch else
+                                                 np.moveaxis(q, -1, 0)):
         if rev:
-            cq, sq = np.cos(q[..., i]), np.sin(q[..., i])
-            ct, st, dd = cq * ct0 - sq * st0, sq * ct0 + cq * st0, np.full(q.shape[:-1], d)
+            cq, sq = cos(qi), sin(qi)
+            ct, st = cq * ct0 - sq * st0, sq * ct0 + cq * st0
         else:
-            ct, st = np.full(q.shape[:-1], ct0), np.full(q.shape[:-1], st0)
-            dd = q[..., i] + d
-        A = np.zeros(q.shape[:-1] + (4, 4))
-        A[..., 0, :] = np.stack([ct, -st * ca, st * sa, a * ct], -1)
-        A[..., 1, :] = np.stack([st, ct * ca, -ct * sa, a * st], -1)
-        A[..., 2, 1], A[..., 2, 2], A[..., 2, 3], A[..., 3, 3] = sa, ca, dd, 1.0
-        T = T @ A
+            ct, st, d = ct0, st0, qi + d
+        T = T @ _dh_matrix(ct, st, ca, sa, a, d, batch)
         out.append(T)
     return np.stack(out, -3)
+
+
+def _dh_matrix(ct, st, ca, sa, a, d, batch: tuple[int, ...]) -> NDArray[np.float64]:
+    """:math:`A_i` of :func:`dh_chain` from :math:`\\cos\\theta_i, \\sin\\theta_i` and the
+    row's numbers: floats (``batch`` empty, one configuration) or arrays of shape ``batch``."""
+    rows = ((ct, -st * ca, st * sa, a * ct), (st, ct * ca, -ct * sa, a * st), (0.0, sa, ca, d),
+            (0.0, 0.0, 0.0, 1.0))
+    if not batch:
+        return np.array(rows)
+    A = np.empty(batch + (4, 4))
+    for r, row in enumerate(rows):
+        for c, v in enumerate(row):
+            A[..., r, c] = v
+    return A
 
 
 _SYMBOLIC: dict = {}

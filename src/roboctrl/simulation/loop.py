@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..kernel import LawKernel, ModelKernel, cached_jit, entry, jit, kernel_key, memo, signatures
 
-__all__ = ["OK", "BAD_SAMPLE", "NONFINITE_STEP", "CONTRACT", "contracted", "batch_loop",
+__all__ = ["OK", "BAD_SAMPLE", "NONFINITE_STEP", "CONTRACT", "batch_loop",
            "member_loop", "scratch", "grid", "rows", "in_threads", "threads", "stored_steps", "drive", "run",
            "sampled_loop", "run_sampled"]
 
@@ -38,22 +38,6 @@ CHUNK_BYTES = 4 << 20
 #: 'nnan' / 'ninf', so NaN and infinity keep their IEEE meaning and the checks of a sample
 #: stay
 CONTRACT = frozenset({"contract"})
-
-
-def contracted(loop: Any, *callees: Any) -> Any:
-    """The compiled ``loop`` (not yet compiled: a dispatcher of :func:`~roboctrl.kernel.
-    cached_jit`) set to compile with :data:`CONTRACT`: its arithmetic, and that of the
-    functions inlined into it, may use fused multiply-adds.
-
-    numba compiles a called function that sets no fast-math flags of its own with its
-    caller's; the ``callees`` (the kernels the loop calls, not inlined) are set to none, so
-    they — and the functions they call — compute as they do when called on their own."""
-    for f in callees:
-        opts = getattr(f, "targetoptions", None)
-        if opts is not None:
-            opts.setdefault("fastmath", False)
-    loop.targetoptions["fastmath"] = set(CONTRACT)
-    return loop
 
 
 def _rk4_update(x, kk, h6, m):
