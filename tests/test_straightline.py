@@ -85,3 +85,31 @@ def test_contraction_fuses_multiply_adds_and_keeps_nan():
         assert out[0] in (0.0, 2.0 ** -60)
     fused(np.array([np.nan, 1.0, 1.0]), out)
     assert np.isnan(out[0])
+
+
+def test_sincos_compiles_sine_and_cosine_as_the_polynomial_form(rng):
+    """sincos=True: math.sin and math.cos of the same item share one range reduction and two
+    polynomials — the numbers of roboctrl.models._straightline.sincos, within an ulp of
+    libm (libm itself beyond 1e5) — and NaN and infinities give NaN; without the option the
+    function calls libm (the interpreted text's numbers exactly)."""
+    from roboctrl.models._straightline import sincos
+
+    src = ("def k_t(x, out):\n    s = math.sin(x[0])\n    out[0] = s\n"
+           "    out[1] = math.cos(x[0])\n    out[2] = math.sin(x[1]) * 2.0\n    return out\n")
+    poly, libm = compile_function(src, "k_t", sincos=True), compile_function(src, "k_t")
+    x = np.concatenate([rng.uniform(-40.0, 40.0, 3000), rng.uniform(-1e5, 1e5, 500),
+                        [0.0, -0.0, math.pi / 2, 3e5, -7.5e6, 1e300]])
+    out, ref = np.empty(3), np.empty(3)
+    eps = np.finfo(float).eps
+    for v in x:
+        poly(np.array([v, -v]), out)
+        libm(np.array([v, -v]), ref)
+        assert ref[0] == math.sin(v) and ref[1] == math.cos(v)
+        s, c = sincos(v)
+        assert (out[0], out[1]) == (s, c) and out[2] == 2.0 * sincos(-v)[0]
+        for got, want in ((out[0], ref[0]), (out[1], ref[1])):  # an ulp (absolute near 0)
+            assert abs(got - want) <= eps * max(abs(want), 2.0 ** -20), (v, got, want)
+    for bad in (math.nan, math.inf, -math.inf):
+        poly(np.array([bad, 0.0]), out)
+        assert math.isnan(out[0]) and math.isnan(out[1])
+    assert "sin" in "".join(libm.inspect_asm().values())

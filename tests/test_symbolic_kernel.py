@@ -195,6 +195,19 @@ def test_kernels_read_the_coefficients_and_share_sines_and_cosines(models):
     np.testing.assert_array_equal(a, p[P:])
 
 
+def test_compiled_sines_and_cosines_agree_with_the_numpy_methods_at_any_angle(models, rng):
+    """The compiled kernels take sine and cosine from the polynomial form (libm beyond 1e5
+    rad): M(q) against the numpy method (np.sin, np.cos) at large, dense and special
+    angles."""
+    num = models["3r"]
+    k = num.kernel()
+    for q in (np.array([2.0e5, -3.0e5, 1.5e5]), np.array([9.0e4, -9.9e4, 4.0e4]),
+              rng.uniform(-50, 50, 3), np.array([np.pi / 2, -np.pi, 3 * np.pi / 4])):
+        out = np.full((3, 3), np.nan)
+        k.inertia(q, k.p, out)
+        np.testing.assert_allclose(out, num.inertia(q), rtol=1e-12, atol=1e-12)
+
+
 @pytest.mark.parametrize("name", ["3r", "ur5", "2r_friction"])
 def test_dynamics_kernel_equals_the_numpy_methods(models, name):
     """k_dynamics (the plant's terms in one kernel) against the numpy M(q) and S(q, dq) dq + g(q)."""

@@ -325,33 +325,44 @@ def matvec_add() -> Any:
 
 def _cholesky_solve(A, off, n, b):
     """``b ← A⁻¹ b`` for the symmetric positive definite n×n matrix ``A`` stored row-major
-    at ``A[off:off+n*n]``, by an in-place Cholesky factorisation :math:`A = LL^T`
-    (``L`` overwrites the lower triangle), then the two triangular solves."""
+    at ``A[off:off+n*n]``, by an in-place factorisation :math:`A = LDL^T` (``L`` unit lower
+    triangular, ``D`` diagonal), then the solves :math:`Ly = b`, :math:`L^Tx = D^{-1}y`.
+
+    Only the lower triangle of ``A`` is read. ``L`` overwrites it below the diagonal, the
+    diagonal holds :math:`1/D_{jj}`, and the upper triangle holds
+    :math:`L_{jk}D_{kk}` (row ``k``, column ``j``, :math:`k < j`). That is one division
+    per column, no square root, and products in the solves: the factorisation is a chain
+    of dependent operations, and for n = 6 this chain is half as long as Cholesky's
+    (a square root and a division per column, a division per entry). The leading
+    blocks of ``A`` must be nonsingular (true of a positive definite matrix, which is all
+    this solves for); a singular one gives NaN or infinity in ``b``, never an exception."""
     for j in range(n):
         d = A[off + j * n + j]
         for k in range(j):
-            d -= A[off + j * n + k] * A[off + j * n + k]
-        d = math.sqrt(d)
-        A[off + j * n + j] = d
+            d -= A[off + j * n + k] * A[off + k * n + j]  # L_jk (L_jk D_kk)
+        r = 1.0 / d
+        A[off + j * n + j] = r
         for i in range(j + 1, n):
             s = A[off + i * n + j]
             for k in range(j):
-                s -= A[off + i * n + k] * A[off + j * n + k]
-            A[off + i * n + j] = s / d
+                s -= A[off + i * n + k] * A[off + k * n + j]
+            A[off + j * n + i] = s  # L_ij D_jj
+            A[off + i * n + j] = s * r
     for i in range(n):
         s = b[i]
         for k in range(i):
             s -= A[off + i * n + k] * b[k]
-        b[i] = s / A[off + i * n + i]
+        b[i] = s
     for i in range(n - 1, -1, -1):
-        s = b[i]
+        s = b[i] * A[off + i * n + i]
         for k in range(i + 1, n):
             s -= A[off + k * n + i] * b[k]
-        b[i] = s / A[off + i * n + i]
+        b[i] = s
 
 
 def cholesky_solve() -> Any:
-    """The compiled :func:`_cholesky_solve` (the forward dynamics of the n-joint models)."""
+    """The compiled :func:`_cholesky_solve` (the forward dynamics of the n-joint models):
+    the square-root-free Cholesky factorisation :math:`LDL^T` and its solves."""
     return memo("roboctrl.kernel.cholesky_solve", lambda: jit(_cholesky_solve))
 
 
@@ -363,7 +374,7 @@ def fused_forward_dynamics(n: int, dynamics: Any, friction: Any) -> Any:
 
     with :math:`M` in ``w[0:n*n]`` and :math:`h` in ``w[n*n:n*n+n]`` — left there by a law
     on the same model at the same state when ``share`` is true, else written by
-    ``dynamics`` — solved by Cholesky in place (:func:`cholesky_solve`)."""
+    ``dynamics`` — solved in place by :func:`cholesky_solve` (:math:`LDL^T`)."""
     chol = cholesky_solve()
     NN = n * n
 

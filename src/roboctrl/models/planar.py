@@ -317,7 +317,7 @@ class PlanarArm(ModelBase):
         The kernels are the formulas of the methods on one state: :math:`M = L^THL` and
         :math:`S = L^TS_\\varphi L` as double suffix sums of :math:`H`, :math:`S_\\varphi`
         (in place), :math:`g` as a suffix sum, and the forward dynamics by an in-place
-        Cholesky solve (:func:`roboctrl.kernel.cholesky_solve`).
+        :math:`LDL^T` solve (:func:`roboctrl.kernel.cholesky_solve`).
 
         >>> import numpy as np
         >>> k = PlanarArm(l=(1.0, 1.0)).kernel()

@@ -68,7 +68,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import math
 import weakref
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,6 +78,7 @@ from numpy.typing import ArrayLike
 
 from .._cache import generated_module, source_hash
 from ..errors import NoKernel
+from ._straightline import SINCOS_NAMES, sincos, sincos_text
 
 if TYPE_CHECKING:
     from ..kernel import ModelKernel
@@ -270,54 +270,6 @@ def _neg(a):
     return _Sym(f"-{_text(a)}")
 
 
-# sin and cos of one angle by one range reduction and two polynomials (musl's __rem_pio2
-# medium case, __sin and __cos: errors below one ulp for |x| ≤ 1e5; beyond, math.sin/cos)
-_SINCOS = """\
-{k} = math.floor({x} * 6.36619772367581382433e-01 + 0.5)
-{rh} = {x} - {k} * 1.57079632673412561417e+00
-{wt} = {k} * 6.07710050650619224932e-11
-{r} = {rh} - {wt}
-{y} = ({rh} - {r}) - {wt}
-{z} = {r} * {r}
-{w} = {z} * {z}
-{v} = {z} * {r}
-{ps} = 8.33333333332248946124e-03 + {z} * (-1.98412698298579493134e-04 + {z} * \
-2.75573137070700676789e-06) + {z} * {w} * (-2.50507602534068634195e-08 + {z} * \
-1.58969099521155010221e-10)
-{sr} = {r} - (({z} * (0.5 * {y} - {v} * {ps}) - {y}) - {v} * (-1.66666666666666324348e-01))
-{pc} = {z} * (4.16666666666666019037e-02 + {z} * (-1.38888888888741095749e-03 + {z} * \
-2.48015872894767294178e-05)) + {w} * {w} * (-2.75573143513906633035e-07 + {z} * \
-(2.08757232129817482790e-09 + {z} * (-1.13596475577881948265e-11)))
-{hz} = 0.5 * {z}
-{wc} = 1.0 - {hz}
-{cr} = {wc} + (((1.0 - {wc}) - {hz}) + ({z} * {pc} - {r} * {y}))
-{m} = {k} - 4.0 * math.floor({k} * 0.25)
-{sq} = {sr} if {m} == 0.0 else ({cr} if {m} == 1.0 else (-{sr} if {m} == 2.0 else -{cr}))
-{cq} = {cr} if {m} == 0.0 else (-{sr} if {m} == 1.0 else (-{cr} if {m} == 2.0 else {sr}))
-{s} = math.sin({x}) if abs({x}) > 100000.0 else {sq}
-{c} = math.cos({x}) if abs({x}) > 100000.0 else {cq}
-"""
-_SINCOS_NAMES = ("k", "rh", "wt", "r", "y", "z", "w", "v", "ps", "sr", "pc", "hz", "wc", "cr",
-                 "m", "sq", "cq", "s", "c")
-
-
-def sincos(x: float) -> tuple[float, float]:
-    """:math:`(\\sin x, \\cos x)` as the generated code computes them (module notes of
-    the generated kernels): the same operations in the same order, in Python.
-
-    >>> s, c = sincos(2.0)
-    >>> abs(s - math.sin(2.0)) < 1e-16 and abs(c - math.cos(2.0)) < 1e-16
-    True
-    """
-    env = {"math": math, "x": float(x)}
-    exec(_SINCOS_CODE, env)
-    return env["s"], env["c"]
-
-
-_SINCOS_CODE = compile(_SINCOS.format(x="x", **{k: k for k in _SINCOS_NAMES}), "<sincos>",
-                       "exec")
-
-
 class _Numbers:
     """Evaluate the algorithms on numbers (a reference for the generated code)."""
 
@@ -346,8 +298,8 @@ class _Code:
         return f"t{self.count - 1}"
 
     def sincos(self, x):
-        names = {k: self.name() for k in _SINCOS_NAMES}
-        text = _SINCOS.format(x=_text(x), **names)
+        names = {k: self.name() for k in SINCOS_NAMES}
+        text = sincos_text(_text(x), names)
         self.lines += ["    " + line for line in text.splitlines()]
         return _Sym(names["s"], True), _Sym(names["c"], True)
 

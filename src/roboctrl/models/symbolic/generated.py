@@ -10,8 +10,11 @@ their text, straight-line arithmetic, is translated to LLVM IR directly by
 half a second; numba's front end took seconds per function), with the same operations in
 the same order as the interpreted kernels, a product and the sum it feeds contracted into
 one fused multiply–add where the processor has them (``contract=True``: one rounding
-instead of two, so the results agree with the interpreted kernels to rounding). Each
-compiled kernel is cached on disk beside its loop, keyed by the module's text and the
+instead of two, so the results agree with the interpreted kernels to rounding), and each
+``math.sin``, ``math.cos`` compiled as one range reduction and two polynomials, shared by
+the sine and cosine of an angle (``sincos=True``: within an ulp of the libm calls of the
+interpreted kernels, in about half their time; the UR5's forward dynamics 4 % faster, its
+M(q) 17 %). Each compiled kernel is cached on disk beside its loop, keyed by the module's text and the
 translator's (:func:`_compiled`); a module kept in memory (an unwritable cache) is jitted
 by numba instead.
 """
@@ -203,7 +206,7 @@ class GeneratedModel(ModelBase):
 
         .. math:: M(q)\\ddot q = \\tau - S(q, \\dot q)\\dot q - g(q) - F_v\\dot q
 
-        solved by an in-place Cholesky factorisation of :math:`M` in its scratch ``w``
+        solved by an in-place :math:`LDL^T` factorisation of :math:`M` in its scratch ``w``
         (:func:`~roboctrl.kernel.cholesky_solve`). With ``share`` a feedback-linearising
         law on the same model has left :math:`M` in ``w[0:n*n]`` and
         :math:`S\\dot q + g` in ``w[n*n:n*n+n]``: only the friction and the solve remain;
@@ -337,7 +340,7 @@ def _build(module, key):
     source = _text_of(module)
     if source is not None:
         fns = {name: compile_function(source, "k_" + name, module=module, key=key,
-                                      contract=True)
+                                      contract=True, sincos=True)
                for name in _KERNEL_NAMES + ("dynamics",)}
     else:
         fns = {name: jit(getattr(module, "k_" + name), cache=False)
