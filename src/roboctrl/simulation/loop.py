@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import threading
 import time as _time
 from collections.abc import Callable
 from typing import Any
@@ -361,9 +363,6 @@ def in_threads(B: int, block: int, work: Callable[[], tuple[np.ndarray, ...]],
     if workers == 1:
         call(0, B, work())
         return
-    import threading
-    from concurrent.futures import ThreadPoolExecutor
-
     chunks = min(-(-B // block), 4 * workers)
     edges = np.minimum(np.linspace(0, -(-B // block), chunks + 1).round().astype(int) * block, B)
     local = threading.local()
@@ -373,9 +372,38 @@ def in_threads(B: int, block: int, work: Callable[[], tuple[np.ndarray, ...]],
             local.work = work()
         call(int(a), int(b), local.work)
 
-    with ThreadPoolExecutor(workers) as pool:
-        for job in [pool.submit(chunk, a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]:
-            job.result()
+    pool = _pool(workers)
+    for job in [pool.submit(chunk, a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]:
+        job.result()
+
+
+#: the thread pools of :func:`in_threads`, one per worker count, kept for the process
+#: (starting two threads and a pool at each call cost ≈ 0.5 ms: 1 % of a 1000-member
+#: batch of 2 s, most of a short one); emptied in a forked child, whose pools have no
+#: threads
+_POOLS: dict[int, Any] = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _forget_pools() -> None:
+    global _POOLS_LOCK
+    _POOLS.clear()
+    _POOLS_LOCK = threading.Lock()  # a fork may have caught it held
+
+
+os.register_at_fork(after_in_child=_forget_pools)
+
+
+def _pool(workers: int) -> Any:
+    """The process's pool of ``workers`` threads (made at its first use)."""
+    with _POOLS_LOCK:
+        pool = _POOLS.get(workers)
+        if pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            pool = _POOLS[workers] = ThreadPoolExecutor(workers,
+                                                        thread_name_prefix="roboctrl-batch")
+        return pool
 
 
 def sampled_loop(plant: ModelKernel, law: LawKernel, sampler: Any) -> Any:

@@ -1,0 +1,71 @@
+"""The threads of a batch (:func:`roboctrl.simulation.loop.in_threads`): one pool per
+worker count, kept across runs, and a fresh one in a forked child (whose inherited pool
+has no threads: reusing it would hang)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+import roboctrl  # noqa: E402
+from roboctrl.control import FeedbackLinearization  # noqa: E402
+from roboctrl.models import Planar2R  # noqa: E402
+from roboctrl.simulation import loop  # noqa: E402
+from roboctrl.trajectory import Sinusoid  # noqa: E402
+
+
+def _batch(B=96):
+    robot = Planar2R()
+    Kp = np.linspace(50.0, 200.0, B)[:, None, None] * np.eye(2)
+    law = FeedbackLinearization(robot, Kp=Kp, Kd=20.0,
+                                reference=Sinusoid(offset=[0.1, 0.2], amplitude=0.5, omega=1.0))
+    return robot, law
+
+
+def _final(T=0.2):
+    robot, law = _batch()
+    res = roboctrl.simulate(robot, law, T, [0.1, 0.2])
+    return res.q[:, -1]
+
+
+def test_runs_share_one_pool_and_its_threads(monkeypatch):
+    monkeypatch.setenv("ROBOCTRL_NUM_THREADS", "2")
+    a = _final()
+    pool = loop._POOLS[2]
+    names = {t.name for t in threading.enumerate() if t.name.startswith("roboctrl-batch")}
+    b = _final()
+    assert loop._POOLS[2] is pool
+    assert {t.name for t in threading.enumerate()
+            if t.name.startswith("roboctrl-batch")} == names and 1 <= len(names) <= 2
+    np.testing.assert_array_equal(a, b)
+    monkeypatch.setenv("ROBOCTRL_NUM_THREADS", "1")  # one thread: no pool
+    np.testing.assert_array_equal(_final(), a)
+
+
+def _child(queue):
+    queue.put(_final())
+
+
+@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(),
+                    reason="no fork on this platform")
+def test_a_forked_child_runs_batches_on_its_own_pool(monkeypatch):
+    monkeypatch.setenv("ROBOCTRL_NUM_THREADS", "2")
+    expected = _final()  # the parent's pool exists before the fork
+    assert 2 in loop._POOLS
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_child, args=(queue,))
+    child.start()
+    try:
+        got = queue.get(timeout=120)
+    finally:
+        child.join(30)
+        if child.is_alive():
+            child.kill()
+    assert child.exitcode == 0
+    np.testing.assert_array_equal(got, expected)
