@@ -18,9 +18,9 @@ import pytest
 import roboctrl
 from roboctrl.control import PD, FeedbackLinearization, PadenPanja
 from roboctrl.control.base import matvec
-from roboctrl.errors import DimensionError
+from roboctrl.errors import DimensionError, SimulationError
 from roboctrl.models import Planar2R
-from roboctrl.simulation.core import _abs_max, _rows_bad
+from roboctrl.simulation.core import _abs_max, _field, _rows_bad
 from roboctrl.trajectory import Constant, Polynomial, Sinusoid, Waypoints
 
 REFERENCES = {
@@ -179,6 +179,64 @@ def test_urdf_single_state_calls_equal_a_batch_of_one(which):
         assert np.any(robot.friction(dq) != 0.0)
         np.testing.assert_allclose(tau, robot.inertia(q) @ a + robot.coriolis(q, dq)
                                    + robot.gravity(q) + robot.friction(dq), rtol=1e-12)
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_urdf_unchecked_single_state_forms_are_the_public_methods(which):
+    """URDFRobot._single_state() (the numpy loop's plant and law calls, without checks)
+    gives the public methods' numbers bit for bit, the damping included."""
+    robot = _urdf_robots()[which]
+    inverse, forward = robot._single_state()
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        q, dq, a = (rng.normal(size=robot.n) for _ in range(3))
+        np.testing.assert_array_equal(inverse(q, dq, a), robot.inverse_dynamics(q, dq, a))
+        np.testing.assert_array_equal(forward(q, dq, a), robot.forward_dynamics(q, dq, a))
+
+
+def test_the_stage_torque_of_feedback_linearisation_is_its_torque():
+    """FeedbackLinearization._stage_torque(): torque's numbers bit for bit on a URDF robot;
+    the checked torque itself for a model without single-state forms or a full gain."""
+    rng = np.random.default_rng(9)
+    for robot in _urdf_robots():
+        n = robot.n
+        ref = Sinusoid(rng.normal(size=n), 0.4, 1.1)
+        law = FeedbackLinearization(robot, [30.0 + i for i in range(n)], 8.0, ref)
+        stage = law._stage_torque()
+        assert stage != law.torque
+        for _ in range(4):
+            t, q, dq = float(rng.uniform(0, 3)), rng.normal(size=n), rng.normal(size=n)
+            np.testing.assert_array_equal(stage(t, q, dq, np.zeros(0)),
+                                          law.torque(t, q, dq, np.zeros(0)))
+        full = np.diag(np.arange(30.0, 30.0 + n)) + 0.5  # symmetric, positive definite
+        coupled = FeedbackLinearization(robot, full, 8.0, ref)
+        assert coupled._stage_torque() == coupled.torque
+        parts = FeedbackLinearization(_Parts(robot), 30.0, 8.0, ref)
+        assert parts._stage_torque() == parts.torque
+
+
+def test_a_urdf_run_on_the_numpy_path_is_the_run_through_the_public_methods(monkeypatch):
+    """The numpy loop's single-state forms change no number of a run (W2 on the UR5 and
+    on the damped 3R), nor its failure report when the law's torque turns non-finite."""
+    import roboctrl.simulation.core as core
+
+    for robot in _urdf_robots():
+        n = robot.n
+        q0 = np.linspace(-0.3, 0.4, n)
+        law = FeedbackLinearization(robot, 100.0, 20.0, Sinusoid(q0, 0.5, 1.0))
+        fast = roboctrl.simulate(robot, law, 0.3, q0, backend="numpy")
+        with monkeypatch.context() as m:  # the field as it was: the checked methods
+            m.setattr(core, "_field", lambda *a, **k: _field(*a[:5]))
+            slow = roboctrl.simulate(robot, law, 0.3, q0, backend="numpy")
+        for name in ("q", "dq", "tau"):
+            np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name))
+    bad = FeedbackLinearization(robot, 100.0, 20.0, Sinusoid(q0, 0.5, 1.0))
+    inverse = robot._single_state()[0]
+    monkeypatch.setattr(type(robot), "_single_state", lambda self: (
+        lambda q, dq, a: inverse(q, dq, a) * (np.nan if dq[0] > 0.05 else 1.0),
+        robot.forward_dynamics))
+    with pytest.raises(SimulationError, match=r"non-finite"):
+        roboctrl.simulate(robot, bad, 2.0, q0, dq0=np.full(n, 0.06), backend="numpy")
 
 
 @pytest.mark.parametrize("arg", [0, 1, 2])

@@ -32,6 +32,8 @@ from .regulation import (
 )
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from ..kernel import LawKernel
     from ..models.base import RobotModel
     from ..simulation.result import SimulationResult
@@ -136,6 +138,24 @@ class FeedbackLinearization(_TrackingLaw):
         e, de, _, ddq_d = self._errors(t, q, dq)
         a = ddq_d + self._times("Kp", e) + self._times("Kd", de)
         return _inverse_dynamics(self.model, q, dq, a)
+
+    def _stage_torque(self) -> Callable:
+        """``torque(t, q, dq, z)`` for the stages of a simulation on the numpy path (one
+        finite float64 state of shape ``(n,)``, at a float time): the numbers of
+        :meth:`torque`, with the nominal model's single-state inverse dynamics
+        (``model._single_state()``, a URDF robot's) in place of its checked method; the
+        public method itself when the model has none or a gain is not diagonal."""
+        single = getattr(self.model, "_single_state", None)
+        kp, kd = self._products["Kp"], self._products["Kd"]
+        if single is None or kp is None or kd is None:
+            return self.torque
+        inverse, evaluate = single()[0], self.reference.evaluate
+
+        def torque(t, q, dq, z):
+            q_d, dq_d, ddq_d = evaluate(t)
+            return inverse(q, dq, ddq_d + kp * (q_d - q) + kd * (dq_d - dq))
+
+        return torque
 
     def kernel(self, n: int) -> LawKernel:
         """The compiled form (:func:`_feedback_linearization_factory`)."""

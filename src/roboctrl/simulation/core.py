@@ -389,7 +389,8 @@ def simulate(
             reason = plan.reason
     if out is None:
         limits = None if hw is None else hw.joint_limits
-        field = _field(robot, controller, disturbance, environment, limits)
+        single = x0.ndim == 1 and getattr(controller, "batch_shape", ()) == ()
+        field = _field(robot, controller, disturbance, environment, limits, single)
         t0 = _time.perf_counter()
         # overflow on the way to a divergence is reported by the SimulationError (time,
         # state, partial result), not as NumPy warnings
@@ -532,25 +533,40 @@ def _masked(dx, bad, dead):
     return dx
 
 
-def _field(robot, controller, disturbance, environment, limits=None):
+def _field(robot, controller, disturbance, environment, limits=None, single=False):
     """The checked vector field ``f(t, xs, x, dead) -> (dx, u, bad)`` of the numpy path.
 
     A member whose stage state ``xs`` or law output is non-finite is ``bad``: the parts see
     its last sample ``x`` and zero torque instead (a model refuses non-finite input), and its
     derivative is NaN, so its step fails at the next sample, as in the compiled loop. The
-    masks ``dead`` (the failed members) and ``bad`` are None when empty."""
+    masks ``dead`` (the failed members) and ``bad`` are None when empty.
+
+    With ``single`` (one state, a law without batch axes) the law and the plant are called
+    through their single-state forms when they have them — ``controller._stage_torque()``,
+    ``robot._single_state()`` (a URDF robot's Pinocchio calls) — which skip the checks
+    this field has made already (finite float64 vectors of shape (n,)) and give the
+    numbers of the public methods."""
     n = robot.n
     external = _external(robot, disturbance, environment, limits)
     torque, forward_dynamics = controller.torque, robot.forward_dynamics
+    if single:
+        stage = getattr(controller, "_stage_torque", None)
+        torque = torque if stage is None else stage()
+        plant = getattr(robot, "_single_state", None)
+        forward_dynamics = forward_dynamics if plant is None else plant()[1]
     derivative = controller.state_derivative if controller.state_size else None
+    # the slices of q, q̇, z (without the ellipsis for one state: a third of the time)
+    Q, V, Z = ((slice(0, n), slice(n, 2 * n), slice(2 * n, None)) if single else
+               ((..., slice(0, n)), (..., slice(n, 2 * n)), (..., slice(2 * n, None))))
+    plain = disturbance is None and environment is None and limits is None  # τ = u
 
     def f(t, xs, x, dead):
         bad = _rows_bad(xs)
         if bad is not None:
             xs = np.where(bad[..., None], x, xs)
-        q, dq, z = xs[..., :n], xs[..., n : 2 * n], xs[..., 2 * n :]
+        q, dq, z = xs[Q], xs[V], xs[Z]
         u = _fit(np.asarray(torque(t, q, dq, z), dtype=float), q.shape)
-        tau = external(u, t, q, dq)
+        tau = u if plain else external(u, t, q, dq)
         off = _rows_bad(tau)
         if off is not None:
             bad = _either(bad, off)

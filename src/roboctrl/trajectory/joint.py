@@ -235,8 +235,8 @@ class Sinusoid(_JointReference):
         :math:`\\omega` and :math:`\\varphi` for all joints (a simulation's usual case), the
         series of :meth:`derivatives` at once, without its checks."""
         if self._common is not None and isinstance(t, float) and math.isfinite(t):
-            d = self._series(*self._sincos(t), 2)
-            return d[0], d[1], d[2]
+            s, c = self._sincos(t)  # the series of order 2, spelled out
+            return self.offset + self.amplitude * s, self._scale[1] * c, self._scale[2] * s
         return super().evaluate(t)
 
     def _sincos(self, t: float) -> tuple[float, float]:
