@@ -169,3 +169,41 @@ def test_a_quantity_named_with_or_without_its_norm_is_one_column():
                        Row("b", "y", "—", 3.0, 4.0, 0.1, "joint error [rad]")])
     assert [n for n, _ in t.columns()].count("joint error") == 1
     assert [r[3] for r in t.rows] == [1.0, 3.0]
+
+
+def test_figure_png_is_the_pixels_of_savefig_in_one_draw():
+    """figure_png draws the canvas once (layout included) and writes its pixels: the image,
+    the dpi and the metadata of fig.savefig at that dpi; the figure's own dpi is kept."""
+    import io
+
+    import numpy as np
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    from roboctrl.report.document import figure_png
+
+    def figure():
+        fig = Figure(figsize=(4.2, 2.6), layout="constrained")
+        ax = fig.subplots(1, 2)
+        t = np.linspace(0, 3, 400)
+        ax[0].plot(t, np.sin(7 * t), label="$\\sin 7t$")
+        ax[0].set(xlabel="t [s]", ylabel="q [rad]", title="a long title that needs room")
+        ax[0].legend()
+        ax[1].semilogy(t, np.exp(-t) + 1e-6)
+        return fig
+
+    fig = figure()
+    data = figure_png(fig, dpi=150)
+    assert fig.dpi == 100.0  # matplotlib's default, unchanged
+    buf = io.BytesIO()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    ref = figure()
+    FigureCanvasAgg(ref)
+    ref.savefig(buf, format="png", dpi=150)
+    ours, theirs = Image.open(io.BytesIO(data)), Image.open(io.BytesIO(buf.getvalue()))
+    assert ours.size == theirs.size == (630, 390)
+    assert ours.info["dpi"] == theirs.info["dpi"]
+    assert ours.info.get("Software") == theirs.info.get("Software")
+    np.testing.assert_array_equal(np.asarray(ours.convert("RGBA")),
+                                  np.asarray(theirs.convert("RGBA")))
