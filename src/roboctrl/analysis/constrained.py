@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike
 
 from .._validate import as_positive, as_vector, describe
 from ..errors import DimensionError, InfeasibleError, ModelError, SimulationError
-from ..models.base import matvec
+from ..models.base import condition_number, matvec
 from ..models.constrained import Constraint, check_constraint, constrained_dynamics
 from ..simulation.environment import check_run_options
 
@@ -169,7 +169,7 @@ class ReducedDynamics:
         q = as_vector("q", q, self.n)
         A, D = self.constraint.jacobian(q), self.D(q)
         AD = np.concatenate([A, D], axis=-2)
-        cond = np.linalg.cond(AD)
+        cond = condition_number(AD)
         bad = ~np.isfinite(cond) | (cond > self.cond_limit)
         if np.any(bad):
             qb = q[bad] if q.ndim > 1 else q
@@ -188,7 +188,12 @@ class ReducedDynamics:
         """All ten steps at :math:`(q, v)` under the torque ``tau``."""
         q = as_vector("q", q, self.n)
         v, u = as_vector("v", v, self.k), as_vector("tau", tau, self.n)
-        A, D, AD, E, F = self.matrices(q)
+        return self._evaluate(q, v, u, self.matrices(q))
+
+    def _evaluate(self, q, v, u, matrices) -> ReducedStep:
+        """:meth:`evaluate` on checked arrays, with the :meth:`matrices` of ``q`` (a
+        simulation's stage has them already: it needed F for the law's :math:`\\dot q`)."""
+        A, D, AD, E, F = matrices
         dq = matvec(F, v)
         Adot = self.constraint.jacobian_dot(q, dq)
         Ddot = self.D_dot(q, dq)
@@ -240,14 +245,14 @@ def simulate_reduced(reduced: ReducedDynamics, controller: Any, t_final: float, 
     def f(t, x):
         q, v, z = x[..., :n], x[..., n : n + k], x[..., n + k :]
         try:
-            F = reduced.matrices(q)[4]
+            mats = reduced.matrices(q)
         except InfeasibleError as err:
             raise SimulationError(f"reduced simulation stopped at t = {t:.6g} s: {err}",
                                   time=float(t), state=np.array(x)) from None
-        dq = matvec(F, v)
+        dq = matvec(mats[4], v)
         u = np.asarray(controller.torque(t, q, dq, z), dtype=float)
         u = np.broadcast_to(u, np.broadcast_shapes(u.shape, q.shape))
-        st = reduced.evaluate(q, v, u)
+        st = reduced._evaluate(q, v, as_vector("tau", u, n), mats)
         parts = [st.dq, st.dv]
         if size:
             parts.append(np.asarray(controller.state_derivative(t, q, dq, z), dtype=float))

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 
 from .._validate import as_vector, describe
 from ..errors import DimensionError, InfeasibleError, ModelError
-from .base import matvec
+from .base import condition_number, matvec
 
 __all__ = ["Constraint", "check_constraint", "constrained_dynamics"]
 
@@ -188,7 +188,7 @@ def _multiplier(M, nvec, A, gamma, u, q):
     """λ solving A M⁻¹(u − n + Aᵀλ) = −γ, and A_M#, (AM⁻¹Aᵀ)⁻¹ (batched)."""
     MinvAT = np.linalg.solve(M, _T(A))
     AMA = A @ MinvAT
-    cond = np.linalg.cond(AMA)
+    cond = condition_number(AMA)
     if np.any(~np.isfinite(cond)) or np.any(cond > 1e12):
         raise InfeasibleError(
             f"constraint: A M⁻¹ Aᵀ is singular (A loses rank) at q = {describe(q)}; "
