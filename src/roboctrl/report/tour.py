@@ -570,13 +570,18 @@ def _sections(indices: list[int], robot: str, outdir: pathlib.Path, jobs: int,
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     done: dict[int, tuple] = {}
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+    try:
         futures = {pool.submit(_run_section, i, robot, outdir, verbose): i for i in indices}
         for future in as_completed(futures):
             i = futures[future]
             done[i] = future.result()
             bar.set_description(SECTIONS[i][0][:28].ljust(28))
             bar.update()
+    finally:
+        # the workers' exit (≈ 0.4 s: each interpreter tears down numba and matplotlib)
+        # overlaps the writing of the report; the process waits for them at its end
+        pool.shutdown(wait=False, cancel_futures=True)
     return [done[i] for i in indices]
 
 
