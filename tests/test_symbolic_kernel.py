@@ -29,11 +29,31 @@ pytest.importorskip("numba")
 # then cached on disk beside them, and a second run does not compile the UR5 again
 
 
+def _general_arm():
+    """A prismatic joint, DH offsets, twists that are no multiple of π/2, full inertias, an
+    oblique gravity: every term of the Newton–Euler recursion of k_dynamics."""
+    from roboctrl.models import derive
+    from roboctrl.models.robots import DHRow, Link, RobotData
+
+    rng = np.random.default_rng(11)
+
+    def tensor():
+        A = rng.normal(size=(3, 3))
+        return tuple(tuple(float(x) for x in row) for row in 0.02 * A @ A.T + 0.01 * np.eye(3))
+
+    dh = (DHRow("R", 0.1, 0.3, 0.2, 0.4), DHRow("P", 0.05, -np.pi / 2, 0.1, 0.2),
+          DHRow("R", 0.3, 1.1, 0.07, -0.1), DHRow("P", 0.0, 0.0, 0.05, 0.0))
+    links = tuple(Link(m, tuple(float(x) for x in rng.normal(scale=0.1, size=3)), tensor())
+                  for m in (2.0, 1.5, 0.8, 0.4))
+    return derive(RobotData("rprp", dh, links, (0.5, -1.0, -9.6))).numeric()
+
+
 @pytest.fixture(scope="module")
 def models():
     return {
         "3r": derive_robot("3r").numeric(),
         "ur5": derive_robot("ur5").numeric(),
+        "rprp": _general_arm(),
         "2r_friction": planar(2, friction=True).numeric(
             l1=0.8, l2=0.6, m1=1.3, m2=0.9, dc1=0.35, dc2=0.25, I1=0.07, I2=0.04, g0=9.81,
             fv1=0.3, fv2=0.2),
@@ -55,7 +75,9 @@ def test_kernel_functions_equal_the_numpy_methods(models, name):
     # the physical values, then the coefficients a computed once from them (numpy route)
     P = len(num.p)
     np.testing.assert_array_equal(k.p[:P], num.p)
-    np.testing.assert_allclose(k.p[P:], num.parameters, rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(k.p[P:P + r], num.parameters, rtol=1e-15, atol=1e-15)
+    # then the Newton–Euler terms' parameter-only quantities, computed once
+    assert len(k.p) == P + r + num.module.META["hoisted_quantities"]
     q, dq, dqr, ddqr, _ = _state(n, 1)
     calls = {
         "inertia": ((q, k.p), (n, n), num.inertia(q)),
@@ -73,7 +95,7 @@ def test_kernel_functions_equal_the_numpy_methods(models, name):
         np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-12, err_msg=what)
 
 
-@pytest.mark.parametrize("name", ["3r", "ur5", "2r_friction"])
+@pytest.mark.parametrize("name", ["3r", "ur5", "2r_friction", "rprp"])
 def test_forward_dynamics_kernel(models, name):
     """M q̈ = τ − S q̇ − g − F_v q̇, on its own scratch and with M, S q̇ + g left in w by a
     law on the same model (``share``)."""
@@ -162,10 +184,11 @@ def _calls_and_reads(fn: ast.FunctionDef):
 
 
 def test_kernels_read_the_coefficients_and_share_sines_and_cosines(models):
-    """Each kernel reads the coefficients a_k from p (no parameter-only arithmetic at a
-    call), and the plant's one kernel k_dynamics evaluates each distinct sine and cosine of
-    the joint angles once where k_inertia, k_coriolis_matrix and k_gravity call them
-    apart (the UR5: 28 calls, 10 distinct)."""
+    """Each kernel reads the coefficients a_k (and the Newton–Euler terms' parameter-only
+    quantities) from p (no parameter-only arithmetic at a call), and the plant's one
+    kernel k_dynamics evaluates each distinct sine and cosine of the joint angles once
+    where k_inertia, k_coriolis_matrix and k_gravity call them apart (the UR5: 28 calls,
+    10 distinct)."""
     num = models["ur5"]
     source = Path(num.module.__file__).read_text(encoding="utf-8")
     functions = {f.name: f for f in ast.parse(source).body if isinstance(f, ast.FunctionDef)}
@@ -181,13 +204,16 @@ def test_kernels_read_the_coefficients_and_share_sines_and_cosines(models):
              for c in _calls_and_reads(functions["k_" + nm])[0]]
     fused = _calls_and_reads(functions["k_dynamics"])[0]
     assert (len(apart), len(set(apart))) == (28, 10)
-    assert sorted(fused) == sorted(set(apart))
-    # the kernels are eliminated with SymPy's subtraction pass: k_dynamics prints 828
-    # products and 705 sums (the plain elimination of the same terms: 1213 and 734)
+    # once each, joint 1's too (Newton–Euler rotates through it; the closed form's terms
+    # do not depend on it)
+    assert len(fused) == len(set(fused)) <= 12 and set(apart) <= set(fused)
+    # M eliminated with SymPy's subtraction pass, h = S q̇ + g by Newton–Euler: k_dynamics
+    # prints 664 products and 453 sums (M and the sum S q̇ + g of the Christoffel terms:
+    # 828 and 705; their plain elimination: 1213 and 734)
     ops = lambda fn, *kinds: sum(isinstance(x, ast.BinOp) and isinstance(x.op, kinds)
                                  for x in ast.walk(fn))
-    assert ops(functions["k_dynamics"], ast.Mult) <= 900
-    assert ops(functions["k_dynamics"], ast.Add, ast.Sub) <= 720
+    assert ops(functions["k_dynamics"], ast.Mult) <= 700
+    assert ops(functions["k_dynamics"], ast.Add, ast.Sub) <= 480
     # k_coefficients computes what the kernels read: the model's coefficients
     kernels, p = num.compiled_kernels()
     a = np.empty(len(p) - P)
@@ -208,9 +234,11 @@ def test_compiled_sines_and_cosines_agree_with_the_numpy_methods_at_any_angle(mo
         np.testing.assert_allclose(out, num.inertia(q), rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("name", ["3r", "ur5", "2r_friction"])
+@pytest.mark.parametrize("name", ["3r", "ur5", "2r_friction", "rprp"])
 def test_dynamics_kernel_equals_the_numpy_methods(models, name):
-    """k_dynamics (the plant's terms in one kernel) against the numpy M(q) and S(q, dq) dq + g(q)."""
+    """k_dynamics (the plant's terms in one kernel: M in closed form, h by Newton–Euler)
+    against the numpy M(q) and S(q, dq) dq + g(q) of the Christoffel symbols, interpreted
+    and compiled."""
     num = models[name]
     n = num.n
     plain, p = num.compiled_kernels()
@@ -222,6 +250,10 @@ def test_dynamics_kernel_equals_the_numpy_methods(models, name):
         out = np.full(n * n + n, np.nan)
         plain["dynamics"](q, dq, p, out)
         np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-12)
+        k = num.kernel()
+        compiled = np.full(n * n + n, np.nan)
+        k.dynamics(q, dq, k.p, compiled)
+        np.testing.assert_allclose(compiled, expected, rtol=1e-12, atol=1e-12)
 
 
 def test_kernel_printer_folds_constants_and_expands_powers():

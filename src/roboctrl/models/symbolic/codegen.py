@@ -6,15 +6,18 @@ the model protocol, and scalar kernels ``k_*`` (``math`` only, writing a preallo
 ``out``) for the compiled path. The physical parameters travel in a vector ``p``; the
 numpy functions compute the coefficients :math:`a_k` from it at their top, while the
 kernels read them from ``p`` itself: a kernel's ``p`` is the physical values followed by
-:math:`a_1 … a_r` (from ``k_coefficients``, once per parameter vector; ``META["hoisted"]``
-is where they start), so no parameter-only arithmetic is repeated at a call. One more
-kernel, ``k_dynamics``, evaluates the plant's :math:`M(q)` and :math:`S(q,\\dot q)\\dot q +
-g(q)` together (one common-subexpression elimination over all their terms): each distinct
-sine and cosine of the joint angles once, where the three separate kernels call them apart
-(a UR5: 10 calls instead of 28). The kernels are eliminated with SymPy's subtraction pass
-(``a - b`` taken as ``a + (-1)b``, so terms that differ in sign share their products): a
-UR5's k_dynamics prints 828 products instead of 1213, and its forward dynamics take 11–13 % less
-time.
+:math:`a_1 … a_r` and the parameter-only quantities of the Newton–Euler terms (both from
+``k_coefficients``, once per parameter vector; ``META["hoisted"]`` is where they start,
+``META["hoisted_quantities"]`` counts the second), so no parameter-only arithmetic is
+repeated at a call. One more kernel, ``k_dynamics``, evaluates the plant's :math:`M(q)`
+and :math:`h = S(q,\\dot q)\\dot q + g(q)` together, each sine and cosine of the joint
+angles once (where the three separate kernels compute them apart): :math:`M` from its
+closed form, eliminated with SymPy's subtraction pass (``a - b`` taken as ``a + (-1)b``, so
+terms that differ in sign share their products), and :math:`h` by the recursive
+Newton–Euler algorithm on the DH chain (:func:`_newton_euler_bias`), whose operations
+are fewer than those of the sum of the Christoffel terms. A UR5's k_dynamics prints 664
+products and 453 sums (the Christoffel form 828 and 705; its plain elimination 1213 and
+734): 206 ns instead of 340 a call, its forward dynamics 270 ns instead of 431.
 
 The kernels are straight-line code in the subset that
 :func:`~roboctrl.models._straightline.compile_function` translates to LLVM (assignments,
@@ -35,9 +38,10 @@ from typing import Any
 import sympy as sp
 from sympy.printing.precedence import PRECEDENCE
 from sympy.printing.pycode import PythonCodePrinter
+from sympy.simplify import cse_opts
 
 #: version of the generated module's layout (part of the cache key)
-_VERSION = "5"
+_VERSION = "6"
 
 
 class _Printer(PythonCodePrinter):
@@ -95,7 +99,8 @@ def _cse(exprs, regroup=False):
                   order="none")
 
 
-def _emit(name, args, targets, *, coefs, style, out_shape, shape_args, hoisted=None):
+def _emit(name, args, targets, *, coefs, style, out_shape, shape_args, hoisted=None,
+          statements=()):
     """Source of one function evaluating ``targets`` (list of (index, expr)).
 
     ``style`` is ``"kernel"`` (scalar ``math``, writes into a preallocated ``out``) or
@@ -103,14 +108,19 @@ def _emit(name, args, targets, *, coefs, style, out_shape, shape_args, hoisted=N
     (the number of physical parameters) a kernel reads each coefficient ``a_k`` from
     ``p[hoisted + k - 1]`` (computed once per parameter vector, module notes) instead of
     computing it from the physical parameters. A kernel's terms are eliminated with
-    SymPy's subtraction pass (:func:`_cse`), the numpy functions' without.
+    SymPy's subtraction pass (:func:`_cse`), the numpy functions' without. ``statements``
+    (``(symbol, expression)`` pairs, a kernel's) are eliminated apart and printed after the
+    targets' common subexpressions; the targets may name their symbols.
     """
     exprs = [e for _, e in targets]
     used = set().union(*[e.free_symbols for e in exprs]) if exprs else set()
+    if statements:
+        used |= set().union(*[e.free_symbols for _, e in statements])
     used_a = sorted((s for s in used if s.name.startswith("a_")), key=lambda s: int(s.name[2:]))
-    a_exprs = [coefs[int(s.name[2:]) - 1] for s in used_a]
     if hoisted is not None:
         a_exprs = [hoisted + int(s.name[2:]) - 1 for s in used_a]  # items of p
+    else:
+        a_exprs = [coefs[int(s.name[2:]) - 1] for s in used_a]
     used_p = set().union(used, *[e.free_symbols for e in a_exprs if hoisted is None])
     ix = "[..., {}]" if style == "numpy" else "[{}]"
     lines = []
@@ -140,6 +150,22 @@ def _emit(name, args, targets, *, coefs, style, out_shape, shape_args, hoisted=N
     repl, red = _cse(tuple(exprs), style == "kernel")
     for s, e in repl:
         lines.append(f"    {s} = {_code(e, style)}")
+    if statements:  # their own elimination (temporaries u0, u1, …), each just before use
+        rs, rr = sp.cse([e for _, e in statements], symbols=sp.numbered_symbols("u"),
+                        optimizations=[(cse_opts.sub_pre, cse_opts.sub_post)], order="none")
+        rank = {sym: k for k, (sym, _) in enumerate(rs)}
+        shared, done = dict(rs), set()
+
+        def need(expr):
+            for sym in sorted((x for x in expr.free_symbols if x in rank), key=rank.get):
+                if sym not in done:
+                    need(shared[sym])
+                    done.add(sym)
+                    lines.append(f"    {sym} = {_code(shared[sym], style)}")
+
+        for (sym, _), e in zip(statements, rr):
+            need(e)
+            lines.append(f"    {sym} = {_code(e, style)}")
     if style == "numpy":
         shp = ", ".join(f"{a}.shape[:-1]" for a in shape_args)
         lines.append(f"    shape = np.broadcast_shapes({shp})")
@@ -158,9 +184,123 @@ def _emit(name, args, targets, *, coefs, style, out_shape, shape_args, hoisted=N
 
 
 
+def _newton_euler_bias(rows, links, gravity, pmap, param) -> tuple[list, list]:
+    """:math:`h(q, \\dot q) = S(q, \\dot q)\\dot q + g(q)` by the recursive Newton–Euler
+    algorithm with :math:`\\ddot q = 0` (Siciliano et al., *Robotics*, 2009, §7.5, in the
+    frames of the DH table), as straight-line statements: ``(statements, h)`` with
+    ``statements`` a list of ``(symbol, expression)`` in the kernels' symbols
+    (``s_i``, ``c_i``, ``qp_i``, ``dq_i``, ``p<j>``) and ``h`` the n expressions.
+
+    Frame :math:`i` is link :math:`i`'s; joint :math:`i` turns or slides along
+    :math:`\\hat z` of frame :math:`i-1`, :math:`R_i` and :math:`p_i` (in frame
+    :math:`i-1`) place frame :math:`i`, :math:`r_i = R_i^Tp_i = (a_i, d_i\\sin\\alpha_i,
+    d_i\\cos\\alpha_i)`. Outwards, from :math:`\\omega_0 = \\dot\\omega_0 = 0` and the
+    base accelerating at :math:`-g_0`: for a revolute joint
+    :math:`\\omega_i = R_i^T(\\omega_{i-1} + \\dot q_i\\hat z)`,
+    :math:`\\dot\\omega_i = R_i^T(\\dot\\omega_{i-1} + \\dot q_i\\,\\omega_{i-1}\\times\\hat z)`,
+    :math:`a_i = R_i^Ta_{i-1} + \\dot\\omega_i\\times r_i + \\omega_i\\times(\\omega_i\\times r_i)`;
+    for a prismatic one the rotation is the parent's and
+    :math:`a_i = R_i^T[a_{i-1} + \\dot\\omega_{i-1}\\times p_i + \\omega_{i-1}\\times
+    (\\omega_{i-1}\\times p_i) + 2\\dot q_i\\,\\omega_{i-1}\\times\\hat z]`. With the barycentric
+    parameters of link :math:`i` in its frame (mass :math:`m`, first moment :math:`h = mc`,
+    inertia :math:`I_O` about the frame's origin), its force and moment there are
+    :math:`f = ma_i + \\dot\\omega_i\\times h + \\omega_i\\times(\\omega_i\\times h)`,
+    :math:`n = I_O\\dot\\omega_i + \\omega_i\\times I_O\\omega_i + h\\times a_i`. Inwards,
+    :math:`F_i = f_i + R_{i+1}F_{i+1}`, :math:`N_i = n_i + R_{i+1}N_{i+1} + p_{i+1}\\times
+    R_{i+1}F_{i+1}`, and the joint's force along its axis :math:`R_i^T\\hat z = (0,
+    \\sin\\alpha_i, \\cos\\alpha_i)`: :math:`h_i = R_i^T\\hat z\\cdot(N_i + r_i\\times F_i)`
+    (revolute) or :math:`R_i^T\\hat z\\cdot F_i` (prismatic).
+
+    ``param(expr)`` names a parameter-only quantity (a barycentric parameter, a DH length
+    or the gravity): the kernels read it from their parameter vector, computed once.
+    """
+    stmts: list = []
+
+    def let(e):
+        e = sp.sympify(e)
+        if e.is_Atom:
+            return e
+        sym = sp.Symbol(f"ne{len(stmts)}")
+        stmts.append((sym, e))
+        return sym
+
+    def lets(v):
+        return [let(x) for x in v]
+
+    def cross(a, b):
+        return lets([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+    def add(*vs):
+        return lets([sum((v[k] for v in vs), sp.S.Zero) for k in range(3)])
+
+    def scale(c, v):
+        return lets([c * x for x in v])
+
+    def matvec(R, v):
+        return lets([sum((R[r][k] * v[k] for k in range(3)), sp.S.Zero) for r in range(3)])
+
+    def tmatvec(R, v):
+        return lets([sum((R[k][r] * v[k] for k in range(3)), sp.S.Zero) for r in range(3)])
+
+    z, zero = [sp.S.Zero, sp.S.Zero, sp.S.One], [sp.S.Zero] * 3
+    n = len(rows)
+    R, P, r_in = [], [], []
+    for i, row in enumerate(rows, 1):
+        ca, sa = sp.sympify(row.cos_alpha), sp.sympify(row.sin_alpha)
+        a, d = param(sp.sympify(row.a).xreplace(pmap)), param(sp.sympify(row.d).xreplace(pmap))
+        if row.kind == "R":
+            si, ci = sp.Symbol(f"s_{i}"), sp.Symbol(f"c_{i}")
+            ct = let(ci * row.cos_theta - si * row.sin_theta)
+            st = let(si * row.cos_theta + ci * row.sin_theta)
+        else:
+            ct, st = sp.sympify(row.cos_theta), sp.sympify(row.sin_theta)
+            d = let(sp.Symbol(f"qp_{i}") + d)
+        R.append([[ct, let(-st * ca), let(st * sa)], [st, let(ct * ca), let(-ct * sa)],
+                  [sp.S.Zero, sa, ca]])
+        P.append([let(a * ct), let(a * st), d])
+        r_in.append([a, let(d * sa), let(d * ca)])
+    g0 = [param(sp.sympify(x).xreplace(pmap)) for x in gravity]
+    w, dw, acc = zero, zero, lets([-x for x in g0])
+    fs, ns = [], []
+    for i, (row, link) in enumerate(zip(rows, links)):
+        dq = sp.Symbol(f"dq_{i + 1}")
+        if row.kind == "R":
+            w_new = tmatvec(R[i], add(w, scale(dq, z)))
+            dw_new = tmatvec(R[i], add(dw, scale(dq, cross(w, z))))
+            acc = add(tmatvec(R[i], acc), cross(dw_new, r_in[i]),
+                      cross(w_new, cross(w_new, r_in[i])))
+        else:
+            w_new, dw_new = tmatvec(R[i], w), tmatvec(R[i], dw)
+            acc = tmatvec(R[i], add(acc, cross(dw, P[i]), cross(w, cross(w, P[i])),
+                                    scale(2 * dq, cross(w, z))))
+        w, dw = w_new, dw_new
+        m = sp.sympify(link.mass).xreplace(pmap)
+        c = [sp.sympify(x).xreplace(pmap) for x in link.com]
+        Ic = [[sp.sympify(link.inertia[r][k]).xreplace(pmap) for k in range(3)] for r in range(3)]
+        cc = sum((x * x for x in c), sp.S.Zero)
+        h = [param(sp.expand(m * x)) for x in c]
+        IO = [[param(sp.expand(Ic[r][k] + m * ((cc if r == k else 0) - c[r] * c[k])))
+               for k in range(3)] for r in range(3)]
+        m = param(m)
+        fs.append(add(scale(m, acc), cross(dw, h), cross(w, cross(w, h))))
+        ns.append(add(matvec(IO, dw), cross(w, matvec(IO, w)), cross(h, acc)))
+    F, N, out = zero, zero, [None] * n
+    for i in range(n - 1, -1, -1):
+        if i == n - 1:
+            F, N = fs[i], ns[i]
+        else:
+            RF = matvec(R[i + 1], F)
+            F, N = add(fs[i], RF), add(ns[i], matvec(R[i + 1], N), cross(P[i + 1], RF))
+        axis = [sp.S.Zero, R[i][2][1], R[i][2][2]]
+        moment = add(N, cross(r_in[i], F)) if rows[i].kind == "R" else F
+        out[i] = sum((axis[k] * moment[k] for k in range(3)), sp.S.Zero)
+    return stmts, out
+
+
 def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
                   parameters: Sequence[sp.Symbol], friction: Sequence[tuple[int, sp.Symbol]],
-                  coefficient_symbols: Sequence[sp.Symbol]) -> str:
+                  coefficient_symbols: Sequence[sp.Symbol], chain: tuple | None = None) -> str:
     """Python source of the generated module of the derivation ``d`` (a
     :class:`~.derivation._Derivation`): ``META``, numpy functions ``v_*`` and kernels
     ``k_*`` of every term, in the physical ``parameters`` (the vector ``p``)."""
@@ -205,6 +345,17 @@ def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
     # products S_ij dq_j: the expanded c(q, dq) takes more operations)
     h = [sp.Add(*[sp.Mul(d.S[i, j], dq[j], evaluate=False) for j in range(n)], d.g[i])
          for i in range(n)]
+    statements, hoist = (), {}  # parameter-only quantities: named a_{r+1}, a_{r+2}, …
+
+    def param(e):
+        if e.is_number:
+            return e
+        if e not in hoist:
+            hoist[e] = sp.Symbol(f"a_{r + len(hoist) + 1}")
+        return hoist[e]
+
+    if chain is not None:  # h by Newton–Euler on the DH chain: fewer operations
+        statements, h = _newton_euler_bias(*chain, pmap, param)
     dynamics = ([((i * n + j,), d.M[i, j]) for i in range(n) for j in range(n)]
                 + [((n * n + i,), h[i]) for i in range(n)])
     meta = {
@@ -219,6 +370,7 @@ def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
         "task_dim": int(d.p.shape[0]),
         "planar": bool(d.planar),
         "hoisted": len(parameters),
+        "hoisted_quantities": len(hoist),
     }
     src = [f'"""Generated by roboctrl.models.symbolic for {name!r}; do not edit."""',
            "import math", "", "import numpy as np", "", f"META = {meta!r}", ""]
@@ -226,8 +378,11 @@ def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
     for nm, (args, targets, shape, shape_args) in specs.items():
         for style, prefix in (("numpy", "v_"), ("kernel", "k_")):
             hoisted = P if style == "kernel" and nm != "coefficients" else None
+            if style == "kernel" and nm == "coefficients":  # then the hoisted quantities
+                targets = targets + [((r + k,), e) for k, e in enumerate(hoist)]
+                shape = (r + len(hoist),)
             src.append(_emit(prefix + nm, args, targets, coefs=coefs, style=style,
                              out_shape=shape, shape_args=shape_args, hoisted=hoisted))
     src.append(_emit("k_dynamics", ["q", "dq", "p"], dynamics, coefs=coefs, style="kernel",
-                     out_shape=(n * n + n,), shape_args=[], hoisted=P))
+                     out_shape=(n * n + n,), shape_args=[], hoisted=P, statements=statements))
     return "\n".join(src)

@@ -278,11 +278,16 @@ class GeneratedModel(ModelBase):
 
 
 def _kernel_parameters(module, p: np.ndarray) -> np.ndarray:
-    """``p`` (the physical values) followed by the coefficients :math:`a(p)` that the
-    kernels ``k_*`` read from it (``META["hoisted"]`` is where they start)."""
-    a = np.empty(len(module.META["coefficients"]))
+    """``p`` (the physical values) followed by what ``k_coefficients`` computes from it
+    once for the kernels ``k_*`` (``META["hoisted"]`` is where it starts): the coefficients
+    :math:`a(p)`, then the parameter-only quantities of the Newton–Euler terms."""
+    a = np.empty(_hoisted_size(module.META))
     module.k_coefficients(p, a)
     return np.concatenate([p, a])
+
+
+def _hoisted_size(meta) -> int:
+    return len(meta["coefficients"]) + int(meta.get("hoisted_quantities", 0))
 
 
 # ---------------------------------------------------------------------------------------
@@ -347,6 +352,6 @@ def _build(module, key):
                for name in _KERNEL_NAMES + ("dynamics",)}
     fd = fused_forward_dynamics(n, fns["dynamics"], fns["friction"])
     r = len(meta["coefficients"])
-    return ModelKernel(n=n, p=np.zeros(len(meta["parameters"]) + r), key=key,
+    return ModelKernel(n=n, p=np.zeros(len(meta["parameters"]) + _hoisted_size(meta)), key=key,
                        forward_dynamics=fd, regressor_columns=r, work=n * n + n,
                        task_dim=int(meta["task_dim"]), reuses_dynamics=True, **fns)

@@ -351,7 +351,8 @@ class SymbolicModel:
         return module_source(self._d, name=self.name, key=self.key,
                              joint_types=self.joint_types, parameters=self.parameters,
                              friction=self.friction,
-                             coefficient_symbols=self.coefficient_symbols)
+                             coefficient_symbols=self.coefficient_symbols,
+                             chain=(self.rows, self.links, self.gravity))
 
     def _module(self):
         """The generated module, from the on-disk cache (:mod:`roboctrl._cache`) under the
