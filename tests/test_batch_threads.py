@@ -1,6 +1,6 @@
-"""The threads of a batch (:func:`roboctrl.simulation.loop.in_threads`): one pool per
-worker count, kept across runs, and a fresh one in a forked child (whose inherited pool
-has no threads: reusing it would hang)."""
+"""The threads of a batch (:func:`roboctrl.simulation.loop.in_threads`): the caller's and
+those of one pool per worker count, kept across runs, and a fresh one in a forked child
+(whose inherited pool has no threads: reusing it would hang)."""
 
 from __future__ import annotations
 
@@ -36,12 +36,12 @@ def _final(T=0.2):
 def test_runs_share_one_pool_and_its_threads(monkeypatch):
     monkeypatch.setenv("ROBOCTRL_NUM_THREADS", "2")
     a = _final()
-    pool = loop._POOLS[2]
+    pool = loop._POOLS[1]  # two workers: the caller and one thread of the pool
     names = {t.name for t in threading.enumerate() if t.name.startswith("roboctrl-batch")}
     b = _final()
-    assert loop._POOLS[2] is pool
+    assert loop._POOLS[1] is pool
     assert {t.name for t in threading.enumerate()
-            if t.name.startswith("roboctrl-batch")} == names and 1 <= len(names) <= 2
+            if t.name.startswith("roboctrl-batch")} == names and len(names) == 1
     np.testing.assert_array_equal(a, b)
     monkeypatch.setenv("ROBOCTRL_NUM_THREADS", "1")  # one thread: no pool
     np.testing.assert_array_equal(_final(), a)
@@ -56,7 +56,7 @@ def _child(queue):
 def test_a_forked_child_runs_batches_on_its_own_pool(monkeypatch):
     monkeypatch.setenv("ROBOCTRL_NUM_THREADS", "2")
     expected = _final()  # the parent's pool exists before the fork
-    assert 2 in loop._POOLS
+    assert 1 in loop._POOLS
     ctx = multiprocessing.get_context("fork")
     queue = ctx.Queue()
     child = ctx.Process(target=_child, args=(queue,))
@@ -69,3 +69,34 @@ def test_a_forked_child_runs_batches_on_its_own_pool(monkeypatch):
             child.kill()
     assert child.exitcode == 0
     np.testing.assert_array_equal(got, expected)
+
+
+def test_chunks_cover_the_members_once_and_a_failure_is_raised_after_the_others(monkeypatch):
+    import time
+
+    monkeypatch.setenv("ROBOCTRL_NUM_THREADS", "2")
+    seen, owners = [], set()
+
+    def call(a, b, work):
+        owners.add((threading.get_ident(), id(work)))
+        seen.append((a, b))
+
+    loop.in_threads(103, 10, lambda: [np.zeros(1)], call)
+    spans = sorted(seen)
+    assert spans[0][0] == 0 and spans[-1][1] == 103
+    assert all(x[1] == y[0] for x, y in zip(spans, spans[1:]))  # contiguous, once each
+    assert all(a % 10 == 0 for a, _ in spans) and len(spans) == 4  # two per worker
+    assert len({t for t, _ in owners}) == len(owners)  # one set of work arrays per thread
+    finished = []
+
+    def failing(a, b, work):
+        if a == 0:
+            raise ValueError("chunk 0 failed")
+        time.sleep(0.05)
+        finished.append(a)
+
+    with pytest.raises(ValueError, match="chunk 0 failed"):
+        loop.in_threads(40, 10, lambda: None, failing)
+    done = sorted(finished)  # the other thread ran the other chunks, and was waited for
+    time.sleep(0.2)
+    assert done == sorted(finished) == [10, 20, 30]

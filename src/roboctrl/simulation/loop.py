@@ -12,6 +12,7 @@ serves every parameter set and batch member of its structure.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import os
 import threading
@@ -357,24 +358,35 @@ def rows(a: ArrayLike, batch: tuple[int, ...], tail: tuple[int, ...]) -> NDArray
 def in_threads(B: int, block: int, work: Callable[[], tuple[np.ndarray, ...]],
                call: Callable[[int, int, tuple[np.ndarray, ...]], Any]) -> None:
     """Run ``call(b0, b1, work_arrays)`` on contiguous chunks of ``range(B)`` (multiples of
-    ``block``), a few per core, in GIL-free threads that each own one set of work arrays
-    (``work()``); a core shared with other work then takes fewer chunks."""
+    ``block``), two per core, in GIL-free threads — the caller's and ``workers - 1`` of a
+    kept pool — that each own one set of work arrays (``work()``) and take the next chunk
+    until none is left: a core shared with other work then takes fewer chunks. (Each
+    chunk costs ≈ 90 µs of dispatch: four per core made a 1000-member 2R run of 2 ms
+    1.07 ms where this takes 0.70, and a 2 s one no faster.)"""
     workers = min(-(-B // block), threads())
     if workers == 1:
         call(0, B, work())
         return
-    chunks = min(-(-B // block), 4 * workers)
+    chunks = min(-(-B // block), 2 * workers)
     edges = np.minimum(np.linspace(0, -(-B // block), chunks + 1).round().astype(int) * block, B)
-    local = threading.local()
+    spans = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    taken = itertools.count()  # next() is atomic under the GIL
 
-    def chunk(a, b):
-        if not hasattr(local, "work"):
-            local.work = work()
-        call(int(a), int(b), local.work)
+    def runner():
+        arrays = None
+        for i in iter(taken.__next__, None):
+            if i >= len(spans):
+                return
+            arrays = work() if arrays is None else arrays
+            call(*spans[i], arrays)
 
-    pool = _pool(workers)
-    for job in [pool.submit(chunk, a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]:
-        job.result()
+    pool = _pool(workers - 1)
+    jobs = [pool.submit(runner) for _ in range(workers - 1)]
+    try:
+        runner()
+    finally:  # the other threads finish their chunks before this returns (or raises)
+        for job in jobs:
+            job.result()
 
 
 #: the thread pools of :func:`in_threads`, one per worker count, kept for the process
