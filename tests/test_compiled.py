@@ -33,6 +33,7 @@ from scipy.linalg import expm
 
 import roboctrl
 from roboctrl.analysis import run_iterative_learning
+from roboctrl.simulation.lanes import LANES
 from roboctrl.control import (
     PD,
     PID,
@@ -470,9 +471,9 @@ def lane_runs(monkeypatch):
     return seen
 
 
-@pytest.mark.parametrize("B", [1, 5, 33])
+@pytest.mark.parametrize("B", [1, 5, LANES + 1])
 def test_lane_loop_blocks_of_any_size_agree_with_numpy_and_single_runs(B, lane_runs):
-    # a block with spare lanes (1, 5), and a full block plus one member (33): every member
+    # a block with spare lanes (1, 5), and a full block plus one member: every member
     # as the numpy path has it, as the member loop has it, and bit-identical to the same
     # run alone (its lane does not matter); per-member gain matrices, initial states and
     # disturbances
@@ -517,18 +518,19 @@ def test_lane_loop_serves_the_2r_joint_laws_and_the_member_loop_the_rest(lane_ru
 
 
 def test_a_member_failing_in_the_second_lane_block_stops_the_batch_like_numpy(lane_runs):
-    # 37 members: one block of 32 and one of 5; member 34 winds its integral up and leaves
-    # the torque bound first; then every member but one diverges to huge states (state
-    # bound, lane loop)
-    Ki = np.full(37, 20.0)
-    Ki[34] = 200.0
+    # LANES + 5 members: one full block and one of 5; member LANES + 2 winds its integral up
+    # and leaves the torque bound first; then every member but one diverges to huge states
+    # (state bound, lane loop)
+    B = LANES + 5
+    Ki = np.full(B, 20.0)
+    Ki[LANES + 2] = 200.0
     law = PID(Kp=50.0, Ki=Ki[:, None, None] * np.eye(2), Kd=5.0, q_d=[1.0, 1.0])
     ea = _fail(ROBOT, law, "compiled", torque_bound=80.0)
     eb = _fail(ROBOT, law, "numpy", torque_bound=80.0)
     assert str(ea) == str(eb) and ea.time == eb.time > 0
-    assert ea.result.q.shape == eb.result.q.shape and ea.result.q.shape[1] == 37
+    assert ea.result.q.shape == eb.result.q.shape and ea.result.q.shape[1] == B
     np.testing.assert_allclose(ea.result.q, eb.result.q, rtol=0, atol=TOL)
-    Kp = np.full(37, 1e6)
+    Kp = np.full(B, 1e6)
     Kp[3] = 50.0
     law = PD(Kp=Kp[:, None, None] * np.eye(2), Kd=1e3, q_d=[1.0, 1.0])
     ea = _fail(ROBOT, law, "compiled", t_final=5.0, dt=0.05)

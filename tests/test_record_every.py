@@ -16,7 +16,7 @@ import roboctrl
 from roboctrl.control import PD, PID, FeedbackLinearization, PDGravityCompensation
 from roboctrl.errors import SimulationError
 from roboctrl.models import Planar2R
-from roboctrl.simulation import core, loop
+from roboctrl.simulation import core, lanes, loop
 from roboctrl.simulation.result import SimulationSummary
 from roboctrl.trajectory import Sinusoid
 
@@ -60,7 +60,7 @@ def test_a_summary_is_the_reduction_of_the_full_run(backend, bound, name, monkey
     # small chunks: several chunks of members (compiled) and blocks of steps (numpy)
     monkeypatch.setattr(loop, "CHUNK_BYTES", 20_000)
     monkeypatch.setattr(core, "CHUNK_BYTES", 20_000)
-    B = 70
+    B = 2 * lanes.LANES + 6  # two blocks of lanes and a partial third
     law = _laws(B)[name]
     q0 = Q0 + np.linspace(0, 0.3, B)[:, None]
     kw = dict(backend=backend, state_bound=bound)
@@ -211,7 +211,7 @@ def test_the_lane_loop_reduces_a_run_itself(monkeypatch, threads):
     monkeypatch.setattr(Reduction, "take", lambda self, *a: (taken.append(1), take(self, *a)))
     monkeypatch.setattr(Reduction, "__call__",
                         lambda self, *a: (folded.append(1), fold_in(self, *a)))
-    B = 70
+    B = 2 * lanes.LANES + 6  # two blocks of lanes and a partial third
     q0 = np.stack([np.linspace(0.2, 0.9, B), np.linspace(-0.5, 0.4, B)], axis=-1)
     for law in (PD(Kp=90.0, Kd=14.0, q_d=[0.6, 0.2]),
                 FeedbackLinearization(ROBOT, Kp=100.0, Kd=20.0, reference=Sinusoid(Q0, 0.3, 2.0))):
