@@ -33,7 +33,6 @@ from scipy.linalg import expm
 
 import roboctrl
 from roboctrl.analysis import run_iterative_learning
-from roboctrl.simulation.lanes import LANES
 from roboctrl.control import (
     PD,
     PID,
@@ -50,6 +49,7 @@ from roboctrl.control.cartesian import JointDamping
 from roboctrl.errors import ModelError, SimulationError
 from roboctrl.models import CartesianRobot, Planar2R, PlanarArm, derive_robot
 from roboctrl.simulation import compiled, lanes
+from roboctrl.simulation.lanes import LANES
 from roboctrl.trajectory import (
     Circle,
     Constant,
