@@ -97,6 +97,31 @@ def test_chunks_cover_the_members_once_and_a_failure_is_raised_after_the_others(
 
     with pytest.raises(ValueError, match="chunk 0 failed"):
         loop.in_threads(40, 10, lambda: None, failing)
-    done = sorted(finished)  # the other thread ran the other chunks, and was waited for
+    done = sorted(finished)  # what ran had finished: nothing runs after the raise
     time.sleep(0.2)
-    assert done == sorted(finished) == [10, 20, 30]
+    assert done == sorted(finished) and set(done) <= {10, 20, 30}
+
+
+def test_a_batch_does_not_wait_for_another_callers_batch(monkeypatch):
+    """Two callers share the pool: while one's long chunks hold its thread, the other's
+    batch runs on its own thread and returns without waiting for them."""
+    import time
+
+    monkeypatch.setenv("ROBOCTRL_NUM_THREADS", "2")
+    started = threading.Event()
+
+    def slow(a, b, work):
+        started.set()
+        time.sleep(0.4)
+
+    other = threading.Thread(target=loop.in_threads, args=(20, 10, lambda: None, slow))
+    other.start()
+    try:
+        assert started.wait(5)
+        time.sleep(0.05)  # both of its chunks have started: the pool's thread is busy
+        seen = []
+        t0 = time.perf_counter()
+        loop.in_threads(40, 10, lambda: None, lambda a, b, w: seen.append(a))
+        assert time.perf_counter() - t0 < 0.2 and sorted(seen) == [0, 10, 20, 30]
+    finally:
+        other.join()

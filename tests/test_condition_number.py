@@ -15,11 +15,12 @@ def test_equals_numpy_for_single_matrices_and_batches(k, rng):
     if k > 1:  # ill conditioned: condition numbers near 1e6 … 1e8
         A[:50, -1] = A[:50, 0] + 1e-7 * rng.normal(size=(50, k)) * np.abs(A[:50, 0])
     expected = np.linalg.cond(A)
-    np.testing.assert_allclose(condition_number(A), expected, rtol=1e-6)
-    np.testing.assert_allclose(condition_number(A.reshape(30, 10, k, k)),
-                               expected.reshape(30, 10), rtol=1e-6)
+    tol = 1e-14 * expected**2  # relative: a few ulps times the condition number (the SVD too)
+    assert np.all(np.abs(condition_number(A) - expected) <= tol)
+    batch = condition_number(A.reshape(30, 10, k, k))
+    assert batch.shape == (30, 10) and np.all(np.abs(batch.ravel() - expected) <= tol)
     one = np.array([condition_number(a) for a in A])
-    np.testing.assert_allclose(one, expected, rtol=1e-6)
+    assert np.all(np.abs(one - expected) <= tol)
     assert np.shape(condition_number(A[0])) == ()
 
 
@@ -36,3 +37,12 @@ def test_singular_is_infinite_and_non_finite_is_nan(k):
         assert np.isnan(got[0]) and got[1] == pytest.approx(1.0)
     if k == 2:  # rows proportional: exactly singular
         assert condition_number(np.array([[1.0, 2.0], [2.0, 4.0]])) == np.inf
+
+
+@pytest.mark.parametrize("scale", [1e-300, 1e-170, 1e-100, 1.0, 1e80, 1e160, 1e300])
+def test_any_scale_and_orthogonal_matrices(scale):
+    M = np.array([[2.0, 1.0], [1.0, 3.0]]) * scale
+    assert condition_number(M) == pytest.approx(np.linalg.cond(M), rel=1e-14)
+    for th in np.linspace(0.1, 3.0, 7):
+        R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]) * scale
+        assert abs(condition_number(R) - 1.0) <= 1e-14

@@ -361,3 +361,17 @@ def test_reduced_model_arguments_are_validated():
         bad.matrices([0.1, 0.2])
     with pytest.raises(ParameterError, match="cond_limit: expected positive values"):
         ReducedDynamics(ROBOT, c, D=[[1.0, 0.0]], cond_limit=-1.0)
+
+
+def test_a_non_finite_model_term_is_named_not_taken_for_a_rank_loss():
+    from roboctrl.errors import InfeasibleError
+    from roboctrl.models import Planar2R
+    from roboctrl.models.constrained import Constraint, constrained_dynamics
+
+    class Broken(Planar2R):
+        def inertia(self, q):
+            return np.full(np.shape(q)[:-1] + (2, 2), np.nan)
+
+    c = Constraint(lambda q: q[..., :1] + q[..., 1:], 2)
+    with pytest.raises(InfeasibleError, match=r"A M⁻¹ Aᵀ is not finite at q"):
+        constrained_dynamics(Broken(), c, [0.1, -0.1], [0.0, 0.0], [0.0, 0.0])

@@ -113,3 +113,25 @@ def test_sincos_compiles_sine_and_cosine_as_the_polynomial_form(rng):
         poly(np.array([bad, 0.0]), out)
         assert math.isnan(out[0]) and math.isnan(out[1])
     assert "sin" in "".join(libm.inspect_asm().values())
+
+
+@pytest.mark.parametrize("sincos", [False, True])
+def test_values_made_in_a_branch_are_not_reused_after_it(sincos):
+    """A load or a sine made inside one branch of a conditional expression exists in that
+    branch only: a later use outside it loads or computes again (the caches of the
+    translator return to what they held before the branch)."""
+    src = ("def k_b(x, out):\n"
+           "    t = x[0] if x[1] > 0.0 else x[2]\n"
+           "    out[0] = t + x[2]\n"
+           "    u = math.sin(x[3]) if x[1] > 0.0 else 0.0\n"
+           "    out[1] = u + math.cos(x[3]) + math.sin(x[3])\n"
+           "    return out\n")
+    f = compile_function(src, "k_b", sincos=sincos)
+    out = np.empty(2)
+    for x1 in (1.0, -1.0):
+        x = np.array([1.5, x1, 2.5, 0.7])
+        f(x, out)
+        t = 1.5 if x1 > 0 else 2.5
+        u = math.sin(0.7) if x1 > 0 else 0.0
+        np.testing.assert_allclose(out, [t + 2.5, u + math.cos(0.7) + math.sin(0.7)],
+                                   rtol=1e-15)

@@ -169,6 +169,9 @@ class ReducedDynamics:
         q = as_vector("q", q, self.n)
         A, D = self.constraint.jacobian(q), self.D(q)
         AD = np.concatenate([A, D], axis=-2)
+        if not np.isfinite(AD).all():
+            raise InfeasibleError(f"D: [A; D] is not finite at q = {describe(q)} (a non-finite "
+                                  f"constraint Jacobian or D(q) there)")
         cond = condition_number(AD)
         bad = ~np.isfinite(cond) | (cond > self.cond_limit)
         if np.any(bad):

@@ -187,16 +187,27 @@ def _lower(params, body, context, builder, sig, args, contract=False, sincos=Fal
             test = node.test
             cond = builder.fcmp_ordered(_FCMP[type(test.ops[0])], value(test.left, env, poly),
                                         value(test.comparators[0], env, poly))
+            # a value a branch creates (a load, a sine) exists in that branch only: each
+            # branch starts from, and the join returns to, the caches of before
+            before = dict(loads), dict(trig)
             with builder.if_else(cond) as (then, otherwise):
                 with then:
                     yes, yes_block = value(node.body, env, poly), builder.block
+                _restore(before)
                 with otherwise:
                     no, no_block = value(node.orelse, env, poly), builder.block
+                _restore(before)
             phi = builder.phi(dbl)
             phi.add_incoming(yes, yes_block)
             phi.add_incoming(no, no_block)
             return phi
         raise NotImplementedError(f"generated code: unsupported {ast.dump(node)[:80]}")
+
+    def _restore(caches):
+        loads.clear()
+        loads.update(caches[0])
+        trig.clear()
+        trig.update(caches[1])
 
     names: dict[str, Any] = {}
     loads: dict[str, tuple[str, Any]] = {}

@@ -44,12 +44,15 @@ def condition_number(A: NDArray[np.float64]) -> NDArray[np.float64]:
     matrices ``A`` (..., k, k), as :func:`numpy.linalg.cond` (inf for a singular matrix;
     NaN for a non-finite one, which that function refuses). For k ≤ 2 in closed form, in
     a tenth of the time of the singular value decomposition (a constrained simulation
-    asks at every stage): 1 for a nonzero scalar, and for k = 2, with
-    :math:`\\phi = \\|A\\|_F^2` and :math:`d = |\\det A|`,
+    asks at every stage): 1 for a nonzero scalar, and for
+    :math:`A = \\begin{pmatrix} a & b \\\\ c & e \\end{pmatrix}` scaled by its largest entry,
+    with :math:`\\rho = \\|(a + e, c - b)\\|` and :math:`\\eta = \\|(a - e, c + b)\\|`
+    (so that :math:`\\sigma_{1,2} = (\\rho \\pm \\eta)/2`),
 
-    .. math:: \\kappa = \\frac{\\phi + \\sqrt{\\phi^2 - 4d^2}}{2d}
+    .. math:: \\kappa = \\frac{(\\rho + \\eta)^2}{4|\\det A|},
 
-    (:math:`\\sigma_1^2 + \\sigma_2^2 = \\phi`, :math:`\\sigma_1\\sigma_2 = d`).
+    where only the determinant can cancel (as it does for the decomposition: the result
+    agrees with it to a few ulps times κ, at any scale).
     """
     A = np.asarray(A, dtype=float)
     k = A.shape[-1]
@@ -61,28 +64,25 @@ def condition_number(A: NDArray[np.float64]) -> NDArray[np.float64]:
                                                              np.eye(k), A)))
     if A.ndim == 2:  # one matrix: on floats
         return np.float64(_condition_number_one(A.ravel().tolist()))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if k == 1:
-            a = np.abs(A[..., 0, 0])
-            return np.where(a == 0.0, np.inf, a / a)
-        a, b, c, e = A[..., 0, 0], A[..., 0, 1], A[..., 1, 0], A[..., 1, 1]
-        phi = a * a + b * b + c * c + e * e
-        d = np.abs(a * e - b * c)
-        root = np.sqrt(np.maximum(phi * phi - 4.0 * d * d, 0.0))
-        return np.where(d == 0.0, np.inf, (phi + root) / (2.0 * d))
+    return np.array([_condition_number_one(m) for m in A.reshape(-1, k * k).tolist()]
+                    ).reshape(A.shape[:-2])
 
 
 def _condition_number_one(x: list[float]) -> float:
     """:func:`condition_number` of one 1×1 or 2×2 matrix given row-major as floats."""
+    if not all(map(math.isfinite, x)):
+        return math.nan
     if len(x) == 1:
-        a = abs(x[0])
-        return math.inf if a == 0.0 else a / a
-    a, b, c, e = x
-    phi = a * a + b * b + c * c + e * e
-    d = abs(a * e - b * c)
-    if d == 0.0:
+        return math.inf if x[0] == 0.0 else 1.0
+    big = max(map(abs, x))
+    if big == 0.0:
         return math.inf
-    return (phi + math.sqrt(max(phi * phi - 4.0 * d * d, 0.0))) / (2.0 * d)
+    a, b, c, e = (v / big for v in x)
+    det = abs(a * e - b * c)
+    if det == 0.0:
+        return math.inf
+    rho, eta = math.hypot(a + e, c - b), math.hypot(a - e, c + b)
+    return (rho + eta) ** 2 / (4.0 * det)
 
 
 def batch_shape(x: ArrayLike) -> tuple[int, ...]:

@@ -188,6 +188,9 @@ def _multiplier(M, nvec, A, gamma, u, q):
     """λ solving A M⁻¹(u − n + Aᵀλ) = −γ, and A_M#, (AM⁻¹Aᵀ)⁻¹ (batched)."""
     MinvAT = np.linalg.solve(M, _T(A))
     AMA = A @ MinvAT
+    if not np.isfinite(AMA).all():
+        raise InfeasibleError(f"constraint: A M⁻¹ Aᵀ is not finite at q = {describe(q)} (a "
+                              f"non-finite model term or constraint Jacobian there)")
     cond = condition_number(AMA)
     if np.any(~np.isfinite(cond)) or np.any(cond > 1e12):
         raise InfeasibleError(

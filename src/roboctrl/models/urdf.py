@@ -680,9 +680,10 @@ class URDFRobot(ModelBase):
     def _single_state(self) -> tuple[Callable, Callable]:
         """``(inverse_dynamics, forward_dynamics)`` of one state for a caller whose inputs are
         finite float64 vectors of shape ``(n,)`` (a simulation's stages on the numpy path,
-        which checked them): Pinocchio's ``rnea`` and ``aba`` on the calling thread's data,
-        with the damping, and none of the checks, the batch handling and the lookups of
-        the public methods, whose numbers they give (≈ 2 µs less a call on a UR5)."""
+        which checked them): Pinocchio's ``rnea`` and ``aba`` with the damping, and none of
+        the checks, the batch handling and the lookups of the public methods, whose
+        numbers they give (≈ 2 µs less a call on a UR5). They hold the Pinocchio data of
+        the thread that called this method: call them from that thread only."""
         pin, m, d = _pinocchio(), self._model, self._data
         rnea, aba, fv = pin.rnea, pin.aba, self._fv
         if not self._damped:

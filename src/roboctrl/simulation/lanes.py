@@ -60,7 +60,8 @@ PIO2_1, PIO2_2, PIO2_3 = _pio2_split()
 TWO_OVER_PI = 2.0 / math.pi
 LANE_ANGLE_MAX = 1.6e6  # |x| below which the reduction of lane_sincos is exact
 LANES = 64  # members per block of the lane loop (64: a block's per-step costs spread over
-# twice the members of 32, W3 3–6 % faster; a batch of more than 64 uses two threads)
+# twice the members of 32, W3 3–6 % faster; a block runs on one thread, so a batch uses
+# min(⌈B / 64⌉, threads) of them)
 KINDS = ("pd", "pd+g", "pid", "feedback_linearization", "paden_panja")
 # rows of the per-member parameter array G (NG, B): Kp, Kd, K3 (row-major), v1, v2, dist
 G_KP, G_KD, G_K3, G_V1, G_V2, G_DIST = 0, 4, 8, 12, 14, 16

@@ -384,9 +384,12 @@ def in_threads(B: int, block: int, work: Callable[[], tuple[np.ndarray, ...]],
     jobs = [pool.submit(runner) for _ in range(workers - 1)]
     try:
         runner()
-    finally:  # the other threads finish their chunks before this returns (or raises)
+    finally:
+        # a job still queued (the pool busy with another caller's batch) has taken no
+        # chunk: it is cancelled, not waited for; the others finish theirs before this
+        # returns (or raises)
         for job in jobs:
-            job.result()
+            job.cancel() or job.result()
 
 
 #: the thread pools of :func:`in_threads`, one per worker count, kept for the process

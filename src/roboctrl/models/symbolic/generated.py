@@ -126,13 +126,15 @@ class GeneratedModel(ModelBase):
     @property
     def p(self) -> np.ndarray:
         """The physical parameter vector (float64) passed to the generated numpy functions
-        (the kernels take it followed by the coefficients, :meth:`compiled_kernels`)."""
+        (the kernels take it followed by what ``k_coefficients`` computes from it,
+        :meth:`compiled_kernels`)."""
         return np.array(self.values, dtype=float)
 
     @functools.cached_property
     def _kp(self) -> np.ndarray:
         """The kernels' parameter vector: the physical values, then the coefficients
-        :math:`a` computed from them (once per parameter vector, not at every call)."""
+        :math:`a` and the Newton–Euler terms' parameter-only quantities computed from them
+        (once per parameter vector, not at every call)."""
         return _kernel_parameters(self.module, self.p)
 
     @property
@@ -184,12 +186,15 @@ class GeneratedModel(ModelBase):
         ``jacobian(q, p, out)``, ``jacobian_dot(q, dq, p, out)`` and
         ``regressor(q, dq, dqr, ddqr, p, out)`` to plain Python functions (scalar ``math``,
         array indexing, numba-jittable) that fill preallocated outputs; ``p`` is the float64
-        vector of the physical parameters followed by the coefficients :math:`a` computed
-        from them (it is an argument, so one compiled function serves every parameter set;
-        the parameter-only terms are computed once per set, not at every call). Extra
-        kernels: ``coriolis``, ``gravity_jacobian``, ``coefficients(p, out)``, ``pose``,
-        ``geometric_jacobian``, ``dynamics(q, dq, p, out)`` (:math:`M` row-major in
-        ``out[0:n*n]``, :math:`c + g` in ``out[n*n:n*n+n]``).
+        vector of the physical parameters followed by what ``coefficients(p, out)`` computes
+        from them: the coefficients :math:`a` (``len(parameter_names)`` of them), then the
+        parameter-only quantities of the Newton–Euler terms of ``dynamics``
+        (``META["hoisted_quantities"]`` of them). Build it with this method (it is an
+        argument, so one compiled function serves every parameter set; the parameter-only
+        terms are computed once per set, not at every call). Extra kernels: ``coriolis``,
+        ``gravity_jacobian``, ``coefficients(p, out)``, ``pose``, ``geometric_jacobian``,
+        ``dynamics(q, dq, p, out)`` (:math:`M` row-major in ``out[0:n*n]``, :math:`c + g` in
+        ``out[n*n:n*n+n]``, the latter by Newton–Euler).
         """
         extra = ("coriolis", "gravity_jacobian", "coefficients", "pose", "geometric_jacobian",
                  "dynamics")
@@ -200,7 +205,7 @@ class GeneratedModel(ModelBase):
         """The compiled form (:class:`~roboctrl.kernel.ModelKernel`): the generated scalar
         kernels ``k_*`` of :meth:`compiled_kernels`, compiled from their text on first use
         (module notes; one compilation per generated module, serving every parameter
-        vector: ``p`` is :attr:`p` followed by the coefficients :math:`a` computed from it
+        vector: ``p`` is :attr:`p` followed by what ``k_coefficients`` computes from it
         once, see :meth:`compiled_kernels`), and the
         forward dynamics (formulary §9)
 
