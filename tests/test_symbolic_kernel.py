@@ -371,3 +371,60 @@ def test_a_module_file_replaced_since_its_import_is_not_translated(tmp_path, mon
     k.inertia(q, k.p, M)
     np.testing.assert_array_equal(M, num.inertia(q))
     assert k.inertia.py_func.__code__ is num.module.k_inertia.__code__  # numba's route
+
+
+@pytest.mark.parametrize("name", ["3r", "ur5", "2r_friction", "rprp"])
+def test_inverse_dynamics_kernel_is_m_a_plus_the_christoffel_terms(models, name):
+    """k_inverse_dynamics (one Newton–Euler pass) against M(q) a + S(q, dq) dq + g(q) of the
+    numpy methods, interpreted and compiled (no friction: the laws add it)."""
+    num = models[name]
+    n = num.n
+    plain, p = num.compiled_kernels()
+    k = num.kernel()
+    assert k.inverse_dynamics is not None
+    for seed in range(3):
+        q, dq, a, *_ = _state(n, 60 + seed)
+        expected = num.inertia(q) @ a + num.coriolis_matrix(q, dq) @ dq + num.gravity(q)
+        out = np.full(n, np.nan)
+        num.module.k_inverse_dynamics(q, dq, a, p, out)
+        np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-12)
+        compiled = np.full(n, np.nan)
+        k.inverse_dynamics(q, dq, a, k.p, compiled)
+        np.testing.assert_allclose(compiled, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_feedback_linearisation_without_reuse_runs_its_inverse_dynamics_form(models,
+                                                                            monkeypatch):
+    """A run whose plant does not reuse the law's terms (reuse off, or a wrong nominal model)
+    takes the law's one-pass form (LawKernel.alone): the numbers of the numpy path and of the
+    shared run."""
+    from roboctrl.control import FeedbackLinearization
+    from roboctrl.trajectory import Sinusoid
+
+    num = models["ur5"]
+    q0 = np.array([0.1, -1.2, 1.2, -1.5, -1.5, 0.1])
+    law = FeedbackLinearization(num, 100.0, 20.0, Sinusoid(q0, 0.5, 1.0))
+    alone = law.kernel(6).alone
+    assert alone is not None and alone.leaves_dynamics is False
+    from roboctrl.simulation import loop
+
+    ran = []
+    real = loop.run
+    monkeypatch.setattr(loop, "run", lambda mk, lk, share, *a, **k: (
+        ran.append((lk.key, share)), real(mk, lk, share, *a, **k))[1])
+    off = roboctrl.simulate(num, law, 0.5, q0, reuse_dynamics=False)
+    shared = roboctrl.simulate(num, law, 0.5, q0)
+    assert ran == [(alone.key, False), (law.kernel(6).key, True)]
+    ref = roboctrl.simulate(num, law, 0.5, q0, backend="numpy")
+    np.testing.assert_allclose(off.q, ref.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(off.tau, ref.tau, rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(off.q, shared.q, rtol=0, atol=1e-12)
+    wrong = num.with_parameters(m3=1.3 * num.physical_parameters["m3"])
+    law2 = FeedbackLinearization(wrong, 100.0, 20.0, Sinusoid(q0, 0.5, 1.0))
+    a = roboctrl.simulate(num, law2, 0.5, q0)
+    b = roboctrl.simulate(num, law2, 0.5, q0, backend="numpy")
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-10)
+    assert a.backend == "compiled"
+    from roboctrl.models import Planar2R
+
+    assert FeedbackLinearization(Planar2R(), 10.0, 5.0, [0.0, 0.0]).kernel(2).alone is None

@@ -506,6 +506,7 @@ class ModelKernel:
         forward_kinematics(q, p, x)      jacobian(q, p, J)      jacobian_dot(q, dq, p, Jd)
         forward_dynamics(q, dq, tau, p, ddq, w, share)
         dynamics(q, dq, p, w)                       (None: no fused kernel)
+        inverse_dynamics(q, dq, ddq, p, tau)        (None: none; without friction)
 
     ``dynamics`` writes :math:`M(q)` row-major into ``w[0:n*n]`` and
     :math:`S(q,\\dot q)\\dot q + g(q)` into ``w[n*n:n*n+n]`` in one call (the model's
@@ -531,6 +532,8 @@ class ModelKernel:
     jacobian_dot: Any = None
     regressor: Any = None
     dynamics: Any = None
+    #: :math:`\\tau = M\\ddot q + S\\dot q + g` in one pass (generated models: Newton–Euler)
+    inverse_dynamics: Any = None
     regressor_columns: int = 0
     work: int = 0
     task_dim: int = 0
@@ -575,6 +578,9 @@ class LawKernel:
     nominal: ModelKernel | None = None
     leaves_dynamics: bool = False
     lane: Any = None
+    #: the law's kernel for a run whose plant does not reuse what this one leaves in ``w``
+    #: (cheaper: e.g. one inverse-dynamics pass instead of M and S q̇ + g), or None
+    alone: LawKernel | None = None
 
 
 @dataclass(frozen=True)

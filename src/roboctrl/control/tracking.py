@@ -82,9 +82,15 @@ class _TrackingLaw(JointLaw):
         key = kernel_key(factory, n, rk, mk)
         lane = (LaneForm(kind, self.Kp, self.Kd, nominal=mk.p[:7], reference=rk)
                 if mk.lane else None)
+        alone = None
+        if kind == "feedback_linearization" and mk.inverse_dynamics is not None:
+            k1 = kernel_key(_feedback_linearization_inverse_factory, n, rk, mk)
+            alone = LawKernel(fn=memo(k1, lambda: _feedback_linearization_inverse_factory(
+                n, rk, mk)), key=k1, params=params, work=_tracking_work(n, _base(n, mk)),
+                nominal=mk)
         return LawKernel(fn=memo(key, lambda: factory(n, rk, mk)), key=key, params=params,
                          work=_tracking_work(n, _base(n, mk)), nominal=mk,
-                         leaves_dynamics=True, lane=lane)
+                         leaves_dynamics=True, lane=lane, alone=alone)
 
     def __repr__(self):
         return (f"{type(self).__name__}(model={type(self.model).__name__}, "
@@ -336,6 +342,28 @@ def _parts(n, rk, mk):
             mk.friction)
 
 
+def _commanded_acceleration(n, rk, mk):
+    """``command(t, q, dq, P, w)``: the reference and the errors (:func:`_tracking_errors`)
+    and :math:`a = \\ddot q_d + K_P e + K_D\\dot e` into ``w[A:A+n]`` (``A`` of
+    :func:`_offsets`), for both forms of feedback linearisation."""
+    from ..kernel import jit, matvec_add
+
+    mva = matvec_add()
+    KD, _, _, W, errors, _ = _parts(n, rk, mk)
+    A = _offsets(n)[3]
+    DDR, E, DE = W + 2 * n, W + 4 * n + 1, W + 5 * n + 1
+
+    def command(t, q, dq, P, w):
+        errors(t, q, dq, P, w)
+        a = w[A:A + n]
+        for i in range(n):
+            a[i] = w[DDR + i]
+        mva(P, 0, w[E:E + n], n, a)
+        mva(P, KD, w[DE:DE + n], n, a)
+
+    return jit(command, cache=False)
+
+
 def _feedback_linearization_factory(n, rk, mk):
     """:math:`u = \\hat M(q)[\\ddot q_d + K_P e + K_D\\dot e] + \\hat S(q, \\dot q)\\dot q
     + \\hat g(q) + \\hat F_v\\dot q`; leaves :math:`\\hat M` and :math:`\\hat S\\dot q + \\hat g`
@@ -343,25 +371,43 @@ def _feedback_linearization_factory(n, rk, mk):
     from ..kernel import jit, matvec_add
 
     mva = matvec_add()
-    KD, PM, NP, W, errors, friction = _parts(n, rk, mk)
-    nominal = _bias_dynamics(n, mk)
+    _, PM, NP, _, _, friction = _parts(n, rk, mk)
+    command, nominal = _commanded_acceleration(n, rk, mk), _bias_dynamics(n, mk)
     _, H, _, A, _, F = _offsets(n)
-    DDR, E, DE = W + 2 * n, W + 4 * n + 1, W + 5 * n + 1
 
     def feedback_linearization(t, q, dq, z, P, u, dz, w):
-        errors(t, q, dq, P, w)
+        command(t, q, dq, P, w)
         p = P[PM:PM + NP]
-        a = w[A:A + n]
         for i in range(n):
-            a[i] = w[DDR + i]
             u[i] = 0.0
-        mva(P, 0, w[E:E + n], n, a)
-        mva(P, KD, w[DE:DE + n], n, a)
         nominal(q, dq, p, w)
         friction(dq, p, w[F:F + n])
-        mva(w, 0, a, n, u)
+        mva(w, 0, w[A:A + n], n, u)
         for i in range(n):
             u[i] = u[i] + w[H + i] + w[F + i]
+
+    return jit(feedback_linearization, cache=False)
+
+
+def _feedback_linearization_inverse_factory(n, rk, mk):
+    """The same :math:`u` by the nominal model's inverse dynamics in one pass,
+    :math:`u = \\hat\\tau(q, \\dot q, a) + \\hat F_v\\dot q` with
+    :math:`a = \\ddot q_d + K_P e + K_D\\dot e` (a generated model's Newton–Euler kernel):
+    the form of a run whose plant does not reuse the law's terms (a wrong nominal model,
+    or ``reuse_dynamics=False``); it leaves nothing in ``w`` for the plant."""
+    from ..kernel import jit
+
+    _, PM, NP, _, _, friction = _parts(n, rk, mk)
+    command, inverse = _commanded_acceleration(n, rk, mk), mk.inverse_dynamics
+    _, _, _, A, _, F = _offsets(n)
+
+    def feedback_linearization(t, q, dq, z, P, u, dz, w):
+        command(t, q, dq, P, w)
+        p = P[PM:PM + NP]
+        inverse(q, dq, w[A:A + n], p, u)
+        friction(dq, p, w[F:F + n])
+        for i in range(n):
+            u[i] = u[i] + w[F + i]
 
     return jit(feedback_linearization, cache=False)
 

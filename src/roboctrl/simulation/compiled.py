@@ -156,6 +156,8 @@ def plan(robot: RobotModel, controller: Controller, *,
     # forward dynamics may reuse the M, S q̇ + g the law computed at the same state
     share = bool(reuse_dynamics and lk.leaves_dynamics and mk.reuses_dynamics and lk.nominal is not None
                  and lk.nominal.key == mk.key and np.array_equal(lk.nominal.p, mk.p))
+    if not share and lk.alone is not None:  # nothing reused: the law's cheaper form
+        lk = lk.alone
 
     def runner(x0, t_final, dt, *, state_bound=1e6, torque_bound=None, **record):
         tb = float("inf") if torque_bound is None else float(torque_bound)

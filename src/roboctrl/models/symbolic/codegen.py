@@ -14,10 +14,13 @@ and :math:`h = S(q,\\dot q)\\dot q + g(q)` together, each sine and cosine of the
 angles once (where the three separate kernels compute them apart): :math:`M` from its
 closed form, eliminated with SymPy's subtraction pass (``a - b`` taken as ``a + (-1)b``, so
 terms that differ in sign share their products), and :math:`h` by the recursive
-Newton–Euler algorithm on the DH chain (:func:`_newton_euler_bias`), whose operations
+Newton–Euler algorithm on the DH chain (:func:`_newton_euler`), whose operations
 are fewer than those of the sum of the Christoffel terms. A UR5's k_dynamics prints 664
 products and 453 sums (the Christoffel form 828 and 705; its plain elimination 1213 and
-734): 206 ns instead of 340 a call, its forward dynamics 270 ns instead of 431.
+734): 206 ns instead of 340 a call, its forward dynamics 270 ns instead of 431. The same
+recursion with :math:`\\ddot q` is ``k_inverse_dynamics(q, dq, ddq, p, out)``,
+:math:`\\tau = M\\ddot q + S\\dot q + g` in one pass (a UR5: 358 products, 262 sums), which
+feedback linearisation uses when the plant does not reuse its M and h.
 
 The kernels are straight-line code in the subset that
 :func:`~roboctrl.models._straightline.compile_function` translates to LLVM (assignments,
@@ -134,6 +137,8 @@ def _emit(name, args, targets, *, coefs, style, out_shape, shape_args, hoisted=N
             lines.append(f"    {nm} = {fn}(q{ix.format(j)})")
         elif nm.startswith("qp_"):
             lines.append(f"    {nm} = q{ix.format(int(nm[3:]) - 1)}")
+        elif nm.startswith("ddq_"):
+            lines.append(f"    {nm} = ddq{ix.format(int(nm[4:]) - 1)}")
         elif nm.startswith("ddqr_"):
             lines.append(f"    {nm} = ddqr{ix.format(int(nm[5:]) - 1)}")
         elif nm.startswith("dqr_"):
@@ -184,7 +189,7 @@ def _emit(name, args, targets, *, coefs, style, out_shape, shape_args, hoisted=N
 
 
 
-def _newton_euler_bias(rows, links, gravity, pmap, param) -> tuple[list, list]:
+def _newton_euler(rows, links, gravity, pmap, param, ddq=None) -> tuple[list, list]:
     """:math:`h(q, \\dot q) = S(q, \\dot q)\\dot q + g(q)` by the recursive Newton–Euler
     algorithm with :math:`\\ddot q = 0` (Siciliano et al., *Robotics*, 2009, §7.5, in the
     frames of the DH table), as straight-line statements: ``(statements, h)`` with
@@ -212,7 +217,10 @@ def _newton_euler_bias(rows, links, gravity, pmap, param) -> tuple[list, list]:
     (revolute) or :math:`R_i^T\\hat z\\cdot F_i` (prismatic).
 
     ``param(expr)`` names a parameter-only quantity (a barycentric parameter, a DH length
-    or the gravity): the kernels read it from their parameter vector, computed once.
+    or the gravity): the kernels read it from their parameter vector, computed once. With
+    ``ddq`` (the symbols of :math:`\\ddot q`) the recursion is the whole inverse dynamics
+    :math:`\\tau = M(q)\\ddot q + S(q, \\dot q)\\dot q + g(q)`: :math:`\\ddot q_i\\hat z` joins
+    :math:`\\dot\\omega` (revolute) or the acceleration (prismatic) before the rotation.
     """
     stmts: list = []
 
@@ -265,15 +273,16 @@ def _newton_euler_bias(rows, links, gravity, pmap, param) -> tuple[list, list]:
     fs, ns = [], []
     for i, (row, link) in enumerate(zip(rows, links)):
         dq = sp.Symbol(f"dq_{i + 1}")
+        kick = zero if ddq is None else scale(ddq[i], z)  # q̈_i ẑ
         if row.kind == "R":
             w_new = tmatvec(R[i], add(w, scale(dq, z)))
-            dw_new = tmatvec(R[i], add(dw, scale(dq, cross(w, z))))
+            dw_new = tmatvec(R[i], add(dw, kick, scale(dq, cross(w, z))))
             acc = add(tmatvec(R[i], acc), cross(dw_new, r_in[i]),
                       cross(w_new, cross(w_new, r_in[i])))
         else:
             w_new, dw_new = tmatvec(R[i], w), tmatvec(R[i], dw)
             acc = tmatvec(R[i], add(acc, cross(dw, P[i]), cross(w, cross(w, P[i])),
-                                    scale(2 * dq, cross(w, z))))
+                                    scale(2 * dq, cross(w, z)), kick))
         w, dw = w_new, dw_new
         m = sp.sympify(link.mass).xreplace(pmap)
         c = [sp.sympify(x).xreplace(pmap) for x in link.com]
@@ -354,8 +363,13 @@ def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
             hoist[e] = sp.Symbol(f"a_{r + len(hoist) + 1}")
         return hoist[e]
 
+    inverse = None
     if chain is not None:  # h by Newton–Euler on the DH chain: fewer operations
-        statements, h = _newton_euler_bias(*chain, pmap, param)
+        statements, h = _newton_euler(*chain, pmap, param)
+        # τ = M q̈ + S q̇ + g (no friction) by one Newton–Euler pass (its quantities hoisted
+        # here, before k_coefficients is written)
+        ddq = [sp.Symbol(f"ddq_{i + 1}") for i in range(n)]
+        inverse = _newton_euler(*chain, pmap, param, ddq)
     dynamics = ([((i * n + j,), d.M[i, j]) for i in range(n) for j in range(n)]
                 + [((n * n + i,), h[i]) for i in range(n)])
     meta = {
@@ -385,4 +399,9 @@ def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
                              out_shape=shape, shape_args=shape_args, hoisted=hoisted))
     src.append(_emit("k_dynamics", ["q", "dq", "p"], dynamics, coefs=coefs, style="kernel",
                      out_shape=(n * n + n,), shape_args=[], hoisted=P, statements=statements))
+    if inverse is not None:
+        stmts, tau = inverse
+        src.append(_emit("k_inverse_dynamics", ["q", "dq", "ddq", "p"],
+                         [((i,), tau[i]) for i in range(n)], coefs=coefs, style="kernel",
+                         out_shape=(n,), shape_args=[], hoisted=P, statements=stmts))
     return "\n".join(src)

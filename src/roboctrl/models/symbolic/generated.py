@@ -348,13 +348,14 @@ def _build(module, key):
     meta = module.META
     n = len(meta["joint_types"])
     source = _text_of(module)
+    names = _KERNEL_NAMES + ("dynamics",) + (
+        ("inverse_dynamics",) if hasattr(module, "k_inverse_dynamics") else ())
     if source is not None:
         fns = {name: compile_function(source, "k_" + name, module=module, key=key,
                                       contract=True, sincos=True)
-               for name in _KERNEL_NAMES + ("dynamics",)}
+               for name in names}
     else:
-        fns = {name: jit(getattr(module, "k_" + name), cache=False)
-               for name in _KERNEL_NAMES + ("dynamics",)}
+        fns = {name: jit(getattr(module, "k_" + name), cache=False) for name in names}
     fd = fused_forward_dynamics(n, fns["dynamics"], fns["friction"])
     r = len(meta["coefficients"])
     return ModelKernel(n=n, p=np.zeros(len(meta["parameters"]) + _hoisted_size(meta)), key=key,
