@@ -405,7 +405,7 @@ def test_feedback_linearisation_without_reuse_runs_its_inverse_dynamics_form(mod
     q0 = np.array([0.1, -1.2, 1.2, -1.5, -1.5, 0.1])
     law = FeedbackLinearization(num, 100.0, 20.0, Sinusoid(q0, 0.5, 1.0))
     alone = law.kernel(6).alone
-    assert alone is not None and alone.leaves_dynamics is False
+    assert alone is not None and alone.key != law.kernel(6).key
     from roboctrl.simulation import loop
 
     ran = []
@@ -424,7 +424,7 @@ def test_feedback_linearisation_without_reuse_runs_its_inverse_dynamics_form(mod
     a = roboctrl.simulate(num, law2, 0.5, q0)
     b = roboctrl.simulate(num, law2, 0.5, q0, backend="numpy")
     np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-10)
-    assert a.backend == "compiled"
+    assert a.backend == "compiled" and ran[-1] == (law2.kernel(6).alone.key, False)
     from roboctrl.models import Planar2R
 
     assert FeedbackLinearization(Planar2R(), 10.0, 5.0, [0.0, 0.0]).kernel(2).alone is None

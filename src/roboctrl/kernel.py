@@ -579,7 +579,8 @@ class LawKernel:
     leaves_dynamics: bool = False
     lane: Any = None
     #: the law's kernel for a run whose plant does not reuse what this one leaves in ``w``
-    #: (cheaper: e.g. one inverse-dynamics pass instead of M and S q̇ + g), or None
+    #: (cheaper: e.g. one inverse-dynamics pass instead of M and S q̇ + g), or None; it
+    #: takes the same ``params``, ``work`` and ``state_size`` as this one
     alone: LawKernel | None = None
 
 

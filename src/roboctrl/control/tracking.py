@@ -71,7 +71,9 @@ class _TrackingLaw(JointLaw):
         """The compiled form made by ``factory(n, reference kernel, nominal kernel)``, with
         the parameters ``Kp``, ``Kd`` (n, n), the reference's and ``model.p``. It leaves
         :math:`\\hat M(q)` in ``w[0:n*n]`` and :math:`\\hat S(q, \\dot q)\\dot q + \\hat g(q)` in
-        ``w[n*n:n*n+n]`` (a plant with the same model may reuse them)."""
+        ``w[n*n:n*n+n]`` (a plant with the same model may reuse them). Feedback
+        linearisation on a model with an inverse-dynamics kernel also gets its one-pass form
+        (``alone``: same parameters, scratch and lane form; it leaves nothing in ``w``)."""
         from ..kernel import LaneForm, LawKernel, Params, kernel_key, memo
 
         rk = _reference_kernel(self, n)
@@ -87,7 +89,7 @@ class _TrackingLaw(JointLaw):
             k1 = kernel_key(_feedback_linearization_inverse_factory, n, rk, mk)
             alone = LawKernel(fn=memo(k1, lambda: _feedback_linearization_inverse_factory(
                 n, rk, mk)), key=k1, params=params, work=_tracking_work(n, _base(n, mk)),
-                nominal=mk)
+                nominal=mk, lane=lane)
         return LawKernel(fn=memo(key, lambda: factory(n, rk, mk)), key=key, params=params,
                          work=_tracking_work(n, _base(n, mk)), nominal=mk,
                          leaves_dynamics=True, lane=lane, alone=alone)

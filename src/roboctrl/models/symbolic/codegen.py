@@ -191,8 +191,9 @@ def _emit(name, args, targets, *, coefs, style, out_shape, shape_args, hoisted=N
 
 def _newton_euler(rows, links, gravity, pmap, param, ddq=None) -> tuple[list, list]:
     """:math:`h(q, \\dot q) = S(q, \\dot q)\\dot q + g(q)` by the recursive Newton–Euler
-    algorithm with :math:`\\ddot q = 0` (Siciliano et al., *Robotics*, 2009, §7.5, in the
-    frames of the DH table), as straight-line statements: ``(statements, h)`` with
+    algorithm with :math:`\\ddot q = 0` (or the whole inverse dynamics with ``ddq``, below;
+    Siciliano et al., *Robotics*, 2009, §7.5, in the frames of the DH table), as
+    straight-line statements: ``(statements, h)`` with
     ``statements`` a list of ``(symbol, expression)`` in the kernels' symbols
     (``s_i``, ``c_i``, ``qp_i``, ``dq_i``, ``p<j>``) and ``h`` the n expressions.
 
