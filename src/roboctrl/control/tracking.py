@@ -14,6 +14,7 @@ and final errors and peak torques.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -84,15 +85,15 @@ class _TrackingLaw(JointLaw):
         key = kernel_key(factory, n, rk, mk)
         lane = (LaneForm(kind, self.Kp, self.Kd, nominal=mk.p[:7], reference=rk)
                 if mk.lane else None)
-        alone = None
-        if kind == "feedback_linearization" and mk.inverse_dynamics is not None:
-            k1 = kernel_key(_feedback_linearization_inverse_factory, n, rk, mk)
-            alone = LawKernel(fn=memo(k1, lambda: _feedback_linearization_inverse_factory(
-                n, rk, mk)), key=k1, params=params, work=_tracking_work(n, _base(n, mk)),
-                nominal=mk, lane=lane)
-        return LawKernel(fn=memo(key, lambda: factory(n, rk, mk)), key=key, params=params,
-                         work=_tracking_work(n, _base(n, mk)), nominal=mk,
-                         leaves_dynamics=True, lane=lane, alone=alone)
+        lk = LawKernel(fn=memo(key, lambda: factory(n, rk, mk)), key=key, params=params,
+                       work=_tracking_work(n, _base(n, mk)), nominal=mk, leaves_dynamics=True,
+                       lane=lane)
+        if kind != "feedback_linearization" or mk.inverse_dynamics is None:
+            return lk
+        k1 = kernel_key(_feedback_linearization_inverse_factory, n, rk, mk)
+        alone = dataclasses.replace(lk, key=k1, leaves_dynamics=False, fn=memo(
+            k1, lambda: _feedback_linearization_inverse_factory(n, rk, mk)))
+        return dataclasses.replace(lk, alone=alone)
 
     def __repr__(self):
         return (f"{type(self).__name__}(model={type(self.model).__name__}, "

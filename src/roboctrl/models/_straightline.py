@@ -276,7 +276,7 @@ def sincos_text(x: str, names: dict[str, str]) -> str:
     return _SINCOS.format(x=x, **names)
 
 
-_SINCOS_CODE = compile(sincos_text("x", {k: k for k in SINCOS_NAMES}), "<sincos>", "exec")
-#: the statements of :func:`sincos_text` on the argument ``x`` (results ``s``, ``c``), as
-#: the translator lowers them for ``compile_function(..., sincos=True)``
-_SINCOS_BODY = ast.parse(sincos_text("x", {k: k for k in SINCOS_NAMES})).body
+_SINCOS_X = sincos_text("x", {k: k for k in SINCOS_NAMES})  # on ``x``, results ``s``, ``c``
+_SINCOS_CODE = compile(_SINCOS_X, "<sincos>", "exec")
+#: its statements, as the translator lowers them for ``compile_function(..., sincos=True)``
+_SINCOS_BODY = ast.parse(_SINCOS_X).body

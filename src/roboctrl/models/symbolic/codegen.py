@@ -41,7 +41,6 @@ from typing import Any
 import sympy as sp
 from sympy.printing.precedence import PRECEDENCE
 from sympy.printing.pycode import PythonCodePrinter
-from sympy.simplify import cse_opts
 
 #: version of the generated module's layout (part of the cache key)
 _VERSION = "6"
@@ -88,17 +87,18 @@ def _code(expr, style: str = "numpy") -> str:
 
 
 @functools.lru_cache(maxsize=64)
-def _cse(exprs, regroup=False):
-    """``sympy.cse`` of ``exprs``; with ``regroup``, SymPy's subtraction pass first (``a - b``
-    as ``a + (-1)b`` while eliminating, so products that differ in sign are shared: a UR5's
-    k_dynamics prints 828 products instead of 1213, in 0.4 s instead of 0.3; SymPy's full
-    "basic" set adds ``factor_terms``, seven times the time for little more)."""
+def _cse(exprs, regroup=False, prefix="t"):
+    """``sympy.cse`` of ``exprs`` (temporaries ``<prefix>0``, ``<prefix>1``, …); with
+    ``regroup``, SymPy's subtraction pass first (``a - b`` as ``a + (-1)b`` while
+    eliminating, so products that differ in sign are shared: a UR5's M and Christoffel h
+    printed 828 products instead of 1213, in 0.4 s instead of 0.3; SymPy's full "basic" set
+    adds ``factor_terms``, seven times the time for little more)."""
     if not exprs:
         return [], []
     from sympy.simplify import cse_opts
 
     opts = [(cse_opts.sub_pre, cse_opts.sub_post)] if regroup else None
-    return sp.cse(list(exprs), symbols=sp.numbered_symbols("t"), optimizations=opts,
+    return sp.cse(list(exprs), symbols=sp.numbered_symbols(prefix), optimizations=opts,
                   order="none")
 
 
@@ -156,8 +156,7 @@ def _emit(name, args, targets, *, coefs, style, out_shape, shape_args, hoisted=N
     for s, e in repl:
         lines.append(f"    {s} = {_code(e, style)}")
     if statements:  # their own elimination (temporaries u0, u1, …), each just before use
-        rs, rr = sp.cse([e for _, e in statements], symbols=sp.numbered_symbols("u"),
-                        optimizations=[(cse_opts.sub_pre, cse_opts.sub_post)], order="none")
+        rs, rr = _cse(tuple(e for _, e in statements), True, "u")
         rank = {sym: k for k, (sym, _) in enumerate(rs)}
         shared, done = dict(rs), set()
 
@@ -310,10 +309,11 @@ def _newton_euler(rows, links, gravity, pmap, param, ddq=None) -> tuple[list, li
 
 def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
                   parameters: Sequence[sp.Symbol], friction: Sequence[tuple[int, sp.Symbol]],
-                  coefficient_symbols: Sequence[sp.Symbol], chain: tuple | None = None) -> str:
+                  coefficient_symbols: Sequence[sp.Symbol], chain: tuple) -> str:
     """Python source of the generated module of the derivation ``d`` (a
     :class:`~.derivation._Derivation`): ``META``, numpy functions ``v_*`` and kernels
-    ``k_*`` of every term, in the physical ``parameters`` (the vector ``p``)."""
+    ``k_*`` of every term, in the physical ``parameters`` (the vector ``p``); ``chain``
+    is ``(rows, links, gravity)`` of the DH chain, for the Newton–Euler kernels."""
     n, kinds = len(joint_types), tuple(joint_types)
     pmap = {s: sp.Symbol(f"p{j}") for j, s in enumerate(parameters)}
     coefs = [sp.sympify(e).xreplace(pmap) for e in d.coef_exprs]
@@ -350,12 +350,7 @@ def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
         "regressor": (["q", "dq", "dqr", "ddqr", "p"], mat(Y), (n, r),
                       ["q", "dq", "dqr", "ddqr", "p"]),
     }
-    # the plant's terms in one kernel (shared sines, cosines and subexpressions): M(q)
-    # row-major in out[0:n*n], S(q, dq) dq + g(q) in out[n*n:n*n+n] (S dq as a sum of the
-    # products S_ij dq_j: the expanded c(q, dq) takes more operations)
-    h = [sp.Add(*[sp.Mul(d.S[i, j], dq[j], evaluate=False) for j in range(n)], d.g[i])
-         for i in range(n)]
-    statements, hoist = (), {}  # parameter-only quantities: named a_{r+1}, a_{r+2}, …
+    hoist = {}  # parameter-only quantities: named a_{r+1}, a_{r+2}, …
 
     def param(e):
         if e.is_number:
@@ -364,13 +359,13 @@ def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
             hoist[e] = sp.Symbol(f"a_{r + len(hoist) + 1}")
         return hoist[e]
 
-    inverse = None
-    if chain is not None:  # h by Newton–Euler on the DH chain: fewer operations
-        statements, h = _newton_euler(*chain, pmap, param)
-        # τ = M q̈ + S q̇ + g (no friction) by one Newton–Euler pass (its quantities hoisted
-        # here, before k_coefficients is written)
-        ddq = [sp.Symbol(f"ddq_{i + 1}") for i in range(n)]
-        inverse = _newton_euler(*chain, pmap, param, ddq)
+    # the plant's terms in one kernel (shared sines and cosines): M(q) row-major in
+    # out[0:n*n] from its closed form, h = S(q, dq) dq + g(q) in out[n*n:n*n+n] by
+    # Newton–Euler (fewer operations than the sum of the Christoffel terms); and
+    # τ = M q̈ + S q̇ + g (no friction) by one Newton–Euler pass (both recursions run here,
+    # so their parameter-only quantities are hoisted before k_coefficients is written)
+    statements, h = _newton_euler(*chain, pmap, param)
+    inverse = _newton_euler(*chain, pmap, param, [sp.Symbol(f"ddq_{i + 1}") for i in range(n)])
     dynamics = ([((i * n + j,), d.M[i, j]) for i in range(n) for j in range(n)]
                 + [((n * n + i,), h[i]) for i in range(n)])
     meta = {
@@ -400,9 +395,8 @@ def module_source(d: Any, *, name: str, key: str, joint_types: Sequence[str],
                              out_shape=shape, shape_args=shape_args, hoisted=hoisted))
     src.append(_emit("k_dynamics", ["q", "dq", "p"], dynamics, coefs=coefs, style="kernel",
                      out_shape=(n * n + n,), shape_args=[], hoisted=P, statements=statements))
-    if inverse is not None:
-        stmts, tau = inverse
-        src.append(_emit("k_inverse_dynamics", ["q", "dq", "ddq", "p"],
-                         [((i,), tau[i]) for i in range(n)], coefs=coefs, style="kernel",
-                         out_shape=(n,), shape_args=[], hoisted=P, statements=stmts))
+    stmts, tau = inverse
+    src.append(_emit("k_inverse_dynamics", ["q", "dq", "ddq", "p"],
+                     [((i,), tau[i]) for i in range(n)], coefs=coefs, style="kernel",
+                     out_shape=(n,), shape_args=[], hoisted=P, statements=stmts))
     return "\n".join(src)

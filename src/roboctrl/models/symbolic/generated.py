@@ -194,10 +194,11 @@ class GeneratedModel(ModelBase):
         terms are computed once per set, not at every call). Extra kernels: ``coriolis``,
         ``gravity_jacobian``, ``coefficients(p, out)``, ``pose``, ``geometric_jacobian``,
         ``dynamics(q, dq, p, out)`` (:math:`M` row-major in ``out[0:n*n]``, :math:`c + g` in
-        ``out[n*n:n*n+n]``, the latter by Newton–Euler).
+        ``out[n*n:n*n+n]``, the latter by Newton–Euler), ``inverse_dynamics(q, dq, ddq, p,
+        out)`` (:math:`M\\ddot q + c + g` by Newton–Euler, no friction).
         """
         extra = ("coriolis", "gravity_jacobian", "coefficients", "pose", "geometric_jacobian",
-                 "dynamics")
+                 "dynamics", "inverse_dynamics")
         kernels = {k: getattr(self.module, "k_" + k) for k in _KERNEL_NAMES + extra}
         return kernels, self._kp.copy()
 
@@ -292,7 +293,7 @@ def _kernel_parameters(module, p: np.ndarray) -> np.ndarray:
 
 
 def _hoisted_size(meta) -> int:
-    return len(meta["coefficients"]) + int(meta.get("hoisted_quantities", 0))
+    return len(meta["coefficients"]) + int(meta["hoisted_quantities"])
 
 
 # ---------------------------------------------------------------------------------------
@@ -348,8 +349,7 @@ def _build(module, key):
     meta = module.META
     n = len(meta["joint_types"])
     source = _text_of(module)
-    names = _KERNEL_NAMES + ("dynamics",) + (
-        ("inverse_dynamics",) if hasattr(module, "k_inverse_dynamics") else ())
+    names = _KERNEL_NAMES + ("dynamics", "inverse_dynamics")
     if source is not None:
         fns = {name: compile_function(source, "k_" + name, module=module, key=key,
                                       contract=True, sincos=True)
