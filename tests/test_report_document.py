@@ -207,3 +207,45 @@ def test_figure_png_is_the_pixels_of_savefig_in_one_draw():
     assert ours.info.get("Software") == theirs.info.get("Software")
     np.testing.assert_array_equal(np.asarray(ours.convert("RGBA")),
                                   np.asarray(theirs.convert("RGBA")))
+
+
+def test_a_rendered_section_writes_the_same_pages_and_holds_only_text(tmp_path):
+    """``Section.rendered()`` (what a tour worker sends to the parent): the report's HTML
+    and Markdown are those of the section as made, and its blocks hold no SymPy object."""
+    import pickle
+
+    import matplotlib.pyplot as plt
+
+    k = sp.Symbol("K_I")
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+
+    def made():
+        rep = Report("r")
+        sec = rep.section("s")
+        sec.text("**bold** with $K_P > 0$\n\n- one\n- two")
+        sec.equation(r"M\ddot q + n = u")
+        sec.equation(sp.Matrix([[sp.sin(k)]]), lhs="g(q)")
+        sec.table(["gain", "set"], [[k ** 2, sp.Interval.open(0, 3)], [1.5, None]], caption="c")
+        sec.figure(fig, caption="f")
+        sec.page("<p>page</p>", caption="p")
+        return rep
+
+    a, b = made(), made()
+    b.sections[0] = b.sections[0].rendered()
+    assert a.to_html() == b.to_html()
+    assert a.to_markdown() == b.to_markdown()
+    kinds = [kind for kind, _ in b.sections[0].blocks]
+    assert kinds == ["rendered"] * 4 + ["figure", "page"]
+    data = pickle.dumps(b.sections[0])
+    assert b"sympy" not in data and b"Formula" not in data
+    plt.close(fig)
+
+
+def test_markdown_converter_is_reused_without_state_between_texts():
+    """One converter per thread, reset between texts: a list or a footnote-like reference in
+    one text leaves nothing in the next."""
+    first = markdown_html("- a\n- b\n\n[x]: http://example.org")
+    second = markdown_html("[x] alone")
+    assert "<li>a</li>" in first and "href" not in second
+    assert markdown_html("- a\n- b\n\n[x]: http://example.org") == first

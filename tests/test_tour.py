@@ -165,6 +165,37 @@ def test_markdown_tables_are_well_formed(which, request):
         assert cells == header, (number, line)
 
 
+def _masked_sections(md):
+    """The report's sections by title, wall times, worker counts and figure numbers
+    masked."""
+    import re
+
+    md = re.sub(r"\d+\.\d+ s|\| [\d.e+-]+ \|$|\d+ workers?|fig\d+", "·", md, flags=re.M)
+    return {block.partition("\n")[0]: block for block in md.split("\n## ")[1:]}
+
+
+def test_sections_from_forked_workers_are_the_serial_ones(tour_part, tmp_path):
+    """Two workers (forked from the fork server that imported tour_preload) send rendered
+    sections: the report's Models and §16 sections are those of the serial run."""
+    from roboctrl.report.tour import run_tour
+
+    assert run_tour(tmp_path, only=["Models", "§16"], jobs=2, progress=False) == 0
+    serial = _masked_sections((tour_part[1] / "report.md").read_text())
+    forked = _masked_sections((tmp_path / "report.md").read_text())
+    assert len(forked) == 3  # the summary, Models, §16
+    for title, body in forked.items():
+        if title != "Summary":
+            assert body == serial[title], title
+
+
+def test_the_workers_preload_imports():
+    """The fork server's module imports (it would be skipped silently otherwise)."""
+    import importlib
+
+    mod = importlib.import_module("roboctrl.report.tour_preload")
+    assert mod.cpu_target.target_context is not None
+
+
 @pytest.mark.slow  # spawns worker processes
 def test_sections_in_worker_processes_give_the_same_report(tmp_path):
     """`jobs=2` runs the sections in two spawned workers; the report is the serial one

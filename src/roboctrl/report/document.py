@@ -21,6 +21,7 @@ import html
 import io
 import pathlib
 import re
+import threading
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -30,7 +31,7 @@ from .._display import NOT_APPLICABLE, number, set_as_inequality
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["Report", "Section", "Table", "Formula", "figure_png", "latex_mathml", "set_text",
+__all__ = ["Report", "Section", "Rendered", "Table", "Formula", "figure_png", "latex_mathml", "set_text",
            "markdown_html", "split_unit", "FIGURE_DPI", "NOT_APPLICABLE"]
 
 FIGURE_DPI = 192
@@ -169,6 +170,7 @@ def _is_sympy(x: Any) -> bool:
 # -- Markdown -------------------------------------------------------------------------------
 _MATH = re.compile(r"\$\$(.+?)\$\$|(?<![\\$])\$(?!\s)([^$\n]+?)(?<!\s)\$(?!\d)", re.S)
 _WIDE = ("<table>", "<div class='table-wrap'><table>"), ("</table>", "</table></div>")
+_MARKDOWN = threading.local()  # the thread's Markdown converter (building one costs 2 ms)
 
 
 def markdown_html(text: str) -> str:
@@ -186,7 +188,10 @@ def markdown_html(text: str) -> str:
             maths.append(latex_mathml(inline, display=False))
         return f"RCMATHX{len(maths) - 1}XRCMATH"
 
-    body = markdown.markdown(_MATH.sub(stash, text), extensions=["tables", "sane_lists"])
+    converter = getattr(_MARKDOWN, "converter", None)
+    if converter is None:  # one converter per thread, reset between texts
+        converter = _MARKDOWN.converter = markdown.Markdown(extensions=["tables", "sane_lists"])
+    body = converter.reset().convert(_MATH.sub(stash, text))
     body = re.sub(r"RCMATHX(\d+)XRCMATH", lambda m: maths[int(m.group(1))], body)
     for old, new in _WIDE:
         body = body.replace(old, new)
@@ -288,10 +293,48 @@ def _is_symbolic(x: Any) -> bool:
 
 
 # -- sections and the report ----------------------------------------------------------------
+@dataclass(frozen=True)
+class Rendered:
+    """A text, equation or table block already rendered: its HTML and its Markdown
+    (:meth:`Section.rendered`)."""
+
+    html: str
+    markdown: str
+
+
+_TEXT_KINDS = ("text", "equation", "table", "rendered")
+"""The blocks that are text in both outputs (figures, GIFs and pages are files in Markdown)."""
+
+
+def _block_html(kind: str, payload: Any) -> str:
+    """The HTML of a text block (:data:`_TEXT_KINDS`)."""
+    if kind == "text":
+        return markdown_html(payload)
+    if kind == "equation":
+        mathml = payload.to_mathml() if isinstance(payload, Formula) else latex_mathml(payload)
+        return f"<div class='eq'>{mathml}</div>"
+    if kind == "table":
+        return payload.to_html()
+    return payload.html
+
+
+def _block_markdown(kind: str, payload: Any) -> str:
+    """The Markdown of a text block (:data:`_TEXT_KINDS`)."""
+    if kind == "text":
+        return payload
+    if kind == "equation":
+        latex = payload.to_latex() if isinstance(payload, Formula) else payload
+        return f"$$\n{latex}\n$$"
+    if kind == "table":
+        return payload.to_markdown()
+    return payload.markdown
+
+
 @dataclass
 class Section:
     title: str
-    blocks: list = field(default_factory=list)  # ("text"|"equation"|"table"|"figure"|"gif", payload)
+    blocks: list = field(default_factory=list)  # (kind, payload): text, equation, table,
+    # figure, gif, page, or rendered (a text, equation or table as HTML and Markdown)
 
     def text(self, s: str) -> Section:
         """A paragraph of Markdown; ``$…$`` and ``$$…$$`` are maths (LaTeX)."""
@@ -330,6 +373,16 @@ class Section:
         ``srcdoc`` in the HTML report (no request), written beside the Markdown and linked."""
         self.blocks.append(("page", (text, caption, int(height))))
         return self
+
+    def rendered(self) -> Section:
+        """The same section with its text, equations and tables rendered now to HTML and
+        Markdown (:class:`Rendered`): the report writes the same pages from it, and it holds
+        only text, numbers and bytes — a section made in a worker process crosses to the
+        parent without SymPy objects (whose unpickling imports SymPy) and is rendered on the
+        worker's core."""
+        return Section(self.title, [
+            ("rendered", Rendered(_block_html(kind, payload), _block_markdown(kind, payload)))
+            if kind in _TEXT_KINDS else (kind, payload) for kind, payload in self.blocks])
 
 
 _CSS = """
@@ -371,15 +424,6 @@ def _png_width(data: bytes) -> int | None:
     return None
 
 
-def _equation_html(payload: Any) -> str:
-    mathml = payload.to_mathml() if isinstance(payload, Formula) else latex_mathml(payload)
-    return f"<div class='eq'>{mathml}</div>"
-
-
-def _equation_latex(payload: Any) -> str:
-    return payload.to_latex() if isinstance(payload, Formula) else payload
-
-
 def _image_html(kind: str, data: bytes, cap: str) -> str:
     mime = "image/png" if kind == "figure" else "image/gif"
     b64 = base64.b64encode(data).decode("ascii")
@@ -415,12 +459,8 @@ class Report:
         for i, s in enumerate(self.sections):
             parts.append(f"<section><h2 id='s{i}'>{html.escape(s.title)}</h2>")
             for kind, payload in s.blocks:
-                if kind == "text":
-                    parts.append(markdown_html(payload))
-                elif kind == "equation":
-                    parts.append(_equation_html(payload))
-                elif kind == "table":
-                    parts.append(payload.to_html())
+                if kind in _TEXT_KINDS:
+                    parts.append(_block_html(kind, payload))
                 elif kind == "page":
                     page, cap, height = payload
                     parts.append(f"<figure><iframe title='{html.escape(cap, quote=True)}' "
@@ -441,12 +481,8 @@ class Report:
         for s in self.sections:
             lines += [f"## {s.title}", ""]
             for kind, payload in s.blocks:
-                if kind == "text":
-                    lines += [payload, ""]
-                elif kind == "equation":
-                    lines += ["$$", _equation_latex(payload), "$$", ""]
-                elif kind == "table":
-                    lines += [payload.to_markdown(), ""]
+                if kind in _TEXT_KINDS:
+                    lines += [_block_markdown(kind, payload), ""]
                 elif kind == "page":
                     page, cap, _ = payload
                     name = f"page{k:02d}.html"

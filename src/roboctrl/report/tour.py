@@ -542,22 +542,31 @@ def _run_section(index: int, robot: str, outdir: pathlib.Path,
     sec = Section(title)
     try:
         fn(ctx, sec)
+        # rendered here, on the worker's core: the parent only joins the pages
+        return sec.rendered(), ctx.rows, None
     except Exception as exc:  # a failing section is reported, the others still run
         message = f"{type(exc).__name__}: {exc}"
-        sec.text(f"This section FAILED: {message}")
         ctx.rows.append(Row(title.split()[0], title, "FAILED", float("nan"), float("nan"),
                             0.0, str(exc)))
         if verbose:
             traceback.print_exc(file=sys.stderr)
-        return sec, ctx.rows, message
-    return sec, ctx.rows, None
+        failed = f"This section FAILED: {message}"
+        try:
+            return sec.text(failed).rendered(), ctx.rows, message
+        except Exception:  # the failure was in the rendering: the message alone
+            return Section(title).text(failed).rendered(), ctx.rows, message
 
 
 def _sections(indices: list[int], robot: str, outdir: pathlib.Path, jobs: int,
               bar: Any) -> list:
-    """``_run_section`` of the sections ``indices``, in order. With ``jobs > 1`` the sections run in
-    that many worker processes (spawned: the parent holds no compiled state to fork), so
-    the loops they compile on a cold cache are compiled side by side, one per core."""
+    """``_run_section`` of the sections ``indices``, in order.
+
+    With ``jobs > 1`` the sections run in that many worker processes, so the loops they
+    compile on a cold cache are compiled side by side, one per core. Where the platform has
+    it, the workers are forked from a fork server that has imported
+    :mod:`roboctrl.report.tour_preload` (the libraries every section needs and numba's
+    compiler: once instead of once per worker); elsewhere they are spawned. Neither way
+    forks the parent's own state."""
     verbose = not bar.disable
     if jobs <= 1:
         out = []
@@ -570,7 +579,12 @@ def _sections(indices: list[int], robot: str, outdir: pathlib.Path, jobs: int,
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     done: dict[int, tuple] = {}
-    pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        mp = multiprocessing.get_context("forkserver")
+        mp.set_forkserver_preload([f"{__package__}.tour_preload"])
+    else:
+        mp = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(jobs, mp_context=mp)
     try:
         futures = {pool.submit(_run_section, i, robot, outdir, verbose): i for i in indices}
         for future in as_completed(futures):

@@ -1,0 +1,26 @@
+"""What every worker of the tour needs before its first section, done once.
+
+The tour's worker processes are forked from a fork server that imports this module first
+(:func:`roboctrl.report.tour._sections`): the libraries every worker needs are imported,
+and numba's compiler set up, in the server, and each worker starts with them instead of
+doing the same work again. python-control, which one section needs, is left to the
+worker that runs it. Everything here is an optimisation: a worker without it does the same
+work itself.
+"""
+
+import matplotlib.backends.backend_agg  # noqa: F401
+import matplotlib.figure  # noqa: F401
+import scipy.optimize  # noqa: F401
+import scipy.stats  # noqa: F401
+import sympy  # noqa: F401
+from numba.core.registry import cpu_target
+
+from .. import analysis, control, plot, simulation  # noqa: F401
+from ..models import symbolic  # noqa: F401
+from . import tour  # noqa: F401
+
+# numba's typing and target registries and its code generator, which the first compiled
+# call of a process builds (0.4 s; a cached loop then loads in milliseconds)
+cpu_target.typing_context.refresh()
+cpu_target.target_context.refresh()
+cpu_target.target_context.codegen()
