@@ -10,7 +10,7 @@ from roboctrl import simulate
 from roboctrl.control import PD
 from roboctrl.errors import ParameterError
 from roboctrl.models import Planar2R
-from roboctrl.plot.animation import arm_gif
+from roboctrl.plot.animation import _palette_frames, arm_gif
 
 
 def _frames(data: bytes):
@@ -69,9 +69,10 @@ def test_each_frame_is_the_full_drawing_of_that_instant():
                    0.5, [0.3, 0.0], dt=5e-3)
     got = _frames(arm_gif(run, frames=frames))
     idx = np.linspace(0, len(run.t) - 1, frames).round().astype(int)
+    wanted = []
     pts, goal = robot.link_points(run.q), robot.link_points(run.q_d)[:, -1]
     reach = float(np.abs(pts).max()) * 1.1 + 1e-9
-    for k, i in enumerate(idx):
+    for i in idx:
         fig = Figure(figsize=(5.0, 5.0), dpi=96)
         canvas = FigureCanvasAgg(fig)
         ax = fig.add_axes((0.14, 0.11, 0.82, 0.80))
@@ -83,6 +84,35 @@ def test_each_frame_is_the_full_drawing_of_that_instant():
         ax.plot(pts[i, :, 0], pts[i, :, 1], "-o", color="tab:orange", lw=3, ms=5)
         ax.set_title(f"t = {run.t[i]:.2f} s", fontsize=10)
         canvas.draw()
-        want = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]).convert(
-            "P", palette=Image.ADAPTIVE)
+        rgba = np.ascontiguousarray(canvas.buffer_rgba())
+        wanted.append((rgba.view("<u4")[..., 0] & 0xFFFFFF, rgba.shape[1::-1]))
+    for k, want in enumerate(_palette_frames(wanted)):  # the same palette, so exactly
         assert np.array_equal(got[k], np.asarray(want.convert("RGB"))), k
+
+
+def test_frames_share_one_palette_exact_for_the_commonest_colours():
+    """The 255 commonest colours of the first, middle and last frames are kept exactly;
+    any other pixel (also one of a colour seen only in another frame) takes the palette
+    colour nearest to it."""
+    rng = np.random.default_rng(3)
+    colours = rng.choice(1 << 24, size=320, replace=False).astype(np.uint32)
+    counts = np.arange(320, 0, -1) + 10  # colour j is the j-th commonest
+    base = np.repeat(colours, counts)
+    frames = []
+    for k in range(5):
+        pixels = rng.permutation(base)
+        if k == 1:  # a frame outside the sample, with a colour of its own
+            pixels[:7] = 0x123456
+        frames.append((pixels.reshape(1, -1), (pixels.size, 1)))
+    images = _palette_frames(frames)
+    palette = np.array(images[0].getpalette()[: 3 * 255]).reshape(-1, 3)
+    unpack = lambda x: np.stack([x & 255, (x >> 8) & 255, x >> 16], -1).astype(int)
+    assert {tuple(c) for c in palette} == {tuple(c) for c in unpack(colours[:255])}
+    for (packed, _), im in zip(frames, images):
+        assert im.getpalette()[: 3 * 255] == images[0].getpalette()[: 3 * 255]
+        got = palette[np.asarray(im).ravel()]
+        true = unpack(packed.ravel())
+        nearest = palette[((true[:, None, :] - palette[None]) ** 2).sum(-1).argmin(1)]
+        assert np.array_equal(got, nearest)
+        kept = np.isin(packed.ravel(), colours[:255])
+        assert kept.mean() > 0.5 and np.array_equal(got[kept], true[kept])

@@ -30,7 +30,6 @@ def arm_gif(
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from PIL import Image
 
     from ..models.frames import joint_frames
     from .robot3d import draw_arm, equal_limits, member_series
@@ -65,9 +64,9 @@ def arm_gif(
         goal = robot.link_points(q_d)[:, -1] if planar else joint_frames(robot, q_d)[:, -1, :3, 3]
     images = []
 
-    def grab(canvas):  # the canvas as it is drawn: one palette frame
-        rgba = np.asarray(canvas.buffer_rgba())
-        images.append(Image.fromarray(rgba[..., :3]).convert("P", palette=Image.ADAPTIVE))
+    def grab(canvas):  # the canvas as it is drawn, packed: 0xBBGGRR per pixel (opaque)
+        rgba = np.ascontiguousarray(canvas.buffer_rgba())
+        images.append((rgba.view("<u4")[..., 0] & 0xFFFFFF, rgba.shape[1::-1]))
 
     if planar:  # one figure: each frame moves the arm, extends the path and restamps the
         # time over a copy of the still parts (the pixels of a full draw, at a third of its cost)
@@ -113,6 +112,43 @@ def arm_gif(
     buf = io.BytesIO()
     span = float(result.t[-1] - result.t[0])
     duration = duration_ms or max(40, int(1000 * span / frames))
+    images = _palette_frames(images)
     images[0].save(buf, format="GIF", save_all=True, append_images=images[1:],
                    duration=duration, loop=0)
     return buf.getvalue()
+
+
+_MISS = 255
+"""The palette index left free: it marks a colour outside the palette."""
+
+
+def _palette_frames(frames: list) -> list:
+    """Palette images of the frames ``(packed, (width, height))`` (``packed``: 0xBBGGRR
+    per pixel), sharing one palette: the 255 commonest colours of the first, middle and last
+    frames, exactly, and for a pixel of any other colour the entry nearest to it (Euclidean
+    in RGB). A plotted frame has a few hundred colours, most of them antialiased edges: the
+    background, lines and text keep their colours exactly, as under a median cut of each
+    frame, at a tenth of its cost."""
+    from PIL import Image
+
+    sample = np.concatenate([frames[k][0].ravel() for k in {0, len(frames) // 2,
+                                                             len(frames) - 1}])
+    colours, counts = np.unique(sample, return_counts=True)
+    top = colours[np.argsort(-counts, kind="stable")[:_MISS]]
+    rgb = np.stack([top & 255, (top >> 8) & 255, top >> 16], -1).astype(np.int64)
+    lut = np.full(1 << 24, _MISS, dtype=np.uint8)  # packed colour → palette index
+    lut[top] = np.arange(top.size, dtype=np.uint8)
+    palette = rgb.astype(np.uint8).ravel().tolist()
+    images = []
+    for packed, size in frames:
+        index = lut[packed]
+        miss = index == _MISS
+        if miss.any():  # each colour outside the palette once, to its nearest entry
+            other, where = np.unique(packed[miss], return_inverse=True)
+            c = np.stack([other & 255, (other >> 8) & 255, other >> 16], -1).astype(np.int64)
+            nearest = ((c[:, None, :] - rgb[None]) ** 2).sum(-1).argmin(1).astype(np.uint8)
+            index[miss] = nearest[where.ravel()]
+        im = Image.frombytes("P", size, np.ascontiguousarray(index).tobytes())
+        im.putpalette(palette)
+        images.append(im)
+    return images
