@@ -486,11 +486,22 @@ def camera_jacobian(arm: _Arm, q: ArrayLike, hand_eye: ArrayLike | None = None) 
     so that :math:`[V; \\Omega] = J_c\\dot q` is the camera twist in the camera frame.
     ``arm`` provides ``pose(q)`` and ``geometric_jacobian(q)``.
     """
+    _check_arm(arm)
+    Tec = np.eye(4) if hand_eye is None else _rigid("hand_eye", hand_eye)
+    return _camera_jacobian(arm, q, Tec)
+
+
+def _check_arm(arm: object) -> None:
+    """Refuse an arm without the pose and Jacobian an eye-in-hand camera needs."""
     for m in ("pose", "geometric_jacobian"):
         if not callable(getattr(arm, m, None)):
             raise ModelError(f"arm: the model {type(arm).__name__} does not provide {m}(q), "
                              f"which an eye-in-hand camera needs")
-    Tec = np.eye(4) if hand_eye is None else _rigid("hand_eye", hand_eye)
+
+
+def _camera_jacobian(arm: _Arm, q: ArrayLike, Tec: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`camera_jacobian` of an arm already checked, with the checked ``hand_eye``
+    transform ``Tec`` (a simulation's steps)."""
     Te = arm.pose(q)
     J = arm.geometric_jacobian(q)
     Re = Te[..., :3, :3]
@@ -527,6 +538,7 @@ def simulate_eye_in_hand(
         The true camera (default the law's model).
     """
     _check_law(law)
+    _check_arm(arm)  # once: the steps call _camera_jacobian
     camera = law.model if camera is None else camera
     P = _points(points, law)
     Tec = np.eye(4) if hand_eye is None else _rigid("hand_eye", hand_eye)
@@ -544,7 +556,7 @@ def simulate_eye_in_hand(
     def f(t, q):
         s, Z = rec.measure(t, cam_pose(q))
         v = law.twist(s, Z)
-        return np.linalg.pinv(camera_jacobian(arm, q, Tec)) @ v
+        return np.linalg.pinv(_camera_jacobian(arm, q, Tec)) @ v
 
     for i in range(n + 1):
         t = i * h
@@ -552,7 +564,7 @@ def simulate_eye_in_hand(
         s, Z = rec.measure(t, Tw)
         rec.check_image(t, s)
         v = law.twist(s, Z)
-        dq = np.linalg.pinv(camera_jacobian(arm, q, Tec)) @ v
+        dq = np.linalg.pinv(_camera_jacobian(arm, q, Tec)) @ v
         rec.record(t, s, Z, v, Tw, q.copy(), dq)
         if not np.all(np.isfinite(dq)):
             raise SimulationError(f"non-finite joint velocity at t = {t:.4g} s: {describe(dq)}",
