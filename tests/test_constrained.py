@@ -102,6 +102,34 @@ def test_constrained_dynamics_equals_the_kkt_solution_and_batches():
         assert np.allclose(single[0], ddq[i]) and np.allclose(single[1], lam[i])
 
 
+def test_constrained_dynamics_equals_the_corrected_projector_form_and_broadcasts():
+    """The corrected §14 projector form, written out (Baumgarte terms included), gives the
+    same q̈ and λ as the one-factorisation solve; a torque batch over one state, and one
+    torque over a batch of states, broadcast."""
+    c = line_exact()
+    q, dq, tau = states(6, seed=4)
+    alpha, beta = 3.0, 5.0
+    ddq, lam = constrained_dynamics(ROBOT, c, q, dq, tau, stabilization=(alpha, beta))
+    for i in range(len(q)):
+        M, nv, A = ROBOT.inertia(q[i]), ROBOT.bias(q[i], dq[i]), c.jacobian(q[i])
+        gamma = c.jacobian_dot_dq(q[i], dq[i]) + 2 * alpha * A @ dq[i] + beta**2 * c(q[i])
+        Mi = np.linalg.inv(M)
+        AMA_inv = np.linalg.inv(A @ Mi @ A.T)
+        AMp = Mi @ A.T @ AMA_inv
+        P = np.eye(2) - A.T @ AMp.T
+        want_ddq = Mi @ (P @ (tau[i] - nv) - M @ AMp @ gamma)
+        want_lam = AMp.T @ (nv - tau[i]) - AMA_inv @ gamma
+        assert np.allclose(ddq[i], want_ddq, rtol=1e-12, atol=1e-12)
+        assert np.allclose(lam[i], want_lam, rtol=1e-12, atol=1e-12)
+    many_tau = constrained_dynamics(ROBOT, c, q[0], dq[0], tau)
+    assert many_tau[0].shape == (6, 2) and many_tau[1].shape == (6, 1)
+    for i in range(len(q)):
+        one = constrained_dynamics(ROBOT, c, q[0], dq[0], tau[i])
+        assert np.allclose(many_tau[0][i], one[0], rtol=1e-13, atol=1e-13)
+    one_tau = constrained_dynamics(ROBOT, c, q, dq, tau[0])
+    assert np.allclose(one_tau[0][2], constrained_dynamics(ROBOT, c, q[2], dq[2], tau[0])[0])
+
+
 def _formulary_constrained(q, dq, tau, c):
     """The formulary's §14 formulas, uncorrected: Ȧq̇ inside the projector, λ sign."""
     M, nv, A = ROBOT.inertia(q), ROBOT.bias(q, dq), c.jacobian(q)

@@ -185,8 +185,18 @@ def check_constraint(model: Any, constraint: Any) -> None:
 
 
 def _multiplier(M, nvec, A, gamma, u, q):
-    """λ solving A M⁻¹(u − n + Aᵀλ) = −γ, and A_M#, (AM⁻¹Aᵀ)⁻¹ (batched)."""
-    MinvAT = np.linalg.solve(M, _T(A))
+    """λ solving A M⁻¹(u − n + Aᵀλ) = −γ, with M⁻¹Aᵀ and the free acceleration
+    M⁻¹(u − n) (batched): ``(lam, MinvAT, a0)``. One solve with M for both,
+    :math:`\\lambda = (AM^{-1}A^T)^{-1}(-\\gamma - A M^{-1}(u - n))`."""
+    m = A.shape[-2]
+    f = u - nvec
+    AT = _T(A)
+    if not A.shape[:-2] == f.shape[:-1] == M.shape[:-2]:  # a batch of torques or of states
+        batch = np.broadcast_shapes(M.shape[:-2], A.shape[:-2], f.shape[:-1])
+        AT, f = np.broadcast_to(AT, batch + AT.shape[-2:]), np.broadcast_to(f, batch + f.shape[-1:])
+    rhs = np.concatenate([AT, f[..., None]], axis=-1)
+    X = np.linalg.solve(M, rhs)
+    MinvAT, a0 = X[..., :m], X[..., m]
     AMA = A @ MinvAT
     if not np.isfinite(AMA).all():
         raise InfeasibleError(f"constraint: A M⁻¹ Aᵀ is not finite at q = {describe(q)} (a "
@@ -197,10 +207,8 @@ def _multiplier(M, nvec, A, gamma, u, q):
             f"constraint: A M⁻¹ Aᵀ is singular (A loses rank) at q = {describe(q)}; "
             f"condition number {describe(cond)}"
         )
-    AMAinv = np.linalg.inv(AMA)
-    AM_pinv = MinvAT @ AMAinv  # A_M#  (N × m)
-    lam = matvec(_T(AM_pinv), nvec - u) - matvec(AMAinv, gamma)
-    return lam, AM_pinv
+    lam = np.linalg.solve(AMA, (-gamma - matvec(A, a0))[..., None])[..., 0]
+    return lam, MinvAT, a0
 
 
 def constrained_dynamics(model: Any, constraint: Constraint, q: ArrayLike, dq: ArrayLike,
@@ -216,7 +224,11 @@ def constrained_dynamics(model: Any, constraint: Constraint, q: ArrayLike, dq: A
     :math:`A_M^\\# = M^{-1}A^T(AM^{-1}A^T)^{-1}`, :math:`n = c + g + F_v\\dot q`, so that
     :math:`M\\ddot q + n = u + A^T\\lambda` and :math:`A\\ddot q + \\dot A\\dot q = 0`. (The
     formulary puts :math:`\\dot A\\dot q` inside the projector, where it is annihilated, and
-    flips the sign of the projection.)
+    flips the sign of the projection.) They are computed as the same equations solved with
+    one factorisation of :math:`M`: :math:`\\ddot q = a_0 + M^{-1}A^T\\lambda` with the free
+    acceleration :math:`a_0 = M^{-1}(u - n)` and :math:`\\lambda = (AM^{-1}A^T)^{-1}
+    (-\\dot A\\dot q - A a_0)` (``tests/test_constrained.py`` checks them against the
+    projector form).
 
     ``stabilization = (alpha, beta)`` replaces :math:`\\ddot h = 0` by the Baumgarte law
     :math:`\\ddot h + 2\\alpha\\dot h + \\beta^2 h = 0` (:math:`\\dot A\\dot q \\to
@@ -253,9 +265,6 @@ def constrained_dynamics(model: Any, constraint: Constraint, q: ArrayLike, dq: A
     alpha, beta = stabilization
     if alpha or beta:
         gamma = gamma + 2 * alpha * matvec(A, dq) + beta**2 * constraint(q)
-    lam, AM_pinv = _multiplier(M, nvec, A, gamma, u, q)
-    # the projector form of corrections §14 (gamma stands outside the projector)
-    P = np.eye(n) - _T(A) @ _T(AM_pinv)
-    rhs = matvec(P, u - nvec) - matvec(M @ AM_pinv, gamma)
-    ddq = np.linalg.solve(M, rhs[..., None])[..., 0]
-    return ddq, lam
+    lam, MinvAT, a0 = _multiplier(M, nvec, A, gamma, u, q)
+    # the projector form's acceleration, M⁻¹(u − n + Aᵀλ): the free one plus the reaction's
+    return a0 + matvec(MinvAT, lam), lam
