@@ -76,6 +76,33 @@ def test_2r_closed_form_equals_numerical_maximisation():
         assert abs(b.maximiser[1]) < 1e-4
 
 
+def test_multistart_sample_is_a_shifted_halton_sequence():
+    """The search's starts: coordinate j is the radical inverse in the j-th prime base,
+    shifted modulo 1 by a seeded vector, so b^m consecutive points put one in each of the
+    b^m equal intervals (checked per coordinate against the digits written out)."""
+    from roboctrl.analysis.gravity import _low_discrepancy
+
+    def radical_inverse(k, b):
+        x, f = 0.0, 1.0 / b
+        while k:
+            k, digit = divmod(k, b)
+            x += digit * f
+            f /= b
+        return x
+
+    u = _low_discrepancy(729, 6, seed=7)
+    shift = (u[0] - 0.0) % 1.0  # u_0 is the shift itself (the radical inverse of 0 is 0)
+    for j, b in enumerate((2, 3, 5, 7, 11, 13)):
+        want = np.array([(radical_inverse(k, b) + shift[j]) % 1.0 for k in range(729)])
+        np.testing.assert_allclose(u[:, j], want, rtol=0, atol=1e-12)
+        m = int(np.floor(np.log(729) / np.log(b)))
+        cells = ((u[: b**m, j] - shift[j]) % 1.0 * b**m + 1e-9).astype(int)
+        assert sorted(cells) == list(range(b**m)), b
+    assert np.all((u >= 0) & (u < 1))
+    assert np.array_equal(u, _low_discrepancy(729, 6, seed=7))
+    assert not np.array_equal(u, _low_discrepancy(729, 6, seed=8))
+
+
 def test_alpha_is_an_upper_bound_on_a_dense_random_sample():
     robot = _random_2r(np.random.default_rng(3))
     b = gravity_gradient_bound(robot)

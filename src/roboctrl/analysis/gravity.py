@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
-from scipy.stats import qmc
 
 from .._validate import as_array, check_finite, describe
 from ..errors import DimensionError, ModelError, ParameterError
@@ -128,9 +127,10 @@ def gravity_gradient_bound(
         \\ \\text{(symmetric, so the 2-norm is the largest } |\\lambda|\\text{)}.
 
     Revolute coordinates range over the torus :math:`[-\\pi, \\pi)` (``g`` is
-    :math:`2\\pi`-periodic in them). A scrambled Sobol sample of ``samples`` configurations
-    is evaluated in one batch, and the ``refine`` best are polished by Nelder–Mead; the best
-    polished point is the reported maximiser.
+    :math:`2\\pi`-periodic in them). A low-discrepancy sample of ``samples`` configurations
+    (:func:`_low_discrepancy`, rounded up to a power of two) is evaluated in one batch, and
+    the ``refine`` best are polished by Nelder–Mead; the best polished point is the
+    reported maximiser.
 
     Prismatic coordinates are not periodic and :math:`\\partial g/\\partial q` may grow with
     them (a radial prismatic link on a revolute base). Give their range in ``bounds``;
@@ -178,6 +178,33 @@ def gravity_gradient_bound(
 
 
 _BOUND_CACHE: dict = {}
+
+
+def _low_discrepancy(n: int, d: int, seed: int) -> np.ndarray:
+    """``n`` points of :math:`[0, 1)^d` spread evenly: the Halton sequence, coordinate
+    :math:`j` the radical inverse of :math:`k = 0 \\ldots n-1` in the :math:`j`-th prime
+    base (the base-:math:`b` digits of :math:`k` mirrored about the point), shifted modulo 1
+    by a random vector drawn from ``seed`` (a Cranley–Patterson rotation). Every coordinate
+    is stratified: of :math:`b^m` consecutive points, one falls in each interval
+    :math:`[i, i+1)/b^m`.
+
+    It takes the place of a scrambled Sobol sample (``scipy.stats.qmc``), whose import
+    alone costs half a second, for a multistart that only needs its starts spread out."""
+    primes: list[int] = []
+    p = 2
+    while len(primes) < d:
+        if all(p % r for r in primes):
+            primes.append(p)
+        p += 1
+    u = np.empty((n, d))
+    for j, base in enumerate(primes):
+        k, x, scale = np.arange(n), np.zeros(n), 1.0
+        while k.any():
+            scale /= base
+            x += scale * (k % base)
+            k //= base
+        u[:, j] = x
+    return (u + np.random.default_rng(seed).random(d)) % 1.0
 
 
 def _gravity_gradient_bound(model, bounds, samples, refine, seed) -> GravityBound:
@@ -239,9 +266,8 @@ def _gravity_gradient_bound(model, bounds, samples, refine, seed) -> GravityBoun
     vary = span > 0
     m = int(vary.sum())
     if m:
-        sob = qmc.Sobol(d=m, scramble=True, seed=seed)
         k = max(1, int(math.ceil(math.log2(int(samples)))))
-        u = sob.random_base2(k)
+        u = _low_discrepancy(2**k, m, seed)
         Q = np.tile(lo, (u.shape[0], 1))
         Q[:, vary] = lo[vary] + u * span[vary]
     else:

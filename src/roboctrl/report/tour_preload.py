@@ -4,14 +4,13 @@ The tour's worker processes are forked from a fork server that imports this modu
 (:func:`roboctrl.report.tour._sections`): the libraries every worker needs are imported,
 and numba's compiler set up, in the server, and each worker starts with them instead of
 doing the same work again. python-control, which one section needs, is left to the
-worker that runs it. Everything here is an optimisation: a worker without it does the same
-work itself.
+worker that runs it (with SciPy's signal and stats modules, which it imports). Everything
+here is an optimisation: a worker without it does the same work itself.
 """
 
 import matplotlib.backends.backend_agg  # noqa: F401
 import matplotlib.figure  # noqa: F401
 import scipy.optimize  # noqa: F401
-import scipy.stats  # noqa: F401
 import sympy  # noqa: F401
 from numba.core.registry import cpu_target
 
