@@ -293,8 +293,10 @@ def section_constrained(ctx: Context, sec: Section) -> None:
     law = PD(Kp=[20.0, 10.0], Kd=[4.0, 2.0], q_d=[0.2, -0.5])
     red = ReducedDynamics(arm, line, D=[[1.0, 0.0]])
     t0 = time.perf_counter()
-    a = simulate_reduced(red, law, 1.5, q0, v0=[0.5], dt=2e-3)
-    b = simulate_constrained(arm, line, law, 1.5, q0, a.dq[0], dt=2e-3)
+    # both on the numpy path (their constraint is Python code): 4 ms RK4 steps, at which
+    # the two models still agree to 1e-8 rad
+    a = simulate_reduced(red, law, 1.5, q0, v0=[0.5], dt=4e-3)
+    b = simulate_constrained(arm, line, law, 1.5, q0, a.dq[0], dt=4e-3)
     wall = time.perf_counter() - t0
     dq_gap = float(np.abs(a.q - b.q).max())
     dl_gap = float(np.abs(a.extras["lambda"] - b.extras["lambda"]).max())
