@@ -12,14 +12,20 @@ import matplotlib.backends.backend_agg  # noqa: F401
 import matplotlib.figure  # noqa: F401
 import scipy.optimize  # noqa: F401
 import sympy  # noqa: F401
-from numba.core.registry import cpu_target
 
 from .. import analysis, control, plot, simulation  # noqa: F401
 from ..models import symbolic  # noqa: F401
 from . import tour  # noqa: F401
 
 # numba's typing and target registries and its code generator, which the first compiled
-# call of a process builds (0.4 s; a cached loop then loads in milliseconds)
-cpu_target.typing_context.refresh()
-cpu_target.target_context.refresh()
-cpu_target.target_context.codegen()
+# call of a process builds (0.4 s; a cached loop then loads in milliseconds). numba's own
+# objects, not its documented API: should they change, the workers build them themselves
+# (the fork server ignores only an ImportError of this module, so nothing may escape here)
+try:
+    from numba.core.registry import cpu_target
+
+    cpu_target.typing_context.refresh()
+    cpu_target.target_context.refresh()
+    cpu_target.target_context.codegen()
+except Exception:  # pragma: no cover - a numba without these objects
+    cpu_target = None
