@@ -88,6 +88,12 @@ def test_each_frame_is_the_full_drawing_of_that_instant():
         wanted.append((rgba.view("<u4")[..., 0] & 0xFFFFFF, rgba.shape[1::-1]))
     for k, want in enumerate(_palette_frames(wanted)):  # the same palette, so exactly
         assert np.array_equal(got[k], np.asarray(want.convert("RGB"))), k
+        # and the palette barely departs from the drawing: the background and the lines
+        # exact, a few antialiased edge pixels on their nearest colour
+        packed = wanted[k][0]
+        drawn = np.stack([packed & 255, (packed >> 8) & 255, packed >> 16], -1)
+        assert np.array_equal(got[k][0, 0], [255, 255, 255])
+        assert (got[k] == drawn).all(-1).mean() > 0.99, k
 
 
 def test_frames_share_one_palette_exact_for_the_commonest_colours():

@@ -30,7 +30,8 @@ class _Images(html.parser.HTMLParser):
 # The whole tour takes 100 CPU-s on a cold cache (mostly compiling each section's loops): it
 # runs with the slow tests. make test runs a part of it through the same command (a GIF and
 # figures, two law sections with their conditions tables, a summary); the other sections run
-# in make test on their own: Models and §9 (test_sections_in_worker_processes_...), §14 and
+# in make test on their own: Models and §16 from forked workers
+# (test_sections_from_forked_workers_...), §9 with spawned ones in make test-slow, §14 and
 # §15 (tests/test_browser.py), the 3-D view (tests/test_animation_html.py), identification
 # and the lab (tests/test_tour_identification.py, tests/test_tour_lab.py).
 PART = ["Models", "§13", "§16"]
@@ -179,13 +180,50 @@ def test_sections_from_forked_workers_are_the_serial_ones(tour_part, tmp_path):
     sections: the report's Models and §16 sections are those of the serial run."""
     from roboctrl.report.tour import run_tour
 
-    assert run_tour(tmp_path, only=["Models", "§16"], jobs=2, progress=False) == 0
+    assert run_tour(tmp_path, only=["Models", "§16"], jobs=2, progress=False,
+                    start_method="forkserver") == 0
     serial = _masked_sections((tour_part[1] / "report.md").read_text())
     forked = _masked_sections((tmp_path / "report.md").read_text())
     assert len(forked) == 3  # the summary, Models, §16
     for title, body in forked.items():
         if title != "Summary":
             assert body == serial[title], title
+
+
+def test_a_section_that_fails_even_to_render_is_reported_with_its_message(tmp_path,
+                                                                            monkeypatch):
+    """A section that raises after adding a block that cannot be rendered (unbalanced
+    LaTeX), with a message holding "<", "$" and Markdown: the tour reports it (exit 1), the
+    section keeps its figure and shows the message escaped, the other sections run."""
+    import matplotlib.pyplot as plt
+
+    import roboctrl.report.tour as tour
+
+    def broken(ctx, sec):
+        fig, ax = plt.subplots()
+        ax.plot([0, 1], [1, 0])
+        sec.figure(fig, caption="kept")
+        plt.close(fig)
+        sec.text("unbalanced $x^$ maths")
+        raise RuntimeError("bad <Planar2R object> at $x^$ with **stars**")
+
+    monkeypatch.setattr(tour, "SECTIONS", [("Models: broken on purpose", broken),
+                                           *tour.SECTIONS[1:]])
+    assert tour.run_tour(tmp_path, only=["Models", "§16"], jobs=1, progress=False) == 1
+    page = (tmp_path / "report.html").read_text()
+    assert "This section FAILED: RuntimeError: bad &lt;Planar2R object&gt; at $x^$ with " \
+           "**stars**" in page
+    assert "alt='kept'" in page and "§16 Hybrid" in page
+    md = (tmp_path / "report.md").read_text()
+    assert "This section FAILED: RuntimeError: bad <Planar2R object>" in md
+
+
+def test_a_start_method_that_does_not_exist_is_refused(tmp_path):
+    from roboctrl.errors import ParameterError
+    from roboctrl.report.tour import run_tour
+
+    with pytest.raises(ParameterError, match="start_method: expected one of"):
+        run_tour(tmp_path, start_method="threads", progress=False)
 
 
 def test_the_workers_preload_imports():

@@ -185,8 +185,8 @@ def _low_discrepancy(n: int, d: int, seed: int) -> np.ndarray:
     :math:`j` the radical inverse of :math:`k = 0 \\ldots n-1` in the :math:`j`-th prime
     base (the base-:math:`b` digits of :math:`k` mirrored about the point), shifted modulo 1
     by a random vector drawn from ``seed`` (a Cranley–Patterson rotation). Every coordinate
-    is stratified: of :math:`b^m` consecutive points, one falls in each interval
-    :math:`[i, i+1)/b^m`.
+    is stratified: of the first :math:`b^m` points, one falls in each interval
+    :math:`[i, i+1)/b^m` shifted by that coordinate of the vector (modulo 1).
 
     It takes the place of a scrambled Sobol sample (``scipy.stats.qmc``), whose import
     alone costs half a second, for a multistart that only needs its starts spread out."""

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import pathlib
+import sys
 
 __all__ = [
     "cmd_tour", "cmd_simulate", "cmd_check", "cmd_derive", "cmd_analyse_force", "cmd_sweep",
@@ -21,8 +22,10 @@ def cmd_tour(args: argparse.Namespace) -> int:
         raise ParameterError(f"--jobs: expected a positive number of worker processes, got "
                              f"{args.jobs}")
     try:
+        # this process owns the fork server it starts (it exits after the tour)
+        start = "forkserver" if sys.platform.startswith("linux") else "spawn"
         return run_tour(out=args.out, robot=args.robot, progress=not args.quiet,
-                        jobs=args.jobs, only=args.only)
+                        jobs=args.jobs, only=args.only, start_method=start)
     except ParameterError as exc:  # run_tour names its argument only=; here it is --only
         head, sep, rest = str(exc).partition(" matches no section")
         if sep and head.startswith("only = "):

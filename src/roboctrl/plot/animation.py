@@ -143,10 +143,15 @@ def _palette_frames(frames: list) -> list:
     for packed, size in frames:
         index = lut[packed]
         miss = index == _MISS
-        if miss.any():  # each colour outside the palette once, to its nearest entry
+        if miss.any():  # each colour outside the palette once, to its nearest entry,
+            # which the table then holds for the later frames
             other, where = np.unique(packed[miss], return_inverse=True)
-            c = np.stack([other & 255, (other >> 8) & 255, other >> 16], -1).astype(np.int64)
-            nearest = ((c[:, None, :] - rgb[None]) ** 2).sum(-1).argmin(1).astype(np.uint8)
+            nearest = np.empty(other.size, dtype=np.uint8)
+            for k in range(0, other.size, 4096):  # ≤ 4096 × 255 distances at a time
+                o = other[k: k + 4096]
+                c = np.stack([o & 255, (o >> 8) & 255, o >> 16], -1).astype(np.int64)
+                nearest[k: k + 4096] = ((c[:, None, :] - rgb[None]) ** 2).sum(-1).argmin(1)
+            lut[other] = nearest
             index[miss] = nearest[where.ravel()]
         im = Image.frombytes("P", size, np.ascontiguousarray(index).tobytes())
         im.putpalette(palette)

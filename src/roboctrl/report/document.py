@@ -22,6 +22,7 @@ import io
 import pathlib
 import re
 import threading
+import zlib
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -70,7 +71,7 @@ def figure_png(fig: Figure, dpi: int = FIGURE_DPI) -> bytes:
     return buf.getvalue()
 
 
-_Z_RLE = 3
+_Z_RLE = zlib.Z_RLE
 """zlib's run-length strategy: a plot's rows are long runs of one colour, which it encodes
 in 60 % of the default strategy's time, to within 4 % of its size (RGB; the tour's 25
 figures: 0.81 s and 2.66 MB against 1.26 s and 2.56 MB for RGBA at the default)."""

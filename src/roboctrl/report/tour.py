@@ -9,6 +9,7 @@ others still run.
 
 from __future__ import annotations
 
+import html
 import os
 import pathlib
 import re
@@ -21,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ParameterError
-from .document import Report, Section, Table, set_text, split_unit
+from .document import Rendered, Report, Section, Table, set_text, split_unit
 from .tour_animation import section_animation
 from .tour_context import (
     CONDITION_HEADER,
@@ -554,21 +555,21 @@ def _run_section(index: int, robot: str, outdir: pathlib.Path,
             traceback.print_exc(file=sys.stderr)
         failed = f"This section FAILED: {message}"
         try:
-            return sec.text(failed).rendered(), ctx.rows, message
-        except Exception:  # the failure was in the rendering: the message alone
-            return Section(title).text(failed).rendered(), ctx.rows, message
+            done = sec.rendered()
+        except Exception:  # the failure was in the rendering: what needs none is kept
+            done = Section(title, [b for b in sec.blocks if b[0] in ("figure", "gif", "page")])
+        # the message as it is (it may hold "<", "$" or Markdown): it cannot fail to render
+        done.blocks.append(("rendered", Rendered(f"<p>{html.escape(failed)}</p>", failed)))
+        return done, ctx.rows, message
 
 
 def _sections(indices: list[int], robot: str, outdir: pathlib.Path, jobs: int,
-              bar: Any) -> list:
+              bar: Any, start_method: str = "spawn") -> list:
     """``_run_section`` of the sections ``indices``, in order.
 
-    With ``jobs > 1`` the sections run in that many worker processes, so the loops they
-    compile on a cold cache are compiled side by side, one per core. Where the platform has
-    it, the workers are forked from a fork server that has imported
-    :mod:`roboctrl.report.tour_preload` (the libraries every section needs and numba's
-    compiler: once instead of once per worker); elsewhere they are spawned. Neither way
-    forks the parent's own state."""
+    With ``jobs > 1`` the sections run in that many worker processes (``start_method``, see
+    :func:`run_tour`), so the loops they compile on a cold cache are compiled side by side,
+    one per core."""
     verbose = not bar.disable
     if jobs <= 1:
         out = []
@@ -581,11 +582,9 @@ def _sections(indices: list[int], robot: str, outdir: pathlib.Path, jobs: int,
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     done: dict[int, tuple] = {}
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        mp = multiprocessing.get_context("forkserver")
+    mp = multiprocessing.get_context(start_method)
+    if start_method == "forkserver":
         mp.set_forkserver_preload([f"{__package__}.tour_preload"])
-    else:
-        mp = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(jobs, mp_context=mp)
     try:
         futures = {pool.submit(_run_section, i, robot, outdir, verbose): i for i in indices}
@@ -617,7 +616,8 @@ def _select(only: Sequence[str] | None) -> list[int]:
 
 
 def run_tour(out: str | os.PathLike[str] = "report", robot: str = "2r", progress: bool = True,
-             jobs: int | None = None, only: Sequence[str] | None = None) -> int:
+             jobs: int | None = None, only: Sequence[str] | None = None, *,
+             start_method: str = "spawn") -> int:
     """Run every section, print the summary table, write ``report.html`` and ``report.md``.
 
     ``only`` keeps the sections whose title starts with one of its strings (e.g.
@@ -627,6 +627,15 @@ def run_tour(out: str | os.PathLike[str] = "report", robot: str = "2r", progress
     most 4; ``jobs=1`` runs them in this process, one after the other). The report is the
     same either way: sections keep their order and each section's rows their order.
 
+    ``start_method`` starts the workers: ``"spawn"`` (default), each a fresh interpreter
+    that sees the caller's environment as it is now; or ``"forkserver"`` (Linux), forked from
+    a fork server that has imported what every section needs once
+    (:mod:`roboctrl.report.tour_preload`), which saves each worker that import (the
+    ``roboctrl tour`` command's choice on Linux). The fork server is the calling process's
+    own: it keeps running after the tour, keeps the environment of its first start, and
+    its preload list replaces any other — a notebook or a program that runs other work
+    keeps the default.
+
     Returns the exit status: 0 when every section ran, 1 when one failed.
     """
     from tqdm import tqdm
@@ -635,6 +644,12 @@ def run_tour(out: str | os.PathLike[str] = "report", robot: str = "2r", progress
         jobs = _default_jobs()
     elif isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ParameterError(f"jobs must be a positive integer, got {jobs!r:.40}")
+    import multiprocessing
+
+    starts = [m for m in ("spawn", "forkserver") if m in multiprocessing.get_all_start_methods()]
+    if start_method not in starts:
+        raise ParameterError(f"start_method: expected one of {starts} on this platform, got "
+                             f"{start_method!r:.40}")
     outdir = pathlib.Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     indices = _select(only)
@@ -642,7 +657,8 @@ def run_tour(out: str | os.PathLike[str] = "report", robot: str = "2r", progress
     report = Report(f"roboctrl tour — {robot}")
     t_start = time.perf_counter()
     with tqdm(total=len(indices), disable=not progress, file=sys.stderr, ncols=80) as bar:
-        results = _sections(indices, robot, outdir, min(jobs, len(indices)), bar)
+        results = _sections(indices, robot, outdir, min(jobs, len(indices)), bar,
+                            start_method)
     total = time.perf_counter() - t_start
     rows = [row for _, sec_rows, _ in results for row in sec_rows]
     report.sections.extend(sec for sec, _, _ in results)

@@ -8,19 +8,23 @@ worker that runs it (with SciPy's signal and stats modules, which it imports). E
 here is an optimisation: a worker without it does the same work itself.
 """
 
-import matplotlib.backends.backend_agg  # noqa: F401
-import matplotlib.figure  # noqa: F401
-import scipy.optimize  # noqa: F401
-import sympy  # noqa: F401
+# All of it guarded: the fork server forgives only an ImportError of this module (any
+# other exception would stop it, and every tour worker with it).
+try:
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+    import scipy.optimize  # noqa: F401
+    import sympy  # noqa: F401
 
-from .. import analysis, control, plot, simulation  # noqa: F401
-from ..models import symbolic  # noqa: F401
-from . import tour  # noqa: F401
+    from .. import analysis, control, plot, simulation  # noqa: F401
+    from ..models import symbolic  # noqa: F401
+    from . import tour  # noqa: F401
+except Exception:  # pragma: no cover - the workers import what they need themselves
+    pass
 
 # numba's typing and target registries and its code generator, which the first compiled
 # call of a process builds (0.4 s; a cached loop then loads in milliseconds). numba's own
-# objects, not its documented API: should they change, the workers build them themselves
-# (the fork server ignores only an ImportError of this module, so nothing may escape here)
+# objects, not its documented API: should they change, the workers build them themselves.
 try:
     from numba.core.registry import cpu_target
 
