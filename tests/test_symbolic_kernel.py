@@ -428,3 +428,33 @@ def test_feedback_linearisation_without_reuse_runs_its_inverse_dynamics_form(mod
     from roboctrl.models import Planar2R
 
     assert FeedbackLinearization(Planar2R(), 10.0, 5.0, [0.0, 0.0]).kernel(2).alone is None
+
+
+def test_a_sampled_law_runs_its_inverse_dynamics_form(models, monkeypatch):
+    """With hardware parts the plant never reuses the law's terms: a sampled feedback
+    linearisation (and one under joint stops) takes the one-pass form, with the numbers of
+    the numpy path."""
+    from roboctrl.control import FeedbackLinearization
+    from roboctrl.simulation import loop
+    from roboctrl.trajectory import Sinusoid
+
+    num = models["ur5"]
+    q0 = np.array([0.1, -1.2, 1.2, -1.5, -1.5, 0.1])
+    law = FeedbackLinearization(num, 100.0, 20.0, Sinusoid(q0, 0.5, 1.0))
+    alone = law.kernel(6).alone
+    ran = []
+    sampled, member = loop.run_sampled, loop.run
+    monkeypatch.setattr(loop, "run_sampled", lambda mk, lk, *a, **k: (
+        ran.append(lk.key), sampled(mk, lk, *a, **k))[1])
+    monkeypatch.setattr(loop, "run", lambda mk, lk, *a, **k: (
+        ran.append(lk.key), member(mk, lk, *a, **k))[1])
+    a = roboctrl.simulate(num, law, 0.3, q0, control_period=2e-3)
+    from roboctrl.simulation import JointLimits
+
+    stops = dict(joint_limits=JointLimits(lower=-10.0, upper=10.0))
+    b = roboctrl.simulate(num, law, 0.3, q0, **stops)
+    assert ran == [alone.key, alone.key] and a.backend == b.backend == "compiled"
+    ref_a = roboctrl.simulate(num, law, 0.3, q0, control_period=2e-3, backend="numpy")
+    ref_b = roboctrl.simulate(num, law, 0.3, q0, backend="numpy", **stops)
+    np.testing.assert_allclose(a.q, ref_a.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b.q, ref_b.q, rtol=0, atol=1e-10)

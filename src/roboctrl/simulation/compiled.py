@@ -180,6 +180,8 @@ def _hardware_plan(mk, lk, dist, hw):
               if mk.lane and lk.lane is not None else "")
     if hw.joint_limits is not None:
         mk = limits_kernel(hw.joint_limits, mk)
+    if lk.alone is not None:  # the plant reuses nothing here: the law's cheaper form
+        lk = lk.alone
 
     def runner(x0, t_final, dt, *, state_bound=1e6, torque_bound=None, **record):
         tb = float("inf") if torque_bound is None else float(torque_bound)
