@@ -207,6 +207,17 @@ def test_figure_png_is_the_pixels_of_savefig_in_one_draw():
     assert ours.info.get("Software") == theirs.info.get("Software")
     np.testing.assert_array_equal(np.asarray(ours.convert("RGBA")),
                                   np.asarray(theirs.convert("RGBA")))
+    assert ours.mode == "RGB"  # opaque: no alpha channel written
+    clear = figure()  # a transparent figure keeps its alpha
+    clear.patch.set_alpha(0.0)
+    ours = Image.open(io.BytesIO(figure_png(clear, dpi=150)))
+    buf = io.BytesIO()
+    ref = figure()
+    ref.patch.set_alpha(0.0)
+    FigureCanvasAgg(ref)
+    ref.savefig(buf, format="png", dpi=150)
+    assert ours.mode == "RGBA"
+    np.testing.assert_array_equal(np.asarray(ours), np.asarray(Image.open(buf).convert("RGBA")))
 
 
 def test_a_rendered_section_writes_the_same_pages_and_holds_only_text(tmp_path):

@@ -58,11 +58,13 @@ def figure_png(fig: Figure, dpi: int = FIGURE_DPI) -> bytes:
     fig.dpi = dpi
     try:
         canvas.draw()
-        pixels = np.asarray(canvas.buffer_rgba())
+        pixels = np.asarray(canvas.buffer_rgba())  # (h, w, 4) uint8, C-contiguous
     finally:
         fig.dpi = old
-    opaque = bool((pixels[..., 3] == 255).all())
-    image = Image.fromarray(np.ascontiguousarray(pixels[..., :3]) if opaque else pixels)
+    image = Image.frombuffer("RGBA", pixels.shape[1::-1], pixels, "raw", "RGBA", 0, 1)
+    # opaque when every pixel's alpha byte, the high byte of its little-endian word, is 255
+    if int(pixels.view("<u4").min()) >= 0xFF000000:
+        image = image.convert("RGB")
     info = PngImagePlugin.PngInfo()  # what matplotlib.image.imsave writes
     info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, "
                               f"https://matplotlib.org/")
