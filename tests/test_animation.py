@@ -118,7 +118,8 @@ def test_frames_share_one_palette_exact_for_the_commonest_colours():
         assert im.getpalette()[: 3 * 255] == images[0].getpalette()[: 3 * 255]
         got = palette[np.asarray(im).ravel()]
         true = unpack(packed.ravel())
-        nearest = palette[((true[:, None, :] - palette[None]) ** 2).sum(-1).argmin(1)]
-        assert np.array_equal(got, nearest)
+        seen, where = np.unique(packed.ravel(), return_inverse=True)
+        nearest = palette[((unpack(seen)[:, None, :] - palette[None]) ** 2).sum(-1).argmin(1)]
+        assert np.array_equal(got, nearest[where.ravel()])
         kept = np.isin(packed.ravel(), colours[:255])
         assert kept.mean() > 0.5 and np.array_equal(got[kept], true[kept])
