@@ -75,8 +75,9 @@ def figure_png(fig: Figure, dpi: int = FIGURE_DPI) -> bytes:
 
 _Z_RLE = zlib.Z_RLE
 """zlib's run-length strategy: a plot's rows are long runs of one colour, which it encodes
-in 60 % of the default strategy's time, to within 4 % of its size (RGB; the tour's 25
-figures: 0.81 s and 2.66 MB against 1.26 s and 2.56 MB for RGBA at the default)."""
+in 60 % of the default strategy's time, to within 4 % of its size (the tour's 25 figures,
+converted to RGB by Pillow: 0.62 s and 2.66 MB, against 1.26 s and 2.56 MB for RGBA at the
+default strategy through ``imsave``)."""
 
 
 # -- maths ----------------------------------------------------------------------------------
