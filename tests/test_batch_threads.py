@@ -125,3 +125,35 @@ def test_a_batch_does_not_wait_for_another_callers_batch(monkeypatch):
         assert time.perf_counter() - t0 < 0.2 and sorted(seen) == [0, 10, 20, 30]
     finally:
         other.join()
+
+
+def test_stored_samples_are_written_with_streaming_stores():
+    """The lane loop's sample stores: a[i, j, k] = v, as non-temporal stores followed by an
+    sfence on x86-64 (plain stores elsewhere); a stored batch equals its members run one by
+    one through the member loop."""
+    import numba
+
+    from roboctrl.simulation import lanes
+
+    store, fence = lanes._streaming()
+
+    @numba.njit
+    def put(a, v):
+        store(a, 1, 2, 0, v)
+        fence()
+
+    a = np.zeros((3, 4, 2))
+    put(a, 2.5)
+    assert a[1, 2, 0] == 2.5 and a.sum() == 2.5
+    if lanes._STREAMING:
+        ir = next(iter(put.inspect_llvm().values()))
+        assert "!nontemporal" in ir and "llvm.x86.sse.sfence" in ir
+    robot, law = _batch(70)
+    batch = roboctrl.simulate(robot, law, 0.1, [0.3, 0.6], dt=1e-3)
+    assert batch.backend == "compiled" and "lane" not in (batch.backend_reason or "")
+    for b in (0, 63, 64, 69):  # the first and last of each lane block
+        one = FeedbackLinearization(robot, Kp=law.Kp[b], Kd=20.0, reference=law.reference)
+        alone = roboctrl.simulate(robot, one, 0.1, [0.3, 0.6], dt=1e-3,
+                                  joint_limits=roboctrl.JointLimits(-100.0, 100.0))
+        np.testing.assert_allclose(batch.q[:, b], alone.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch.tau[:, b], alone.tau, rtol=0, atol=1e-9)

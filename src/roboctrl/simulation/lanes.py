@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+import platform
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -123,6 +124,60 @@ def _compiled():
         # called through a pointer, not inlined: compiled once for every law kind (and
         # only by a summarised run; a stored one passes the empty kernel)
         "reduce": jit(_lane_reduce, fastmath=set(CONTRACT)), "no_reduce": jit(_no_reduce)})
+
+
+_STREAMING = platform.machine().lower() in ("x86_64", "amd64")
+"""Whether the samples are written with streaming stores (x86-64: SSE2's non-temporal
+stores and ``sfence``; elsewhere plain stores)."""
+
+
+def _streaming():
+    """``(store, fence)`` for the samples a stored run writes: ``store(a, i, j, k, v)`` is
+    ``a[i, j, k] = v`` as a non-temporal store (LLVM's ``!nontemporal``), which writes the
+    line without reading it first (the write-allocate read of a cached store), and
+    ``fence()`` (``sfence``) orders those stores before the thread's results are read. A
+    block's samples are contiguous rows, so the stores fill whole lines. W3's 96 MB of
+    samples on two threads: 47.9 → 43.0 ms (alternating runs), the same numbers."""
+    def build():
+        from llvmlite import ir
+        from numba import types
+        from numba.core import cgutils
+        from numba.extending import intrinsic
+
+        if not _STREAMING:  # plain stores, and nothing to order
+            def plain_store(a, i, j, k, v):
+                a[i, j, k] = v
+
+            def no_fence():
+                pass
+            return _jit_inline(plain_store), _jit_inline(no_fence)
+
+        @intrinsic
+        def store(typingctx, a, i, j, k, v):
+            def codegen(context, builder, signature, args):
+                ty = signature.args[0]
+                ary = context.make_array(ty)(context, builder, args[0])
+                ptr = cgutils.get_item_pointer2(
+                    context, builder, data=ary.data,
+                    shape=cgutils.unpack_tuple(builder, ary.shape),
+                    strides=cgutils.unpack_tuple(builder, ary.strides), layout=ty.layout,
+                    inds=list(args[1:4]))
+                st = builder.store(args[4], ptr)
+                st.set_metadata("nontemporal",
+                                builder.module.add_metadata([ir.Constant(ir.IntType(32), 1)]))
+                return context.get_dummy_value()
+            return types.void(a, i, j, k, v), codegen
+
+        @intrinsic
+        def fence(typingctx):
+            def codegen(context, builder, signature, args):
+                fn = cgutils.get_or_insert_function(
+                    builder.module, ir.FunctionType(ir.VoidType(), []), "llvm.x86.sse.sfence")
+                builder.call(fn, [])
+                return context.get_dummy_value()
+            return types.void(), codegen
+        return store, fence
+    return memo("roboctrl.simulation.lanes.streaming", build)
 
 
 def accepts(mk: ModelKernel, lk: LawKernel, state_bound: float) -> bool:
@@ -304,6 +359,7 @@ def _build(kind, key):
 
     fns = _compiled()
     sincos, accel_, lane_good = fns["sincos"], fns["accel"], fns["good"]
+    store, fence = _streaming()
     law = lane_law(kind)
     NZ = 2 if kind == "pid" else 0
     NX = 4 + NZ
@@ -417,10 +473,10 @@ def _build(kind, key):
                             # lane is bad is one vectorised reduction, and only then are the
                             # lanes looked at one by one
                             for j in range(L if keep != 0 or last else 0):
-                                U[s, blk + j, 0] = KW[6 * LANES + j]
-                                U[s, blk + j, 1] = KW[7 * LANES + j]
+                                store(U, s, blk + j, 0, KW[6 * LANES + j])
+                                store(U, s, blk + j, 1, KW[7 * LANES + j])
                                 for i in range(NX):
-                                    X[s, blk + j, i] = XS[i * LANES + j]
+                                    store(X, s, blk + j, i, XS[i * LANES + j])
                             some_bad = False
                             for j in range(L):
                                 some_bad |= not lane_good(KW, XS, j, NX, sb, tb)
@@ -473,6 +529,7 @@ def _build(kind, key):
                         cr = 0
                 if alive == 0:
                     break
+        fence()  # the samples' streaming stores, before the caller reads them
 
     s = signatures()
     a1, a2, a3, i1, f8, i8 = s["a1"], s["a2"], s["a3"], s["i1"], T.float64, T.int64
