@@ -1,11 +1,12 @@
 """What every worker of the tour needs before its first section, done once.
 
-The tour's worker processes are forked from a fork server that imports this module first
-(:func:`roboctrl.report.tour._sections`): the libraries every worker needs are imported,
-and numba's compiler set up, in the server, and each worker starts with them instead of
-doing the same work again. python-control, which one section needs, is left to the
-worker that runs it (with SciPy's signal and stats modules, which it imports). Everything
-here is an optimisation: a worker without it does the same work itself.
+Under ``roboctrl tour`` on Linux (``run_tour(start_method="forkserver")``) the tour's
+worker processes are forked from a fork server that imports this module first: the
+libraries every worker needs are imported, and numba's compiler set up, in the server, and
+each worker starts with them instead of doing the same work again. python-control, which
+one section needs, is left to the worker that runs it (with SciPy's signal and stats
+modules, which it imports). Everything here is an optimisation: a worker without it does
+the same work itself.
 """
 
 # All of it guarded: the fork server forgives only an ImportError of this module (any

@@ -133,7 +133,8 @@ stores and ``sfence``; elsewhere plain stores)."""
 
 def _streaming():
     """``(store, fence)`` for the samples a stored run writes: ``store(a, i, j, k, v)`` is
-    ``a[i, j, k] = v`` as a non-temporal store (LLVM's ``!nontemporal``), which writes the
+    ``a[i, j, k] = v`` (non-negative indices, ``v`` cast to the array's type) as a
+    non-temporal store (LLVM's ``!nontemporal``), which writes the
     line without reading it first (the write-allocate read of a cached store), and
     ``fence()`` (``sfence``) orders those stores before the thread's results are read. A
     block's samples are contiguous rows, so the stores fill whole lines. W3's 96 MB of
@@ -162,7 +163,8 @@ def _streaming():
                     shape=cgutils.unpack_tuple(builder, ary.shape),
                     strides=cgutils.unpack_tuple(builder, ary.strides), layout=ty.layout,
                     inds=list(args[1:4]))
-                st = builder.store(args[4], ptr)
+                value = context.cast(builder, args[4], signature.args[4], ty.dtype)
+                st = builder.store(value, ptr)
                 st.set_metadata("nontemporal",
                                 builder.module.add_metadata([ir.Constant(ir.IntType(32), 1)]))
                 return context.get_dummy_value()
